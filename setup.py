@@ -1,0 +1,32 @@
+"""Packaging for snakebot_ros: an ament_python package that also installs with plain pip."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'snakebot_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['tests', 'tests.*', 'benchmarks']),
+    package_data={PACKAGE: ['data/scenes/*.json']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/genomes', glob('genomes/*.json')),
+        (f'share/{PACKAGE}/msg_defs', glob('msg_defs/*.msg')),
+    ],
+    install_requires=['setuptools', 'numpy', 'pybullet', 'rosbags', 'matplotlib', 'rich'],
+    extras_require={'ray': ['ray[default]'], 'test': ['pytest', 'ruff', 'mypy']},
+    python_requires='>=3.11',
+    zip_safe=False,
+    maintainer='snakebot_ros maintainers',
+    description='Co-evolved active sensing and sidewinding gaits for a simulated Snakebot, on ROS 2',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            f'evaluate = {PACKAGE}.cli.evaluate:main',
+        ],
+    },
+)

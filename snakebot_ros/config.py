@@ -1,0 +1,83 @@
+"""Frozen configuration of the robot, the physics and the trial (SPEC sections 1 and 5).
+
+Every number that shapes a trial lives here, with its unit, so that a run is a pure function of a
+configuration and a genome. Angles are radians unless a name says ``_deg``; lengths are metres
+unless a name says ``_cm``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+N_SEGMENTS = 15
+N_JOINTS = N_SEGMENTS - 1
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The Snakebot of the paper's Table 2."""
+
+    n_segments: int = N_SEGMENTS
+    """Spheres in the chain, indexed 0 (head) to n-1 (tail)."""
+    radius_m: float = 0.03
+    """Sphere radius. Metres."""
+    mass_kg: float = 0.1
+    """Mass of one sphere. Kilograms."""
+    spacing_m: float = 0.045
+    """Centre-to-centre distance of neighbours (25 % overlap of the diameter). Metres."""
+    max_torque_nm: float = 12000e-5 * 9.80665
+    """Servo torque limit: 12000 g·cm = 1.177 N·m."""
+    max_speed_rad_s: float = math.radians(100.0)
+    """Servo speed limit: 100 °/s."""
+    joint_limit_rad: float = math.radians(55.0)
+    """Symmetric stop of both actuators of every joint: ±55°."""
+    friction: float = 0.5
+    """Coulomb friction against ground and walls (pyramid approximation)."""
+
+    @property
+    def n_joints(self) -> int:
+        """Universal joints: one between each pair of neighbours."""
+        return self.n_segments - 1
+
+    @property
+    def length_m(self) -> float:
+        """Tip-to-tip length L of the straight body. Metres."""
+        return self.spacing_m * (self.n_segments - 1) + 2.0 * self.radius_m
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Integration settings, chosen by ``benchmarks/physics_convergence.py`` (see README)."""
+
+    substeps: int = 10
+    """Physics steps inside one 40 ms control period."""
+    solver_iterations: int = 50
+    """Constraint solver iterations per physics step."""
+    gravity_m_s2: float = 9.80665
+    """Downward gravity. m/s²."""
+    servo_position_gain: float = 0.3
+    """PyBullet position-servo gain (error-reduction fraction per step)."""
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """One trial of a genome in a scene."""
+
+    period_s: float = 0.04
+    """Control period. Seconds (25 Hz)."""
+    periods: int = 500
+    """Control periods in a trial (500 × 40 ms = 20 s)."""
+    scene: str = 'corridor'
+    """Scene name (``corridor``, ``open``) or path of a scene JSON file."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    @property
+    def period_ns(self) -> int:
+        """Control period in integer nanoseconds, the clock both the trial and ROS use."""
+        return round(self.period_s * 1e9)
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the trial. Seconds."""
+        return self.periods * self.period_ns / 1e9
