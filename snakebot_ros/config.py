@@ -49,10 +49,13 @@ class RobotConfig:
 class PhysicsConfig:
     """Integration settings, chosen by ``benchmarks/physics_convergence.py`` (see README)."""
 
-    substeps: int = 10
+    substeps: int = 5
     """Physics steps inside one 40 ms control period."""
+    solver: str = 'dantzig'
+    """Constraint solver: ``dantzig`` (Bullet's direct MLCP solver) or ``pgs`` (iterative
+    projected Gauss-Seidel, PyBullet's default), which leaves the servo speed limit loose."""
     solver_iterations: int = 50
-    """Constraint solver iterations per physics step."""
+    """Constraint solver iterations per physics step (``pgs``; a fallback for ``dantzig``)."""
     gravity_m_s2: float = 9.80665
     """Downward gravity. m/s²."""
     servo_position_gain: float = 0.3

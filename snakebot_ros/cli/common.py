@@ -1,0 +1,32 @@
+"""What every command line of the package shares: user errors end with one line and status 2."""
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import NoReturn
+
+from snakebot_ros.genome import GenomeError
+from snakebot_ros.scene import SceneError
+
+USER_ERRORS: tuple[type[Exception], ...] = (GenomeError, SceneError)
+
+
+class UsageError(ValueError):
+    """Bad options or input that the user can fix; reported as one line, exit status 2."""
+
+
+def fail(prog: str, message: str) -> NoReturn:
+    """Print ``prog: error: message`` on stderr and exit with status 2."""
+    print(f'{prog}: error: {message}', file=sys.stderr)
+    raise SystemExit(2)
+
+
+def run_cli(prog: str, body: Callable[[], int]) -> int:
+    """Run ``body`` turning user errors into a one-line message and exit status 2."""
+    try:
+        return body()
+    except (*USER_ERRORS, UsageError) as exc:
+        fail(prog, str(exc))
+    except KeyboardInterrupt:
+        print(f'{prog}: interrupted', file=sys.stderr)
+        return 130

@@ -1,0 +1,68 @@
+"""The small interface between the simulated world and everything that uses it.
+
+Sensing, control and evolution talk to a :class:`PhysicsEngine` only: build a scene, apply joint
+commands, step one control period, read the body's state, cast rays and list wall contacts. A second
+engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from snakebot_ros.config import PhysicsConfig, RobotConfig
+from snakebot_ros.scene import Scene
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """State of the chain at one instant (arrays are fresh copies, safe to keep)."""
+
+    positions: np.ndarray
+    """(n_segments, 3) sphere centres in the world. Metres."""
+    rotations: np.ndarray
+    """(n_segments, 3, 3) segment frames: column 0 is the segment's horizontal-actuator axis
+    (world X at rest), column 1 its longitudinal axis (world Y at rest), column 2 its
+    vertical-actuator axis (world Z at rest)."""
+    joint_angles: np.ndarray
+    """(2 * n_joints,) actual angles: horizontal actuators of joints 1..14, then vertical ones.
+    Radians."""
+    joint_velocities: np.ndarray
+    """(2 * n_joints,) actual angular speeds, same order. rad/s."""
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """Result of a batch of ray casts."""
+
+    fractions: np.ndarray
+    """(n,) hit distance as a fraction of each ray's length; 1.0 where nothing was hit."""
+    hit: np.ndarray
+    """(n,) bool: whether the ray hit anything."""
+
+
+class PhysicsEngine(Protocol):
+    """What the trial loop needs from a physics engine."""
+
+    def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
+              period_s: float) -> None:
+        """(Re)create the world from scratch: ground, scene boxes and the robot at rest."""
+
+    def apply_commands(self, targets_rad: np.ndarray) -> None:
+        """Set the 28 servo targets (horizontal actuators of joints 1..14, then vertical)."""
+
+    def step_period(self) -> None:
+        """Advance the world by one control period (all physics sub-steps)."""
+
+    def read_state(self) -> BodyState:
+        """Return the chain's current state."""
+
+    def cast_rays(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
+        """Cast straight rays from ``starts`` to ``ends`` ((n, 3) arrays, metres)."""
+
+    def wall_contacts(self) -> np.ndarray:
+        """Return (n_segments, n_sides) bool: which segment touches which side's walls now."""
+
+    def close(self) -> None:
+        """Release the engine's resources."""

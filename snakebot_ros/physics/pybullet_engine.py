@@ -1,0 +1,215 @@
+"""PyBullet implementation of :class:`~snakebot_ros.physics.engine.PhysicsEngine`.
+
+The chain is one multibody: segment 0 (the head) is the base; each universal joint i is two
+revolute joints through a massless-in-spirit cardan link, first the horizontal actuator (axis X at
+rest, bends in the vertical plane), then the vertical actuator (axis Z at rest, bends in the
+horizontal plane). Both axes pass through the joint point halfway between the two sphere centres,
+as in a real universal joint. One engine owns one PyBullet client (``DIRECT``: no display).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from snakebot_ros.config import PhysicsConfig, RobotConfig
+from snakebot_ros.physics.engine import BodyState, RayHits
+from snakebot_ros.physics.quiet import stdout_to_stderr
+from snakebot_ros.scene import SIDES, Scene
+
+with stdout_to_stderr():
+    import pybullet as pb  # noqa: E402
+
+CARDAN_MASS_KG = 1e-3
+"""Mass of the link between a joint's two actuators: PyBullet needs a positive mass; 1 % of a
+segment keeps the chain's dynamics those of the spheres."""
+CARDAN_INERTIA_KG_M2 = 1e-7
+SOLVERS = {'dantzig': pb.CONSTRAINT_SOLVER_LCP_DANTZIG, 'pgs': pb.CONSTRAINT_SOLVER_LCP_SI}
+"""The direct solver keeps the servos' speed limit and is faster on this chain than 50 PGS
+iterations (``benchmarks/physics_convergence.py``)."""
+GLOBAL_CFM = 1e-6
+"""A little constraint-force mixing keeps the direct solver's matrices well conditioned."""
+
+
+def quaternions_to_matrices(quats: np.ndarray) -> np.ndarray:
+    """Turn (n, 4) PyBullet quaternions (x, y, z, w) into (n, 3, 3) rotation matrices."""
+    x, y, z, w = quats.T
+    out = np.empty((len(quats), 3, 3))
+    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    out[:, 0, 1] = 2 * (x * y - z * w)
+    out[:, 0, 2] = 2 * (x * z + y * w)
+    out[:, 1, 0] = 2 * (x * y + z * w)
+    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    out[:, 1, 2] = 2 * (y * z - x * w)
+    out[:, 2, 0] = 2 * (x * z - y * w)
+    out[:, 2, 1] = 2 * (y * z + x * w)
+    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+def rest_positions(robot: RobotConfig) -> np.ndarray:
+    """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0."""
+    n = robot.n_segments
+    y = (np.arange(n)[::-1] - (n - 1) / 2) * robot.spacing_m
+    return np.column_stack([np.zeros(n), y, np.full(n, robot.radius_m)])
+
+
+class PyBulletEngine:
+    """One PyBullet client running the Snakebot in a scene."""
+
+    def __init__(self) -> None:
+        self._client = pb.connect(pb.DIRECT)
+        self._robot_id = -1
+        self._wall_side: dict[int, int] = {}
+        self._n_segments = 0
+        self._motor_force = 0.0
+        self._max_speed = 0.0
+        self._gain = 0.0
+
+    # -- building -------------------------------------------------------------------------------
+    def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
+              period_s: float) -> None:
+        """Reset the client and create ground, walls and the robot at rest (deterministic)."""
+        c = self._client
+        pb.resetSimulation(physicsClientId=c)
+        # Bullet multiplies the two bodies' coefficients; sqrt on every body gives mu for
+        # every pair (ground, wall and segment-segment alike).
+        mu = math.sqrt(robot.friction)
+        if physics.solver not in SOLVERS:
+            raise ValueError(f'physics.solver: expected one of {sorted(SOLVERS)}, '
+                             f'got {physics.solver!r}')
+        with stdout_to_stderr():
+            pb.setPhysicsEngineParameter(
+                constraintSolverType=SOLVERS[physics.solver], globalCFM=GLOBAL_CFM,
+                physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=period_s / physics.substeps, numSubSteps=0,
+            numSolverIterations=physics.solver_iterations,
+            enableConeFriction=0,  # pyramid approximation of Coulomb friction (SPEC 1)
+            deterministicOverlappingPairs=1, physicsClientId=c)
+        self._substeps = physics.substeps
+        pb.setGravity(0, 0, -physics.gravity_m_s2, physicsClientId=c)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        ground = pb.createMultiBody(0, plane, physicsClientId=c)
+        pb.changeDynamics(ground, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
+        self._wall_side = {}
+        for box in scene.boxes:
+            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=box.half_extents_m,
+                                            physicsClientId=c)
+            body = pb.createMultiBody(0, shape, basePosition=box.centre_m, physicsClientId=c)
+            pb.changeDynamics(body, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
+            self._wall_side[body] = SIDES.index(box.side)
+        self._build_robot(robot, mu)
+        self._motor_force = robot.max_torque_nm
+        self._max_speed = robot.max_speed_rad_s
+        self._gain = physics.servo_position_gain
+        self.apply_commands(np.zeros(2 * robot.n_joints))
+
+    def _build_robot(self, robot: RobotConfig, mu: float) -> None:
+        c = self._client
+        n, half = robot.n_segments, robot.spacing_m / 2
+        base_pos = rest_positions(robot)[0]
+        # Sphere links keep their frame at the joint point and their centre half a spacing
+        # further down the chain, so both actuators of a joint pivot about the same point.
+        head_shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=robot.radius_m,
+                                             physicsClientId=c)
+        link_shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=robot.radius_m,
+                                             collisionFramePosition=[0, -half, 0],
+                                             physicsClientId=c)
+        masses, shapes, positions, inertial, parents, types, axes = [], [], [], [], [], [], []
+        for i in range(1, n):
+            sphere_parent = 2 * (i - 1)  # link index + 1 of segment i-1 (0 is the base)
+            masses += [CARDAN_MASS_KG, robot.mass_kg]
+            shapes += [-1, link_shape]
+            # Link frames sit at joint points: the first one half a spacing past the head's
+            # centre, every later one a full spacing past the previous joint point.
+            positions += [[0, -half if i == 1 else -robot.spacing_m, 0], [0, 0, 0]]
+            inertial += [[0, 0, 0], [0, -half, 0]]
+            parents += [sphere_parent, 2 * (i - 1) + 1]
+            types += [pb.JOINT_REVOLUTE, pb.JOINT_REVOLUTE]
+            axes += [[1, 0, 0], [0, 0, 1]]
+        count = len(masses)
+        self._robot_id = pb.createMultiBody(
+            baseMass=robot.mass_kg, baseCollisionShapeIndex=head_shape, basePosition=base_pos,
+            linkMasses=masses, linkCollisionShapeIndices=shapes,
+            linkVisualShapeIndices=[-1] * count, linkPositions=positions,
+            linkOrientations=[[0, 0, 0, 1]] * count, linkInertialFramePositions=inertial,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * count, linkParentIndices=parents,
+            linkJointTypes=types, linkJointAxis=axes, flags=pb.URDF_USE_SELF_COLLISION,
+            physicsClientId=c)
+        body = self._robot_id
+        self._n_segments = n
+        self._sphere_links = [-1] + [2 * i - 1 for i in range(1, n)]
+        self._joints = list(range(0, count, 2)) + list(range(1, count, 2))
+        for link in range(-1, count):
+            pb.changeDynamics(body, link, lateralFriction=mu, restitution=0.0,
+                              linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        for link in range(0, count, 2):
+            pb.changeDynamics(body, link, localInertiaDiagonal=[CARDAN_INERTIA_KG_M2] * 3,
+                              physicsClientId=c)
+        for joint in range(count):
+            pb.changeDynamics(body, joint, jointLowerLimit=-robot.joint_limit_rad,
+                              jointUpperLimit=robot.joint_limit_rad, physicsClientId=c)
+        # Neighbouring spheres overlap by design: no collision between them.
+        for i in range(n - 1):
+            pb.setCollisionFilterPair(body, body, self._sphere_links[i],
+                                      self._sphere_links[i + 1], 0, physicsClientId=c)
+
+    # -- the control loop -----------------------------------------------------------------------
+    def apply_commands(self, targets_rad: np.ndarray) -> None:
+        """Hand the 28 targets to PyBullet's position servos (torque and speed limited)."""
+        c, body = self._client, self._robot_id
+        force, speed, gain = self._motor_force, self._max_speed, self._gain
+        for joint, target in zip(self._joints, targets_rad.tolist()):
+            pb.setJointMotorControl2(body, joint, pb.POSITION_CONTROL, targetPosition=target,
+                                     force=force, maxVelocity=speed, positionGain=gain,
+                                     physicsClientId=c)
+
+    def step_period(self) -> None:
+        """Run the physics sub-steps of one control period."""
+        for _ in range(self._substeps):
+            pb.stepSimulation(physicsClientId=self._client)
+
+    def read_state(self) -> BodyState:
+        """Sphere centres and frames, and the 28 actuators' angles and speeds."""
+        c, body = self._client, self._robot_id
+        base_pos, base_quat = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+        links = pb.getLinkStates(body, self._sphere_links[1:], physicsClientId=c)
+        positions = np.array([base_pos] + [s[0] for s in links])
+        quats = np.array([base_quat] + [s[1] for s in links])
+        joints = pb.getJointStates(body, self._joints, physicsClientId=c)
+        angles = np.array([j[0] for j in joints])
+        speeds = np.array([j[1] for j in joints])
+        return BodyState(positions=positions, rotations=quaternions_to_matrices(quats),
+                         joint_angles=angles, joint_velocities=speeds)
+
+    def cast_rays(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
+        """Batch ray test against everything in the world."""
+        results = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self._client)
+        hit = np.array([r[0] >= 0 for r in results])
+        fractions = np.array([r[2] if r[0] >= 0 else 1.0 for r in results])
+        return RayHits(fractions=fractions, hit=hit)
+
+    def wall_contacts(self) -> np.ndarray:
+        """Which segment touches which wall side at this instant."""
+        out = np.zeros((self._n_segments, len(SIDES)), dtype=bool)
+        if not self._wall_side:
+            return out
+        segment_of = {link: k for k, link in enumerate(self._sphere_links)}
+        for point in pb.getContactPoints(bodyA=self._robot_id, physicsClientId=self._client):
+            side = self._wall_side.get(point[2])
+            if side is not None:
+                out[segment_of[point[3]], side] = True
+        return out
+
+    def close(self) -> None:
+        """Disconnect the client."""
+        if self._client >= 0:
+            pb.disconnect(physicsClientId=self._client)
+            self._client = -1
+
+    def __enter__(self) -> PyBulletEngine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

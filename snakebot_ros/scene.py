@@ -1,0 +1,127 @@
+"""Scenes: the corridor of the paper, an open plane, or any layout in a JSON file (SPEC section 4).
+
+A scene file describes walls in units of the robot's tip-to-tip length L, so the same file fits a
+longer or shorter robot. :func:`load_scene` turns it into metric boxes the physics engine builds.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+SCENE_FORMAT = 'snakebot-scene/1'
+SIDES = ('left', 'right', 'back')
+"""Wall sides: left is +Y (to the left of a bot moving along +X), right is -Y, back closes -X."""
+BUILTIN_SCENES = ('corridor', 'open')
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be used; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """One immobile wall box."""
+
+    centre_m: tuple[float, float, float]
+    """Centre in the world. Metres."""
+    half_extents_m: tuple[float, float, float]
+    """Half sizes along X, Y, Z. Metres."""
+    side: str
+    """Which wall it belongs to: one of :data:`SIDES`."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A metric scene ready to build."""
+
+    name: str
+    boxes: tuple[Box, ...]
+    goal_distance_m: float
+    """Displacement that earns fitness 150 (7 L for the paper's corridor). Metres."""
+    planar_fitness: bool
+    """True: fitness counts planar displacement (open plane); False: displacement along +X."""
+    corridor: tuple[tuple[float, float, float, float], ...] = ()
+    """For drawing: (x_start, x_end, y_right_face, y_left_face) of every wall pair. Metres."""
+
+
+def _number(data: dict[str, Any], key: str, where: str) -> float:
+    value = data.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SceneError(f'{where}.{key}: expected a finite number, got {value!r}')
+    return float(value)
+
+
+def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -> Scene:
+    """Build a metric :class:`Scene` from parsed scene JSON, for a robot of length ``length_m``.
+
+    Wall pairs are given in units of L as ``x_start``, ``x_end`` (along the corridor), ``width``
+    (between inner faces) and ``offset`` (Y of the corridor's centre line); ``back_wall_x`` closes
+    the start end. Raises :class:`SceneError` naming ``source`` and the field on bad input.
+    """
+    if not isinstance(data, dict):
+        raise SceneError(f'{source}: a scene file must hold a JSON object')
+    if data.get('format') != SCENE_FORMAT:
+        raise SceneError(f'{source}: format: expected {SCENE_FORMAT!r}, got {data.get("format")!r}')
+    name = str(data.get('name', Path(source).stem))
+    goal = _number(data, 'goal_distance', source) * length_m
+    if goal <= 0:
+        raise SceneError(f'{source}.goal_distance: must be positive')
+    planar = data.get('fitness', 'x') == 'planar'
+    wall = data.get('wall', {})
+    height = _number(wall, 'height_m', f'{source}.wall') if wall else 0.2
+    thick = _number(wall, 'thickness_m', f'{source}.wall') if wall else 0.1
+    boxes: list[Box] = []
+    drawn: list[tuple[float, float, float, float]] = []
+    pairs = data.get('pairs', [])
+    if not isinstance(pairs, list):
+        raise SceneError(f'{source}.pairs: expected a list')
+    for k, pair in enumerate(pairs):
+        where = f'{source}.pairs[{k}]'
+        if not isinstance(pair, dict):
+            raise SceneError(f'{where}: expected an object')
+        x0, x1 = (_number(pair, key, where) * length_m for key in ('x_start', 'x_end'))
+        width = _number(pair, 'width', where) * length_m
+        offset = _number(pair, 'offset', where) * length_m
+        if x1 <= x0 or width <= 0:
+            raise SceneError(f'{where}: needs x_end > x_start and a positive width')
+        right_face, left_face = offset - width / 2, offset + width / 2
+        cx, hx = (x0 + x1) / 2, (x1 - x0) / 2
+        boxes.append(Box((cx, left_face + thick / 2, height / 2), (hx, thick / 2, height / 2),
+                         'left'))
+        boxes.append(Box((cx, right_face - thick / 2, height / 2), (hx, thick / 2, height / 2),
+                         'right'))
+        drawn.append((x0, x1, right_face, left_face))
+    if 'back_wall_x' in data and drawn:
+        xb = _number(data, 'back_wall_x', source) * length_m
+        y_lo = min(d[2] for d in drawn) - thick
+        y_hi = max(d[3] for d in drawn) + thick
+        boxes.append(Box((xb - thick / 2, (y_lo + y_hi) / 2, height / 2),
+                         (thick / 2, (y_hi - y_lo) / 2, height / 2), 'back'))
+    return Scene(name=name, boxes=tuple(boxes), goal_distance_m=goal, planar_fitness=planar,
+                 corridor=tuple(drawn))
+
+
+def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:
+    """Load a built-in scene (``corridor``, ``open``) or a scene JSON file by path."""
+    text_source: str
+    if str(name_or_path) in BUILTIN_SCENES:
+        text_source = f'scene {name_or_path!s}'
+        resource = resources.files('snakebot_ros') / 'data' / 'scenes' / f'{name_or_path}.json'
+        text = resource.read_text(encoding='utf-8')
+    else:
+        path = Path(name_or_path)
+        text_source = str(path)
+        try:
+            text = path.read_text(encoding='utf-8')
+        except OSError as exc:
+            raise SceneError(f'{path}: cannot read scene file ({exc.strerror or exc})') from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError(f'{text_source}: not valid JSON (line {exc.lineno}, column {exc.colno}:'
+                         f' {exc.msg})') from None
+    return scene_from_dict(data, length_m=length_m, source=text_source)

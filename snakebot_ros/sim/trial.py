@@ -1,0 +1,197 @@
+"""One trial of a genome: the offline evaluator shared by evolution, ``evaluate`` and tests.
+
+The loop of a control period k (time t = k × 40 ms) is the same as through ROS: read the body's
+state, cast the 15 sensor rays, sample-and-hold by the evolved threshold, evaluate the two
+expressions, command the 28 servos, step the physics one period. The full trace is returned so
+that bags, plots and analyses can be made from it without re-simulating.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.gp.evaluate import GaitProgram
+from snakebot_ros.physics.engine import PhysicsEngine
+from snakebot_ros.scene import SIDES, Scene, load_scene
+from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
+                                      readings_from_fractions, sensor_rays)
+from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
+
+MAX_EXCURSION_M = 100.0
+"""A segment farther than this from the origin (or below the ground by more than 1 m) means the
+physics blew up."""
+
+
+@dataclass
+class Trace:
+    """Everything recorded per control period (index k, before the period's step)."""
+
+    time_s: np.ndarray
+    """(K,) trial time at the start of each period. Seconds."""
+    com: np.ndarray
+    """(K + 1, 3) centre of mass; the last row is after the final period. Metres."""
+    positions: np.ndarray
+    """(K, n_segments, 3) sphere centres. Metres."""
+    joint_angles: np.ndarray
+    """(K, 28) actual actuator angles (horizontal 1..14, then vertical 1..14). Radians."""
+    commands: np.ndarray
+    """(K, 28) commanded angles, same order. Radians."""
+    raw_lrf: np.ndarray
+    """(K, n_segments) raw readings, metres from the sensor, ``inf`` for nothing."""
+    held_lrf: np.ndarray
+    """(K, n_segments) held readings, same units."""
+    fired: np.ndarray
+    """(K, n_segments) bool: which sensors fired in the period."""
+    contacts: np.ndarray
+    """(K, n_segments, 3) bool: segment touching a wall of side left, right, back."""
+
+    def truncated(self, periods: int) -> Trace:
+        """The first ``periods`` periods (what a blown-up trial did before it blew up)."""
+        return Trace(self.time_s[:periods], self.com[:periods + 1], self.positions[:periods],
+                     self.joint_angles[:periods], self.commands[:periods],
+                     self.raw_lrf[:periods], self.held_lrf[:periods], self.fired[:periods],
+                     self.contacts[:periods])
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one trial."""
+
+    fitness: float
+    distance_cm: float
+    """Displacement of the centre of mass (along +X, or planar on the open plane). cm."""
+    reached_end: bool
+    wall_contacts: dict[str, int]
+    """Contact events per side: periods in which a side is touched after not being touched."""
+    periods: int
+    """Control periods simulated."""
+    duration_s: float = 0.0
+    """Simulated time. Seconds."""
+    blew_up: bool = False
+    blow_up_reason: str = ''
+    scene: str = ''
+    trace: Trace | None = field(default=None, repr=False)
+
+    @property
+    def speed_cm_s(self) -> float:
+        """Mean speed over the periods run. cm/s."""
+        return self.distance_cm / max(self.duration_s, 1e-9)
+
+    def summary(self) -> dict[str, object]:
+        """JSON-ready summary (what ``evaluate --json`` prints)."""
+        return {
+            'fitness': round(self.fitness, 6),
+            'distance_cm': round(self.distance_cm, 4),
+            'reached_end': self.reached_end,
+            'wall_contacts': sum(self.wall_contacts.get(s, 0) for s in ('left', 'right')),
+            'wall_contacts_by_side': dict(self.wall_contacts),
+            'speed_cm_s': round(self.speed_cm_s, 4),
+            'periods': self.periods,
+            'blew_up': self.blew_up,
+            'blow_up_reason': self.blow_up_reason,
+            'scene': self.scene,
+        }
+
+
+def contact_events(contacts: np.ndarray) -> dict[str, int]:
+    """Count, per side, the periods in which that side's walls get touched anew."""
+    touched = contacts.any(axis=1)  # (K, sides)
+    before = np.vstack([np.zeros((1, touched.shape[1]), dtype=bool), touched[:-1]])
+    onsets = (touched & ~before).sum(axis=0)
+    return {side: int(onsets[j]) for j, side in enumerate(SIDES)}
+
+
+def _blow_up(positions: np.ndarray) -> str:
+    if not np.isfinite(positions).all():
+        return 'non-finite segment position'
+    if np.abs(positions[:, :2]).max() > MAX_EXCURSION_M or positions[:, 2].min() < -1.0:
+        return 'a segment left the scene'
+    return ''
+
+
+def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
+              engine: PhysicsEngine | None = None, scene: Scene | None = None,
+              ablate_lrf: bool = False) -> TrialResult:
+    """Simulate ``genome`` for ``config.periods`` control periods and score it.
+
+    ``engine`` lets a worker reuse one physics client across trials (the world is rebuilt from
+    scratch each time, so trials stay independent and deterministic); ``scene`` skips re-reading
+    the scene file. ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
+    """
+    robot = config.robot
+    if scene is None:
+        scene = load_scene(config.scene, length_m=robot.length_m)
+    own_engine = engine is None
+    if engine is None:
+        from snakebot_ros.physics.pybullet_engine import PyBulletEngine
+        engine = PyBulletEngine()
+    try:
+        engine.build(robot, config.physics, scene, config.period_s)
+        return _simulate(genome, config, engine, scene, ablate_lrf)
+    finally:
+        if own_engine:
+            engine.close()
+
+
+def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene: Scene,
+              ablate_lrf: bool) -> TrialResult:
+    robot = config.robot
+    n, nj, K = robot.n_segments, robot.n_joints, config.periods
+    mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                      robot.radius_m)
+    sampler = SampleAndHold(n, math.radians(genome.lrf.threshold_deg))
+    program = GaitProgram(genome.horizontal, genome.vertical, n_joints=nj,
+                          period_ns=config.period_ns, periods=K,
+                          limit_rad=robot.joint_limit_rad)
+    trace = Trace(
+        time_s=np.arange(K) * config.period_ns / 1e9, com=np.zeros((K + 1, 3)),
+        positions=np.zeros((K, n, 3)), joint_angles=np.zeros((K, 2 * nj)),
+        commands=np.zeros((K, 2 * nj)), raw_lrf=np.zeros((K, n)), held_lrf=np.zeros((K, n)),
+        fired=np.zeros((K, n), dtype=bool), contacts=np.zeros((K, n, len(SIDES)), dtype=bool))
+    zeros = np.zeros(nj)
+    state = engine.read_state()
+    trace.com[0] = state.positions.mean(axis=0)
+    reason = ''
+    k = 0
+    for k in range(K):
+        starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
+        hits = engine.cast_rays(starts, ends)
+        raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+        fired = sampler.update(raw, state.joint_angles[:nj])
+        lrf = zeros if ablate_lrf else proximity(sampler.held_m, mounting.range_m)[1:]
+        horizontal, vertical = program.commands(k, lrf)
+        command = np.concatenate([horizontal, vertical])
+        engine.apply_commands(command)
+        trace.positions[k] = state.positions
+        trace.joint_angles[k] = state.joint_angles
+        trace.commands[k] = command
+        trace.raw_lrf[k] = raw
+        trace.held_lrf[k] = sampler.held_m
+        trace.fired[k] = fired
+        trace.contacts[k] = engine.wall_contacts()
+        engine.step_period()
+        state = engine.read_state()
+        reason = _blow_up(state.positions)
+        if reason:
+            break
+        trace.com[k + 1] = state.positions.mean(axis=0)
+    periods = k + 1
+    if reason:
+        # Keep what happened before the blow-up; the score is 0 and says why.
+        trace = trace.truncated(periods - 1)
+        return TrialResult(fitness=0.0, distance_cm=0.0, reached_end=False,
+                           wall_contacts=contact_events(trace.contacts), periods=periods,
+                           duration_s=periods * config.period_s, blew_up=True,
+                           blow_up_reason=f'{reason} at t = {periods * config.period_s:.2f} s',
+                           scene=scene.name, trace=trace)
+    score = fitness(trace.com[0], trace.com[-1], goal_distance_m=scene.goal_distance_m,
+                    planar=scene.planar_fitness)
+    dist = displacement_m(trace.com[0], trace.com[-1], planar=scene.planar_fitness)
+    return TrialResult(fitness=score, distance_cm=100.0 * dist,
+                       reached_end=score >= REACHED_FITNESS, wall_contacts=contact_events(
+                           trace.contacts), periods=periods, duration_s=periods * config.period_s,
+                       scene=scene.name, trace=trace)

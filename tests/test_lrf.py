@@ -1,0 +1,80 @@
+"""LRF geometry, range gating and threshold-gated sample-and-hold (SPEC section 2)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from snakebot_ros.physics.pybullet_engine import PyBulletEngine
+from snakebot_ros.scene import Box
+from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
+                                      readings_from_fractions, sensor_rays)
+from tests.conftest import build, wall_scene
+
+
+def _readings(engine: PyBulletEngine, mounting: LrfMounting) -> np.ndarray:
+    state = engine.read_state()
+    starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
+    hits = engine.cast_rays(starts, ends)
+    return readings_from_fractions(hits.fractions, hits.hit, mounting)
+
+
+@pytest.mark.parametrize('distance_m', [0.05, 0.137, 0.25])
+def test_wall_on_the_sensor_axis_reads_its_distance(engine: PyBulletEngine,
+                                                    distance_m: float) -> None:
+    # Sensors at orientation 0 point along +X from x = 3 cm; a wall across the whole body.
+    face = 0.03 + distance_m
+    build(engine, wall_scene(Box((face + 0.05, 0.0, 0.1), (0.05, 1.0, 0.1), 'back')))
+    raw = _readings(engine, LrfMounting(0.0, 0.30))
+    np.testing.assert_allclose(raw, distance_m, atol=1e-3)
+
+
+def test_beyond_range_reads_nothing(engine: PyBulletEngine) -> None:
+    build(engine, wall_scene(Box((0.03 + 0.25 + 0.05, 0.0, 0.1), (0.05, 1.0, 0.1), 'back')))
+    assert np.isinf(_readings(engine, LrfMounting(0.0, 0.20))).all()
+    assert np.isfinite(_readings(engine, LrfMounting(0.0, 0.26))).all()
+
+
+def test_orientation_turns_about_the_longitudinal_axis(engine: PyBulletEngine) -> None:
+    build(engine, wall_scene())
+    # Tilted down by a, the sensor sits r (1 - sin a) above the ground and its ray meets the
+    # ground after r (1 - sin a) / sin a.
+    for tilt_deg in (30.0, 45.0, 70.0):
+        a = math.radians(tilt_deg)
+        down = _readings(engine, LrfMounting(-a, 0.2))
+        np.testing.assert_allclose(down, 0.03 * (1 - math.sin(a)) / math.sin(a), atol=1e-4)
+    up = _readings(engine, LrfMounting(math.radians(60.0), 0.6))
+    assert np.isinf(up).all()  # nothing above an open plane
+
+
+def test_range_gate_and_proximity() -> None:
+    raw = np.array([0.1, 0.3, np.inf, 0.45, -1.0, np.nan])
+    gated = gate_range(raw, 0.4)
+    assert gated[0] == 0.1 and gated[1] == 0.3
+    assert np.isinf(gated[2:]).all()
+    np.testing.assert_allclose(proximity(np.array([0.0, 0.1, 0.4, np.inf]), 0.4),
+                               [1.0, 0.75, 0.0, 0.0])
+
+
+def test_held_value_changes_only_on_ascending_crossings() -> None:
+    threshold = math.radians(30.0)
+    sampler = SampleAndHold(n_segments=3, threshold_rad=threshold)
+    # Joint angles (joints 1 and 2): segment 0 and 1 follow joint 1, segment 2 joint 2.
+    script = [
+        ([0.0, 0.0], [1.0, 1.0, 1.0], [False, False, False]),     # first period: never fires
+        ([0.6, 0.0], [2.0, 2.0, 2.0], [True, True, False]),      # joint 1 rises through 30°
+        ([0.7, 0.0], [3.0, 3.0, 3.0], [False, False, False]),    # above: no new crossing
+        ([0.1, 0.6], [4.0, 4.0, 4.0], [False, False, True]),     # joint 1 descends: no fire
+        ([threshold, 0.7], [5.0, 5.0, 5.0], [True, True, False]),  # reaching it counts
+    ]
+    held_history = []
+    for angles, raw, expect in script:
+        fired = sampler.update(np.array(raw), np.array(angles))
+        assert fired.tolist() == expect
+        held_history.append(sampler.held_m.copy())
+    assert np.isinf(held_history[0]).all()
+    assert held_history[1].tolist()[:2] == [2.0, 2.0] and np.isinf(held_history[1][2])
+    assert held_history[2].tolist()[:2] == [2.0, 2.0]
+    assert held_history[3].tolist() == [2.0, 2.0, 4.0]
+    assert held_history[4].tolist() == [5.0, 5.0, 4.0]
