@@ -27,6 +27,10 @@ setup(
     entry_points={
         'console_scripts': [
             f'evaluate = {PACKAGE}.cli.evaluate:main',
+            f'evolver = {PACKAGE}.cli.evolver:main',
+            f'analyze = {PACKAGE}.cli.analyze:main',
+            f'sim_node = {PACKAGE}.ros.sim_node:main',
+            f'controller = {PACKAGE}.ros.controller_node:main',
         ],
     },
 )
