@@ -1,0 +1,133 @@
+"""Convergence study of the physics settings: how fitness depends on sub-steps and solver.
+
+The gait of a 15-sphere chain is chaotic: tiny integration differences grow until two runs of the
+same genome part ways. What matters for evolution is that fitness, the quantity being optimised,
+is close to what a much finer integration gives. For several reference gaits (open-loop
+sidewinders of different frequency, wavelength and amplitude, and one that uses its sensors) in the
+corridor and on the open plane, this script scores each genome at every setting and against a
+fine-step reference (Dantzig solver, 80 sub-steps = 0.5 ms) and prints the error, the wall time of
+a trial and the servo speed overshoot. Run:
+
+    .venv/bin/python benchmarks/physics_convergence.py [--out results/physics_convergence]
+
+It writes ``convergence.csv`` and ``convergence.png`` there.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.genome import Genome, LrfGenes
+from snakebot_ros.gp.tree import parse
+from snakebot_ros.sim.trial import run_trial
+
+WAVE = '(* {a} ({f} (+ (* {w} time) (* {k} segment_id))))'
+GAITS = {
+    # name: (horizontal amplitude/fn, vertical amplitude, omega rad/s, phase per segment)
+    'slow-long': ((-0.20, 'cos'), 0.40, 3.0, 0.5),
+    'fast-long': ((-0.20, 'cos'), 0.40, 4.0, 0.5),
+    'wide': ((0.35, 'cos'), 0.60, 3.0, 0.5),
+    'short-wave': ((0.20, 'cos'), 0.50, 3.5, 0.8),
+}
+SENSING = ('(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))',
+           '(* 0.5 (sin (+ (* 3.5 time) (* 0.6 segment_id))))')
+SETTINGS = ([('dantzig', s, 50) for s in (2, 4, 5, 8, 10, 20, 40)]
+            + [('pgs', s, 50) for s in (5, 10, 20)] + [('pgs', 10, 200)])
+REFERENCE = ('dantzig', 80, 50)
+
+
+def reference_genomes() -> dict[str, Genome]:
+    """The gaits the study integrates."""
+    lrf = LrfGenes(orientation_deg=0.0, range_cm=40.0, threshold_deg=10.0)
+    out = {}
+    for name, ((ah, fn), av, w, k) in GAITS.items():
+        out[name] = Genome(lrf, parse(WAVE.format(a=ah, f=fn, w=w, k=k), field='horizontal',
+                                      allow_adf=False),
+                           parse(WAVE.format(a=av, f='sin', w=w, k=k), field='vertical',
+                                 allow_adf=True))
+    out['sensing'] = Genome(lrf, parse(SENSING[0], field='horizontal', allow_adf=False),
+                            parse(SENSING[1], field='vertical', allow_adf=True))
+    return out
+
+
+def one(job: tuple[str, str, tuple[str, int, int]]) -> dict[str, object]:
+    """Score one gait in one scene with one setting."""
+    gait, scene, (solver, substeps, iterations) = job
+    physics = replace(PhysicsConfig(), solver=solver, substeps=substeps,
+                      solver_iterations=iterations)
+    config = replace(TrialConfig(), scene=scene, physics=physics)
+    start = time.perf_counter()
+    result = run_trial(reference_genomes()[gait], config)
+    seconds = time.perf_counter() - start
+    assert result.trace is not None
+    speed = np.abs(np.diff(result.trace.joint_angles, axis=0)).max() / config.period_s
+    return {'gait': gait, 'scene': scene, 'solver': solver, 'substeps': substeps,
+            'iterations': iterations, 'fitness': result.fitness, 'seconds': seconds,
+            'max_period_speed_deg_s': math.degrees(speed), 'blew_up': result.blew_up}
+
+
+def main() -> None:
+    """Run the study and print its table."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--out', default='results/physics_convergence')
+    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
+            for setting in [REFERENCE, *SETTINGS]]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(one, jobs))
+    ref = {(r['gait'], r['scene']): r['fitness'] for r in rows
+           if (r['solver'], r['substeps'], r['iterations']) == REFERENCE}
+    for r in rows:
+        r['abs_error'] = abs(float(r['fitness']) - ref[(r['gait'], r['scene'])])  # type: ignore
+    with open(out / 'convergence.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f'{"setting":<18}{"dt ms":>7}{"mean |err|":>12}{"max |err|":>11}'
+          f'{"s/trial":>9}{"max speed":>11}')
+    summary = []
+    for setting in [REFERENCE, *SETTINGS]:
+        sel = [r for r in rows if (r['solver'], r['substeps'], r['iterations']) == setting]
+        errs = [float(r['abs_error']) for r in sel]  # type: ignore[arg-type]
+        secs = float(np.mean([r['seconds'] for r in sel]))
+        speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore
+        label = f'{setting[0]}/{setting[1]}' + (f'/{setting[2]}it' if setting[0] == 'pgs' else '')
+        summary.append((label, 40 / setting[1], float(np.mean(errs)), max(errs), secs, speed))
+        print(f'{label:<18}{40 / setting[1]:>7.2f}{np.mean(errs):>12.2f}{max(errs):>11.2f}'
+              f'{secs:>9.2f}{speed:>11.0f}')
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for solver, marker in (('dantzig', 'o'), ('pgs', 's')):
+        pts = [s for s, st in zip(summary, [REFERENCE, *SETTINGS])
+               if st[0] == solver and st[2] == 50 and st != REFERENCE]
+        ax1.plot([p[1] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
+        ax2.plot([p[4] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
+    ax1.set_xscale('log')
+    ax1.set_xlabel('physics step (ms)')
+    ax2.set_xlabel('wall time per 20 s trial (s)')
+    for ax in (ax1, ax2):
+        ax.set_ylabel('mean |fitness - reference|')
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle('Fitness error against a 0.5 ms Dantzig reference (5 gaits x 2 scenes)')
+    fig.tight_layout()
+    fig.savefig(out / 'convergence.png', dpi=110)
+    print(f'wrote {out / "convergence.csv"} and {out / "convergence.png"}')
+
+
+if __name__ == '__main__':
+    main()

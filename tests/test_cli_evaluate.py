@@ -1,0 +1,71 @@
+"""``evaluate`` from a user's seat: summaries, JSON, and clear refusals with exit status 2."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import GENOMES
+
+GOOD = json.loads((GENOMES / 'sidewinder.json').read_text())
+
+
+def evaluate(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_json_output_is_one_object() -> None:
+    done = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--duration', '1', '--json')
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)  # stdout holds the JSON object and nothing else
+    for key in ('fitness', 'distance_cm', 'reached_end', 'wall_contacts'):
+        assert key in summary
+    assert summary['periods'] == 25 and summary['scene'] == 'corridor'
+
+
+def test_readable_summary() -> None:
+    done = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--duration', '0.4',
+                    '--scene', 'open')
+    assert done.returncode == 0, done.stderr
+    assert 'fitness' in done.stdout and 'cm/s' in done.stdout
+
+
+def _write(tmp_path: Path, content: object) -> Path:
+    path = tmp_path / 'g.json'
+    path.write_text(content if isinstance(content, str) else json.dumps(content))
+    return path
+
+
+@pytest.mark.parametrize('content,fragment', [
+    ('{not json', 'not JSON'),
+    ({k: v for k, v in GOOD.items() if k != 'vertical'}, 'vertical'),
+    ({**GOOD, 'horizontal': '(* 2 frobnicate)'}, 'frobnicate'),
+    ({**GOOD, 'horizontal': '(sin 1 2)'}, 'horizontal'),
+    ({**GOOD, 'horizontal': '(+ adf 1)'}, 'adf'),
+    ({**GOOD, 'lrf': {**GOOD['lrf'], 'range_cm': 500}}, 'range_cm'),
+    ({**GOOD, 'vertical': '(+ ' * 70 + '1' + ' 1)' * 70}, 'vertical'),
+    ({**GOOD, 'horizontal': "__import__('os').system('true')"}, 'horizontal'),
+])
+def test_bad_genomes_exit_2_with_a_message(tmp_path: Path, content: object,
+                                           fragment: str) -> None:
+    path = _write(tmp_path, content)
+    done = evaluate('--genome', str(path), '--duration', '0.1')
+    assert done.returncode == 2
+    assert 'Traceback' not in done.stderr
+    assert fragment in done.stderr
+    assert done.stdout == ''
+
+
+def test_missing_genome_and_bad_scene(tmp_path: Path) -> None:
+    done = evaluate('--genome', str(tmp_path / 'absent.json'))
+    assert done.returncode == 2 and 'absent.json' in done.stderr
+    scene = tmp_path / 'scene.json'
+    scene.write_text('{"format": "snakebot-scene/1", "goal_distance": "far"}')
+    done = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', str(scene))
+    assert done.returncode == 2 and 'goal_distance' in done.stderr
+    done = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'moon')
+    assert done.returncode == 2 and 'moon' in done.stderr

@@ -1,0 +1,27 @@
+"""Only the node layer needs ROS: everything else imports with rclpy absent."""
+from __future__ import annotations
+
+import pkgutil
+import subprocess
+import sys
+
+import snakebot_ros
+
+NODE_LAYER = 'snakebot_ros.ros'
+
+
+def test_core_imports_without_rclpy() -> None:
+    modules = [m.name for m in pkgutil.walk_packages(snakebot_ros.__path__, 'snakebot_ros.')
+               if not m.name.startswith(NODE_LAYER)]
+    assert 'snakebot_ros.sim.trial' in modules and 'snakebot_ros.gp.evaluate' in modules
+    script = (
+        'import importlib, sys\n'
+        "sys.modules['rclpy'] = None  # any 'import rclpy' now raises ImportError\n"
+        f'for name in {modules!r}:\n'
+        '    importlib.import_module(name)\n'
+        "assert 'rclpy' not in [m for m in sys.modules if sys.modules[m] is not None]\n"
+        "print('ok', len(sys.argv))\n")
+    done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith('ok')
