@@ -1,0 +1,105 @@
+"""``evolver``: co-evolve the LRF and the two gait expressions (SPEC sections 6 and 7).
+
+Everything the user can get wrong is checked before anything is written or started, and is
+reported as one line with exit status 2; a previous experiment is never overwritten.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+from snakebot_ros.cli.common import UsageError, fail, run_cli
+from snakebot_ros.evolution.config import PRESETS, ConfigError
+from snakebot_ros.evolution.executors import ExecutorError, make_executor
+from snakebot_ros.evolution.progress import PlainProgress, RichProgress
+from snakebot_ros.evolution.run import plan_experiment, run_experiment
+
+PROG = 'evolver'
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line, like every other user error of the package."""
+
+    def error(self, message: str) -> NoReturn:
+        fail(self.prog, message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options of ``evolver``."""
+    parser = _Parser(
+        prog=PROG, description='Co-evolve the laser range finders and the gait of the Snakebot '
+        'in the corridor (genetic algorithm + strongly typed GP with an ADF).')
+    parser.add_argument('--preset', default=None, metavar='NAME',
+                        help=f'starting configuration: {" or ".join(PRESETS)} (default quick: '
+                             'about 5 minutes on 2 cores; paper: Table 1, 20 runs)')
+    parser.add_argument('--runs', type=int, help='independent runs (seeds SEED, SEED+1, ...)')
+    parser.add_argument('--seed', type=int, help='seed of the first run (default 0)')
+    parser.add_argument('--population', type=int, help='individuals per generation')
+    parser.add_argument('--generations', type=int,
+                        help='most generations per run, the initial one included')
+    parser.add_argument('--trial-periods', type=int, metavar='N',
+                        help="control periods per trial (default 500 = 20 s, the paper's); "
+                             'shorter trials are for tests and smoke runs only')
+    parser.add_argument('--workers', type=int,
+                        help='parallel trials (default: the number of CPUs, or the Ray '
+                             "cluster's CPUs)")
+    parser.add_argument('--executor', default='process', metavar='KIND',
+                        help='process (local processes, default) or ray')
+    parser.add_argument('--ray-address', default=None, metavar='ADDR',
+                        help='Ray cluster to use (HOST:PORT, ray://HOST:PORT or auto); '
+                             'default: a local Ray')
+    parser.add_argument('--out', required=True, type=Path, metavar='DIR',
+                        help='experiment directory (must be new or empty unless --resume)')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue the experiment in --out from its checkpoints')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``evolver`` executable."""
+    args = build_parser().parse_args(argv)
+
+    def body() -> int:
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+        if args.executor not in ('process', 'ray'):
+            raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
+                             'or ray')
+        options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
+                   'population': args.population, 'generations': args.generations,
+                   'trial_periods': args.trial_periods}
+        try:
+            experiment = plan_experiment(args.out, options, resume=args.resume)
+            executor = make_executor(args.executor, args.workers, address=args.ray_address)
+        except (ConfigError, ExecutorError) as error:
+            raise UsageError(str(error)) from None
+        logging.basicConfig(level=logging.WARNING, format=f'{PROG}: %(message)s')
+        config = experiment.config
+        interactive = sys.stdout.isatty() and os.environ.get('TERM') != 'dumb'
+        progress = RichProgress() if interactive else PlainProgress()
+        print(f'{PROG}: {"resuming" if experiment.resume else "starting"} {config.runs} run(s) '
+              f'of population {config.population}, up to {config.generations} generations, '
+              f'{config.trial.duration_s:g} s trials, on {executor.workers} {args.executor} '
+              f'worker(s), into {args.out}', flush=True)
+        try:
+            summary = run_experiment(experiment, executor, progress=progress)
+        finally:
+            if isinstance(progress, RichProgress):
+                progress.close()
+            executor.close()
+        best = summary['best']
+        print(f'{PROG}: {summary["successes"]} of {summary["runs"]} run(s) reached '
+              f'{config.success_fitness:g}; best fitness {best["fitness"]:.2f} (run '
+              f'{best["run"]}, generation {best["generation"]}): {args.out / best["genome"]}',
+              flush=True)
+        return 0
+
+    return run_cli(PROG, body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

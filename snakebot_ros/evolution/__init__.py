@@ -1,0 +1,22 @@
+"""Co-evolution of the LRF chromosome and the two gait trees (SPEC section 6).
+
+``config`` holds the experiment settings and presets, ``operators`` the seeded genetic
+operators, ``executors`` the parallel trial runners, ``run`` the generational loop with its
+checkpoints, ``stats`` the files a run writes, and ``progress`` what the user sees meanwhile.
+"""
+from snakebot_ros.evolution.config import PRESETS, ConfigError, EvolutionConfig, OperatorConfig
+from snakebot_ros.evolution.executors import (
+                                              Executor,
+                                              ExecutorError,
+                                              ProcessExecutor,
+                                              RayExecutor,
+                                              TrialOutcome,
+                                              make_executor,
+)
+from snakebot_ros.evolution.run import plan_experiment, run_evolution, run_experiment
+
+__all__ = [
+    'PRESETS', 'ConfigError', 'EvolutionConfig', 'Executor', 'ExecutorError', 'OperatorConfig',
+    'ProcessExecutor', 'RayExecutor', 'TrialOutcome', 'make_executor', 'plan_experiment',
+    'run_evolution', 'run_experiment',
+]

@@ -1,0 +1,156 @@
+"""Frozen configuration of an evolutionary experiment (SPEC section 6, the paper's Table 1).
+
+``EvolutionConfig()`` is the paper's setting; ``PRESETS`` names it ``paper`` next to ``quick``, a
+small experiment that shows evolution at work in about five minutes on two cores. Everything
+that changes a run's result lives here, so that a run is a pure function of this configuration
+and its seed; the number of workers and the executor are deliberately not part of it.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot run, with a message naming the option at fault."""
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    """Initialisation, selection and variation (paper section 2.2.3, settled in the README)."""
+
+    tournament_size: int = 2
+    """Individuals drawn (with replacement) per tournament: 2 is the paper's binary one."""
+    crossover_fraction: float = 0.9
+    """Probability that an offspring is made by crossover; otherwise it is a tournament
+    winner's copy (the paper's reproduction ratio 0.9 and selection ratio 0.1)."""
+    mutation_rate: float = 0.01
+    """Probability that an offspring, once made, undergoes one mutation (the paper's 0.01)."""
+    init_min_depth: int = 2
+    """Smallest depth of the ramp of ramped half-and-half initialisation. Nodes on a path."""
+    init_max_depth: int = 6
+    """Largest depth of the ramp: a full binary tree of depth 6 has 63 nodes."""
+    mutation_max_depth: int = 4
+    """Largest depth of the subtree grown by a subtree mutation. Nodes on a path."""
+    max_depth: int = 12
+    """Deepest tree an operator may produce; a bigger offspring is refused (see operators)."""
+    max_nodes: int = 128
+    """Largest tree an operator may produce, in nodes. Two trees of this size, 256 nodes, bound
+    a genome near the paper's reported complexity of about 200 nodes."""
+    constant_low: float = 0.0
+    """Lower end of the random constants' range (the paper's [0, 2])."""
+    constant_high: float = 2.0
+    """Upper end of the random constants' range."""
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """One experiment: ``runs`` independent runs with seeds ``seed`` ... ``seed + runs - 1``."""
+
+    population: int = 200
+    """Individuals per generation."""
+    generations: int = 40
+    """Most generations evaluated per run, the random initial population being generation 0
+    (the paper's "Generations > 40" termination read as: at most 40 generations)."""
+    stagnation: int = 16
+    """A run stops once its best fitness has not improved for this many generations."""
+    elite: int = 4
+    """Best individuals copied unchanged into the next generation, and not re-simulated."""
+    runs: int = 20
+    """Independent runs of the experiment."""
+    seed: int = 0
+    """Seed of run 0; run r uses seed ``seed + r``."""
+    success_fitness: float = 150.0
+    """A run succeeds when its best fitness reaches this (the end of the corridor in 20 s)."""
+    success_generations: int = 40
+    """... within this many generations (generations 0 ... success_generations - 1)."""
+    operators: OperatorConfig = field(default_factory=OperatorConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+
+    @property
+    def max_range_cm(self) -> float:
+        """Longest LRF range, the robot's tip-to-tip length L. Centimetres."""
+        return self.trial.robot.length_m * 100.0
+
+    def run_seed(self, run: int) -> int:
+        """Seed of run ``run`` (0-based)."""
+        return self.seed + run
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready form, nested dataclasses as objects."""
+        return dataclasses.asdict(self)
+
+    def check(self) -> None:
+        """Refuse a configuration that cannot run, naming the option: ``ConfigError``."""
+        ops = self.operators
+        if self.elite < 0:
+            raise ConfigError(f'elite must be 0 or more, got {self.elite}')
+        if self.population <= self.elite:
+            raise ConfigError(
+                f'--population {self.population} must be larger than the elite of {self.elite}: '
+                'every generation keeps the elite and breeds at least one offspring')
+        if self.population < 2:
+            raise ConfigError(f'--population {self.population}: a tournament needs at least 2')
+        if self.generations < 1:
+            raise ConfigError(f'--generations {self.generations}: at least 1 generation (the '
+                              'initial population) is needed')
+        if self.runs < 1:
+            raise ConfigError(f'--runs {self.runs}: at least 1 run is needed')
+        if self.seed < 0:
+            raise ConfigError(f'--seed {self.seed}: seeds are non-negative integers')
+        if self.stagnation < 1:
+            raise ConfigError(f'stagnation must be at least 1 generation, got {self.stagnation}')
+        if self.trial.periods < 1:
+            raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
+        if ops.tournament_size < 1:
+            raise ConfigError(f'tournament_size must be at least 1, got {ops.tournament_size}')
+        for name in ('crossover_fraction', 'mutation_rate'):
+            value = getattr(ops, name)
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f'{name} must be a probability in [0, 1], got {value}')
+        if not 1 <= ops.init_min_depth <= ops.init_max_depth <= ops.max_depth:
+            raise ConfigError('depths must satisfy 1 <= init_min_depth <= init_max_depth <= '
+                              f'max_depth, got {ops.init_min_depth}, {ops.init_max_depth}, '
+                              f'{ops.max_depth}')
+        if ops.max_depth > MAX_DEPTH or not 1 <= ops.max_nodes <= MAX_NODES:
+            raise ConfigError(f'tree limits must stay within the genome format: depth <= '
+                              f'{MAX_DEPTH}, nodes <= {MAX_NODES}')
+        if 2 ** ops.init_max_depth - 1 > ops.max_nodes:
+            raise ConfigError(f'init_max_depth {ops.init_max_depth} can grow trees larger than '
+                              f'max_nodes {ops.max_nodes}')
+        if not 1 <= ops.mutation_max_depth <= ops.max_depth:
+            raise ConfigError(f'mutation_max_depth must be in [1, max_depth], got '
+                              f'{ops.mutation_max_depth}')
+        if not ops.constant_low <= ops.constant_high:
+            raise ConfigError('constant_low must not exceed constant_high')
+
+
+PAPER = EvolutionConfig()
+"""Table 1: population 200, at most 40 generations, 16 without improvement, 20 runs."""
+QUICK = EvolutionConfig(population=32, generations=12, runs=1)
+"""A demonstration: one run of 32 individuals over 12 generations of full 20 s trials, about
+370 trials, roughly five minutes on two cores. Too small to clear the corridor reliably."""
+PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER}
+"""Named configurations of ``evolver --preset``."""
+
+
+def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
+            population: int | None = None, generations: int | None = None,
+            trial_periods: int | None = None) -> EvolutionConfig:
+    """A preset with the given options replacing its values, checked (``ConfigError``)."""
+    if preset not in PRESETS:
+        raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
+                          f'{", ".join(PRESETS)}')
+    config = PRESETS[preset]
+    changes: dict[str, Any] = {name: value for name, value in (
+        ('runs', runs), ('seed', seed), ('population', population),
+        ('generations', generations)) if value is not None}
+    if trial_periods is not None:
+        changes['trial'] = dataclasses.replace(config.trial, periods=trial_periods)
+    config = dataclasses.replace(config, **changes)
+    config.check()
+    return config

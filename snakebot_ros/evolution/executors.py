@@ -1,0 +1,433 @@
+"""Parallel evaluation of genomes behind one small interface, on local processes or on Ray.
+
+An executor maps a list of genomes to their trial outcomes, in order. Each worker owns one
+physics engine, created when the worker starts and reused for all its trials (the world is
+rebuilt per trial, so trials stay deterministic). Only plain configuration and genomes cross a
+process boundary. A worker that dies is replaced and its trial retried once; a trial that fails
+twice (a dead worker or an exception) scores 0, is marked ``failed`` and is logged.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import multiprocessing
+import os
+import socket
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from types import TracebackType
+from typing import Any, Protocol
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.physics.engine import PhysicsEngine
+from snakebot_ros.scene import Scene
+
+LOG = logging.getLogger('snakebot_ros.evolution')
+ATTEMPTS = 2
+"""Tries per trial: the first, and one retry after a failure."""
+
+
+class ExecutorError(RuntimeError):
+    """An executor that cannot start (Ray missing or its cluster unreachable)."""
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    """What a worker reports for one genome."""
+
+    fitness: float
+    blew_up: bool = False
+    """The physics blew up; the trial scored 0 (a legitimate result, reported)."""
+    failed: bool = False
+    """The trial could not be run (exception or dead worker), twice; scored 0."""
+    message: str = ''
+    """Why it blew up or failed."""
+    seconds: float = 0.0
+    """Worker time spent on the trial (for benchmarks, not part of any result). Seconds."""
+
+
+TrialFunction = Callable[[PhysicsEngine, Genome, TrialConfig], TrialOutcome]
+"""What a worker runs per genome, given its engine; replaceable for tests."""
+DoneCallback = Callable[[int, TrialOutcome], None]
+"""Called in the driver with (index, outcome) as each trial finishes, in completion order."""
+
+_SCENES: dict[tuple[str, float], Scene] = {}
+
+
+def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+    """One trial of ``genome`` on the worker's engine; a non-finite score counts as a blow-up."""
+    from snakebot_ros.scene import load_scene
+    from snakebot_ros.sim.trial import run_trial
+    key = (trial.scene, trial.robot.length_m)
+    if key not in _SCENES:
+        _SCENES[key] = load_scene(trial.scene, length_m=trial.robot.length_m)
+    result = run_trial(genome, trial, engine=engine, scene=_SCENES[key])
+    if not math.isfinite(result.fitness):
+        return TrialOutcome(0.0, blew_up=True, message='non-finite fitness')
+    return TrialOutcome(float(result.fitness), blew_up=result.blew_up,
+                        message=result.blow_up_reason)
+
+
+def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: Genome,
+            trial: TrialConfig) -> TrialOutcome:
+    """Run a trial in a worker, turning an exception into a failed outcome and timing it."""
+    start = time.perf_counter()
+    try:
+        outcome = trial_function(engine, genome, trial)
+    except Exception as error:  # noqa: BLE001 - any failure of one trial is reported, not fatal
+        outcome = TrialOutcome(0.0, failed=True, message=f'{type(error).__name__}: {error}')
+    return dataclasses.replace(outcome, seconds=time.perf_counter() - start)
+
+
+def new_engine() -> PhysicsEngine:
+    """A PyBullet engine, its C-level chatter kept off the terminal (workers only)."""
+    from snakebot_ros.physics.pybullet_engine import PyBulletEngine
+    return PyBulletEngine()
+
+
+class Executor(Protocol):
+    """Evaluates genomes in parallel; ``map`` returns outcomes in the order of ``genomes``."""
+
+    @property
+    def workers(self) -> int:
+        """Trials that run at once."""
+
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+            on_done: DoneCallback | None = None) -> list[TrialOutcome]:
+        """Outcomes of one trial of each genome, in order; never raises for a failed trial."""
+
+    def close(self) -> None:
+        """Stop the workers."""
+
+
+class _Retries:
+    """Bookkeeping shared by both executors: what to run next and what failed how often."""
+
+    def __init__(self, count: int, on_done: DoneCallback | None) -> None:
+        self.queue: deque[int] = deque(range(count))
+        self.results: list[TrialOutcome | None] = [None] * count
+        self.failures = [0] * count
+        self.on_done = on_done
+
+    def done(self, index: int, outcome: TrialOutcome) -> None:
+        if outcome.failed:
+            self.failed(index, outcome.message)
+            return
+        self.results[index] = outcome
+        if self.on_done is not None:
+            self.on_done(index, outcome)
+
+    def failed(self, index: int, message: str) -> None:
+        self.failures[index] += 1
+        if self.failures[index] < ATTEMPTS:
+            LOG.warning('trial %d failed (%s); retrying it once', index, message)
+            # Retried first, so that a generation never waits on a trial left to the end.
+            self.queue.appendleft(index)
+            return
+        LOG.warning('trial %d failed twice (%s); it scores 0', index, message)
+        outcome = TrialOutcome(0.0, failed=True, message=message)
+        self.results[index] = outcome
+        if self.on_done is not None:
+            self.on_done(index, outcome)
+
+    def outcomes(self) -> list[TrialOutcome]:
+        assert all(result is not None for result in self.results)
+        return [result for result in self.results if result is not None]
+
+
+# -- local processes ----------------------------------------------------------------------------
+def _silence_output() -> None:
+    # PyBullet prints a line per world build straight to the C streams; in a worker that would
+    # scribble over the driver's progress bar. Failures travel back as messages instead.
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
+
+
+def _worker_main(connection: Connection, trial_function: TrialFunction, quiet: bool) -> None:
+    """A worker process: create the engine, then run trials until told to stop."""
+    if quiet:
+        _silence_output()
+    engine = new_engine()
+    while True:
+        try:
+            message = connection.recv()
+        except (EOFError, OSError):
+            return  # the driver is gone (killed or closed): nothing left to do
+        if message is None:
+            return
+        index, genome, trial = message
+        outcome = run_one(trial_function, engine, genome, trial)
+        try:
+            connection.send((index, outcome))
+        except (BrokenPipeError, OSError):
+            return
+
+
+@dataclass
+class _Process:
+    process: Any
+    connection: Connection
+    task: int | None = None
+
+
+class ProcessExecutor:
+    """A pool of local worker processes, one PyBullet engine in each.
+
+    Workers are started with ``spawn``: a fresh interpreter holds no physics client, lock or
+    thread of the driver. Each worker runs one trial at a time over its own pipe, so when one
+    dies the driver knows exactly which trial it was running.
+    """
+
+    def __init__(self, workers: int | None = None, *,
+                 trial_function: TrialFunction = simulate, quiet: bool = True) -> None:
+        count = (os.cpu_count() or 1) if workers is None else workers
+        if count < 1:
+            raise ValueError(f'--workers must be at least 1, got {count}')
+        self._context = multiprocessing.get_context('spawn')
+        self._trial_function = trial_function
+        self._quiet = quiet
+        self._pool = [self._start() for _ in range(count)]
+        self.replaced = 0
+        """Workers that died and were replaced, over the executor's life."""
+
+    @property
+    def workers(self) -> int:
+        """Worker processes."""
+        return len(self._pool)
+
+    def _start(self) -> _Process:
+        mine, theirs = self._context.Pipe()
+        process = self._context.Process(
+            target=_worker_main, args=(theirs, self._trial_function, self._quiet), daemon=True)
+        process.start()
+        theirs.close()
+        return _Process(process, mine)
+
+    def _replace(self, slot: int) -> None:
+        old = self._pool[slot]
+        old.connection.close()
+        old.process.join(timeout=5)
+        LOG.warning('worker %d died (exit code %s); starting a new one', old.process.pid,
+                    old.process.exitcode)
+        self.replaced += 1
+        self._pool[slot] = self._start()
+
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+            on_done: DoneCallback | None = None) -> list[TrialOutcome]:
+        """Outcomes of one trial of each genome, in order (see ``Executor``)."""
+        book = _Retries(len(genomes), on_done)
+        while True:
+            for slot, worker in enumerate(self._pool):
+                if worker.task is None and book.queue:
+                    index = book.queue.popleft()
+                    try:
+                        worker.connection.send((index, genomes[index], trial))
+                        worker.task = index
+                    except (BrokenPipeError, OSError):
+                        book.queue.appendleft(index)
+                        self._replace(slot)
+            busy = [slot for slot, worker in enumerate(self._pool) if worker.task is not None]
+            if not busy:
+                return book.outcomes()
+            handles: list[Any] = []
+            for slot in busy:
+                handles += [self._pool[slot].connection, self._pool[slot].process.sentinel]
+            wait(handles)
+            for slot in busy:
+                self._collect(slot, book)
+
+    def _collect(self, slot: int, book: _Retries) -> None:
+        worker = self._pool[slot]
+        index = worker.task
+        assert index is not None
+        try:
+            # A result that arrived just before the worker exited is still a result.
+            if worker.connection.poll():
+                received, outcome = worker.connection.recv()
+                worker.task = None
+                book.done(received, outcome)
+                if not worker.process.is_alive():
+                    self._replace(slot)
+                return
+        except (EOFError, OSError):
+            pass
+        if worker.process.is_alive():
+            return
+        worker.task = None
+        self._replace(slot)
+        book.failed(index, f'worker died with exit code {worker.process.exitcode}')
+
+    def close(self) -> None:
+        """Ask every worker to stop, then make sure it did."""
+        for worker in self._pool:
+            try:
+                worker.connection.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for worker in self._pool:
+            worker.process.join(timeout=5)
+            if worker.process.is_alive():
+                worker.process.terminate()
+                worker.process.join(timeout=5)
+            worker.connection.close()
+        self._pool = []
+
+    def __enter__(self) -> ProcessExecutor:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        self.close()
+
+
+# -- Ray ----------------------------------------------------------------------------------------
+class RayWorker:
+    """A Ray actor's state: one engine, created when the actor starts."""
+
+    def __init__(self, trial_function: TrialFunction) -> None:
+        self._trial_function = trial_function
+        self._engine = new_engine()
+
+    def run(self, index: int, genome: Genome, trial: TrialConfig) -> tuple[int, TrialOutcome]:
+        """One trial, tagged with its index."""
+        return index, run_one(self._trial_function, self._engine, genome, trial)
+
+    def pid(self) -> int:
+        """The actor's process id (tests kill it to check the retry)."""
+        return os.getpid()
+
+
+def check_reachable(address: str, timeout_s: float = 3.0) -> None:
+    """Fail fast, with ``ExecutorError``, when a ``host:port`` Ray address does not answer.
+
+    ``ray.init`` would otherwise keep retrying for a minute or more. ``auto`` and ``local``
+    are left to Ray, which answers those quickly.
+    """
+    if address in ('auto', 'local'):
+        return
+    target = address.split('://', 1)[-1]
+    host, _, port = target.rpartition(':')
+    if not host or not port.isdigit():
+        raise ExecutorError(f'--ray-address {address!r}: expected HOST:PORT, ray://HOST:PORT, '
+                            'auto or local')
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as error:
+        raise ExecutorError(f'--ray-address {address}: cannot reach the Ray cluster '
+                            f'({error.strerror or error})') from None
+
+
+class RayExecutor:
+    """Ray actors, one engine in each: local by default, a cluster with ``address``.
+
+    If Ray is already initialised (a test, a notebook) that session is used and left running;
+    otherwise the executor starts one (local with ``workers`` CPUs, or connected to
+    ``address``) and shuts it down on ``close``. ``workers`` defaults to the cluster's CPUs.
+    """
+
+    def __init__(self, workers: int | None = None, *, address: str | None = None,
+                 trial_function: TrialFunction = simulate) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ExecutorError("--executor ray needs Ray: pip install 'snakebot_ros[ray]'") \
+                from None
+        self._ray = ray
+        self._owns = False
+        if not ray.is_initialized():
+            if address is not None:
+                check_reachable(address)
+            options: dict[str, Any] = {'include_dashboard': False, 'log_to_driver': False}
+            if address is None:
+                options['num_cpus'] = workers or os.cpu_count() or 1
+            try:
+                ray.init(address=address, **options)
+            except (ConnectionError, RuntimeError, ValueError) as error:
+                raise ExecutorError(f'--ray-address {address}: cannot start Ray ({error})') \
+                    from None
+            self._owns = True
+        count = workers or max(1, int(ray.cluster_resources().get('CPU', 1)))
+        self._actor = ray.remote(num_cpus=1, max_restarts=0)(RayWorker)
+        self._trial_function = trial_function
+        self._actors = [self._new_actor() for _ in range(count)]
+        self.replaced = 0
+        """Actors that died and were replaced."""
+
+    def _new_actor(self) -> Any:
+        return self._actor.remote(self._trial_function)
+
+    @property
+    def workers(self) -> int:
+        """Actors."""
+        return len(self._actors)
+
+    def actor_pids(self) -> list[int]:
+        """Process ids of the actors."""
+        return list(self._ray.get([actor.pid.remote() for actor in self._actors]))
+
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+            on_done: DoneCallback | None = None) -> list[TrialOutcome]:
+        """Outcomes of one trial of each genome, in order (see ``Executor``)."""
+        ray = self._ray
+        book = _Retries(len(genomes), on_done)
+        # One genome in the object store per trial is plenty: they are a few kilobytes.
+        running: dict[Any, tuple[int, int]] = {}  # object ref -> (actor slot, trial index)
+        idle = list(range(len(self._actors)))
+        while True:
+            while idle and book.queue:
+                slot, index = idle.pop(0), book.queue.popleft()
+                ref = self._actors[slot].run.remote(index, genomes[index], trial)
+                running[ref] = (slot, index)
+            if not running:
+                return book.outcomes()
+            ready, _ = ray.wait(list(running), num_returns=1)
+            for ref in ready:
+                slot, index = running.pop(ref)
+                try:
+                    received, outcome = ray.get(ref)
+                except ray.exceptions.RayActorError as error:
+                    LOG.warning('Ray actor died (%s); starting a new one',
+                                type(error).__name__)
+                    self._actors[slot] = self._new_actor()
+                    self.replaced += 1
+                    book.failed(index, 'Ray actor died')
+                except ray.exceptions.RayError as error:
+                    book.failed(index, f'{type(error).__name__}: {error}')
+                else:
+                    book.done(received, outcome)
+                idle.append(slot)
+
+    def close(self) -> None:
+        """Stop the actors, and Ray itself if this executor started it."""
+        for actor in self._actors:
+            self._ray.kill(actor)
+        self._actors = []
+        if self._owns:
+            self._ray.shutdown()
+
+    def __enter__(self) -> RayExecutor:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        self.close()
+
+
+def make_executor(kind: str, workers: int | None = None, *, address: str | None = None,
+                  trial_function: TrialFunction = simulate) -> ProcessExecutor | RayExecutor:
+    """``process`` or ``ray`` executor; ``ExecutorError`` if it cannot start."""
+    if kind == 'process':
+        if address is not None:
+            raise ExecutorError('--ray-address needs --executor ray')
+        return ProcessExecutor(workers, trial_function=trial_function)
+    if kind == 'ray':
+        return RayExecutor(workers, address=address, trial_function=trial_function)
+    raise ExecutorError(f'--executor: unknown executor {kind!r}; choose process or ray')

@@ -1,0 +1,378 @@
+"""The generational loop, its checkpoints, and an experiment of several runs on disk.
+
+A run is a pure function of its configuration and seed. Generation g draws everything it needs
+from its own generator, ``numpy.random.default_rng([seed, g])``, before any trial is dispatched,
+and trials are deterministic, so neither the number of workers nor the executor nor an
+interruption changes the result. After every generation the run's files are rewritten and the
+checkpoint is replaced last, atomically: it is the commit point that ``--resume`` starts from.
+
+Layout under the experiment directory::
+
+    experiment.json         options and resolved configuration (what --resume checks)
+    summary.csv, summary.json
+    run_00/config.json      configuration, run index and seed
+    run_00/generations.csv  one row per generation (see stats.GENERATION_COLUMNS)
+    run_00/best_gen_000.json best genome of each generation, with provenance
+    run_00/best.json        best genome of the run, with provenance {run, generation, seed}
+    run_00/checkpoint.json  population and bookkeeping after the last completed generation
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
+from snakebot_ros.evolution.executors import Executor, TrialOutcome
+from snakebot_ros.evolution.operators import breed, elite_indices, genome_key, initial_population
+from snakebot_ros.evolution.stats import (
+    GenerationStats,
+    RunSummary,
+    write_generations,
+    write_json,
+    write_summary,
+)
+from snakebot_ros.genome import Genome, genome_from_dict, save_genome
+
+EXPERIMENT_FORMAT = 'snakebot-evolution/1'
+CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
+EXPERIMENT_FILE = 'experiment.json'
+CHECKPOINT_FILE = 'checkpoint.json'
+OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods')
+"""The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
+
+
+def generation_rng(seed: int, generation: int) -> np.random.Generator:
+    """The generator of one generation of one run: a function of (seed, generation) only."""
+    return np.random.default_rng([seed, generation])
+
+
+def run_directory(out: Path, run: int) -> Path:
+    """Directory of run ``run`` (0-based) of the experiment in ``out``."""
+    return out / f'run_{run:02d}'
+
+
+class Progress(Protocol):
+    """What the loop tells whoever shows progress (a bar, log lines, or nobody)."""
+
+    def generation_started(self, run: int, generation: int, trials: int,
+                           known: Sequence[float], trials_after: int) -> None:
+        """A generation dispatches ``trials`` trials; ``known`` fitness values need none;
+        about ``trials_after`` more trials follow in the experiment (an upper bound)."""
+
+    def trial_done(self, outcome: TrialOutcome) -> None:
+        """One trial finished."""
+
+    def generation_done(self, run: int, stats: GenerationStats, stop: str) -> None:
+        """The generation is written; ``stop`` is why the run ends, or empty."""
+
+
+class NoProgress:
+    """Progress shown to nobody (library use and tests)."""
+
+    def generation_started(self, run: int, generation: int, trials: int,
+                           known: Sequence[float], trials_after: int) -> None:
+        """Nothing."""
+
+    def trial_done(self, outcome: TrialOutcome) -> None:
+        """Nothing."""
+
+    def generation_done(self, run: int, stats: GenerationStats, stop: str) -> None:
+        """Nothing."""
+
+
+@dataclass(frozen=True)
+class RunState:
+    """A run after its last completed generation: what the checkpoint holds."""
+
+    run: int
+    seed: int
+    generation: int
+    population: tuple[Genome, ...]
+    """The generation's individuals, each with its fitness."""
+    best: Genome
+    """Best genome of the run so far, with fitness."""
+    best_generation: int
+    improved: int
+    """Last generation in which the run's best fitness strictly improved."""
+    rows: tuple[GenerationStats, ...]
+    stop: str = ''
+    """Why the run ended (``generations``, ``stagnation``), or empty while it goes on."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON form of the checkpoint."""
+        return {
+            'format': CHECKPOINT_FORMAT, 'run': self.run, 'seed': self.seed,
+            'generation': self.generation, 'stop': self.stop,
+            'best_generation': self.best_generation, 'improved': self.improved,
+            'best': self.best.to_dict(),
+            'population': [genome.to_dict() for genome in self.population],
+            'rows': [row.to_dict() for row in self.rows],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str,
+                  max_range_cm: float) -> RunState:
+        """Inverse of ``to_dict``; genomes are checked like any genome file."""
+        if data.get('format') != CHECKPOINT_FORMAT:
+            raise ConfigError(f'{source}: not a checkpoint ({CHECKPOINT_FORMAT})')
+
+        def genome(item: Any) -> Genome:
+            loaded = genome_from_dict(item, source=source, max_range_cm=max_range_cm)
+            if loaded.fitness is None:
+                raise ConfigError(f'{source}: a checkpointed genome has no fitness')
+            return loaded
+
+        return cls(run=int(data['run']), seed=int(data['seed']),
+                   generation=int(data['generation']),
+                   population=tuple(genome(item) for item in data['population']),
+                   best=genome(data['best']), best_generation=int(data['best_generation']),
+                   improved=int(data['improved']),
+                   rows=tuple(GenerationStats.from_dict(row) for row in data['rows']),
+                   stop=str(data['stop']))
+
+    def summary(self, config: EvolutionConfig) -> RunSummary:
+        """The run's row of the experiment summary."""
+        reached = [row.generation for row in self.rows
+                   if row.best >= config.success_fitness
+                   and row.generation < config.success_generations]
+        return RunSummary(
+            run=self.run, seed=self.seed, generations=len(self.rows), stop=self.stop,
+            best=float(self.best.fitness or 0.0), best_generation=self.best_generation,
+            best_size=self.best.size, success=bool(reached),
+            success_generation=reached[0] if reached else None,
+            evaluations=sum(row.evaluations for row in self.rows),
+            seconds=sum(row.seconds for row in self.rows))
+
+
+def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunState | None:
+    """The run's checkpoint, or None when it has none; ``ConfigError`` if it is not this run's."""
+    path = directory / CHECKPOINT_FILE
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding='utf-8'))
+        state = RunState.from_dict(data, source=str(path), max_range_cm=config.max_range_cm)
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f'{path}: unreadable checkpoint ({error})') from None
+    if state.run != run or state.seed != config.run_seed(run):
+        raise ConfigError(f'{path}: checkpoint of run {state.run} seed {state.seed}, expected '
+                          f'run {run} seed {config.run_seed(run)}')
+    return state
+
+
+def _with_provenance(genome: Genome, run: int, generation: int, seed: int) -> Genome:
+    return dataclasses.replace(genome, provenance={'run': run, 'generation': generation,
+                                                   'seed': seed})
+
+
+def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) -> None:
+    """Rewrite the files derived from the state; the checkpoint goes last (the commit point)."""
+    best_now = state.population[elite_indices(
+        [float(genome.fitness or 0.0) for genome in state.population], 1)[0]]
+    save_genome(_with_provenance(best_now, state.run, state.generation, state.seed),
+                directory / f'best_gen_{state.generation:03d}.json',
+                max_range_cm=config.max_range_cm)
+    save_genome(_with_provenance(state.best, state.run, state.best_generation, state.seed),
+                directory / 'best.json', max_range_cm=config.max_range_cm)
+    write_generations(directory / 'generations.csv', state.rows)
+    write_json(directory / CHECKPOINT_FILE, state.to_dict())
+
+
+def trials_per_run(config: EvolutionConfig, generations: int | None = None) -> int:
+    """Upper bound of the trials of ``generations`` generations of a run (default: all)."""
+    count = config.generations if generations is None else generations
+    return config.population + max(count - 1, 0) * (config.population - config.elite)
+
+
+def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
+                      executor: Executor, progress: Progress, trials_after: int) -> RunState:
+    """Make, evaluate and account for the next generation of a run (the first if no state)."""
+    started = time.perf_counter()
+    seed = config.run_seed(run)
+    generation = 0 if state is None else state.generation + 1
+    rng = generation_rng(seed, generation)
+    # Fitness already known for a genome identity: the previous generation's, elites included.
+    known: dict[tuple[str, str, str], float] = {}
+    if state is None:
+        candidates = initial_population(rng, config)
+    else:
+        parents = list(state.population)
+        fitness = [float(genome.fitness or 0.0) for genome in parents]
+        candidates = breed(parents, fitness, rng, config)
+        known = {genome_key(genome): float(genome.fitness or 0.0) for genome in parents}
+    keys = [genome_key(genome) for genome in candidates]
+    dispatch: dict[tuple[str, str, str], int] = {}
+    for index, key in enumerate(keys):
+        if key not in known and key not in dispatch:
+            dispatch[key] = index
+    progress.generation_started(run, generation, len(dispatch),
+                                [known[key] for key in keys if key in known], trials_after)
+    outcomes = executor.map([candidates[index] for index in dispatch.values()], config.trial,
+                            on_done=lambda _, outcome: progress.trial_done(outcome))
+    results: dict[tuple[str, str, str], TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
+    population = tuple(
+        dataclasses.replace(genome, fitness=known[key] if key in known else
+                            results[key].fitness)
+        for genome, key in zip(candidates, keys, strict=True))
+    values = [float(genome.fitness or 0.0) for genome in population]
+    best_now = population[elite_indices(values, 1)[0]]
+    best, best_generation, improved = best_now, generation, generation
+    if state is not None and not float(best_now.fitness or 0.0) > float(state.best.fitness or 0.0):
+        best, best_generation, improved = state.best, state.best_generation, state.improved
+    stop = ''
+    if generation + 1 >= config.generations:
+        stop = 'generations'
+    elif generation - improved >= config.stagnation:
+        stop = 'stagnation'
+    row = GenerationStats.of(
+        generation, values, best_now.size, len(dispatch), time.perf_counter() - started,
+        blew_up=sum(outcome.blew_up for outcome in outcomes),
+        failed=sum(outcome.failed for outcome in outcomes))
+    rows = (() if state is None else state.rows) + (row,)
+    return RunState(run=run, seed=seed, generation=generation, population=population,
+                    best=best, best_generation=best_generation, improved=improved, rows=rows,
+                    stop=stop)
+
+
+def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
+                  progress: Progress | None = None, trials_after: int = 0,
+                  stop_after: int | None = None) -> RunState:
+    """Run (or continue, from its checkpoint) run ``run`` of an experiment in ``directory``.
+
+    Returns the final state. ``trials_after`` (trials of later runs) only feeds the estimate of
+    time left; ``stop_after`` ends the call after that many new generations, leaving the run
+    resumable (for tests and benchmarks).
+    """
+    progress = progress or NoProgress()
+    directory.mkdir(parents=True, exist_ok=True)
+    state = load_checkpoint(directory, config, run)
+    if state is None:
+        write_json(directory / 'config.json', {'run': run, 'seed': config.run_seed(run),
+                                               'config': config.to_dict()})
+    else:
+        # A kill after some files of the next generation were written leaves them newer than
+        # the checkpoint: put back those derived from it (later best_gen files get rewritten).
+        _write_outputs(directory, state, config)
+    done = 0
+    while state is None or not state.stop:
+        if stop_after is not None and done >= stop_after:
+            break
+        generation = 0 if state is None else state.generation + 1
+        later = trials_per_run(config) - trials_per_run(config, generation + 1) + trials_after
+        state = evolve_generation(state, config, run, executor, progress, later)
+        _write_outputs(directory, state, config)
+        progress.generation_done(run, state.rows[-1], state.stop)
+        done += 1
+    assert state is not None
+    return state
+
+
+# -- an experiment on disk ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Experiment:
+    """A checked experiment ready to run: its directory, options and configuration."""
+
+    out: Path
+    options: dict[str, Any]
+    """All of OPTION_NAMES with their values."""
+    config: EvolutionConfig
+    resume: bool
+
+    def record(self) -> dict[str, Any]:
+        """What ``experiment.json`` holds."""
+        return {'format': EXPERIMENT_FORMAT, 'options': self.options,
+                'config': self.config.to_dict()}
+
+
+def _as_json(data: Any) -> Any:
+    return json.loads(json.dumps(data))
+
+
+def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Experiment:
+    """Check the options against ``out`` without writing anything (``ConfigError`` if wrong).
+
+    ``options`` maps each of OPTION_NAMES to a value or None (not given). A new experiment
+    needs ``out`` to be absent or empty. ``resume`` needs an experiment with at least one
+    checkpoint in ``out``; options given must equal the experiment's, and today's defaults must
+    still resolve them to the recorded configuration, or the result could not be identical.
+    """
+    record_path = out / EXPERIMENT_FILE
+    if not resume:
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f'--out {out} is a file, not a directory')
+        if out.is_dir() and any(out.iterdir()):
+            what = 'another experiment' if record_path.exists() else 'files'
+            raise ConfigError(f'--out {out} already holds {what}; pass --resume to continue '
+                              'it, or choose an empty or new directory')
+        config = resolve(options.get('preset') or 'quick', **{
+            name: options.get(name) for name in OPTION_NAMES if name != 'preset'})
+        return Experiment(out, _filled(options.get('preset') or 'quick', config), config, False)
+    if not record_path.exists():
+        raise ConfigError(f'--resume: {out} holds no experiment ({EXPERIMENT_FILE} missing)')
+    try:
+        record = json.loads(record_path.read_text(encoding='utf-8'))
+        stored = record['options']
+        if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
+            raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f'--resume: {record_path} is unreadable ({error})') from None
+    if not any(path.is_file() for path in out.glob(f'run_*/{CHECKPOINT_FILE}')):
+        raise ConfigError(f'--resume: {out} holds no checkpoint yet; remove it and start '
+                          'again, or choose another --out')
+    for name in OPTION_NAMES:
+        given = options.get(name)
+        if given is not None and given != stored[name]:
+            flag = '--' + name.replace('_', '-')
+            raise ConfigError(f"--resume: {flag} {given} differs from the experiment's "
+                              f'{stored[name]}; leave it out to continue the experiment')
+    config = resolve(stored['preset'], **{name: stored[name] for name in OPTION_NAMES
+                                          if name != 'preset'})
+    if _as_json(config.to_dict()) != record['config']:
+        raise ConfigError(f'--resume: the configuration recorded in {record_path} differs from '
+                          'what its options give with this version; it cannot be continued '
+                          'identically')
+    return Experiment(out, dict(stored), config, True)
+
+
+def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
+    return {'preset': preset, 'runs': config.runs, 'seed': config.seed,
+            'population': config.population, 'generations': config.generations,
+            'trial_periods': config.trial.periods}
+
+
+def run_experiment(experiment: Experiment, executor: Executor, *,
+                   progress: Progress | None = None,
+                   on_run_done: Callable[[RunState], None] | None = None) -> dict[str, Any]:
+    """Run every run of the experiment not yet finished, then write the summary; return it."""
+    config, out = experiment.config, experiment.out
+    out.mkdir(parents=True, exist_ok=True)
+    if not experiment.resume:
+        write_json(out / EXPERIMENT_FILE, experiment.record())
+    summaries: list[RunSummary] = []
+    for run in range(config.runs):
+        directory = run_directory(out, run)
+        state = load_checkpoint(directory, config, run)
+        if state is None or not state.stop:
+            later = trials_per_run(config) * (config.runs - run - 1)
+            state = run_evolution(config, run, directory, executor, progress=progress,
+                                  trials_after=later)
+        summaries.append(state.summary(config))
+        if on_run_done is not None:
+            on_run_done(state)
+    return write_summary(out, summaries, config=config.to_dict(),
+                         success_fitness=config.success_fitness,
+                         success_generations=config.success_generations)
+
+
+__all__ = [
+    'CHECKPOINT_FILE', 'EXPERIMENT_FILE', 'Experiment', 'NoProgress',
+    'OPTION_NAMES', 'Progress', 'RunState', 'generation_rng', 'load_checkpoint',
+    'plan_experiment', 'run_directory', 'run_evolution', 'run_experiment', 'trials_per_run',
+]
