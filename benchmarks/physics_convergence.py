@@ -3,10 +3,13 @@
 The gait of a 15-sphere chain is chaotic: tiny integration differences grow until two runs of the
 same genome part ways. What matters for evolution is that fitness, the quantity being optimised,
 is close to what a much finer integration gives. For several reference gaits (open-loop
-sidewinders of different frequency, wavelength and amplitude, and one that uses its sensors) in the
-corridor and on the open plane, this script scores each genome at every setting and against a
-fine-step reference (Dantzig solver, 80 sub-steps = 0.5 ms) and prints the error, the wall time of
-a trial and the servo speed overshoot. Run:
+sidewinders of both directions and of different frequency, wavelength and amplitude, and one that
+uses its sensors) in the corridor and on the open plane, this script scores each genome at every
+setting and at a fine-step reference (Dantzig solver, 80 sub-steps = 0.5 ms), and prints the mean
+and worst error, the mean signed error (a bias), the wall time of a trial and the worst per-period
+joint speed. It also measures the chaos floor: the same reference run with every segment's mass
+changed by one part in a billion. No setting can be expected to agree with the reference better
+than that floor. Run:
 
     .venv/bin/python benchmarks/physics_convergence.py [--out results/physics_convergence]
 
@@ -32,25 +35,26 @@ from snakebot_ros.sim.trial import run_trial
 
 WAVE = '(* {a} ({f} (+ (* {w} time) (* {k} segment_id))))'
 GAITS = {
-    # name: (horizontal amplitude/fn, vertical amplitude, omega rad/s, phase per segment)
-    'slow-long': ((-0.20, 'cos'), 0.40, 3.0, 0.5),
-    'fast-long': ((-0.20, 'cos'), 0.40, 4.0, 0.5),
-    'wide': ((0.35, 'cos'), 0.60, 3.0, 0.5),
-    'short-wave': ((0.20, 'cos'), 0.50, 3.5, 0.8),
+    # name: (horizontal amplitude, vertical amplitude, omega rad/s, phase per segment); the sign
+    # of the horizontal amplitude sets the direction of travel.
+    f'{"+" if ah > 0 else "-"}{av}/{w}/{k}': (ah, av, w, k)
+    for ah in (0.3, -0.3) for av in (0.4, 0.5) for w, k in ((4.0, 0.6), (3.0, 0.5))
 }
 SENSING = ('(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))',
            '(* 0.5 (sin (+ (* 3.5 time) (* 0.6 segment_id))))')
 SETTINGS = ([('dantzig', s, 50) for s in (2, 4, 5, 8, 10, 20, 40)]
             + [('pgs', s, 50) for s in (5, 10, 20)] + [('pgs', 10, 200)])
 REFERENCE = ('dantzig', 80, 50)
+CHAOS = ('chaos', 80, 50)
+"""The reference with masses scaled by 1 + 1e-9."""
 
 
 def reference_genomes() -> dict[str, Genome]:
     """The gaits the study integrates."""
     lrf = LrfGenes(orientation_deg=0.0, range_cm=40.0, threshold_deg=10.0)
     out = {}
-    for name, ((ah, fn), av, w, k) in GAITS.items():
-        out[name] = Genome(lrf, parse(WAVE.format(a=ah, f=fn, w=w, k=k), field='horizontal',
+    for name, (ah, av, w, k) in GAITS.items():
+        out[name] = Genome(lrf, parse(WAVE.format(a=ah, f='cos', w=w, k=k), field='horizontal',
                                       allow_adf=False),
                            parse(WAVE.format(a=av, f='sin', w=w, k=k), field='vertical',
                                  allow_adf=True))
@@ -62,15 +66,20 @@ def reference_genomes() -> dict[str, Genome]:
 def one(job: tuple[str, str, tuple[str, int, int]]) -> dict[str, object]:
     """Score one gait in one scene with one setting."""
     gait, scene, (solver, substeps, iterations) = job
+    config = TrialConfig()
+    if solver == 'chaos':
+        solver = 'dantzig'
+        config = replace(config, robot=replace(config.robot,
+                                               mass_kg=config.robot.mass_kg * (1 + 1e-9)))
     physics = replace(PhysicsConfig(), solver=solver, substeps=substeps,
                       solver_iterations=iterations)
-    config = replace(TrialConfig(), scene=scene, physics=physics)
+    config = replace(config, scene=scene, physics=physics)
     start = time.perf_counter()
     result = run_trial(reference_genomes()[gait], config)
     seconds = time.perf_counter() - start
     assert result.trace is not None
     speed = np.abs(np.diff(result.trace.joint_angles, axis=0)).max() / config.period_s
-    return {'gait': gait, 'scene': scene, 'solver': solver, 'substeps': substeps,
+    return {'gait': gait, 'scene': scene, 'solver': job[2][0], 'substeps': substeps,
             'iterations': iterations, 'fitness': result.fitness, 'seconds': seconds,
             'max_period_speed_deg_s': math.degrees(speed), 'blew_up': result.blew_up}
 
@@ -84,7 +93,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
-            for setting in [REFERENCE, *SETTINGS]]
+            for setting in [REFERENCE, CHAOS, *SETTINGS]]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(one, jobs))
     ref = {(r['gait'], r['scene']): r['fitness'] for r in rows
@@ -95,24 +104,29 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    print(f'{"setting":<18}{"dt ms":>7}{"mean |err|":>12}{"max |err|":>11}'
+    print(f'{"setting":<18}{"dt ms":>7}{"mean |err|":>12}{"max |err|":>11}{"bias":>8}'
           f'{"s/trial":>9}{"max speed":>11}')
     summary = []
-    for setting in [REFERENCE, *SETTINGS]:
+    for setting in [REFERENCE, CHAOS, *SETTINGS]:
         sel = [r for r in rows if (r['solver'], r['substeps'], r['iterations']) == setting]
         errs = [float(r['abs_error']) for r in sel]  # type: ignore[arg-type]
+        bias = float(np.mean([float(r['fitness']) - ref[(r['gait'], r['scene'])]  # type: ignore
+                              for r in sel]))
         secs = float(np.mean([r['seconds'] for r in sel]))
         speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore
         label = f'{setting[0]}/{setting[1]}' + (f'/{setting[2]}it' if setting[0] == 'pgs' else '')
         summary.append((label, 40 / setting[1], float(np.mean(errs)), max(errs), secs, speed))
         print(f'{label:<18}{40 / setting[1]:>7.2f}{np.mean(errs):>12.2f}{max(errs):>11.2f}'
-              f'{secs:>9.2f}{speed:>11.0f}')
+              f'{bias:>8.2f}{secs:>9.2f}{speed:>11.0f}')
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    floor = summary[1][2]
+    for ax in (ax1, ax2):
+        ax.axhline(floor, color='grey', ls='--', label='chaos floor (mass x (1+1e-9))')
     for solver, marker in (('dantzig', 'o'), ('pgs', 's')):
-        pts = [s for s, st in zip(summary, [REFERENCE, *SETTINGS])
+        pts = [s for s, st in zip(summary, [REFERENCE, CHAOS, *SETTINGS], strict=True)
                if st[0] == solver and st[2] == 50 and st != REFERENCE]
         ax1.plot([p[1] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
         ax2.plot([p[4] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
@@ -123,7 +137,8 @@ def main() -> None:
         ax.set_ylabel('mean |fitness - reference|')
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.suptitle('Fitness error against a 0.5 ms Dantzig reference (5 gaits x 2 scenes)')
+    fig.suptitle('Fitness error against a 0.5 ms Dantzig reference '
+                 f'({len(GAITS) + 1} gaits x 2 scenes)')
     fig.tight_layout()
     fig.savefig(out / 'convergence.png', dpi=110)
     print(f'wrote {out / "convergence.csv"} and {out / "convergence.png"}')

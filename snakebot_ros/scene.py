@@ -65,7 +65,8 @@ def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -
     if not isinstance(data, dict):
         raise SceneError(f'{source}: a scene file must hold a JSON object')
     if data.get('format') != SCENE_FORMAT:
-        raise SceneError(f'{source}: format: expected {SCENE_FORMAT!r}, got {data.get("format")!r}')
+        raise SceneError(f'{source}: format: expected {SCENE_FORMAT!r}, '
+                         f'got {data.get("format")!r}')
     name = str(data.get('name', Path(source).stem))
     goal = _number(data, 'goal_distance', source) * length_m
     if goal <= 0:

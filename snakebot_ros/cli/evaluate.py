@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scene', default='corridor',
                         help="'corridor' (default), 'open', or a scene JSON file")
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
-                        help='trial length in seconds (default 20, the paper\'s)')
+                        help="trial length in seconds (default 20, the paper's)")
     parser.add_argument('--ablate-lrf', action='store_true',
                         help='hold the lrf terminal at 0 (measures how much the bot uses its '
                              'sensors)')

@@ -1,8 +1,8 @@
 """The small interface between the simulated world and everything that uses it.
 
 Sensing, control and evolution talk to a :class:`PhysicsEngine` only: build a scene, apply joint
-commands, step one control period, read the body's state, cast rays and list wall contacts. A second
-engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls.
+commands, step one control period, read the body's state, cast rays and list wall contacts. A
+second engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls.
 """
 from __future__ import annotations
 

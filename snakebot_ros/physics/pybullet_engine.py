@@ -160,7 +160,7 @@ class PyBulletEngine:
         """Hand the 28 targets to PyBullet's position servos (torque and speed limited)."""
         c, body = self._client, self._robot_id
         force, speed, gain = self._motor_force, self._max_speed, self._gain
-        for joint, target in zip(self._joints, targets_rad.tolist()):
+        for joint, target in zip(self._joints, targets_rad.tolist(), strict=True):
             pb.setJointMotorControl2(body, joint, pb.POSITION_CONTROL, targetPosition=target,
                                      force=force, maxVelocity=speed, positionGain=gain,
                                      physicsClientId=c)

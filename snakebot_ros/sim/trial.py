@@ -140,24 +140,25 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
 def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene: Scene,
               ablate_lrf: bool) -> TrialResult:
     robot = config.robot
-    n, nj, K = robot.n_segments, robot.n_joints, config.periods
+    n, nj, periods = robot.n_segments, robot.n_joints, config.periods
     mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
                                       robot.radius_m)
     sampler = SampleAndHold(n, math.radians(genome.lrf.threshold_deg))
     program = GaitProgram(genome.horizontal, genome.vertical, n_joints=nj,
-                          period_ns=config.period_ns, periods=K,
+                          period_ns=config.period_ns, periods=periods,
                           limit_rad=robot.joint_limit_rad)
     trace = Trace(
-        time_s=np.arange(K) * config.period_ns / 1e9, com=np.zeros((K + 1, 3)),
-        positions=np.zeros((K, n, 3)), joint_angles=np.zeros((K, 2 * nj)),
-        commands=np.zeros((K, 2 * nj)), raw_lrf=np.zeros((K, n)), held_lrf=np.zeros((K, n)),
-        fired=np.zeros((K, n), dtype=bool), contacts=np.zeros((K, n, len(SIDES)), dtype=bool))
+        time_s=np.arange(periods) * config.period_ns / 1e9, com=np.zeros((periods + 1, 3)),
+        positions=np.zeros((periods, n, 3)), joint_angles=np.zeros((periods, 2 * nj)),
+        commands=np.zeros((periods, 2 * nj)), raw_lrf=np.zeros((periods, n)),
+        held_lrf=np.zeros((periods, n)), fired=np.zeros((periods, n), dtype=bool),
+        contacts=np.zeros((periods, n, len(SIDES)), dtype=bool))
     zeros = np.zeros(nj)
     state = engine.read_state()
     trace.com[0] = state.positions.mean(axis=0)
     reason = ''
     k = 0
-    for k in range(K):
+    for k in range(periods):
         starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
         hits = engine.cast_rays(starts, ends)
         raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
@@ -179,19 +180,19 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         if reason:
             break
         trace.com[k + 1] = state.positions.mean(axis=0)
-    periods = k + 1
+    done = k + 1
     if reason:
         # Keep what happened before the blow-up; the score is 0 and says why.
-        trace = trace.truncated(periods - 1)
+        trace = trace.truncated(done - 1)
         return TrialResult(fitness=0.0, distance_cm=0.0, reached_end=False,
-                           wall_contacts=contact_events(trace.contacts), periods=periods,
-                           duration_s=periods * config.period_s, blew_up=True,
-                           blow_up_reason=f'{reason} at t = {periods * config.period_s:.2f} s',
+                           wall_contacts=contact_events(trace.contacts), periods=done,
+                           duration_s=done * config.period_s, blew_up=True,
+                           blow_up_reason=f'{reason} at t = {done * config.period_s:.2f} s',
                            scene=scene.name, trace=trace)
     score = fitness(trace.com[0], trace.com[-1], goal_distance_m=scene.goal_distance_m,
                     planar=scene.planar_fitness)
     dist = displacement_m(trace.com[0], trace.com[-1], planar=scene.planar_fitness)
     return TrialResult(fitness=score, distance_cm=100.0 * dist,
                        reached_end=score >= REACHED_FITNESS, wall_contacts=contact_events(
-                           trace.contacts), periods=periods, duration_s=periods * config.period_s,
+                           trace.contacts), periods=done, duration_s=done * config.period_s,
                        scene=scene.name, trace=trace)

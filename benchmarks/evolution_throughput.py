@@ -1,0 +1,103 @@
+"""Throughput of evolution: trials per second on 1 and 2 workers, and overhead of a generation.
+
+Run: ``python benchmarks/evolution_throughput.py [--trials N] [--periods K]``. Everything is
+measured in this one run, on the same genomes, and printed as ratios:
+
+- trials/s of the process executor with 1 and with 2 workers on the same ``N`` random genomes
+  (workers are started and warmed up before the clock starts);
+- parallel efficiency = rate(2) / (2 x rate(1));
+- overhead of a generation = 1 - (worker time spent inside trials) / (workers x wall time of
+  the generation), measured over bred generations of a real run: selection, variation,
+  bookkeeping, transfer, file writing and workers idle at the generation's tail all count.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from snakebot_ros.evolution.config import EvolutionConfig  # noqa: E402
+from snakebot_ros.evolution.executors import ProcessExecutor, TrialOutcome  # noqa: E402
+from snakebot_ros.evolution.operators import initial_population  # noqa: E402
+from snakebot_ros.evolution.run import generation_rng, run_evolution  # noqa: E402
+from snakebot_ros.evolution.stats import GenerationStats  # noqa: E402
+from snakebot_ros.genome import Genome  # noqa: E402
+
+
+def rate(workers: int, genomes: Sequence[Genome], config: EvolutionConfig) -> float:
+    """Trials per second of ``workers`` warmed-up workers on ``genomes``."""
+    with ProcessExecutor(workers) as executor:
+        executor.map(genomes[:workers], config.trial)  # start-up and first build off the clock
+        start = time.perf_counter()
+        executor.map(genomes, config.trial)
+        return len(genomes) / (time.perf_counter() - start)
+
+
+class _Timer:
+    """Progress sink that times generations and sums the workers' trial time."""
+
+    def __init__(self) -> None:
+        self.marks: list[float] = []
+        self.busy: list[float] = [0.0]
+
+    def generation_started(self, run: int, generation: int, trials: int,
+                           known: Sequence[float], trials_after: int) -> None:
+        """Nothing to do."""
+
+    def trial_done(self, outcome: TrialOutcome) -> None:
+        """Add the trial's worker time."""
+        self.busy[-1] += outcome.seconds
+
+    def generation_done(self, run: int, stats: GenerationStats, stop: str) -> None:
+        """Mark the end of a generation, files written."""
+        self.marks.append(time.perf_counter())
+        self.busy.append(0.0)
+
+
+def overhead(config: EvolutionConfig, workers: int) -> tuple[float, int]:
+    """Overhead fraction of the bred generations of a short real run, and trials measured."""
+    timer = _Timer()
+    with ProcessExecutor(workers) as executor, tempfile.TemporaryDirectory() as directory:
+        run_evolution(config, 0, Path(directory), executor, progress=timer)
+    # Generation g (g >= 1) runs from the end of g - 1 to its own end: breeding included.
+    wall = sum(b - a for a, b in zip(timer.marks, timer.marks[1:], strict=False))
+    busy = sum(timer.busy[1:len(timer.marks)])
+    return 1.0 - busy / (workers * wall), sum(1 for _ in timer.marks[1:])
+
+
+def main() -> int:
+    """Measure and print."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--trials', type=int, default=32, help='genomes per rate measurement')
+    parser.add_argument('--periods', type=int, default=500, help='control periods per trial')
+    parser.add_argument('--generations', type=int, default=3,
+                        help='generations of the overhead run (the first is not measured)')
+    args = parser.parse_args()
+    base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)
+    config = dataclasses.replace(base, trial=dataclasses.replace(base.trial,
+                                                                 periods=args.periods))
+    genomes = initial_population(generation_rng(12345, 0), config)
+    one = rate(1, genomes, config)
+    two = rate(2, genomes, config)
+    fraction, measured = overhead(config, 2)
+    print(f'trials of {config.trial.duration_s:g} s on {len(genomes)} random genomes')
+    print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial)')
+    print(f'2 workers  {two:6.3f} trials/s')
+    print(f'speed-up   {two / one:6.3f} x   parallel efficiency {two / (2 * one):6.1%}')
+    print(f'overhead of a generation (2 workers, {measured} bred generations of '
+          f'{config.population}): {fraction:6.1%} of its wall time')
+    paper_trials = 20 * (200 + 39 * (200 - 4))
+    print(f'projected paper preset (20 runs x <= 40 generations x 200, <= {paper_trials} '
+          f'trials) at the 2-worker rate: <= {paper_trials / two / 3600:.1f} h')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
