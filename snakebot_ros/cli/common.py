@@ -8,7 +8,7 @@ from typing import NoReturn
 from snakebot_ros.genome import GenomeError
 from snakebot_ros.scene import SceneError
 
-USER_ERRORS: tuple[type[Exception], ...] = (GenomeError, SceneError)
+USER_ERRORS = (GenomeError, SceneError)
 
 
 class UsageError(ValueError):

@@ -99,7 +99,7 @@ class TrialResult:
 
 def contact_events(contacts: np.ndarray) -> dict[str, int]:
     """Count, per side, the periods in which that side's walls get touched anew."""
-    touched = contacts.any(axis=1)  # (K, sides)
+    touched = np.asarray(contacts.any(axis=1))  # (K, sides)
     before = np.vstack([np.zeros((1, touched.shape[1]), dtype=bool), touched[:-1]])
     onsets = (touched & ~before).sum(axis=0)
     return {side: int(onsets[j]) for j, side in enumerate(SIDES)}
