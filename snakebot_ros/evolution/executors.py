@@ -394,11 +394,13 @@ class RayExecutor:
                 try:
                     received, outcome = ray.get(ref)
                 except ray.exceptions.RayActorError as error:
-                    LOG.warning('Ray actor died (%s); starting a new one',
-                                type(error).__name__)
+                    # The first line says why (killed, out of memory, failed to start).
+                    why = str(error).strip().splitlines()[0][:200] if str(error) else ''
+                    LOG.warning('Ray actor died (%s: %s); starting a new one',
+                                type(error).__name__, why)
                     self._actors[slot] = self._new_actor()
                     self.replaced += 1
-                    book.failed(index, 'Ray actor died')
+                    book.failed(index, f'Ray actor died ({type(error).__name__})')
                 except ray.exceptions.RayError as error:
                     book.failed(index, f'{type(error).__name__}: {error}')
                 else:

@@ -1,0 +1,215 @@
+"""The ``evolver`` executable end to end: outputs, kill-and-resume identity, and bad input.
+
+Each case runs the real command in a subprocess with tiny populations and short trials.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.sim.trial import run_trial
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = ['--population', '6', '--generations', '3', '--trial-periods', '30', '--runs', '2',
+         '--seed', '5']
+PERIODS = 30
+
+
+def environment() -> dict[str, str]:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([str(REPO), *filter(None, [env.get('PYTHONPATH')])])
+    return env
+
+
+def command(*args: str) -> list[str]:
+    return [sys.executable, '-m', 'snakebot_ros.cli.evolver', *args]
+
+
+def evolver(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(command(*args), capture_output=True, text=True, timeout=timeout,
+                          env=environment(), cwd=REPO, stdin=subprocess.DEVNULL)
+
+
+def without_seconds(path: Path) -> list[list[str]]:
+    lines = [line.split(',') for line in path.read_text().splitlines()]
+    keep = [i for i, name in enumerate(lines[0]) if name != 'seconds']
+    return [[cells[i] for i in keep] for cells in lines]
+
+
+def snapshot(directory: Path) -> dict[str, str]:
+    return {str(path.relative_to(directory)): hashlib.sha256(path.read_bytes()).hexdigest()
+            for path in sorted(directory.rglob('*')) if path.is_file()}
+
+
+@pytest.fixture(scope='module')
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted experiment of two runs, on two workers."""
+    out = tmp_path_factory.mktemp('full') / 'experiment'
+    result = evolver(*SMALL, '--workers', '2', '--out', str(out))
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None:
+    for name in ('experiment.json', 'summary.csv', 'summary.json'):
+        assert (finished / name).is_file()
+    summary = json.loads((finished / 'summary.json').read_text())
+    assert summary['runs'] == 2 and summary['successes'] == 0  # 1.2 s trials cannot reach 150
+    trial = dataclasses.replace(TrialConfig(), periods=PERIODS)
+    for run in (0, 1):
+        directory = finished / f'run_{run:02d}'
+        rows = without_seconds(directory / 'generations.csv')
+        assert rows[0] == ['generation', 'best', 'mean', 'median', 'best_size', 'evaluations',
+                           'blew_up', 'failed']
+        assert [row[0] for row in rows[1:]] == ['0', '1', '2']
+        config = json.loads((directory / 'config.json').read_text())
+        assert (config['run'], config['seed']) == (run, 5 + run)
+        for generation in range(3):
+            best = load_genome(directory / f'best_gen_{generation:03d}.json')
+            assert best.provenance == {'run': run, 'generation': generation, 'seed': 5 + run}
+            assert best.fitness == pytest.approx(float(rows[1 + generation][1]), abs=1e-6)
+        best = load_genome(directory / 'best.json')
+        assert best.provenance is not None and best.provenance['seed'] == 5 + run
+        # The recorded fitness is that of a real trial of the saved genome.
+        assert run_trial(best, trial).fitness == best.fitness
+        assert best.fitness == pytest.approx(float(rows[-1][1]), abs=1e-6)
+
+
+def test_plain_log_lines_when_stdout_is_not_a_terminal(tmp_path: Path) -> None:
+    result = evolver('--population', '5', '--generations', '2', '--trial-periods', '10',
+                     '--workers', '1', '--out', str(tmp_path / 'x'))
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stdout.splitlines() if line.startswith('run 00 gen')]
+    assert len(lines) == 2
+    assert all('best' in line and 'mean' in line and 'trials/s' in line and 'left' in line
+               for line in lines)
+    assert '\x1b[' not in result.stdout  # no terminal control codes in a log
+
+
+def test_a_killed_experiment_resumes_to_the_identical_result(finished: Path,
+                                                             tmp_path: Path) -> None:
+    out = tmp_path / 'killed'
+    process = subprocess.Popen(command(*SMALL, '--workers', '1', '--out', str(out)),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               stdin=subprocess.DEVNULL, env=environment(), cwd=REPO,
+                               start_new_session=True)
+    checkpoint = out / 'run_00' / 'checkpoint.json'
+    deadline = time.monotonic() + 60
+    try:
+        while not checkpoint.exists() and process.poll() is None:
+            assert time.monotonic() < deadline, 'no checkpoint within a minute'
+            time.sleep(0.005)
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # its workers, should any be left
+        except ProcessLookupError:
+            pass
+    assert process.returncode == -signal.SIGKILL
+    # Killed mid-way: the experiment was not finished.
+    assert not (out / 'summary.json').exists()
+    assert json.loads(checkpoint.read_text())['stop'] == ''
+    result = evolver('--resume', '--out', str(out), '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    for run in ('run_00', 'run_01'):
+        assert (without_seconds(out / run / 'generations.csv')
+                == without_seconds(finished / run / 'generations.csv'))
+        names = ['best.json', *(f'best_gen_{generation:03d}.json' for generation in range(3))]
+        for name in names:
+            assert (out / run / name).read_bytes() == (finished / run / name).read_bytes()
+    assert without_seconds(out / 'summary.csv') == without_seconds(finished / 'summary.csv')
+    assert not list(out.rglob('*.tmp'))  # no half-written file survives
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return int(probe.getsockname()[1])
+
+
+def check_refused(result: subprocess.CompletedProcess[str], words: str) -> None:
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith('evolver: error: ') and words in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(('args', 'words'), [
+    (['--population', '3'], 'larger than the elite'),
+    (['--population', '4'], 'larger than the elite'),
+    (['--generations', '0'], '--generations 0'),
+    (['--preset', 'fast'], "unknown preset 'fast'"),
+    (['--population', 'many'], "invalid int value: 'many'"),
+    (['--workers', '0'], '--workers 0'),
+    (['--executor', 'mpi'], "unknown executor 'mpi'"),
+])
+def test_bad_options_are_refused_before_anything_is_written(args: list[str], words: str,
+                                                            tmp_path: Path) -> None:
+    out = tmp_path / 'new'
+    check_refused(evolver(*args, '--out', str(out)), words)
+    assert not out.exists()
+
+
+def test_an_unreachable_ray_cluster_fails_fast(tmp_path: Path) -> None:
+    pytest.importorskip('ray')
+    out = tmp_path / 'new'
+    start = time.monotonic()
+    result = evolver('--executor', 'ray', '--ray-address', f'127.0.0.1:{free_port()}',
+                     '--out', str(out), timeout=60)
+    check_refused(result, 'cannot reach the Ray cluster')
+    assert time.monotonic() - start < 30
+    assert not out.exists()
+
+
+def test_another_experiment_in_out_is_never_overwritten(finished: Path) -> None:
+    before = snapshot(finished)
+    check_refused(evolver('--population', '7', '--out', str(finished)),
+                  'already holds another experiment; pass --resume')
+    check_refused(evolver(*SMALL, '--out', str(finished)), 'already holds another experiment')
+    # Resuming with different options would not continue the same experiment.
+    check_refused(evolver('--resume', '--population', '7', '--out', str(finished)),
+                  "--population 7 differs from the experiment's 6")
+    check_refused(evolver('--resume', '--generations', '0', '--out', str(finished)),
+                  '--generations 0 differs')
+    assert snapshot(finished) == before
+    # Resuming a finished experiment changes nothing but the summary's timing-free content.
+    result = evolver('--resume', '--out', str(finished), '--workers', '1')
+    assert result.returncode == 0, result.stderr
+    after = snapshot(finished)
+    assert {k: v for k, v in after.items() if not k.startswith('summary')} == {
+        k: v for k, v in before.items() if not k.startswith('summary')}
+
+
+def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    check_refused(evolver('--resume', '--out', str(empty)), 'holds no experiment')
+    check_refused(evolver('--resume', '--out', str(tmp_path / 'missing')), 'holds no experiment')
+    assert not (tmp_path / 'missing').exists()
+    started = tmp_path / 'started'
+    started.mkdir()
+    record = {'format': 'snakebot-evolution/1', 'options': {
+        'preset': 'quick', 'runs': 1, 'seed': 0, 'population': 6, 'generations': 2,
+        'trial_periods': 10}, 'config': {}}
+    (started / 'experiment.json').write_text(json.dumps(record))
+    before = snapshot(started)
+    check_refused(evolver('--resume', '--out', str(started)), 'holds no checkpoint')
+    assert snapshot(started) == before
+    other = tmp_path / 'other'
+    other.mkdir()
+    (other / 'notes.txt').write_text('mine')
+    check_refused(evolver('--out', str(other)), 'already holds files')
+    assert (other / 'notes.txt').read_text() == 'mine'
