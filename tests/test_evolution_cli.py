@@ -213,3 +213,12 @@ def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
     (other / 'notes.txt').write_text('mine')
     check_refused(evolver('--out', str(other)), 'already holds files')
     assert (other / 'notes.txt').read_text() == 'mine'
+
+
+def test_the_plot_of_best_fitness_is_a_png(finished: Path, tmp_path: Path) -> None:
+    from snakebot_ros.evolution.plot import plot_best_fitness, read_best
+    png = tmp_path / 'best.png'
+    plot_best_fitness(finished, png)
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    generations, best = read_best(finished / 'run_00' / 'generations.csv')
+    assert generations == [0, 1, 2] and best == sorted(best)

@@ -48,7 +48,10 @@ class TrialOutcome:
     message: str = ''
     """Why it blew up or failed."""
     seconds: float = 0.0
-    """Worker time spent on the trial (for benchmarks, not part of any result). Seconds."""
+    """Wall time the worker spent on the trial (for benchmarks, not part of any result).
+    Seconds."""
+    cpu_seconds: float = 0.0
+    """CPU time of the worker process for the trial, unaffected by other load. Seconds."""
 
 
 TrialFunction = Callable[[PhysicsEngine, Genome, TrialConfig], TrialOutcome]
@@ -76,12 +79,13 @@ def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> Trial
 def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: Genome,
             trial: TrialConfig) -> TrialOutcome:
     """Run a trial in a worker, turning an exception into a failed outcome and timing it."""
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     try:
         outcome = trial_function(engine, genome, trial)
     except Exception as error:  # noqa: BLE001 - any failure of one trial is reported, not fatal
         outcome = TrialOutcome(0.0, failed=True, message=f'{type(error).__name__}: {error}')
-    return dataclasses.replace(outcome, seconds=time.perf_counter() - start)
+    return dataclasses.replace(outcome, seconds=time.perf_counter() - start,
+                               cpu_seconds=time.process_time() - start_cpu)
 
 
 def new_engine() -> PhysicsEngine:
@@ -350,8 +354,9 @@ class RayExecutor:
                 options['num_cpus'] = workers or os.cpu_count() or 1
             try:
                 ray.init(address=address, **options)
-            except (ConnectionError, RuntimeError, ValueError) as error:
-                raise ExecutorError(f'--ray-address {address}: cannot start Ray ({error})') \
+            except Exception as error:  # noqa: BLE001 - Ray raises many kinds; all mean "no"
+                where = 'a local Ray' if address is None else f'Ray at {address}'
+                raise ExecutorError(f'--executor ray: cannot start {where} ({error})') \
                     from None
             self._owns = True
         count = workers or max(1, int(ray.cluster_resources().get('CPU', 1)))

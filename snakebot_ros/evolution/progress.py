@@ -101,7 +101,7 @@ class RichProgress:
         )
         self._progress = Progress(
             TextColumn('run {task.fields[run]:02d} gen {task.fields[generation]:03d}'),
-            BarColumn(), MofNCompleteColumn(),
+            BarColumn(bar_width=16), MofNCompleteColumn(),
             TextColumn('best {task.fields[best]:8.2f} mean {task.fields[mean]:8.2f}'),
             TextColumn('{task.fields[rate]} trials/s'), TimeElapsedColumn(),
             TextColumn('left <= {task.fields[left]}'))
