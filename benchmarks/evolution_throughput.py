@@ -31,13 +31,16 @@ from snakebot_ros.evolution.stats import GenerationStats  # noqa: E402
 from snakebot_ros.genome import Genome  # noqa: E402
 
 
-def rate(workers: int, genomes: Sequence[Genome], config: EvolutionConfig) -> float:
-    """Trials per second of ``workers`` warmed-up workers on ``genomes``."""
+def rate(workers: int, genomes: Sequence[Genome],
+         config: EvolutionConfig) -> tuple[float, float]:
+    """Trials per second of ``workers`` warmed-up workers on ``genomes``, and the mean CPU
+    seconds of a trial (what the rate would be on idle cores: workers / CPU seconds)."""
     with ProcessExecutor(workers) as executor:
         executor.map(genomes[:workers], config.trial)  # start-up and first build off the clock
         start = time.perf_counter()
-        executor.map(genomes, config.trial)
-        return len(genomes) / (time.perf_counter() - start)
+        outcomes = executor.map(genomes, config.trial)
+        elapsed = time.perf_counter() - start
+    return len(genomes) / elapsed, sum(o.cpu_seconds for o in outcomes) / len(outcomes)
 
 
 class _Timer:
@@ -84,18 +87,21 @@ def main() -> int:
     config = dataclasses.replace(base, trial=dataclasses.replace(base.trial,
                                                                  periods=args.periods))
     genomes = initial_population(generation_rng(12345, 0), config)
-    one = rate(1, genomes, config)
-    two = rate(2, genomes, config)
+    one, cpu_one = rate(1, genomes, config)
+    two, cpu_two = rate(2, genomes, config)
     fraction, measured = overhead(config, 2)
     print(f'trials of {config.trial.duration_s:g} s on {len(genomes)} random genomes')
-    print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial)')
-    print(f'2 workers  {two:6.3f} trials/s')
+    print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial, {cpu_one:.3f} CPU s)')
+    print(f'2 workers  {two:6.3f} trials/s  ({cpu_two:.3f} CPU s per trial; a CPU-s per trial '
+          'above the 1-worker one means the cores were shared or throttled)')
     print(f'speed-up   {two / one:6.3f} x   parallel efficiency {two / (2 * one):6.1%}')
     print(f'overhead of a generation (2 workers, {measured} bred generations of '
           f'{config.population}): {fraction:6.1%} of its wall time')
     paper_trials = 20 * (200 + 39 * (200 - 4))
+    idle = 2 / cpu_one * (1 - fraction)
     print(f'projected paper preset (20 runs x <= 40 generations x 200, <= {paper_trials} '
-          f'trials) at the 2-worker rate: <= {paper_trials / two / 3600:.1f} h')
+          f'trials) at the measured 2-worker rate: <= {paper_trials / two / 3600:.1f} h; on two '
+          f'idle cores ({idle:.2f} trials/s): <= {paper_trials / idle / 3600:.1f} h')
     return 0
 
 
