@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from dataclasses import replace
 
@@ -27,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--ablate-lrf', action='store_true',
                         help='hold the lrf terminal at 0 (measures how much the bot uses its '
                              'sensors)')
+    parser.add_argument('--record', metavar='BAG_DIR',
+                        help='also write the trial as a rosbag2 bag (MCAP) in the new '
+                             'directory BAG_DIR (refused if it exists)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -58,9 +62,21 @@ def main(argv: list[str] | None = None) -> int:
             if not 0 < args.duration <= 3600:
                 raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {args.duration}')
             config = replace(config, periods=max(1, round(args.duration / config.period_s)))
+        if args.record is not None and os.path.lexists(args.record):
+            # A bag is a record: never overwrite one, and fail before the trial, not after.
+            raise UsageError(f'--record: {args.record} exists; give a new directory')
         genome = load_genome(args.genome, max_range_cm=config.robot.length_m * 100)
         scene = load_scene(args.scene, length_m=config.robot.length_m)
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
+        if args.record is not None:
+            # Imported here: rosbags is needed only by those who record.
+            from rosbags.rosbag2 import WriterError
+
+            from snakebot_ros.bags import write_trial_bag
+            try:
+                write_trial_bag(args.record, result, genome=genome, config=config)
+            except WriterError as error:
+                raise UsageError(f'--record: {error}') from None
         if args.json:
             print(json.dumps(result.summary()))
         else:

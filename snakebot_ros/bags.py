@@ -1,0 +1,355 @@
+"""Trials and generations as rosbag2 bags in MCAP storage, written and read with rosbags.
+
+A recorded trial holds the four live topics of SPEC section 7, stamped with the trial's time
+(``/clock``, ``/snakebot/joint_states``, ``/snakebot/lrf``, ``/snakebot/joint_commands``), so
+that ``ros2 bag play`` replays it to the same consumers as the sim, plus the project's own
+messages, defined in ``msg_defs/*.msg`` and stored with their definitions in the MCAP file:
+
+- ``/snakebot/trial/steps`` (``snakebot_ros/msg/TrialStep``): per period, the rest of the trace
+  (centre of mass, sphere centres, exact raw and held readings, firings, wall contacts);
+- ``/snakebot/trial/summary`` (``snakebot_ros/msg/TrialSummary``): the outcome, once, at the end;
+- ``/snakebot/evolution/generation`` (``snakebot_ros/msg/GenerationStats``): one per generation.
+
+:func:`read_trial_bag` turns a recorded trial back into a :class:`TrialResult` with its trace.
+Pure Python: no ROS installation is needed, only rosbags.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome, genome_from_dict
+from snakebot_ros.ros.interface import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS_TOPIC,
+                                        JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES_TOPIC,
+                                        LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC, N_COMMANDS,
+                                        stamp_ns, stamp_parts)
+from snakebot_ros.scene import SIDES
+from snakebot_ros.sim.trial import Trace, TrialResult
+
+PACKAGE = 'snakebot_ros'
+MESSAGES = ('TrialSummary', 'TrialStep', 'GenerationStats')
+"""The project's messages, each defined in ``msg_defs/NAME.msg`` as ``snakebot_ros/msg/NAME``."""
+SUMMARY_TYPE = f'{PACKAGE}/msg/TrialSummary'
+STEP_TYPE = f'{PACKAGE}/msg/TrialStep'
+GENERATION_TYPE = f'{PACKAGE}/msg/GenerationStats'
+SUMMARY_TOPIC = '/snakebot/trial/summary'
+STEPS_TOPIC = '/snakebot/trial/steps'
+GENERATION_TOPIC = '/snakebot/evolution/generation'
+BAG_VERSION: Literal[9] = 9
+"""rosbag2 metadata version that Jazzy's ``ros2 bag`` writes."""
+TRIAL_TOPICS: dict[str, str] = {
+    CLOCK_TOPIC: CLOCK_TYPE, JOINT_STATES_TOPIC: JOINT_STATE_TYPE, LRF_TOPIC: LASER_SCAN_TYPE,
+    COMMANDS_TOPIC: COMMAND_TYPE, STEPS_TOPIC: STEP_TYPE, SUMMARY_TOPIC: SUMMARY_TYPE,
+}
+"""Topics of a recorded trial and their message types."""
+
+
+class BagError(ValueError):
+    """A bag that cannot be read as a recorded trial; the message names the bag and why."""
+
+
+# -- message definitions ------------------------------------------------------------------------
+def _candidate_dirs() -> Iterator[Path]:
+    here = Path(__file__).resolve()
+    # A source checkout or an editable install: msg_defs/ sits next to the package.
+    yield here.parent.parent / 'msg_defs'
+    # A colcon or pip install puts data files in PREFIX/share/snakebot_ros; the module lives
+    # in PREFIX/lib/pythonX.Y/site-packages/snakebot_ros, so PREFIX is one of its parents.
+    for parent in here.parents:
+        yield parent / 'share' / PACKAGE / 'msg_defs'
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            yield Path(prefix) / 'share' / PACKAGE / 'msg_defs'
+    yield Path(sys.prefix) / 'share' / PACKAGE / 'msg_defs'
+
+
+def msg_defs_dir() -> Path:
+    """The directory holding the project's ``.msg`` files, wherever the package was installed.
+
+    Looked for next to the package (source checkout, editable install), under the install
+    prefix (colcon, pip), then under the ``AMENT_PREFIX_PATH`` prefixes and ``sys.prefix``.
+    """
+    tried: list[str] = []
+    for directory in _candidate_dirs():
+        if all((directory / f'{name}.msg').is_file() for name in MESSAGES):
+            return directory
+        tried.append(str(directory))
+    raise FileNotFoundError(f'the {PACKAGE} message definitions ({", ".join(MESSAGES)}) are '
+                            f'in none of: {", ".join(dict.fromkeys(tried))}')
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Typestore:
+    """Jazzy's message types plus the project's, read from :func:`msg_defs_dir`."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    directory = msg_defs_dir()
+    types: dict[str, Any] = {}
+    for name in MESSAGES:
+        text = (directory / f'{name}.msg').read_text(encoding='utf-8')
+        types.update(get_types_from_msg(text, f'{PACKAGE}/msg/{name}'))
+    store.register(types)
+    return store
+
+
+# -- writing ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GenerationRecord:
+    """One generation's statistics as :data:`GENERATION_TYPE` holds them."""
+
+    run: int
+    seed: int
+    generation: int
+    best: float
+    mean: float
+    median: float
+    best_size: int
+    evaluations: int
+    seconds: float
+    """Wall time of the generation. Seconds."""
+    blew_up: int = 0
+    failed: int = 0
+    stop: str = ''
+    """Why the run ends after this generation, or empty."""
+    best_genome_json: str = ''
+
+    @classmethod
+    def from_stats(cls, stats: Any, *, run: int, seed: int, stop: str = '',
+                   best_genome: Genome | None = None) -> GenerationRecord:
+        """From an evolution ``GenerationStats`` row (any object with its attributes)."""
+        genome_json = '' if best_genome is None else json.dumps(best_genome.to_dict())
+        return cls(run=run, seed=seed, generation=int(stats.generation), best=float(stats.best),
+                   mean=float(stats.mean), median=float(stats.median),
+                   best_size=int(stats.best_size), evaluations=int(stats.evaluations),
+                   seconds=float(stats.seconds), blew_up=int(getattr(stats, 'blew_up', 0)),
+                   failed=int(getattr(stats, 'failed', 0)), stop=stop,
+                   best_genome_json=genome_json)
+
+
+class BagWriter:
+    """A new rosbag2 bag in MCAP storage, written message by message (a context manager).
+
+    Refuses a path that exists: a bag is a record, never overwritten.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.store = typestore()
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._connections: dict[str, Any] = {}
+        self._writer.open()
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Finish the MCAP file and write ``metadata.yaml``."""
+        self._writer.close()
+
+    def write(self, topic: str, msgtype: str, message: object, time_ns: int) -> None:
+        """Serialize ``message`` (a typestore message of ``msgtype``) on ``topic``."""
+        connection = self._connections.get(topic)
+        if connection is None:
+            connection = self._writer.add_connection(topic, msgtype, typestore=self.store)
+            self._connections[topic] = connection
+        self._writer.write(connection, time_ns, self.store.serialize_cdr(message, msgtype))
+
+    def _time(self, time_ns: int) -> Any:
+        sec, nanosec = stamp_parts(time_ns)
+        return self.store.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+
+    def _header(self, time_ns: int, frame_id: str = '') -> Any:
+        return self.store.types['std_msgs/msg/Header'](stamp=self._time(time_ns),
+                                                       frame_id=frame_id)
+
+    def write_trial(self, result: TrialResult, *, genome: Genome,
+                    config: TrialConfig = TrialConfig(), start_ns: int = 0) -> None:
+        """All periods of ``result``'s trace, then its summary; period k at ``start_ns + k T``.
+
+        ``genome`` gives the LaserScan's ``range_max`` and is stored in the summary.
+        """
+        trace = result.trace
+        if trace is None:
+            raise ValueError('the trial result has no trace to record')
+        types = self.store.types
+        period_ns = config.period_ns
+        range_m = genome.lrf.range_cm / 100.0
+        empty = np.zeros(0)
+        dim = types['std_msgs/msg/MultiArrayDimension'](label='joint', size=N_COMMANDS,
+                                                        stride=N_COMMANDS)
+        layout = types['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0)
+        for k in range(len(trace.time_s)):
+            time_ns = start_ns + k * period_ns
+            self.write(CLOCK_TOPIC, CLOCK_TYPE, types[CLOCK_TYPE](clock=self._time(time_ns)),
+                       time_ns)
+            self.write(JOINT_STATES_TOPIC, JOINT_STATE_TYPE, types[JOINT_STATE_TYPE](
+                header=self._header(time_ns), name=list(JOINT_NAMES),
+                position=np.array(trace.joint_angles[k], dtype=np.float64), velocity=empty,
+                effort=empty), time_ns)
+            self.write(LRF_TOPIC, LASER_SCAN_TYPE, types[LASER_SCAN_TYPE](
+                header=self._header(time_ns, LRF_FRAME), angle_min=0.0, angle_max=0.0,
+                angle_increment=0.0, time_increment=0.0, scan_time=config.period_s,
+                range_min=0.0, range_max=range_m,
+                ranges=np.array(trace.raw_lrf[k], dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32)), time_ns)
+            self.write(COMMANDS_TOPIC, COMMAND_TYPE, types[COMMAND_TYPE](
+                layout=layout, data=np.array(trace.commands[k], dtype=np.float64)), time_ns)
+            self.write(STEPS_TOPIC, STEP_TYPE, types[STEP_TYPE](
+                stamp=self._time(time_ns), period=k,
+                com_m=np.array(trace.com[k], dtype=np.float64),
+                positions_m=np.array(trace.positions[k], dtype=np.float64).reshape(-1),
+                raw_lrf_m=np.array(trace.raw_lrf[k], dtype=np.float64),
+                held_lrf_m=np.array(trace.held_lrf[k], dtype=np.float64),
+                fired=np.array(trace.fired[k], dtype=bool),
+                contacts=np.array(trace.contacts[k], dtype=bool).reshape(-1)), time_ns)
+        end_ns = start_ns + result.periods * period_ns
+        contacts = result.wall_contacts
+        self.write(SUMMARY_TOPIC, SUMMARY_TYPE, types[SUMMARY_TYPE](
+            stamp=self._time(end_ns), fitness=float(result.fitness),
+            distance_cm=float(result.distance_cm), reached_end=bool(result.reached_end),
+            wall_contacts_left=int(contacts.get('left', 0)),
+            wall_contacts_right=int(contacts.get('right', 0)),
+            wall_contacts_back=int(contacts.get('back', 0)), periods=int(result.periods),
+            duration_s=float(result.duration_s), blew_up=bool(result.blew_up),
+            blow_up_reason=result.blow_up_reason, scene=result.scene,
+            com_start_m=np.array(trace.com[0], dtype=np.float64),
+            com_end_m=np.array(trace.com[len(trace.time_s)], dtype=np.float64),
+            genome_json=json.dumps(genome.to_dict())), end_ns)
+
+    def write_generation(self, record: GenerationRecord, time_ns: int) -> None:
+        """One generation's statistics on :data:`GENERATION_TOPIC`."""
+        self.write(GENERATION_TOPIC, GENERATION_TYPE, self.store.types[GENERATION_TYPE](
+            run=record.run, seed=record.seed, generation=record.generation, best=record.best,
+            mean=record.mean, median=record.median, best_size=record.best_size,
+            evaluations=record.evaluations, seconds=record.seconds, blew_up=record.blew_up,
+            failed=record.failed, stop=record.stop, best_genome_json=record.best_genome_json),
+            time_ns)
+
+
+def write_trial_bag(path: str | os.PathLike[str], result: TrialResult, *, genome: Genome,
+                    config: TrialConfig = TrialConfig(),
+                    generation: GenerationRecord | None = None) -> Path:
+    """Record one trial (with its trace) as a new bag at ``path``; return the path.
+
+    ``generation``, when given, is stored too: the evolver's bag of a generation's best trial.
+    """
+    with BagWriter(path) as bag:
+        bag.write_trial(result, genome=genome, config=config)
+        if generation is not None:
+            bag.write_generation(generation, result.periods * config.period_ns)
+    return Path(path)
+
+
+# -- reading ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RecordedTrial:
+    """A trial read back from a bag."""
+
+    result: TrialResult
+    """The outcome, with the whole trace."""
+    genome: Genome
+    generations: tuple[GenerationRecord, ...]
+    """Generation statistics stored in the bag (the evolver's bags), oldest first."""
+
+
+def bag_topics(path: str | os.PathLike[str]) -> dict[str, str]:
+    """The topics of a bag and their message types."""
+    with Reader(Path(path)) as reader:
+        return {connection.topic: connection.msgtype for connection in reader.connections}
+
+
+def _messages(path: Path) -> dict[str, list[tuple[int, Any]]]:
+    store = typestore()
+    found: dict[str, list[tuple[int, Any]]] = {}
+    with Reader(path) as reader:
+        for connection, time_ns, raw in reader.messages():
+            found.setdefault(connection.topic, []).append(
+                (time_ns, store.deserialize_cdr(raw, connection.msgtype)))
+    return found
+
+
+def _generation(msg: Any) -> GenerationRecord:
+    return GenerationRecord(
+        run=int(msg.run), seed=int(msg.seed), generation=int(msg.generation),
+        best=float(msg.best), mean=float(msg.mean), median=float(msg.median),
+        best_size=int(msg.best_size), evaluations=int(msg.evaluations),
+        seconds=float(msg.seconds), blew_up=int(msg.blew_up), failed=int(msg.failed),
+        stop=str(msg.stop), best_genome_json=str(msg.best_genome_json))
+
+
+def read_generations(path: str | os.PathLike[str]) -> list[GenerationRecord]:
+    """The generation statistics stored in a bag, in the order written."""
+    return [_generation(msg) for _, msg in _messages(Path(path)).get(GENERATION_TOPIC, [])]
+
+
+def _joint_angles(msg: Any) -> np.ndarray:
+    index = {name: i for i, name in enumerate(msg.name)}
+    return np.asarray(msg.position, dtype=np.float64)[[index[name] for name in JOINT_NAMES]]
+
+
+def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
+    """Read a bag written by :func:`write_trial_bag` back into a result with its trace.
+
+    Angles come from ``/snakebot/joint_states``, commands from ``/snakebot/joint_commands`` and
+    the rest of the trace from the project's messages, so the trace equals the recorded one.
+    """
+    bag = Path(path)
+    try:
+        found = _messages(bag)
+    except (ReaderError, OSError) as error:
+        raise BagError(f'{bag}: cannot read the bag: {error}') from None
+    missing = [topic for topic in TRIAL_TOPICS if topic not in found]
+    if missing:
+        raise BagError(f'{bag}: not a recorded trial: no {", ".join(missing)}')
+    steps = [msg for _, msg in found[STEPS_TOPIC]]
+    counts = {topic: len(found[topic]) for topic in (JOINT_STATES_TOPIC, COMMANDS_TOPIC)}
+    if any(count != len(steps) for count in counts.values()):
+        raise BagError(f'{bag}: {len(steps)} trial steps but {counts}')
+    summary = found[SUMMARY_TOPIC][-1][1]
+    n_sides = len(SIDES)
+    positions = np.array([np.asarray(s.positions_m, dtype=np.float64).reshape(-1, 3)
+                          for s in steps]).reshape(len(steps), -1, 3)
+    n_segments = positions.shape[1]
+    trace = Trace(
+        time_s=np.array([stamp_ns(s.stamp.sec, s.stamp.nanosec) / 1e9 for s in steps]),
+        com=np.array([np.asarray(s.com_m, dtype=np.float64) for s in steps]
+                     + [np.asarray(summary.com_end_m, dtype=np.float64)]),
+        positions=positions,
+        joint_angles=np.array([_joint_angles(msg) for _, msg in found[JOINT_STATES_TOPIC]]
+                              ).reshape(len(steps), N_COMMANDS),
+        commands=np.array([np.asarray(msg.data, dtype=np.float64)
+                           for _, msg in found[COMMANDS_TOPIC]]).reshape(len(steps), N_COMMANDS),
+        raw_lrf=np.array([np.asarray(s.raw_lrf_m, dtype=np.float64) for s in steps]
+                         ).reshape(len(steps), n_segments),
+        held_lrf=np.array([np.asarray(s.held_lrf_m, dtype=np.float64) for s in steps]
+                          ).reshape(len(steps), n_segments),
+        fired=np.array([np.asarray(s.fired, dtype=bool) for s in steps]
+                       ).reshape(len(steps), n_segments),
+        contacts=np.array([np.asarray(s.contacts, dtype=bool).reshape(-1, n_sides)
+                           for s in steps]).reshape(len(steps), n_segments, n_sides))
+    contacts = {side: int(getattr(summary, f'wall_contacts_{side}')) for side in SIDES}
+    result = TrialResult(
+        fitness=float(summary.fitness), distance_cm=float(summary.distance_cm),
+        reached_end=bool(summary.reached_end), wall_contacts=contacts,
+        periods=int(summary.periods), duration_s=float(summary.duration_s),
+        blew_up=bool(summary.blew_up), blow_up_reason=str(summary.blow_up_reason),
+        scene=str(summary.scene), trace=trace)
+    genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
+                              max_range_cm=float('inf'))
+    generations = tuple(_generation(msg) for _, msg in found.get(GENERATION_TOPIC, []))
+    return RecordedTrial(result=result, genome=genome, generations=generations)
+

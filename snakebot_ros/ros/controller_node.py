@@ -1,0 +1,216 @@
+"""``controller --genome G.json``: the evolved controller on the ROS graph (SPEC section 7).
+
+Takes ``/snakebot/joint_states`` and ``/snakebot/lrf`` (raw readings, from the sim or a robot),
+applies the genome's range and threshold to the readings (the shared sensing code), evaluates the
+two expressions (the shared evaluator) and publishes 28 commands on ``/snakebot/joint_commands``.
+
+- On sim time (``use_sim_time:=true``) a control period is a new stamp: when the joint states and
+  the readings of one stamp are both in, the controller answers with the commands of period
+  ``k = stamp / 40 ms``, exactly as the offline trial computes them. This is what drives a
+  lockstep sim; each stamp is answered once, unless the sim sends it again after a while (its
+  answer was lost). A stamp earlier than the last one means a new trial: sensing starts afresh.
+- On the wall clock it runs a 25 Hz timer and evaluates the expressions at the time since the
+  first readings came. Readings older than ``readings_timeout_s`` do not count: the controller
+  then publishes its last command again (holds it) and warns, throttled.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState, LaserScan
+from std_msgs.msg import Float64MultiArray
+
+from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.ros import messages
+from snakebot_ros.ros.core import ControllerCore
+from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
+                                        MessageError, check_ranges, joint_positions,
+                                        period_index)
+
+PROG = 'controller'
+WARN_EVERY_S = 1.0
+"""Shortest interval between two warnings of the same kind. Seconds."""
+REANSWER_S = 0.4
+"""Sim time: answer a stamp again if it comes back this long after the answer (the sim waits
+``RESEND_S`` = 0.5 s before sending a state again, so a live exchange never gets two)."""
+
+
+@dataclass
+class _Reading:
+    stamp_ns: int
+    values: np.ndarray
+    arrived_s: float
+    """``time.monotonic()`` when it came."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options of ``controller``."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Evolved Snakebot controller: joint states and raw LRF readings '
+        'in, 28 joint commands out. ROS parameters: use_sim_time (true: one period per new '
+        'stamp, for a lockstep sim), sensor_qos (reliable|best_effort), readings_timeout_s.')
+    parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
+    return parser
+
+
+class ControllerNode(Node):
+    """Sensing and the two expressions of one genome, between the robot's topics."""
+
+    def __init__(self, options: argparse.Namespace) -> None:
+        super().__init__('controller')
+        config = TrialConfig()
+        self.config = config
+        genome = load_genome(options.genome, max_range_cm=config.robot.length_m * 100.0)
+        self.core = ControllerCore(genome, config)
+        reliability = self.declare_parameter('sensor_qos', 'reliable').value
+        self.timeout_s = float(self.declare_parameter('readings_timeout_s', 0.2).value)
+        try:
+            qos = messages.sensor_qos(str(reliability))
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        if not self.timeout_s > 0.0:
+            raise UsageError(f'readings_timeout_s: expected > 0, got {self.timeout_s}')
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._joints: _Reading | None = None
+        self._ranges: _Reading | None = None
+        self._last_stamp: int | None = None
+        self._answered_s = 0.0
+        self._start_ns: int | None = None
+        self._last_command: np.ndarray | None = None
+        self._last_period_s = time.monotonic()
+        self._pub = self.create_publisher(Float64MultiArray, COMMANDS_TOPIC, messages.TOPIC_QOS)
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos)
+        self.create_subscription(LaserScan, LRF_TOPIC, self._on_lrf, qos)
+        if self.sim_time:
+            # Sim time stands still while nothing comes: the watchdog needs the wall clock.
+            self.create_timer(WARN_EVERY_S / 2, self._watchdog,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.create_timer(config.period_s, self._tick)
+        lrf = genome.lrf
+        self.get_logger().info(
+            f'{"sim-time" if self.sim_time else "real-time"} controller; LRF orientation '
+            f'{lrf.orientation_deg:g} deg, range {lrf.range_cm:g} cm, threshold '
+            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.core.program.uses_lrf}')
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            angles = joint_positions(msg.name, msg.position)
+        except MessageError as error:
+            self.get_logger().warning(f'joint state rejected: {error}',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        self._joints = _Reading(messages.time_of(msg.header.stamp), angles, time.monotonic())
+        if self.sim_time:
+            self._try_period()
+
+    def _on_lrf(self, msg: LaserScan) -> None:
+        try:
+            ranges = check_ranges(msg.ranges)
+        except MessageError as error:
+            self.get_logger().warning(f'LRF scan rejected: {error}',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        self._ranges = _Reading(messages.time_of(msg.header.stamp), ranges, time.monotonic())
+        if self.sim_time:
+            self._try_period()
+
+    def _new_trial_if_rewound(self, stamp_ns: int) -> None:
+        if self._last_stamp is not None and stamp_ns < self._last_stamp:
+            self.get_logger().info('time went back: a new trial, sensing starts afresh')
+            self.core.reset()
+            self._start_ns = None
+            self._last_stamp = None
+
+    def _publish(self, command: np.ndarray) -> None:
+        self._pub.publish(messages.command_msg(command))
+        self._last_command = command
+
+    # -- sim time: one period per stamp -----------------------------------------------------
+    def _try_period(self) -> None:
+        joints, ranges = self._joints, self._ranges
+        if joints is None or ranges is None or joints.stamp_ns != ranges.stamp_ns:
+            return
+        stamp = joints.stamp_ns
+        now = time.monotonic()
+        if stamp == self._last_stamp and now - self._answered_s < REANSWER_S:
+            return
+        if self._pub.get_subscription_count() == 0:
+            # Nobody would get the answer; the sim sends the state again once it hears us.
+            return
+        self._new_trial_if_rewound(stamp)
+        if stamp == self._last_stamp:
+            # The same period again, its answer lost: send it again rather than sample twice.
+            if self._last_command is not None:
+                self._publish(self._last_command)
+        else:
+            k = period_index(stamp, self.config.period_ns)
+            self._publish(self.core.command(k, ranges.values, joints.values))
+        self._last_stamp = stamp
+        self._answered_s = self._last_period_s = now
+
+    def _watchdog(self) -> None:
+        quiet_s = time.monotonic() - self._last_period_s
+        if quiet_s > 2 * WARN_EVERY_S:
+            self.get_logger().warning(f'no readings for {quiet_s:.1f} s on sim time; the last '
+                                      'command stays', throttle_duration_sec=WARN_EVERY_S)
+
+    # -- wall clock: 25 Hz ------------------------------------------------------------------
+    def _tick(self) -> None:
+        joints, ranges = self._joints, self._ranges
+        now = time.monotonic()
+        if (joints is None or ranges is None or now - joints.arrived_s > self.timeout_s
+                or now - ranges.arrived_s > self.timeout_s):
+            self._hold(now, joints, ranges)
+            return
+        self._new_trial_if_rewound(joints.stamp_ns)
+        now_ns = self.get_clock().now().nanoseconds
+        if self._start_ns is None:
+            self._start_ns = now_ns
+        time_s = (now_ns - self._start_ns) / 1e9
+        self._publish(self.core.command_at(time_s, ranges.values, joints.values))
+        self._last_stamp = joints.stamp_ns
+
+    def _hold(self, now: float, joints: _Reading | None, ranges: _Reading | None) -> None:
+        if self._last_command is not None:
+            self._publish(self._last_command)
+        missing = [name for name, reading in (('joint states', joints), ('LRF', ranges))
+                   if reading is None or now - reading.arrived_s > self.timeout_s]
+        held = 'holding the last command' if self._last_command is not None else 'no command yet'
+        self.get_logger().warning(f'no fresh {" and ".join(missing)}; {held}',
+                                  throttle_duration_sec=WARN_EVERY_S)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``controller`` executable."""
+    args = list(sys.argv if argv is None else [PROG, *argv])
+    options = build_parser().parse_args(remove_ros_args(args=args)[1:])
+    rclpy.init(args=args)
+    try:
+        node = ControllerNode(options)
+    except (*USER_ERRORS, UsageError) as error:
+        rclpy.try_shutdown()
+        fail(PROG, str(error))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

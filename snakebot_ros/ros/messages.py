@@ -1,0 +1,95 @@
+"""Conversions between the nodes' numpy values and ROS messages, and the topics' QoS.
+
+QoS: every topic is reliable with a short keep-last queue. Lockstep loses a whole period's
+exchange if one message drops, and a reliable publisher still serves best-effort subscribers
+(``ros2 topic echo``, a recorder using sensor-data QoS). The controller's sensor subscriptions can
+be made best effort (parameter ``sensor_qos``) for a robot driver that publishes best effort,
+which a reliable subscription would not match.
+"""
+from __future__ import annotations
+
+from array import array
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, LaserScan
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from snakebot_ros.physics.engine import BodyState
+from snakebot_ros.ros.interface import JOINT_NAMES, LRF_FRAME, N_COMMANDS, stamp_ns, stamp_parts
+
+TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+"""Joint states, readings and commands."""
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+"""/clock: only the newest time matters (rclpy's time source reads it best effort, depth 1)."""
+SENSOR_QOS_CHOICES = ('reliable', 'best_effort')
+
+
+def sensor_qos(reliability: str) -> QoSProfile:
+    """The controller's subscription QoS for joint states and readings."""
+    if reliability not in SENSOR_QOS_CHOICES:
+        raise ValueError(f'sensor_qos: expected one of {", ".join(SENSOR_QOS_CHOICES)}, '
+                         f'got {reliability!r}')
+    policy = (ReliabilityPolicy.RELIABLE if reliability == 'reliable'
+              else ReliabilityPolicy.BEST_EFFORT)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=policy,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def time_msg(time_ns: int) -> Time:
+    """A ``builtin_interfaces/Time`` of integer nanoseconds."""
+    sec, nanosec = stamp_parts(time_ns)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def time_of(stamp: Time) -> int:
+    """Integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp_ns(stamp.sec, stamp.nanosec)
+
+
+def clock_msg(time_ns: int) -> Clock:
+    """The /clock message of a sim time."""
+    return Clock(clock=time_msg(time_ns))
+
+
+def joint_state_msg(state: BodyState, time_ns: int) -> JointState:
+    """The 28 actual angles and speeds of ``state``, in the order of :data:`JOINT_NAMES`."""
+    msg = JointState()
+    msg.header.stamp = time_msg(time_ns)
+    msg.name = list(JOINT_NAMES)
+    # array.array takes the message's fast path: no per-element range check in Python.
+    msg.position = array('d', state.joint_angles.tobytes())
+    msg.velocity = array('d', state.joint_velocities.tobytes())
+    return msg
+
+
+def laser_scan_msg(raw_m: np.ndarray, time_ns: int, *, range_m: float,
+                   period_s: float) -> LaserScan:
+    """The 15 raw readings as a LaserScan: metres, ``+inf`` for nothing (REP 117).
+
+    The ranges come from one sensor per segment, not a sweep, so the angles are all 0.
+    ``ranges`` is float32 on the wire: a reading keeps about 7 significant digits.
+    """
+    msg = LaserScan()
+    msg.header.stamp = time_msg(time_ns)
+    msg.header.frame_id = LRF_FRAME
+    msg.scan_time = float(period_s)
+    msg.range_min = 0.0
+    msg.range_max = float(range_m)
+    msg.ranges = array('f', np.asarray(raw_m, dtype=np.float32).tobytes())
+    return msg
+
+
+def command_msg(command: np.ndarray) -> Float64MultiArray:
+    """28 joint commands in radians, as a forward command controller takes them."""
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='joint', size=N_COMMANDS, stride=N_COMMANDS)]
+    msg.data = array('d', np.asarray(command, dtype=np.float64).tobytes())
+    return msg
+
