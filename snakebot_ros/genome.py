@@ -1,0 +1,314 @@
+"""The genome: LRF chromosome plus horizontal and vertical trees, and its JSON file (SPEC 2, 3).
+
+A genome file is data, read against the format ``snakebot-genome/1``:
+
+    {"format": "snakebot-genome/1",
+     "lrf": {"orientation_deg": 51.0, "range_cm": 45.0, "threshold_deg": 31.0},
+     "horizontal": "(* 0.5 (cos (+ (* 3.5 time) (* 0.5 segment_id))))",
+     "vertical": "(* 0.9 (sin (+ (* 3.5 time) (* 0.5 segment_id))))",
+     "fitness": 123.4, "provenance": {"run": 3, "generation": 17, "seed": 3}}
+
+``fitness`` and ``provenance`` are optional. Everything else is checked, and a refusal is a
+``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
+
+__all__ = [
+    'DEFAULT_MAX_RANGE_CM', 'FORMAT', 'Genome', 'GenomeError', 'LrfGenes', 'genome_from_dict',
+    'load_genome', 'lrf_bounds', 'save_genome',
+]
+
+FORMAT = 'snakebot-genome/1'
+"""Value of the ``format`` field this module reads and writes."""
+DEFAULT_MAX_RANGE_CM = 14 * 4.5 + 2 * 3.0
+"""Tip-to-tip length L of the straight Snakebot, the largest LRF range. Centimetres (69)."""
+MIN_RANGE_CM = 5.0
+"""Shortest LRF range. Centimetres."""
+ORIENTATION_LIMITS_DEG = (-180.0, 180.0)
+"""Range of the sensor's angle about the segment axis, from the horizontal joint axis."""
+THRESHOLD_LIMITS_DEG = (-55.0, 55.0)
+"""Range of the horizontal-actuator angle whose ascending crossing fires a sensor."""
+
+_LRF_FIELDS = ('orientation_deg', 'range_cm', 'threshold_deg')
+_REQUIRED = ('format', 'lrf', 'horizontal', 'vertical')
+_OPTIONAL = ('fitness', 'provenance')
+# Provenance is free-form but must stay plain JSON; this bounds its nesting (and breaks cycles).
+_MAX_PROVENANCE_DEPTH = 32
+
+
+def lrf_bounds(max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> dict[str, tuple[float, float]]:
+    """Inclusive (low, high) range of each LRF allele, keyed by field name, for a body of
+    tip-to-tip length ``max_range_cm``; what initialisation and mutation must stay within."""
+    return {
+        'orientation_deg': ORIENTATION_LIMITS_DEG,
+        'range_cm': (MIN_RANGE_CM, max_range_cm),
+        'threshold_deg': THRESHOLD_LIMITS_DEG,
+    }
+
+
+@dataclass(frozen=True)
+class LrfGenes:
+    """The LRF chromosome, shared by all 15 segments (the genome is homogeneous)."""
+
+    orientation_deg: float
+    """Sensor direction about the segment's long axis, from the joint's horizontal axis."""
+    range_cm: float
+    """Farthest distance the sensor sees. Centimetres."""
+    threshold_deg: float
+    """Horizontal-actuator angle whose ascending crossing samples the reading. Degrees."""
+
+    def to_dict(self) -> dict[str, float]:
+        """The chromosome as the JSON object of the genome file."""
+        return {name: float(getattr(self, name)) for name in _LRF_FIELDS}
+
+
+@dataclass(frozen=True)
+class Genome:
+    """One individual: LRF chromosome, horizontal and vertical trees, and optional metadata.
+    ``fitness`` is the score of its last trial when known; ``provenance`` is free-form plain
+    JSON (run, generation, seed, ...) kept with the genome and left out of its hash.
+    """
+
+    lrf: LrfGenes
+    horizontal: Tree
+    vertical: Tree
+    fitness: float | None = None
+    provenance: Mapping[str, Any] | None = field(default=None, hash=False)
+
+    @property
+    def size(self) -> int:
+        """Total number of nodes of both trees."""
+        return len(self.horizontal) + len(self.vertical)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The genome as the JSON object of the file format, trees as canonical S-expressions."""
+        data: dict[str, Any] = {
+            'format': FORMAT,
+            'lrf': self.lrf.to_dict(),
+            'horizontal': to_sexpr(self.horizontal),
+            'vertical': to_sexpr(self.vertical),
+        }
+        if self.fitness is not None:
+            data['fitness'] = float(self.fitness)
+        if self.provenance is not None:
+            data['provenance'] = copy.deepcopy(dict(self.provenance))
+        return data
+
+
+def _type_name(value: object) -> str:
+    if value is None:
+        return 'null'
+    if isinstance(value, bool):
+        return 'a boolean'
+    if isinstance(value, str):
+        return 'a string'
+    if isinstance(value, (list, tuple)):
+        return 'an array'
+    if isinstance(value, Mapping):
+        return 'an object'
+    return type(value).__name__
+
+
+def _number(value: object, name: str, source: str) -> float:
+    """A finite float from a JSON number; booleans and numeric strings are refused."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise GenomeError(name, f'must be a number, got {_type_name(value)} {value!r}', source)
+    try:
+        number = float(value)
+    except OverflowError:
+        raise GenomeError(name, f'number out of range: {value}', source) from None
+    if not math.isfinite(number):
+        raise GenomeError(name, f'must be finite, got {number!r}', source)
+    return number
+
+
+def _lrf(data: object, source: str, max_range_cm: float) -> LrfGenes:
+    if not isinstance(data, Mapping):
+        raise GenomeError('lrf', f'must be an object with {", ".join(_LRF_FIELDS)}, got '
+                          f'{_type_name(data)}', source)
+    unknown = sorted(str(key) for key in data if key not in _LRF_FIELDS)
+    if unknown:
+        listed = ', '.join(repr(key) for key in unknown)
+        raise GenomeError(f'lrf.{unknown[0]}', f'unknown LRF field {listed}; the LRF fields '
+                          f'are {", ".join(_LRF_FIELDS)}', source)
+    values: dict[str, float] = {}
+    for name, (low, high) in lrf_bounds(max_range_cm).items():
+        path = f'lrf.{name}'
+        if name not in data:
+            raise GenomeError(path, 'missing', source)
+        value = _number(data[name], path, source)
+        if not low <= value <= high:
+            unit = 'cm' if name.endswith('_cm') else 'degrees'
+            raise GenomeError(path, f'must be in [{low:g}, {high:g}] {unit}, got {value!r}',
+                              source)
+        values[name] = value
+    return LrfGenes(**values)
+
+
+def _tree(data: Mapping[Any, Any], name: str, source: str, *, allow_adf: bool) -> Tree:
+    text = data[name]
+    if not isinstance(text, str):
+        raise GenomeError(name, f'must be a string holding an S-expression, got '
+                          f'{_type_name(text)}', source)
+    try:
+        return parse(text, field=name, allow_adf=allow_adf)
+    except GenomeError as error:
+        raise GenomeError(error.field, error.message, source) from None
+
+
+def _plain_json(value: object, name: str, source: str) -> Any:
+    """A deep copy of ``value`` as plain JSON (dict, list, str, finite number, bool, null)."""
+    # Iterative, so that a deep or cyclic structure is refused instead of exhausting the stack.
+    root: list[Any] = [None]
+    pending: list[tuple[object, list[Any] | dict[str, Any], int | str, str, int]] = [
+        (value, root, 0, name, 0)]
+    while pending:
+        item, parent, slot, path, level = pending.pop()
+        if level > _MAX_PROVENANCE_DEPTH:
+            raise GenomeError(path, f'nested deeper than {_MAX_PROVENANCE_DEPTH} levels', source)
+        if item is None or isinstance(item, (bool, str)):
+            copied: Any = item
+        elif isinstance(item, (int, float)):
+            _number(item, path, source)
+            copied = item
+        elif isinstance(item, Mapping):
+            copied = {}
+            for key, member in item.items():
+                if not isinstance(key, str):
+                    raise GenomeError(path, f'keys must be strings, got {key!r}', source)
+                pending.append((member, copied, key, f'{path}.{key}', level + 1))
+        elif isinstance(item, (list, tuple)):
+            copied = [None] * len(item)
+            for index, member in enumerate(item):
+                pending.append((member, copied, index, f'{path}[{index}]', level + 1))
+        else:
+            raise GenomeError(path, f'must be plain JSON, got {type(item).__name__}', source)
+        parent[slot] = copied  # type: ignore[index]
+    return root[0]
+
+
+def genome_from_dict(data: object, *, source: str = '<genome>',
+                     max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> Genome:
+    """Check a decoded genome file against the format and build the genome.
+    Refuses, with a ``GenomeError`` whose field is the path within the object and whose text
+    names ``source``: a non-object, a missing or different ``format``, unknown or missing
+    fields, values of the wrong JSON type (a boolean or a numeric string is not a number),
+    non-finite numbers, LRF parameters outside their ranges (``range_cm`` up to
+    ``max_range_cm``), trees outside the grammar (including ``adf`` in the horizontal tree and
+    the size and depth limits), and provenance that is not a plain JSON object.
+    """
+    if not isinstance(data, Mapping):
+        raise GenomeError('genome', f'must be a JSON object, got {_type_name(data)}', source)
+    if 'format' not in data:
+        raise GenomeError('format', f'missing; expected {FORMAT!r}', source)
+    if data['format'] != FORMAT:
+        raise GenomeError('format', f'unsupported format {data["format"]!r}; expected '
+                          f'{FORMAT!r}', source)
+    unknown = sorted(str(key) for key in data if key not in _REQUIRED + _OPTIONAL)
+    if unknown:
+        listed = ', '.join(repr(key) for key in unknown)
+        raise GenomeError(unknown[0], f'unknown field{"s" if len(unknown) > 1 else ""} '
+                          f'{listed}; allowed: {", ".join(_REQUIRED + _OPTIONAL)}', source)
+    for name in _REQUIRED:
+        if name not in data:
+            raise GenomeError(name, 'missing', source)
+    lrf = _lrf(data['lrf'], source, max_range_cm)
+    horizontal = _tree(data, 'horizontal', source, allow_adf=False)
+    vertical = _tree(data, 'vertical', source, allow_adf=True)
+    fitness = data.get('fitness')
+    if fitness is not None:
+        fitness = _number(fitness, 'fitness', source)
+    provenance = data.get('provenance')
+    if provenance is not None:
+        if not isinstance(provenance, Mapping):
+            raise GenomeError('provenance', f'must be an object, got {_type_name(provenance)}',
+                              source)
+        provenance = _plain_json(provenance, 'provenance', source)
+    return Genome(lrf=lrf, horizontal=horizontal, vertical=vertical, fitness=fitness,
+                  provenance=provenance)
+
+
+def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    # json keeps the last of repeated keys silently; a genome with two "lrf" is a mistake.
+    result: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in result:
+            raise ValueError(f'duplicate key {key!r}')
+        result[key] = value
+    return result
+
+
+def load_genome(path: str | os.PathLike[str], *,
+                max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> Genome:
+    """Read and check a genome file; a ``GenomeError`` names the file and the problem.
+    The file must exist, be readable UTF-8 JSON (a syntax error reports line and column)
+    holding one object, and pass ``genome_from_dict``.
+    """
+    where = os.fspath(path)
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except FileNotFoundError:
+        raise GenomeError(where, 'no such genome file') from None
+    except UnicodeDecodeError as error:
+        raise GenomeError(where, f'not UTF-8 text ({error.reason} at byte {error.start})') \
+            from None
+    except OSError as error:
+        raise GenomeError(where, f'cannot read: {error.strerror or error}') from None
+    try:
+        data = json.loads(text, object_pairs_hook=_refuse_duplicates)
+    except json.JSONDecodeError as error:
+        raise GenomeError(where, f'not JSON: {error.msg} at line {error.lineno} column '
+                          f'{error.colno}') from None
+    except ValueError as error:
+        raise GenomeError(where, f'not a valid genome file: {error}') from None
+    except RecursionError:
+        raise GenomeError(where, 'not a valid genome file: JSON nested too deeply') from None
+    if not isinstance(data, dict):
+        raise GenomeError(where, f'a genome file holds one JSON object, got '
+                          f'{_type_name(data)}')
+    return genome_from_dict(data, source=where, max_range_cm=max_range_cm)
+
+
+def save_genome(genome: Genome, path: str | os.PathLike[str], *,
+                max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> None:
+    """Write a genome file atomically: a reader sees the old file or the whole new one.
+    The genome is first checked as ``load_genome`` would check it, so a file that is written
+    can be read back, to an equal genome. The text goes to a temporary file in the same
+    directory, is flushed to disk, and then replaces ``path``.
+    """
+    target = Path(path)
+    where = os.fspath(path)
+    # Trees built by operators are checked before to_sexpr, which assumes a well-formed tree.
+    for name, tree, allow_adf in (('horizontal', genome.horizontal, False),
+                                  ('vertical', genome.vertical, True)):
+        try:
+            validate(tree, field=name, allow_adf=allow_adf)
+        except GenomeError as error:
+            raise GenomeError(error.field, error.message, where) from None
+    data = genome.to_dict()
+    genome_from_dict(data, source=where, max_range_cm=max_range_cm)
+    text = json.dumps(data, indent=2, allow_nan=False) + '\n'
+    temporary = target.with_name(f'.{target.name}.{uuid.uuid4().hex}.tmp')
+    # os.open with 0o666 lets the umask decide the mode, as for any file the user writes.
+    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(descriptor, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, target)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
