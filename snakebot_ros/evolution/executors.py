@@ -24,6 +24,7 @@ from typing import Any, Protocol
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
+from snakebot_ros.gp.tree import to_sexpr
 from snakebot_ros.physics.engine import PhysicsEngine
 from snakebot_ros.scene import Scene
 
@@ -112,10 +113,11 @@ class Executor(Protocol):
 class _Retries:
     """Bookkeeping shared by both executors: what to run next and what failed how often."""
 
-    def __init__(self, count: int, on_done: DoneCallback | None) -> None:
-        self.queue: deque[int] = deque(range(count))
-        self.results: list[TrialOutcome | None] = [None] * count
-        self.failures = [0] * count
+    def __init__(self, genomes: Sequence[Genome], on_done: DoneCallback | None) -> None:
+        self.genomes = genomes
+        self.queue: deque[int] = deque(range(len(genomes)))
+        self.results: list[TrialOutcome | None] = [None] * len(genomes)
+        self.failures = [0] * len(genomes)
         self.on_done = on_done
 
     def done(self, index: int, outcome: TrialOutcome) -> None:
@@ -133,7 +135,11 @@ class _Retries:
             # Retried first, so that a generation never waits on a trial left to the end.
             self.queue.appendleft(index)
             return
-        LOG.warning('trial %d failed twice (%s); it scores 0', index, message)
+        # The genome itself goes to the log, so that the failure can be reproduced.
+        genome = self.genomes[index]
+        LOG.warning('trial %d failed twice (%s); it scores 0: lrf %s horizontal %s vertical %s',
+                    index, message, genome.lrf.to_dict(), to_sexpr(genome.horizontal),
+                    to_sexpr(genome.vertical))
         outcome = TrialOutcome(0.0, failed=True, message=message)
         self.results[index] = outcome
         if self.on_done is not None:
@@ -226,7 +232,7 @@ class ProcessExecutor:
     def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
-        book = _Retries(len(genomes), on_done)
+        book = _Retries(genomes, on_done)
         while True:
             for slot, worker in enumerate(self._pool):
                 if worker.task is None and book.queue:
@@ -382,7 +388,7 @@ class RayExecutor:
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
         ray = self._ray
-        book = _Retries(len(genomes), on_done)
+        book = _Retries(genomes, on_done)
         # One genome in the object store per trial is plenty: they are a few kilobytes.
         running: dict[Any, tuple[int, int]] = {}  # object ref -> (actor slot, trial index)
         idle = list(range(len(self._actors)))
