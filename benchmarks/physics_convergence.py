@@ -46,6 +46,8 @@ SETTINGS = ([('dantzig', s, 50) for s in (2, 4, 5, 8, 10, 20, 40)]
             + [('pgs', s, 50) for s in (5, 10, 20)] + [('pgs', 10, 200)])
 REFERENCE = ('dantzig', 80, 50)
 CHAOS = ('chaos', 80, 50)
+STRONG = 90.0
+"""Reference fitness from which a gait counts as strong (its error is reported in %)."""
 """The reference with masses scaled by 1 + 1e-9."""
 
 
@@ -89,13 +91,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--out', default='results/physics_convergence')
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
+    parser.add_argument('--from-csv', action='store_true',
+                        help='re-analyse OUT/convergence.csv instead of simulating again')
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
-            for setting in [REFERENCE, CHAOS, *SETTINGS]]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs))
+    if args.from_csv:
+        with open(out / 'convergence.csv', newline='') as fh:
+            rows: list[dict[str, object]] = [
+                {k: (v if k in ('gait', 'scene', 'solver') else
+                     v == 'True' if k == 'blew_up' else float(v) if '.' in v else int(v))
+                 for k, v in r.items()} for r in csv.DictReader(fh)]
+    else:
+        jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
+                for setting in [REFERENCE, CHAOS, *SETTINGS]]
+        with ProcessPoolExecutor(args.workers) as pool:
+            rows = list(pool.map(one, jobs))
     ref = {(r['gait'], r['scene']): r['fitness'] for r in rows
            if (r['solver'], r['substeps'], r['iterations']) == REFERENCE}
     for r in rows:
@@ -104,20 +115,25 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    # Strong gaits (reference fitness >= STRONG) are where chaos barely matters: a bot that
+    # sidewinds freely. Marginal ones (stuck against a wall or not) flip on any perturbation.
+    strong = {key for key, value in ref.items() if value >= STRONG}
     print(f'{"setting":<18}{"dt ms":>7}{"mean |err|":>12}{"max |err|":>11}{"bias":>8}'
-          f'{"s/trial":>9}{"max speed":>11}')
+          f'{"strong %":>10}{"s/trial":>9}{"max speed":>11}')
     summary = []
     for setting in [REFERENCE, CHAOS, *SETTINGS]:
         sel = [r for r in rows if (r['solver'], r['substeps'], r['iterations']) == setting]
         errs = [float(r['abs_error']) for r in sel]  # type: ignore[arg-type]
         bias = float(np.mean([float(r['fitness']) - ref[(r['gait'], r['scene'])]  # type: ignore
                               for r in sel]))
+        strong_err = max(100 * abs(float(r['fitness']) / ref[(r['gait'], r['scene'])] - 1)  # type: ignore
+                         for r in sel if (r['gait'], r['scene']) in strong)
         secs = float(np.mean([r['seconds'] for r in sel]))
         speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore
         label = f'{setting[0]}/{setting[1]}' + (f'/{setting[2]}it' if setting[0] == 'pgs' else '')
         summary.append((label, 40 / setting[1], float(np.mean(errs)), max(errs), secs, speed))
         print(f'{label:<18}{40 / setting[1]:>7.2f}{np.mean(errs):>12.2f}{max(errs):>11.2f}'
-              f'{bias:>8.2f}{secs:>9.2f}{speed:>11.0f}')
+              f'{bias:>8.2f}{strong_err:>10.2f}{secs:>9.2f}{speed:>11.0f}')
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -141,6 +157,8 @@ def main() -> None:
                  f'({len(GAITS) + 1} gaits x 2 scenes)')
     fig.tight_layout()
     fig.savefig(out / 'convergence.png', dpi=110)
+    print(f'strong gaits (reference fitness >= {STRONG:.0f}): '
+          + ', '.join(f'{g} {sc}' for g, sc in sorted(strong)))
     print(f'wrote {out / "convergence.csv"} and {out / "convergence.png"}')
 
 
