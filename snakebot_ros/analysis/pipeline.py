@@ -1,0 +1,238 @@
+"""The analyses ``analyze`` runs: one trial, or the runs of an experiment.
+
+:func:`analyze_trial` writes a trial's figures, rendered snapshots, GIF, ``summary.json`` and
+``report.md``; :func:`analyze_experiment` writes the convergence figure, the strategy table of
+the best-of-run genomes, ``summary.json`` and ``report.md``, and analyses the best genome of all
+as a trial in ``best/``. Both return the JSON object they wrote.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections import Counter
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from snakebot_ros.analysis import figures, render, report
+from snakebot_ros.analysis.inputs import TrialSource
+from snakebot_ros.analysis.runs import AnalysisInputError, Experiment, trial_config
+from snakebot_ros.analysis.metrics import (MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, json_ready,
+                                           principal_instants, trial_summary)
+from snakebot_ros.analysis.strategies import (CONTACTLESS_MAX_EVENTS, IMPLAUSIBLE, LABELS,
+                                              LEFT_SHARE_MIN, SENSOR_USE_MIN_DROP, Strategy,
+                                              assess)
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.evolution.stats import write_json, write_text
+from snakebot_ros.genome import Genome, GenomeError, load_genome
+from snakebot_ros.gp.tree import to_sexpr
+from snakebot_ros.scene import SceneError, load_scene
+
+SUMMARY_FILE = 'summary.json'
+REPORT_FILE = 'report.md'
+REPLAY_TOLERANCE = 1e-6
+"""Largest difference between a recorded and a re-simulated fitness still called equal: trials
+are deterministic, so anything more means different settings or a different build."""
+
+
+@dataclass(frozen=True)
+class Options:
+    """What to produce, besides the figures and the summary."""
+
+    render: bool = True
+    """Rendered snapshots and the animated GIF (the slowest part)."""
+    gif_every: int = 4
+    """One GIF frame every this many control periods."""
+    ablate: bool = True
+    """Measure sensor use (one more trial; two for a bag, whose trial is replayed first)."""
+
+
+def genome_record(genome: Genome) -> dict[str, Any]:
+    """The genome as the summary shows it."""
+    return {'lrf': genome.lrf.to_dict(), 'horizontal': to_sexpr(genome.horizontal),
+            'vertical': to_sexpr(genome.vertical), 'size': genome.size,
+            'recorded_fitness': genome.fitness,
+            'provenance': dict(genome.provenance) if genome.provenance else None}
+
+
+def thresholds() -> dict[str, Any]:
+    """The strategy thresholds, for the summary and the report."""
+    return {'max_com_speed_m_s': MAX_COM_SPEED_M_S, 'max_com_height_m': MAX_COM_HEIGHT_M,
+            'contactless_max_events': CONTACTLESS_MAX_EVENTS,
+            'left_share_min': LEFT_SHARE_MIN, 'sensor_use_min_drop': SENSOR_USE_MIN_DROP}
+
+
+def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), *,
+                  strategy: Strategy | None = None, title: str = '') -> dict[str, Any]:
+    """Figures, renders, sensor use, summary and report of one trial, written to ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    trace, period_s = source.trace, source.config.period_s
+    if len(trace.time_s) == 0:
+        raise AnalysisInputError(f'{source.origin}: the trial has no periods to analyse')
+    instants = principal_instants(trace, period_s)
+    summary = trial_summary(trace, source.scene, period_s=period_s, complete=source.complete)
+    if source.result is not None and source.result.blew_up:
+        # The trial's score is 0 when its physics blew up; the path's own figure is kept apart.
+        summary['fitness_of_path'] = summary['fitness']
+        summary['fitness'] = 0.0
+        summary['reached_end'] = False
+    summary['blew_up'] = bool(source.result is not None and source.result.blew_up)
+    notes = list(source.notes)
+    if not summary['physics']['plausible']:
+        notes.append('not believable locomotion: ' + '; '.join(summary['physics']['reasons']))
+    if source.result is not None:
+        summary['recorded'] = source.result.summary()
+    written = {
+        'trajectory': figures.plot_trajectory(trace, source.scene, instants,
+                                              out / 'trajectory.png',
+                                              radius_m=source.config.robot.radius_m),
+        'lrf': figures.plot_lrf(trace, instants, out / 'lrf.png',
+                                range_cm=source.genome.lrf.range_cm if source.genome
+                                else source.config.robot.length_m * 100.0),
+        'angles': figures.plot_angles(trace, instants, out / 'angles.png'),
+    }
+    if options.render:
+        written['snapshots'] = render.render_snapshots(
+            trace, source.scene, instants, out / 'snapshots.png',
+            radius_m=source.config.robot.radius_m)
+        written['gif'] = render.render_gif(trace, source.scene, out / 'trial.gif',
+                                           every=options.gif_every, period_s=period_s,
+                                           radius_m=source.config.robot.radius_m)
+    if source.genome is not None:
+        summary['genome'] = genome_record(source.genome)
+    if strategy is None and options.ablate and source.genome is not None:
+        # A bag's trial is replayed too, so that both sides of the ablation are simulated the
+        # same way; the replay is compared with the recording.
+        intact = None if source.from_bag else source.result
+        strategy, replayed, _ = assess(source.genome, source.config, scene=source.scene,
+                                       intact=intact)
+        if intact is None:
+            summary['replayed_fitness'] = replayed.fitness
+            summary['replay_matches'] = abs(replayed.fitness - summary['fitness']) <= \
+                REPLAY_TOLERANCE
+            if not summary['replay_matches']:
+                notes.append(f'replaying the genome scored {replayed.fitness:.4f}, the '
+                             f'recording {summary["fitness"]:.4f}: the recording was made '
+                             'with other settings (or through ROS, with its timing)')
+    if strategy is not None:
+        summary['sensor_use'] = strategy.to_dict()
+        summary['strategy'] = strategy.label
+        summary['thresholds'] = thresholds()
+        if not source.complete or len(trace.time_s) < TrialConfig().periods:
+            notes.append("the trial is shorter than the paper's 20 s: the strategy label judges "
+                         'a shortened trial')
+    elif source.genome is None:
+        summary['sensor_use'] = None
+    summary['notes'] = notes
+    summary['origin'] = source.origin
+    summary['figures'] = {name: path.name for name, path in written.items()}
+    summary = json_ready(summary)
+    write_json(out / SUMMARY_FILE, summary)
+    write_text(out / REPORT_FILE, report.trial_report(summary, title=title))
+    return summary
+
+
+def _load_best(path: Path, max_range_cm: float) -> Genome:
+    try:
+        return load_genome(path, max_range_cm=max_range_cm)
+    except GenomeError as error:
+        raise AnalysisInputError(str(error)) from None
+
+
+def strategies_csv(rows: list[dict[str, Any]]) -> str:
+    """The strategy table as CSV (one row per run)."""
+    columns = ('run', 'seed', 'best_fitness', 'reached', 'replayed_fitness', 'ablated_fitness',
+               'sensor_effect', 'left_contacts', 'right_contacts', 'uses_lrf_terminal',
+               'label')
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator='\n')
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow(['' if row.get(c) is None else
+                         f'{row[c]:.6f}' if isinstance(row.get(c), float) else row[c]
+                         for c in columns])
+    return buffer.getvalue()
+
+
+def analyze_experiment(experiment: Experiment, out: Path, options: Options = Options(), *,
+                       periods: int | None = None) -> dict[str, Any]:
+    """Convergence, success count and strategy table of an experiment (or one run).
+
+    Each best-of-run genome is simulated intact and with ``lrf`` held at 0, with the trial
+    settings its run used (``periods`` shortens them, for a quick look); the best genome of all
+    is then analysed as a trial in ``out/best``.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    runs = experiment.runs
+    figure = figures.plot_convergence(runs, out / 'convergence.png',
+                                      success_fitness=experiment.success_fitness)
+    rows: list[dict[str, Any]] = []
+    notes = [f'{item} (skipped)' for item in experiment.skipped]
+    best_source: TrialSource | None = None
+    best_strategy: Strategy | None = None
+    best_key, best_run = float('-inf'), ''
+    for run in runs:
+        reached = run.reached(experiment.success_fitness, experiment.success_generations)
+        row: dict[str, Any] = {'run': run.name, 'seed': run.config.get('seed'),
+                               'best_fitness': run.best_fitness, 'reached': reached,
+                               'generations': int(run.generations.size)}
+        if run.best_genome is None:
+            row['label'] = 'no best.json'
+            notes.append(f'{run.name}: no best.json, strategy not assessed')
+            rows.append(row)
+            continue
+        config = trial_config(run)
+        if periods is not None:
+            config = replace(config, periods=periods)
+        genome = _load_best(run.best_genome, config.robot.length_m * 100.0)
+        try:
+            scene = load_scene(config.scene, length_m=config.robot.length_m)
+        except SceneError as error:
+            raise AnalysisInputError(f'{run.directory}: {error}') from None
+        strategy, intact, _ = assess(genome, config, scene=scene)
+        row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
+        row['genome'] = str(run.best_genome)
+        if periods is None and genome.fitness is not None and \
+                abs(intact.fitness - genome.fitness) > REPLAY_TOLERANCE:
+            notes.append(f'{run.name}: replaying best.json scored {intact.fitness:.4f}, the run '
+                         f'recorded {genome.fitness:.4f}')
+        rows.append(row)
+        if intact.fitness > best_key:
+            assert intact.trace is not None  # run_trial always records the trace
+            best_key, best_run = intact.fitness, run.name
+            best_strategy = strategy
+            best_source = TrialSource(
+                origin=f'genome {run.best_genome}', trace=intact.trace, scene=scene,
+                config=config, genome=genome, complete=True, result=intact,
+                notes=(f'best-of-run genome of {run.name}, the best of the experiment',))
+    assessed = [row for row in rows if 'label' in row and row['label'] in LABELS]
+    summary: dict[str, Any] = {
+        'origin': f'{"experiment" if len(runs) > 1 or experiment.skipped else "run"} '
+                  f'{experiment.directory}',
+        'runs': len(runs),
+        'successes': sum(bool(row['reached']) for row in rows),
+        'plausible_successes': sum(bool(row['reached']) and row.get('label') != IMPLAUSIBLE
+                                   for row in rows),
+        'success_rule': f'best fitness >= {experiment.success_fitness:g}' + (
+            f' within {experiment.success_generations} generations'
+            if experiment.success_generations is not None else ''),
+        'strategies': dict(Counter(row['label'] for row in assessed)),
+        'thresholds': thresholds(),
+        'trial_periods': periods,
+        'per_run': rows,
+        'notes': notes,
+        'figures': {'convergence': figure.name},
+    }
+    write_text(out / 'strategies.csv', strategies_csv(rows))
+    if best_source is not None:
+        best = analyze_trial(best_source, out / 'best', options, strategy=best_strategy,
+                             title='Best genome of the experiment')
+        summary['best'] = {'run': best_run, 'fitness': best['fitness'],
+                           'strategy': best.get('strategy'), 'report': 'best/report.md'}
+    summary = json_ready(summary)
+    write_json(out / SUMMARY_FILE, summary)
+    write_text(out / REPORT_FILE, report.experiment_report(summary, best_summary=(
+        json.loads((out / 'best' / SUMMARY_FILE).read_text(encoding='utf-8'))
+        if best_source is not None else None)))
+    return summary

@@ -1,0 +1,166 @@
+"""One Markdown page per trial or experiment, linking its figures and tables.
+
+The pages are built from the summaries that :mod:`snakebot_ros.analysis.pipeline` writes, so a
+page never says anything the JSON next to it does not hold. Links are relative: the folder can
+be moved or committed as it is.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from snakebot_ros.analysis.metrics import MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S
+from snakebot_ros.analysis.strategies import (CONTACTLESS_MAX_EVENTS, CONTACTLESS_OPEN_LOOP,
+                                              CONTACTLESS_SENSING, EITHER_WALL, IMPLAUSIBLE,
+                                              LEFT_SHARE_MIN, LEFT_WALL, NOT_REACHED,
+                                              SENSOR_USE_MIN_DROP)
+
+
+def _number(value: Any, digits: int = 2) -> str:
+    if value is None:
+        return 'n/a'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, float):
+        return f'{value:.{digits}f}'
+    return str(value)
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    lines += ['| ' + ' | '.join(_number(cell) for cell in row) + ' |' for row in rows]
+    return lines
+
+
+def thresholds_section() -> list[str]:
+    """How the labels are decided, with the thresholds' values."""
+    return [
+        '### How strategies are labelled',
+        '',
+        f'0. the centre of mass faster than {MAX_COM_SPEED_M_S:g} m/s over a period, higher '
+        f"than {MAX_COM_HEIGHT_M:g} m, or a segment beyond a wall's outer face: "
+        f'**{IMPLAUSIBLE}** (not a strategy: the fitness measures a solver explosion);',
+        f'1. fitness below 150 (or physics blown up): **{NOT_REACHED}**;',
+        f'2. at most {CONTACTLESS_MAX_EVENTS} side-wall contact event(s): contactless; '
+        f'**{CONTACTLESS_SENSING}** when holding the `lrf` terminal at 0 costs at least '
+        f'{SENSOR_USE_MIN_DROP:g} fitness points, otherwise **{CONTACTLESS_OPEN_LOOP}** (not '
+        "one of the paper's strategies);",
+        f'3. at least {LEFT_SHARE_MIN:.0%} of the side-wall contact events on the left: '
+        f'**{LEFT_WALL}**;',
+        f'4. otherwise: **{EITHER_WALL}**.',
+        '',
+        'A contact event is a control period in which a wall side gets touched after not being '
+        'touched. Sensor use is the fitness of the trial minus the fitness of the same trial '
+        'with the `lrf` terminal held at 0.',
+        '',
+    ]
+
+
+def _figure(summary: dict[str, Any], name: str, caption: str, prefix: str = '') -> list[str]:
+    file = summary.get('figures', {}).get(name)
+    if not file:
+        return []
+    return [f'![{caption}]({prefix}{file})', '', f'*{caption}*', '']
+
+
+def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
+    """The page of one trial."""
+    lines = [f'# {title or "Trial analysis"}', '', f'Source: {summary.get("origin", "")}', '']
+    for note in summary.get('notes', []):
+        lines.append(f'> **Note:** {note}')
+        lines.append('')
+    by_side = summary.get('wall_contacts_by_side', {})
+    rows: list[list[Any]] = [
+        ['fitness (150 = end of the corridor in 20 s)', summary.get('fitness')],
+        ['distance (cm)', summary.get('distance_cm')],
+        ['reached the end', summary.get('reached_end')],
+        ['periods (40 ms)', summary.get('periods')],
+        ['complete trial', summary.get('complete')],
+        ['wall contact events left / right / back',
+         f'{by_side.get("left")} / {by_side.get("right")} / {by_side.get("back")}'],
+        ['lateral drift (cm, + is left)', summary.get('lateral_drift_cm')],
+        ['fastest centre of mass (m/s)', summary.get('physics', {}).get('max_com_speed_m_s')],
+        ['highest centre of mass (m)', summary.get('physics', {}).get('max_com_height_m')],
+        ['believable locomotion', summary.get('physics', {}).get('plausible')],
+    ]
+    use = summary.get('sensor_use')
+    if use:
+        rows += [['fitness with lrf held at 0', use.get('ablated_fitness')],
+                 ['sensor use (fitness lost without lrf)', use.get('sensor_effect')],
+                 ['expressions use the lrf terminal', use.get('uses_lrf_terminal')],
+                 ['strategy', summary.get('strategy')]]
+    elif 'sensor_use' in summary:
+        rows.append(['sensor use', 'not measured (no genome)'])
+    if 'replayed_fitness' in summary:
+        rows.append(['fitness when the genome is replayed', summary['replayed_fitness']])
+    lines += ['## Summary', '', *_table(['', 'value'], rows), '']
+    genome = summary.get('genome')
+    if genome:
+        lrf = genome['lrf']
+        lines += ['## Genome', '',
+                  f'LRF: orientation {lrf["orientation_deg"]:g}°, range {lrf["range_cm"]:g} cm,'
+                  f' threshold {lrf["threshold_deg"]:g}°; {genome["size"]} tree nodes.', '',
+                  '```', f'horizontal: {genome["horizontal"]}',
+                  f'vertical:   {genome["vertical"]}', '```', '']
+    lines += ['## Figures', '',
+              'Instants marked (circles on the time axes, poses in the trajectory): '
+              + ', '.join(f'{t:.2f} s' for t in summary.get('instants_s', [])), '']
+    lines += _figure(summary, 'trajectory', 'Top view: centre of mass and body poses '
+                     '(paper Fig. 7a/b)')
+    lines += _figure(summary, 'snapshots', 'Rendered snapshots at the four instants '
+                     '(paper Fig. 7a)')
+    lines += _figure(summary, 'lrf', 'Readings of LRF #1, #7 and #13 (paper Fig. 7c)')
+    lines += _figure(summary, 'angles', 'Horizontal angles and per-cycle peaks of segments '
+                     '#1, #7 and #13 (paper Fig. 7d/e)')
+    lines += _figure(summary, 'gif', 'The whole trial, animated')
+    peaks = summary.get('horizontal_peaks', {})
+    if peaks:
+        lines += ['### Per-cycle peaks of the horizontal angles', '',
+                  *_table(['segment', 'joint', 'cycles', 'mean peak (deg)'],
+                          [[f'#{s}', p['joint'], p['cycles'], p['mean_peak_deg']]
+                           for s, p in peaks.items()]), '']
+    if use:
+        lines += thresholds_section()
+    lines += ['Numbers: `summary.json` in this folder.', '']
+    return '\n'.join(lines)
+
+
+def experiment_report(summary: dict[str, Any], *,
+                      best_summary: dict[str, Any] | None = None) -> str:
+    """The page of an experiment (or a single run)."""
+    lines = ['# Experiment analysis', '', f'Source: {summary.get("origin", "")}', '',
+             f'**{summary["successes"]} of {summary["runs"]} runs** reached the end of the '
+             f'corridor (rule: {summary["success_rule"]}); '
+             f'{summary["plausible_successes"]} of them by believable locomotion.', '']
+    if summary.get('trial_periods') is not None:
+        lines += [f'> **Note:** strategies were judged on shortened trials of '
+                  f'{summary["trial_periods"]} periods.', '']
+    for note in summary.get('notes', []):
+        lines += [f'> **Note:** {note}', '']
+    lines += ['## Fitness convergence (paper Fig. 5)', '',
+              f'![best fitness per generation]({summary["figures"]["convergence"]})', '']
+    lines += ['## Strategies of the best-of-run bots', '']
+    rows = [[row['run'], row.get('seed'), row['best_fitness'], row['reached'],
+             row.get('replayed_fitness'), row.get('left_contacts'), row.get('right_contacts'),
+             row.get('ablated_fitness'), row.get('sensor_effect'), row.get('label')]
+            for row in summary['per_run']]
+    lines += _table(['run', 'seed', 'best fitness', 'reached', 'replayed', 'left', 'right',
+                     'lrf at 0', 'sensor use', 'strategy'], rows)
+    lines += ['', 'Counts: ' + (', '.join(f'{label}: {count}' for label, count in
+                                          summary['strategies'].items()) or 'none'),
+              '', 'Table as CSV: [strategies.csv](strategies.csv).', '']
+    lines += thresholds_section()
+    if best_summary is not None:
+        best = summary.get('best', {})
+        lines += [f'## The best genome ({best.get("run")}, fitness '
+                  f'{_number(best.get("fitness"))}, {best.get("strategy")})', '',
+                  'Full page: [best/report.md](best/report.md).', '']
+        lines += _figure(best_summary, 'trajectory', 'Top view (paper Fig. 7a/b)', 'best/')
+        lines += _figure(best_summary, 'snapshots', 'Rendered snapshots (paper Fig. 7a)',
+                         'best/')
+        lines += _figure(best_summary, 'lrf', 'LRF readings (paper Fig. 7c)', 'best/')
+        lines += _figure(best_summary, 'angles', 'Horizontal angles and peaks (paper Fig. '
+                         '7d/e)', 'best/')
+        lines += _figure(best_summary, 'gif', 'The whole trial, animated', 'best/')
+    lines += ['Numbers: `summary.json` in this folder.', '']
+    return '\n'.join(lines)

@@ -1,0 +1,223 @@
+"""Reading what ``evolver`` wrote: a run folder or a whole experiment folder.
+
+A run folder ``run_XX/`` holds ``generations.csv`` (one row per generation, the columns of
+:data:`snakebot_ros.evolution.stats.GENERATION_COLUMNS`), ``best.json`` (the run's best genome with
+provenance) and ``config.json`` (the run's configuration, trial settings included); an
+experiment folder holds the run folders and ``experiment.json``, ``summary.csv`` and
+``summary.json``. Everything read is checked; a file that is missing or malformed is an
+:class:`AnalysisInputError` naming it.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakebot_ros.config import PhysicsConfig, RobotConfig, TrialConfig
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+
+GENERATIONS_FILE = 'generations.csv'
+BEST_FILE = 'best.json'
+RUN_CONFIG_FILE = 'config.json'
+REQUIRED_COLUMNS = ('generation', 'best')
+"""Columns without which a ``generations.csv`` cannot be drawn."""
+OPTIONAL_COLUMNS = ('mean', 'median')
+
+
+class AnalysisInputError(ValueError):
+    """Input the analysis cannot use; the message starts with the path at fault."""
+
+
+@dataclass(frozen=True)
+class RunStatistics:
+    """One run's per-generation statistics and where its best genome is."""
+
+    name: str
+    """Folder name, e.g. ``run_03``."""
+    directory: Path
+    generations: np.ndarray
+    """Generation numbers, 0 being the random initial population."""
+    best: np.ndarray
+    """Best fitness of each generation."""
+    mean: np.ndarray
+    """Mean fitness of each generation (NaN when the file has no such column)."""
+    best_genome: Path | None
+    """``best.json`` of the run, when it exists."""
+    config: dict[str, Any]
+    """The run's ``config.json`` (empty when there is none)."""
+
+    @property
+    def best_fitness(self) -> float:
+        """Best fitness of the run."""
+        return float(self.best.max())
+
+    def reached(self, success_fitness: float = REACHED_FITNESS,
+                within_generations: int | None = None) -> bool:
+        """Whether the run's best reached ``success_fitness`` (within the first generations)."""
+        mask = np.ones(self.best.shape, dtype=bool)
+        if within_generations is not None:
+            mask = self.generations < within_generations
+        return bool((self.best[mask] >= success_fitness).any())
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding='utf-8'))
+    except OSError as exc:
+        raise AnalysisInputError(f'{path}: cannot read ({exc.strerror or exc})') from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise AnalysisInputError(f'{path}: not valid JSON ({exc})') from None
+
+
+def _number(text: str | None, path: Path, line: int, column: str) -> float:
+    try:
+        value = float(text if text is not None else '')
+    except ValueError:
+        raise AnalysisInputError(f'{path} line {line}: column {column}: {text!r} is not a '
+                                 'number') from None
+    if not np.isfinite(value):
+        raise AnalysisInputError(f'{path} line {line}: column {column}: {text!r} is not finite')
+    return value
+
+
+def read_generations(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a ``generations.csv`` as arrays, checked."""
+    try:
+        with open(path, encoding='utf-8', newline='') as stream:
+            reader = csv.DictReader(stream)
+            header = reader.fieldnames or []
+            rows = list(reader)
+    except OSError as exc:
+        raise AnalysisInputError(f'{path}: cannot read ({exc.strerror or exc})') from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise AnalysisInputError(f'{path}: not a CSV table ({exc})') from None
+    missing = [name for name in REQUIRED_COLUMNS if name not in header]
+    if missing:
+        raise AnalysisInputError(f'{path}: not a generations table: column {missing[0]!r} '
+                                 'missing')
+    if not rows:
+        raise AnalysisInputError(f'{path}: no generations recorded yet')
+    columns: dict[str, list[float]] = {name: [] for name in (*REQUIRED_COLUMNS,
+                                                            *OPTIONAL_COLUMNS)}
+    for line, row in enumerate(rows, start=2):
+        for name in columns:
+            if name in header:
+                columns[name].append(_number(row.get(name), path, line, name))
+            else:
+                columns[name].append(float('nan'))
+    return {name: np.asarray(values) for name, values in columns.items()}
+
+
+def is_run_directory(path: Path) -> bool:
+    """Whether ``path`` looks like a run folder (has any of the files a run writes)."""
+    return any((path / name).exists() for name in (GENERATIONS_FILE, BEST_FILE,
+                                                   RUN_CONFIG_FILE)) or any(
+        path.glob('best_gen_*.json'))
+
+
+def run_folders(path: Path) -> list[Path]:
+    """The ``run_*`` folders of an experiment folder, in order."""
+    return sorted(p for p in path.glob('run_*') if p.is_dir())
+
+
+def load_run(directory: Path) -> RunStatistics:
+    """Read one run folder; without ``generations.csv`` it has no statistics: an error."""
+    table = directory / GENERATIONS_FILE
+    if not table.is_file():
+        raise AnalysisInputError(f'{directory}: run folder without statistics '
+                                 f'({GENERATIONS_FILE} missing)')
+    columns = read_generations(table)
+    config_path = directory / RUN_CONFIG_FILE
+    config = _read_json(config_path) if config_path.is_file() else {}
+    if not isinstance(config, dict):
+        raise AnalysisInputError(f'{config_path}: expected a JSON object')
+    best = directory / BEST_FILE
+    return RunStatistics(name=directory.name, directory=directory,
+                         generations=columns['generation'].astype(int), best=columns['best'],
+                         mean=columns['mean'], best_genome=best if best.is_file() else None,
+                         config=config)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The runs of an experiment folder (or of a single run folder) that have statistics."""
+
+    directory: Path
+    runs: tuple[RunStatistics, ...]
+    skipped: tuple[str, ...]
+    """Run folders left out, each with the reason (a run that has not written statistics)."""
+    success_fitness: float
+    success_generations: int | None
+    summary: dict[str, Any]
+    """``summary.json`` when the experiment has finished, else empty."""
+
+
+def _success_rule(config: dict[str, Any]) -> tuple[float, int | None]:
+    inner = config.get('config', config)
+    if not isinstance(inner, dict):
+        return REACHED_FITNESS, None
+    fitness_value = inner.get('success_fitness', REACHED_FITNESS)
+    generations = inner.get('success_generations')
+    return (float(fitness_value) if isinstance(fitness_value, (int, float)) else REACHED_FITNESS,
+            int(generations) if isinstance(generations, int) else None)
+
+
+def load_experiment(directory: Path) -> Experiment:
+    """Read a run folder (one run) or an experiment folder (its ``run_*`` folders).
+
+    In an experiment still running, a run folder without statistics yet is skipped and listed
+    in :attr:`Experiment.skipped`; an experiment none of whose runs has statistics is an error.
+    """
+    folders = run_folders(directory)
+    if not folders:
+        single = load_run(directory)
+        fitness_value, generations = _success_rule(single.config)
+        return Experiment(directory, (single,), (), fitness_value, generations, {})
+    runs: list[RunStatistics] = []
+    skipped: list[str] = []
+    for folder in folders:
+        try:
+            runs.append(load_run(folder))
+        except AnalysisInputError as error:
+            skipped.append(f'{folder.name}: {str(error).removeprefix(str(folder) + ": ")}')
+    if not runs:
+        raise AnalysisInputError(f'{directory}: no run folder has statistics yet '
+                                 f'({"; ".join(skipped)})')
+    record_path = directory / 'experiment.json'
+    record = _read_json(record_path) if record_path.is_file() else runs[0].config
+    fitness_value, generations = _success_rule(record if isinstance(record, dict) else {})
+    summary_path = directory / 'summary.json'
+    summary = _read_json(summary_path) if summary_path.is_file() else {}
+    return Experiment(directory, tuple(runs), tuple(skipped), fitness_value, generations,
+                      summary if isinstance(summary, dict) else {})
+
+
+def _known(cls: type, data: Any) -> dict[str, Any]:
+    names = {f.name for f in dataclasses.fields(cls)}
+    return {key: value for key, value in (data or {}).items() if key in names}
+
+
+def trial_config(run: RunStatistics) -> TrialConfig:
+    """The trial settings a run evaluated its genomes with (defaults where none are stored).
+
+    Re-simulating a best genome with these settings reproduces the fitness the run recorded,
+    because trials are deterministic.
+    """
+    inner = run.config.get('config', {})
+    trial = inner.get('trial') if isinstance(inner, dict) else None
+    if not isinstance(trial, dict):
+        return TrialConfig()
+    try:
+        robot = RobotConfig(**_known(RobotConfig, trial.get('robot')))
+        physics = PhysicsConfig(**_known(PhysicsConfig, trial.get('physics')))
+        plain = {key: value for key, value in _known(TrialConfig, trial).items()
+                 if key not in ('robot', 'physics')}
+        return TrialConfig(robot=robot, physics=physics, **plain)
+    except TypeError as exc:
+        raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: trial settings unusable '
+                                 f'({exc})') from None

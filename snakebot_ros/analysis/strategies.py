@@ -1,0 +1,142 @@
+"""The behavioural strategies of best-of-run bots, as in the paper's section 3.
+
+For each genome: count its wall contacts per side, measure its sensor use by ablation (the same
+trial again with the ``lrf`` terminal held at 0; the fitness change is the sensors' worth), and
+label it with :func:`classify`. The thresholds are module constants, documented where they are
+defined, so that a reader can check a label by hand from the table.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from snakebot_ros.analysis.metrics import physics_checks
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.gp.tree import uses
+from snakebot_ros.physics.engine import PhysicsEngine
+from snakebot_ros.scene import Scene, load_scene
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+from snakebot_ros.sim.trial import TrialResult, run_trial
+
+NOT_REACHED = 'did not reach the end'
+LEFT_WALL = 'bumps the left wall'
+EITHER_WALL = 'bumps either wall'
+CONTACTLESS_SENSING = 'contactless wall following (uses its sensors)'
+CONTACTLESS_OPEN_LOOP = 'contactless, open loop (sensors unused)'
+"""Not one of the paper's strategies: a bot that clears the corridor without touching it and
+without using its sensors. The paper saw none; if evolution finds one, it is named, not forced
+into one of the other labels."""
+IMPLAUSIBLE = 'physics exploit (implausible motion)'
+"""Not a strategy: the trial fails :func:`~snakebot_ros.analysis.metrics.physics_checks` (the
+bot was flung faster than its servos can move it, rose above the walls, or passed through one),
+so its fitness measures a solver explosion, whatever its value."""
+LABELS = (IMPLAUSIBLE, NOT_REACHED, LEFT_WALL, EITHER_WALL, CONTACTLESS_SENSING,
+          CONTACTLESS_OPEN_LOOP)
+
+CONTACTLESS_MAX_EVENTS = 1
+"""Most side-wall contact events (left + right onsets) a "contactless" bot may have in a trial.
+One, not zero: the bot starts between the first pair of walls, exactly its own length apart, and
+a single graze there or at the corridor's exit is not what the paper's wall-bumping strategies
+describe (repeated bumps along the way)."""
+LEFT_SHARE_MIN = 0.8
+"""Least share of the side-wall contact events that must be on the left for "bumps the left
+wall": the paper's bot "keeps close and occasionally bumps from the left side wall"; a stray
+touch on the right (at most one in five) does not make it a bot that bumps either wall."""
+SENSOR_USE_MIN_DROP = 10.0
+"""Least fitness lost when the ``lrf`` terminal is held at 0 for a bot to count as using its
+sensors. Ten points is 6.7 % of the corridor (about 32 cm of 4.83 m): above the few points by
+which a trial's fitness moves under changes that do not alter the controller at all (integration
+settings, ``benchmarks/physics_convergence.py``), so a chaotic ripple is not read as sensing,
+yet far below what steering away from a wall is worth to a bot that needs it."""
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """One genome's wall contacts, sensor use and label."""
+
+    fitness: float
+    """Fitness of the intact trial."""
+    ablated_fitness: float
+    """Fitness of the same trial with the ``lrf`` terminal held at 0."""
+    left_contacts: int
+    """Contact events with the left wall (+Y) in the intact trial."""
+    right_contacts: int
+    """Contact events with the right wall (-Y)."""
+    uses_lrf_terminal: bool
+    """Whether either expression contains ``lrf`` at all."""
+    reached_end: bool
+    blew_up: bool
+    label: str
+    implausible: tuple[str, ...] = ()
+    """Why the intact trial is not believable locomotion (empty: it is)."""
+
+    @property
+    def sensor_effect(self) -> float:
+        """Fitness the sensors are worth: intact minus ablated (negative: they hurt)."""
+        return self.fitness - self.ablated_fitness
+
+    @property
+    def uses_sensors(self) -> bool:
+        """Whether ablation costs at least :data:`SENSOR_USE_MIN_DROP`."""
+        return self.sensor_effect >= SENSOR_USE_MIN_DROP
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form, with the derived figures."""
+        data: dict[str, object] = asdict(self)
+        data['sensor_effect'] = self.sensor_effect
+        data['uses_sensors'] = self.uses_sensors
+        return data
+
+
+def classify(*, fitness: float, ablated_fitness: float, left_contacts: int,
+             right_contacts: int, blew_up: bool = False, plausible: bool = True) -> str:
+    """The strategy label of a bot, from its numbers alone.
+
+    In order: a trial that is not believable locomotion is a "physics exploit"; a bot below 150
+    (or whose physics blew up) "did not reach the end"; a bot with at most
+    :data:`CONTACTLESS_MAX_EVENTS` side-wall contacts is contactless, and "uses its sensors"
+    when ablation costs it at least :data:`SENSOR_USE_MIN_DROP`; a bot with at least
+    :data:`LEFT_SHARE_MIN` of its contacts on the left "bumps the left wall"; any other
+    "bumps either wall".
+    """
+    if not plausible:
+        return IMPLAUSIBLE
+    if blew_up or fitness < REACHED_FITNESS:
+        return NOT_REACHED
+    side_contacts = left_contacts + right_contacts
+    if side_contacts <= CONTACTLESS_MAX_EVENTS:
+        if fitness - ablated_fitness >= SENSOR_USE_MIN_DROP:
+            return CONTACTLESS_SENSING
+        return CONTACTLESS_OPEN_LOOP
+    if left_contacts >= LEFT_SHARE_MIN * side_contacts:
+        return LEFT_WALL
+    return EITHER_WALL
+
+
+def assess(genome: Genome, config: TrialConfig, *, scene: Scene | None = None,
+           engine: PhysicsEngine | None = None,
+           intact: TrialResult | None = None) -> tuple[Strategy, TrialResult, TrialResult]:
+    """Simulate ``genome`` intact (unless ``intact`` is given) and with ``lrf`` held at 0.
+
+    Returns the strategy and both trial results, so that the intact trial's trace can be drawn
+    without simulating it again.
+    """
+    if scene is None:
+        scene = load_scene(config.scene, length_m=config.robot.length_m)
+    if intact is None:
+        intact = run_trial(genome, config, engine=engine, scene=scene)
+    ablated = run_trial(genome, config, engine=engine, scene=scene, ablate_lrf=True)
+    left, right = intact.wall_contacts.get('left', 0), intact.wall_contacts.get('right', 0)
+    reasons: list[str] = []
+    if intact.trace is not None and len(intact.trace.time_s):
+        reasons = physics_checks(intact.trace, scene, period_s=config.period_s)['reasons']
+    label = classify(fitness=intact.fitness, ablated_fitness=ablated.fitness,
+                     left_contacts=left, right_contacts=right, blew_up=intact.blew_up,
+                     plausible=not reasons)
+    strategy = Strategy(fitness=intact.fitness, ablated_fitness=ablated.fitness,
+                        left_contacts=left, right_contacts=right,
+                        uses_lrf_terminal=uses(genome.horizontal, 'lrf')
+                        or uses(genome.vertical, 'lrf'),
+                        reached_end=intact.reached_end, blew_up=intact.blew_up, label=label,
+                        implausible=tuple(reasons))
+    return strategy, intact, ablated

@@ -1,0 +1,130 @@
+"""``analyze``: figures, strategies and a report of a recorded trial, a genome or a run.
+
+``analyze BAG_DIR`` analyses a recorded trial (a cut-off one as far as it goes);
+``analyze RUN_DIR`` or ``analyze EXPERIMENT_DIR`` the statistics and best-of-run genomes of an
+evolution; ``analyze --genome G.json`` a genome, simulated now. Everything lands in ``--out``:
+PNG figures, rendered snapshots, an animated GIF, ``summary.json`` and ``report.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from snakebot_ros.cli.common import UsageError, run_cli
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome, load_genome
+
+PROG = 'analyze'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options of ``analyze``."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Plot and summarise a recorded trial (bag), an evolution run or '
+                               'experiment, or a genome (simulated).')
+    parser.add_argument('path', nargs='?', metavar='BAG_DIR|RUN_DIR|EXPERIMENT_DIR',
+                        help='a rosbag2 trial bag, a run folder or an experiment folder')
+    parser.add_argument('--genome', metavar='G.json',
+                        help='simulate this genome and analyse the trial; with a bag, the '
+                             'genome for the sensor-use ablation when the bag lacks it')
+    parser.add_argument('--out', metavar='DIR',
+                        help='output folder (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
+                             'analysis_GENOME for --genome)')
+    parser.add_argument('--scene', default=None,
+                        help="scene of a simulated trial ('corridor' by default, 'open', or a "
+                             "file), or of a bag whose scene is not built in")
+    parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
+                        help='length of simulated trials (default: 20 s, or what the run used)')
+    parser.add_argument('--no-render', action='store_true',
+                        help='skip the rendered snapshots and the GIF')
+    parser.add_argument('--no-ablation', action='store_true',
+                        help='skip the sensor-use ablation of a single trial')
+    parser.add_argument('--gif-every', type=int, default=4, metavar='N',
+                        help='one GIF frame every N control periods (default 4)')
+    return parser
+
+
+def _periods(duration: float | None, period_s: float) -> int | None:
+    if duration is None:
+        return None
+    if not 0 < duration <= 3600:
+        raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {duration}')
+    return max(2, round(duration / period_s))
+
+
+def _print_trial(summary: dict[str, Any], out: Path) -> None:
+    by_side = summary['wall_contacts_by_side']
+    line = (f'fitness {summary["fitness"]:.2f}, distance {summary["distance_cm"]:.1f} cm, '
+            f'reached end {"yes" if summary["reached_end"] else "no"}, wall contacts left '
+            f'{by_side["left"]} right {by_side["right"]}')
+    use = summary.get('sensor_use')
+    if use:
+        line += (f', lrf held at 0: {use["ablated_fitness"]:.2f} ({summary["strategy"]})')
+    print(line)
+    for note in summary.get('notes', []):
+        print(f'note: {note}')
+    print(f'report: {out / "report.md"}')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``analyze`` executable."""
+    args = build_parser().parse_args(argv)
+
+    def body() -> int:
+        # Imported here so that ``analyze --help`` stays quick (matplotlib, PyBullet, rosbags).
+        from snakebot_ros.analysis import inputs, pipeline
+        from snakebot_ros.analysis.runs import AnalysisInputError, load_experiment
+
+        if args.gif_every < 1:
+            raise UsageError(f'--gif-every: expected a positive number, got {args.gif_every}')
+        options = pipeline.Options(render=not args.no_render, gif_every=args.gif_every,
+                                   ablate=not args.no_ablation)
+        defaults = TrialConfig()
+        periods = _periods(args.duration, defaults.period_s)
+        genome: Genome | None = None
+        if args.genome is not None:
+            genome = load_genome(args.genome, max_range_cm=defaults.robot.length_m * 100)
+        try:
+            if args.path is None:
+                if genome is None:
+                    raise UsageError('give a BAG_DIR, RUN_DIR or EXPERIMENT_DIR, or --genome '
+                                     'G.json')
+                config = replace(defaults, scene=args.scene or defaults.scene,
+                                 periods=periods or defaults.periods)
+                out = Path(args.out or f'analysis_{Path(args.genome).stem}')
+                source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
+                _print_trial(pipeline.analyze_trial(source, out, options), out)
+                return 0
+            path = Path(args.path)
+            kind = inputs.detect(path)
+            if kind == 'bag':
+                if periods is not None:
+                    raise UsageError('--duration: a bag is analysed as recorded')
+                out = Path(args.out or f'{path.as_posix().rstrip("/")}_analysis')
+                source = inputs.load_bag(path, scene_arg=args.scene, genome=genome)
+                _print_trial(pipeline.analyze_trial(source, out, options), out)
+                return 0
+            if genome is not None or args.scene is not None:
+                raise UsageError(f'{path}: --genome and --scene apply to a bag or a simulated '
+                                 'trial; a run is replayed with its own settings')
+            out = Path(args.out) if args.out else path / 'analysis'
+            summary = pipeline.analyze_experiment(load_experiment(path), out, options,
+                                                  periods=periods)
+        except AnalysisInputError as error:
+            raise UsageError(str(error)) from None
+        print(f'{summary["successes"]} of {summary["runs"]} runs reached the end; '
+              'strategies: ' + (', '.join(f'{label} {count}' for label, count in
+                                          summary['strategies'].items()) or 'none'))
+        for note in summary['notes']:
+            print(f'note: {note}')
+        print(f'report: {out / "report.md"}')
+        return 0
+
+    return run_cli(PROG, body)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
