@@ -1,0 +1,284 @@
+"""``analyze`` end to end: bags written here (short trials), run and experiment folders, a
+genome, a cut-off bag, and every kind of bad input (one line naming the path, exit 2)."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib import image as mpimg
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+from snakebot_ros import bags
+from snakebot_ros.cli.analyze import main
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import load_genome, save_genome
+from snakebot_ros.sim.trial import TrialResult, run_trial
+from tests.conftest import GENOMES, ROBOT
+
+PERIODS = 60
+CONFIG = TrialConfig(periods=PERIODS)
+TRIAL_FILES = ('trajectory.png', 'lrf.png', 'angles.png', 'snapshots.png', 'trial.gif',
+               'summary.json', 'report.md')
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, TrialResult]:
+    genome = load_genome(GENOMES / 'sidewinder.json')
+    result = run_trial(genome, CONFIG)
+    bag = tmp_path_factory.mktemp('bags') / 'trial'
+    bags.write_trial_bag(bag, result, genome=genome, config=CONFIG)
+    return bag, result
+
+
+def _cut_off(source: Path, target: Path, periods: int) -> None:
+    """A copy of ``source`` holding its first periods and no summary: a recording stopped."""
+    store = bags.typestore()
+    end_ns = periods * CONFIG.period_ns
+    with Reader(source) as reader, Writer(target, version=bags.BAG_VERSION,
+                                          storage_plugin=StoragePlugin.MCAP) as writer:
+        made = {}
+        for connection in reader.connections:
+            if connection.topic != bags.SUMMARY_TOPIC:
+                made[connection.id] = writer.add_connection(connection.topic,
+                                                            connection.msgtype,
+                                                            typestore=store)
+        for connection, time_ns, raw in reader.messages():
+            if connection.id in made and time_ns < end_ns:
+                writer.write(made[connection.id], time_ns, raw)
+
+
+def _analyze(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as stop:
+        code = int(stop.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], names: str,
+           *words: str) -> None:
+    code, _, err = _analyze(argv, capsys)
+    lines = [line for line in err.splitlines() if line.startswith('analyze:')]
+    assert code == 2, err
+    assert len(lines) == 1 and names in lines[0], err
+    for word in words:
+        assert word in lines[0], err
+
+
+def _image(png: Path) -> None:
+    assert png.stat().st_size > 8000
+    pixels = mpimg.imread(png)[:, :, :3]
+    assert pixels.std() > 0.02
+
+
+def test_bag_gives_every_figure_and_the_trace_numbers(
+        recorded: tuple[Path, TrialResult], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    bag, result = recorded
+    out = tmp_path / 'out'
+    code, printed, _ = _analyze([str(bag), '--out', str(out), '--gif-every', '10'], capsys)
+    assert code == 0 and 'report:' in printed
+    for name in TRIAL_FILES:
+        assert (out / name).stat().st_size > 500, name
+    for name in TRIAL_FILES[:4]:
+        _image(out / name)
+    summary = json.loads((out / 'summary.json').read_text())
+    trace = result.trace
+    assert trace is not None
+    # The numbers come from the recorded trace and equal the trial's own.
+    dx = trace.com[-1, 0] - trace.com[0, 0]
+    assert summary['fitness'] == pytest.approx(150 * dx / (7 * ROBOT.length_m), abs=1e-9)
+    assert summary['fitness'] == pytest.approx(result.fitness, abs=1e-9)
+    assert summary['distance_cm'] == pytest.approx(result.distance_cm, abs=1e-9)
+    assert summary['reached_end'] == result.reached_end
+    assert summary['wall_contacts_by_side'] == result.wall_contacts
+    assert summary['periods'] == PERIODS and summary['complete'] is True
+    # Sensor use: the sidewinder never reads lrf, so ablation changes nothing.
+    assert summary['sensor_use']['uses_lrf_terminal'] is False
+    assert summary['sensor_use']['sensor_effect'] == 0.0
+    assert summary['replay_matches'] is True
+    assert summary['strategy'] == 'did not reach the end'
+    report = (out / 'report.md').read_text()
+    for name in TRIAL_FILES[:5]:
+        assert f']({name})' in report
+
+
+def test_cut_off_bag_is_analysed_as_far_as_it_goes(
+        recorded: tuple[Path, TrialResult], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    bag, result = recorded
+    partial = tmp_path / 'partial'
+    _cut_off(bag, partial, 40)
+    out = tmp_path / 'out'
+    code, printed, _ = _analyze([str(partial), '--out', str(out), '--no-render'], capsys)
+    assert code == 0
+    assert 'partial bag' in printed
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['complete'] is False
+    # 40 steps recorded: 39 whole periods, closed by the 40th step's centre of mass.
+    assert summary['periods'] == 39
+    trace = result.trace
+    assert trace is not None
+    dx = trace.com[39, 0] - trace.com[0, 0]
+    assert summary['fitness'] == pytest.approx(150 * dx / (7 * ROBOT.length_m), abs=1e-9)
+    assert summary['sensor_use'] is None  # the genome was in the missing summary
+    assert any('partial bag' in note for note in summary['notes'])
+    for name in ('trajectory.png', 'lrf.png', 'angles.png'):
+        _image(out / name)
+
+
+def test_genome_is_simulated_and_analysed(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'g'
+    genome = GENOMES / 'sidewinder.json'
+    code, _, _ = _analyze(['--genome', str(genome), '--duration', '2', '--no-render',
+                           '--out', str(out)], capsys)
+    assert code == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    direct = run_trial(load_genome(genome), TrialConfig(periods=50))
+    assert summary['periods'] == 50
+    assert summary['fitness'] == pytest.approx(direct.fitness, abs=1e-9)
+    assert summary['sensor_use']['ablated_fitness'] == pytest.approx(direct.fitness)
+
+
+def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
+                genome: bool = True) -> None:
+    directory.mkdir(parents=True)
+    with open(directory / 'generations.csv', 'w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(['generation', 'best', 'mean', 'median', 'best_size', 'evaluations',
+                         'seconds', 'blew_up', 'failed'])
+        for g, value in enumerate(best):
+            writer.writerow([g, f'{value:.6f}', f'{value / 3:.6f}', f'{value / 4:.6f}', 20, 8,
+                             '1.000', 0, 0])
+    trial = {'period_s': 0.04, 'periods': periods, 'scene': 'corridor'}
+    (directory / 'config.json').write_text(json.dumps(
+        {'run': seed, 'seed': seed, 'config': {'success_fitness': 150.0,
+                                               'success_generations': 40, 'trial': trial}}))
+    if genome:
+        save_genome(load_genome(GENOMES / 'sidewinder.json'), directory / 'best.json')
+
+
+def test_experiment_convergence_successes_and_strategies(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = tmp_path / 'exp'
+    _run_folder(experiment / 'run_00', [10.0, 80.0, 151.0], periods=30, seed=0)
+    _run_folder(experiment / 'run_01', [5.0, 20.0, 30.0, 40.0], periods=30, seed=1)
+    (experiment / 'run_02').mkdir()
+    (experiment / 'run_02' / 'config.json').write_text('{}')  # started, no statistics yet
+    out = tmp_path / 'out'
+    code, printed, _ = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
+    assert code == 0, printed
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['runs'] == 2 and summary['successes'] == 1
+    assert any(note.startswith('run_02') for note in summary['notes'])
+    rows = {row['run']: row for row in summary['per_run']}
+    assert rows['run_00']['best_fitness'] == 151.0 and rows['run_00']['reached'] is True
+    assert rows['run_01']['reached'] is False
+    # The best genomes are replayed with the run's 30-period trials.
+    direct = run_trial(load_genome(GENOMES / 'sidewinder.json'), TrialConfig(periods=30))
+    assert rows['run_00']['replayed_fitness'] == pytest.approx(direct.fitness, abs=1e-9)
+    assert rows['run_00']['label'] == 'did not reach the end'
+    _image(out / 'convergence.png')
+    assert (out / 'strategies.csv').read_text().count('\n') == 3
+    assert (out / 'best' / 'report.md').is_file() and (out / 'best' / 'trajectory.png').is_file()
+    report = (out / 'report.md').read_text()
+    assert '](convergence.png)' in report and '1 of 2 runs' in report
+    assert '](best/trajectory.png)' in report
+
+    # A single run folder is analysed the same way.
+    single = tmp_path / 'single'
+    code, _, _ = _analyze([str(experiment / 'run_01'), '--out', str(single), '--no-render'],
+                          capsys)
+    assert code == 0
+    assert json.loads((single / 'summary.json').read_text())['successes'] == 0
+
+
+def _empty_bag(path: Path) -> None:
+    with Writer(path, version=bags.BAG_VERSION, storage_plugin=StoragePlugin.MCAP):
+        pass
+
+
+def _foreign_bag(path: Path) -> None:
+    store = bags.typestore()
+    with Writer(path, version=bags.BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as writer:
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=store)
+        message = store.types['std_msgs/msg/String'](data='hello')
+        writer.write(chatter, 0, store.serialize_cdr(message, 'std_msgs/msg/String'))
+
+
+def test_bad_bags_exit_2_naming_the_path(recorded: tuple[Path, TrialResult], tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    bag, _ = recorded
+    missing = tmp_path / 'nothing'
+    _fails([str(missing)], capsys, str(missing), 'no such')
+    empty_dir = tmp_path / 'empty_dir'
+    empty_dir.mkdir()
+    _fails([str(empty_dir)], capsys, str(empty_dir), 'empty')
+    empty_bag = tmp_path / 'empty_bag'
+    _empty_bag(empty_bag)
+    _fails([str(empty_bag)], capsys, str(empty_bag), 'empty')
+    zero = tmp_path / 'zero_bytes'
+    shutil.copytree(bag, zero)
+    for mcap in zero.glob('*.mcap'):
+        mcap.write_bytes(b'')
+    _fails([str(zero)], capsys, str(zero))
+    truncated = tmp_path / 'truncated'
+    shutil.copytree(bag, truncated)
+    for mcap in truncated.glob('*.mcap'):
+        mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])
+    _fails([str(truncated)], capsys, str(truncated), 'cannot read')
+    foreign = tmp_path / 'foreign'
+    _foreign_bag(foreign)
+    _fails([str(foreign)], capsys, str(foreign), 'not a recorded')
+    mcap_file = next(bag.glob('*.mcap'))
+    _fails([str(mcap_file)], capsys, str(mcap_file), 'directory')
+
+
+def test_bad_run_folders_exit_2_naming_the_path(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    bare = tmp_path / 'run_bare'
+    bare.mkdir()
+    (bare / 'config.json').write_text('{}')
+    save_genome(load_genome(GENOMES / 'sidewinder.json'), bare / 'best.json')
+    _fails([str(bare)], capsys, str(bare), 'without statistics')
+    header_only = tmp_path / 'run_header'
+    _run_folder(header_only, [], periods=10, seed=0)
+    _fails([str(header_only)], capsys, str(header_only / 'generations.csv'), 'no generations')
+    garbled = tmp_path / 'run_garbled'
+    _run_folder(garbled, [1.0, 2.0], periods=10, seed=0)
+    text = (garbled / 'generations.csv').read_text().replace('2.000000', 'two', 1)
+    (garbled / 'generations.csv').write_text(text)
+    _fails([str(garbled)], capsys, str(garbled / 'generations.csv'), 'line 3')
+    experiment = tmp_path / 'exp'
+    (experiment / 'run_00').mkdir(parents=True)
+    (experiment / 'run_00' / 'config.json').write_text('{}')
+    _fails([str(experiment)], capsys, str(experiment), 'no run folder has statistics')
+    stranger = tmp_path / 'stranger'
+    stranger.mkdir()
+    (stranger / 'notes.txt').write_text('hello')
+    _fails([str(stranger)], capsys, str(stranger), 'neither')
+    _fails([], capsys, 'BAG_DIR')
+
+
+def test_report_lists_gif_frames(recorded: tuple[Path, TrialResult], tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    # The GIF plays the whole recorded trial: one frame every --gif-every periods.
+    from PIL import Image
+
+    bag, _ = recorded
+    out = tmp_path / 'gif'
+    code, _, _ = _analyze([str(bag), '--out', str(out), '--no-ablation', '--gif-every', '12'],
+                          capsys)
+    assert code == 0
+    with Image.open(out / 'trial.gif') as animation:
+        assert animation.n_frames == math.ceil(PERIODS / 12)
+        assert animation.size == (320, 240)
+        assert np.asarray(animation.convert('RGB')).std() > 5
+    assert 'sensor_use' not in json.loads((out / 'summary.json').read_text())
