@@ -100,15 +100,18 @@ def test_blow_up_scores_zero_and_says_so(sidewinder: Genome) -> None:
 def test_same_genome_twice_gives_identical_traces(sidewinder: Genome) -> None:
     config = replace(TrialConfig(scene='corridor'), periods=100)
     first = run_trial(sidewinder, config)
-    # The second run reuses a client that has already simulated another trial.
+    # A reused client: after a trial in another scene (a full rebuild), and again in the same
+    # scene (restored from the engine's snapshot).
     with PyBulletEngine() as engine:
         run_trial(sidewinder, replace(config, scene='open'), engine=engine)
         second = run_trial(sidewinder, config, engine=engine)
-    assert first.trace is not None and second.trace is not None
-    for name in ('com', 'positions', 'joint_angles', 'commands', 'raw_lrf', 'held_lrf',
-                 'fired', 'contacts'):
-        assert np.array_equal(getattr(first.trace, name), getattr(second.trace, name)), name
-    assert first.fitness == second.fitness
+        third = run_trial(sidewinder, config, engine=engine)
+    for other in (second, third):
+        assert first.trace is not None and other.trace is not None
+        for name in ('com', 'positions', 'joint_angles', 'commands', 'raw_lrf', 'held_lrf',
+                     'fired', 'contacts'):
+            assert np.array_equal(getattr(first.trace, name), getattr(other.trace, name)), name
+        assert first.fitness == other.fitness
 
 
 def test_trace_has_every_period(sidewinder: Genome) -> None:

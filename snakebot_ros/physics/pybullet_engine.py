@@ -31,22 +31,6 @@ GLOBAL_CFM = 1e-6
 """A little constraint-force mixing keeps the direct solver's matrices well conditioned."""
 
 
-def quaternions_to_matrices(quats: np.ndarray) -> np.ndarray:
-    """Turn (n, 4) PyBullet quaternions (x, y, z, w) into (n, 3, 3) rotation matrices."""
-    x, y, z, w = quats.T
-    out = np.empty((len(quats), 3, 3))
-    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    out[:, 0, 1] = 2 * (x * y - z * w)
-    out[:, 0, 2] = 2 * (x * z + y * w)
-    out[:, 1, 0] = 2 * (x * y + z * w)
-    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    out[:, 1, 2] = 2 * (y * z - x * w)
-    out[:, 2, 0] = 2 * (x * z - y * w)
-    out[:, 2, 1] = 2 * (y * z + x * w)
-    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
-
-
 def rest_positions(robot: RobotConfig) -> np.ndarray:
     """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0."""
     n = robot.n_segments
@@ -69,7 +53,12 @@ class PyBulletEngine:
     # -- building -------------------------------------------------------------------------------
     def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
               period_s: float) -> None:
-        """Reset the client and create ground, walls and the robot at rest (deterministic)."""
+        """Reset the client and create ground, walls and the robot at rest.
+
+        A full reset every time: PyBullet's saveState/restoreState snapshot was tried and does
+        not reproduce a fresh build bit for bit (solver caches survive it), so trials would
+        depend on what the client simulated before.
+        """
         c = self._client
         pb.resetSimulation(physicsClientId=c)
         # Bullet multiplies the two bodies' coefficients; sqrt on every body gives mu for
@@ -93,12 +82,18 @@ class PyBulletEngine:
         ground = pb.createMultiBody(0, plane, physicsClientId=c)
         pb.changeDynamics(ground, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
         self._wall_side = {}
-        for box in scene.boxes:
-            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=box.half_extents_m,
-                                            physicsClientId=c)
-            body = pb.createMultiBody(0, shape, basePosition=box.centre_m, physicsClientId=c)
+        # One static body per wall side, its boxes one compound shape: fewer bodies to build
+        # and a contact query per side instead of per box.
+        for side in SIDES:
+            boxes = [box for box in scene.boxes if box.side == side]
+            if not boxes:
+                continue
+            shape = pb.createCollisionShapeArray(
+                [pb.GEOM_BOX] * len(boxes), halfExtents=[b.half_extents_m for b in boxes],
+                collisionFramePositions=[b.centre_m for b in boxes], physicsClientId=c)
+            body = pb.createMultiBody(0, shape, physicsClientId=c)
             pb.changeDynamics(body, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
-            self._wall_side[body] = SIDES.index(box.side)
+            self._wall_side[body] = SIDES.index(side)
         self._build_robot(robot, mu)
         self._motor_force = robot.max_torque_nm
         self._max_speed = robot.max_speed_rad_s
@@ -140,6 +135,7 @@ class PyBulletEngine:
         body = self._robot_id
         self._n_segments = n
         self._sphere_links = [-1] + [2 * i - 1 for i in range(1, n)]
+        self._segment_of_link = {link: k for k, link in enumerate(self._sphere_links)}
         self._joints = list(range(0, count, 2)) + list(range(1, count, 2))
         for link in range(-1, count):
             pb.changeDynamics(body, link, lateralFriction=mu, restitution=0.0,
@@ -176,18 +172,21 @@ class PyBulletEngine:
         base_pos, base_quat = pb.getBasePositionAndOrientation(body, physicsClientId=c)
         links = pb.getLinkStates(body, self._sphere_links[1:], physicsClientId=c)
         positions = np.array([base_pos] + [s[0] for s in links])
-        quats = np.array([base_quat] + [s[1] for s in links])
+        matrix = pb.getMatrixFromQuaternion
+        rotations = np.array([matrix(base_quat)] + [matrix(s[1]) for s in links])
         joints = pb.getJointStates(body, self._joints, physicsClientId=c)
         angles = np.array([j[0] for j in joints])
         speeds = np.array([j[1] for j in joints])
-        return BodyState(positions=positions, rotations=quaternions_to_matrices(quats),
+        return BodyState(positions=positions, rotations=rotations.reshape(-1, 3, 3),
                          joint_angles=angles, joint_velocities=speeds)
 
     def cast_rays(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Batch ray test against everything in the world."""
         results = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self._client)
-        hit = np.array([r[0] >= 0 for r in results])
-        fractions = np.array([r[2] if r[0] >= 0 else 1.0 for r in results])
+        # (object id, hit fraction) per ray; the id is -1 where nothing was hit.
+        table = np.array([(r[0], r[2]) for r in results])
+        hit = table[:, 0] >= 0
+        fractions = np.where(hit, table[:, 1], 1.0)
         return RayHits(fractions=fractions, hit=hit)
 
     def wall_contacts(self) -> np.ndarray:
@@ -195,10 +194,10 @@ class PyBulletEngine:
         out = np.zeros((self._n_segments, len(SIDES)), dtype=bool)
         if not self._wall_side:
             return out
-        segment_of = {link: k for k, link in enumerate(self._sphere_links)}
-        for point in pb.getContactPoints(bodyA=self._robot_id, physicsClientId=self._client):
-            side = self._wall_side.get(point[2])
-            if side is not None:
+        segment_of = self._segment_of_link
+        for body, side in self._wall_side.items():
+            for point in pb.getContactPoints(bodyA=self._robot_id, bodyB=body,
+                                             physicsClientId=self._client):
                 out[segment_of[point[3]], side] = True
         return out
 

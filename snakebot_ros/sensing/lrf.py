@@ -115,5 +115,5 @@ class SampleAndHold:
 def proximity(held_m: np.ndarray, range_m: float) -> np.ndarray:
     """The ``lrf`` terminal: ``1 - d / range`` in [0, 1] for a held reading d, 0 for nothing."""
     held = np.asarray(held_m, dtype=float)
-    seen = np.isfinite(held) & (held <= range_m)
-    return np.where(seen, np.clip(1.0 - np.where(seen, held, 0.0) / range_m, 0.0, 1.0), 0.0)
+    # Held readings are gated distances in [0, range] or inf; inf (and NaN) fail the test.
+    return np.where(held <= range_m, 1.0 - np.fmax(held, 0.0) / range_m, 0.0)

@@ -106,6 +106,9 @@ def contact_events(contacts: np.ndarray) -> dict[str, int]:
 
 
 def _blow_up(positions: np.ndarray) -> str:
+    # Two reductions on the hot path; NaN fails the comparisons too.
+    if np.abs(positions).max() <= MAX_EXCURSION_M and positions[:, 2].min() >= -1.0:
+        return ''
     if not np.isfinite(positions).all():
         return 'non-finite segment position'
     if np.abs(positions[:, :2]).max() > MAX_EXCURSION_M or positions[:, 2].min() < -1.0:
@@ -155,7 +158,6 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         contacts=np.zeros((periods, n, len(SIDES)), dtype=bool))
     zeros = np.zeros(nj)
     state = engine.read_state()
-    trace.com[0] = state.positions.mean(axis=0)
     reason = ''
     k = 0
     for k in range(periods):
@@ -164,12 +166,11 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
         fired = sampler.update(raw, state.joint_angles[:nj])
         lrf = zeros if ablate_lrf else proximity(sampler.held_m, mounting.range_m)[1:]
-        horizontal, vertical = program.commands(k, lrf)
-        command = np.concatenate([horizontal, vertical])
+        command = trace.commands[k]
+        command[:nj], command[nj:] = program.commands(k, lrf)
         engine.apply_commands(command)
         trace.positions[k] = state.positions
         trace.joint_angles[k] = state.joint_angles
-        trace.commands[k] = command
         trace.raw_lrf[k] = raw
         trace.held_lrf[k] = sampler.held_m
         trace.fired[k] = fired
@@ -179,8 +180,10 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         reason = _blow_up(state.positions)
         if reason:
             break
-        trace.com[k + 1] = state.positions.mean(axis=0)
     done = k + 1
+    # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
+    trace.com[:periods] = trace.positions.mean(axis=1)
+    trace.com[done] = state.positions.mean(axis=0)
     if reason:
         # Keep what happened before the blow-up; the score is 0 and says why.
         trace = trace.truncated(done - 1)
