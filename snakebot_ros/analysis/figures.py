@@ -147,6 +147,7 @@ def plot_angles(trace: Trace, instants: Sequence[int], png: Path, *,
     """Actual horizontal angles of ``segments`` (7d) and their per-cycle peaks (7e)."""
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8.0, 6.0))
     t = trace.time_s
+    drawn: list[float] = []
     for segment in segments:
         colour = SEGMENT_COLOURS.get(segment, 'black')
         column = horizontal_column(segment)
@@ -156,6 +157,12 @@ def plot_angles(trace: Trace, instants: Sequence[int], png: Path, *,
         peaks = cycle_peaks(t, angle)
         bottom.plot(peaks.times_s, np.degrees(peaks.values), color=colour, marker='o',
                     markersize=3, linewidth=1.0, label=f'#{segment}')
+        drawn += np.degrees(peaks.values).tolist()
+    if drawn:
+        # At least 5 degrees of axis: differences of hundredths of a degree (servo ripple)
+        # would otherwise fill the panel and look like differential steering.
+        middle, half = (max(drawn) + min(drawn)) / 2, max(2.5, (max(drawn) - min(drawn)) * 0.6)
+        bottom.set_ylim(middle - half, middle + half)
     top.set_ylabel('horizontal angle (deg)')
     top.set_title('(d) actual angle of the horizontal actuators')
     bottom.set_ylabel('peak per cycle (deg)')
