@@ -82,10 +82,17 @@ def _scene_for(name: str, scene_arg: str | None, length_m: float, where: Path) -
 
 
 def _period_s(trace: Trace, default: float) -> float:
+    """The control period of a recorded trace, from its stamps, in whole nanoseconds.
+
+    Stamps are integer nanoseconds; a period read back as 0.039999... s instead of 0.04 s would
+    change the physics step of a replay, and with it the replay's result.
+    """
     if len(trace.time_s) < 2:
         return default
-    step = float(np.median(np.diff(trace.time_s)))
-    return step if step > 0 else default
+    step_ns = round(float(np.median(np.diff(trace.time_s))) * 1e9)
+    if step_ns <= 0 or step_ns == round(default * 1e9):
+        return default
+    return step_ns / 1e9
 
 
 def _read_partial(path: Path) -> Trace:
