@@ -175,3 +175,29 @@ class _ray_dies_once:  # noqa: N801 - used like a function
                  trial: TrialConfig) -> TrialOutcome:
         os.environ[MARKERS] = self.directory
         return dies_once(engine, genome, trial)
+
+
+def test_a_flung_body_scores_zero_not_its_distance(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A solver explosion that throws the bot far must not be rewarded as locomotion."""
+    from snakebot_ros.physics.pybullet_engine import PyBulletEngine
+    from snakebot_ros.sim import trial as trial_module
+    genome = victims()[0][0]
+    engine = PyBulletEngine()
+    try:
+        honest = simulate(engine, genome, CONFIG.trial)
+        assert not honest.blew_up
+        assert honest.fitness == trial_module.run_trial(genome, CONFIG.trial).fitness
+        real = trial_module.run_trial
+
+        def flung(*args: object, **kwargs: object) -> trial_module.TrialResult:
+            result = real(*args, **kwargs)  # type: ignore[arg-type]
+            assert result.trace is not None
+            result.trace.com[-1, 0] += 3.0  # 3 m in the last 40 ms
+            return dataclasses.replace(result, fitness=result.fitness + 500.0)
+
+        monkeypatch.setattr(trial_module, 'run_trial', flung)
+        outcome = simulate(engine, genome, CONFIG.trial)
+    finally:
+        engine.close()
+    assert outcome.blew_up and outcome.fitness == 0.0
+    assert 'implausible physics' in outcome.message and 'm/s' in outcome.message
