@@ -147,6 +147,11 @@ def test_physics_checks_flag_a_flung_bot(trial: TrialResult, scene: Scene) -> No
      strategies.EITHER_WALL),
     ({'fitness': 200.0, 'ablated_fitness': 0.0, 'left_contacts': 0, 'right_contacts': 0,
       'blew_up': True}, strategies.NOT_REACHED),
+    # A 30-point drop is noise for a genome that chaos alone moves by 15 points.
+    ({'fitness': 180.0, 'ablated_fitness': 150.0, 'left_contacts': 0, 'right_contacts': 0,
+      'chaos_floor': 15.0}, strategies.CONTACTLESS_OPEN_LOOP),
+    ({'fitness': 180.0, 'ablated_fitness': 150.0, 'left_contacts': 0, 'right_contacts': 0,
+      'chaos_floor': 14.9}, strategies.CONTACTLESS_SENSING),
 ])
 def test_labels_at_their_thresholds(numbers: dict[str, float], label: str) -> None:
     assert strategies.classify(**numbers) == label  # type: ignore[arg-type]
@@ -163,7 +168,7 @@ def test_ablation_changes_fitness_only_for_a_genome_using_lrf(trial: TrialResult
 
     sensing = genome_from_dict(LRF_GENOME)
     result, intact, ablated = strategies.assess(sensing, CONFIG, scene=scene)
-    assert result.uses_lrf_terminal
+    assert result.uses_lrf_terminal and result.chaos_fitness is not None
     assert _trace(intact).held_lrf[np.isfinite(_trace(intact).held_lrf)].size > 0
     # Held at 0, the vertical wave is gone: the bot lies still; with its sensors it sidewinds.
     assert abs(result.ablated_fitness) < 0.01

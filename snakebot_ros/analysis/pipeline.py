@@ -20,7 +20,8 @@ from snakebot_ros.analysis.inputs import TrialSource
 from snakebot_ros.analysis.runs import AnalysisInputError, Experiment, trial_config
 from snakebot_ros.analysis.metrics import (MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, json_ready,
                                            principal_instants, trial_summary)
-from snakebot_ros.analysis.strategies import (CONTACTLESS_MAX_EVENTS, IMPLAUSIBLE, LABELS,
+from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVENTS,
+                                              IMPLAUSIBLE, LABELS,
                                               LEFT_SHARE_MIN, SENSOR_USE_MIN_DROP, Strategy,
                                               assess)
 from snakebot_ros.config import TrialConfig
@@ -60,7 +61,8 @@ def thresholds() -> dict[str, Any]:
     """The strategy thresholds, for the summary and the report."""
     return {'max_com_speed_m_s': MAX_COM_SPEED_M_S, 'max_com_height_m': MAX_COM_HEIGHT_M,
             'contactless_max_events': CONTACTLESS_MAX_EVENTS,
-            'left_share_min': LEFT_SHARE_MIN, 'sensor_use_min_drop': SENSOR_USE_MIN_DROP}
+            'left_share_min': LEFT_SHARE_MIN, 'sensor_use_min_drop': SENSOR_USE_MIN_DROP,
+            'chaos_margin': CHAOS_MARGIN}
 
 
 def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), *,
@@ -143,8 +145,8 @@ def _load_best(path: Path, max_range_cm: float) -> Genome:
 def strategies_csv(rows: list[dict[str, Any]]) -> str:
     """The strategy table as CSV (one row per run)."""
     columns = ('run', 'seed', 'best_fitness', 'reached', 'replayed_fitness', 'ablated_fitness',
-               'sensor_effect', 'left_contacts', 'right_contacts', 'uses_lrf_terminal',
-               'label')
+               'sensor_effect', 'chaos_floor', 'left_contacts', 'right_contacts',
+               'uses_lrf_terminal', 'label')
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator='\n')
     writer.writerow(columns)

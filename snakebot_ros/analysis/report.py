@@ -10,7 +10,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from snakebot_ros.analysis.metrics import MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S
-from snakebot_ros.analysis.strategies import (CONTACTLESS_MAX_EVENTS, CONTACTLESS_OPEN_LOOP,
+from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVENTS,
+                                              CONTACTLESS_OPEN_LOOP,
                                               CONTACTLESS_SENSING, EITHER_WALL, IMPLAUSIBLE,
                                               LEFT_SHARE_MIN, LEFT_WALL, NOT_REACHED,
                                               SENSOR_USE_MIN_DROP)
@@ -43,15 +44,17 @@ def thresholds_section() -> list[str]:
         f'1. fitness below 150 (or physics blown up): **{NOT_REACHED}**;',
         f'2. at most {CONTACTLESS_MAX_EVENTS} side-wall contact event(s): contactless; '
         f'**{CONTACTLESS_SENSING}** when holding the `lrf` terminal at 0 costs at least '
-        f'{SENSOR_USE_MIN_DROP:g} fitness points, otherwise **{CONTACTLESS_OPEN_LOOP}** (not '
-        "one of the paper's strategies);",
+        f'{SENSOR_USE_MIN_DROP:g} fitness points and more than {CHAOS_MARGIN:g} times the '
+        f"chaos floor, otherwise **{CONTACTLESS_OPEN_LOOP}** (not one of the paper's "
+        'strategies);',
         f'3. at least {LEFT_SHARE_MIN:.0%} of the side-wall contact events on the left: '
         f'**{LEFT_WALL}**;',
         f'4. otherwise: **{EITHER_WALL}**.',
         '',
         'A contact event is a control period in which a wall side gets touched after not being '
         'touched. Sensor use is the fitness of the trial minus the fitness of the same trial '
-        'with the `lrf` terminal held at 0.',
+        'with the `lrf` terminal held at 0; the chaos floor is how far the fitness moves when '
+        'every mass is changed by one part in a billion, which no controller can notice.',
         '',
     ]
 
@@ -87,6 +90,7 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
     if use:
         rows += [['fitness with lrf held at 0', use.get('ablated_fitness')],
                  ['sensor use (fitness lost without lrf)', use.get('sensor_effect')],
+                 ['chaos floor (fitness moved by masses x (1 + 1e-9))', use.get('chaos_floor')],
                  ['expressions use the lrf terminal', use.get('uses_lrf_terminal')],
                  ['strategy', summary.get('strategy')]]
     elif 'sensor_use' in summary:
@@ -142,10 +146,10 @@ def experiment_report(summary: dict[str, Any], *,
     lines += ['## Strategies of the best-of-run bots', '']
     rows = [[row['run'], row.get('seed'), row['best_fitness'], row['reached'],
              row.get('replayed_fitness'), row.get('left_contacts'), row.get('right_contacts'),
-             row.get('ablated_fitness'), row.get('sensor_effect'), row.get('label')]
-            for row in summary['per_run']]
+             row.get('ablated_fitness'), row.get('sensor_effect'), row.get('chaos_floor'),
+             row.get('label')] for row in summary['per_run']]
     lines += _table(['run', 'seed', 'best fitness', 'reached', 'replayed', 'left', 'right',
-                     'lrf at 0', 'sensor use', 'strategy'], rows)
+                     'lrf at 0', 'sensor use', 'chaos floor', 'strategy'], rows)
     lines += ['', 'Counts: ' + (', '.join(f'{label}: {count}' for label, count in
                                           summary['strategies'].items()) or 'none'),
               '', 'Table as CSV: [strategies.csv](strategies.csv).', '']
