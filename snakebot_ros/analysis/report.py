@@ -92,6 +92,7 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
                  ['sensor use (fitness lost without lrf)', use.get('sensor_effect')],
                  ['chaos floor (fitness moved by masses x (1 + 1e-9))', use.get('chaos_floor')],
                  ['expressions use the lrf terminal', use.get('uses_lrf_terminal')],
+                 ['uses its sensors (thresholds below)', use.get('uses_sensors')],
                  ['strategy', summary.get('strategy')]]
     elif 'sensor_use' in summary:
         rows.append(['sensor use', 'not measured (no genome)'])
