@@ -209,11 +209,15 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
                 config=config, genome=genome, complete=True, result=intact,
                 notes=(f'best-of-run genome of {run.name}, the best of the experiment',))
     assessed = [row for row in rows if 'label' in row and row['label'] in LABELS]
+    counted = sum(bool(row['reached']) for row in rows)
+    if 'successes' in experiment.summary and experiment.summary['successes'] != counted:
+        notes.append(f'the evolver\'s summary.json counts {experiment.summary["successes"]} '
+                     f'successes, the generations tables {counted}')
     summary: dict[str, Any] = {
         'origin': f'{"experiment" if len(runs) > 1 or experiment.skipped else "run"} '
                   f'{experiment.directory}',
         'runs': len(runs),
-        'successes': sum(bool(row['reached']) for row in rows),
+        'successes': counted,
         'plausible_successes': sum(bool(row['reached']) and row.get('label') != IMPLAUSIBLE
                                    for row in rows),
         'success_rule': f'best fitness >= {experiment.success_fitness:g}' + (
