@@ -25,6 +25,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
@@ -32,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
-from snakebot_ros.ros import messages
+from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import ControllerCore
 from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
                                         MessageError, check_ranges, joint_positions,
@@ -197,14 +198,15 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``controller`` executable."""
     args = list(sys.argv if argv is None else [PROG, *argv])
     options = build_parser().parse_args(remove_ros_args(args=args)[1:])
-    rclpy.init(args=args)
+    # Signals are handled by spinning.spin, between callbacks (see there why).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = ControllerNode(options)
     except (*USER_ERRORS, UsageError) as error:
         rclpy.try_shutdown()
         fail(PROG, str(error))
     try:
-        rclpy.spin(node)
+        spinning.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

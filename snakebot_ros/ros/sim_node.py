@@ -27,6 +27,7 @@ import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
@@ -37,7 +38,7 @@ from std_srvs.srv import Trigger
 from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
-from snakebot_ros.ros import messages
+from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
 from snakebot_ros.ros.interface import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC,
                                         LRF_TOPIC, RESET_SERVICE, MessageError, check_command)
@@ -213,17 +214,15 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``sim_node`` executable."""
     args = list(sys.argv if argv is None else [PROG, *argv])
     options = build_parser().parse_args(remove_ros_args(args=args)[1:])
-    rclpy.init(args=args)
+    # Signals are handled by spinning.spin, between callbacks (see there why).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SimNode(options)
     except (*USER_ERRORS, UsageError) as error:
         rclpy.try_shutdown()
         fail(PROG, str(error))
     try:
-        if node.exit_when_done:
-            rclpy.spin_until_future_complete(node, node.finished)
-        else:
-            rclpy.spin(node)
+        spinning.spin(node, until=node.finished if node.exit_when_done else None)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

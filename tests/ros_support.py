@@ -1,0 +1,241 @@
+"""What the ROS tests share: nodes in their own processes, and a probe node in the test's.
+
+Every test module gets its own ROS domain (drawn at random in 1..100) and discovery limited to
+this host, so that modules, and other work on the machine, never hear each other.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from snakebot_ros.ros import messages  # noqa: E402
+from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_STATES_TOPIC,  # noqa: E402
+                                        LRF_TOPIC)
+from tests.conftest import REPO  # noqa: E402
+
+STARTUP_S = 30.0
+"""Longest wait for a node to appear on the graph (imports and discovery, on a busy machine)."""
+
+
+def ros_env(domain_id: int, log_dir: Path) -> dict[str, str]:
+    """Environment of a node process: its domain, host-only discovery, logs in ``log_dir``."""
+    env = dict(os.environ)
+    env.update({
+        'ROS_DOMAIN_ID': str(domain_id),
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'ROS_LOG_DIR': str(log_dir),
+        'RCUTILS_COLORIZED_OUTPUT': '0',
+        'PYTHONUNBUFFERED': '1',
+        'PYTHONPATH': os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')]).rstrip(os.pathsep),
+    })
+    return env
+
+
+@dataclass
+class NodeProcess:
+    """One node started as ``python -m MODULE ARGS``, its stderr kept in a file."""
+
+    module: str
+    args: list[str]
+    env: dict[str, str]
+    log_path: Path
+    process: subprocess.Popen[bytes] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, 'ab') as log:
+            self.process = subprocess.Popen([sys.executable, '-m', self.module, *self.args],
+                                            env=self.env, stdout=subprocess.DEVNULL, stderr=log,
+                                            cwd=REPO)
+
+    def log(self) -> str:
+        """Everything the node wrote on stderr so far (its ROS log lines among them)."""
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def kill(self) -> None:
+        """SIGKILL: the node dies without any clean-up, as in a crash."""
+        self.process.kill()
+        self.process.wait(timeout=10)
+
+    def interrupt(self, timeout_s: float = 15.0) -> int:
+        """SIGINT (Ctrl-C), then the exit status."""
+        self.process.send_signal(signal.SIGINT)
+        return self.process.wait(timeout=timeout_s)
+
+    def wait(self, timeout_s: float) -> int:
+        return self.process.wait(timeout=timeout_s)
+
+    def stop(self) -> None:
+        """End the process whatever its state (test teardown)."""
+        if self.alive():
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+@dataclass
+class Received:
+    """A message and its arrival time (``time.monotonic()``)."""
+
+    at_s: float
+    msg: Any
+
+
+class Probe:
+    """A node in the test process that listens to and talks on the Snakebot topics."""
+
+    def __init__(self, context: Context, name: str = 'probe') -> None:
+        self.node = Node(name, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.received: dict[str, list[Received]] = {
+            JOINT_STATES_TOPIC: [], LRF_TOPIC: [], COMMANDS_TOPIC: []}
+        for topic, kind in ((JOINT_STATES_TOPIC, JointState), (LRF_TOPIC, LaserScan),
+                            (COMMANDS_TOPIC, Float64MultiArray)):
+            self.node.create_subscription(kind, topic, self._keep(topic), messages.TOPIC_QOS)
+        self._publishers: dict[str, Any] = {}
+
+    def publish(self, topic: str, msg: Any) -> None:
+        """Publish on one of the three topics (the publisher is made on first use, so that a
+        probe that only listens is never taken for a sim or a controller)."""
+        publisher = self._publishers.get(topic)
+        if publisher is None:
+            kind = {COMMANDS_TOPIC: Float64MultiArray, JOINT_STATES_TOPIC: JointState,
+                    LRF_TOPIC: LaserScan}[topic]
+            publisher = self.node.create_publisher(kind, topic, messages.TOPIC_QOS)
+            self._publishers[topic] = publisher
+        publisher.publish(msg)
+
+    def subscribers(self, topic: str) -> int:
+        """Subscriptions to ``topic`` other than the probe's own."""
+        return self.node.count_subscribers(topic) - (topic in self.received)
+
+    def _keep(self, topic: str) -> Callable[[Any], None]:
+        def keep(msg: Any) -> None:
+            self.received[topic].append(Received(time.monotonic(), msg))
+        return keep
+
+    def spin(self, seconds: float) -> None:
+        """Handle messages for ``seconds``."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.02, max(0.0, end - time.monotonic())))
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float,
+                   what: str = 'the condition') -> None:
+        """Handle messages until ``condition()`` holds; fail the test after ``timeout_s``."""
+        end = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def count(self, topic: str) -> int:
+        return len(self.received[topic])
+
+    def since(self, topic: str, start_s: float) -> list[Any]:
+        """Messages on ``topic`` that arrived after ``start_s`` (monotonic seconds)."""
+        return [r.msg for r in self.received[topic] if r.at_s > start_s]
+
+    def wait_for_publisher(self, topic: str, timeout_s: float = STARTUP_S) -> None:
+        self.spin_until(lambda: self.node.count_publishers(topic) > 0, timeout_s,
+                        f'a publisher on {topic}')
+
+    def clear(self) -> None:
+        """Forget what was heard, after taking what nodes of an earlier test left queued."""
+        self.spin(0.3)
+        for messages_ in self.received.values():
+            messages_.clear()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def stamps(msgs: list[Any]) -> list[int]:
+    """Header stamps of messages, in integer nanoseconds."""
+    return [messages.time_of(m.header.stamp) for m in msgs]
+
+
+def command_array(msgs: list[Any]) -> np.ndarray:
+    """Commands of Float64MultiArray messages as a (n, 28) array."""
+    return np.array([np.asarray(m.data, dtype=np.float64) for m in msgs]).reshape(len(msgs), 28)
+
+
+@dataclass
+class RosGraph:
+    """A test module's ROS domain: its probe and the node processes it started."""
+
+    domain_id: int
+    context: Context
+    log_dir: Path
+    probe: Probe
+    started: list[NodeProcess] = field(default_factory=list)
+
+    @property
+    def env(self) -> dict[str, str]:
+        return ros_env(self.domain_id, self.log_dir)
+
+    def start(self, module: str, *args: str, name: str) -> NodeProcess:
+        """Start a node; its stderr goes to ``LOG_DIR/NAME.log`` (appended across restarts)."""
+        node = NodeProcess(module, list(args), self.env, self.log_dir / f'{name}.log')
+        self.started.append(node)
+        return node
+
+    def sim(self, *args: str, name: str = 'sim') -> NodeProcess:
+        return self.start('snakebot_ros.ros.sim_node', *args, name=name)
+
+    def controller(self, genome: Path, *args: str, sim_time: bool,
+                   name: str = 'controller') -> NodeProcess:
+        ros_args = ['--ros-args', '-p', f'use_sim_time:={str(sim_time).lower()}', *args]
+        return self.start('snakebot_ros.ros.controller_node', '--genome', str(genome),
+                          *ros_args, name=name)
+
+    def stop_all(self) -> None:
+        for node in self.started:
+            node.stop()
+        self.started.clear()
+
+
+def ros_graph(tmp_path_factory: pytest.TempPathFactory, name: str) -> Iterator[RosGraph]:
+    """Body of a module-scoped fixture: a fresh domain, a probe, and clean-up of all nodes."""
+    domain_id = random.SystemRandom().randint(1, 100)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = Context()
+    # No signal handlers in the test process: Ctrl-C must still stop pytest.
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    log_dir = tmp_path_factory.mktemp(name)
+    probe = Probe(context)
+    graph = RosGraph(domain_id, context, log_dir, probe)
+    try:
+        yield graph
+    finally:
+        graph.stop_all()
+        probe.close()
+        rclpy.try_shutdown(context=context)

@@ -1,0 +1,208 @@
+"""``sim_node`` and ``controller`` in lockstep give the offline trial, period for period.
+
+Real nodes in their own processes; the probe in the test process listens to the live topics.
+LaserScan ranges are float32 on the wire, so for a genome that uses its sensors the reference is
+the offline trial with its readings rounded to float32 the same way (a genome that ignores them
+is compared with ``evaluate`` as it is); a chaotic body turns any difference at all, even 1e-8 m,
+into a different gait, so nothing less than identical floats is asked for.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from std_srvs.srv import Trigger
+
+from snakebot_ros import bags
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import genome_from_dict, load_genome
+from snakebot_ros.ros.interface import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC,
+                                        LRF_TOPIC, RESET_SERVICE)
+from snakebot_ros.sim import trial
+from snakebot_ros.sim.trial import TrialResult, run_trial
+from tests.conftest import GENOMES
+from tests.ros_support import RosGraph, command_array, ros_graph, stamps
+
+SIDEWINDER = GENOMES / 'sidewinder.json'
+SENSING = {
+    'format': 'snakebot-genome/1',
+    'lrf': {'orientation_deg': 180.0, 'range_cm': 40.0, 'threshold_deg': 5.0},
+    'horizontal': '(* -0.3 (cos (+ (* 4.0 time) (* 0.6 segment_id))))',
+    'vertical': '(+ (* 0.5 (sin (+ (* 4.0 time) (* 0.6 segment_id)))) (* 0.4 lrf))',
+}
+"""A sidewinder whose vertical actuators add 0.4 x the proximity its sensor holds."""
+PERIODS = 75
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
+    yield from ros_graph(tmp_path_factory, 'lockstep')
+
+
+@pytest.fixture(autouse=True)
+def _clean(graph: RosGraph) -> Iterator[None]:
+    graph.probe.clear()
+    yield
+    graph.stop_all()
+
+
+def _reset(graph: RosGraph) -> None:
+    probe = graph.probe
+    client = probe.node.create_client(Trigger, RESET_SERVICE)
+    try:
+        assert client.wait_for_service(timeout_sec=30)
+        future = client.call_async(Trigger.Request())
+        probe.spin_until(future.done, 30, 'the reset')
+        response = future.result()
+        assert response is not None and response.success
+    finally:
+        probe.node.destroy_client(client)
+
+
+def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path) -> dict[str, object]:
+    """One trial of PERIODS periods through the two nodes; the sim's summary.
+
+    The probe may discover the nodes after they have found each other and run the whole trial,
+    so the trial it checks is the second one, after a reset: a new trial from scratch.
+    """
+    probe = graph.probe
+    summary = tmp_path / 'summary.json'
+    sim = graph.sim('--genome', str(genome), '--mode', 'lockstep',
+                    '--duration', str(PERIODS * 0.04), '--summary', str(summary))
+    controller = graph.controller(genome, sim_time=True)
+    probe.spin_until(summary.exists, 120, 'the end of the first trial')
+    # Discovery can take seconds on a busy machine (a missed announcement waits for the next).
+    probe.spin_until(lambda: probe.node.count_publishers(COMMANDS_TOPIC) > 0
+                     and probe.node.count_publishers(JOINT_STATES_TOPIC) > 0, 60,
+                     'the probe to discover both nodes')
+    probe.spin(0.5)
+    first = json.loads(summary.read_text())
+    summary.unlink()
+    probe.clear()
+    _reset(graph)
+    probe.spin_until(summary.exists, 120, 'the end of the second trial')
+    probe.spin(0.3)  # the last messages in flight
+    second = json.loads(summary.read_text())
+    assert sim.alive() and controller.alive(), sim.log() + controller.log()
+    assert 'a new trial' in controller.log()
+    first.pop('wall_time_s')
+    second.pop('wall_time_s')
+    assert first == second  # a reset starts the same trial again
+    return second
+
+
+def _float32_readings(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the offline trial see its readings as the controller gets them: float32."""
+    exact = trial.readings_from_fractions
+
+    def rounded(*args: object) -> np.ndarray:
+        return exact(*args).astype(np.float32).astype(np.float64)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(trial, 'readings_from_fractions', rounded)
+
+
+def _assert_same_trial(graph: RosGraph, summary: dict[str, object],
+                       reference: TrialResult) -> None:
+    expected = reference.summary()
+    for key in ('fitness', 'distance_cm', 'wall_contacts_by_side', 'periods', 'blew_up'):
+        assert summary[key] == expected[key], key
+    assert reference.trace is not None
+    # Every period's 28 commands, exactly, one per period: none lost, none twice.
+    commands = command_array(graph.probe.since(COMMANDS_TOPIC, 0.0))
+    np.testing.assert_array_equal(commands, reference.trace.commands)
+    # And every state the sim published.
+    states = graph.probe.since(JOINT_STATES_TOPIC, 0.0)
+    heard = {stamp // 40_000_000: np.asarray(msg.position)
+             for stamp, msg in zip(stamps(states), states, strict=True)}
+    assert sorted(heard) == list(range(PERIODS))
+    for k, angles in heard.items():
+        np.testing.assert_array_equal(angles, reference.trace.joint_angles[k])
+
+
+def test_open_loop_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
+                                                        tmp_path: Path) -> None:
+    summary = _lockstep(graph, SIDEWINDER, tmp_path)
+    reference = run_trial(load_genome(SIDEWINDER), TrialConfig(periods=PERIODS))
+    _assert_same_trial(graph, summary, reference)
+
+
+def test_sensing_genome_gives_the_offline_trial_on_float32_readings(
+        graph: RosGraph, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / 'sensing.json'
+    path.write_text(json.dumps(SENSING))
+    genome = genome_from_dict(SENSING)
+    config = TrialConfig(periods=PERIODS)
+    # The test means something only if the sensors change the gait within the trial.
+    ablated = run_trial(genome, config, ablate_lrf=True)
+    summary = _lockstep(graph, path, tmp_path)
+    _float32_readings(monkeypatch)
+    reference = run_trial(genome, config)
+    assert reference.trace is not None and ablated.trace is not None
+    assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1
+    _assert_same_trial(graph, summary, reference)
+
+
+def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
+        graph: RosGraph, tmp_path: Path) -> None:
+    probe = graph.probe
+    sim = graph.sim('--genome', str(SIDEWINDER), '--mode', 'lockstep', '--duration', '0')
+    first = graph.controller(SIDEWINDER, sim_time=True)
+    probe.spin_until(lambda: probe.count(COMMANDS_TOPIC) > 50
+                     and probe.count(JOINT_STATES_TOPIC) > 0, 60, 'lockstep periods')
+    first.kill()
+    probe.spin(1.0)
+    waiting = max(stamps(probe.since(JOINT_STATES_TOPIC, 0.0)))
+    mark = probe.received[JOINT_STATES_TOPIC][-1].at_s
+    probe.spin(1.0)
+    # The sim waits for an answer: it sends the same state again, and does not step alone.
+    assert sim.alive()
+    assert max(stamps(probe.since(JOINT_STATES_TOPIC, mark)), default=waiting) == waiting
+    graph.controller(SIDEWINDER, sim_time=True, name='controller2')
+    probe.spin_until(lambda: max(stamps(probe.since(JOINT_STATES_TOPIC, mark)), default=0)
+                     > waiting + 50 * 40_000_000, 60, 'the trial to go on')
+    assert sim.alive()
+
+
+def test_a_recording_of_the_live_topics_has_the_topics_and_types_of_evaluate_record(
+        graph: RosGraph, tmp_path: Path) -> None:
+    # What `ros2 bag record` does, done with rosbags: take the live CDR bytes off the graph.
+    probe = graph.probe
+    live = tmp_path / 'live'
+    store = get_typestore(Stores.ROS2_JAZZY)
+    kinds = {CLOCK_TOPIC: 'rosgraph_msgs/msg/Clock',
+             JOINT_STATES_TOPIC: 'sensor_msgs/msg/JointState',
+             LRF_TOPIC: 'sensor_msgs/msg/LaserScan',
+             COMMANDS_TOPIC: 'std_msgs/msg/Float64MultiArray'}
+    raw: dict[str, list[bytes]] = {topic: [] for topic in kinds}
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, LaserScan
+    from std_msgs.msg import Float64MultiArray
+    for topic, kind in ((CLOCK_TOPIC, Clock), (JOINT_STATES_TOPIC, JointState),
+                        (LRF_TOPIC, LaserScan), (COMMANDS_TOPIC, Float64MultiArray)):
+        probe.node.create_subscription(kind, topic, raw[topic].append, qos_profile_sensor_data,
+                                       raw=True)
+    graph.sim('--genome', str(SIDEWINDER), '--mode', 'realtime', '--duration', '0')
+    graph.controller(SIDEWINDER, sim_time=False)
+    probe.spin_until(lambda: all(len(v) > 5 for v in raw.values()), 60, 'the live topics')
+    hashes = {topic: probe.node.get_publishers_info_by_topic(topic)[0].topic_type_hash
+              for topic in kinds}
+    with Writer(live, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, kind in kinds.items():
+            connection = writer.add_connection(topic, kind, typestore=store)
+            for index, data in enumerate(raw[topic]):
+                writer.write(connection, index, data)
+                store.deserialize_cdr(data, kind)  # the bytes decode as the bag's type
+            # The live type is the one the bag declares, down to its type hash (RIHS01).
+            assert str(hashes[topic]) == connection.digest, topic
+    recorded = tmp_path / 'recorded'
+    result = run_trial(load_genome(SIDEWINDER), TrialConfig(periods=5))
+    bags.write_trial_bag(recorded, result, genome=load_genome(SIDEWINDER))
+    recorded_topics = bags.bag_topics(recorded)
+    for topic, kind in bags.bag_topics(live).items():
+        assert recorded_topics[topic] == kind
