@@ -101,7 +101,7 @@ def _float32_readings(monkeypatch: pytest.MonkeyPatch) -> None:
     exact = trial.readings_from_fractions
 
     def rounded(*args: object) -> np.ndarray:
-        return exact(*args).astype(np.float32).astype(np.float64)  # type: ignore[arg-type]
+        return exact(*args).astype(np.float32).astype(np.float64)
 
     monkeypatch.setattr(trial, 'readings_from_fractions', rounded)
 
