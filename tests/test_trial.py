@@ -97,6 +97,13 @@ def test_blow_up_scores_zero_and_says_so(sidewinder: Genome) -> None:
     assert result.trace is not None and len(result.trace.time_s) == 9
 
 
+def test_sinking_through_the_ground_is_a_blow_up(sidewinder: Genome) -> None:
+    # 1 m/s downwards: below -1 m after the 26th period (the spheres start 3 cm up).
+    result = run_trial(sidewinder, TrialConfig(scene='open'), engine=ScriptedEngine((0, 0, -1.0)))
+    assert result.blew_up and result.fitness == 0.0
+    assert 'sank' in result.blow_up_reason and result.periods == 26
+
+
 def test_same_genome_twice_gives_identical_traces(sidewinder: Genome) -> None:
     config = replace(TrialConfig(scene='corridor'), periods=100)
     first = run_trial(sidewinder, config)

@@ -182,7 +182,7 @@ class PyBulletEngine:
 
     def cast_rays(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Batch ray test against everything in the world."""
-        results = pb.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self._client)
+        results = pb.rayTestBatch(starts, ends, physicsClientId=self._client)
         # (object id, hit fraction) per ray; the id is -1 where nothing was hit.
         table = np.array([(r[0], r[2]) for r in results])
         hit = table[:, 0] >= 0

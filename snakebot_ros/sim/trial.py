@@ -106,14 +106,14 @@ def contact_events(contacts: np.ndarray) -> dict[str, int]:
 
 
 def _blow_up(positions: np.ndarray) -> str:
-    # Two reductions on the hot path; NaN fails the comparisons too.
-    if np.abs(positions).max() <= MAX_EXCURSION_M and positions[:, 2].min() >= -1.0:
+    # One reduction on the hot path (NaN fails the comparison too); a segment sinking through
+    # the ground is looked for once over the whole trace after the loop.
+    if np.abs(positions).max() <= MAX_EXCURSION_M:
         return ''
     if not np.isfinite(positions).all():
         return 'non-finite segment position'
-    if np.abs(positions[:, :2]).max() > MAX_EXCURSION_M or positions[:, 2].min() < -1.0:
-        return 'a segment left the scene'
-    return ''
+    return 'a segment left the scene'
+
 
 
 def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
@@ -181,6 +181,9 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         if reason:
             break
     done = k + 1
+    sunk = np.flatnonzero(trace.positions[1:done, :, 2].min(axis=1) < -1.0)
+    if not reason and sunk.size:
+        reason, done = 'a segment sank through the ground', int(sunk[0]) + 1
     # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
     trace.com[:periods] = trace.positions.mean(axis=1)
     trace.com[done] = state.positions.mean(axis=0)
