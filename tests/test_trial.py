@@ -1,6 +1,7 @@
 """The trial: fitness definition, determinism, blow-ups, and the shipped sidewinder's speed."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
 
 import numpy as np
@@ -13,7 +14,7 @@ from snakebot_ros.physics.pybullet_engine import PyBulletEngine, rest_positions
 from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sim.fitness import fitness
 from snakebot_ros.sim.trial import run_trial
-from tests.conftest import GENOMES
+from tests.conftest import GENOMES, wall_scene
 
 ROBOT = RobotConfig()
 L = ROBOT.length_m
@@ -73,20 +74,40 @@ def test_fitness_definition() -> None:
                    planar=True) == pytest.approx(75.0)
 
 
-@pytest.mark.parametrize('scene,velocity,expected', [
+@pytest.mark.parametrize('planar,velocity,expected', [
     # 7 L in 20 s along +X is the paper's 150; a little more reaches the end.
-    ('corridor', (7.07 * 0.69 / 20, 0.0, 0.0), 151.5),
-    # Sideways motion does not count in the corridor ...
-    ('corridor', (0.05, 0.5, 0.0), 150.0 * 1.0 / (7 * 0.69)),
+    (False, (7.07 * 0.69 / 20, 0.0, 0.0), 151.5),
+    # Sideways motion does not count in a corridor-type scene ...
+    (False, (0.05, 0.5, 0.0), 150.0 * 1.0 / (7 * 0.69)),
     # ... but does on the open plane (planar displacement 3-4-5).
-    ('open', (0.03, 0.04, 0.0), 150.0 * 1.0 / (7 * 0.69)),
+    (True, (0.03, 0.04, 0.0), 150.0 * 1.0 / (7 * 0.69)),
 ])
-def test_trial_scores_a_scripted_displacement(sidewinder: Genome, scene: str,
+def test_trial_scores_a_scripted_displacement(sidewinder: Genome, planar: bool,
                                               velocity: tuple[float, float, float],
                                               expected: float) -> None:
-    result = run_trial(sidewinder, TrialConfig(scene=scene), engine=ScriptedEngine(velocity))
+    # A scene of no walls: the stand-in engine slides the body straight through anything.
+    scene = dataclasses.replace(wall_scene(), planar_fitness=planar)
+    result = run_trial(sidewinder, TrialConfig(), scene=scene, engine=ScriptedEngine(velocity))
     assert result.fitness == pytest.approx(expected, rel=1e-9)
     assert result.reached_end == (expected >= 150.0 - 1e-9)
+    assert not result.blew_up
+
+
+@pytest.mark.parametrize('velocity,fragment,periods', [
+    # Sliding sideways through the corridor's wall: centres get beyond its outer face.
+    ((0.0, 1.0, 0.0), 'through or over a wall', 4),
+    # 4 m/s along the corridor: faster than servos can move the body.
+    ((4.0, 0.0, 0.0), 'm/s', 1),
+    # Rising: the centre of mass above the walls.
+    ((0.0, 0.0, 1.0), 'above the ground', 7),
+])
+def test_implausible_motion_is_a_blow_up(sidewinder: Genome,
+                                         velocity: tuple[float, float, float],
+                                         fragment: str, periods: int) -> None:
+    result = run_trial(sidewinder, TrialConfig(scene='corridor'),
+                       engine=ScriptedEngine(velocity))
+    assert result.blew_up and result.fitness == 0.0
+    assert fragment in result.blow_up_reason and result.periods == periods
 
 
 def test_blow_up_scores_zero_and_says_so(sidewinder: Genome) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 from snakebot_ros.scene import SIDES, Scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
 from snakebot_ros.sim.trial import Trace, contact_events
+from snakebot_ros.sim.watchdog import MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, WallFaces
 
 TRACKED_SEGMENTS = (1, 7, 13)
 """Segments the paper follows in Figure 7: next to the head, the centre, next to the tail
@@ -106,37 +107,9 @@ def cycle_peaks(time_s: np.ndarray, values: np.ndarray,
     return CyclePeaks(np.asarray(peak_times), np.asarray(peak_values))
 
 
-MAX_COM_SPEED_M_S = 3.0
-"""Fastest believable speed of the centre of mass over one control period, in the ground plane.
-Servos limited to 100 °/s move the tip of a 69 cm body at most about 1.2 m/s about a joint;
-hand-made gaits peak near 1 m/s and clearing the corridor in 20 s needs 0.24 m/s. Faster is a
-solver explosion flinging the body, not locomotion. m/s."""
-MAX_COM_HEIGHT_M = 0.3
-"""Highest believable centre of mass: a body lying on the ground (centre of mass at 3 cm) that
-lifts some segments stays far below this; above it the whole bot is above the 20 cm walls.
-Metres."""
-
-
 def escapes(trace: Trace, scene: Scene) -> np.ndarray:
-    """(K,) bool: some segment centre is beyond the outer face of a wall, within its extent.
-
-    A sphere centre can only get there by passing through or over the wall; inside the corridor
-    (even at the steps where the walls shift) no centre is ever beyond an outer face.
-    """
-    out = np.zeros(len(trace.time_s), dtype=bool)
-    x, y = trace.positions[:, :, 0], trace.positions[:, :, 1]
-    for box in scene.boxes:
-        (cx, cy, _), (hx, hy, _) = box.centre_m, box.half_extents_m
-        along_x = (x >= cx - hx) & (x <= cx + hx)
-        along_y = (y >= cy - hy) & (y <= cy + hy)
-        if box.side == 'left':
-            beyond = along_x & (y > cy + hy)
-        elif box.side == 'right':
-            beyond = along_x & (y < cy - hy)
-        else:
-            beyond = along_y & (x < cx - hx)
-        out |= beyond.any(axis=1)
-    return out
+    """(K,) bool: some segment centre is beyond the outer face of a wall, within its extent."""
+    return WallFaces(scene).beyond(trace.positions)
 
 
 def physics_checks(trace: Trace, scene: Scene, *, period_s: float) -> dict[str, Any]:

@@ -22,9 +22,8 @@ from snakebot_ros.scene import SIDES, Scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
-# The trial's own blow-up test, so that both paths stop a trial on exactly the same condition.
 from snakebot_ros.sim.trial import TrialResult
-from snakebot_ros.sim.trial import _blow_up as blow_up_reason
+from snakebot_ros.sim.watchdog import Watchdog
 
 
 class ControllerCore:
@@ -100,6 +99,8 @@ class SimWorld:
         self.done = False
         self._reason = ''
         self.state: BodyState = self.engine.read_state()
+        # The offline trial's blow-up test, so both paths end a trial on the same condition.
+        self._watchdog = Watchdog(self.scene, self.config.period_s, self.state.positions)
         self._com_start = self.state.positions.mean(axis=0)
         self._com = self._com_start
         self._touched: np.ndarray = np.zeros(len(SIDES), dtype=bool)
@@ -131,14 +132,14 @@ class SimWorld:
         self.state = self.engine.read_state()
         self._raw = None
         self.k += 1
-        self._reason = blow_up_reason(self.state.positions)
+        self._reason = self._watchdog.check(self.state.positions)
         if self._reason:
             # Like the offline trial: the period that blew up counts no contact, the score is 0.
             self.done = True
             return
         self._onsets += touched & ~self._touched
         self._touched = touched
-        self._com = self.state.positions.mean(axis=0)
+        self._com = self._watchdog.com
         if self.config.periods and self.k >= self.config.periods:
             self.done = True
 

@@ -20,11 +20,7 @@ from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
-
-MAX_EXCURSION_M = 100.0
-"""A segment farther than this from the origin (or below the ground by more than 1 m) means the
-physics blew up."""
-
+from snakebot_ros.sim.watchdog import Watchdog
 
 @dataclass
 class Trace:
@@ -105,17 +101,6 @@ def contact_events(contacts: np.ndarray) -> dict[str, int]:
     return {side: int(onsets[j]) for j, side in enumerate(SIDES)}
 
 
-def _blow_up(positions: np.ndarray) -> str:
-    # One reduction on the hot path (NaN fails the comparison too); a segment sinking through
-    # the ground is looked for once over the whole trace after the loop.
-    if np.abs(positions).max() <= MAX_EXCURSION_M:
-        return ''
-    if not np.isfinite(positions).all():
-        return 'non-finite segment position'
-    return 'a segment left the scene'
-
-
-
 def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
               engine: PhysicsEngine | None = None, scene: Scene | None = None,
               ablate_lrf: bool = False) -> TrialResult:
@@ -158,6 +143,7 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         contacts=np.zeros((periods, n, len(SIDES)), dtype=bool))
     zeros = np.zeros(nj)
     state = engine.read_state()
+    watchdog = Watchdog(scene, config.period_s, state.positions)
     reason = ''
     k = 0
     for k in range(periods):
@@ -177,15 +163,14 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         trace.contacts[k] = engine.wall_contacts()
         engine.step_period()
         state = engine.read_state()
-        reason = _blow_up(state.positions)
+        reason = watchdog.check(state.positions)
         if reason:
             break
     done = k + 1
-    sunk = np.flatnonzero(trace.positions[1:done, :, 2].min(axis=1) < -1.0)
-    if not reason and sunk.size:
-        reason, done = 'a segment sank through the ground', int(sunk[0]) + 1
     # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
     trace.com[:periods] = trace.positions.mean(axis=1)
+    # The two ends, which the fitness uses, exactly as the ROS simulation node computes them.
+    trace.com[0] = trace.positions[0].mean(axis=0)
     trace.com[done] = state.positions.mean(axis=0)
     if reason:
         # Keep what happened before the blow-up; the score is 0 and says why.
