@@ -64,30 +64,25 @@ _SCENES: dict[tuple[str, float], Scene] = {}
 
 
 def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
-    """One trial of ``genome`` on the worker's engine, scored 0 unless it is believable physics.
+    """One trial of ``genome`` on the worker's engine; a blown-up trial scores 0, whatever it
+    reports as distance.
 
-    Besides the trial's own blow-up detection (NaN, a segment 100 m away), a trial that fails
-    the analysis' plausibility checks (centre of mass faster than 3 m/s or higher than 0.3 m, a
-    segment through or over a wall) counts as blown up: evolution rewards distance by any
-    means, and a solver explosion that flings the body far is the easiest distance there is.
+    The trial's physics watchdog (``sim.watchdog``) ends a trial that is not believable motion:
+    NaN, a segment far away, the centre of mass faster than 3 m/s or higher than 0.3 m, a
+    segment through or over a wall. Evolution rewards distance by any means, and a solver
+    explosion that flings the body is the easiest distance there is, so the score of such a
+    trial is never trusted here either.
     """
-    from snakebot_ros.analysis.metrics import physics_checks
     from snakebot_ros.scene import load_scene
     from snakebot_ros.sim import trial as trial_module
     key = (trial.scene, trial.robot.length_m)
     if key not in _SCENES:
         _SCENES[key] = load_scene(trial.scene, length_m=trial.robot.length_m)
-    scene = _SCENES[key]
-    result = trial_module.run_trial(genome, trial, engine=engine, scene=scene)
-    if not math.isfinite(result.fitness):
-        return TrialOutcome(0.0, blew_up=True, message='non-finite fitness')
+    result = trial_module.run_trial(genome, trial, engine=engine, scene=_SCENES[key])
     if result.blew_up:
         return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason)
-    if result.trace is not None:
-        checks = physics_checks(result.trace, scene, period_s=trial.period_s)
-        if not checks['plausible']:
-            return TrialOutcome(0.0, blew_up=True, message='implausible physics: '
-                                + '; '.join(checks['reasons']))
+    if not math.isfinite(result.fitness):
+        return TrialOutcome(0.0, blew_up=True, message='non-finite fitness')
     return TrialOutcome(float(result.fitness))
 
 
