@@ -132,7 +132,8 @@ class SimWorld:
         self.state = self.engine.read_state()
         self._raw = None
         self.k += 1
-        self._reason = self._watchdog.check(self.state.positions)
+        self._reason = (self._watchdog.check(self.state.positions)
+                        or self._watchdog.check_walls(self.state.positions))
         if self._reason:
             # Like the offline trial: the period that blew up counts no contact, the score is 0.
             self.done = True

@@ -20,7 +20,7 @@ from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
-from snakebot_ros.sim.watchdog import Watchdog
+from snakebot_ros.sim.watchdog import WALL_REASON, Watchdog
 
 @dataclass
 class Trace:
@@ -167,6 +167,11 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         if reason:
             break
     done = k + 1
+    # States after each period are trace.positions[1:done] and, last, the final state.
+    after = np.concatenate([trace.positions[1:done], state.positions[None]])
+    escaped = watchdog.first_beyond_walls(after)
+    if escaped >= 0 and (not reason or escaped + 1 < done):
+        reason, done = WALL_REASON, escaped + 1
     # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
     trace.com[:periods] = trace.positions.mean(axis=1)
     # The two ends, which the fitness uses, exactly as the ROS simulation node computes them.

@@ -59,14 +59,22 @@ class WallFaces:
         return out
 
 
+WALL_REASON = 'implausible physics: a segment passed through or over a wall'
+
+
 class Watchdog:
-    """Checks each new state of one trial; :meth:`check` returns why it is a blow-up, or ''."""
+    """Checks each new state of one trial; :meth:`check` returns why it is a blow-up, or ''.
+
+    :meth:`check` is cheap enough for every period of the offline trial, which looks for
+    segments beyond the walls once over the whole trace afterwards (:meth:`first_beyond_walls`);
+    :meth:`check_walls` does the same for a single state, for a loop that keeps no trace.
+    """
 
     def __init__(self, scene: Scene, period_s: float, start_positions: np.ndarray) -> None:
-        self._faces = WallFaces(scene)
-        self._walls = bool(scene.boxes)
+        self._faces = WallFaces(scene) if scene.boxes else None
         self._period_s = period_s
-        self._com = start_positions.mean(axis=0)
+        self._n = len(start_positions)
+        self._com = np.add.reduce(start_positions, axis=0) / self._n
 
     @property
     def com(self) -> np.ndarray:
@@ -82,7 +90,7 @@ class Watchdog:
             return 'a segment left the scene'
         if positions[:, 2].min() < MIN_HEIGHT_M:
             return 'a segment sank through the ground'
-        com = positions.mean(axis=0)
+        com = np.add.reduce(positions, axis=0) / self._n  # = positions.mean(axis=0), faster
         speed = math.hypot(com[0] - self._com[0], com[1] - self._com[1]) / self._period_s
         self._com = com
         if speed > MAX_COM_SPEED_M_S:
@@ -91,6 +99,17 @@ class Watchdog:
         if com[2] > MAX_COM_HEIGHT_M:
             return (f'implausible physics: centre of mass {com[2]:.2f} m above the ground (more '
                     f'than {MAX_COM_HEIGHT_M:g} m)')
-        if self._walls and self._faces.beyond(positions):
-            return 'implausible physics: a segment passed through or over a wall'
         return ''
+
+    def check_walls(self, positions: np.ndarray) -> str:
+        """The reason one state (n, 3) is not physics because of the walls, or ''."""
+        if self._faces is not None and self._faces.beyond(positions):
+            return WALL_REASON
+        return ''
+
+    def first_beyond_walls(self, positions: np.ndarray) -> int:
+        """Index of the first state in (K, n, 3) with a segment beyond a wall, or -1."""
+        if self._faces is None or not len(positions):
+            return -1
+        beyond = np.flatnonzero(self._faces.beyond(positions))
+        return int(beyond[0]) if beyond.size else -1
