@@ -133,8 +133,9 @@ PAPER = EvolutionConfig()
 """Table 1: population 200, at most 40 generations, 16 without improvement, 20 runs."""
 QUICK = EvolutionConfig(population=40, generations=20, runs=1)
 """A demonstration: one run of 40 individuals over at most 20 generations of full 20 s trials,
-at most 724 trials (fewer: known genomes are not re-simulated), about five minutes on two idle
-cores. Too small to clear the corridor reliably; the Table 1 operators are unchanged."""
+at most 724 trials, of which about two thirds get simulated (known genomes are not): about
+five minutes at the 1.5 trials/s of two idle cores. Too small to clear the corridor reliably;
+the Table 1 operators are unchanged."""
 PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER}
 """Named configurations of ``evolver --preset``."""
 
