@@ -141,11 +141,12 @@ class SimNode(Node):
     def _publish_state(self) -> None:
         world = self.world
         now_ns = world.time_ns
-        self._clock_pub.publish(messages.clock_msg(now_ns))
+        # What the controller needs goes first; /clock last, while the controller computes.
         self._state_pub.publish(messages.joint_state_msg(world.state, now_ns))
         self._lrf_pub.publish(messages.laser_scan_msg(
             world.readings(), now_ns, range_m=world.mounting.range_m,
             period_s=self.config.period_s))
+        self._clock_pub.publish(messages.clock_msg(now_ns))
         self._last_publish = time.monotonic()
 
     def _on_matched(self, info: QoSPublisherMatchedInfo) -> None:
