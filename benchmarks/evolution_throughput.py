@@ -95,6 +95,12 @@ def main() -> int:
     print(f'2 workers  {two:6.3f} trials/s  ({cpu_two:.3f} CPU s per trial; a CPU-s per trial '
           'above the 1-worker one means the cores were shared or throttled)')
     print(f'speed-up   {two / one:6.3f} x   parallel efficiency {two / (2 * one):6.1%}')
+    # A worker's wall time per trial beyond its CPU time is time it waited for a core: other
+    # processes on the machine, not this code. The CPU-time ratio is the efficiency of the work.
+    waited_one = 1 - cpu_one * one
+    waited_two = 1 - cpu_two * two / 2
+    print(f'work per trial, 1 vs 2 workers: {cpu_one / cpu_two:6.1%} (CPU-time efficiency); '
+          f'workers waiting for a core: {waited_one:.1%} (1 worker), {waited_two:.1%} (2)')
     print(f'overhead of a generation (2 workers, {measured} bred generations of '
           f'{config.population}): {fraction:6.1%} of its wall time')
     paper_trials = 20 * (200 + 39 * (200 - 4))
