@@ -31,6 +31,7 @@ setup(
             f'analyze = {PACKAGE}.cli.analyze:main',
             f'sim_node = {PACKAGE}.ros.sim_node:main',
             f'controller = {PACKAGE}.ros.controller_node:main',
+            f'evolver_node = {PACKAGE}.ros.evolver_node:main',
         ],
     },
 )

@@ -1,10 +1,10 @@
 """``sim_node`` and ``controller`` in lockstep give the offline trial, period for period.
 
 Real nodes in their own processes; the probe in the test process listens to the live topics.
-LaserScan ranges are float32 on the wire, so for a genome that uses its sensors the reference is
-the offline trial with its readings rounded to float32 the same way (a genome that ignores them
-is compared with ``evaluate`` as it is); a chaotic body turns any difference at all, even 1e-8 m,
-into a different gait, so nothing less than identical floats is asked for.
+LaserScan ranges are float32 on the wire, and the shared sensing code rounds readings to float32
+in the offline trial too, so a genome that uses its sensors is compared with ``evaluate`` as it
+is; a chaotic body turns any difference at all, even 1e-8 m, into a different gait, so nothing
+less than identical floats is asked for.
 """
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.ros.interface import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC,
                                         LRF_TOPIC, RESET_SERVICE)
-from snakebot_ros.sim import trial
 from snakebot_ros.sim.trial import TrialResult, run_trial
 from tests.conftest import GENOMES
 from tests.ros_support import RosGraph, command_array, ros_graph, stamps
@@ -96,16 +95,6 @@ def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path) -> dict[str, object
     return second
 
 
-def _float32_readings(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the offline trial see its readings as the controller gets them: float32."""
-    exact = trial.readings_from_fractions
-
-    def rounded(*args: object) -> np.ndarray:
-        return exact(*args).astype(np.float32).astype(np.float64)
-
-    monkeypatch.setattr(trial, 'readings_from_fractions', rounded)
-
-
 def _assert_same_trial(graph: RosGraph, summary: dict[str, object],
                        reference: TrialResult) -> None:
     expected = reference.summary()
@@ -131,8 +120,8 @@ def test_open_loop_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
     _assert_same_trial(graph, summary, reference)
 
 
-def test_sensing_genome_gives_the_offline_trial_on_float32_readings(
-        graph: RosGraph, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sensing_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
+                                                      tmp_path: Path) -> None:
     path = tmp_path / 'sensing.json'
     path.write_text(json.dumps(SENSING))
     genome = genome_from_dict(SENSING)
@@ -140,7 +129,6 @@ def test_sensing_genome_gives_the_offline_trial_on_float32_readings(
     # The test means something only if the sensors change the gait within the trial.
     ablated = run_trial(genome, config, ablate_lrf=True)
     summary = _lockstep(graph, path, tmp_path)
-    _float32_readings(monkeypatch)
     reference = run_trial(genome, config)
     assert reference.trace is not None and ablated.trace is not None
     assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1

@@ -55,9 +55,15 @@ def sensor_rays(positions: np.ndarray, rotations: np.ndarray,
 
 def readings_from_fractions(fractions: np.ndarray, hit: np.ndarray,
                             mounting: LrfMounting) -> np.ndarray:
-    """Raw readings in metres from the surface (``+inf`` where nothing is within range)."""
+    """Raw readings in metres from the surface (``+inf`` where nothing is within range).
+
+    Readings are rounded to float32, the precision of ``sensor_msgs/LaserScan.ranges``, so the
+    offline trial senses exactly what a controller receives over ROS (a 0.1 µm quantum, far
+    below any real range finder's resolution).
+    """
     span = mounting.range_m - RAY_START_OFFSET_M
-    return np.where(hit, RAY_START_OFFSET_M + fractions * span, np.inf)
+    raw = np.where(hit, RAY_START_OFFSET_M + fractions * span, np.inf)
+    return raw.astype(np.float32).astype(np.float64)
 
 
 def gate_range(raw_m: np.ndarray, range_m: float) -> np.ndarray:
