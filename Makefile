@@ -5,8 +5,9 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 GENOME ?= genomes/sidewinder.json
 SCENE ?= open
+RUN_OUT ?= out/quick-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: run test lint bench colcon clean
+.PHONY: run demo test lint bench clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
@@ -15,8 +16,15 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
-# The main job: one trial of the shipped sidewinding genome, summary printed.
+# The main job: a short evolution (the quick preset, about 5 minutes on 2 cores) in a new
+# folder under out/, then its analysis (figures and a report) inside that folder.
 run: $(STAMP)
+	$(VENV)/bin/evolver --preset quick --out $(RUN_OUT)
+	$(VENV)/bin/analyze $(RUN_OUT) --out $(RUN_OUT)/analysis
+	@echo "report: $(RUN_OUT)/analysis/report.md"
+
+# One trial of the shipped sidewinding genome, summary printed.
+demo: $(STAMP)
 	$(VENV)/bin/evaluate --genome $(GENOME) --scene $(SCENE)
 
 # The whole test suite (lint and type checks included).
@@ -29,6 +37,8 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/trial_speed.py
+	$(PY) benchmarks/evolution_throughput.py
+	$(PY) benchmarks/ros_lockstep.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info
