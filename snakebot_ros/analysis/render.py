@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from snakebot_ros.physics.quiet import stdout_to_stderr
+from snakebot_ros.physics.quiet import silenced_stdout
 from snakebot_ros.scene import Scene
 from snakebot_ros.sim.trial import Trace
 
-with stdout_to_stderr():
+with silenced_stdout():
     import pybullet as pb  # noqa: E402
 
 HEAD_RGBA = (0.85, 0.15, 0.1, 1.0)
@@ -34,7 +34,7 @@ class TraceRenderer:
     """A display-free PyBullet client drawing a scene and the Snakebot at recorded poses."""
 
     def __init__(self, scene: Scene, *, n_segments: int, radius_m: float = 0.03) -> None:
-        with stdout_to_stderr():
+        with silenced_stdout():
             self._client = pb.connect(pb.DIRECT)
         c = self._client
         ground = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[GROUND_HALF_M, GROUND_HALF_M,

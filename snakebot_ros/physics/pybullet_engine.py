@@ -14,10 +14,10 @@ import numpy as np
 
 from snakebot_ros.config import PhysicsConfig, RobotConfig
 from snakebot_ros.physics.engine import BodyState, RayHits
-from snakebot_ros.physics.quiet import stdout_to_stderr
+from snakebot_ros.physics.quiet import silenced_stdout
 from snakebot_ros.scene import SIDES, Scene
 
-with stdout_to_stderr():
+with silenced_stdout():
     import pybullet as pb  # noqa: E402
 
 CARDAN_MASS_KG = 1e-3
@@ -67,7 +67,7 @@ class PyBulletEngine:
         if physics.solver not in SOLVERS:
             raise ValueError(f'physics.solver: expected one of {sorted(SOLVERS)}, '
                              f'got {physics.solver!r}')
-        with stdout_to_stderr():
+        with silenced_stdout():
             pb.setPhysicsEngineParameter(
                 constraintSolverType=SOLVERS[physics.solver], globalCFM=GLOBAL_CFM,
                 physicsClientId=c)

@@ -1,8 +1,8 @@
 """Keep PyBullet's C-level chatter off standard output.
 
 PyBullet prints its build time at import and a line whenever the constraint solver changes,
-straight to file descriptor 1. ``evaluate --json`` promises one JSON object on stdout, so those
-lines are sent to stderr instead.
+straight to file descriptor 1. ``evaluate --json`` promises one JSON object on stdout, and the
+lines tell a user nothing, so they are discarded.
 """
 from __future__ import annotations
 
@@ -13,18 +13,20 @@ from collections.abc import Iterator
 
 
 @contextlib.contextmanager
-def stdout_to_stderr() -> Iterator[None]:
-    """Within the block, whatever C code writes to fd 1 goes to fd 2."""
+def silenced_stdout() -> Iterator[None]:
+    """Within the block, whatever C code writes to fd 1 is discarded."""
     sys.stdout.flush()
     try:
         saved = os.dup(1)
     except OSError:  # no stdout at all (a daemon): nothing to protect
         yield
         return
+    sink = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(2, 1)
+        os.dup2(sink, 1)
         yield
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
+        os.close(sink)
