@@ -17,12 +17,12 @@ import copy
 import json
 import math
 import os
-import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.files import write_text
 from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
 
 __all__ = [
@@ -299,16 +299,4 @@ def save_genome(genome: Genome, path: str | os.PathLike[str], *,
             raise GenomeError(error.field, error.message, where) from None
     data = genome.to_dict()
     genome_from_dict(data, source=where, max_range_cm=max_range_cm)
-    text = json.dumps(data, indent=2, allow_nan=False) + '\n'
-    temporary = target.with_name(f'.{target.name}.{uuid.uuid4().hex}.tmp')
-    # os.open with 0o666 lets the umask decide the mode, as for any file the user writes.
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(descriptor, 'w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, target)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
+    write_text(target, json.dumps(data, indent=2, allow_nan=False) + '\n')

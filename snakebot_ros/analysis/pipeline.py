@@ -25,7 +25,7 @@ from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVEN
                                               LEFT_SHARE_MIN, SENSOR_USE_MIN_DROP, Strategy,
                                               assess)
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.evolution.stats import write_json, write_text
+from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome
 from snakebot_ros.gp.tree import to_sexpr
 from snakebot_ros.scene import SceneError, load_scene

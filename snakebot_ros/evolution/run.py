@@ -35,9 +35,9 @@ from snakebot_ros.evolution.stats import (
     GenerationStats,
     RunSummary,
     write_generations,
-    write_json,
     write_summary,
 )
+from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'

@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import csv
 import io
-import json
-import os
-import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from snakebot_ros.files import write_json, write_text
 
 GENERATION_COLUMNS = ('generation', 'best', 'mean', 'median', 'best_size', 'evaluations',
                       'seconds', 'blew_up', 'failed')
@@ -25,25 +24,6 @@ identical runs."""
 SUMMARY_COLUMNS = ('run', 'seed', 'generations', 'stop', 'best', 'best_generation', 'best_size',
                    'success', 'success_generation', 'evaluations', 'seconds')
 """Header of ``summary.csv``: one row per run."""
-
-
-def write_text(path: Path, text: str) -> None:
-    """Replace ``path`` by ``text`` atomically (see the module docstring)."""
-    temporary = path.with_name(f'.{path.name}.{uuid.uuid4().hex}.tmp')
-    try:
-        with open(temporary, 'w', encoding='utf-8', newline='') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write plain JSON atomically, indented, NaN refused."""
-    write_text(path, json.dumps(data, indent=2, allow_nan=False) + '\n')
 
 
 @dataclass(frozen=True)

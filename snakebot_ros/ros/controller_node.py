@@ -16,21 +16,16 @@ two expressions (the shared evaluator) and publishes 28 commands on ``/snakebot/
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 
-from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
+from snakebot_ros.cli.common import UsageError
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.ros import messages, spinning
@@ -196,22 +191,7 @@ class ControllerNode(Node):
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``controller`` executable."""
-    args = list(sys.argv if argv is None else [PROG, *argv])
-    options = build_parser().parse_args(remove_ros_args(args=args)[1:])
-    # Signals are handled by spinning.spin, between callbacks (see there why).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = ControllerNode(options)
-    except (*USER_ERRORS, UsageError) as error:
-        rclpy.try_shutdown()
-        fail(PROG, str(error))
-    try:
-        spinning.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spinning.run_node(PROG, argv, build_parser(), ControllerNode)
 
 
 if __name__ == '__main__':

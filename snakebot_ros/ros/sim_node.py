@@ -17,26 +17,22 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
-from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
+from snakebot_ros.cli.common import UsageError
 from snakebot_ros.config import TrialConfig
+from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
@@ -191,7 +187,7 @@ class SimNode(Node):
         text = json.dumps(summary)
         self.get_logger().info(f'trial over: {text}')
         if self.summary_path is not None:
-            self.summary_path.write_text(text + '\n', encoding='utf-8')
+            write_text(self.summary_path, text + '\n')  # a reader never sees half of it
         if self.exit_when_done:
             self.finished.set_result(summary)
 
@@ -213,22 +209,8 @@ class SimNode(Node):
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``sim_node`` executable."""
-    args = list(sys.argv if argv is None else [PROG, *argv])
-    options = build_parser().parse_args(remove_ros_args(args=args)[1:])
-    # Signals are handled by spinning.spin, between callbacks (see there why).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = SimNode(options)
-    except (*USER_ERRORS, UsageError) as error:
-        rclpy.try_shutdown()
-        fail(PROG, str(error))
-    try:
-        spinning.spin(node, until=node.finished if node.exit_when_done else None)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spinning.run_node(PROG, argv, build_parser(), SimNode,
+                      until=lambda node: node.finished if node.exit_when_done else None)
 
 
 if __name__ == '__main__':

@@ -9,14 +9,24 @@ callbacks.
 """
 from __future__ import annotations
 
+import argparse
 import signal
+import sys
+from collections.abc import Callable
 from types import FrameType
+from typing import TypeVar
 
 import rclpy
 from rclpy.exceptions import InvalidHandle
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
+
+from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
+
+NodeT = TypeVar('NodeT', bound=Node)
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -52,3 +62,26 @@ def spin(node: Node, *, until: Future | None = None) -> None:
             executor.spin_once()
     finally:
         executor.shutdown()
+
+
+def run_node(prog: str, argv: list[str] | None, parser: argparse.ArgumentParser,
+             make_node: Callable[[argparse.Namespace], NodeT], *,
+             until: Callable[[NodeT], Future | None] | None = None) -> None:
+    """The ``main()`` of a node executable: parse options (ROS arguments left to rclpy), build
+    the node (a user error ends with one line and status 2), spin it, shut down cleanly."""
+    args = list(sys.argv if argv is None else [prog, *argv])
+    options = parser.parse_args(remove_ros_args(args=args)[1:])
+    # Signals are handled by spin, between callbacks (see the module docstring).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = make_node(options)
+    except (*USER_ERRORS, UsageError) as error:
+        rclpy.try_shutdown()
+        fail(prog, str(error))
+    try:
+        spin(node, until=until(node) if until is not None else None)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
