@@ -21,7 +21,8 @@ from snakebot_ros.genome import (
     lrf_bounds,
     save_genome,
 )
-from snakebot_ros.gp.tree import FUNCTIONS, Tree, parse, to_sexpr
+from snakebot_ros.gp.tree import Tree, parse, to_sexpr
+from tests.gp_support import random_tree as _random_tree
 
 SPEC_EXAMPLE: dict[str, Any] = {
     'format': 'snakebot-genome/1',
@@ -34,21 +35,8 @@ SPEC_EXAMPLE: dict[str, Any] = {
 
 
 def random_tree(rng: np.random.Generator, max_depth: int, terminals: tuple[str, ...]) -> Tree:
-    """A random well-formed tree with constants drawn from [0, 2]."""
-    names = list(FUNCTIONS)
-    nodes: list[str | float] = []
-    pending = [1]
-    while pending:
-        level = pending.pop()
-        if level < max_depth and (level == 1 or rng.random() < 0.7):
-            name = names[rng.integers(len(names))]
-            nodes.append(name)
-            pending.extend([level + 1] * FUNCTIONS[name])
-        elif rng.random() < 0.3:
-            nodes.append(float(rng.uniform(0.0, 2.0)))
-        else:
-            nodes.append(terminals[rng.integers(len(terminals))])
-    return tuple(nodes)
+    """Constants drawn from [0, 2], as the SPEC's random constants."""
+    return _random_tree(rng, max_depth, terminals, low=0.0, high=2.0)
 
 
 def random_genome(rng: np.random.Generator) -> Genome:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from snakebot_ros.gp.evaluate import GaitProgram, clip_command, evaluate_tree
-from snakebot_ros.gp.tree import FUNCTIONS, Tree, parse
+from snakebot_ros.gp.tree import Tree, parse
+from tests.gp_support import random_tree as _random_tree
 
 LIMIT = math.radians(55.0)
 SEGMENTS = np.arange(1.0, 15.0)
@@ -27,22 +28,8 @@ def value(text: str, *, time_s: float = 0.0, segment_id: float = 1.0, lrf: float
 
 
 def random_tree(rng: np.random.Generator, max_depth: int, terminals: tuple[str, ...]) -> Tree:
-    """A random well-formed tree; constants from [-2, 2], occasionally exactly 0."""
-    names = list(FUNCTIONS)
-    nodes: list[str | float] = []
-    pending = [1]
-    while pending:
-        level = pending.pop()
-        if level < max_depth and (level == 1 or rng.random() < 0.7):
-            name = names[rng.integers(len(names))]
-            nodes.append(name)
-            pending.extend([level + 1] * FUNCTIONS[name])
-        elif rng.random() < 0.3:
-            # Exact zeros exercise the protected division in every path.
-            nodes.append(0.0 if rng.random() < 0.2 else float(rng.uniform(-2.0, 2.0)))
-        else:
-            nodes.append(terminals[rng.integers(len(terminals))])
-    return tuple(nodes)
+    """Constants from [-2, 2], occasionally exactly 0."""
+    return _random_tree(rng, max_depth, terminals, zero_fraction=0.2)
 
 
 def test_spec_example_by_hand_at_half_a_second_on_joint_3() -> None:

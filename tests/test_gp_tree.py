@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from snakebot_ros.gp.tree import (
-    FUNCTIONS,
     MAX_DEPTH,
     MAX_NODES,
     TERMINALS,
@@ -21,28 +20,10 @@ from snakebot_ros.gp.tree import (
     uses,
     validate,
 )
+from tests.gp_support import random_tree
 
 SPEC_HORIZONTAL = '(* 0.5 (cos (+ (* 3.5 time) (* 0.5 segment_id))))'
 SPEC_VERTICAL = '(* 0.9 (sin (+ (* 3.5 time) (* 0.5 segment_id))))'
-
-
-def random_tree(rng: np.random.Generator, max_depth: int, terminals: tuple[str, ...]) -> Tree:
-    """A random well-formed tree, grown with constants from [-2, 2] and the given terminals."""
-    names = list(FUNCTIONS)
-    nodes: list[str | float] = []
-    # Depths of the subtrees still to grow; popping from the end keeps prefix order.
-    pending = [1]
-    while pending:
-        level = pending.pop()
-        if level < max_depth and (level == 1 or rng.random() < 0.7):
-            name = names[rng.integers(len(names))]
-            nodes.append(name)
-            pending.extend([level + 1] * FUNCTIONS[name])
-        elif rng.random() < 0.3:
-            nodes.append(float(rng.uniform(-2.0, 2.0)))
-        else:
-            nodes.append(terminals[rng.integers(len(terminals))])
-    return tuple(nodes)
 
 
 def sized_tree(count: int) -> str:
