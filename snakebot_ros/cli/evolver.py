@@ -14,9 +14,9 @@ from typing import NoReturn
 
 from snakebot_ros.cli.common import UsageError, fail, run_cli
 from snakebot_ros.evolution.config import PRESETS, ConfigError
-from snakebot_ros.evolution.executors import ExecutorError, make_executor
+from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
-from snakebot_ros.evolution.run import plan_experiment, run_experiment
+from snakebot_ros.evolution.run import Experiment, plan_experiment, run_experiment
 
 PROG = 'evolver'
 
@@ -59,24 +59,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
+    """The experiment and the executor that parsed options ask for (shared with the evolver
+    node); bad or contradictory options raise :class:`UsageError` before anything is written."""
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    if args.executor not in ('process', 'ray'):
+        raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
+                         'or ray')
+    options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
+               'population': args.population, 'generations': args.generations,
+               'trial_periods': args.trial_periods}
+    try:
+        experiment = plan_experiment(args.out, options, resume=args.resume)
+        executor = make_executor(args.executor, args.workers, address=args.ray_address)
+    except (ConfigError, ExecutorError) as error:
+        raise UsageError(str(error)) from None
+    return experiment, executor
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``evolver`` executable."""
     args = build_parser().parse_args(argv)
 
     def body() -> int:
-        if args.workers is not None and args.workers < 1:
-            raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
-        if args.executor not in ('process', 'ray'):
-            raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
-                             'or ray')
-        options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
-                   'population': args.population, 'generations': args.generations,
-                   'trial_periods': args.trial_periods}
-        try:
-            experiment = plan_experiment(args.out, options, resume=args.resume)
-            executor = make_executor(args.executor, args.workers, address=args.ray_address)
-        except (ConfigError, ExecutorError) as error:
-            raise UsageError(str(error)) from None
+        experiment, executor = plan_from_args(args)
         logging.basicConfig(level=logging.WARNING, format=f'{PROG}: %(message)s')
         config = experiment.config
         interactive = sys.stdout.isatty() and os.environ.get('TERM') != 'dumb'

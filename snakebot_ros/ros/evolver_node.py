@@ -30,12 +30,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from snakebot_ros.bags import GenerationRecord, write_trial_bag
-from snakebot_ros.cli.common import UsageError, run_cli
-from snakebot_ros.cli.evolver import build_parser
-from snakebot_ros.evolution.config import ConfigError, EvolutionConfig
-from snakebot_ros.evolution.executors import ExecutorError, make_executor
+from snakebot_ros.cli.common import run_cli
+from snakebot_ros.cli.evolver import build_parser, plan_from_args
+from snakebot_ros.evolution.config import EvolutionConfig
 from snakebot_ros.evolution.progress import PlainProgress
-from snakebot_ros.evolution.run import Progress, plan_experiment, run_directory, run_experiment
+from snakebot_ros.evolution.run import Progress, run_directory, run_experiment
 from snakebot_ros.genome import load_genome
 from snakebot_ros.ros import messages
 from snakebot_ros.ros.interface import NAMESPACE
@@ -133,16 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_node_parser().parse_args(remove_ros_args(args=args_all)[1:])
 
     def body() -> int:
-        if args.workers is not None and args.workers < 1:
-            raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
-        options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
-                   'population': args.population, 'generations': args.generations,
-                   'trial_periods': args.trial_periods}
-        try:
-            experiment = plan_experiment(args.out, options, resume=args.resume)
-            executor = make_executor(args.executor, args.workers, address=args.ray_address)
-        except (ConfigError, ExecutorError) as error:
-            raise UsageError(str(error)) from None
+        experiment, executor = plan_from_args(args)
         logging.basicConfig(level=logging.WARNING, format=f'{PROG}: %(message)s')
         # Ctrl-C interrupts the evolution as it does the command (resumable, status 130).
         rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
