@@ -92,7 +92,9 @@ def test_the_sim_goes_on_without_the_controller_and_takes_a_new_one(graph: RosGr
     sim, controller = _pair(graph)
     controller.kill()
     mark = time.monotonic()
-    probe.spin(1.5)
+    # 1.5 s of a free-running sim is 37 states; a loaded machine may need longer to deliver 21.
+    probe.spin_until(lambda: len(probe.since(JOINT_STATES_TOPIC, mark)) > 20, 30,
+                     'states without a controller')
     states = stamps(probe.since(JOINT_STATES_TOPIC, mark))
     assert len(states) > 20, (sim.alive(), {k: len(v) for k, v in probe.received.items()},
                               sim.log()[-2000:])
