@@ -226,7 +226,7 @@ class BagWriter:
             wall_contacts_back=int(contacts.get('back', 0)), periods=int(result.periods),
             duration_s=float(result.duration_s), blew_up=bool(result.blew_up),
             blow_up_reason=result.blow_up_reason, scene=result.scene,
-            com_start_m=np.array(trace.com[0], dtype=np.float64),
+            engine=result.engine, com_start_m=np.array(trace.com[0], dtype=np.float64),
             com_end_m=np.array(trace.com[len(trace.time_s)], dtype=np.float64),
             genome_json=json.dumps(genome.to_dict())), end_ns)
 
@@ -347,7 +347,7 @@ def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
         reached_end=bool(summary.reached_end), wall_contacts=contacts,
         periods=int(summary.periods), duration_s=float(summary.duration_s),
         blew_up=bool(summary.blew_up), blow_up_reason=str(summary.blow_up_reason),
-        scene=str(summary.scene), trace=trace)
+        scene=str(summary.scene), engine=str(getattr(summary, 'engine', '')), trace=trace)
     genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
                               max_range_cm=float('inf'))
     generations = tuple(_generation(msg) for _, msg in found.get(GENERATION_TOPIC, []))

@@ -45,10 +45,48 @@ class RobotConfig:
         return self.spacing_m * (self.n_segments - 1) + 2.0 * self.radius_m
 
 
+ENGINES = ('pybullet', 'mujoco')
+"""Physics engines a trial can run on: PyBullet (the reference) and MuJoCo (fast)."""
+
+
+@dataclass(frozen=True)
+class MujocoSettings:
+    """MuJoCo's integration, contact and servo settings, chosen by
+    ``benchmarks/mujoco_convergence.py`` and calibrated against PyBullet
+    (``benchmarks/engine_calibration.py``; see README)."""
+
+    timestep_s: float = 0.008
+    """Physics step; a whole number of them makes one control period. Seconds."""
+    integrator: str = 'implicitfast'
+    """``euler``, ``implicitfast`` or ``implicit``: the implicit ones integrate the stiff servo
+    damping unconditionally stably."""
+    solver: str = 'newton'
+    """Constraint solver: ``newton``, ``cg`` or ``pgs``."""
+    iterations: int = 20
+    """Most constraint-solver iterations per step."""
+    contact_timeconst_s: float = 0.02
+    """Contact softness: time constant of the contacts' spring-damper (solref[0]). Seconds."""
+    contact_dampratio: float = 1.0
+    """Damping ratio of the contacts' spring-damper (solref[1]); 1 is critical."""
+    impratio: float = 1.0
+    """Ratio of frictional to normal constraint impedance: above 1 friction is stiffer than
+    the soft normal contact, so feet creep less under static load."""
+    servo_stiffness: float = 1.0
+    """Slope of the servos' torque-speed line in units of stall torque / top speed: 1 is a DC
+    motor's line (full torque at stall, none at top speed); above 1 the torque is capped at the
+    stall torque and falls to 0 over the last 1/stiffness of the speed range."""
+    armature_kg_m2: float = 1e-3
+    """Reflected rotor inertia of the geared servo, added to every actuated hinge (a rotor of
+    about 1e-8 kg·m² behind a 1:300 gear train). Without it the hinges of the light distal
+    spheres are driven far past the top speed by the rest of the body. kg·m²."""
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """Integration settings, chosen by ``benchmarks/physics_convergence.py`` (see README)."""
 
+    engine: str = 'pybullet'
+    """Which physics engine runs the trial: one of :data:`ENGINES`."""
     substeps: int = 5
     """Physics steps inside one 40 ms control period."""
     solver: str = 'dantzig'
@@ -60,6 +98,8 @@ class PhysicsConfig:
     """Downward gravity. m/s²."""
     servo_position_gain: float = 0.3
     """PyBullet position-servo gain (error-reduction fraction per step)."""
+    mujoco: MujocoSettings = field(default_factory=MujocoSettings)
+    """Settings of the MuJoCo engine (unused by PyBullet)."""
 
 
 @dataclass(frozen=True)

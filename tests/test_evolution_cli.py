@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.sim.trial import run_trial
+from snakebot_ros.evolution.config import EVOLUTION_TRIAL
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ['--population', '6', '--generations', '3', '--trial-periods', '30', '--runs', '2',
@@ -67,7 +67,7 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         assert (finished / name).is_file()
     summary = json.loads((finished / 'summary.json').read_text())
     assert summary['runs'] == 2 and summary['successes'] == 0  # 1.2 s trials cannot reach 150
-    trial = dataclasses.replace(TrialConfig(), periods=PERIODS)
+    trial = dataclasses.replace(EVOLUTION_TRIAL, periods=PERIODS)
     for run in (0, 1):
         directory = finished / f'run_{run:02d}'
         rows = without_seconds(directory / 'generations.csv')
@@ -78,13 +78,21 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         assert (config['run'], config['seed']) == (run, 5 + run)
         for generation in range(3):
             best = load_genome(directory / f'best_gen_{generation:03d}.json')
-            assert best.provenance == {'run': run, 'generation': generation, 'seed': 5 + run}
+            assert best.provenance == {'run': run, 'generation': generation, 'seed': 5 + run,
+                                    'engine': 'mujoco'}
             assert best.fitness == pytest.approx(float(rows[1 + generation][1]), abs=1e-6)
         best = load_genome(directory / 'best.json')
         assert best.provenance is not None and best.provenance['seed'] == 5 + run
         # The recorded fitness is that of a real trial of the saved genome.
         assert run_trial(best, trial).fitness == best.fitness
         assert best.fitness == pytest.approx(float(rows[-1][1]), abs=1e-6)
+        # The first transfer check: the best genome scored on the other engine.
+        other = json.loads((directory / 'other_engine.json').read_text())
+        assert other['engine'] == 'pybullet' and other['evolved_engine'] == 'mujoco'
+        pybullet = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
+                                                                          engine='pybullet'))
+        assert other['fitness'] == run_trial(best, pybullet).fitness
+    assert [entry['engine'] for entry in summary['other_engine']] == ['pybullet', 'pybullet']
 
 
 def test_plain_log_lines_when_stdout_is_not_a_terminal(tmp_path: Path) -> None:

@@ -10,7 +10,8 @@ import pytest
 from snakebot_ros.config import PhysicsConfig, RobotConfig, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.physics.engine import BodyState, RayHits
-from snakebot_ros.physics.pybullet_engine import PyBulletEngine, rest_positions
+from snakebot_ros.physics.engine import rest_positions
+from snakebot_ros.physics.pybullet_engine import PyBulletEngine
 from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sim.fitness import fitness
 from snakebot_ros.sim.trial import run_trial

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.config import PhysicsConfig, RobotConfig, TrialConfig
+from snakebot_ros.config import MujocoSettings, PhysicsConfig, RobotConfig, TrialConfig
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 GENERATIONS_FILE = 'generations.csv'
@@ -214,7 +214,11 @@ def trial_config(run: RunStatistics) -> TrialConfig:
         return TrialConfig()
     try:
         robot = RobotConfig(**_known(RobotConfig, trial.get('robot')))
-        physics = PhysicsConfig(**_known(PhysicsConfig, trial.get('physics')))
+        known_physics = _known(PhysicsConfig, trial.get('physics'))
+        # Runs made before the MuJoCo engine stored no engine: they ran on PyBullet.
+        known_physics['mujoco'] = MujocoSettings(**_known(MujocoSettings,
+                                                          known_physics.get('mujoco')))
+        physics = PhysicsConfig(**known_physics)
         plain = {key: value for key, value in _known(TrialConfig, trial).items()
                  if key not in ('robot', 'physics')}
         return TrialConfig(robot=robot, physics=physics, **plain)

@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from snakebot_ros.cli.common import UsageError, run_cli
+from snakebot_ros.cli.common import UsageError, run_cli, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 
@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "file), or of a bag whose scene is not built in")
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help='length of simulated trials (default: 20 s, or what the run used)')
+    parser.add_argument('--engine', default=None, metavar='NAME',
+                        help='physics engine of a simulated trial: pybullet (default) or mujoco;'
+                             ' a bag or a run is replayed on the engine it recorded')
     parser.add_argument('--no-render', action='store_true',
                         help='skip the rendered snapshots and the GIF')
     parser.add_argument('--no-ablation', action='store_true',
@@ -92,12 +95,16 @@ def main(argv: list[str] | None = None) -> int:
                 if genome is None:
                     raise UsageError('give a BAG_DIR, RUN_DIR or EXPERIMENT_DIR, or --genome '
                                      'G.json')
-                config = replace(defaults, scene=args.scene or defaults.scene,
-                                 periods=periods or defaults.periods)
+                config = with_engine(replace(defaults, scene=args.scene or defaults.scene,
+                                             periods=periods or defaults.periods),
+                                     args.engine or defaults.physics.engine)
                 out = Path(args.out or f'analysis_{Path(args.genome).stem}')
                 source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
                 _print_trial(pipeline.analyze_trial(source, out, options), out)
                 return 0
+            if args.engine is not None:
+                raise UsageError('--engine applies to a simulated trial (--genome); a bag or '
+                                 'a run is replayed on the engine it recorded')
             path = Path(args.path)
             kind = inputs.detect(path)
             if kind == 'bag':

@@ -1,9 +1,13 @@
 """What every command line of the package shares: user errors end with one line and status 2."""
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from typing import NoReturn
+
+from snakebot_ros.config import ENGINES, TrialConfig
 
 from snakebot_ros.genome import GenomeError
 from snakebot_ros.scene import SceneError
@@ -30,3 +34,17 @@ def run_cli(prog: str, body: Callable[[], int]) -> int:
     except KeyboardInterrupt:
         print(f'{prog}: interrupted', file=sys.stderr)
         return 130
+
+
+def add_engine_option(parser: argparse.ArgumentParser, default: str) -> None:
+    """The ``--engine`` option every command that simulates shares."""
+    parser.add_argument('--engine', default=default, metavar='NAME',
+                        help=f'physics engine: {" or ".join(ENGINES)} (default {default})')
+
+
+def with_engine(config: TrialConfig, engine: str) -> TrialConfig:
+    """``config`` running on ``engine``; an unknown name is a :class:`UsageError`."""
+    if engine not in ENGINES:
+        raise UsageError(f'--engine: unknown engine {engine!r}; choose one of '
+                         f'{", ".join(ENGINES)}')
+    return replace(config, physics=replace(config.physics, engine=engine))

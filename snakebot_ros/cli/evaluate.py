@@ -7,7 +7,7 @@ import os
 import sys
 from dataclasses import replace
 
-from snakebot_ros.cli.common import UsageError, run_cli
+from snakebot_ros.cli.common import UsageError, add_engine_option, run_cli, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.scene import load_scene
@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
     parser.add_argument('--scene', default='corridor',
                         help="'corridor' (default), 'open', or a scene JSON file")
+    add_engine_option(parser, 'pybullet')
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help="trial length in seconds (default 20, the paper's)")
     parser.add_argument('--ablate-lrf', action='store_true',
@@ -39,7 +40,7 @@ def format_summary(result: TrialResult, genome_path: str) -> str:
     """A short human-readable report of one trial."""
     lines = [
         f'genome        {genome_path}',
-        f'scene         {result.scene}',
+        f'scene         {result.scene} ({result.engine})',
         f'fitness       {result.fitness:.2f}  (150 = end of the corridor in 20 s)',
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
         f'({result.speed_cm_s:.1f} cm/s)',
@@ -57,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def body() -> int:
-        config = TrialConfig(scene=args.scene)
+        config = with_engine(TrialConfig(scene=args.scene), args.engine)
         if args.duration is not None:
             if not 0 < args.duration <= 3600:
                 raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {args.duration}')

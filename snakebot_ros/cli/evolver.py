@@ -44,6 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--trial-periods', type=int, metavar='N',
                         help="control periods per trial (default 500 = 20 s, the paper's); "
                              'shorter trials are for tests and smoke runs only')
+    parser.add_argument('--engine', default=None, metavar='NAME',
+                        help='physics engine of the trials: mujoco (default, fast) or '
+                             "pybullet (the reference); each run's best is re-scored on the "
+                             'other')
     parser.add_argument('--workers', type=int,
                         help='parallel trials (default: the number of CPUs, or the Ray '
                              "cluster's CPUs)")
@@ -69,7 +73,7 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                          'or ray')
     options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
                'population': args.population, 'generations': args.generations,
-               'trial_periods': args.trial_periods}
+               'trial_periods': args.trial_periods, 'engine': args.engine}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         executor = make_executor(args.executor, args.workers, address=args.ray_address)
@@ -90,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         progress = RichProgress() if interactive else PlainProgress()
         print(f'{PROG}: {"resuming" if experiment.resume else "starting"} {config.runs} run(s) '
               f'of population {config.population}, up to {config.generations} generations, '
-              f'{config.trial.duration_s:g} s trials, on {executor.workers} {args.executor} '
+              f'{config.trial.duration_s:g} s trials on {config.trial.physics.engine}, on '
+              f'{executor.workers} {args.executor} '
               f'worker(s), into {args.out}', flush=True)
         try:
             summary = run_experiment(experiment, executor, progress=progress)

@@ -11,8 +11,12 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
+
+
+EVOLUTION_TRIAL = TrialConfig(physics=PhysicsConfig(engine='mujoco'))
+"""Evolution's default trial: the paper's, on MuJoCo."""
 
 
 class ConfigError(ValueError):
@@ -69,7 +73,9 @@ class EvolutionConfig:
     success_generations: int = 40
     """... within this many generations (generations 0 ... success_generations - 1)."""
     operators: OperatorConfig = field(default_factory=OperatorConfig)
-    trial: TrialConfig = field(default_factory=TrialConfig)
+    trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
+    """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
+    the paper's whole experiment fits in hours; each run's best is re-scored on the other."""
 
     @property
     def max_range_cm(self) -> float:
@@ -104,6 +110,9 @@ class EvolutionConfig:
             raise ConfigError(f'--seed {self.seed}: seeds are non-negative integers')
         if self.stagnation < 1:
             raise ConfigError(f'stagnation must be at least 1 generation, got {self.stagnation}')
+        if self.trial.physics.engine not in ENGINES:
+            raise ConfigError(f'--engine: unknown engine {self.trial.physics.engine!r}; choose '
+                              f'one of {", ".join(ENGINES)}')
         if self.trial.periods < 1:
             raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
         if ops.tournament_size < 1:
@@ -142,7 +151,7 @@ PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER}
 
 def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             population: int | None = None, generations: int | None = None,
-            trial_periods: int | None = None) -> EvolutionConfig:
+            trial_periods: int | None = None, engine: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -151,8 +160,13 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
     changes: dict[str, Any] = {name: value for name, value in (
         ('runs', runs), ('seed', seed), ('population', population),
         ('generations', generations)) if value is not None}
+    trial = config.trial
     if trial_periods is not None:
-        changes['trial'] = dataclasses.replace(config.trial, periods=trial_periods)
+        trial = dataclasses.replace(trial, periods=trial_periods)
+    if engine is not None:
+        trial = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
+                                                                       engine=engine))
+    changes['trial'] = trial
     config = dataclasses.replace(config, **changes)
     config.check()
     return config

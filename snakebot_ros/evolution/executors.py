@@ -25,7 +25,7 @@ from typing import Any, Protocol
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.tree import to_sexpr
-from snakebot_ros.physics.engine import PhysicsEngine
+from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import Scene
 
 LOG = logging.getLogger('snakebot_ros.evolution')
@@ -78,7 +78,8 @@ def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> Trial
     key = (trial.scene, trial.robot.length_m)
     if key not in _SCENES:
         _SCENES[key] = load_scene(trial.scene, length_m=trial.robot.length_m)
-    result = trial_module.run_trial(genome, trial, engine=engine, scene=_SCENES[key])
+    result = trial_module.run_trial(genome, trial, engine=engine, scene=_SCENES[key],
+                                    full_trace=False)
     if result.blew_up:
         return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason)
     if not math.isfinite(result.fitness):
@@ -98,10 +99,19 @@ def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: Genome
                                cpu_seconds=time.process_time() - start_cpu)
 
 
-def new_engine() -> PhysicsEngine:
-    """A PyBullet engine, its C-level chatter kept off the terminal (workers only)."""
-    from snakebot_ros.physics.pybullet_engine import PyBulletEngine
-    return PyBulletEngine()
+class WorkerEngines:
+    """A worker's engines: one of each kind a trial asks for, created on first use and reused
+    (the world is rebuilt per trial, so reuse never changes a result)."""
+
+    def __init__(self) -> None:
+        self._engines: dict[str, PhysicsEngine] = {}
+
+    def for_trial(self, trial: TrialConfig) -> PhysicsEngine:
+        """The engine that ``trial`` runs on."""
+        name = trial.physics.engine
+        if name not in self._engines:
+            self._engines[name] = make_engine(name)
+        return self._engines[name]
 
 
 class Executor(Protocol):
@@ -173,7 +183,7 @@ def _worker_main(connection: Connection, trial_function: TrialFunction, quiet: b
     """A worker process: create the engine, then run trials until told to stop."""
     if quiet:
         _silence_output()
-    engine = new_engine()
+    engines = WorkerEngines()
     while True:
         try:
             message = connection.recv()
@@ -182,7 +192,7 @@ def _worker_main(connection: Connection, trial_function: TrialFunction, quiet: b
         if message is None:
             return
         index, genome, trial = message
-        outcome = run_one(trial_function, engine, genome, trial)
+        outcome = run_one(trial_function, engines.for_trial(trial), genome, trial)
         try:
             connection.send((index, outcome))
         except (BrokenPipeError, OSError):
@@ -197,7 +207,7 @@ class _Process:
 
 
 class ProcessExecutor:
-    """A pool of local worker processes, one PyBullet engine in each.
+    """A pool of local worker processes, each with its own physics engine.
 
     Workers are started with ``spawn``: a fresh interpreter holds no physics client, lock or
     thread of the driver. Each worker runs one trial at a time over its own pipe, so when one
@@ -312,11 +322,11 @@ class RayWorker:
 
     def __init__(self, trial_function: TrialFunction) -> None:
         self._trial_function = trial_function
-        self._engine = new_engine()
+        self._engines = WorkerEngines()
 
     def run(self, index: int, genome: Genome, trial: TrialConfig) -> tuple[int, TrialOutcome]:
         """One trial, tagged with its index."""
-        return index, run_one(self._trial_function, self._engine, genome, trial)
+        return index, run_one(self._trial_function, self._engines.for_trial(trial), genome, trial)
 
     def pid(self) -> int:
         """The actor's process id (tests kill it to check the retry)."""

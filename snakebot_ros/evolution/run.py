@@ -28,6 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from snakebot_ros.config import ENGINES
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
 from snakebot_ros.evolution.executors import Executor, TrialOutcome
 from snakebot_ros.evolution.operators import breed, elite_indices, genome_key, initial_population
@@ -43,8 +44,11 @@ from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
 EXPERIMENT_FILE = 'experiment.json'
+OTHER_ENGINE_FILE = 'other_engine.json'
+"""A finished run's best genome scored in the other engine."""
 CHECKPOINT_FILE = 'checkpoint.json'
-OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods')
+OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
+                'engine')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -167,19 +171,22 @@ def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunSt
     return state
 
 
-def _with_provenance(genome: Genome, run: int, generation: int, seed: int) -> Genome:
+def _with_provenance(genome: Genome, run: int, generation: int, seed: int,
+                     engine: str) -> Genome:
     return dataclasses.replace(genome, provenance={'run': run, 'generation': generation,
-                                                   'seed': seed})
+                                                   'seed': seed, 'engine': engine})
 
 
 def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) -> None:
     """Rewrite the files derived from the state; the checkpoint goes last (the commit point)."""
     best_now = state.population[elite_indices(
         [float(genome.fitness or 0.0) for genome in state.population], 1)[0]]
-    save_genome(_with_provenance(best_now, state.run, state.generation, state.seed),
+    engine = config.trial.physics.engine
+    save_genome(_with_provenance(best_now, state.run, state.generation, state.seed, engine),
                 directory / f'best_gen_{state.generation:03d}.json',
                 max_range_cm=config.max_range_cm)
-    save_genome(_with_provenance(state.best, state.run, state.best_generation, state.seed),
+    save_genome(_with_provenance(state.best, state.run, state.best_generation, state.seed,
+                                 engine),
                 directory / 'best.json', max_range_cm=config.max_range_cm)
     write_generations(directory / 'generations.csv', state.rows)
     write_json(directory / CHECKPOINT_FILE, state.to_dict())
@@ -295,6 +302,16 @@ def _as_json(data: Any) -> Any:
     return json.loads(json.dumps(data))
 
 
+def _recorded_in(recorded: Any, current: Any) -> bool:
+    """Whether every setting ``recorded`` holds has the same value in ``current``. Settings a
+    later version added are not in the record; the options resolve them to their defaults,
+    which keep the behaviour the experiment was made with."""
+    if isinstance(recorded, dict) and isinstance(current, dict):
+        return all(key in current and _recorded_in(value, current[key])
+                   for key, value in recorded.items())
+    return bool(recorded == current)
+
+
 def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Experiment:
     """Check the options against ``out`` without writing anything (``ConfigError`` if wrong).
 
@@ -318,7 +335,9 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         raise ConfigError(f'--resume: {out} holds no experiment ({EXPERIMENT_FILE} missing)')
     try:
         record = json.loads(record_path.read_text(encoding='utf-8'))
-        stored = record['options']
+        stored = dict(record['options'])
+        # Experiments recorded before the engine was an option ran on PyBullet.
+        stored.setdefault('engine', 'pybullet')
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
     except (OSError, ValueError, KeyError, TypeError) as error:
@@ -334,7 +353,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                               f'{stored[name]}; leave it out to continue the experiment')
     config = resolve(stored['preset'], **{name: stored[name] for name in OPTION_NAMES
                                           if name != 'preset'})
-    if _as_json(config.to_dict()) != record['config']:
+    if not _recorded_in(record['config'], _as_json(config.to_dict())):
         raise ConfigError(f'--resume: the configuration recorded in {record_path} differs from '
                           'what its options give with this version; it cannot be continued '
                           'identically')
@@ -344,7 +363,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
 def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
     return {'preset': preset, 'runs': config.runs, 'seed': config.seed,
             'population': config.population, 'generations': config.generations,
-            'trial_periods': config.trial.periods}
+            'trial_periods': config.trial.periods, 'engine': config.trial.physics.engine}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
@@ -356,6 +375,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
     if not experiment.resume:
         write_json(out / EXPERIMENT_FILE, experiment.record())
     summaries: list[RunSummary] = []
+    transfers: list[dict[str, Any]] = []
     for run in range(config.runs):
         directory = run_directory(out, run)
         state = load_checkpoint(directory, config, run)
@@ -364,11 +384,44 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
             state = run_evolution(config, run, directory, executor, progress=progress,
                                   trials_after=later)
         summaries.append(state.summary(config))
+        transfers.append(rescore_in_other_engine(directory, state, config, executor))
         if on_run_done is not None:
             on_run_done(state)
     return write_summary(out, summaries, config=config.to_dict(),
                          success_fitness=config.success_fitness,
-                         success_generations=config.success_generations)
+                         success_generations=config.success_generations,
+                         extra={'other_engine': transfers})
+
+
+def other_engine(name: str) -> str:
+    """The engine a result is checked on: the one it was not made with."""
+    return next(engine for engine in ENGINES if engine != name)
+
+
+def rescore_in_other_engine(directory: Path, state: RunState, config: EvolutionConfig,
+                            executor: Executor) -> dict[str, Any]:
+    """Score the run's best genome in the other engine, once, and keep the result next to it
+    (``other_engine.json``): the first transfer check of an evolved gait."""
+    path = directory / OTHER_ENGINE_FILE
+    evolved = config.trial.physics.engine
+    if path.exists():
+        try:
+            record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
+            if record.get('genome_fitness') == state.best.fitness:
+                return record
+        except (OSError, ValueError):
+            pass  # unreadable: score it again
+    engine = other_engine(evolved)
+    trial = dataclasses.replace(config.trial, physics=dataclasses.replace(
+        config.trial.physics, engine=engine))
+    outcome = executor.map([state.best], trial)[0]
+    record = {'run': state.run, 'genome': 'best.json', 'evolved_engine': evolved,
+              'genome_fitness': state.best.fitness, 'engine': engine,
+              'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
+              'failed': outcome.failed, 'message': outcome.message,
+              'reached_end': outcome.fitness >= config.success_fitness}
+    write_json(path, record)
+    return record
 
 
 __all__ = [

@@ -120,7 +120,8 @@ class RunSummary:
 
 def write_summary(directory: Path, summaries: Sequence[RunSummary], *,
                   config: dict[str, Any], success_fitness: float,
-                  success_generations: int) -> dict[str, Any]:
+                  success_generations: int,
+                  extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write ``summary.csv`` and ``summary.json`` of an experiment; return the JSON object."""
     ordered = sorted(summaries, key=lambda summary: summary.run)
     write_text(directory / 'summary.csv',
@@ -137,6 +138,7 @@ def write_summary(directory: Path, summaries: Sequence[RunSummary], *,
         'evaluations': sum(summary.evaluations for summary in ordered),
         'per_run': [summary.to_dict() for summary in ordered],
         'config': config,
+        **(extra or {}),
     }
     write_json(directory / 'summary.json', data)
     return data

@@ -2,7 +2,8 @@
 
 Sensing, control and evolution talk to a :class:`PhysicsEngine` only: build a scene, apply joint
 commands, step one control period, read the body's state, cast rays and list wall contacts. A
-second engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls.
+second engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls, and
+:func:`make_engine` is the one place that turns an engine's name into an engine.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from snakebot_ros.config import PhysicsConfig, RobotConfig
+from snakebot_ros.config import ENGINES, PhysicsConfig, RobotConfig
 from snakebot_ros.scene import Scene
 
 
@@ -66,3 +67,22 @@ class PhysicsEngine(Protocol):
 
     def close(self) -> None:
         """Release the engine's resources."""
+
+
+def rest_positions(robot: RobotConfig) -> np.ndarray:
+    """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0."""
+    n = robot.n_segments
+    y = (np.arange(n)[::-1] - (n - 1) / 2) * robot.spacing_m
+    return np.column_stack([np.zeros(n), y, np.full(n, robot.radius_m)])
+
+
+def make_engine(name: str) -> PhysicsEngine:
+    """A new engine of the named kind (one of ``config.ENGINES``); imported only when asked for,
+    so that a PyBullet user never loads MuJoCo and the other way round."""
+    if name == 'pybullet':
+        from snakebot_ros.physics.pybullet_engine import PyBulletEngine
+        return PyBulletEngine()
+    if name == 'mujoco':
+        from snakebot_ros.physics.mujoco_engine import MujocoEngine
+        return MujocoEngine()
+    raise ValueError(f'engine: expected one of {", ".join(ENGINES)}, got {name!r}')

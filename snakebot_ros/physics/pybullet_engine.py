@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from snakebot_ros.config import PhysicsConfig, RobotConfig
-from snakebot_ros.physics.engine import BodyState, RayHits
+from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions
 from snakebot_ros.physics.quiet import silenced_stdout
 from snakebot_ros.scene import SIDES, Scene
 
@@ -29,13 +29,6 @@ SOLVERS = {'dantzig': pb.CONSTRAINT_SOLVER_LCP_DANTZIG, 'pgs': pb.CONSTRAINT_SOL
 iterations (``benchmarks/physics_convergence.py``)."""
 GLOBAL_CFM = 1e-6
 """A little constraint-force mixing keeps the direct solver's matrices well conditioned."""
-
-
-def rest_positions(robot: RobotConfig) -> np.ndarray:
-    """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0."""
-    n = robot.n_segments
-    y = (np.arange(n)[::-1] - (n - 1) / 2) * robot.spacing_m
-    return np.column_stack([np.zeros(n), y, np.full(n, robot.radius_m)])
 
 
 class PyBulletEngine:

@@ -17,7 +17,7 @@ import numpy as np
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
-from snakebot_ros.physics.engine import BodyState, PhysicsEngine
+from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
                                       readings_from_fractions, sensor_rays)
@@ -83,8 +83,7 @@ class SimWorld:
         self.mounting = mounting
         self.scene = scene
         if engine is None:
-            from snakebot_ros.physics.pybullet_engine import PyBulletEngine
-            engine = PyBulletEngine()
+            engine = make_engine(config.physics.engine)
         self.engine = engine
         self.k = 0
         self.done = False

@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from snakebot_ros.cli.common import UsageError
+from snakebot_ros.cli.common import UsageError, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
@@ -54,11 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings '
         'and /clock, and applies joint commands. ROS parameters (--ros-args -p NAME:=VALUE) '
-        'override the options: mode, scene, duration_s, lrf_orientation_deg, lrf_range_cm.')
+        'override the options: mode, scene, engine, duration_s, lrf_orientation_deg, '
+        'lrf_range_cm.')
     parser.add_argument('--genome', help='genome JSON file whose LRF orientation and range '
                         'the sensors use (otherwise the lrf_* parameters)')
     parser.add_argument('--scene', default='corridor',
                         help="'corridor' (default), 'open', or a scene JSON file")
+    parser.add_argument('--engine', default='pybullet', metavar='NAME',
+                        help='physics engine: pybullet (default, the reference) or mujoco')
     parser.add_argument('--mode', choices=MODES, default='realtime',
                         help='realtime: 25 Hz on the wall clock (default); lockstep: one '
                              'period per command received')
@@ -85,6 +88,7 @@ class SimNode(Node):
             orientation_deg, range_cm = genome.lrf.orientation_deg, genome.lrf.range_cm
         mode = self.declare_parameter('mode', options.mode).value
         scene_name = self.declare_parameter('scene', options.scene).value
+        engine = str(self.declare_parameter('engine', options.engine).value)
         duration_s = float(self.declare_parameter('duration_s', float(options.duration)).value)
         orientation_deg = float(self.declare_parameter('lrf_orientation_deg',
                                                        float(orientation_deg)).value)
@@ -100,8 +104,8 @@ class SimNode(Node):
         if not MIN_RANGE_CM <= range_cm <= robot.length_m * 100.0:
             raise UsageError(f'lrf_range_cm: expected [{MIN_RANGE_CM:g}, '
                              f'{robot.length_m * 100.0:g}], got {range_cm}')
-        config = replace(base, scene=str(scene_name),
-                         periods=round(duration_s / base.period_s))
+        config = with_engine(replace(base, scene=str(scene_name),
+                                     periods=round(duration_s / base.period_s)), engine)
         self.config = config
         self.lockstep = mode == 'lockstep'
         self.summary_path = Path(options.summary) if options.summary else None

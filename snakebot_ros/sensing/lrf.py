@@ -107,15 +107,28 @@ class SampleAndHold:
         ``horizontal_angles_rad`` holds the actual angles of the horizontal actuators of joints
         1..n-1. The held readings are in :attr:`held_m` afterwards.
         """
+        fired = self.fire(horizontal_angles_rad)
+        if fired.any():
+            self.held_m = np.where(fired, raw_m, self.held_m)
+        return fired
+
+    def fire(self, horizontal_angles_rad: np.ndarray) -> np.ndarray:
+        """Which sensors fire in this period, from the joint angles alone; the caller then
+        stores their readings with :meth:`hold`. Lets a loop read only the sensors that fire,
+        the only readings a held value is ever made of."""
         angles = np.asarray(horizontal_angles_rad, dtype=float)[self._trigger]
         if self._prev is None:
             fired = np.zeros(len(angles), dtype=bool)
         else:
             fired = (self._prev < self.threshold_rad) & (angles >= self.threshold_rad)
-            if fired.any():
-                self.held_m = np.where(fired, raw_m, self.held_m)
         self._prev = angles
         return fired
+
+    def hold(self, fired: np.ndarray, raw_fired_m: np.ndarray) -> None:
+        """Hold ``raw_fired_m``, the readings of the sensors ``fired`` (in segment order)."""
+        held = self.held_m.copy()
+        held[fired] = raw_fired_m
+        self.held_m = held
 
 
 def proximity(held_m: np.ndarray, range_m: float) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
-from snakebot_ros.physics.engine import PhysicsEngine
+from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
                                       readings_from_fractions, sensor_rays)
@@ -70,6 +70,8 @@ class TrialResult:
     blew_up: bool = False
     blow_up_reason: str = ''
     scene: str = ''
+    engine: str = ''
+    """Physics engine that ran the trial."""
     trace: Trace | None = field(default=None, repr=False)
 
     @property
@@ -90,6 +92,7 @@ class TrialResult:
             'blew_up': self.blew_up,
             'blow_up_reason': self.blow_up_reason,
             'scene': self.scene,
+            'engine': self.engine,
         }
 
 
@@ -103,30 +106,33 @@ def contact_events(contacts: np.ndarray) -> dict[str, int]:
 
 def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
               engine: PhysicsEngine | None = None, scene: Scene | None = None,
-              ablate_lrf: bool = False) -> TrialResult:
+              ablate_lrf: bool = False, full_trace: bool = True) -> TrialResult:
     """Simulate ``genome`` for ``config.periods`` control periods and score it.
 
     ``engine`` lets a worker reuse one physics client across trials (the world is rebuilt from
     scratch each time, so trials stay independent and deterministic); ``scene`` skips re-reading
     the scene file. ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
+    ``full_trace=False`` is evolution's fast loop: it reads only the sensors that fire (a held
+    reading is all the controller ever uses) and no wall contacts, so the trace's ``raw_lrf`` is
+    NaN where nothing was read, its contacts are all False and ``wall_contacts`` is empty; the
+    motion and the fitness are those of the full trace, bit for bit.
     """
     robot = config.robot
     if scene is None:
         scene = load_scene(config.scene, length_m=robot.length_m)
     own_engine = engine is None
     if engine is None:
-        from snakebot_ros.physics.pybullet_engine import PyBulletEngine
-        engine = PyBulletEngine()
+        engine = make_engine(config.physics.engine)
     try:
         engine.build(robot, config.physics, scene, config.period_s)
-        return _simulate(genome, config, engine, scene, ablate_lrf)
+        return _simulate(genome, config, engine, scene, ablate_lrf, full_trace)
     finally:
         if own_engine:
             engine.close()
 
 
 def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene: Scene,
-              ablate_lrf: bool) -> TrialResult:
+              ablate_lrf: bool, full_trace: bool) -> TrialResult:
     robot = config.robot
     n, nj, periods = robot.n_segments, robot.n_joints, config.periods
     mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
@@ -146,21 +152,33 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     watchdog = Watchdog(scene, config.period_s, state.positions)
     reason = ''
     k = 0
+    if not full_trace:
+        trace.raw_lrf[:] = np.nan
     for k in range(periods):
-        starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-        hits = engine.cast_rays(starts, ends)
-        raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
-        fired = sampler.update(raw, state.joint_angles[:nj])
+        if full_trace:
+            starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
+            hits = engine.cast_rays(starts, ends)
+            raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+            fired = sampler.update(raw, state.joint_angles[:nj])
+            trace.raw_lrf[k] = raw
+            trace.contacts[k] = engine.wall_contacts()
+        else:
+            fired = sampler.fire(state.joint_angles[:nj])
+            if fired.any():
+                starts, ends, _ = sensor_rays(state.positions[fired], state.rotations[fired],
+                                              mounting)
+                hits = engine.cast_rays(starts, ends)
+                raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+                sampler.hold(fired, raw)
+                trace.raw_lrf[k, fired] = raw
         lrf = zeros if ablate_lrf else proximity(sampler.held_m, mounting.range_m)[1:]
         command = trace.commands[k]
         command[:nj], command[nj:] = program.commands(k, lrf)
         engine.apply_commands(command)
         trace.positions[k] = state.positions
         trace.joint_angles[k] = state.joint_angles
-        trace.raw_lrf[k] = raw
         trace.held_lrf[k] = sampler.held_m
         trace.fired[k] = fired
-        trace.contacts[k] = engine.wall_contacts()
         engine.step_period()
         state = engine.read_state()
         reason = watchdog.check(state.positions)
@@ -181,14 +199,16 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         # Keep what happened before the blow-up; the score is 0 and says why.
         trace = trace.truncated(done - 1)
         return TrialResult(fitness=0.0, distance_cm=0.0, reached_end=False,
-                           wall_contacts=contact_events(trace.contacts), periods=done,
+                           wall_contacts=contact_events(trace.contacts) if full_trace else {},
+                           periods=done,
                            duration_s=done * config.period_s, blew_up=True,
                            blow_up_reason=f'{reason} at t = {done * config.period_s:.2f} s',
-                           scene=scene.name, trace=trace)
+                           scene=scene.name, engine=config.physics.engine, trace=trace)
     score = fitness(trace.com[0], trace.com[-1], goal_distance_m=scene.goal_distance_m,
                     planar=scene.planar_fitness)
     dist = displacement_m(trace.com[0], trace.com[-1], planar=scene.planar_fitness)
     return TrialResult(fitness=score, distance_cm=100.0 * dist,
-                       reached_end=score >= REACHED_FITNESS, wall_contacts=contact_events(
-                           trace.contacts), periods=done, duration_s=done * config.period_s,
-                       scene=scene.name, trace=trace)
+                       reached_end=score >= REACHED_FITNESS,
+                       wall_contacts=contact_events(trace.contacts) if full_trace else {},
+                       periods=done, duration_s=done * config.period_s,
+                       scene=scene.name, engine=config.physics.engine, trace=trace)
