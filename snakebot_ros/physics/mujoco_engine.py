@@ -170,10 +170,13 @@ class MujocoEngine:
         capped at the servos' top speed, for the velocity loops to follow."""
         data = self.data
         assert data is not None
-        # The servo's firmware never asks for more than its stops.
-        targets = np.clip(targets_rad, -self._limit, self._limit)
-        speed = (targets - data.qpos[self._qpos]) / self._period_s
-        np.clip(speed, -self._max_speed, self._max_speed, out=data.ctrl)
+        # The servo's firmware never asks for more than its stops (ufuncs: np.clip's checks
+        # cost more than the arithmetic here, twice per period).
+        limit, top = self._limit, self._max_speed
+        speed = np.minimum(np.maximum(targets_rad, -limit), limit)
+        speed -= data.qpos[self._qpos]
+        speed /= self._period_s
+        np.minimum(np.maximum(speed, -top, out=speed), top, out=data.ctrl)
 
     def step_period(self) -> None:
         """Run the physics sub-steps of one control period."""

@@ -113,9 +113,10 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
     scratch each time, so trials stay independent and deterministic); ``scene`` skips re-reading
     the scene file. ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
     ``full_trace=False`` is evolution's fast loop: it reads only the sensors that fire (a held
-    reading is all the controller ever uses) and no wall contacts, so the trace's ``raw_lrf`` is
-    NaN where nothing was read, its contacts are all False and ``wall_contacts`` is empty; the
-    motion and the fitness are those of the full trace, bit for bit.
+    reading is all the controller ever uses), none at all for a genome that ignores them, and no
+    wall contacts, so the trace's ``raw_lrf`` is NaN where nothing was read, its contacts are
+    all False and ``wall_contacts`` is empty; the motion and the fitness are those of the full
+    trace, bit for bit.
     """
     robot = config.robot
     if scene is None:
@@ -152,6 +153,9 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     watchdog = Watchdog(scene, config.period_s, state.positions)
     reason = ''
     k = 0
+    # The fast loop skips sensing altogether for a genome whose commands ignore it.
+    sensing = full_trace or program.uses_lrf
+    no_fire = np.zeros(n, dtype=bool)
     if not full_trace:
         trace.raw_lrf[:] = np.nan
     for k in range(periods):
@@ -162,6 +166,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
             fired = sampler.update(raw, state.joint_angles[:nj])
             trace.raw_lrf[k] = raw
             trace.contacts[k] = engine.wall_contacts()
+        elif not sensing:
+            fired = no_fire
         else:
             fired = sampler.fire(state.joint_angles[:nj])
             if fired.any():
@@ -171,7 +177,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
                 raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
                 sampler.hold(fired, raw)
                 trace.raw_lrf[k, fired] = raw
-        lrf = zeros if ablate_lrf else proximity(sampler.held_m, mounting.range_m)[1:]
+        lrf = zeros if ablate_lrf or not sensing else proximity(sampler.held_m,
+                                                                 mounting.range_m)[1:]
         command = trace.commands[k]
         command[:nj], command[nj:] = program.commands(k, lrf)
         engine.apply_commands(command)
