@@ -1,63 +1,122 @@
-"""Cost of a trial against bare PyBullet stepping of the same model, measured in one run.
+"""Cost of a trial on each engine, against bare stepping of the same motions, measured in one run.
 
-Prints the wall time of a 20 s trial of a genome (sensing, expression evaluation, sample-and-hold
-and trace bookkeeping included) and of bare stepping of the same model for the same number of
-sub-steps: the same servo commands replayed (so the body makes the same motions and contacts)
-with nothing else done. Their ratio is the overhead of everything but physics. Each figure is the
-best of ``--repeat`` runs, to keep other load on the machine out of it. Run:
+For each genome (the shipped open-loop sidewinder and a sensing one) and each engine, prints the
+wall time of a 20 s trial in the corridor in evolution's loop (``full_trace=False``: only the
+sensors that fire are read) and with the full trace (every reading and contact, as ``evaluate``
+records), and of bare stepping of the same model for the same number of physics steps with the
+same servo commands replayed (PyBullet: the same targets through its servos; MuJoCo: the same
+actuator controls, so the body makes exactly the same motions) and nothing else done. Each
+figure is the best of ``--repeat`` interleaved runs, to keep other load out of it. Ratios:
+trial / bare (the overhead of everything but physics; goal 1.10) and MuJoCo / PyBullet for the
+same genome (goal 0.2). Run:
 
-    .venv/bin/python benchmarks/trial_speed.py [--genome G.json] [--scene corridor] [--repeat 5]
+    .venv/bin/python benchmarks/trial_speed.py [--scene corridor] [--repeat 5]
 """
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
-from snakebot_ros.config import TrialConfig
-from snakebot_ros.genome import load_genome
-from snakebot_ros.physics.pybullet_engine import PyBulletEngine
-from snakebot_ros.scene import load_scene
+import numpy as np
+
+from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.gp.tree import parse
+from snakebot_ros.physics.engine import PhysicsEngine, make_engine
+from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import run_trial
 
 REPO = Path(__file__).resolve().parents[1]
+SENSING = '(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))'
+
+
+def genomes() -> dict[str, Genome]:
+    """The open-loop sidewinder and the same gait with the lifting wave scaled by the sensor."""
+    sidewinder = load_genome(REPO / 'genomes' / 'sidewinder.json')
+    sensing = replace(sidewinder, horizontal=parse(SENSING, field='horizontal',
+                                                   allow_adf=False))
+    return {'sidewinder (open loop)': sidewinder, 'sensing': sensing}
+
+
+def bare_stepping(engine: PhysicsEngine, config: TrialConfig, scene: Scene,
+                  commands: np.ndarray) -> float:
+    """Seconds to replay ``commands`` with nothing but the engine's own calls."""
+    engine.build(config.robot, config.physics, scene, config.period_s)
+    if config.physics.engine == 'mujoco':
+        import mujoco
+        model, data = engine.model, engine.data  # type: ignore[attr-defined]
+        substeps = round(config.period_s / model.opt.timestep)
+        controls = []
+        for command in commands:  # the controls the servos get, recorded once
+            engine.apply_commands(command)
+            controls.append(data.ctrl.copy())
+            engine.step_period()
+        engine.build(config.robot, config.physics, scene, config.period_s)
+        start = time.perf_counter()
+        for control in controls:
+            data.ctrl[:] = control
+            mujoco.mj_step(model, data, nstep=substeps)
+        return time.perf_counter() - start
+    start = time.perf_counter()
+    for command in commands:
+        engine.apply_commands(command)
+        engine.step_period()
+    return time.perf_counter() - start
 
 
 def main() -> None:
     """Measure and print."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--genome', default=str(REPO / 'genomes' / 'sidewinder.json'))
     parser.add_argument('--scene', default='corridor')
     parser.add_argument('--repeat', type=int, default=5)
     args = parser.parse_args()
-    config = TrialConfig(scene=args.scene)
-    genome = load_genome(args.genome)
-    scene = load_scene(args.scene, length_m=config.robot.length_m)
-    trial_s, bare_s = [], []
-    with PyBulletEngine() as engine:
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            result = run_trial(genome, config, engine=engine, scene=scene)
-            trial_s.append(time.perf_counter() - start)
-            assert result.trace is not None
-            commands = result.trace.commands
-            engine.build(config.robot, config.physics, scene, config.period_s)
-            start = time.perf_counter()
-            for command in commands:
-                engine.apply_commands(command)
-                engine.step_period()
-            bare_s.append(time.perf_counter() - start)
-    steps = config.periods * config.physics.substeps
-    trial, bare = min(trial_s), min(bare_s)
-    print(f'genome {args.genome}, scene {args.scene}, {config.periods} periods x '
-          f'{config.physics.substeps} sub-steps = {steps} physics steps '
-          f'({config.physics.solver} solver)')
-    per_period = 1e6 * trial / config.periods
-    print(f'full trial            {trial:8.3f} s  ({per_period:7.1f} us/period)')
-    print(f'bare stepping         {bare:8.3f} s  ({1e6 * bare / steps:7.1f} us/physics step)')
-    overhead = 100 * (trial / bare - 1)
-    print(f'ratio trial / bare    {trial / bare:8.3f}  (overhead {overhead:.1f} %)')
-    print(f'speed-up over real time: {config.duration_s / trial:.1f}x')
+    base = TrialConfig(scene=args.scene)
+    scene = load_scene(args.scene, length_m=base.robot.length_m)
+    engines = {name: make_engine(name) for name in ENGINES}
+    configs = {name: replace(base, physics=replace(PhysicsConfig(), engine=name))
+               for name in ENGINES}
+    best: dict[tuple[str, str, str], float] = {}
+    fitness: dict[tuple[str, str], float] = {}
+    for _ in range(args.repeat):
+        for gname, genome in genomes().items():
+            for name in ENGINES:
+                engine, config = engines[name], configs[name]
+                times = {}
+                start = time.perf_counter()
+                fast = run_trial(genome, config, engine=engine, scene=scene, full_trace=False)
+                times['evolution loop'] = time.perf_counter() - start
+                start = time.perf_counter()
+                full = run_trial(genome, config, engine=engine, scene=scene)
+                times['full trace'] = time.perf_counter() - start
+                assert full.trace is not None and fast.fitness == full.fitness
+                times['bare stepping'] = bare_stepping(engine, config, scene,
+                                                       full.trace.commands)
+                fitness[(gname, name)] = full.fitness
+                for what, seconds in times.items():
+                    key = (gname, name, what)
+                    best[key] = min(best.get(key, float('inf')), seconds)
+    steps = {name: base.periods * (configs[name].physics.substeps if name == 'pybullet' else
+                                   round(base.period_s / configs[name].physics.mujoco.timestep_s))
+             for name in ENGINES}
+    print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; best of '
+          f'{args.repeat} interleaved runs; PyBullet {steps["pybullet"]} steps, MuJoCo '
+          f'{steps["mujoco"]} steps')
+    for gname in genomes():
+        print(f'\n{gname}')
+        for name in ENGINES:
+            loop, full, bare = (best[(gname, name, w)] for w in
+                                ('evolution loop', 'full trace', 'bare stepping'))
+            print(f'  {name:<9} fitness {fitness[(gname, name)]:7.2f}   evolution loop '
+                  f'{loop:6.3f} s   full trace {full:6.3f} s   bare {bare:6.3f} s '
+                  f'({1e6 * bare / steps[name]:5.1f} us/step)   loop/bare {loop / bare:5.3f}'
+                  f'   full/bare {full / bare:5.3f}')
+        ratio = best[(gname, 'mujoco', 'evolution loop')] / best[(gname, 'pybullet',
+                                                                   'evolution loop')]
+        ratio_full = best[(gname, 'mujoco', 'full trace')] / best[(gname, 'pybullet',
+                                                                    'full trace')]
+        print(f'  MuJoCo / PyBullet: evolution loop {ratio:.3f}, full trace {ratio_full:.3f}')
 
 
 if __name__ == '__main__':

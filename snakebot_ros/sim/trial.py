@@ -8,7 +8,7 @@ that bags, plots and analyses can be made from it without re-simulating.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from snakebot_ros.scene import SIDES, Scene, load_scene
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
-from snakebot_ros.sim.watchdog import WALL_REASON, Watchdog
+from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, WALL_REASON, Watchdog
 
 @dataclass
 class Trace:
@@ -188,15 +188,21 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         trace.fired[k] = fired
         engine.step_period()
         state = engine.read_state()
-        reason = watchdog.check(state.positions)
-        if reason:
+        # Only a runaway or non-finite state stops the loop at once (one reduction); the
+        # watchdog's other tests run over the whole trace afterwards, with the same outcome.
+        if not np.abs(state.positions).max() <= MAX_EXCURSION_M:
             break
     done = k + 1
     # States after each period are trace.positions[1:done] and, last, the final state.
     after = np.concatenate([trace.positions[1:done], state.positions[None]])
+    failed, reason = watchdog.first_failure(after)
+    if failed >= 0:
+        done = failed + 1
     escaped = watchdog.first_beyond_walls(after)
     if escaped >= 0 and (not reason or escaped + 1 < done):
         reason, done = WALL_REASON, escaped + 1
+    if done < len(after):  # the state after the blow-up's period is the last one kept
+        state = replace(state, positions=after[done - 1])
     # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
     trace.com[:periods] = trace.positions.mean(axis=1)
     # The two ends, which the fitness uses, exactly as the ROS simulation node computes them.

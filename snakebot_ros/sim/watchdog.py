@@ -101,6 +101,28 @@ class Watchdog:
                     f'than {MAX_COM_HEIGHT_M:g} m)')
         return ''
 
+    def first_failure(self, positions: np.ndarray) -> tuple[int, str]:
+        """The first of the states (K, n, 3) that :meth:`check` refuses, and why: states one
+        period apart, the first one period after the last state checked; ``(-1, '')`` if none.
+
+        The same tests as :meth:`check`, for a whole trace at once: the offline trial only
+        guards each period against non-finite or runaway positions and leaves the rest to this.
+        """
+        if not len(positions):
+            return -1, ''
+        com = np.add.reduce(positions, axis=1) / self._n
+        before = np.vstack([self._com[None], com[:-1]])
+        speed = np.hypot(com[:, 0] - before[:, 0], com[:, 1] - before[:, 1]) / self._period_s
+        bad = ~(np.abs(positions).max(axis=(1, 2)) <= MAX_EXCURSION_M)
+        bad |= positions[:, :, 2].min(axis=1) < MIN_HEIGHT_M
+        bad |= (speed > MAX_COM_SPEED_M_S) | (com[:, 2] > MAX_COM_HEIGHT_M)
+        found = np.flatnonzero(bad)
+        if not found.size:
+            return -1, ''
+        first = int(found[0])
+        self._com = before[first]
+        return first, self.check(positions[first]) or 'implausible physics'
+
     def check_walls(self, positions: np.ndarray) -> str:
         """The reason one state (n, 3) is not physics because of the walls, or ''."""
         if self._faces is not None and self._faces.beyond(positions):
