@@ -37,7 +37,7 @@ def main() -> None:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from snakebot_ros.ros.interface import COMMANDS_TOPIC
+    from snakebot_ros.topics import COMMANDS_TOPIC
     from snakebot_ros.ros.messages import TOPIC_QOS
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -31,12 +31,12 @@ from rosbags.typesys.store import Typestore
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, genome_from_dict
-from snakebot_ros.ros.interface import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS_TOPIC,
-                                        JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES_TOPIC,
-                                        LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC, N_COMMANDS,
-                                        stamp_ns, stamp_parts)
 from snakebot_ros.scene import SIDES
 from snakebot_ros.sim.trial import Trace, TrialResult
+from snakebot_ros.topics import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS_TOPIC,
+                                 JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES_TOPIC,
+                                 LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC, N_COMMANDS, stamp_ns,
+                                 stamp_parts)
 
 PACKAGE = 'snakebot_ros'
 MESSAGES = ('TrialSummary', 'TrialStep', 'GenerationStats')

@@ -1,7 +1,9 @@
-"""The public ROS interface of SPEC section 7, and the checks a message must pass to be used.
+"""The ROS topic contract of SPEC section 7, and the checks a message must pass to be used.
 
-Plain Python (no rclpy): the bag writer names the same topics and joints as the nodes, and the
-checks are pure functions of a message's fields, testable without a ROS graph.
+Topic and service names, message types, the 28 joint names in their order, the LaserScan's
+frame and the stamp arithmetic. It sits below the node layer and imports no rclpy: the bag
+writer and reader, the analysis and the nodes all name the same topics and joints from here, and
+the checks are pure functions of a message's fields, testable without a ROS graph.
 """
 from __future__ import annotations
 

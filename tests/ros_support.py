@@ -29,8 +29,7 @@ from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from snakebot_ros.ros import messages  # noqa: E402
-from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_STATES_TOPIC,  # noqa: E402
-                                        LRF_TOPIC)
+from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC  # noqa: E402
 from tests.conftest import REPO  # noqa: E402
 
 STARTUP_S = 30.0

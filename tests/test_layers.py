@@ -1,4 +1,4 @@
-"""Only the node layer needs ROS: everything else imports with rclpy absent."""
+"""Only the node layer needs ROS: everything else imports with rclpy absent, and without it."""
 from __future__ import annotations
 
 import pkgutil
@@ -13,13 +13,18 @@ NODE_LAYER = 'snakebot_ros.ros'
 def test_core_imports_without_rclpy() -> None:
     modules = [m.name for m in pkgutil.walk_packages(snakebot_ros.__path__, 'snakebot_ros.')
                if not m.name.startswith(NODE_LAYER)]
-    assert 'snakebot_ros.sim.trial' in modules and 'snakebot_ros.gp.evaluate' in modules
+    for name in ('snakebot_ros.sim.trial', 'snakebot_ros.gp.evaluate', 'snakebot_ros.topics',
+                 'snakebot_ros.bags', 'snakebot_ros.analysis.inputs'):
+        assert name in modules, name
     script = (
         'import importlib, sys\n'
         "sys.modules['rclpy'] = None  # any 'import rclpy' now raises ImportError\n"
         f'for name in {modules!r}:\n'
         '    importlib.import_module(name)\n'
-        "assert 'rclpy' not in [m for m in sys.modules if sys.modules[m] is not None]\n"
+        "loaded = [m for m in sys.modules if sys.modules[m] is not None]\n"
+        "assert 'rclpy' not in loaded\n"
+        # The node layer's plain-Python modules (core) import without rclpy: name them too.
+        f"assert not [m for m in loaded if m.split('.')[:2] == {NODE_LAYER.split('.')!r}]\n"
         "print('ok', len(sys.argv))\n")
     done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                           timeout=120)

@@ -16,7 +16,7 @@ from snakebot_ros.genome import load_genome
 from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
 from snakebot_ros.ros.core import ControllerCore
-from snakebot_ros.ros.interface import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
+from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES
 from tests.ros_support import RosGraph, command_array, ros_graph
 

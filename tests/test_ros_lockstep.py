@@ -21,9 +21,9 @@ from std_srvs.srv import Trigger
 from snakebot_ros import bags
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
-from snakebot_ros.ros.interface import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC,
-                                        LRF_TOPIC, RESET_SERVICE)
 from snakebot_ros.sim.trial import TrialResult, run_trial
+from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
+                                 RESET_SERVICE)
 from tests.conftest import GENOMES
 from tests.ros_support import RosGraph, command_array, ros_graph, stamps
 

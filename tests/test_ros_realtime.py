@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from std_srvs.srv import Trigger
 
-from snakebot_ros.ros.interface import COMMANDS_TOPIC, JOINT_STATES_TOPIC, RESET_SERVICE
+from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, RESET_SERVICE
 from tests.conftest import GENOMES
 from tests.ros_support import NodeProcess, RosGraph, command_array, ros_graph, stamps
 

@@ -17,10 +17,10 @@ from snakebot_ros import bags
 from snakebot_ros.analysis.runs import AnalysisInputError, is_run_directory, run_folders
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
-from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC,
-                                        MessageError, joint_positions, stamp_ns)
 from snakebot_ros.scene import BUILTIN_SCENES, SIDES, Scene, SceneError, load_scene
 from snakebot_ros.sim.trial import Trace, TrialResult, run_trial
+from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC, MessageError,
+                                 joint_positions, stamp_ns)
 
 InputKind = Literal['bag', 'run', 'experiment']
 BAG_MARKERS = ('metadata.yaml',)

@@ -1,6 +1,7 @@
-"""The ROS 2 node layer: ``sim_node`` and ``controller``, the only modules that import rclpy.
+"""The ROS 2 node layer: ``sim_node``, ``controller``, ``evolver_node``; only it imports rclpy.
 
-``interface`` (topic and joint names, message checks) and ``core`` (the sim's and the
-controller's per-period work) are plain Python, so the bag code and the tests use them without a
-ROS graph; ``messages``, ``sim_node`` and ``controller_node`` hold everything rclpy touches.
+The topic contract the nodes share with the bags and the analysis lives below this layer, in
+:mod:`snakebot_ros.topics`. ``core`` (the sim's and the controller's per-period work) is plain
+Python, testable without a ROS graph; ``messages``, ``spinning`` and the node modules hold
+everything rclpy touches.
 """

@@ -30,9 +30,8 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import ControllerCore
-from snakebot_ros.ros.interface import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
-                                        MessageError, check_ranges, joint_positions,
-                                        period_index)
+from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC, MessageError,
+                                 check_ranges, joint_positions, period_index)
 
 PROG = 'controller'
 WARN_EVERY_S = 1.0

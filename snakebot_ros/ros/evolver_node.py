@@ -37,8 +37,8 @@ from snakebot_ros.evolution.progress import PlainProgress
 from snakebot_ros.evolution.run import Progress, run_directory, run_experiment
 from snakebot_ros.genome import load_genome
 from snakebot_ros.ros import messages
-from snakebot_ros.ros.interface import NAMESPACE
 from snakebot_ros.sim.trial import run_trial
+from snakebot_ros.topics import NAMESPACE
 
 PROG = 'evolver_node'
 STATS_TOPIC = f'{NAMESPACE}/evolution/stats'

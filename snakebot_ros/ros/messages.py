@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from snakebot_ros.physics.engine import BodyState
-from snakebot_ros.ros.interface import JOINT_NAMES, LRF_FRAME, N_COMMANDS, stamp_ns, stamp_parts
+from snakebot_ros.topics import JOINT_NAMES, LRF_FRAME, N_COMMANDS, stamp_ns, stamp_parts
 
 TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,

@@ -36,10 +36,10 @@ from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
-from snakebot_ros.ros.interface import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC,
-                                        LRF_TOPIC, RESET_SERVICE, MessageError, check_command)
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
+from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
+                                 RESET_SERVICE, MessageError, check_command)
 
 PROG = 'sim_node'
 MODES = ('realtime', 'lockstep')
