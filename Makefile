@@ -17,11 +17,11 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	touch $@
 
 # The main job: a short evolution (the quick preset, about 5 minutes on 2 cores) in a new
-# folder under out/, then its analysis (figures and a report) inside that folder.
+# folder under out/, then its analysis (figures and a report) inside that folder; analyze
+# prints the report's path last.
 run: $(STAMP)
 	$(VENV)/bin/evolver --preset quick --out $(RUN_OUT)
 	$(VENV)/bin/analyze $(RUN_OUT) --out $(RUN_OUT)/analysis
-	@echo "report: $(RUN_OUT)/analysis/report.md"
 
 # One trial of the shipped sidewinding genome, summary printed.
 demo: $(STAMP)

@@ -6,6 +6,8 @@ import csv
 import json
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ from snakebot_ros.cli.analyze import main
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome, save_genome
 from snakebot_ros.sim.trial import TrialResult, run_trial
-from tests.conftest import GENOMES, ROBOT
+from tests.conftest import GENOMES, REPO, ROBOT
 
 PERIODS = 60
 CONFIG = TrialConfig(periods=PERIODS)
@@ -145,6 +147,22 @@ def test_genome_is_simulated_and_analysed(tmp_path: Path,
     assert summary['periods'] == 50
     assert summary['fitness'] == pytest.approx(direct.fitness, abs=1e-9)
     assert summary['sensor_use']['ablated_fitness'] == pytest.approx(direct.fitness)
+
+
+def test_a_separate_process_prints_no_pybullet_banner_and_the_report_once(
+        tmp_path: Path) -> None:
+    # A process of its own: the banner is written by C code, below what capsys captures.
+    out = tmp_path / 'g'
+    done = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--genome',
+         str(GENOMES / 'sidewinder.json'), '--engine', 'pybullet', '--duration', '0.2',
+         '--no-ablation', '--gif-every', '5', '--out', str(out)],
+        capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert 'pybullet build time' not in done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert [line for line in lines if line.startswith('report:')] == [lines[-1]]
+    assert (out / 'snapshots.png').exists()  # the renderer's PyBullet client did run
 
 
 def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
