@@ -9,7 +9,7 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['tests', 'tests.*', 'benchmarks']),
-    package_data={PACKAGE: ['data/scenes/*.json']},
+    package_data={PACKAGE: ['data/scenes/*.json', 'data/perturbations/*.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),

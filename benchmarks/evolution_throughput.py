@@ -1,14 +1,18 @@
 """Throughput of evolution: trials per second on 1 and 2 workers, and overhead of a generation.
 
-Run: ``python benchmarks/evolution_throughput.py [--trials N] [--periods K]``. Everything is
-measured in this one run, on the same genomes, and printed as ratios:
+Run: ``python benchmarks/evolution_throughput.py [--trials N] [--periods K] [--engines E ...]``.
+Everything is measured in this one run, on the same genomes, for each engine (MuJoCo, evolution's
+default, and PyBullet), and printed as ratios:
 
 - trials/s of the process executor with 1 and with 2 workers on the same ``N`` random genomes
   (workers are started and warmed up before the clock starts);
 - parallel efficiency = rate(2) / (2 x rate(1));
 - overhead of a generation = 1 - (worker time spent inside trials) / (workers x wall time of
   the generation), measured over bred generations of a real run: selection, variation,
-  bookkeeping, transfer, file writing and workers idle at the generation's tail all count.
+  bookkeeping, transfer, file writing and workers idle at the generation's tail all count;
+- the projected wall time of the ``paper`` preset on 2 workers, for each engine: an upper bound
+  (every offspring simulated) and the likely figure, with the share of offspring that needed a
+  trial in the overhead run (copies and genomes already scored are not simulated again).
 """
 from __future__ import annotations
 
@@ -64,15 +68,19 @@ class _Timer:
         self.busy.append(0.0)
 
 
-def overhead(config: EvolutionConfig, workers: int) -> tuple[float, int]:
-    """Overhead fraction of the bred generations of a short real run, and trials measured."""
+def overhead(config: EvolutionConfig, workers: int) -> tuple[float, int, float]:
+    """Overhead fraction of the bred generations of a short real run, the generations
+    measured, and the share of bred offspring that needed a trial."""
     timer = _Timer()
     with ProcessExecutor(workers) as executor, tempfile.TemporaryDirectory() as directory:
-        run_evolution(config, 0, Path(directory), executor, progress=timer)
+        state = run_evolution(config, 0, Path(directory), executor, progress=timer)
     # Generation g (g >= 1) runs from the end of g - 1 to its own end: breeding included.
     wall = sum(b - a for a, b in zip(timer.marks, timer.marks[1:], strict=False))
     busy = sum(timer.busy[1:len(timer.marks)])
-    return 1.0 - busy / (workers * wall), sum(1 for _ in timer.marks[1:])
+    bred = state.rows[1:]
+    simulated = (sum(row.evaluations for row in bred)
+                 / max(1, len(bred) * (config.population - config.elite)))
+    return 1.0 - busy / (workers * wall), len(bred), simulated
 
 
 def main() -> int:
@@ -82,32 +90,42 @@ def main() -> int:
     parser.add_argument('--periods', type=int, default=500, help='control periods per trial')
     parser.add_argument('--generations', type=int, default=3,
                         help='generations of the overhead run (the first is not measured)')
+    parser.add_argument('--engines', nargs='+', default=['mujoco', 'pybullet'])
     args = parser.parse_args()
-    base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)
-    config = dataclasses.replace(base, trial=dataclasses.replace(base.trial,
-                                                                 periods=args.periods))
-    genomes = initial_population(generation_rng(12345, 0), config)
-    one, cpu_one = rate(1, genomes, config)
-    two, cpu_two = rate(2, genomes, config)
-    fraction, measured = overhead(config, 2)
-    print(f'trials of {config.trial.duration_s:g} s on {len(genomes)} random genomes')
-    print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial, {cpu_one:.3f} CPU s)')
-    print(f'2 workers  {two:6.3f} trials/s  ({cpu_two:.3f} CPU s per trial; a CPU-s per trial '
-          'above the 1-worker one means the cores were shared or throttled)')
-    print(f'speed-up   {two / one:6.3f} x   parallel efficiency {two / (2 * one):6.1%}')
-    # A worker's wall time per trial beyond its CPU time is time it waited for a core: other
-    # processes on the machine, not this code. The CPU-time ratio is the efficiency of the work.
-    waited_one = 1 - cpu_one * one
-    waited_two = 1 - cpu_two * two / 2
-    print(f'work per trial, 1 vs 2 workers: {cpu_one / cpu_two:6.1%} (CPU-time efficiency); '
-          f'workers waiting for a core: {waited_one:.1%} (1 worker), {waited_two:.1%} (2)')
-    print(f'overhead of a generation (2 workers, {measured} bred generations of '
-          f'{config.population}): {fraction:6.1%} of its wall time')
     paper_trials = 20 * (200 + 39 * (200 - 4))
-    idle = 2 / cpu_one * (1 - fraction)
-    print(f'projected paper preset (20 runs x <= 40 generations x 200, <= {paper_trials} '
-          f'trials) at the measured 2-worker rate: <= {paper_trials / two / 3600:.1f} h; on two '
-          f'idle cores ({idle:.2f} trials/s): <= {paper_trials / idle / 3600:.1f} h')
+    for engine in args.engines:
+        base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)
+        physics = dataclasses.replace(base.trial.physics, engine=engine)
+        config = dataclasses.replace(base, trial=dataclasses.replace(
+            base.trial, periods=args.periods, physics=physics))
+        genomes = initial_population(generation_rng(12345, 0), config)
+        one, cpu_one = rate(1, genomes, config)
+        two, cpu_two = rate(2, genomes, config)
+        fraction, measured, simulated = overhead(config, 2)
+        print(f'== {engine}: trials of {config.trial.duration_s:g} s on {len(genomes)} random '
+              'genomes')
+        print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial, {cpu_one:.3f} '
+              'CPU s)')
+        print(f'2 workers  {two:6.3f} trials/s  ({cpu_two:.3f} CPU s per trial; a CPU-s per '
+              'trial above the 1-worker one means the cores were shared or throttled)')
+        print(f'speed-up   {two / one:6.3f} x   parallel efficiency {two / (2 * one):6.1%}')
+        # A worker's wall time per trial beyond its CPU time is time it waited for a core:
+        # other processes on the machine, not this code.
+        waited_one = 1 - cpu_one * one
+        waited_two = 1 - cpu_two * two / 2
+        print(f'work per trial, 1 vs 2 workers: {cpu_one / cpu_two:6.1%} (CPU-time '
+              f'efficiency); workers waiting for a core: {waited_one:.1%} (1 worker), '
+              f'{waited_two:.1%} (2)')
+        print(f'overhead of a generation (2 workers, {measured} bred generations of '
+              f'{config.population}): {fraction:6.1%} of its wall time; {simulated:.0%} of '
+              'bred offspring needed a trial')
+        idle = 2 / cpu_one * (1 - fraction)
+        likely = 20 * (200 + 39 * (200 - 4) * simulated)
+        print(f'projected paper preset on 2 workers (20 runs x <= 40 generations x 200, '
+              f'<= {paper_trials} trials, likely {likely:.0f}): at the measured rate <= '
+              f'{paper_trials / two / 3600:.1f} h, likely {likely / two / 3600:.1f} h; on two '
+              f'idle cores ({idle:.2f} trials/s) <= {paper_trials / idle / 3600:.1f} h, likely '
+              f'{likely / idle / 3600:.1f} h')
     return 0
 
 

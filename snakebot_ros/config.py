@@ -103,6 +103,53 @@ class PhysicsConfig:
 
 
 @dataclass(frozen=True)
+class WorldVariation:
+    """How one world differs from the nominal model: a draw from a perturbation set
+    (``snakebot_ros.perturb``), damage, or nothing (the defaults). Engines apply the body's part
+    when they build; the trial loop applies the sensing and timing part."""
+
+    segment_mass_scale: tuple[float, ...] = ()
+    """Factor on the mass of each segment, head to tail; empty: all 1."""
+    ground_friction: float | None = None
+    """Coulomb friction against the ground; None: the robot's nominal friction."""
+    wall_friction: float | None = None
+    """Coulomb friction against the walls; None: the robot's nominal friction."""
+    torque_scale: float = 1.0
+    """Factor on every servo's torque limit."""
+    speed_scale: float = 1.0
+    """Factor on every servo's top speed."""
+    limp_actuators: tuple[int, ...] = ()
+    """Actuators (0..27: horizontal of joints 1..14, then vertical) that give no torque."""
+    stuck_actuators: tuple[int, ...] = ()
+    """Actuators held at 0 rad whatever they are commanded."""
+    lrf_noise_m: float = 0.0
+    """Standard deviation of Gaussian noise on every raw reading. Metres."""
+    lrf_dropout: float = 0.0
+    """Probability that a reading is lost (reads nothing)."""
+    delay_periods: int = 0
+    """Control periods between a command being computed and reaching the servos."""
+    start_x_m: float = 0.0
+    """Shift of the start pose along world X. Metres."""
+    start_y_m: float = 0.0
+    """Shift of the start pose along world Y. Metres."""
+    start_heading_rad: float = 0.0
+    """Turn of the start pose about world Z. Radians."""
+    corridor_width_scale: float = 1.0
+    """Factor on the width of every wall pair (about its centre line)."""
+    noise_seed: int = 0
+    """Seed of the sensor noise and dropouts of the trial."""
+
+    @property
+    def nominal(self) -> bool:
+        """True when nothing differs from the nominal world."""
+        return self == WorldVariation()
+
+
+NOMINAL_WORLD = WorldVariation()
+"""The nominal world: nothing perturbed, nothing damaged."""
+
+
+@dataclass(frozen=True)
 class TrialConfig:
     """One trial of a genome in a scene."""
 
@@ -114,6 +161,8 @@ class TrialConfig:
     """Scene name (``corridor``, ``open``) or path of a scene JSON file."""
     robot: RobotConfig = field(default_factory=RobotConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    world: WorldVariation = field(default_factory=WorldVariation)
+    """How this trial's world differs from the nominal one (nothing, by default)."""
 
     @property
     def period_ns(self) -> int:

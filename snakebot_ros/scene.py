@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -126,3 +126,25 @@ def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:
         raise SceneError(f'{text_source}: not valid JSON (line {exc.lineno}, column {exc.colno}:'
                          f' {exc.msg})') from None
     return scene_from_dict(data, length_m=length_m, source=text_source)
+
+
+def with_width_scale(scene: Scene, scale: float) -> Scene:
+    """``scene`` with every wall pair ``scale`` times as wide about its centre line (the back
+    wall stretched to match); the same scene when ``scale`` is 1 or it has no pairs."""
+    if scale == 1.0 or not scene.corridor:
+        return scene
+    boxes = list(scene.boxes)
+    drawn = []
+    for k, (x0, x1, right_face, left_face) in enumerate(scene.corridor):
+        centre, half = (left_face + right_face) / 2, (left_face - right_face) / 2
+        shift = half * (scale - 1.0)
+        for index, sign in ((2 * k, 1.0), (2 * k + 1, -1.0)):  # left, then right, per pair
+            box = boxes[index]
+            cx, cy, cz = box.centre_m
+            boxes[index] = Box((cx, cy + sign * shift, cz), box.half_extents_m, box.side)
+        drawn.append((x0, x1, centre - half * scale, centre + half * scale))
+    for index, box in enumerate(boxes):
+        if box.side == 'back' and scale > 1.0:  # still closes the wider corridor
+            (cx, cy, cz), (hx, hy, hz) = box.centre_m, box.half_extents_m
+            boxes[index] = Box((cx, cy, cz), (hx, hy * scale, hz), 'back')
+    return replace(scene, boxes=tuple(boxes), corridor=tuple(drawn))

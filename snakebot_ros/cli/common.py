@@ -10,9 +10,10 @@ from typing import NoReturn
 from snakebot_ros.config import ENGINES, TrialConfig
 
 from snakebot_ros.genome import GenomeError
+from snakebot_ros.perturb import PerturbationError
 from snakebot_ros.scene import SceneError
 
-USER_ERRORS = (GenomeError, SceneError)
+USER_ERRORS = (GenomeError, SceneError, PerturbationError)
 
 
 class UsageError(ValueError):

@@ -9,7 +9,8 @@ from dataclasses import replace
 
 from snakebot_ros.cli.common import UsageError, add_engine_option, run_cli, with_engine
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.genome import load_genome
+from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.perturb import PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.trial import TrialResult, run_trial
 
@@ -29,6 +30,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--ablate-lrf', action='store_true',
                         help='hold the lrf terminal at 0 (measures how much the bot uses its '
                              'sensors)')
+    parser.add_argument('--perturb', type=int, metavar='N', default=None,
+                        help='score the genome in N worlds drawn from the perturbation set '
+                             '(in parallel) and print the distribution')
+    parser.add_argument('--perturb-set', default='default', metavar='FILE',
+                        help="perturbation set: 'default' (shipped) or a JSON file")
+    parser.add_argument('--seed', type=int, default=0,
+                        help='seed of the perturbed worlds (world i of seed S is drawn by '
+                             'S * 1000 + i; default 0)')
+    parser.add_argument('--world', type=int, default=None, metavar='SEED',
+                        help='one trial in the world this seed draws from the perturbation set '
+                             '(to look at one world of --perturb: S * 1000 + i)')
+    parser.add_argument('--workers', type=int, default=None,
+                        help='parallel trials of --perturb (default: the number of CPUs)')
     parser.add_argument('--record', metavar='BAG_DIR',
                         help='also write the trial as a rosbag2 bag (MCAP) in the new '
                              'directory BAG_DIR (refused if it exists)')
@@ -53,6 +67,39 @@ def format_summary(result: TrialResult, genome_path: str) -> str:
     return '\n'.join(lines)
 
 
+def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
+               perturbations: PerturbationSet) -> int:
+    """``--perturb N``: the nominal trial and N perturbed ones, and their distribution."""
+    from snakebot_ros.evolution.executors import ProcessExecutor
+    from snakebot_ros.sim.robust import robust_score
+
+    if not 1 <= args.perturb <= 10000:
+        raise UsageError(f'--perturb: expected 1 to 10000 worlds, got {args.perturb}')
+    if args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: seeds are non-negative integers')
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    workers = min(args.perturb + 1, args.workers or os.cpu_count() or 1)
+    with ProcessExecutor(workers) as executor:
+        nominal = executor.map([genome], config)[0]
+        score = robust_score(genome, config, perturbations,
+                             world_seeds(args.seed, args.perturb), executor)
+    summary = {'genome': args.genome, 'scene': config.scene, 'nominal_fitness': nominal.fitness,
+               **score.to_dict()}
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    share = 100 * score.reached_share
+    print(f'genome        {args.genome}\n'
+          f'scene         {config.scene} ({config.physics.engine})\n'
+          f'nominal       {nominal.fitness:.2f}\n'
+          f'perturbed     {score.median:.2f} median, {score.p10:.2f} 10th percentile over '
+          f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {args.seed}); '
+          f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
+          f'per world     ' + ' '.join(f'{f:.1f}' for f in score.fitness))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``evaluate`` executable."""
     args = build_parser().parse_args(argv)
@@ -68,6 +115,14 @@ def main(argv: list[str] | None = None) -> int:
             raise UsageError(f'--record: {args.record} exists; give a new directory')
         genome = load_genome(args.genome, max_range_cm=config.robot.length_m * 100)
         scene = load_scene(args.scene, length_m=config.robot.length_m)
+        if args.perturb is not None or args.world is not None:
+            perturbations = load_perturbation_set(args.perturb_set)
+        if args.perturb is not None:
+            if args.record is not None or args.ablate_lrf:
+                raise UsageError('--perturb: give --world SEED to record or ablate one world')
+            return _perturbed(args, genome, config, perturbations)
+        if args.world is not None:
+            config = replace(config, world=perturbations.draw(args.world, config.robot))
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
         if args.record is not None:
             # Imported here: rosbags is needed only by those who record.

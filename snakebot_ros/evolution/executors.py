@@ -121,12 +121,24 @@ class Executor(Protocol):
     def workers(self) -> int:
         """Trials that run at once."""
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
-        """Outcomes of one trial of each genome, in order; never raises for a failed trial."""
+        """Outcomes of one trial of each genome, in order; never raises for a failed trial.
+        ``trial`` is one configuration for all, or one per genome (perturbed worlds)."""
 
     def close(self) -> None:
         """Stop the workers."""
+
+
+def per_genome(genomes: Sequence[Genome],
+               trial: TrialConfig | Sequence[TrialConfig]) -> list[TrialConfig]:
+    """One trial configuration per genome."""
+    if isinstance(trial, TrialConfig):
+        return [trial] * len(genomes)
+    trials = list(trial)
+    if len(trials) != len(genomes):
+        raise ValueError(f'{len(genomes)} genomes but {len(trials)} trial configurations')
+    return trials
 
 
 class _Retries:
@@ -248,16 +260,17 @@ class ProcessExecutor:
         self.replaced += 1
         self._pool[slot] = self._start()
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
+        trials = per_genome(genomes, trial)
         book = _Retries(genomes, on_done)
         while True:
             for slot, worker in enumerate(self._pool):
                 if worker.task is None and book.queue:
                     index = book.queue.popleft()
                     try:
-                        worker.connection.send((index, genomes[index], trial))
+                        worker.connection.send((index, genomes[index], trials[index]))
                         worker.task = index
                     except (BrokenPipeError, OSError):
                         book.queue.appendleft(index)
@@ -403,10 +416,11 @@ class RayExecutor:
         """Process ids of the actors."""
         return list(self._ray.get([actor.pid.remote() for actor in self._actors]))
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig, *,
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
         ray = self._ray
+        trials = per_genome(genomes, trial)
         book = _Retries(genomes, on_done)
         # One genome in the object store per trial is plenty: they are a few kilobytes.
         running: dict[Any, tuple[int, int]] = {}  # object ref -> (actor slot, trial index)
@@ -414,7 +428,7 @@ class RayExecutor:
         while True:
             while idle and book.queue:
                 slot, index = idle.pop(0), book.queue.popleft()
-                ref = self._actors[slot].run.remote(index, genomes[index], trial)
+                ref = self._actors[slot].run.remote(index, genomes[index], trials[index])
                 running[ref] = (slot, index)
             if not running:
                 return book.outcomes()

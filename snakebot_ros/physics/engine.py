@@ -7,12 +7,13 @@ second engine (MuJoCo, ODE, a real robot's state estimate) implements the same s
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from snakebot_ros.config import ENGINES, PhysicsConfig, RobotConfig
+from snakebot_ros.config import ENGINES, PhysicsConfig, RobotConfig, NOMINAL_WORLD, WorldVariation
 from snakebot_ros.scene import Scene
 
 
@@ -47,8 +48,10 @@ class PhysicsEngine(Protocol):
     """What the trial loop needs from a physics engine."""
 
     def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
-              period_s: float) -> None:
-        """(Re)create the world from scratch: ground, scene boxes and the robot at rest."""
+              period_s: float, world: WorldVariation = NOMINAL_WORLD) -> None:
+        """(Re)create the world from scratch: ground, scene boxes and the robot at rest, with
+        the body's part of ``world`` (masses, frictions, servo limits, limp actuators and the
+        start pose) applied."""
 
     def apply_commands(self, targets_rad: np.ndarray) -> None:
         """Set the 28 servo targets (horizontal actuators of joints 1..14, then vertical)."""
@@ -69,11 +72,20 @@ class PhysicsEngine(Protocol):
         """Release the engine's resources."""
 
 
-def rest_positions(robot: RobotConfig) -> np.ndarray:
-    """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0."""
+def rest_positions(robot: RobotConfig, world: WorldVariation = NOMINAL_WORLD) -> np.ndarray:
+    """Sphere centres of the straight chain at rest: along world Y, head at +Y, centred on 0,
+    then turned by the world's start heading about Z and shifted by its start offset."""
     n = robot.n_segments
     y = (np.arange(n)[::-1] - (n - 1) / 2) * robot.spacing_m
-    return np.column_stack([np.zeros(n), y, np.full(n, robot.radius_m)])
+    c, s = math.cos(world.start_heading_rad), math.sin(world.start_heading_rad)
+    return np.column_stack([-s * y + world.start_x_m, c * y + world.start_y_m,
+                            np.full(n, robot.radius_m)])
+
+
+def start_quaternion(world: WorldVariation) -> tuple[float, float, float, float]:
+    """The head's start orientation (w, x, y, z): the start heading about world Z."""
+    half = world.start_heading_rad / 2
+    return (math.cos(half), 0.0, 0.0, math.sin(half))
 
 
 def make_engine(name: str) -> PhysicsEngine:

@@ -23,8 +23,9 @@ import math
 import mujoco
 import numpy as np
 
-from snakebot_ros.config import MujocoSettings, PhysicsConfig, RobotConfig
-from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions
+from snakebot_ros.config import (NOMINAL_WORLD, MujocoSettings, PhysicsConfig, RobotConfig,
+                                 WorldVariation)
+from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions, start_quaternion
 from snakebot_ros.scene import SIDES, Scene
 
 INTEGRATORS = {'euler': mujoco.mjtIntegrator.mjINT_EULER,
@@ -56,8 +57,10 @@ def _check(settings: MujocoSettings, period_s: float) -> int:
 
 
 def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
-               period_s: float, gravity_m_s2: float) -> mujoco.MjSpec:
-    """The MuJoCo model of the Snakebot in ``scene``, generated from the configuration."""
+               period_s: float, gravity_m_s2: float,
+               world: WorldVariation = NOMINAL_WORLD) -> mujoco.MjSpec:
+    """The MuJoCo model of the Snakebot in ``scene``, generated from the configuration, with
+    the body's part of ``world`` applied."""
     substeps = _check(settings, period_s)
     spec = mujoco.MjSpec()
     spec.modelname = 'snakebot'
@@ -76,18 +79,25 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
     solref = [settings.contact_timeconst_s, settings.contact_dampratio]
     # condim 3: sliding friction only (no torsional or rolling friction), as in PyBullet.
     friction = [robot.friction, 0.0, 0.0]
-    world = spec.worldbody
-    world.add_geom(name='ground', type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
-                   friction=friction, solref=solref, condim=3)
+    ground_mu = robot.friction if world.ground_friction is None else world.ground_friction
+    wall_mu = robot.friction if world.wall_friction is None else world.wall_friction
+    # MuJoCo takes the larger friction of two geoms unless one has priority: the ground and
+    # the walls have it, so their own friction is what a segment meets.
+    top = spec.worldbody
+    top.add_geom(name='ground', type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
+                 friction=[ground_mu, 0.0, 0.0], solref=solref, condim=3, priority=1)
     for k, box in enumerate(scene.boxes):
-        world.add_geom(name=f'wall_{box.side}_{k}', type=mujoco.mjtGeom.mjGEOM_BOX,
-                       pos=list(box.centre_m), size=list(box.half_extents_m),
-                       friction=friction, solref=solref, condim=3)
+        top.add_geom(name=f'wall_{box.side}_{k}', type=mujoco.mjtGeom.mjGEOM_BOX,
+                     pos=list(box.centre_m), size=list(box.half_extents_m),
+                     friction=[wall_mu, 0.0, 0.0], solref=solref, condim=3, priority=1)
     half = robot.spacing_m / 2
-    parent = world
-    for i, centre in enumerate(rest_positions(robot)):
+    masses = world.segment_mass_scale or (1.0,) * robot.n_segments
+    parent = top
+    for i, centre in enumerate(rest_positions(robot, world)):
         pos = centre if i == 0 else [0.0, -robot.spacing_m, 0.0]
         body = parent.add_body(name=f'segment_{i:02d}', pos=list(pos))
+        if i == 0:
+            body.quat = list(start_quaternion(world))
         if i == 0:
             body.add_freejoint(name='root')
         else:
@@ -98,21 +108,28 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
                                range=[-robot.joint_limit_rad, robot.joint_limit_rad],
                                armature=settings.armature_kg_m2)
         body.add_geom(name=f'sphere_{i:02d}', type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                      size=[robot.radius_m, 0, 0], mass=robot.mass_kg, friction=friction,
+                      size=[robot.radius_m, 0, 0], mass=robot.mass_kg * masses[i],
+                      friction=friction,
                       solref=solref, condim=3)
         parent = body
+    torque = robot.max_torque_nm * world.torque_scale
+    speed = robot.max_speed_rad_s * world.speed_scale
+    index = 0
     for suffix in ('horizontal', 'vertical'):
         for i in range(1, robot.n_segments):
             actuator = spec.add_actuator(name=f'servo_{i:02d}_{suffix}',
                                          target=f'joint_{i:02d}_{suffix}',
                                          trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            actuator.set_to_velocity(
-                kv=settings.servo_stiffness * robot.max_torque_nm / robot.max_speed_rad_s)
+            limp = index in world.limp_actuators
+            index += 1
+            # A limp servo gives no torque at all: its joint swings freely.
+            actuator.set_to_velocity(kv=0.0 if limp else
+                                     settings.servo_stiffness * torque / speed)
             actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            actuator.ctrlrange = [-robot.max_speed_rad_s, robot.max_speed_rad_s]
+            actuator.ctrlrange = [-speed, speed]
             if settings.servo_stiffness > 1.0:
                 actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                actuator.forcerange = [-robot.max_torque_nm, robot.max_torque_nm]
+                actuator.forcerange = [-torque, torque]
     return spec
 
 
@@ -126,12 +143,13 @@ class MujocoEngine:
 
     # -- building -------------------------------------------------------------------------------
     def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
-              period_s: float) -> None:
+              period_s: float, world: WorldVariation = NOMINAL_WORLD) -> None:
         """Create ground, walls and the robot at rest; the model is compiled once per
-        configuration and scene, and every later build only resets the data."""
-        key = (robot, physics.mujoco, physics.gravity_m_s2, scene, period_s)
+        configuration, world and scene, and every later build only resets the data."""
+        key = (robot, physics.mujoco, physics.gravity_m_s2, scene, period_s, world)
         if key != self._key:
-            spec = build_spec(robot, physics.mujoco, scene, period_s, physics.gravity_m_s2)
+            spec = build_spec(robot, physics.mujoco, scene, period_s, physics.gravity_m_s2,
+                              world)
             self.model = spec.compile()
             self.data = mujoco.MjData(self.model)
             self._key = key
@@ -141,7 +159,7 @@ class MujocoEngine:
         mujoco.mj_kinematics(self.model, self.data)
         self._period_s = period_s
         self._substeps = round(period_s / self.model.opt.timestep)
-        self._max_speed = robot.max_speed_rad_s
+        self._max_speed = robot.max_speed_rad_s * world.speed_scale
         self._limit = robot.joint_limit_rad
 
     def _index(self, robot: RobotConfig, scene: Scene) -> None:

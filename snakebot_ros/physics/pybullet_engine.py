@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from snakebot_ros.config import PhysicsConfig, RobotConfig
-from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions
+from snakebot_ros.config import PhysicsConfig, RobotConfig, NOMINAL_WORLD, WorldVariation
+from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions, start_quaternion
 from snakebot_ros.physics.quiet import silenced_stdout
 from snakebot_ros.scene import SIDES, Scene
 
@@ -40,12 +40,13 @@ class PyBulletEngine:
         self._wall_side: dict[int, int] = {}
         self._n_segments = 0
         self._motor_force = 0.0
+        self._forces: list[float] = []
         self._max_speed = 0.0
         self._gain = 0.0
 
     # -- building -------------------------------------------------------------------------------
     def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
-              period_s: float) -> None:
+              period_s: float, world: WorldVariation = NOMINAL_WORLD) -> None:
         """Reset the client and create ground, walls and the robot at rest.
 
         A full reset every time: PyBullet's saveState/restoreState snapshot was tried and does
@@ -73,7 +74,12 @@ class PyBulletEngine:
         pb.setGravity(0, 0, -physics.gravity_m_s2, physicsClientId=c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         ground = pb.createMultiBody(0, plane, physicsClientId=c)
-        pb.changeDynamics(ground, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
+        # A pair's friction is the product of its bodies': the ground's and the walls' own
+        # coefficients are divided by the robot's share, so a segment meets theirs.
+        ground_mu = mu if world.ground_friction is None else world.ground_friction / mu
+        wall_mu = mu if world.wall_friction is None else world.wall_friction / mu
+        pb.changeDynamics(ground, -1, lateralFriction=ground_mu, restitution=0.0,
+                          physicsClientId=c)
         self._wall_side = {}
         # One static body per wall side, its boxes one compound shape: fewer bodies to build
         # and a contact query per side instead of per box.
@@ -85,18 +91,23 @@ class PyBulletEngine:
                 [pb.GEOM_BOX] * len(boxes), halfExtents=[b.half_extents_m for b in boxes],
                 collisionFramePositions=[b.centre_m for b in boxes], physicsClientId=c)
             body = pb.createMultiBody(0, shape, physicsClientId=c)
-            pb.changeDynamics(body, -1, lateralFriction=mu, restitution=0.0, physicsClientId=c)
+            pb.changeDynamics(body, -1, lateralFriction=wall_mu, restitution=0.0,
+                              physicsClientId=c)
             self._wall_side[body] = SIDES.index(side)
-        self._build_robot(robot, mu)
-        self._motor_force = robot.max_torque_nm
-        self._max_speed = robot.max_speed_rad_s
+        self._build_robot(robot, mu, world)
+        self._motor_force = robot.max_torque_nm * world.torque_scale
+        self._max_speed = robot.max_speed_rad_s * world.speed_scale
+        self._forces = [0.0 if k in world.limp_actuators else self._motor_force
+                        for k in range(2 * robot.n_joints)]
         self._gain = physics.servo_position_gain
         self.apply_commands(np.zeros(2 * robot.n_joints))
 
-    def _build_robot(self, robot: RobotConfig, mu: float) -> None:
+    def _build_robot(self, robot: RobotConfig, mu: float, world: WorldVariation) -> None:
         c = self._client
         n, half = robot.n_segments, robot.spacing_m / 2
-        base_pos = rest_positions(robot)[0]
+        base_pos = rest_positions(robot, world)[0]
+        w, x, y, z = start_quaternion(world)
+        scales = world.segment_mass_scale or (1.0,) * n
         # Sphere links keep their frame at the joint point and their centre half a spacing
         # further down the chain, so both actuators of a joint pivot about the same point.
         head_shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=robot.radius_m,
@@ -107,7 +118,7 @@ class PyBulletEngine:
         masses, shapes, positions, inertial, parents, types, axes = [], [], [], [], [], [], []
         for i in range(1, n):
             sphere_parent = 2 * (i - 1)  # link index + 1 of segment i-1 (0 is the base)
-            masses += [CARDAN_MASS_KG, robot.mass_kg]
+            masses += [CARDAN_MASS_KG, robot.mass_kg * scales[i]]
             shapes += [-1, link_shape]
             # Link frames sit at joint points: the first one half a spacing past the head's
             # centre, every later one a full spacing past the previous joint point.
@@ -118,7 +129,8 @@ class PyBulletEngine:
             axes += [[1, 0, 0], [0, 0, 1]]
         count = len(masses)
         self._robot_id = pb.createMultiBody(
-            baseMass=robot.mass_kg, baseCollisionShapeIndex=head_shape, basePosition=base_pos,
+            baseMass=robot.mass_kg * scales[0], baseCollisionShapeIndex=head_shape,
+            basePosition=base_pos, baseOrientation=[x, y, z, w],
             linkMasses=masses, linkCollisionShapeIndices=shapes,
             linkVisualShapeIndices=[-1] * count, linkPositions=positions,
             linkOrientations=[[0, 0, 0, 1]] * count, linkInertialFramePositions=inertial,
@@ -148,8 +160,9 @@ class PyBulletEngine:
     def apply_commands(self, targets_rad: np.ndarray) -> None:
         """Hand the 28 targets to PyBullet's position servos (torque and speed limited)."""
         c, body = self._client, self._robot_id
-        force, speed, gain = self._motor_force, self._max_speed, self._gain
-        for joint, target in zip(self._joints, targets_rad.tolist(), strict=True):
+        speed, gain = self._max_speed, self._gain
+        for joint, target, force in zip(self._joints, targets_rad.tolist(), self._forces,
+                                        strict=True):
             pb.setJointMotorControl2(body, joint, pb.POSITION_CONTROL, targetPosition=target,
                                      force=force, maxVelocity=speed, positionGain=gain,
                                      physicsClientId=c)

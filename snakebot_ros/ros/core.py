@@ -18,7 +18,7 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
-from snakebot_ros.scene import SIDES, Scene
+from snakebot_ros.scene import SIDES, Scene, with_width_scale
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
@@ -81,7 +81,7 @@ class SimWorld:
                  engine: PhysicsEngine | None = None) -> None:
         self.config = config
         self.mounting = mounting
-        self.scene = scene
+        self.scene = with_width_scale(scene, config.world.corridor_width_scale)
         if engine is None:
             engine = make_engine(config.physics.engine)
         self.engine = engine
@@ -93,7 +93,7 @@ class SimWorld:
     def reset(self) -> None:
         """Rebuild the world from scratch and start a new trial at time 0."""
         self.engine.build(self.config.robot, self.config.physics, self.scene,
-                          self.config.period_s)
+                          self.config.period_s, self.config.world)
         self.k = 0
         self.done = False
         self._reason = ''

@@ -66,6 +66,16 @@ def readings_from_fractions(fractions: np.ndarray, hit: np.ndarray,
     return raw.astype(np.float32).astype(np.float64)
 
 
+def corrupt_readings(raw_m: np.ndarray, noise_m: np.ndarray, dropped: np.ndarray,
+                     range_m: float) -> np.ndarray:
+    """Readings as an imperfect range finder gives them: ``noise_m`` added to each reading,
+    ``dropped`` ones lost, anything then beyond the range (or below 0) read as nothing, at
+    ``LaserScan``'s float32 precision. ``raw_m`` holds exact readings (``inf`` for none)."""
+    noisy = np.where(dropped, np.inf, np.asarray(raw_m, dtype=float) + noise_m)
+    gated = np.where(np.isfinite(noisy) & (noisy >= 0.0) & (noisy <= range_m), noisy, np.inf)
+    return gated.astype(np.float32).astype(np.float64)
+
+
 def gate_range(raw_m: np.ndarray, range_m: float) -> np.ndarray:
     """Raw readings with everything beyond ``range_m`` (or not finite) turned into ``+inf``.
 

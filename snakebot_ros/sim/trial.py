@@ -12,12 +12,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import TrialConfig, WorldVariation
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
+from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
-from snakebot_ros.scene import SIDES, Scene, load_scene
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, proximity,
+from snakebot_ros.scene import SIDES, Scene, load_scene, with_width_scale
+from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, proximity,
                                       readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
 from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, WALL_REASON, Watchdog
@@ -35,7 +36,8 @@ class Trace:
     joint_angles: np.ndarray
     """(K, 28) actual actuator angles (horizontal 1..14, then vertical 1..14). Radians."""
     commands: np.ndarray
-    """(K, 28) commanded angles, same order. Radians."""
+    """(K, 28) commanded angles, same order: the controller's output (with an actuation delay
+    the servos get each one later; a stuck servo ignores its own). Radians."""
     raw_lrf: np.ndarray
     """(K, n_segments) raw readings, metres from the sensor, ``inf`` for nothing."""
     held_lrf: np.ndarray
@@ -72,6 +74,8 @@ class TrialResult:
     scene: str = ''
     engine: str = ''
     """Physics engine that ran the trial."""
+    world: WorldVariation = field(default_factory=WorldVariation)
+    """How the trial's world differed from the nominal one."""
     trace: Trace | None = field(default=None, repr=False)
 
     @property
@@ -93,6 +97,7 @@ class TrialResult:
             'blow_up_reason': self.blow_up_reason,
             'scene': self.scene,
             'engine': self.engine,
+            **({} if self.world.nominal else {'world': world_to_dict(self.world)}),
         }
 
 
@@ -124,8 +129,9 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
     own_engine = engine is None
     if engine is None:
         engine = make_engine(config.physics.engine)
+    scene = with_width_scale(scene, config.world.corridor_width_scale)
     try:
-        engine.build(robot, config.physics, scene, config.period_s)
+        engine.build(robot, config.physics, scene, config.period_s, config.world)
         return _simulate(genome, config, engine, scene, ablate_lrf, full_trace)
     finally:
         if own_engine:
@@ -158,11 +164,25 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     no_fire = np.zeros(n, dtype=bool)
     if not full_trace:
         trace.raw_lrf[:] = np.nan
+    world = config.world
+    # An imperfect range finder: noise and dropouts drawn for all sensors every period in
+    # both loops, so that the fast loop senses exactly what the full one does.
+    noisy = world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0
+    noise_rng = np.random.default_rng([world.noise_seed, 0x15E4])
+    noise, dropped = np.zeros(n), no_fire
+    # Commands reach the servos ``delay_periods`` later; stuck servos hold 0 rad.
+    pending = [np.zeros(2 * nj)] * world.delay_periods
+    stuck = np.array(world.stuck_actuators, dtype=int)
     for k in range(periods):
+        if noisy:
+            noise = noise_rng.normal(0.0, world.lrf_noise_m, n)
+            dropped = noise_rng.random(n) < world.lrf_dropout
         if full_trace:
             starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
             hits = engine.cast_rays(starts, ends)
             raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+            if noisy:
+                raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
             fired = sampler.update(raw, state.joint_angles[:nj])
             trace.raw_lrf[k] = raw
             trace.contacts[k] = engine.wall_contacts()
@@ -175,13 +195,22 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
                                               mounting)
                 hits = engine.cast_rays(starts, ends)
                 raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+                if noisy:
+                    raw = corrupt_readings(raw, noise[fired], dropped[fired], mounting.range_m)
                 sampler.hold(fired, raw)
                 trace.raw_lrf[k, fired] = raw
         lrf = zeros if ablate_lrf or not sensing else proximity(sampler.held_m,
                                                                  mounting.range_m)[1:]
         command = trace.commands[k]
         command[:nj], command[nj:] = program.commands(k, lrf)
-        engine.apply_commands(command)
+        applied = command
+        if pending:
+            pending.append(command.copy())
+            applied = pending.pop(0)
+        if stuck.size:
+            applied = applied.copy()
+            applied[stuck] = 0.0
+        engine.apply_commands(applied)
         trace.positions[k] = state.positions
         trace.joint_angles[k] = state.joint_angles
         trace.held_lrf[k] = sampler.held_m
@@ -216,7 +245,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
                            periods=done,
                            duration_s=done * config.period_s, blew_up=True,
                            blow_up_reason=f'{reason} at t = {done * config.period_s:.2f} s',
-                           scene=scene.name, engine=config.physics.engine, trace=trace)
+                           scene=scene.name, engine=config.physics.engine, world=config.world,
+                       trace=trace)
     score = fitness(trace.com[0], trace.com[-1], goal_distance_m=scene.goal_distance_m,
                     planar=scene.planar_fitness)
     dist = displacement_m(trace.com[0], trace.com[-1], planar=scene.planar_fitness)
@@ -224,4 +254,5 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
                        reached_end=score >= REACHED_FITNESS,
                        wall_contacts=contact_events(trace.contacts) if full_trace else {},
                        periods=done, duration_s=done * config.period_s,
-                       scene=scene.name, engine=config.physics.engine, trace=trace)
+                       scene=scene.name, engine=config.physics.engine, world=config.world,
+                       trace=trace)

@@ -1,0 +1,235 @@
+"""Perturbed worlds as data (SPEC section 8): a perturbation set is a JSON file of distributions
+with units, and a seed draws one world from it, deterministically.
+
+A real robot differs from its model by percents: in mass, friction, servo strength and speed,
+sensor noise and latency, and where it starts. A gait worth keeping survives such differences, so
+evaluation and evolution can score a genome over worlds drawn from a set (``evaluate
+--perturb N``, ``evolver --robust K``). The shipped default set is
+``snakebot_ros/data/perturbations/default.json``; a user's own file has the same form::
+
+    {"format": "snakebot-perturbations/1", "name": "mine",
+     "parameters": {"segment_mass": {"unit": "relative", "uniform": [-0.05, 0.05]}, ...}}
+
+Each parameter names one quantity with its unit and one distribution: ``uniform: [low, high]``,
+``normal: [mean, std]``, ``choice: [values...]`` or ``fixed: value``. A ``relative`` value x
+scales the nominal quantity by 1 + x.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakebot_ros.config import RobotConfig, WorldVariation
+
+PERTURBATION_FORMAT = 'snakebot-perturbations/1'
+DEFAULT_SET = 'default'
+PARAMETERS: dict[str, str] = {
+    'segment_mass': 'relative',
+    'ground_friction': 'relative',
+    'wall_friction': 'relative',
+    'servo_torque': 'relative',
+    'servo_speed': 'relative',
+    'lrf_noise': 'cm',
+    'lrf_dropout': 'probability',
+    'actuation_delay': 'periods',
+    'start_x': 'cm',
+    'start_y': 'cm',
+    'start_heading': 'deg',
+    'corridor_width': 'relative',
+}
+"""Every quantity a set may perturb, with the unit its values are in, in drawing order."""
+DISTRIBUTIONS = ('uniform', 'normal', 'choice', 'fixed')
+
+
+class PerturbationError(ValueError):
+    """A perturbation set that cannot be used; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """One parameter's distribution, in the parameter's unit."""
+
+    kind: str
+    values: tuple[float, ...]
+
+    def draw(self, rng: np.random.Generator, size: int | None = None) -> Any:
+        """One value (or ``size`` values) drawn with ``rng``."""
+        if self.kind == 'uniform':
+            return rng.uniform(self.values[0], self.values[1], size)
+        if self.kind == 'normal':
+            return rng.normal(self.values[0], self.values[1], size)
+        if self.kind == 'choice':
+            return rng.choice(np.array(self.values), size)
+        return np.full(size, self.values[0]) if size is not None else self.values[0]
+
+
+@dataclass(frozen=True)
+class PerturbationSet:
+    """A named set of distributions; :meth:`draw` makes one world from a seed."""
+
+    name: str
+    parameters: dict[str, Distribution]
+    source: str = ''
+
+    def draw(self, seed: int, robot: RobotConfig = RobotConfig()) -> WorldVariation:
+        """The world of ``seed``: the same seed always gives the same world."""
+        rng = np.random.default_rng([seed, 0x9E3779B9])
+        values: dict[str, Any] = {}
+        for name in PARAMETERS:  # a fixed order, whatever the file's
+            distribution = self.parameters.get(name)
+            if distribution is None:
+                continue
+            size = robot.n_segments if name == 'segment_mass' else None
+            values[name] = distribution.draw(rng, size)
+        return to_world(values, robot, noise_seed=seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON form (what the file holds)."""
+        return {'format': PERTURBATION_FORMAT, 'name': self.name, 'parameters': {
+            name: {'unit': PARAMETERS[name], d.kind: (list(d.values) if d.kind != 'fixed'
+                                                     else d.values[0])}
+            for name, d in self.parameters.items()}}
+
+
+def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> WorldVariation:
+    """A world from drawn parameter values (in the parameters' units)."""
+    world = WorldVariation(noise_seed=noise_seed)
+    if 'segment_mass' in values:
+        scales = np.maximum(1.0 + np.asarray(values['segment_mass'], dtype=float), 0.05)
+        world = replace(world, segment_mass_scale=tuple(float(v) for v in scales))
+    nominal_mu = robot.friction
+
+    def friction(name: str) -> float:
+        return max(0.0, nominal_mu * (1.0 + float(values[name])))
+
+    def scale(name: str) -> float:
+        return max(0.05, 1.0 + float(values[name]))
+
+    if 'ground_friction' in values:
+        world = replace(world, ground_friction=friction('ground_friction'))
+    if 'wall_friction' in values:
+        world = replace(world, wall_friction=friction('wall_friction'))
+    if 'servo_torque' in values:
+        world = replace(world, torque_scale=scale('servo_torque'))
+    if 'servo_speed' in values:
+        world = replace(world, speed_scale=scale('servo_speed'))
+    if 'corridor_width' in values:
+        world = replace(world, corridor_width_scale=scale('corridor_width'))
+    if 'lrf_noise' in values:
+        world = replace(world, lrf_noise_m=abs(float(values['lrf_noise'])) / 100.0)
+    if 'lrf_dropout' in values:
+        world = replace(world, lrf_dropout=min(1.0, max(0.0, float(values['lrf_dropout']))))
+    if 'actuation_delay' in values:
+        world = replace(world, delay_periods=max(0, int(round(float(values['actuation_delay'])))))
+    if 'start_x' in values:
+        world = replace(world, start_x_m=float(values['start_x']) / 100.0)
+    if 'start_y' in values:
+        world = replace(world, start_y_m=float(values['start_y']) / 100.0)
+    if 'start_heading' in values:
+        world = replace(world, start_heading_rad=math.radians(float(values['start_heading'])))
+    return world
+
+
+def world_to_dict(world: WorldVariation) -> dict[str, Any]:
+    """Plain JSON form of a world, for results, bags and provenance (units in the names)."""
+    return {name: (list(value) if isinstance(value, tuple) else value)
+            for name, value in world.__dict__.items()}
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise PerturbationError(f'{where}: expected a finite number, got {value!r}')
+    return float(value)
+
+
+def _distribution(entry: Any, unit: str, where: str) -> Distribution:
+    if not isinstance(entry, dict):
+        raise PerturbationError(f'{where}: expected an object with a unit and a distribution')
+    if entry.get('unit') != unit:
+        raise PerturbationError(f'{where}.unit: expected {unit!r}, got {entry.get("unit")!r}')
+    kinds = [kind for kind in DISTRIBUTIONS if kind in entry]
+    unknown = set(entry) - {'unit', 'description', *DISTRIBUTIONS}
+    if len(kinds) != 1 or unknown:
+        raise PerturbationError(f'{where}: give exactly one of {", ".join(DISTRIBUTIONS)}'
+                                + (f' (unknown: {", ".join(sorted(unknown))})' if unknown else ''))
+    kind = kinds[0]
+    raw = entry[kind]
+    if kind == 'fixed':
+        return Distribution(kind, (_number(raw, f'{where}.fixed'),))
+    if not isinstance(raw, list) or not raw:
+        raise PerturbationError(f'{where}.{kind}: expected a list of numbers')
+    values = tuple(_number(v, f'{where}.{kind}[{i}]') for i, v in enumerate(raw))
+    if kind in ('uniform', 'normal') and len(values) != 2:
+        raise PerturbationError(f'{where}.{kind}: expected [low, high] or [mean, std]')
+    if kind == 'uniform' and values[0] > values[1]:
+        raise PerturbationError(f'{where}.uniform: low {values[0]} is above high {values[1]}')
+    if kind == 'normal' and values[1] < 0:
+        raise PerturbationError(f'{where}.normal: the standard deviation must be >= 0')
+    low = min(values) if kind != 'normal' else values[0] - 4 * values[1]
+    if unit == 'relative' and low <= -1.0:
+        raise PerturbationError(f'{where}: a relative change must stay above -1 (-100 %)')
+    if unit in ('cm', 'periods', 'probability') and name_needs_positive(where) and low < 0:
+        raise PerturbationError(f'{where}: values must not be negative')
+    if unit == 'probability' and max(values) > 1.0:
+        raise PerturbationError(f'{where}: a probability must not exceed 1')
+    return Distribution(kind, values)
+
+
+def name_needs_positive(where: str) -> bool:
+    """Whether the parameter named at the end of ``where`` cannot be negative."""
+    return where.rsplit('.', 1)[-1] in ('lrf_noise', 'lrf_dropout', 'actuation_delay')
+
+
+def set_from_dict(data: Any, *, source: str) -> PerturbationSet:
+    """Validate parsed JSON as a perturbation set (``PerturbationError`` naming the field)."""
+    if not isinstance(data, dict):
+        raise PerturbationError(f'{source}: a perturbation set must hold a JSON object')
+    if data.get('format') != PERTURBATION_FORMAT:
+        raise PerturbationError(f'{source}: format: expected {PERTURBATION_FORMAT!r}, got '
+                                f'{data.get("format")!r}')
+    parameters = data.get('parameters')
+    if not isinstance(parameters, dict) or not parameters:
+        raise PerturbationError(f'{source}.parameters: expected an object of at least one '
+                                'parameter')
+    unknown = sorted(set(parameters) - set(PARAMETERS))
+    if unknown:
+        raise PerturbationError(f'{source}.parameters: unknown parameter {unknown[0]!r}; known: '
+                                f'{", ".join(PARAMETERS)}')
+    return PerturbationSet(
+        name=str(data.get('name', Path(source).stem)),
+        parameters={name: _distribution(entry, PARAMETERS[name], f'{source}.parameters.{name}')
+                    for name, entry in parameters.items()},
+        source=source)
+
+
+def load_perturbation_set(name_or_path: str | Path = DEFAULT_SET) -> PerturbationSet:
+    """The shipped set ``default`` or a perturbation-set JSON file by path."""
+    if str(name_or_path) == DEFAULT_SET:
+        source = f'perturbation set {DEFAULT_SET}'
+        text = (resources.files('snakebot_ros') / 'data' / 'perturbations'
+                / f'{DEFAULT_SET}.json').read_text(encoding='utf-8')
+    else:
+        path = Path(name_or_path)
+        source = str(path)
+        try:
+            text = path.read_text(encoding='utf-8')
+        except OSError as exc:
+            raise PerturbationError(f'{path}: cannot read perturbation set '
+                                    f'({exc.strerror or exc})') from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PerturbationError(f'{source}: not valid JSON (line {exc.lineno}, column '
+                                f'{exc.colno}: {exc.msg})') from None
+    return set_from_dict(data, source=source)
+
+
+def world_seeds(seed: int, count: int) -> list[int]:
+    """The seeds of ``count`` worlds for a base ``seed``: ``seed * 1000 + i``."""
+    return [seed * 1000 + i for i in range(count)]

@@ -1,0 +1,88 @@
+"""A genome's fitness over perturbed worlds: the distribution a result on a real robot would be
+drawn from (SPEC section 8).
+
+One nominal trial says how a genome does in one exact world; a chaotic body in a corridor can
+score 150 there and 20 after a change of mass of one part in a billion. :func:`robust_score`
+runs the genome in worlds drawn from a perturbation set, in parallel on an executor, and
+summarises the distribution: median, 10th percentile, share reaching the end.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.perturb import PerturbationSet, world_to_dict
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+
+if TYPE_CHECKING:
+    from snakebot_ros.evolution.executors import Executor
+
+ROBUST_SUCCESS_WORLDS = 8
+"""Fewest perturbed worlds a robust success is judged on (SPEC section 8)."""
+
+
+@dataclass(frozen=True)
+class RobustScore:
+    """Fitness of one genome over perturbed worlds."""
+
+    fitness: tuple[float, ...]
+    """One per world, in the order of ``seeds``."""
+    seeds: tuple[int, ...]
+    """The seed of each world."""
+    blew_up: int
+    """Worlds whose trial blew up (scored 0)."""
+    set_name: str
+    engine: str
+
+    @property
+    def median(self) -> float:
+        """Median fitness over the worlds."""
+        return float(np.median(self.fitness))
+
+    @property
+    def p10(self) -> float:
+        """10th percentile of the fitness over the worlds."""
+        return float(np.percentile(self.fitness, 10))
+
+    @property
+    def reached_share(self) -> float:
+        """Share of the worlds in which the bot reached the end (fitness 150)."""
+        return float(np.mean([f >= REACHED_FITNESS for f in self.fitness]))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (what ``evaluate --perturb --json`` prints)."""
+        return {'worlds': len(self.fitness), 'perturbation_set': self.set_name,
+                'engine': self.engine, 'median': round(self.median, 6),
+                'p10': round(self.p10, 6), 'reached_share': self.reached_share,
+                'mean': round(float(np.mean(self.fitness)), 6),
+                'min': round(min(self.fitness), 6), 'max': round(max(self.fitness), 6),
+                'blew_up': self.blew_up, 'seeds': list(self.seeds),
+                'fitness': [round(f, 6) for f in self.fitness]}
+
+
+def perturbed_trials(config: TrialConfig, perturbations: PerturbationSet,
+                     seeds: Sequence[int]) -> list[TrialConfig]:
+    """``config`` in the world each seed draws from ``perturbations``."""
+    return [dataclasses.replace(config, world=perturbations.draw(seed, config.robot))
+            for seed in seeds]
+
+
+def robust_score(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
+                 seeds: Sequence[int], executor: Executor) -> RobustScore:
+    """Score ``genome`` in the world of every seed, on ``executor``'s workers."""
+    trials = perturbed_trials(config, perturbations, seeds)
+    outcomes = executor.map([genome] * len(trials), trials)
+    return RobustScore(fitness=tuple(o.fitness for o in outcomes), seeds=tuple(seeds),
+                       blew_up=sum(o.blew_up or o.failed for o in outcomes),
+                       set_name=perturbations.name, engine=config.physics.engine)
+
+
+def describe_world(config: TrialConfig) -> dict[str, Any]:
+    """The world of a trial configuration, as recorded with results."""
+    return world_to_dict(config.world)
