@@ -161,10 +161,11 @@ def _distribution(entry: Any, unit: str, where: str) -> Distribution:
     kind = kinds[0]
     raw = entry[kind]
     if kind == 'fixed':
-        return Distribution(kind, (_number(raw, f'{where}.fixed'),))
-    if not isinstance(raw, list) or not raw:
+        values: tuple[float, ...] = (_number(raw, f'{where}.fixed'),)
+    elif not isinstance(raw, list) or not raw:
         raise PerturbationError(f'{where}.{kind}: expected a list of numbers')
-    values = tuple(_number(v, f'{where}.{kind}[{i}]') for i, v in enumerate(raw))
+    else:
+        values = tuple(_number(v, f'{where}.{kind}[{i}]') for i, v in enumerate(raw))
     if kind in ('uniform', 'normal') and len(values) != 2:
         raise PerturbationError(f'{where}.{kind}: expected [low, high] or [mean, std]')
     if kind == 'uniform' and values[0] > values[1]:
