@@ -17,6 +17,7 @@ from snakebot_ros.evolution.config import PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
 from snakebot_ros.evolution.run import Experiment, plan_experiment, run_experiment
+from snakebot_ros.perturb import load_perturbation_set
 
 PROG = 'evolver'
 
@@ -48,6 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='physics engine of the trials: mujoco (default, fast) or '
                              "pybullet (the reference); each run's best is re-scored on the "
                              'other')
+    parser.add_argument('--robust', type=int, default=None, metavar='K',
+                        help='robust mode: score every genome in K perturbed worlds, fresh '
+                             'each generation, fitness their mean (default 0: one nominal '
+                             "trial, the paper's)")
+    parser.add_argument('--perturb-set', default=None, metavar='FILE',
+                        help="perturbation set of --robust: 'default' or a JSON file")
     parser.add_argument('--workers', type=int,
                         help='parallel trials (default: the number of CPUs, or the Ray '
                              "cluster's CPUs)")
@@ -73,9 +80,12 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                          'or ray')
     options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
                'population': args.population, 'generations': args.generations,
-               'trial_periods': args.trial_periods, 'engine': args.engine}
+               'trial_periods': args.trial_periods, 'engine': args.engine,
+               'robust_worlds': args.robust, 'perturbation_set': args.perturb_set}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
+        if experiment.config.robust_worlds:
+            load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
         executor = make_executor(args.executor, args.workers, address=args.ray_address)
     except (ConfigError, ExecutorError) as error:
         raise UsageError(str(error)) from None

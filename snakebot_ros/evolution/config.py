@@ -72,6 +72,13 @@ class EvolutionConfig:
     """A run succeeds when its best fitness reaches this (the end of the corridor in 20 s)."""
     success_generations: int = 40
     """... within this many generations (generations 0 ... success_generations - 1)."""
+    robust_worlds: int = 0
+    """Robust mode: every genome is scored in this many worlds drawn from the perturbation
+    set, fresh worlds each generation (so the elite is re-scored, and a lucky trajectory in
+    one exact world does not survive), its fitness the mean over them. 0: one trial in the
+    nominal world, the paper's."""
+    perturbation_set: str = 'default'
+    """Perturbation set of robust mode: ``default`` (shipped) or a JSON file."""
     operators: OperatorConfig = field(default_factory=OperatorConfig)
     trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
     """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
@@ -113,6 +120,8 @@ class EvolutionConfig:
         if self.trial.physics.engine not in ENGINES:
             raise ConfigError(f'--engine: unknown engine {self.trial.physics.engine!r}; choose '
                               f'one of {", ".join(ENGINES)}')
+        if not 0 <= self.robust_worlds <= 64:
+            raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
         if self.trial.periods < 1:
             raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
         if ops.tournament_size < 1:
@@ -151,7 +160,9 @@ PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER}
 
 def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             population: int | None = None, generations: int | None = None,
-            trial_periods: int | None = None, engine: str | None = None) -> EvolutionConfig:
+            trial_periods: int | None = None, engine: str | None = None,
+            robust_worlds: int | None = None,
+            perturbation_set: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -159,7 +170,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
     config = PRESETS[preset]
     changes: dict[str, Any] = {name: value for name, value in (
         ('runs', runs), ('seed', seed), ('population', population),
-        ('generations', generations)) if value is not None}
+        ('generations', generations), ('robust_worlds', robust_worlds),
+        ('perturbation_set', perturbation_set)) if value is not None}
     trial = config.trial
     if trial_periods is not None:
         trial = dataclasses.replace(trial, periods=trial_periods)

@@ -40,6 +40,8 @@ from snakebot_ros.evolution.stats import (
 )
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
+from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.sim.robust import perturbed_trials
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
@@ -48,7 +50,7 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 """A finished run's best genome scored in the other engine."""
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
-                'engine')
+                'engine', 'robust_worlds', 'perturbation_set')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -219,10 +221,20 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     for index, key in enumerate(keys):
         if key not in known and key not in dispatch:
             dispatch[key] = index
-    progress.generation_started(run, generation, len(dispatch),
+    if config.robust_worlds:
+        # Fresh worlds every generation: nothing is known from the last one, elites included.
+        known = {}
+        dispatch = {}
+        for index, key in enumerate(keys):
+            dispatch.setdefault(key, index)
+    progress.generation_started(run, generation, len(dispatch) * max(1, config.robust_worlds),
                                 [known[key] for key in keys if key in known], trials_after)
-    outcomes = executor.map([candidates[index] for index in dispatch.values()], config.trial,
-                            on_done=lambda _, outcome: progress.trial_done(outcome))
+    unique = [candidates[index] for index in dispatch.values()]
+    if config.robust_worlds:
+        outcomes = _robust_outcomes(unique, config, seed, generation, executor, progress)
+    else:
+        outcomes = executor.map(unique, config.trial,
+                                on_done=lambda _, outcome: progress.trial_done(outcome))
     results: dict[tuple[str, str, str], TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
     population = tuple(
         dataclasses.replace(genome, fitness=known[key] if key in known else
@@ -246,6 +258,31 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     return RunState(run=run, seed=seed, generation=generation, population=population,
                     best=best, best_generation=best_generation, improved=improved, rows=rows,
                     stop=stop)
+
+
+def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
+    """Seeds of the perturbed worlds of one generation of robust mode (run seed, generation)."""
+    return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
+
+
+def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: int,
+                     generation: int, executor: Executor,
+                     progress: Progress) -> list[TrialOutcome]:
+    """Each genome's mean fitness over the generation's perturbed worlds, as one outcome."""
+    perturbations = load_perturbation_set(config.perturbation_set)
+    worlds = perturbed_trials(config.trial, perturbations,
+                              generation_world_seeds(seed, generation, config.robust_worlds))
+    k = len(worlds)
+    flat = executor.map([genome for genome in genomes for _ in range(k)], worlds * len(genomes),
+                        on_done=lambda _, outcome: progress.trial_done(outcome))
+    outcomes = []
+    for i in range(len(genomes)):
+        mine = flat[i * k:(i + 1) * k]
+        outcomes.append(TrialOutcome(
+            float(np.mean([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
+            failed=all(o.failed for o in mine), seconds=sum(o.seconds for o in mine),
+            cpu_seconds=sum(o.cpu_seconds for o in mine)))
+    return outcomes
 
 
 def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
@@ -338,6 +375,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored = dict(record['options'])
         # Experiments recorded before the engine was an option ran on PyBullet.
         stored.setdefault('engine', 'pybullet')
+        stored.setdefault('robust_worlds', 0)
+        stored.setdefault('perturbation_set', 'default')
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
     except (OSError, ValueError, KeyError, TypeError) as error:
@@ -363,7 +402,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
 def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
     return {'preset': preset, 'runs': config.runs, 'seed': config.seed,
             'population': config.population, 'generations': config.generations,
-            'trial_periods': config.trial.periods, 'engine': config.trial.physics.engine}
+            'trial_periods': config.trial.periods, 'engine': config.trial.physics.engine,
+            'robust_worlds': config.robust_worlds, 'perturbation_set': config.perturbation_set}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,

@@ -1,0 +1,49 @@
+"""Robust evolution: every genome scored in fresh perturbed worlds each generation, still a pure
+function of the configuration and seed (worker count, resume)."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from snakebot_ros.evolution.config import EVOLUTION_TRIAL, EvolutionConfig
+from snakebot_ros.evolution.executors import ProcessExecutor
+from snakebot_ros.evolution.operators import genome_key
+from snakebot_ros.evolution.run import generation_world_seeds, run_evolution
+from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.sim.trial import run_trial
+
+CONFIG = EvolutionConfig(population=6, generations=3, runs=1, seed=2, robust_worlds=2,
+                         trial=dataclasses.replace(EVOLUTION_TRIAL, periods=25))
+
+
+def _run(workers: int, directory: Path, stop_after: int | None = None) -> object:
+    with ProcessExecutor(workers) as executor:
+        state = run_evolution(CONFIG, 0, directory, executor, stop_after=stop_after)
+    rows = [line.split(',')[:6] for line in
+            (directory / 'generations.csv').read_text().splitlines()]
+    return rows, [(genome_key(g), g.fitness) for g in state.population], state
+
+
+def test_robust_runs_are_worker_invariant_and_resume_exactly(tmp_path: Path) -> None:
+    one = _run(1, tmp_path / 'one')
+    two = _run(2, tmp_path / 'two')
+    assert one[:2] == two[:2]  # type: ignore[index]
+    _run(2, tmp_path / 'resumed', stop_after=1)
+    resumed = _run(1, tmp_path / 'resumed')
+    assert resumed[:2] == one[:2]  # type: ignore[index]
+
+
+def test_robust_fitness_is_the_mean_over_the_generations_worlds(tmp_path: Path) -> None:
+    rows, population, state = _run(2, tmp_path / 'run')  # type: ignore[misc]
+    perturbations = load_perturbation_set()
+    genome = state.population[0]
+    worlds = generation_world_seeds(CONFIG.seed, state.generation, 2)
+    assert len(set(worlds)) == 2
+    scores = [run_trial(genome, dataclasses.replace(
+        CONFIG.trial, world=perturbations.draw(seed, CONFIG.trial.robot))).fitness
+        for seed in worlds]
+    assert genome.fitness == float(np.mean(scores))
+    # Fresh worlds each generation: generation 1 and 2 draw different worlds.
+    assert generation_world_seeds(CONFIG.seed, 1, 2) != generation_world_seeds(CONFIG.seed, 2, 2)
