@@ -201,3 +201,17 @@ def test_a_blown_up_trial_scores_zero_whatever_its_distance(
         engine.close()
     assert outcome.blew_up and outcome.fitness == 0.0
     assert outcome.message == 'implausible physics: 5 m/s'
+
+
+def never_runs(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+    """A trial that cannot run at all, as after a broken install."""
+    raise RuntimeError('broken install')
+
+
+def test_a_generation_whose_trials_cannot_run_stops_the_run(tmp_path: Path) -> None:
+    from snakebot_ros.evolution.run import ExperimentError
+    with ProcessExecutor(2, trial_function=never_runs) as executor, \
+            pytest.raises(ExperimentError, match='broken install'):
+        run_evolution(CONFIG, 0, tmp_path, executor)
+    # Nothing that looks like a result was written: no generation was completed.
+    assert not (tmp_path / 'checkpoint.json').exists()

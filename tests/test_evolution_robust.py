@@ -10,7 +10,7 @@ import numpy as np
 from snakebot_ros.evolution.config import EVOLUTION_TRIAL, EvolutionConfig
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
-from snakebot_ros.evolution.run import generation_world_seeds, run_evolution
+from snakebot_ros.evolution.run import RunState, generation_world_seeds, run_evolution
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 
@@ -18,7 +18,8 @@ CONFIG = EvolutionConfig(population=6, generations=3, runs=1, seed=2, robust_wor
                          trial=dataclasses.replace(EVOLUTION_TRIAL, periods=25))
 
 
-def _run(workers: int, directory: Path, stop_after: int | None = None) -> object:
+def _run(workers: int, directory: Path,
+         stop_after: int | None = None) -> tuple[list[list[str]], list[object], RunState]:
     with ProcessExecutor(workers) as executor:
         state = run_evolution(CONFIG, 0, directory, executor, stop_after=stop_after)
     rows = [line.split(',')[:6] for line in
@@ -29,14 +30,14 @@ def _run(workers: int, directory: Path, stop_after: int | None = None) -> object
 def test_robust_runs_are_worker_invariant_and_resume_exactly(tmp_path: Path) -> None:
     one = _run(1, tmp_path / 'one')
     two = _run(2, tmp_path / 'two')
-    assert one[:2] == two[:2]  # type: ignore[index]
+    assert one[:2] == two[:2]
     _run(2, tmp_path / 'resumed', stop_after=1)
     resumed = _run(1, tmp_path / 'resumed')
-    assert resumed[:2] == one[:2]  # type: ignore[index]
+    assert resumed[:2] == one[:2]
 
 
 def test_robust_fitness_is_the_mean_over_the_generations_worlds(tmp_path: Path) -> None:
-    rows, population, state = _run(2, tmp_path / 'run')  # type: ignore[misc]
+    _, _, state = _run(2, tmp_path / 'run')
     perturbations = load_perturbation_set()
     genome = state.population[0]
     worlds = generation_world_seeds(CONFIG.seed, state.generation, 2)

@@ -16,7 +16,8 @@ from snakebot_ros.cli.common import UsageError, fail, run_cli
 from snakebot_ros.evolution.config import PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
-from snakebot_ros.evolution.run import Experiment, plan_experiment, run_experiment
+from snakebot_ros.evolution.run import (Experiment, ExperimentError, plan_experiment,
+                                        run_experiment)
 from snakebot_ros.perturb import load_perturbation_set
 
 PROG = 'evolver'
@@ -109,6 +110,9 @@ def main(argv: list[str] | None = None) -> int:
               f'worker(s), into {args.out}', flush=True)
         try:
             summary = run_experiment(experiment, executor, progress=progress)
+        except ExperimentError as error:
+            print(f'{PROG}: error: {error}', file=sys.stderr)
+            return 1
         finally:
             if isinstance(progress, RichProgress):
                 progress.close()

@@ -235,6 +235,13 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     else:
         outcomes = executor.map(unique, config.trial,
                                 on_done=lambda _, outcome: progress.trial_done(outcome))
+    failed = sum(outcome.failed for outcome in outcomes)
+    if failed > max(2, len(outcomes) // 2):
+        # Trials that cannot run at all (a broken install, workers on other code) would make
+        # a run of zeros that looks like a result: stop, resumable, and say why.
+        message = next(outcome.message for outcome in outcomes if outcome.failed)
+        raise ExperimentError(f'run {run} generation {generation}: {failed} of {len(outcomes)} '
+                              f'trials failed ({message}); fix the cause and --resume')
     results: dict[tuple[str, str, str], TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
     population = tuple(
         dataclasses.replace(genome, fitness=known[key] if key in known else
@@ -258,6 +265,10 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     return RunState(run=run, seed=seed, generation=generation, population=population,
                     best=best, best_generation=best_generation, improved=improved, rows=rows,
                     stop=stop)
+
+
+class ExperimentError(RuntimeError):
+    """An experiment that cannot go on (most trials of a generation failed to run)."""
 
 
 def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
@@ -447,7 +458,7 @@ def rescore_in_other_engine(directory: Path, state: RunState, config: EvolutionC
     if path.exists():
         try:
             record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
-            if record.get('genome_fitness') == state.best.fitness:
+            if record.get('genome_fitness') == state.best.fitness and not record.get('failed'):
                 return record
         except (OSError, ValueError):
             pass  # unreadable: score it again
