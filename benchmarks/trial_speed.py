@@ -5,8 +5,9 @@ wall time of a 20 s trial in the corridor in evolution's loop (``full_trace=Fals
 sensors that fire are read) and with the full trace (every reading and contact, as ``evaluate``
 records), and of bare stepping of the same model for the same number of physics steps with the
 same servo commands replayed (PyBullet: the same targets through its servos; MuJoCo: the same
-actuator controls, so the body makes exactly the same motions) and nothing else done. Each
-figure is the best of ``--repeat`` interleaved runs, to keep other load out of it. Ratios:
+actuator controls, so the body makes exactly the same motions) and nothing else done. Times
+are the process's CPU time (one thread), so that waiting for a core another job holds is not
+counted; each figure is the best of ``--repeat`` interleaved runs. Ratios:
 trial / bare (the overhead of everything but physics; goal 1.10) and MuJoCo / PyBullet for the
 same genome (goal 0.2). Run:
 
@@ -54,16 +55,16 @@ def bare_stepping(engine: PhysicsEngine, config: TrialConfig, scene: Scene,
             controls.append(data.ctrl.copy())
             engine.step_period()
         engine.build(config.robot, config.physics, scene, config.period_s)
-        start = time.perf_counter()
+        start = time.process_time()
         for control in controls:
             data.ctrl[:] = control
             mujoco.mj_step(model, data, nstep=substeps)
-        return time.perf_counter() - start
-    start = time.perf_counter()
+        return time.process_time() - start
+    start = time.process_time()
     for command in commands:
         engine.apply_commands(command)
         engine.step_period()
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def main() -> None:
@@ -84,12 +85,12 @@ def main() -> None:
             for name in ENGINES:
                 engine, config = engines[name], configs[name]
                 times = {}
-                start = time.perf_counter()
+                start = time.process_time()
                 fast = run_trial(genome, config, engine=engine, scene=scene, full_trace=False)
-                times['evolution loop'] = time.perf_counter() - start
-                start = time.perf_counter()
+                times['evolution loop'] = time.process_time() - start
+                start = time.process_time()
                 full = run_trial(genome, config, engine=engine, scene=scene)
-                times['full trace'] = time.perf_counter() - start
+                times['full trace'] = time.process_time() - start
                 assert full.trace is not None and fast.fitness == full.fitness
                 times['bare stepping'] = bare_stepping(engine, config, scene,
                                                        full.trace.commands)
@@ -100,7 +101,7 @@ def main() -> None:
     steps = {name: base.periods * (configs[name].physics.substeps if name == 'pybullet' else
                                    round(base.period_s / configs[name].physics.mujoco.timestep_s))
              for name in ENGINES}
-    print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; best of '
+    print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; CPU s, best of '
           f'{args.repeat} interleaved runs; PyBullet {steps["pybullet"]} steps, MuJoCo '
           f'{steps["mujoco"]} steps')
     for gname in genomes():
