@@ -1,0 +1,599 @@
+#!/usr/bin/env python3
+"""Open-loop baseline (issue 10, item 3): CMA-ES over a parametric sidewinding gait family.
+
+The gait is written as two ordinary genome expressions (no ``lrf`` terminal), for joint i
+(``segment_id``, 1..14) at time t:
+
+    horizontal = A_h(i) * cos(w t + k i + phi) + c_h      (lifts the body: vertical plane)
+    vertical   = A_v(i) * sin(w t + k i) + c_v             (bends the body: horizontal plane)
+
+with amplitudes that change linearly along the body, A(i) = a0 + a1 i. CMA-ES searches nine
+numbers; each coordinate of its box [0, 1]^9 maps linearly to a physical range (PARAMETERS):
+the two amplitudes at the head joint (i = 1) and at the tail joint (i = 14), which fix a0 and a1
+and keep every joint in between within the 0.96 rad (55 deg) stops; w, k, phi; the two
+offsets. Fitness is the trial's fitness (CMA minimises its negative).
+
+Budget and determinism. ``--trials N`` is the number of trials per run (seed). A generation
+costs ``--popsize`` trials; when fewer remain, the last generation evaluates only that many of
+its candidates and is not told to CMA. When CMA stops by its own criteria before the budget is
+spent, it restarts from a new mean with the same population size. Restart r of seed s uses CMA's
+own seed option ``1000 s + r + 1`` (CMA reads 0 as "seed from the clock") and the initial mean
+``numpy.random.default_rng([s, r])``, so a run is a pure function of its options and seed,
+whatever ``--workers``, and the run with budget N is the first N trials of the run with any
+larger budget. The result files hold no wall times (those are in the progress lines).
+
+Layout of ``--out DIR``::
+
+    baseline.json               options, parameter ranges, gait templates
+    seed_<s>/checkpoint.json    every completed generation: candidates and fitness (resume)
+    seed_<s>/generations.csv    one row per generation: best so far, best, mean, median, sigma
+    seed_<s>/trials.csv         one row per trial: fitness and the nine physical parameters
+    seed_<s>/best.json          best genome (snakebot-genome/1, fitness and provenance)
+    seed_<s>/robust.json        best genome over 8 perturbed worlds and in the other engine
+    summary.json, summary.csv   one entry per finished run, and an aggregate
+    best_vs_trials.png          best fitness so far against trials, all runs
+
+``--resume`` continues DIR: each run replays its checkpoint through CMA (no trial is repeated;
+the candidates must come out identical, or resuming is refused) and goes on from there; with a
+larger ``--trials`` it extends every run to the new budget (the checkpoints are plain JSON).
+
+Example: ``.venv/bin/python scripts/cmaes_baseline.py --scene corridor --seeds 0 1 2
+--trials 1000 --workers 1 --out results/baselines/corridor_1000``
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.files import write_json, write_text
+from snakebot_ros.genome import Genome, LrfGenes, save_genome
+from snakebot_ros.gp.tree import parse
+from snakebot_ros.scene import SceneError, load_scene
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+
+PROG = 'cmaes_baseline'
+BASELINE_FORMAT = 'snakebot-cmaes-baseline/1'
+CHECKPOINT_FORMAT = 'snakebot-cmaes-checkpoint/1'
+SUMMARY_FORMAT = 'snakebot-cmaes-summary/1'
+BASELINE_FILE = 'baseline.json'
+CHECKPOINT_FILE = 'checkpoint.json'
+ROBUST_FILE = 'robust.json'
+PLOT_FILE = 'best_vs_trials.png'
+PAPER_BUDGET = 200 + 39 * 196
+"""Most trials of one run of the paper preset's GP (200, then 196 per generation for 39 more
+generations, the 4 elites not re-simulated): the default budget, for a like-for-like baseline."""
+WORLDS = 8
+"""Perturbed worlds the best genome of a run is re-scored in (SPEC section 8)."""
+PERTURBATION_SET = 'default'
+SIGMA0 = 0.25
+"""Initial step size in the unit box."""
+TOLX = 1e-4
+"""CMA stops (and restarts) once its steps are below this share of every range."""
+STOP_JOINT_RAD = 0.96
+"""Largest amplitude: the servos' +-55 deg stops."""
+LRF = LrfGenes(orientation_deg=0.0, range_cm=30.0, threshold_deg=0.0)
+"""LRF chromosome of every genome; the gait never reads the sensors, so it plays no part."""
+FIRST_JOINT, LAST_JOINT = 1, 14
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One searched number: its name, physical range and unit, and what it is."""
+
+    name: str
+    low: float
+    high: float
+    unit: str
+    meaning: str
+
+    def value(self, unit_value: float) -> float:
+        """The physical value of a coordinate of the unit box, rounded to 6 decimals."""
+        clipped = min(max(float(unit_value), 0.0), 1.0)
+        return round(self.low + (self.high - self.low) * clipped, 6)
+
+
+PARAMETERS = (
+    Parameter('amp_h_head', 0.0, STOP_JOINT_RAD, 'rad', 'lifting amplitude A_h at joint 1'),
+    Parameter('amp_h_tail', 0.0, STOP_JOINT_RAD, 'rad', 'lifting amplitude A_h at joint 14'),
+    Parameter('amp_v_head', 0.0, STOP_JOINT_RAD, 'rad', 'bending amplitude A_v at joint 1'),
+    Parameter('amp_v_tail', 0.0, STOP_JOINT_RAD, 'rad', 'bending amplitude A_v at joint 14'),
+    Parameter('omega', 1.0, 8.0, 'rad/s', 'temporal frequency w of both waves'),
+    Parameter('k', 0.0, 1.5, 'rad', 'phase step k per segment of both waves'),
+    Parameter('phi', -math.pi, math.pi, 'rad', 'phase of the lifting wave after the bending one'),
+    Parameter('offset_h', -0.4, 0.4, 'rad', 'constant c_h added to the lifting angle'),
+    Parameter('offset_v', -0.4, 0.4, 'rad', 'constant c_v added to the bending angle (an arc)'),
+)
+DIMENSION = len(PARAMETERS)
+DEFAULT_POPSIZE = 4 + int(3 * math.log(DIMENSION))
+"""CMA's default population size for nine numbers (10)."""
+HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
+                       '(cos (+ (+ (* {omega} time) (* {k} segment_id)) {phi}))) {offset_h})')
+VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
+                     '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
+RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0')
+"""Options that decide a run's result (what --resume must not change, but for a larger
+--trials)."""
+
+
+class UsageError(Exception):
+    """A refused command line or output directory: one line on stderr, exit status 2."""
+
+
+# -- the gait family ------------------------------------------------------------------------------
+def physical(x: Sequence[float]) -> dict[str, float]:
+    """The nine named physical parameters of a point of the unit box."""
+    return {p.name: p.value(v) for p, v in zip(PARAMETERS, x, strict=True)}
+
+
+def coefficients(params: dict[str, float]) -> dict[str, float]:
+    """The constants of the two expressions: A(i) = a0 + a1 i through the head and tail values."""
+    span = LAST_JOINT - FIRST_JOINT
+    values = dict(params)
+    for wave in ('h', 'v'):
+        head, tail = params[f'amp_{wave}_head'], params[f'amp_{wave}_tail']
+        slope = (tail - head) / span
+        values[f'a_{wave}1'] = round(slope, 9)
+        values[f'a_{wave}0'] = round(head - slope * FIRST_JOINT, 9)
+    return values
+
+
+def gait_genome(x: Sequence[float], **metadata: Any) -> Genome:
+    """The genome of a point of the unit box (``metadata``: fitness, provenance)."""
+    values = {name: repr(float(value)) for name, value in coefficients(physical(x)).items()}
+    return Genome(lrf=LRF,
+                  horizontal=parse(HORIZONTAL_TEMPLATE.format(**values), field='horizontal',
+                                   allow_adf=False),
+                  vertical=parse(VERTICAL_TEMPLATE.format(**values), field='vertical',
+                                 allow_adf=True),
+                  **metadata)
+
+
+# -- options -------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='CMA-ES over a parametric open-loop sidewinding gait '
+        '(an amplitude-graded travelling wave in each plane; 9 numbers), as a baseline for '
+        'the evolved controllers.')
+    parser.add_argument('--scene', help='corridor (default), open, or a scene JSON file')
+    parser.add_argument('--engine', choices=ENGINES, help='physics engine (default mujoco)')
+    parser.add_argument('--seeds', type=int, nargs='+', metavar='S',
+                        help='one run per seed (default 0)')
+    parser.add_argument('--trials', type=int, metavar='N',
+                        help=f'trials per run (default {PAPER_BUDGET}, the paper GP budget)')
+    parser.add_argument('--popsize', type=int, metavar='P',
+                        help=f'CMA population size (default {DEFAULT_POPSIZE})')
+    parser.add_argument('--sigma0', type=float,
+                        help=f'initial step size in the unit box (default {SIGMA0})')
+    parser.add_argument('--duration', type=float, metavar='SECONDS',
+                        help='trial length (default 20)')
+    parser.add_argument('--workers', type=int, default=None,
+                        help='parallel trial processes (default: CPU count)')
+    parser.add_argument('--out', required=True, type=Path, help='new output directory')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue the experiment in --out with its recorded options')
+    return parser
+
+
+def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The result-deciding options, defaults filled in and checked, and the seeds."""
+    options: dict[str, Any] = {
+        'scene': args.scene if args.scene is not None else 'corridor',
+        'engine': args.engine if args.engine is not None else 'mujoco',
+        'trials': args.trials if args.trials is not None else PAPER_BUDGET,
+        'popsize': args.popsize if args.popsize is not None else DEFAULT_POPSIZE,
+        'duration_s': float(args.duration) if args.duration is not None else 20.0,
+        'sigma0': float(args.sigma0) if args.sigma0 is not None else SIGMA0,
+    }
+    seeds = list(args.seeds) if args.seeds is not None else [0]
+    if options['trials'] < 1:
+        raise UsageError(f'--trials {options["trials"]}: at least 1 trial per run')
+    if options['popsize'] < 2:
+        raise UsageError(f'--popsize {options["popsize"]}: CMA-ES needs at least 2')
+    if not 0 < options['duration_s'] <= 3600:
+        raise UsageError(f'--duration {options["duration_s"]}: expected 0 < seconds <= 3600')
+    if not 0 < options['sigma0'] <= 1:
+        raise UsageError(f'--sigma0 {options["sigma0"]}: expected 0 < sigma0 <= 1')
+    if any(seed < 0 or seed >= 4_000_000 for seed in seeds):
+        raise UsageError('--seeds: seeds are integers from 0 to 3999999')
+    if len(set(seeds)) != len(seeds):
+        raise UsageError('--seeds: a seed is given twice')
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    return {**options, 'seeds': seeds}
+
+
+def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialConfig:
+    """The trial every candidate of the experiment runs (in ``engine``, if given)."""
+    base = TrialConfig()
+    return TrialConfig(scene=options['scene'],
+                       periods=max(1, round(options['duration_s'] / base.period_s)),
+                       physics=PhysicsConfig(engine=engine or options['engine']))
+
+
+def other_engine(name: str) -> str:
+    """The engine a result is checked on: the one it was not made with."""
+    return next(engine for engine in ENGINES if engine != name)
+
+
+def baseline_record(options: dict[str, Any]) -> dict[str, Any]:
+    import cma
+    return {'format': BASELINE_FORMAT,
+            'options': options,
+            'trial_periods': trial_config(options).periods,
+            'perturbation_set': PERTURBATION_SET, 'worlds': WORLDS,
+            'cma_version': cma.__version__, 'tolx': TOLX,
+            'parameters': [dataclasses.asdict(p) for p in PARAMETERS],
+            'horizontal': HORIZONTAL_TEMPLATE, 'vertical': VERTICAL_TEMPLATE,
+            'amplitude': 'A(i) = a0 + a1 * i, a1 = (A_tail - A_head) / 13, a0 = A_head - a1'}
+
+
+def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, Any]:
+    """Refuse an unusable ``--out``; on ``--resume`` return the recorded options."""
+    out: Path = args.out
+    if not args.resume:
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):
+            raise UsageError(f'--out {out} exists and is not empty; give a new directory '
+                             'or --resume to continue it')
+        return options
+    record_path = out / BASELINE_FILE
+    try:
+        record = json.loads(record_path.read_text(encoding='utf-8'))
+        if record.get('format') != BASELINE_FORMAT:
+            raise ValueError(f'not a {BASELINE_FORMAT} record')
+        stored = record['options']
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
+    given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
+             'popsize': args.popsize,
+             'duration_s': None if args.duration is None else float(args.duration),
+             'sigma0': None if args.sigma0 is None else float(args.sigma0)}
+    if given['trials'] is not None and given['trials'] > stored['trials']:
+        stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
+    for name in RESULT_OPTIONS:
+        if given[name] is not None and given[name] != stored[name]:
+            raise UsageError(f'--resume: {name} {given[name]} differs from the recorded '
+                             f'{stored[name]}; leave it out to continue {out}')
+    seeds = list(stored['seeds'])
+    seeds += [seed for seed in (args.seeds or []) if seed not in seeds]
+    return {**{name: stored[name] for name in RESULT_OPTIONS}, 'seeds': seeds,
+            'run_seeds': list(args.seeds) if args.seeds else list(stored['seeds'])}
+
+
+# -- one run ----------------------------------------------------------------------------------
+@dataclass
+class Generation:
+    """One completed generation: its candidates (unit box) and their outcomes."""
+
+    generation: int
+    restart: int
+    x: list[list[float]]
+    fitness: list[float]
+    blew_up: list[bool]
+    failed: list[bool]
+    told: bool
+    sigma: float = 0.0
+    stop: str = ''
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass
+class RunState:
+    """A run after its last completed generation."""
+
+    seed: int
+    generations: list[Generation] = field(default_factory=list)
+
+    @property
+    def fitness(self) -> list[float]:
+        return [f for g in self.generations for f in g.fitness]
+
+    @property
+    def trials(self) -> int:
+        return sum(len(g.fitness) for g in self.generations)
+
+    def best(self) -> tuple[float, int, Generation, int]:
+        """(fitness, 1-based trial, generation, index in it) of the first best trial."""
+        best: tuple[float, int, Generation, int] | None = None
+        count = 0
+        for gen in self.generations:
+            for index, value in enumerate(gen.fitness):
+                count += 1
+                if best is None or value > best[0]:
+                    best = (value, count, gen, index)
+        assert best is not None
+        return best
+
+
+def new_strategy(seed: int, restart: int, options: dict[str, Any]) -> Any:
+    import cma
+    x0 = np.random.default_rng([seed, restart]).uniform(0.1, 0.9, DIMENSION)
+    return cma.CMAEvolutionStrategy(list(x0), options['sigma0'], {
+        'seed': 1000 * seed + restart + 1, 'popsize': options['popsize'], 'bounds': [0, 1],
+        'tolx': TOLX, 'verbose': -9, 'verb_disp': 0, 'verb_log': 0, 'maxiter': math.inf,
+        'maxfevals': math.inf})
+
+
+def load_checkpoint(directory: Path, seed: int) -> list[Generation]:
+    path = directory / CHECKPOINT_FILE
+    if not path.exists():
+        return []
+    try:
+        data = json.loads(path.read_text(encoding='utf-8'))
+        if data.get('format') != CHECKPOINT_FORMAT or data.get('seed') != seed:
+            raise ValueError(f'not a {CHECKPOINT_FORMAT} checkpoint of seed {seed}')
+        return [Generation(**item) for item in data['generations']]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise UsageError(f'--resume: cannot read {path} ({error})') from None
+
+
+def csv_text(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    stream = io.StringIO()
+    writer = csv.writer(stream, lineterminator='\n')
+    writer.writerow(header)
+    writer.writerows(rows)
+    return stream.getvalue()
+
+
+def number(value: float, digits: int = 6) -> str:
+    return f'{value:.{digits}f}'
+
+
+def write_run_files(directory: Path, state: RunState) -> None:
+    """Rewrite the run's CSVs, then its checkpoint (the commit point), from ``state``."""
+    names = [p.name for p in PARAMETERS]
+    rows, trial_rows, used, best = [], [], 0, -math.inf
+    for gen in state.generations:
+        for index, value in enumerate(gen.fitness):
+            used += 1
+            trial_rows.append([used, gen.generation, gen.restart, number(value),
+                               int(gen.blew_up[index]), int(gen.failed[index]),
+                               *physical(gen.x[index]).values()])
+        best = max(best, *gen.fitness)
+        rows.append([gen.generation, gen.restart, used, number(best), number(max(gen.fitness)),
+                     number(float(np.mean(gen.fitness))), number(float(np.median(gen.fitness))),
+                     number(gen.sigma, 8), sum(gen.blew_up), sum(gen.failed), int(gen.told),
+                     gen.stop])
+    write_text(directory / 'generations.csv', csv_text(
+        ['generation', 'restart', 'trials', 'best', 'gen_best', 'mean', 'median', 'sigma',
+         'blew_up', 'failed', 'told', 'stop'], rows))
+    write_text(directory / 'trials.csv', csv_text(
+        ['trial', 'generation', 'restart', 'fitness', 'blew_up', 'failed', *names], trial_rows))
+    write_json(directory / CHECKPOINT_FILE, {
+        'format': CHECKPOINT_FORMAT, 'seed': state.seed,
+        'generations': [g.to_dict() for g in state.generations]})
+
+
+def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any) -> RunState:
+    """Run (or replay and continue) the CMA-ES of one seed up to the trial budget."""
+    directory.mkdir(parents=True, exist_ok=True)
+    stored = load_checkpoint(directory, seed)
+    trial = trial_config(options)
+    budget, popsize = options['trials'], options['popsize']
+    state = RunState(seed)
+    restart = 0
+    strategy = new_strategy(seed, restart, options)
+    if stored:
+        print(f'seed {seed}: replaying {len(stored)} generations from {directory}', flush=True)
+    while state.trials < budget:
+        number_of_generation = len(state.generations)
+        count = min(popsize, budget - state.trials)
+        candidates = strategy.ask()
+        x = [[float(v) for v in c] for c in candidates[:count]]
+        sigma = float(strategy.sigma)
+        started = time.perf_counter()
+        fitness, blew_up, failed, fresh = [], [], [], x
+        if number_of_generation < len(stored):
+            old = stored[number_of_generation]
+            done = len(old.x)
+            # A partial last generation is continued when the budget has grown since.
+            if (old.restart != restart or done > count
+                    or not np.array_equal(np.array(old.x), np.array(x[:done]))):
+                raise UsageError(f'--resume: generation {number_of_generation} of seed {seed} '
+                                 'does not replay identically (another cma version?); '
+                                 'start a new --out')
+            fitness, blew_up, failed = list(old.fitness), list(old.blew_up), list(old.failed)
+            fresh = x[done:]
+        if fresh:
+            outcomes = executor.map([gait_genome(v) for v in fresh], trial)
+            fitness += [float(o.fitness) for o in outcomes]
+            blew_up += [bool(o.blew_up) for o in outcomes]
+            failed += [bool(o.failed) for o in outcomes]
+        told = count == len(candidates)
+        stop = ''
+        if told:
+            strategy.tell(candidates, [-f for f in fitness])
+            reasons = strategy.stop()
+            if reasons:
+                stop = ';'.join(sorted(str(key) for key in reasons))
+        state.generations.append(Generation(number_of_generation, restart, x, fitness, blew_up,
+                                            failed, told, sigma, stop))
+        if fresh:
+            write_run_files(directory, state)
+            print(f'seed {seed} gen {number_of_generation:4d} restart {restart} trials '
+                  f'{state.trials}/{budget} best {max(state.fitness):7.2f} gen-best '
+                  f'{max(fitness):7.2f} mean {np.mean(fitness):7.2f} sigma {sigma:.4f} '
+                  f'({time.perf_counter() - started:.1f} s)'
+                  f'{f"; CMA stopped ({stop}), restarting" if stop else ""}', flush=True)
+        if stop:
+            restart += 1
+            strategy = new_strategy(seed, restart, options)
+    if len(stored) > len(state.generations):
+        raise UsageError(f'--resume: the checkpoint of seed {seed} holds more trials than '
+                         f'--trials {budget}')
+    write_run_files(directory, state)
+    return state
+
+
+def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
+    value, trial_number, gen, index = state.best()
+    params = physical(gen.x[index])
+    import cma
+    provenance = {
+        'origin': 'cmaes_baseline: CMA-ES over an open-loop sidewinding gait family',
+        'seed': state.seed, 'trials': state.trials, 'trial_of_best': trial_number,
+        'generation': gen.generation, 'restart': gen.restart,
+        'engine': options['engine'], 'scene': options['scene'],
+        'duration_s': options['duration_s'], 'popsize': options['popsize'],
+        'sigma0': options['sigma0'], 'cma_version': cma.__version__,
+        'parameters': params,
+        'coefficients': {k: v for k, v in coefficients(params).items() if k.startswith('a_')},
+        'unit_box': gen.x[index],
+    }
+    return gait_genome(gen.x[index], fitness=value, provenance=provenance)
+
+
+def rescore(genome: Genome, state: RunState, options: dict[str, Any], directory: Path,
+            executor: Any) -> dict[str, Any]:
+    """The best genome over perturbed worlds and in the other engine (kept in robust.json)."""
+    path = directory / ROBUST_FILE
+    if path.exists():
+        try:
+            record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
+            if record.get('genome_fitness') == genome.fitness:
+                return record
+        except (OSError, ValueError):
+            pass  # unreadable: score again
+    from snakebot_ros.perturb import load_perturbation_set, world_seeds
+    from snakebot_ros.sim.robust import robust_score
+    trial = trial_config(options)
+    score = robust_score(genome, trial, load_perturbation_set(PERTURBATION_SET),
+                         world_seeds(state.seed, WORLDS), executor)
+    engine = other_engine(options['engine'])
+    outcome = executor.map([genome], trial_config(options, engine))[0]
+    record = {'seed': state.seed, 'genome': 'best.json', 'genome_fitness': genome.fitness,
+              'perturbed': score.to_dict(),
+              'other_engine': {'engine': engine, 'fitness': outcome.fitness,
+                               'blew_up': outcome.blew_up, 'failed': outcome.failed,
+                               'message': outcome.message},
+              'robust_success': bool(score.median >= REACHED_FITNESS
+                                     and outcome.fitness >= REACHED_FITNESS)}
+    write_json(path, record)
+    return record
+
+
+def run_summary(state: RunState, genome: Genome, robust: dict[str, Any]) -> dict[str, Any]:
+    value, trial_number, gen, _ = state.best()
+    reached = [i + 1 for i, f in enumerate(state.fitness) if f >= REACHED_FITNESS]
+    assert genome.provenance is not None
+    return {'seed': state.seed, 'trials': state.trials, 'generations': len(state.generations),
+            'restarts': state.generations[-1].restart, 'best_fitness': value,
+            'blew_up': sum(sum(g.blew_up) for g in state.generations),
+            'failed': sum(sum(g.failed) for g in state.generations),
+            'trial_of_best': trial_number, 'generation_of_best': gen.generation,
+            'first_trial_150': reached[0] if reached else None,
+            'perturbed_median': robust['perturbed']['median'],
+            'perturbed_p10': robust['perturbed']['p10'],
+            'perturbed_reached_share': robust['perturbed']['reached_share'],
+            'other_engine': robust['other_engine']['engine'],
+            'other_engine_fitness': robust['other_engine']['fitness'],
+            'robust_success': robust['robust_success'],
+            'parameters': dict(genome.provenance['parameters']),
+            'genome': f'seed_{state.seed}/best.json'}
+
+
+def write_summary(out: Path, options: dict[str, Any], runs: list[dict[str, Any]]) -> None:
+    best = [r['best_fitness'] for r in runs]
+    aggregate = {'runs': len(runs),
+                 'reached_150': sum(b >= REACHED_FITNESS for b in best),
+                 'robust_successes': sum(r['robust_success'] for r in runs),
+                 'best': max(best) if best else None,
+                 'median_best': float(np.median(best)) if best else None}
+    write_json(out / 'summary.json', {'format': SUMMARY_FORMAT, 'options': options,
+                                      'aggregate': aggregate, 'runs': runs})
+    flat = [name for name in runs[0] if name not in ('parameters',)] if runs else []
+    names = [p.name for p in PARAMETERS]
+    rows = [[r[name] for name in flat] + [r['parameters'][n] for n in names] for r in runs]
+    write_text(out / 'summary.csv', csv_text(flat + names, rows))
+
+
+def plot(out: Path, options: dict[str, Any], states: list[RunState]) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    figure, axes = plt.subplots(figsize=(7, 4.2))
+    for state in states:
+        best = np.maximum.accumulate(np.array(state.fitness))
+        axes.step(np.arange(1, len(best) + 1), best, where='post', label=f'seed {state.seed}')
+    axes.axhline(REACHED_FITNESS, color='grey', linestyle='--', linewidth=1,
+                 label='150: reached the end')
+    axes.set_xlabel('trials')
+    axes.set_ylabel('best fitness so far')
+    axes.set_title(f'CMA-ES open-loop baseline: {options["scene"]}, {options["engine"]}, '
+                   f'popsize {options["popsize"]}')
+    axes.grid(alpha=0.3)
+    axes.legend(loc='best', fontsize='small')
+    figure.tight_layout()
+    figure.savefig(out / PLOT_FILE, dpi=120, metadata={'Software': None})
+    plt.close(figure)
+
+
+# -- entry point ------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        options = resolve_options(args)
+        options = prepare_out(args, options)
+        try:
+            load_scene(options['scene'], length_m=TrialConfig().robot.length_m)
+        except SceneError as error:
+            raise UsageError(f'--scene: {error}') from None
+        run_seeds = options.pop('run_seeds', options['seeds'])
+        out: Path = args.out
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / BASELINE_FILE, baseline_record(options))
+        from snakebot_ros.evolution.executors import ProcessExecutor
+        workers = args.workers or os.cpu_count() or 1
+        summaries: dict[int, dict[str, Any]] = {}
+        states: dict[int, RunState] = {}
+        # Runs already finished and not asked for again stay in the summary.
+        for seed in options['seeds']:
+            directory = out / f'seed_{seed}'
+            if seed not in run_seeds and (directory / ROBUST_FILE).exists():
+                run_seeds = [*run_seeds, seed]
+        with ProcessExecutor(min(workers, max(options['popsize'], WORLDS))) as executor:
+            for seed in [s for s in options['seeds'] if s in run_seeds]:
+                directory = out / f'seed_{seed}'
+                started = time.perf_counter()
+                state = run_cmaes(seed, options, directory, executor)
+                genome = best_genome(state, options)
+                save_genome(genome, directory / 'best.json')
+                robust = rescore(genome, state, options, directory, executor)
+                states[seed], summaries[seed] = state, run_summary(state, genome, robust)
+                ordered = [s for s in options['seeds'] if s in summaries]
+                write_summary(out, options, [summaries[s] for s in ordered])
+                plot(out, options, [states[s] for s in ordered])
+                r = summaries[seed]
+                print(f'seed {seed} done: best {r["best_fitness"]:.2f} at trial '
+                      f'{r["trial_of_best"]}/{r["trials"]}; {WORLDS} perturbed worlds: median '
+                      f'{r["perturbed_median"]:.2f}, p10 {r["perturbed_p10"]:.2f}, '
+                      f'{100 * r["perturbed_reached_share"]:.0f} % reached 150; '
+                      f'{r["other_engine"]} {r["other_engine_fitness"]:.2f} '
+                      f'({time.perf_counter() - started:.0f} s)', flush=True)
+        print(f'summary: {out / "summary.json"}', flush=True)
+        return 0
+    except UsageError as error:
+        print(f'{PROG}: error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'{PROG}: interrupted; continue with --resume --out {args.out}', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""The CMA-ES open-loop baseline script (scripts/cmaes_baseline.py) on a tiny budget."""
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.gp.tree import uses
+from snakebot_ros.sim.trial import run_trial
+
+SCRIPT = Path(__file__).resolve().parents[1] / 'scripts' / 'cmaes_baseline.py'
+ARGS = ['--scene', 'corridor', '--seeds', '3', '--popsize', '4', '--trials', '8',
+        '--duration', '1', '--workers', '2']
+RESULTS = ('baseline.json', 'summary.json', 'summary.csv', 'seed_3/best.json',
+           'seed_3/generations.csv', 'seed_3/trials.csv', 'seed_3/robust.json',
+           'seed_3/checkpoint.json')
+
+
+@pytest.fixture(scope='module')
+def baseline() -> ModuleType:
+    spec = importlib.util.spec_from_file_location('cmaes_baseline', SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules['cmaes_baseline'] = module  # dataclasses look their module up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tiny_runs_are_complete_reproducible_and_resumable(baseline: ModuleType,
+                                                           tmp_path: Path) -> None:
+    first, second = tmp_path / 'first', tmp_path / 'second'
+    assert baseline.main([*ARGS, '--out', str(first)]) == 0
+    for name in (*RESULTS, 'best_vs_trials.png'):
+        assert (first / name).is_file(), name
+
+    genome = load_genome(first / 'seed_3' / 'best.json')
+    assert not uses(genome.horizontal, 'lrf') and not uses(genome.vertical, 'lrf')
+    provenance = genome.provenance or {}
+    assert provenance['seed'] == 3 and provenance['trials'] == 8
+    assert provenance['engine'] == 'mujoco' and provenance['scene'] == 'corridor'
+    assert set(provenance['parameters']) == {p.name for p in baseline.PARAMETERS}
+    fresh = run_trial(genome, TrialConfig(scene='corridor', periods=25,
+                                          physics=PhysicsConfig(engine='mujoco')),
+                      full_trace=False)
+    assert genome.fitness == fresh.fitness
+
+    with open(first / 'seed_3' / 'generations.csv', encoding='utf-8') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [int(row['trials']) for row in rows] == [4, 8]
+    summary = json.loads((first / 'summary.json').read_text(encoding='utf-8'))
+    run = summary['runs'][0]
+    assert run['best_fitness'] == genome.fitness and run['trials'] == 8
+    assert run['other_engine'] == 'pybullet'
+    robust = json.loads((first / 'seed_3' / 'robust.json').read_text(encoding='utf-8'))
+    assert robust['perturbed']['worlds'] == 8
+
+    # Same options, one worker: the same bytes.
+    assert baseline.main([*ARGS[:-1], '1', '--out', str(second)]) == 0
+    for name in RESULTS:
+        assert (first / name).read_bytes() == (second / name).read_bytes(), name
+
+    # An existing directory is refused; --resume with a larger budget extends the run to what
+    # a run with that budget from the start gives (its first 8 trials replayed, not re-run).
+    assert baseline.main([*ARGS, '--out', str(first)]) == 2
+    assert baseline.main(['--resume', '--trials', '10', '--out', str(first)]) == 0
+    with open(first / 'seed_3' / 'trials.csv', encoding='utf-8') as stream:
+        extended = list(csv.DictReader(stream))
+    with open(second / 'seed_3' / 'trials.csv', encoding='utf-8') as stream:
+        original = list(csv.DictReader(stream))
+    assert len(extended) == 10 and extended[:8] == original
