@@ -41,6 +41,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--engine', default=None, metavar='NAME',
                         help='physics engine of a simulated trial: pybullet (default) or mujoco;'
                              ' a bag or a run is replayed on the engine it recorded')
+    parser.add_argument('--transfer', metavar='G.json',
+                        help='transfer report of a genome: nominal, perturbed (--worlds) and '
+                             'blind, on both engines, with a verdict per row')
+    parser.add_argument('--worlds', type=int, default=8, metavar='N',
+                        help='perturbed worlds of --transfer (default 8)')
+    parser.add_argument('--perturb-set', default='default', metavar='FILE',
+                        help="perturbation set of --transfer: 'default' or a JSON file")
+    parser.add_argument('--seed', type=int, default=0, help='seed of the --transfer worlds')
+    parser.add_argument('--workers', type=int, default=None,
+                        help='parallel trials of --transfer (default: the number of CPUs)')
     parser.add_argument('--no-render', action='store_true',
                         help='skip the rendered snapshots and the GIF')
     parser.add_argument('--no-ablation', action='store_true',
@@ -72,6 +82,39 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
     print(f'report: {out / "report.md"}')
 
 
+def _transfer(args: argparse.Namespace) -> int:
+    """``analyze --transfer G.json``."""
+    import os
+
+    from snakebot_ros.analysis.transfer import transfer_report
+    from snakebot_ros.evolution.executors import ProcessExecutor
+    from snakebot_ros.perturb import load_perturbation_set
+
+    if args.path is not None or args.genome is not None:
+        raise UsageError('--transfer takes the genome itself; no BAG_DIR, RUN_DIR or --genome')
+    if not 1 <= args.worlds <= 1000:
+        raise UsageError(f'--worlds: expected 1 to 1000, got {args.worlds}')
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    defaults = TrialConfig()
+    genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
+    config = replace(defaults, scene=args.scene or defaults.scene,
+                     periods=_periods(args.duration, defaults.period_s) or defaults.periods)
+    perturbations = load_perturbation_set(args.perturb_set)
+    out = Path(args.out or f'transfer_{Path(args.transfer).stem}')
+    with ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
+        summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
+                                  seed=args.seed, executor=executor, out=out)
+    for row in summary['rows']:
+        values = row['fitness']
+        print(f'{row["engine"]:<9} {row["row"]:<34} {row.get("median", values[0]):8.2f}  '
+              f'{row["verdict"]}')
+    print(f'robust success: {"yes" if summary["robust_success"] else "no"} '
+          f'({summary["robust_success_rule"]})')
+    print(f'report: {out / "transfer.md"}')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``analyze`` executable."""
     args = build_parser().parse_args(argv)
@@ -81,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         from snakebot_ros.analysis import inputs, pipeline
         from snakebot_ros.analysis.runs import AnalysisInputError, load_experiment
 
+        if args.transfer is not None:
+            return _transfer(args)
         if args.gif_every < 1:
             raise UsageError(f'--gif-every: expected a positive number, got {args.gif_every}')
         options = pipeline.Options(render=not args.no_render, gif_every=args.gif_every,

@@ -1,0 +1,129 @@
+"""The transfer report of one genome: will it survive the step from one exact simulated world
+to a real body?
+
+Rows, for each engine: the nominal world; N perturbed worlds of a perturbation set (median,
+10th percentile, share reaching 150); the nominal world with the ``lrf`` terminal held at 0 (how
+much the gait relies on its sensors). Each row gets a one-line verdict, the whole a verdict on
+*robust success* (SPEC 8: median over at least 8 worlds of the default set >= 150, and >= 150
+on the other engine), a strip plot of the distributions, ``transfer.json`` and ``transfer.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.evolution.executors import Executor
+from snakebot_ros.files import write_json, write_text
+from snakebot_ros.genome import Genome
+from snakebot_ros.perturb import PerturbationSet, world_seeds
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, robust_score
+from snakebot_ros.sim.trial import run_trial
+
+KEEP_SHARE = 0.8
+"""A perturbed median keeping this share of the nominal fitness counts as transferring."""
+
+
+def _verdict_perturbed(nominal: float, median: float, p10: float) -> str:
+    if nominal < 10.0:
+        return f'barely moves in the nominal world ({nominal:.1f}): nothing to transfer'
+    share = median / nominal
+    word = 'transfers' if share >= KEEP_SHARE else 'fragile'
+    return f'{word}: the median keeps {100 * share:.0f} % of nominal (10th percentile ' \
+           f'{100 * p10 / nominal:.0f} %)'
+
+
+def _verdict_ablated(nominal: float, ablated: float) -> str:
+    cost = nominal - ablated
+    if cost >= 10.0:
+        return f'uses its sensors: blind, it loses {cost:.1f} points'
+    return f'open loop in effect: blind, it changes by {-cost:+.1f} points'
+
+
+def transfer_report(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
+                    *, worlds: int, seed: int, executor: Executor,
+                    out: Path) -> dict[str, Any]:
+    """Score ``genome`` as described above, on both engines; write the report into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    scores: dict[str, Any] = {}
+    for engine in ENGINES:
+        trial = dataclasses.replace(config, physics=dataclasses.replace(config.physics,
+                                                                        engine=engine))
+        nominal = executor.map([genome], trial)[0].fitness
+        score = robust_score(genome, trial, perturbations, world_seeds(seed, worlds), executor)
+        ablated = run_trial(genome, trial, ablate_lrf=True, full_trace=False).fitness
+        scores[engine] = {'nominal': nominal, 'perturbed': score.to_dict(), 'ablated': ablated}
+        rows += [
+            {'engine': engine, 'row': 'nominal', 'fitness': [nominal],
+             'verdict': 'reaches the end' if nominal >= REACHED_FITNESS else
+             f'does not reach the end ({nominal:.1f} of 150)'},
+            {'engine': engine, 'row': f'perturbed ({worlds} worlds, {perturbations.name})',
+             'fitness': list(score.fitness), 'median': score.median, 'p10': score.p10,
+             'reached_share': score.reached_share,
+             'verdict': _verdict_perturbed(nominal, score.median, score.p10)},
+            {'engine': engine, 'row': 'lrf held at 0', 'fitness': [ablated],
+             'verdict': _verdict_ablated(nominal, ablated)},
+        ]
+    evolved = str((genome.provenance or {}).get('engine', config.physics.engine))
+    other = next(e for e in ENGINES if e != evolved)
+    median = scores[evolved]['perturbed']['median']
+    robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS
+                  and scores[other]['nominal'] >= REACHED_FITNESS)
+    summary = {'genome_fitness': genome.fitness, 'scene': config.scene, 'evolved_engine': evolved,
+               'worlds': worlds, 'seed': seed, 'perturbation_set': perturbations.name,
+               'engines': scores, 'robust_success': robust, 'rows': rows,
+               'robust_success_rule': f'median over >= {ROBUST_SUCCESS_WORLDS} worlds of the '
+                                      f'{evolved} engine >= 150 and >= 150 on {other}'}
+    write_json(out / 'transfer.json', summary)
+    _figure(rows, out / 'transfer.png')
+    write_text(out / 'transfer.md', _markdown(summary))
+    return summary
+
+
+def _figure(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 1.5))
+    rng = np.random.default_rng(0)  # jitter only, for legibility
+    for y, row in enumerate(rows):
+        values = np.asarray(row['fitness'], dtype=float)
+        jitter = rng.uniform(-0.15, 0.15, len(values)) if len(values) > 1 else np.zeros(1)
+        colour = 'tab:blue' if row['engine'] == 'pybullet' else 'tab:orange'
+        ax.scatter(values, y + jitter, s=18, color=colour, alpha=0.8)
+        if 'median' in row:
+            ax.plot([row['median']] * 2, [y - 0.3, y + 0.3], color='black', lw=2)
+    ax.axvline(REACHED_FITNESS, color='green', ls='--', label='end of the corridor (150)')
+    ax.set_yticks(range(len(rows)), [f'{r["engine"]}: {r["row"]}' for r in rows])
+    ax.invert_yaxis()
+    ax.set_xlabel('fitness')
+    ax.grid(alpha=0.3, axis='x')
+    ax.legend(loc='lower right')
+    ax.set_title('Transfer: nominal, perturbed (median bar) and blind')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _markdown(summary: dict[str, Any]) -> str:
+    lines = ['# Transfer report', '',
+             f'Scene {summary["scene"]}, evolved on {summary["evolved_engine"]}, recorded '
+             f'fitness {summary["genome_fitness"]}; {summary["worlds"]} worlds of the '
+             f'{summary["perturbation_set"]!r} set, seed {summary["seed"]}.', '',
+             '| engine | row | median | 10th pct. | reached 150 | verdict |',
+             '| --- | --- | --- | --- | --- | --- |']
+    for row in summary['rows']:
+        values = row['fitness']
+        median = row.get('median', values[0])
+        p10 = row.get('p10', values[0])
+        share = row.get('reached_share', float(values[0] >= REACHED_FITNESS))
+        lines.append(f'| {row["engine"]} | {row["row"]} | {median:.2f} | {p10:.2f} | '
+                     f'{100 * share:.0f} % | {row["verdict"]} |')
+    lines += ['', f'**Robust success: {"yes" if summary["robust_success"] else "no"}** '
+              f'({summary["robust_success_rule"]}).', '', '![transfer](transfer.png)', '']
+    return '\n'.join(lines)

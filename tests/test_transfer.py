@@ -1,0 +1,42 @@
+"""The transfer report: both engines, nominal, perturbed and blind rows, verdicts, figure."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import GENOMES, REPO
+
+
+def _analyze(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.analyze', *args],
+                          capture_output=True, text=True, cwd=REPO, timeout=600)
+
+
+def test_a_transfer_report_scores_both_engines_and_judges_each_row(tmp_path: Path) -> None:
+    out = tmp_path / 'transfer'
+    result = _analyze('--transfer', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                      '--duration', '4', '--worlds', '3', '--workers', '2', '--out', str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / 'transfer.json').read_text())
+    assert [(r['engine'], r['row'].split(' ')[0]) for r in summary['rows']] == [
+        (e, row) for e in ('pybullet', 'mujoco') for row in ('nominal', 'perturbed', 'lrf')]
+    for engine in ('pybullet', 'mujoco'):
+        scores = summary['engines'][engine]
+        assert len(scores['perturbed']['fitness']) == 3
+        # An open-loop gait does not notice its sensors held at 0.
+        assert scores['ablated'] == scores['nominal']
+        assert scores['nominal'] > 20  # 4 s of sidewinding on the open plane
+    assert all(row['verdict'] for row in summary['rows'])
+    assert summary['robust_success'] is False  # 3 worlds are too few to judge, and 4 s of 150
+    assert (out / 'transfer.png').stat().st_size > 10_000
+    assert 'Robust success' in (out / 'transfer.md').read_text()
+    assert 'robust success: no' in result.stdout
+
+
+def test_transfer_options_are_checked(tmp_path: Path) -> None:
+    result = _analyze('--transfer', str(GENOMES / 'sidewinder.json'), '--worlds', '0')
+    assert result.returncode == 2 and '--worlds' in result.stderr
+    result = _analyze('--transfer', str(tmp_path / 'missing.json'))
+    assert result.returncode == 2 and 'missing.json' in result.stderr
