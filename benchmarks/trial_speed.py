@@ -101,8 +101,8 @@ def main() -> None:
     steps = {name: base.periods * (configs[name].physics.substeps if name == 'pybullet' else
                                    round(base.period_s / configs[name].physics.mujoco.timestep_s))
              for name in ENGINES}
-    print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; CPU s, best of '
-          f'{args.repeat} interleaved runs; PyBullet {steps["pybullet"]} steps, MuJoCo '
+    print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; CPU s, '
+          f'best of {args.repeat} interleaved runs; PyBullet {steps["pybullet"]} steps, MuJoCo '
           f'{steps["mujoco"]} steps')
     for gname in genomes():
         print(f'\n{gname}')

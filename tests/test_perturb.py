@@ -160,7 +160,7 @@ def test_noisy_sensing_is_the_same_in_the_fast_and_the_full_loop(engine_name: st
 def test_a_wider_corridor_moves_both_walls_about_the_centre_line() -> None:
     scene = load_scene('corridor', length_m=ROBOT.length_m)
     wide = with_width_scale(scene, 1.1)
-    for (x0, x1, right, left), (_, _, right2, left2) in zip(scene.corridor, wide.corridor,
+    for (_, _, right, left), (_, _, right2, left2) in zip(scene.corridor, wide.corridor,
                                                             strict=True):
         assert left2 - right2 == pytest.approx(1.1 * (left - right))
         assert (left2 + right2) / 2 == pytest.approx((left + right) / 2)

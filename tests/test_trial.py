@@ -31,7 +31,7 @@ class ScriptedEngine:
         self.blow_up_at = blow_up_at
 
     def build(self, robot: RobotConfig, physics: PhysicsConfig, scene: Scene,
-              period_s: float) -> None:
+              period_s: float, world: object = None) -> None:
         self.positions = rest_positions(robot)
         self.period_s = period_s
         self.k = 0
