@@ -16,9 +16,10 @@ from snakebot_ros.cli.common import UsageError, fail, run_cli
 from snakebot_ros.evolution.config import PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
-from snakebot_ros.evolution.run import (Experiment, ExperimentError, plan_experiment,
-                                        run_experiment)
+from snakebot_ros.evolution.run import (Experiment, ExperimentError, adapted_population,
+                                        plan_experiment, run_experiment)
 from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.scene import load_scene
 
 PROG = 'evolver'
 
@@ -28,6 +29,14 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         fail(self.prog, message)
+
+
+def _actuators(text: str) -> list[int]:
+    try:
+        return sorted({int(part) for part in text.split(',') if part.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected actuator numbers like 3,17, got {text!r}') \
+            from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +65,16 @@ def build_parser() -> argparse.ArgumentParser:
                              "trial, the paper's)")
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
+    parser.add_argument('--scene', default=None,
+                        help="scene of the trials: 'corridor' (default), 'open' or a scene file")
+    parser.add_argument('--limp', type=_actuators, default=None, metavar='A,B',
+                        help='damage: these actuators (0-13 horizontal of joints 1-14, 14-27 '
+                             'vertical) give no torque')
+    parser.add_argument('--stuck', type=_actuators, default=None, metavar='A,B',
+                        help='damage: these actuators hold 0 rad whatever they are commanded')
+    parser.add_argument('--resume-from', default=None, metavar='RUN_DIR',
+                        help="adaptation: start from that run's last population, re-scored in "
+                             'this scene and damage')
     parser.add_argument('--workers', type=int,
                         help='parallel trials (default: the number of CPUs, or the Ray '
                              "cluster's CPUs)")
@@ -82,11 +101,17 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
                'population': args.population, 'generations': args.generations,
                'trial_periods': args.trial_periods, 'engine': args.engine,
-               'robust_worlds': args.robust, 'perturbation_set': args.perturb_set}
+               'robust_worlds': args.robust, 'perturbation_set': args.perturb_set,
+               'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
+               'start_from': args.resume_from}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:
             load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
+        if experiment.config.start_from:
+            adapted_population(experiment.config)  # refused here if unusable
+        load_scene(experiment.config.trial.scene,
+                   length_m=experiment.config.trial.robot.length_m)
         executor = make_executor(args.executor, args.workers, address=args.ray_address)
     except (ConfigError, ExecutorError) as error:
         raise UsageError(str(error)) from None

@@ -79,6 +79,9 @@ class EvolutionConfig:
     nominal world, the paper's."""
     perturbation_set: str = 'default'
     """Perturbation set of robust mode: ``default`` (shipped) or a JSON file."""
+    start_from: str = ''
+    """Adaptation: a run directory whose last population (its checkpoint) is generation 0,
+    re-scored in this configuration's scene and world; '' for a random generation 0."""
     operators: OperatorConfig = field(default_factory=OperatorConfig)
     trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
     """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
@@ -162,7 +165,9 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             population: int | None = None, generations: int | None = None,
             trial_periods: int | None = None, engine: str | None = None,
             robust_worlds: int | None = None,
-            perturbation_set: str | None = None) -> EvolutionConfig:
+            perturbation_set: str | None = None, scene: str | None = None,
+            limp: tuple[int, ...] | None = None, stuck: tuple[int, ...] | None = None,
+            start_from: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -171,13 +176,26 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
     changes: dict[str, Any] = {name: value for name, value in (
         ('runs', runs), ('seed', seed), ('population', population),
         ('generations', generations), ('robust_worlds', robust_worlds),
-        ('perturbation_set', perturbation_set)) if value is not None}
+        ('perturbation_set', perturbation_set), ('start_from', start_from))
+        if value is not None}
     trial = config.trial
     if trial_periods is not None:
         trial = dataclasses.replace(trial, periods=trial_periods)
     if engine is not None:
         trial = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
                                                                        engine=engine))
+    if scene is not None:
+        trial = dataclasses.replace(trial, scene=scene)
+    count = 2 * trial.robot.n_joints
+    for flag, actuators in (('--limp', limp), ('--stuck', stuck)):
+        if actuators and any(not 0 <= a < count for a in actuators):
+            raise ConfigError(f'{flag}: actuators are 0 to {count - 1}, got {list(actuators)}')
+    if limp:
+        trial = dataclasses.replace(trial, world=dataclasses.replace(
+            trial.world, limp_actuators=tuple(sorted(set(limp)))))
+    if stuck:
+        trial = dataclasses.replace(trial, world=dataclasses.replace(
+            trial.world, stuck_actuators=tuple(sorted(set(stuck)))))
     changes['trial'] = trial
     config = dataclasses.replace(config, **changes)
     config.check()

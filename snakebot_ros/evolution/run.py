@@ -50,7 +50,8 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 """A finished run's best genome scored in the other engine."""
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
-                'engine', 'robust_worlds', 'perturbation_set')
+                'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
+                'start_from')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -210,7 +211,8 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     # Fitness already known for a genome identity: the previous generation's, elites included.
     known: dict[tuple[str, str, str], float] = {}
     if state is None:
-        candidates = initial_population(rng, config)
+        candidates = (initial_population(rng, config) if not config.start_from
+                      else adapted_population(config))
     else:
         parents = list(state.population)
         fitness = [float(genome.fitness or 0.0) for genome in parents]
@@ -269,6 +271,23 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
 
 class ExperimentError(RuntimeError):
     """An experiment that cannot go on (most trials of a generation failed to run)."""
+
+
+def adapted_population(config: EvolutionConfig) -> list[Genome]:
+    """Generation 0 of an adaptation: the last population of ``config.start_from`` (its
+    fitness forgotten: every genome is scored again in the new scene and world)."""
+    path = Path(config.start_from) / CHECKPOINT_FILE
+    try:
+        data = json.loads(path.read_text(encoding='utf-8'))
+        state = RunState.from_dict(data, source=str(path), max_range_cm=config.max_range_cm)
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ConfigError(f'--resume-from {config.start_from}: no usable checkpoint '
+                          f'({error})') from None
+    population = [dataclasses.replace(genome, fitness=None) for genome in state.population]
+    if len(population) != config.population:
+        raise ConfigError(f'--resume-from {config.start_from}: its population is '
+                          f"{len(population)}, this experiment's {config.population}")
+    return population
 
 
 def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
@@ -388,6 +407,9 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored.setdefault('engine', 'pybullet')
         stored.setdefault('robust_worlds', 0)
         stored.setdefault('perturbation_set', 'default')
+        for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
+                              ('start_from', '')):
+            stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
     except (OSError, ValueError, KeyError, TypeError) as error:
@@ -414,7 +436,9 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
     return {'preset': preset, 'runs': config.runs, 'seed': config.seed,
             'population': config.population, 'generations': config.generations,
             'trial_periods': config.trial.periods, 'engine': config.trial.physics.engine,
-            'robust_worlds': config.robust_worlds, 'perturbation_set': config.perturbation_set}
+            'robust_worlds': config.robust_worlds, 'perturbation_set': config.perturbation_set,
+            'scene': config.trial.scene, 'limp': list(config.trial.world.limp_actuators),
+            'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
@@ -436,12 +460,49 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
                                   trials_after=later)
         summaries.append(state.summary(config))
         transfers.append(rescore_in_other_engine(directory, state, config, executor))
+        if config.start_from:
+            write_adaptation(directory, state, config)
         if on_run_done is not None:
             on_run_done(state)
     return write_summary(out, summaries, config=config.to_dict(),
                          success_fitness=config.success_fitness,
                          success_generations=config.success_generations,
                          extra={'other_engine': transfers})
+
+
+def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) -> None:
+    """How an adaptation run recovered: the source run's best fitness (in its own world), the
+    best of generation 0 in the new scene or damage, the best at the end, and the share of the
+    lost fitness won back (``adaptation.json`` and ``adaptation.png``)."""
+    source = json.loads((Path(config.start_from) / 'best.json').read_text(encoding='utf-8'))
+    before = float(source.get('fitness') or 0.0)
+    bests = [row.best for row in state.rows]
+    damaged, final = bests[0], float(state.best.fitness or 0.0)
+    lost = before - damaged
+    share = (final - damaged) / lost if lost > 0 else None
+    record = {'source': config.start_from, 'source_best': before, 'generation_0_best': damaged,
+              'final_best': final, 'generations': len(bests),
+              'recovered_share': share,
+              'scene': config.trial.scene,
+              'limp': list(config.trial.world.limp_actuators),
+              'stuck': list(config.trial.world.stuck_actuators)}
+    write_json(directory / 'adaptation.json', record)
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(range(len(bests)), bests, marker='o', ms=3, label='best of the generation')
+    ax.axhline(before, color='green', ls='--', label='source run, before the change')
+    ax.axhline(damaged, color='red', ls=':', label='generation 0 after the change')
+    ax.set_xlabel('generation')
+    ax.set_ylabel('fitness')
+    ax.set_title('Adaptation' + (f': {100 * share:.0f} % of the loss recovered'
+                                 if share is not None else ''))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(directory / 'adaptation.png', dpi=110)
+    plt.close(fig)
 
 
 def other_engine(name: str) -> str:
