@@ -15,7 +15,7 @@ from typing import Any
 SCENE_FORMAT = 'snakebot-scene/1'
 SIDES = ('left', 'right', 'back')
 """Wall sides: left is +Y (to the left of a bot moving along +X), right is -Y, back closes -X."""
-BUILTIN_SCENES = ('corridor', 'open')
+BUILTIN_SCENES = ('corridor', 'open', 'corridor_narrow', 'corridor_sharp', 'corridor_grippy')
 
 
 class SceneError(ValueError):
@@ -46,6 +46,8 @@ class Scene:
     """True: fitness counts planar displacement (open plane); False: displacement along +X."""
     corridor: tuple[tuple[float, float, float, float], ...] = ()
     """For drawing: (x_start, x_end, y_right_face, y_left_face) of every wall pair. Metres."""
+    wall_friction: float | None = None
+    """Coulomb friction of the walls; None: the robot's (0.5, as the ground's)."""
 
 
 def _number(data: dict[str, Any], key: str, where: str) -> float:
@@ -102,8 +104,13 @@ def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -
         y_hi = max(d[3] for d in drawn) + thick
         boxes.append(Box((xb - thick / 2, (y_lo + y_hi) / 2, height / 2),
                          (thick / 2, (y_hi - y_lo) / 2, height / 2), 'back'))
+    wall_friction = None
+    if 'wall_friction' in data:
+        wall_friction = _number(data, 'wall_friction', source)
+        if wall_friction < 0:
+            raise SceneError(f'{source}.wall_friction: must not be negative')
     return Scene(name=name, boxes=tuple(boxes), goal_distance_m=goal, planar_fitness=planar,
-                 corridor=tuple(drawn))
+                 corridor=tuple(drawn), wall_friction=wall_friction)
 
 
 def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:

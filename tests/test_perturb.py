@@ -192,3 +192,20 @@ def test_evaluate_perturb_prints_the_distribution(tmp_path: Path) -> None:
     single = json.loads(one.stdout)
     assert single['fitness'] == pytest.approx(summary['fitness'][1], abs=1e-6)
     assert single['world']['noise_seed'] == 2001
+
+
+def test_harder_scenes_are_data() -> None:
+    narrow = load_scene('corridor_narrow', length_m=ROBOT.length_m)
+    sharp = load_scene('corridor_sharp', length_m=ROBOT.length_m)
+    grippy = load_scene('corridor_grippy', length_m=ROBOT.length_m)
+    widths = [(left - right) / ROBOT.length_m for _, _, right, left in narrow.corridor]
+    assert widths[0] == pytest.approx(1.0) and widths[1:] == pytest.approx([0.8] * 7)
+    shift = [((left + right) / 2) / ROBOT.length_m for _, _, right, left in sharp.corridor]
+    assert max(shift) == pytest.approx(0.54) and max(np.diff(shift)) == pytest.approx(0.18)
+    assert grippy.wall_friction == 1.0
+    engine = make_engine('mujoco')
+    engine.build(ROBOT, PhysicsConfig(engine='mujoco'), grippy, 0.04)
+    model = engine.model  # type: ignore[attr-defined]
+    walls = [g for g in range(model.ngeom) if model.geom(g).name.startswith('wall_')]
+    np.testing.assert_allclose(model.geom_friction[walls, 0], 1.0)
+    assert model.geom_friction[model.geom('ground').id, 0] == pytest.approx(0.5)

@@ -80,7 +80,8 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
     # condim 3: sliding friction only (no torsional or rolling friction), as in PyBullet.
     friction = [robot.friction, 0.0, 0.0]
     ground_mu = robot.friction if world.ground_friction is None else world.ground_friction
-    wall_mu = robot.friction if world.wall_friction is None else world.wall_friction
+    wall_mu = (world.wall_friction if world.wall_friction is not None else
+               scene.wall_friction if scene.wall_friction is not None else robot.friction)
     # MuJoCo takes the larger friction of two geoms unless one has priority: the ground and
     # the walls have it, so their own friction is what a segment meets.
     top = spec.worldbody

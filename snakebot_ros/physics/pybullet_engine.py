@@ -77,7 +77,9 @@ class PyBulletEngine:
         # A pair's friction is the product of its bodies': the ground's and the walls' own
         # coefficients are divided by the robot's share, so a segment meets theirs.
         ground_mu = mu if world.ground_friction is None else world.ground_friction / mu
-        wall_mu = mu if world.wall_friction is None else world.wall_friction / mu
+        wall_given = world.wall_friction if world.wall_friction is not None else \
+            scene.wall_friction
+        wall_mu = mu if wall_given is None else wall_given / mu
         pb.changeDynamics(ground, -1, lateralFriction=ground_mu, restitution=0.0,
                           physicsClientId=c)
         self._wall_side = {}
