@@ -12,10 +12,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 SCENE_FORMAT = 'snakebot-scene/1'
 SIDES = ('left', 'right', 'back')
 """Wall sides: left is +Y (to the left of a bot moving along +X), right is -Y, back closes -X."""
-BUILTIN_SCENES = ('corridor', 'open', 'corridor_narrow', 'corridor_sharp', 'corridor_grippy')
+BUILTIN_SCENES = ('corridor', 'open', 'corridor_narrow', 'corridor_sharp', 'corridor_grippy',
+                  'rough', 'corridor_rough')
 
 
 class SceneError(ValueError):
@@ -35,6 +38,48 @@ class Box:
 
 
 @dataclass(frozen=True)
+class Terrain:
+    """Rough ground: a height field over a rectangle, on top of the flat ground."""
+
+    x_range_m: tuple[float, float]
+    """Extent along X. Metres."""
+    y_range_m: tuple[float, float]
+    """Extent along Y. Metres."""
+    shape: tuple[int, int]
+    """Grid points along Y (rows) and X (columns)."""
+    heights_m: tuple[float, ...]
+    """Height of every grid point above the flat ground, row by row (row 0 at the lowest Y,
+    column 0 at the lowest X). Metres."""
+
+    def grid(self) -> np.ndarray:
+        """The heights as a (rows, columns) array. Metres."""
+        return np.array(self.heights_m, dtype=float).reshape(self.shape)
+
+
+def make_terrain(*, x_range_m: tuple[float, float], y_range_m: tuple[float, float],
+                 cell_m: float, amplitude_m: float, seed: int,
+                 flat_start_m: float) -> Terrain:
+    """Random bumps up to ``amplitude_m`` on a ``cell_m`` grid (smoothed over 3 x 3 cells),
+    flat within ``flat_start_m`` of the origin so the bot starts on level ground."""
+    nx = max(2, int(round((x_range_m[1] - x_range_m[0]) / cell_m)) + 1)
+    ny = max(2, int(round((y_range_m[1] - y_range_m[0]) / cell_m)) + 1)
+    rng = np.random.default_rng(seed)
+    raw = rng.uniform(0.0, 1.0, (ny + 2, nx + 2))
+    smooth = np.zeros((ny, nx))
+    for i in range(3):
+        for j in range(3):
+            smooth += raw[i:i + ny, j:j + nx] / 9.0
+    smooth = (smooth - smooth.min()) / max(float(np.ptp(smooth)), 1e-12)
+    x = np.linspace(*x_range_m, nx)
+    y = np.linspace(*y_range_m, ny)
+    distance = np.hypot(*np.meshgrid(x, y))
+    ramp = np.clip((distance - flat_start_m) / max(cell_m * 2, 1e-9), 0.0, 1.0)
+    heights = amplitude_m * smooth * ramp
+    return Terrain(x_range_m=(float(x[0]), float(x[-1])), y_range_m=(float(y[0]), float(y[-1])),
+                   shape=(ny, nx), heights_m=tuple(float(h) for h in heights.ravel()))
+
+
+@dataclass(frozen=True)
 class Scene:
     """A metric scene ready to build."""
 
@@ -48,6 +93,8 @@ class Scene:
     """For drawing: (x_start, x_end, y_right_face, y_left_face) of every wall pair. Metres."""
     wall_friction: float | None = None
     """Coulomb friction of the walls; None: the robot's (0.5, as the ground's)."""
+    terrain: Terrain | None = None
+    """Rough ground on top of the flat one; None: flat ground only."""
 
 
 def _number(data: dict[str, Any], key: str, where: str) -> float:
@@ -109,8 +156,33 @@ def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -
         wall_friction = _number(data, 'wall_friction', source)
         if wall_friction < 0:
             raise SceneError(f'{source}.wall_friction: must not be negative')
+    terrain = None
+    if 'terrain' in data:
+        spec = data['terrain']
+        where = f'{source}.terrain'
+        if not isinstance(spec, dict):
+            raise SceneError(f'{where}: expected an object')
+        ranges = []
+        for key in ('x_range', 'y_range'):
+            value = spec.get(key)
+            if not (isinstance(value, list) and len(value) == 2):
+                raise SceneError(f'{where}.{key}: expected [low, high] in units of L')
+            low, high = (_number({'v': v}, 'v', f'{where}.{key}') * length_m for v in value)
+            if high <= low:
+                raise SceneError(f'{where}.{key}: high must exceed low')
+            ranges.append((low, high))
+        cell = _number(spec, 'cell_m', where)
+        amplitude = _number(spec, 'amplitude_m', where)
+        if not 0.005 <= cell <= 1.0 or not 0.0 <= amplitude <= 0.1:
+            raise SceneError(f'{where}: needs 0.005 <= cell_m <= 1 and 0 <= amplitude_m <= 0.1')
+        seed = spec.get('seed', 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise SceneError(f'{where}.seed: expected a non-negative integer')
+        flat = _number(spec, 'flat_start_m', where) if 'flat_start_m' in spec else 0.45
+        terrain = make_terrain(x_range_m=ranges[0], y_range_m=ranges[1], cell_m=cell,
+                               amplitude_m=amplitude, seed=seed, flat_start_m=flat)
     return Scene(name=name, boxes=tuple(boxes), goal_distance_m=goal, planar_fitness=planar,
-                 corridor=tuple(drawn), wall_friction=wall_friction)
+                 corridor=tuple(drawn), wall_friction=wall_friction, terrain=terrain)
 
 
 def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:

@@ -209,3 +209,29 @@ def test_harder_scenes_are_data() -> None:
     walls = [g for g in range(model.ngeom) if model.geom(g).name.startswith('wall_')]
     np.testing.assert_allclose(model.geom_friction[walls, 0], 1.0)
     assert model.geom_friction[model.geom('ground').id, 0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize('engine_name', ENGINES)
+def test_rough_ground_is_the_scene_s_height_field_in_both_engines(engine_name: str) -> None:
+    scene = load_scene('rough', length_m=ROBOT.length_m)
+    terrain = scene.terrain
+    assert terrain is not None
+    grid = terrain.grid()
+    assert 0.0 < grid.max() <= 0.015 and grid.min() >= 0.0
+    (x0, x1), (y0, y1) = terrain.x_range_m, terrain.y_range_m
+    rows, columns = terrain.shape
+    # Straight down onto grid points away from the flat start: the ray meets their height.
+    picks = [(r, c) for r in range(5, rows - 5, rows // 7) for c in range(5, columns - 5,
+                                                                       columns // 7)]
+    points = np.array([(x0 + c * (x1 - x0) / (columns - 1), y0 + r * (y1 - y0) / (rows - 1))
+                       for r, c in picks])
+    engine = make_engine(engine_name)
+    try:
+        engine.build(ROBOT, PhysicsConfig(engine=engine_name), scene, 0.04)
+        start = engine.read_state().positions
+        hits = engine.cast_rays(np.column_stack([points, np.full(len(points), 0.5)]),
+                                np.column_stack([points, np.full(len(points), -0.5)]))
+    finally:
+        engine.close()
+    np.testing.assert_allclose(0.5 - hits.fractions, [grid[r, c] for r, c in picks], atol=1e-3)
+    np.testing.assert_allclose(start[:, 2], ROBOT.radius_m)  # the start is level

@@ -7,43 +7,18 @@ never simulates, so a bag renders exactly as it was recorded, on a machine witho
 """
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from snakebot_ros.physics.quiet import silenced_stdout
+from snakebot_ros.physics.quiet import silenced_output, silenced_stdout
 from snakebot_ros.scene import Scene
 from snakebot_ros.sim.trial import Trace
 
 
-@contextlib.contextmanager
-def _silenced_stderr() -> Iterator[None]:
-    """Within the block, whatever C code writes to fd 2 is discarded."""
-    sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no stderr at all: nothing to protect
-        yield
-        return
-    sink = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(sink, 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(sink)
-
-
-# The 3.2.7 wheel writes its 'pybullet build time' banner to fd 2 when the module loads, so
-# silencing fd 1 alone let it through to every `analyze`. An import error still surfaces: it is
-# raised, and printed after fd 2 is back.
-with silenced_stdout(), _silenced_stderr():
+with silenced_output():
     import pybullet as pb  # noqa: E402
 
 HEAD_RGBA = (0.85, 0.15, 0.1, 1.0)

@@ -87,6 +87,18 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
     top = spec.worldbody
     top.add_geom(name='ground', type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                  friction=[ground_mu, 0.0, 0.0], solref=solref, condim=3, priority=1)
+    if scene.terrain is not None:
+        terrain = scene.terrain
+        grid = terrain.grid()
+        top_m = max(float(grid.max()), 1e-6)
+        (x0, x1), (y0, y1) = terrain.x_range_m, terrain.y_range_m
+        # Row 0 of a MuJoCo height field lies at its lowest Y, column 0 at its lowest X.
+        spec.add_hfield(name='terrain', nrow=terrain.shape[0], ncol=terrain.shape[1],
+                        size=[(x1 - x0) / 2, (y1 - y0) / 2, top_m, 0.01],
+                        userdata=list((grid / top_m).ravel()))
+        top.add_geom(name='terrain', type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname='terrain',
+                     pos=[(x0 + x1) / 2, (y0 + y1) / 2, 0.0], friction=[ground_mu, 0.0, 0.0],
+                     solref=solref, condim=3, priority=1)
     for k, box in enumerate(scene.boxes):
         top.add_geom(name=f'wall_{box.side}_{k}', type=mujoco.mjtGeom.mjGEOM_BOX,
                      pos=list(box.centre_m), size=list(box.half_extents_m),

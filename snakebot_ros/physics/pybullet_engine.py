@@ -14,10 +14,10 @@ import numpy as np
 
 from snakebot_ros.config import PhysicsConfig, RobotConfig, NOMINAL_WORLD, WorldVariation
 from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions, start_quaternion
-from snakebot_ros.physics.quiet import silenced_stdout
+from snakebot_ros.physics.quiet import silenced_output, silenced_stdout
 from snakebot_ros.scene import SIDES, Scene
 
-with silenced_stdout():
+with silenced_output():
     import pybullet as pb  # noqa: E402
 
 CARDAN_MASS_KG = 1e-3
@@ -82,6 +82,23 @@ class PyBulletEngine:
         wall_mu = mu if wall_given is None else wall_given / mu
         pb.changeDynamics(ground, -1, lateralFriction=ground_mu, restitution=0.0,
                           physicsClientId=c)
+        if scene.terrain is not None:
+            terrain = scene.terrain
+            grid = terrain.grid()
+            rows, columns = terrain.shape
+            (x0, x1), (y0, y1) = terrain.x_range_m, terrain.y_range_m
+            # Bullet's height field: X along its "rows", Y along its "columns", point (i, j) at
+            # index i + j * rows (our grid is row = Y), centred on its middle height.
+            shape = pb.createCollisionShape(
+                pb.GEOM_HEIGHTFIELD, meshScale=[(x1 - x0) / (columns - 1),
+                                                (y1 - y0) / (rows - 1), 1.0],
+                heightfieldData=grid.ravel().tolist(), numHeightfieldRows=columns,
+                numHeightfieldColumns=rows, physicsClientId=c)
+            body = pb.createMultiBody(0, shape, basePosition=[
+                (x0 + x1) / 2, (y0 + y1) / 2, (float(grid.min()) + float(grid.max())) / 2],
+                physicsClientId=c)
+            pb.changeDynamics(body, -1, lateralFriction=ground_mu, restitution=0.0,
+                              physicsClientId=c)
         self._wall_side = {}
         # One static body per wall side, its boxes one compound shape: fewer bodies to build
         # and a contact query per side instead of per box.

@@ -10,23 +10,37 @@ import contextlib
 import os
 import sys
 from collections.abc import Iterator
+from typing import Any
 
 
 @contextlib.contextmanager
-def silenced_stdout() -> Iterator[None]:
-    """Within the block, whatever C code writes to fd 1 is discarded."""
-    sys.stdout.flush()
+def _silenced(fd: int, stream: Any) -> Iterator[None]:
+    """Within the block, whatever C code writes to file descriptor ``fd`` is discarded."""
+    stream.flush()
     try:
-        saved = os.dup(1)
-    except OSError:  # no stdout at all (a daemon): nothing to protect
+        saved = os.dup(fd)
+    except OSError:  # no such stream at all (a daemon): nothing to protect
         yield
         return
     sink = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(sink, 1)
+        os.dup2(sink, fd)
         yield
     finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
+        stream.flush()
+        os.dup2(saved, fd)
         os.close(saved)
         os.close(sink)
+
+
+def silenced_stdout() -> contextlib.AbstractContextManager[None]:
+    """Within the block, whatever C code writes to fd 1 is discarded."""
+    return _silenced(1, sys.stdout)
+
+
+@contextlib.contextmanager
+def silenced_output() -> Iterator[None]:
+    """Within the block, whatever C code writes to fd 1 or fd 2 is discarded (PyBullet's
+    import banner goes to either, depending on the build)."""
+    with _silenced(1, sys.stdout), _silenced(2, sys.stderr):
+        yield
