@@ -11,8 +11,10 @@ from snakebot_ros.evolution.config import (PAPER, PRESETS, ConfigError, Evolutio
 from snakebot_ros.evolution.operators import (ALLELES, breed, crossover, crossover_trees,
                                               elite_indices, genome_key, initial_population,
                                               mutate, random_tree, tournament)
-from snakebot_ros.genome import Genome, LrfGenes, lrf_bounds
+from snakebot_ros.genome import Genome, LrfGenes, load_genome, lrf_bounds
 from snakebot_ros.gp.tree import FUNCTIONS, arity, depth, parse, uses, validate
+
+from tests.conftest import GENOMES  # noqa: E402
 
 OPS = OperatorConfig()
 CONFIG = EvolutionConfig(population=40, generations=3, runs=1)
@@ -234,3 +236,36 @@ def test_presets_and_bad_configurations() -> None:
         resolve('quick', generations=0)
     with pytest.raises(ConfigError, match='unknown preset'):
         resolve('fast')
+
+
+def test_constant_jitter_nudges_constants_and_keeps_the_structure() -> None:
+    from snakebot_ros.evolution.operators import jitter_constants
+    genome = load_genome(GENOMES / 'sidewinder.json')
+    rng = np.random.default_rng(3)
+    nudged = [jitter_constants(genome, rng) for _ in range(20)]
+    changed = 0
+    for child in nudged:
+        for name in ('horizontal', 'vertical'):
+            before, after = getattr(genome, name), getattr(child, name)
+            assert len(before) == len(after)
+            assert all(type(a) is type(b) for a, b in zip(before, after, strict=True))
+            assert all(a == b for a, b in zip(before, after, strict=True)
+                       if not isinstance(a, float))
+            changed += before != after
+    assert changed == 20  # exactly one tree changes each time
+
+
+def test_the_improved_preset_breeds_no_duplicates() -> None:
+    from snakebot_ros.evolution.config import PRESETS
+    config = dataclasses.replace(PRESETS['improved'], population=30)
+    rng = np.random.default_rng(0)
+    base = initial_population(rng, config)[:3]
+    population = [base[i % 3] for i in range(30)]  # a converged population of 3 genomes
+    children = breed(population, [float(i % 3) for i in range(30)], rng, config)
+    offspring = [genome_key(g) for g in children[config.elite:]]
+    assert len(set(offspring)) == len(offspring)
+    assert not set(offspring) & {genome_key(g) for g in base}
+    paper = dataclasses.replace(PRESETS['paper'], population=30)
+    copies = breed(population, [float(i % 3) for i in range(30)], np.random.default_rng(0),
+                   paper)
+    assert len({genome_key(g) for g in copies}) < 30  # Table 1 breeds copies

@@ -49,6 +49,13 @@ class OperatorConfig:
     """Lower end of the random constants' range (the paper's [0, 2])."""
     constant_high: float = 2.0
     """Upper end of the random constants' range."""
+    constant_jitter: float = 0.0
+    """Probability that an offspring's numeric constants (of one component drawn uniformly
+    among its two trees) are each nudged by a Gaussian of 10 % of their size plus 0.05: fine
+    tuning of amplitudes and frequencies, which subtree mutation cannot do. 0 in Table 1."""
+    reject_duplicates: bool = False
+    """Breed again (up to 20 times) an offspring identical to a genome of the parents or of
+    the offspring so far: a converged population otherwise spends its trials on copies."""
 
 
 @dataclass(frozen=True)
@@ -157,7 +164,14 @@ QUICK = EvolutionConfig(population=40, generations=20, runs=1)
 at most 724 trials, of which about two thirds get simulated (known genomes are not): about
 five minutes at the 1.5 trials/s of two idle cores. Too small to clear the corridor reliably;
 the Table 1 operators are unchanged."""
-PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER}
+IMPROVED = EvolutionConfig(
+    robust_worlds=2,
+    operators=OperatorConfig(mutation_rate=0.3, constant_jitter=0.3, reject_duplicates=True))
+"""Table 1's population and budget with a search that does not stall and does not reward luck:
+every offspring mutated with probability 0.3 (not 0.01), constants fine-tuned, duplicates bred
+again, and every genome scored in 2 perturbed worlds drawn fresh each generation (elites
+re-scored), so that a lucky trajectory in one exact world does not survive (see README)."""
+PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'improved': IMPROVED}
 """Named configurations of ``evolver --preset``."""
 
 

@@ -211,26 +211,55 @@ def mutate(genome: Genome, rng: np.random.Generator, ops: OperatorConfig,
     return _with_tree(child, component, mutated if _within(mutated, ops) else tree)
 
 
+def jitter_constants(genome: Genome, rng: np.random.Generator) -> Genome:
+    """Every numeric constant of one tree (drawn uniformly of the two) nudged by a Gaussian of
+    10 % of its size plus 0.05; the structure is unchanged."""
+    component = ('horizontal', 'vertical')[int(rng.integers(2))]
+    tree: Tree = getattr(genome, component)
+    nudged = tuple(float(node + rng.normal(0.0, 0.1 * abs(node) + 0.05))
+                   if isinstance(node, float) else node for node in tree)
+    return _with_tree(dataclasses.replace(genome, fitness=None, provenance=None), component,
+                      nudged)
+
+
+def _offspring(population: Sequence[Genome], fitness: Sequence[float],
+               rng: np.random.Generator, config: EvolutionConfig) -> Genome:
+    ops = config.operators
+    if rng.random() < ops.crossover_fraction:
+        first = population[tournament(rng, fitness, ops.tournament_size)]
+        second = population[tournament(rng, fitness, ops.tournament_size)]
+        child = crossover(first, second, rng, ops)
+    else:
+        winner = population[tournament(rng, fitness, ops.tournament_size)]
+        child = dataclasses.replace(winner, fitness=None, provenance=None)
+    if rng.random() < ops.mutation_rate:
+        child = mutate(child, rng, ops, config.max_range_cm)
+    if ops.constant_jitter and rng.random() < ops.constant_jitter:
+        child = jitter_constants(child, rng)
+    return child
+
+
 def breed(population: Sequence[Genome], fitness: Sequence[float], rng: np.random.Generator,
           config: EvolutionConfig) -> list[Genome]:
     """The next generation: the elite unchanged (fitness kept), then bred offspring.
 
     Each of the ``population - elite`` offspring is, with probability ``crossover_fraction``,
     the crossover of two binary-tournament winners, otherwise a copy of one winner; then, with
-    probability ``mutation_rate``, it is mutated once. Offspring carry no fitness.
+    probability ``mutation_rate``, it is mutated once (and with ``constant_jitter`` its
+    constants are nudged). With ``reject_duplicates`` an offspring already among the parents or
+    the offspring so far is bred again, up to 20 times. Offspring carry no fitness.
     """
     ops = config.operators
     elite = [population[i] for i in elite_indices(fitness, config.elite)]
     offspring: list[Genome] = []
+    seen = {genome_key(genome) for genome in population} if ops.reject_duplicates else set()
     for _ in range(config.population - config.elite):
-        if rng.random() < ops.crossover_fraction:
-            first = population[tournament(rng, fitness, ops.tournament_size)]
-            second = population[tournament(rng, fitness, ops.tournament_size)]
-            child = crossover(first, second, rng, ops)
-        else:
-            winner = population[tournament(rng, fitness, ops.tournament_size)]
-            child = dataclasses.replace(winner, fitness=None, provenance=None)
-        if rng.random() < ops.mutation_rate:
-            child = mutate(child, rng, ops, config.max_range_cm)
+        child = _offspring(population, fitness, rng, config)
+        if ops.reject_duplicates:
+            for _ in range(20):
+                if genome_key(child) not in seen:
+                    break
+                child = _offspring(population, fitness, rng, config)
+            seen.add(genome_key(child))
         offspring.append(child)
     return elite + offspring
