@@ -460,23 +460,34 @@ def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
 
 def rescore(genome: Genome, state: RunState, options: dict[str, Any], directory: Path,
             executor: Any) -> dict[str, Any]:
-    """The best genome over perturbed worlds and in the other engine (kept in robust.json)."""
+    """The best genome over perturbed worlds and in the other engine (kept in robust.json; a
+    record with a trial that could not be run is scored again by --resume)."""
     path = directory / ROBUST_FILE
     if path.exists():
         try:
             record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
-            if record.get('genome_fitness') == genome.fitness:
+            if record.get('genome_fitness') == genome.fitness and record.get('failed') == 0:
                 return record
         except (OSError, ValueError):
             pass  # unreadable: score again
     from snakebot_ros.perturb import load_perturbation_set, world_seeds
-    from snakebot_ros.sim.robust import robust_score
+    from snakebot_ros.sim.robust import RobustScore, perturbed_trials
     trial = trial_config(options)
-    score = robust_score(genome, trial, load_perturbation_set(PERTURBATION_SET),
-                         world_seeds(state.seed, WORLDS), executor)
+    perturbations = load_perturbation_set(PERTURBATION_SET)
+    seeds = world_seeds(state.seed, WORLDS)
     engine = other_engine(options['engine'])
-    outcome = executor.map([genome], trial_config(options, engine))[0]
+    # The perturbed worlds (as sim.robust.robust_score runs them) and the other engine's
+    # nominal world in one batch, so that failed trials can be told from blown-up ones.
+    outcomes = executor.map([genome] * (WORLDS + 1),
+                            [*perturbed_trials(trial, perturbations, seeds),
+                             trial_config(options, engine)])
+    worlds, outcome = outcomes[:WORLDS], outcomes[WORLDS]
+    score = RobustScore(fitness=tuple(o.fitness for o in worlds), seeds=tuple(seeds),
+                        blew_up=sum(o.blew_up or o.failed for o in worlds),
+                        set_name=perturbations.name, engine=trial.physics.engine)
     record = {'seed': state.seed, 'genome': 'best.json', 'genome_fitness': genome.fitness,
+              'failed': sum(o.failed for o in outcomes),
+              'messages': sorted({o.message for o in outcomes if o.failed}),
               'perturbed': score.to_dict(),
               'other_engine': {'engine': engine, 'fitness': outcome.fitness,
                                'blew_up': outcome.blew_up, 'failed': outcome.failed,
@@ -503,6 +514,7 @@ def run_summary(state: RunState, genome: Genome, robust: dict[str, Any]) -> dict
             'other_engine': robust['other_engine']['engine'],
             'other_engine_fitness': robust['other_engine']['fitness'],
             'robust_success': robust['robust_success'],
+            'rescore_failed': robust['failed'],
             'parameters': dict(genome.provenance['parameters']),
             'genome': f'seed_{state.seed}/best.json'}
 
@@ -584,7 +596,10 @@ def main(argv: list[str] | None = None) -> int:
                       f'{r["perturbed_median"]:.2f}, p10 {r["perturbed_p10"]:.2f}, '
                       f'{100 * r["perturbed_reached_share"]:.0f} % reached 150; '
                       f'{r["other_engine"]} {r["other_engine_fitness"]:.2f} '
-                      f'({time.perf_counter() - started:.0f} s)', flush=True)
+                      f'({time.perf_counter() - started:.0f} s)'
+                      + (f'; RE-SCORE INCOMPLETE: {r["rescore_failed"]} trials could not be '
+                         'run, --resume scores them again' if r['rescore_failed'] else ''),
+                      flush=True)
         print(f'summary: {out / "summary.json"}', flush=True)
         return 0
     except UsageError as error:

@@ -59,7 +59,7 @@ def test_tiny_runs_are_complete_reproducible_and_resumable(baseline: ModuleType,
     assert run['best_fitness'] == genome.fitness and run['trials'] == 8
     assert run['other_engine'] == 'pybullet'
     robust = json.loads((first / 'seed_3' / 'robust.json').read_text(encoding='utf-8'))
-    assert robust['perturbed']['worlds'] == 8
+    assert robust['perturbed']['worlds'] == 8 and robust['failed'] == 0, robust['messages']
 
     # Same options, one worker: the same bytes.
     assert baseline.main([*ARGS[:-1], '1', '--out', str(second)]) == 0
