@@ -69,3 +69,18 @@ def test_missing_genome_and_bad_scene(tmp_path: Path) -> None:
     assert done.returncode == 2 and 'goal_distance' in done.stderr
     done = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'moon')
     assert done.returncode == 2 and 'moon' in done.stderr
+
+
+def test_the_mujoco_engine_is_one_option_away_and_deterministic() -> None:
+    args = ['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--engine',
+            'mujoco', '--duration', '4', '--json']
+    first, second = (evaluate(*args) for _ in range(2))
+    assert first.returncode == 0, first.stderr
+    assert first.stdout == second.stdout
+    summary = json.loads(first.stdout)
+    assert summary['engine'] == 'mujoco' and summary['distance_cm'] > 40
+    pybullet = json.loads(evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                              '--duration', '4', '--json').stdout)
+    assert pybullet['engine'] == 'pybullet'  # the default, as SPEC 8 asks
+    bad = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--engine', 'ode')
+    assert bad.returncode == 2 and "unknown engine 'ode'" in bad.stderr
