@@ -93,6 +93,12 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
                                                                           engine='pybullet'))
         assert other['fitness'] == run_trial(best, pybullet).fitness
     assert [entry['engine'] for entry in summary['other_engine']] == ['pybullet', 'pybullet']
+    # The robust check: the best genome over 8 perturbed worlds, and the success count.
+    for run in range(2):
+        robust = json.loads((finished / f'run_{run:02d}' / 'robust.json').read_text())
+        assert robust['worlds'] == 8 and robust['seeds'][0] == (5 + run) * 1000
+        assert robust['robust_success'] is False
+    assert summary['robust_successes'] == 0 and 'median' in summary['robust_success_rule']
 
 
 def test_plain_log_lines_when_stdout_is_not_a_terminal(tmp_path: Path) -> None:

@@ -40,12 +40,14 @@ from snakebot_ros.evolution.stats import (
 )
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
-from snakebot_ros.perturb import load_perturbation_set
-from snakebot_ros.sim.robust import perturbed_trials
+from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
+from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, perturbed_trials, robust_score
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
 EXPERIMENT_FILE = 'experiment.json'
+ROBUST_FILE = 'robust.json'
+"""A finished run's best genome scored in perturbed worlds."""
 OTHER_ENGINE_FILE = 'other_engine.json'
 """A finished run's best genome scored in the other engine."""
 CHECKPOINT_FILE = 'checkpoint.json'
@@ -451,6 +453,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
         write_json(out / EXPERIMENT_FILE, experiment.record())
     summaries: list[RunSummary] = []
     transfers: list[dict[str, Any]] = []
+    robust: list[dict[str, Any]] = []
     for run in range(config.runs):
         directory = run_directory(out, run)
         state = load_checkpoint(directory, config, run)
@@ -460,6 +463,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
                                   trials_after=later)
         summaries.append(state.summary(config))
         transfers.append(rescore_in_other_engine(directory, state, config, executor))
+        robust.append(check_robustness(directory, state, config, executor, transfers[-1]))
         if config.start_from:
             write_adaptation(directory, state, config)
         if on_run_done is not None:
@@ -467,7 +471,9 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
     return write_summary(out, summaries, config=config.to_dict(),
                          success_fitness=config.success_fitness,
                          success_generations=config.success_generations,
-                         extra={'other_engine': transfers})
+                         extra={'other_engine': transfers, 'robust': robust,
+                                'robust_successes': sum(r['robust_success'] for r in robust),
+                                'robust_success_rule': ROBUST_RULE})
 
 
 def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) -> None:
@@ -503,6 +509,35 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
     fig.tight_layout()
     fig.savefig(directory / 'adaptation.png', dpi=110)
     plt.close(fig)
+
+
+ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the default perturbation '
+               'set >= 150 on the evolving engine, and >= 150 on the other engine')
+
+
+def check_robustness(directory: Path, state: RunState, config: EvolutionConfig,
+                     executor: Executor, other: dict[str, Any]) -> dict[str, Any]:
+    """Score the run's best genome in 8 worlds of the default perturbation set (seeds
+    ``seed * 1000 + i``), once, next to it (``robust.json``): with the other engine's score,
+    whether it is a robust success (SPEC 8)."""
+    path = directory / ROBUST_FILE
+    if path.exists():
+        try:
+            record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
+            if record.get('genome_fitness') == state.best.fitness:
+                return record
+        except (OSError, ValueError):
+            pass
+    perturbations = load_perturbation_set(DEFAULT_SET)
+    score = robust_score(state.best, config.trial, perturbations,
+                         world_seeds(state.seed, ROBUST_SUCCESS_WORLDS), executor)
+    record = {'run': state.run, 'genome': 'best.json', 'genome_fitness': state.best.fitness,
+              **score.to_dict(), 'other_engine_fitness': other.get('fitness'),
+              'robust_success': bool(score.median >= config.success_fitness
+                                     and float(other.get('fitness') or 0.0)
+                                     >= config.success_fitness)}
+    write_json(path, record)
+    return record
 
 
 def other_engine(name: str) -> str:
