@@ -51,6 +51,13 @@ def _label(index: int, n: int) -> str:
     return JOINT_NAMES[index] if n == N_COMMANDS else f'element {index}'
 
 
+def _first_non_finite(values: np.ndarray) -> int | None:
+    # One reduction for the usual all-finite message; the index only for a bad one.
+    if np.isfinite(values).all():
+        return None
+    return int(np.flatnonzero(~np.isfinite(values))[0])
+
+
 def check_command(data: Sequence[float], n: int = N_COMMANDS) -> np.ndarray:
     """The ``n`` targets of a command message as a new float64 array, or a ``MessageError``.
 
@@ -60,9 +67,9 @@ def check_command(data: Sequence[float], n: int = N_COMMANDS) -> np.ndarray:
     values = np.array(data, dtype=np.float64).reshape(-1)
     if values.shape != (n,):
         raise MessageError(f'expected {n} joint commands, got {values.size}')
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
-        raise MessageError(f'non-finite command {values[bad[0]]} for {_label(int(bad[0]), n)}')
+    bad = _first_non_finite(values)
+    if bad is not None:
+        raise MessageError(f'non-finite command {values[bad]} for {_label(bad, n)}')
     return values
 
 
@@ -78,16 +85,17 @@ def joint_positions(names: Sequence[str], positions: Sequence[float],
     if len(names):
         if len(names) != values.size:
             raise MessageError(f'{len(names)} joint names but {values.size} positions')
-        index = {name: i for i, name in enumerate(names)}
-        missing = [name for name in expected if name not in index]
-        if missing:
-            raise MessageError(f'{len(missing)} joints missing, first {missing[0]!r}')
-        values = values[[index[name] for name in expected]]
+        if list(names) != list(expected):  # the sim's own order needs no reordering
+            index = {name: i for i, name in enumerate(names)}
+            missing = [name for name in expected if name not in index]
+            if missing:
+                raise MessageError(f'{len(missing)} joints missing, first {missing[0]!r}')
+            values = values[[index[name] for name in expected]]
     elif values.size != len(expected):
         raise MessageError(f'expected {len(expected)} joint positions, got {values.size}')
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
-        raise MessageError(f'non-finite position {values[bad[0]]} of {expected[bad[0]]}')
+    bad = _first_non_finite(values)
+    if bad is not None:
+        raise MessageError(f'non-finite position {values[bad]} of {expected[bad]}')
     return values
 
 

@@ -4,8 +4,12 @@ rclpy's own handlers chain to Python's, which raises ``KeyboardInterrupt`` where
 thread happens to be; inside the conversion of a message being taken, pybind11 turns it into a
 ``RuntimeError`` and the node dies with status 1 (seen here under load, and reported for
 joint_state_publisher on busy CI machines). So the nodes start rclpy without signal handlers and
-install these: a signal only sets a flag and wakes the executor, and the loop ends between two
-callbacks.
+install these: a signal only sets a flag, and the loop ends between two callbacks.
+
+The executor is rclpy's ``EventsExecutor`` (C++): it hands each message to its callback without
+rebuilding a wait set in Python for every one, which is most of what a lockstep period spent in
+ROS (``benchmarks/ros_lockstep.py``). It has no guard conditions, so a signal cannot wake it;
+the loop looks at the flag at least every ``STOP_POLL_S`` instead.
 """
 from __future__ import annotations
 
@@ -17,8 +21,8 @@ from types import FrameType
 from typing import TypeVar
 
 import rclpy
-from rclpy.exceptions import InvalidHandle
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -29,37 +33,33 @@ from snakebot_ros.cli.common import USER_ERRORS, UsageError, fail
 NodeT = TypeVar('NodeT', bound=Node)
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_POLL_S = 0.1
+"""Longest wait for a callback before the loop looks at the stop flag again. Seconds."""
 
 
 class _StopRequest:
     """A signal handler that asks the spin loop to end."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self) -> None:
         self.requested = False
-        # Triggering it wakes the executor from its wait, so the flag is seen at once.
-        self._wake = node.create_guard_condition(lambda: None)
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
         self.requested = True
-        try:
-            self._wake.trigger()
-        except InvalidHandle:  # the node is already gone: nothing left to wake
-            pass
 
 
 def spin(node: Node, *, until: Future | None = None) -> None:
     """Handle ``node``'s callbacks until SIGINT or SIGTERM, an external shutdown, or ``until``
     is done."""
-    stop = _StopRequest(node)
+    stop = _StopRequest()
     # Left installed after the loop too: a second Ctrl-C must not break the clean-up either.
     for number in STOP_SIGNALS:
         signal.signal(number, stop)
-    executor = SingleThreadedExecutor(context=node.context)
+    executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
         while (rclpy.ok(context=node.context) and not stop.requested
                and not (until is not None and until.done())):
-            executor.spin_once()
+            executor.spin_once(timeout_sec=STOP_POLL_S)
     finally:
         executor.shutdown()
 
