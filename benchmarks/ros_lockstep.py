@@ -1,13 +1,15 @@
 """Wall time of one 20 s trial through ``sim_node`` + ``controller`` in lockstep against the
 offline trial of the same genome, measured in one run (goal: at most 1.5 times).
 
-Two ratios are printed:
+Two ratios are printed, each from repeats that alternate the two paths (so that other load on
+the machine weighs on both alike):
 - loop: the sim's own figure from its first step to its last (``wall_time_s`` of its summary)
   against ``run_trial`` timed in-process: what each control period costs through ROS;
 - process: from starting both nodes to the sim's exit, against an ``evaluate`` process from
   start to exit: what a user waits for, start-up and discovery included.
 
-Usage: python benchmarks/ros_lockstep.py [--genome G.json] [--repeats N]
+Usage: python benchmarks/ros_lockstep.py [--genome G.json] [--engine pybullet|mujoco]
+       [--repeats N]
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from snakebot_ros.config import TrialConfig  # noqa: E402
+from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig  # noqa: E402
 from snakebot_ros.genome import load_genome  # noqa: E402
 from snakebot_ros.sim.trial import run_trial  # noqa: E402
 
@@ -38,15 +40,16 @@ def _env(domain_id: int, log_dir: Path) -> dict[str, str]:
     return env
 
 
-def ros_trial(genome: Path, work: Path, domain_id: int) -> tuple[float, float, dict[str, object]]:
+def ros_trial(genome: Path, engine: str, work: Path,
+              domain_id: int) -> tuple[float, float, dict[str, object]]:
     """(loop seconds, process seconds, summary) of one lockstep trial through the nodes."""
     summary = work / f'summary_{time.monotonic_ns()}.json'
     env = _env(domain_id, work)
     started = time.perf_counter()
     sim = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.sim_node', '--genome',
-                            str(genome), '--mode', 'lockstep', '--duration', '20', '--summary',
-                            str(summary), '--exit-when-done'], env=env,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            str(genome), '--engine', engine, '--mode', 'lockstep',
+                            '--duration', '20', '--summary', str(summary), '--exit-when-done'],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     controller = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.controller_node',
                                    '--genome', str(genome), '--ros-args', '-p',
                                    'use_sim_time:=true'], env=env,
@@ -62,16 +65,17 @@ def ros_trial(genome: Path, work: Path, domain_id: int) -> tuple[float, float, d
     return float(result['wall_time_s']), process_s, result
 
 
-def offline_trial(genome: Path) -> tuple[float, float, dict[str, object]]:
+def offline_trial(genome: Path, engine: str) -> tuple[float, float, dict[str, object]]:
     """(run_trial seconds, evaluate process seconds, summary) of the same trial offline."""
     loaded = load_genome(genome)
+    config = TrialConfig(physics=PhysicsConfig(engine=engine))
     started = time.perf_counter()
-    result = run_trial(loaded, TrialConfig())
+    result = run_trial(loaded, config)
     loop_s = time.perf_counter() - started
     started = time.perf_counter()
     done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome',
-                           str(genome), '--json'], capture_output=True, text=True, check=True,
-                          env=_env(0, Path(tempfile.gettempdir())))
+                           str(genome), '--engine', engine, '--json'], capture_output=True,
+                          text=True, check=True, env=_env(0, Path(tempfile.gettempdir())))
     process_s = time.perf_counter() - started
     assert json.loads(done.stdout)['fitness'] == result.summary()['fitness']
     return loop_s, process_s, result.summary()
@@ -81,19 +85,23 @@ def main() -> None:
     """Measure and print the ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--genome', type=Path, default=REPO / 'genomes' / 'sidewinder.json')
+    parser.add_argument('--engine', choices=ENGINES, default='pybullet')
     parser.add_argument('--repeats', type=int, default=3)
     args = parser.parse_args()
     domain_id = random.SystemRandom().randint(1, 100)
+    offline, ros = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        offline = [offline_trial(args.genome) for _ in range(args.repeats)]
-        ros = [ros_trial(args.genome, Path(tmp), domain_id) for _ in range(args.repeats)]
+        for _ in range(args.repeats):
+            offline.append(offline_trial(args.genome, args.engine))
+            ros.append(ros_trial(args.genome, args.engine, Path(tmp), domain_id))
     same = all(r[2]['fitness'] == offline[0][2]['fitness'] for r in ros)
     loop_off = statistics.median(o[0] for o in offline)
     proc_off = statistics.median(o[1] for o in offline)
     loop_ros = statistics.median(r[0] for r in ros)
     proc_ros = statistics.median(r[1] for r in ros)
-    print(f'genome {args.genome.name}, 500 periods (20 s), median of {args.repeats}; '
-          f'fitness {offline[0][2]["fitness"]} offline, identical through ROS: {same}')
+    print(f'genome {args.genome.name}, engine {args.engine}, 500 periods (20 s), median of '
+          f'{args.repeats}; fitness {offline[0][2]["fitness"]} offline, identical through ROS: '
+          f'{same}')
     print(f'loop:    ROS lockstep {loop_ros:.3f} s  offline run_trial {loop_off:.3f} s  '
           f'ratio {loop_ros / loop_off:.2f}  ({1000 * (loop_ros - loop_off) / 500:.2f} ms '
           'of ROS per period)')
