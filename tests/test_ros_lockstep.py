@@ -1,4 +1,5 @@
-"""``sim_node`` and ``controller`` in lockstep give the offline trial, period for period.
+"""``sim_node`` and ``controller`` in lockstep give the offline trial, period for period, on either
+engine.
 
 Real nodes in their own processes; the probe in the test process listens to the live topics.
 LaserScan ranges are float32 on the wire, and the shared sensing code rounds readings to float32
@@ -9,6 +10,8 @@ less than identical floats is asked for.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,12 +22,12 @@ from rosbags.typesys import Stores, get_typestore
 from std_srvs.srv import Trigger
 
 from snakebot_ros import bags
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import PhysicsConfig, TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.sim.trial import TrialResult, run_trial
 from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
                                  RESET_SERVICE)
-from tests.conftest import GENOMES
+from tests.conftest import GENOMES, REPO
 from tests.ros_support import RosGraph, command_array, ros_graph, stamps
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
@@ -63,15 +66,16 @@ def _reset(graph: RosGraph) -> None:
         probe.node.destroy_client(client)
 
 
-def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path) -> dict[str, object]:
-    """One trial of PERIODS periods through the two nodes; the sim's summary.
+def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
+              engine: str = 'pybullet') -> dict[str, object]:
+    """One trial of PERIODS periods through the two nodes on ``engine``; the sim's summary.
 
     The probe may discover the nodes after they have found each other and run the whole trial,
     so the trial it checks is the second one, after a reset: a new trial from scratch.
     """
     probe = graph.probe
     summary = tmp_path / 'summary.json'
-    sim = graph.sim('--genome', str(genome), '--mode', 'lockstep',
+    sim = graph.sim('--genome', str(genome), '--engine', engine, '--mode', 'lockstep',
                     '--duration', str(PERIODS * 0.04), '--summary', str(summary))
     controller = graph.controller(genome, sim_time=True)
     probe.spin_until(summary.exists, 120, 'the end of the first trial')
@@ -133,6 +137,28 @@ def test_sensing_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
     assert reference.trace is not None and ablated.trace is not None
     assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1
     _assert_same_trial(graph, summary, reference)
+
+
+def test_mujoco_engine_gives_the_fitness_of_evaluate(graph: RosGraph, tmp_path: Path) -> None:
+    path = tmp_path / 'sensing.json'
+    path.write_text(json.dumps(SENSING))
+    genome = genome_from_dict(SENSING)
+    config = TrialConfig(periods=PERIODS, physics=PhysicsConfig(engine='mujoco'))
+    ablated = run_trial(genome, config, ablate_lrf=True)
+    summary = _lockstep(graph, path, tmp_path, engine='mujoco')
+    reference = run_trial(genome, config)
+    assert reference.trace is not None and ablated.trace is not None
+    # The sensors change the gait on this engine too, and it is not PyBullet's trial.
+    assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1
+    pybullet = run_trial(genome, TrialConfig(periods=PERIODS))
+    assert summary['fitness'] != pybullet.fitness
+    _assert_same_trial(graph, summary, reference)
+    # And `evaluate --engine mujoco` prints that same fitness.
+    done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome',
+                           str(path), '--engine', 'mujoco', '--duration', str(PERIODS * 0.04),
+                           '--json'], capture_output=True, text=True, timeout=120, check=True,
+                          cwd=REPO)
+    assert json.loads(done.stdout)['fitness'] == summary['fitness']
 
 
 def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
