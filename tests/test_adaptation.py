@@ -58,3 +58,19 @@ def test_bad_adaptation_options_are_refused(source: Path, tmp_path: Path) -> Non
                       str(tmp_path / 'z'))
     assert result.returncode == 2 and 'none.json' in result.stderr
     assert not (tmp_path / 'x').exists() and not (tmp_path / 'z').exists()
+
+
+def test_a_run_can_be_diagnosed(source: Path, tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, str(REPO / 'scripts' / 'diagnose_run.py'),
+                             str(source), '--out', str(tmp_path)],
+                            capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / 'diagnostics.json').read_text())
+    assert report['best_fitness'] == report['recorded_fitness']
+    assert len(report['new_offspring_share']) == 3 and report['new_offspring_share'][0] == 1.0
+    assert 0.0 <= report['command_speed_over_limit_share'] <= 1.0
+    assert report['final_population']['population'] == 8
+    assert (tmp_path / 'diagnostics.png').is_file()
+    bad = subprocess.run([sys.executable, str(REPO / 'scripts' / 'diagnose_run.py'),
+                          str(tmp_path / 'nothing')], capture_output=True, text=True, cwd=REPO)
+    assert bad.returncode == 2 and 'not a run directory' in bad.stderr

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.config import MujocoSettings, PhysicsConfig, RobotConfig, TrialConfig
+from snakebot_ros.config import (MujocoSettings, PhysicsConfig, RobotConfig, TrialConfig,
+                                 WorldVariation)
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 GENERATIONS_FILE = 'generations.csv'
@@ -219,9 +220,13 @@ def trial_config(run: RunStatistics) -> TrialConfig:
         known_physics['mujoco'] = MujocoSettings(**_known(MujocoSettings,
                                                           known_physics.get('mujoco')))
         physics = PhysicsConfig(**known_physics)
+        stored: dict[str, Any] = {key: tuple(value) if isinstance(value, list) else value
+                                  for key, value in _known(WorldVariation,
+                                                           trial.get('world')).items()}
+        world = WorldVariation(**stored)
         plain = {key: value for key, value in _known(TrialConfig, trial).items()
-                 if key not in ('robot', 'physics')}
-        return TrialConfig(robot=robot, physics=physics, **plain)
+                 if key not in ('robot', 'physics', 'world')}
+        return TrialConfig(robot=robot, physics=physics, world=world, **plain)
     except TypeError as exc:
         raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: trial settings unusable '
                                  f'({exc})') from None
