@@ -31,3 +31,27 @@ def write_text(path: str | os.PathLike[str], text: str) -> None:
 def write_json(path: str | os.PathLike[str], data: Any) -> None:
     """Write plain JSON atomically, indented, NaN refused."""
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + '\n')
+
+
+def read_data_file(name_or_path: str | os.PathLike[str], *, folder: str, builtin: tuple[str, ...],
+                   what: str, error: type[ValueError]) -> tuple[Any, str]:
+    """Parsed JSON of a shipped data file (``name`` in ``builtin``, from
+    ``snakebot_ros/data/<folder>/``) or of a user's file by path, and the name to report it by;
+    an unreadable or malformed file raises ``error`` naming the file."""
+    from importlib import resources
+    if str(name_or_path) in builtin:
+        source = f'{what} {name_or_path!s}'
+        text = (resources.files('snakebot_ros') / 'data' / folder
+                / f'{name_or_path}.json').read_text(encoding='utf-8')
+    else:
+        path = Path(name_or_path)
+        source = str(path)
+        try:
+            text = path.read_text(encoding='utf-8')
+        except OSError as exc:
+            raise error(f'{path}: cannot read {what} file ({exc.strerror or exc})') from None
+    try:
+        return json.loads(text), source
+    except json.JSONDecodeError as exc:
+        raise error(f'{source}: not valid JSON (line {exc.lineno}, column {exc.colno}: '
+                    f'{exc.msg})') from None

@@ -16,16 +16,15 @@ scales the nominal quantity by 1 + x.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from snakebot_ros.config import RobotConfig, WorldVariation
+from snakebot_ros.files import read_data_file
 
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
 DEFAULT_SET = 'default'
@@ -211,23 +210,8 @@ def set_from_dict(data: Any, *, source: str) -> PerturbationSet:
 
 def load_perturbation_set(name_or_path: str | Path = DEFAULT_SET) -> PerturbationSet:
     """The shipped set ``default`` or a perturbation-set JSON file by path."""
-    if str(name_or_path) == DEFAULT_SET:
-        source = f'perturbation set {DEFAULT_SET}'
-        text = (resources.files('snakebot_ros') / 'data' / 'perturbations'
-                / f'{DEFAULT_SET}.json').read_text(encoding='utf-8')
-    else:
-        path = Path(name_or_path)
-        source = str(path)
-        try:
-            text = path.read_text(encoding='utf-8')
-        except OSError as exc:
-            raise PerturbationError(f'{path}: cannot read perturbation set '
-                                    f'({exc.strerror or exc})') from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PerturbationError(f'{source}: not valid JSON (line {exc.lineno}, column '
-                                f'{exc.colno}: {exc.msg})') from None
+    data, source = read_data_file(name_or_path, folder='perturbations', builtin=(DEFAULT_SET,),
+                                  what='perturbation set', error=PerturbationError)
     return set_from_dict(data, source=source)
 
 

@@ -5,14 +5,14 @@ longer or shorter robot. :func:`load_scene` turns it into metric boxes the physi
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from snakebot_ros.files import read_data_file
 
 SCENE_FORMAT = 'snakebot-scene/1'
 SIDES = ('left', 'right', 'back')
@@ -186,24 +186,9 @@ def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -
 
 
 def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:
-    """Load a built-in scene (``corridor``, ``open``) or a scene JSON file by path."""
-    text_source: str
-    if str(name_or_path) in BUILTIN_SCENES:
-        text_source = f'scene {name_or_path!s}'
-        resource = resources.files('snakebot_ros') / 'data' / 'scenes' / f'{name_or_path}.json'
-        text = resource.read_text(encoding='utf-8')
-    else:
-        path = Path(name_or_path)
-        text_source = str(path)
-        try:
-            text = path.read_text(encoding='utf-8')
-        except OSError as exc:
-            raise SceneError(f'{path}: cannot read scene file ({exc.strerror or exc})') from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SceneError(f'{text_source}: not valid JSON (line {exc.lineno}, column {exc.colno}:'
-                         f' {exc.msg})') from None
+    """Load a built-in scene (``corridor``, ``open``, ...) or a scene JSON file by path."""
+    data, text_source = read_data_file(name_or_path, folder='scenes', builtin=BUILTIN_SCENES,
+                                       what='scene', error=SceneError)
     return scene_from_dict(data, length_m=length_m, source=text_source)
 
 
