@@ -67,7 +67,7 @@ def _reset(graph: RosGraph) -> None:
 
 
 def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
-              engine: str = 'pybullet') -> dict[str, object]:
+              engine: str = 'pybullet', extra: tuple[str, ...] = ()) -> dict[str, object]:
     """One trial of PERIODS periods through the two nodes on ``engine``; the sim's summary.
 
     The probe may discover the nodes after they have found each other and run the whole trial,
@@ -76,7 +76,7 @@ def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
     probe = graph.probe
     summary = tmp_path / 'summary.json'
     sim = graph.sim('--genome', str(genome), '--engine', engine, '--mode', 'lockstep',
-                    '--duration', str(PERIODS * 0.04), '--summary', str(summary))
+                    '--duration', str(PERIODS * 0.04), '--summary', str(summary), *extra)
     controller = graph.controller(genome, sim_time=True)
     probe.spin_until(summary.exists, 120, 'the end of the first trial')
     # Discovery can take seconds on a busy machine (a missed announcement waits for the next).
@@ -159,6 +159,25 @@ def test_mujoco_engine_gives_the_fitness_of_evaluate(graph: RosGraph, tmp_path: 
                            '--json'], capture_output=True, text=True, timeout=120, check=True,
                           cwd=REPO)
     assert json.loads(done.stdout)['fitness'] == summary['fitness']
+
+
+def test_a_perturbed_world_through_ros_is_the_offline_trial_in_that_world(
+        graph: RosGraph, tmp_path: Path) -> None:
+    # World 1001 of the default set: an actuation delay of one period, 7.8 mm of sensor noise,
+    # 1.8 % of readings lost, and every mass, friction and servo a little off.
+    from snakebot_ros.perturb import load_perturbation_set
+    world = load_perturbation_set().draw(1001)
+    assert world.delay_periods == 1 and world.lrf_noise_m > 0.005
+    path = tmp_path / 'sensing.json'
+    path.write_text(json.dumps(SENSING))
+    genome = genome_from_dict(SENSING)
+    config = TrialConfig(periods=PERIODS, physics=PhysicsConfig(engine='mujoco'), world=world)
+    summary = _lockstep(graph, path, tmp_path, engine='mujoco', extra=('--world', '1001'))
+    reference = run_trial(genome, config)
+    nominal = run_trial(genome, TrialConfig(periods=PERIODS,
+                                            physics=PhysicsConfig(engine='mujoco')))
+    assert summary['fitness'] != nominal.fitness  # the world did change the trial
+    _assert_same_trial(graph, summary, reference)
 
 
 def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(

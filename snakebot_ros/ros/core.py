@@ -19,8 +19,8 @@ from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene, with_width_scale
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
-                                      readings_from_fractions, sensor_rays)
+from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, gate_range,
+                                      proximity, readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
 from snakebot_ros.sim.trial import TrialResult
 from snakebot_ros.sim.watchdog import Watchdog
@@ -105,6 +105,12 @@ class SimWorld:
         self._touched: np.ndarray = np.zeros(len(SIDES), dtype=bool)
         self._onsets = np.zeros(len(SIDES), dtype=int)
         self._raw: np.ndarray | None = None
+        world = self.config.world
+        # The world's imperfect sensors and servos, drawn as the offline trial draws them, so
+        # that a perturbed trial through ROS in lockstep is the offline one.
+        self._noise_rng = np.random.default_rng([world.noise_seed, 0x15E4])
+        self._pending = [np.zeros(2 * self.config.robot.n_joints)] * world.delay_periods
+        self._last_command = np.zeros(2 * self.config.robot.n_joints)
 
     @property
     def time_ns(self) -> int:
@@ -118,13 +124,32 @@ class SimWorld:
                                           self.mounting)
             hits = self.engine.cast_rays(starts, ends)
             self._raw = readings_from_fractions(hits.fractions, hits.hit, self.mounting)
+            world = self.config.world
+            if world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0:
+                n = len(self._raw)
+                noise = self._noise_rng.normal(0.0, world.lrf_noise_m, n)
+                dropped = self._noise_rng.random(n) < world.lrf_dropout
+                self._raw = corrupt_readings(self._raw, noise, dropped, self.mounting.range_m)
         return self._raw
 
     def step(self, command: np.ndarray | None) -> None:
         """Apply ``command`` (28 targets; None keeps the servos' targets) and run one period."""
         if self.done:
             raise RuntimeError('the trial is over: reset() first')
+        world = self.config.world
         if command is not None:
+            self._last_command = np.asarray(command, dtype=float)
+        if self._pending or world.stuck_actuators:
+            # The world's actuation delay and stuck servos, as in the offline trial.
+            applied = self._last_command
+            if self._pending:
+                self._pending.append(self._last_command.copy())
+                applied = self._pending.pop(0)
+            if world.stuck_actuators:
+                applied = applied.copy()
+                applied[list(world.stuck_actuators)] = 0.0
+            self.engine.apply_commands(applied)
+        elif command is not None:
             self.engine.apply_commands(command)
         touched = np.asarray(self.engine.wall_contacts().any(axis=0), dtype=bool)
         self.engine.step_period()

@@ -20,6 +20,7 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
@@ -34,6 +35,7 @@ from snakebot_ros.cli.common import UsageError, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
 from snakebot_ros.scene import load_scene
@@ -43,6 +45,8 @@ from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC
 
 PROG = 'sim_node'
 MODES = ('realtime', 'lockstep')
+LATENCY_TICK_S = 0.002
+"""How often delayed messages are looked at. Seconds."""
 RESEND_S = 0.5
 """Lockstep: publish the waiting state again after this long without a command. Seconds."""
 WARN_EVERY_S = 1.0
@@ -62,6 +66,18 @@ def build_parser() -> argparse.ArgumentParser:
                         help="'corridor' (default), 'open', or a scene JSON file")
     parser.add_argument('--engine', default='pybullet', metavar='NAME',
                         help='physics engine: pybullet (default, the reference) or mujoco')
+    parser.add_argument('--perturb-set', default='default', metavar='FILE',
+                        help="perturbation set that --world draws from: 'default' or a file")
+    parser.add_argument('--world', type=int, default=None, metavar='SEED',
+                        help='simulate the world this seed draws from the perturbation set '
+                             '(masses, friction, servos, sensor noise and dropouts, actuation '
+                             'delay, start pose, corridor width); default: the nominal world')
+    parser.add_argument('--latency-ms', type=float, default=0.0, metavar='MS',
+                        help='publish each state and scan this long after it happens, as a '
+                             'bus or a driver would (default 0)')
+    parser.add_argument('--drop-rate', type=float, default=0.0, metavar='P',
+                        help='lose each published state or scan with this probability '
+                             '(seeded; default 0)')
     parser.add_argument('--mode', choices=MODES, default='realtime',
                         help='realtime: 25 Hz on the wall clock (default); lockstep: one '
                              'period per command received')
@@ -106,6 +122,18 @@ class SimNode(Node):
                              f'{robot.length_m * 100.0:g}], got {range_cm}')
         config = with_engine(replace(base, scene=str(scene_name),
                                      periods=round(duration_s / base.period_s)), engine)
+        if options.world is not None:
+            perturbations = load_perturbation_set(options.perturb_set)
+            config = replace(config, world=perturbations.draw(options.world, robot))
+        if not 0.0 <= options.latency_ms <= 1000.0:
+            raise UsageError(f'--latency-ms: expected 0 to 1000, got {options.latency_ms}')
+        if not 0.0 <= options.drop_rate < 1.0:
+            raise UsageError(f'--drop-rate: expected a probability below 1, got '
+                             f'{options.drop_rate}')
+        self._latency_s = options.latency_ms / 1000.0
+        self._drop_rate = float(options.drop_rate)
+        self._drop_rng = np.random.default_rng([config.world.noise_seed, 0xD809])
+        self._delayed: list[tuple[float, Any, Any]] = []
         self.config = config
         self.lockstep = mode == 'lockstep'
         self.summary_path = Path(options.summary) if options.summary else None
@@ -132,6 +160,8 @@ class SimNode(Node):
             self.create_timer(RESEND_S / 2, self._resend)
         else:
             self.create_timer(config.period_s, self._tick)
+        if self._latency_s > 0.0:
+            self.create_timer(LATENCY_TICK_S, self._release)
         self.get_logger().info(
             f'{mode} trial of {duration_s:g} s in scene {scene.name!r}; LRF orientation '
             f'{orientation_deg:g} deg, range {range_cm:g} cm')
@@ -142,12 +172,26 @@ class SimNode(Node):
         world = self.world
         now_ns = world.time_ns
         # What the controller needs goes first; /clock last, while the controller computes.
-        self._state_pub.publish(messages.joint_state_msg(world.state, now_ns))
-        self._lrf_pub.publish(messages.laser_scan_msg(
-            world.readings(), now_ns, range_m=world.mounting.range_m,
-            period_s=self.config.period_s))
+        for publisher, message in (
+                (self._state_pub, messages.joint_state_msg(world.state, now_ns)),
+                (self._lrf_pub, messages.laser_scan_msg(
+                    world.readings(), now_ns, range_m=world.mounting.range_m,
+                    period_s=self.config.period_s))):
+            if self._drop_rate and self._drop_rng.random() < self._drop_rate:
+                continue  # lost on the way
+            if self._latency_s > 0.0:
+                self._delayed.append((time.monotonic() + self._latency_s, publisher, message))
+            else:
+                publisher.publish(message)
         self._clock_pub.publish(messages.clock_msg(now_ns))
         self._last_publish = time.monotonic()
+
+    def _release(self) -> None:
+        """Publish the delayed messages whose time has come."""
+        now = time.monotonic()
+        while self._delayed and self._delayed[0][0] <= now:
+            _, publisher, message = self._delayed.pop(0)
+            publisher.publish(message)
 
     def _on_matched(self, info: QoSPublisherMatchedInfo) -> None:
         # A controller that just appeared missed the state it must answer: send it again.
