@@ -40,3 +40,17 @@ def test_transfer_options_are_checked(tmp_path: Path) -> None:
     assert result.returncode == 2 and '--worlds' in result.stderr
     result = _analyze('--transfer', str(tmp_path / 'missing.json'))
     assert result.returncode == 2 and 'missing.json' in result.stderr
+
+
+def test_the_transfer_report_can_add_a_real_time_ros_row(tmp_path: Path) -> None:
+    out = tmp_path / 'ros'
+    result = _analyze('--transfer', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                      '--duration', '3', '--worlds', '1', '--workers', '2', '--ros',
+                      '--out', str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / 'transfer.json').read_text())
+    for engine in ('pybullet', 'mujoco'):
+        live = summary['engines'][engine]['ros_realtime']
+        # An open-loop gait through the live loop: within 20 % of the offline trial.
+        assert live['world'] == 0 and abs(live['fitness'] / live['offline_fitness'] - 1) < 0.2
+    assert sum(row['row'].startswith('ROS real time') for row in summary['rows']) == 2

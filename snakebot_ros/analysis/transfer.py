@@ -3,9 +3,11 @@ to a real body?
 
 Rows, for each engine: the nominal world; N perturbed worlds of a perturbation set (median,
 10th percentile, share reaching 150); the nominal world with the ``lrf`` terminal held at 0 (how
-much the gait relies on its sensors). Each row gets a one-line verdict, the whole a verdict on
-*robust success* (SPEC 8: median over at least 8 worlds of the default set >= 150, and >= 150
-on the other engine), a strip plot of the distributions, ``transfer.json`` and ``transfer.md``.
+much the gait relies on its sensors); optionally the first perturbed world through the ROS nodes
+in real time with latency and lost messages. Each row gets a one-line verdict, the whole a
+verdict on *robust success* (SPEC 8: median over at least 8 worlds of the default set >= 150,
+and >= 150 on the other engine), a strip plot of the distributions, ``transfer.json`` and
+``transfer.md``.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from snakebot_ros.analysis.ros_trial import RosConditions, realtime_trial
 from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.files import write_json, write_text
@@ -24,6 +27,8 @@ from snakebot_ros.sim.fitness import REACHED_FITNESS
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, robust_score
 from snakebot_ros.sim.trial import run_trial
 
+DEFAULT_ROS = RosConditions()
+"""The live loop's default latency and losses."""
 KEEP_SHARE = 0.8
 """A perturbed median keeping this share of the nominal fitness counts as transferring."""
 
@@ -44,10 +49,22 @@ def _verdict_ablated(nominal: float, ablated: float) -> str:
     return f'open loop in effect: blind, it changes by {-cost:+.1f} points'
 
 
+def _verdict_ros(offline: float, live: float) -> str:
+    if offline < 10.0:
+        return f'{live:.1f} through ROS against {offline:.1f} offline in the same world'
+    share = live / offline
+    word = 'survives the live loop' if abs(share - 1.0) <= 0.2 else 'changed by the live loop'
+    return f'{word}: {100 * share:.0f} % of the offline trial in the same world'
+
+
 def transfer_report(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
-                    *, worlds: int, seed: int, executor: Executor,
-                    out: Path) -> dict[str, Any]:
-    """Score ``genome`` as described above, on both engines; write the report into ``out``."""
+                    *, worlds: int, seed: int, executor: Executor, out: Path,
+                    ros_genome_path: Path | None = None,
+                    ros: RosConditions = DEFAULT_ROS) -> dict[str, Any]:
+    """Score ``genome`` as described above, on both engines; write the report into ``out``.
+    With ``ros_genome_path`` (the genome's file), also through ``sim_node`` + ``controller``
+    in real time, in the first perturbed world with ``ros``'s latency and losses, against the
+    offline trial in that world (which lockstep reproduces exactly)."""
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     scores: dict[str, Any] = {}
@@ -58,6 +75,18 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
         score = robust_score(genome, trial, perturbations, world_seeds(seed, worlds), executor)
         ablated = run_trial(genome, trial, ablate_lrf=True, full_trace=False).fitness
         scores[engine] = {'nominal': nominal, 'perturbed': score.to_dict(), 'ablated': ablated}
+        if ros_genome_path is not None:
+            seed0 = world_seeds(seed, 1)[0]
+            offline = score.fitness[0]
+            live = realtime_trial(ros_genome_path, engine=engine, scene=config.scene,
+                                  duration_s=config.duration_s, world_seed=seed0,
+                                  perturbation_set=(perturbations.source if Path(
+                                      perturbations.source).is_file() else perturbations.name),
+                                  conditions=ros)
+            scores[engine]['ros_realtime'] = {'world': seed0, 'fitness': live['fitness'],
+                                              'offline_fitness': offline,
+                                              'latency_ms': ros.latency_ms,
+                                              'drop_rate': ros.drop_rate}
         rows += [
             {'engine': engine, 'row': 'nominal', 'fitness': [nominal],
              'verdict': 'reaches the end' if nominal >= REACHED_FITNESS else
@@ -69,6 +98,14 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
             {'engine': engine, 'row': 'lrf held at 0', 'fitness': [ablated],
              'verdict': _verdict_ablated(nominal, ablated)},
         ]
+        if ros_genome_path is not None:
+            live_fitness = float(scores[engine]['ros_realtime']['fitness'])
+            offline = float(scores[engine]['ros_realtime']['offline_fitness'])
+            rows.append({'engine': engine,
+                         'row': f'ROS real time ({ros.latency_ms:g} ms, '
+                                f'{100 * ros.drop_rate:g} % lost)',
+                         'fitness': [live_fitness],
+                         'verdict': _verdict_ros(offline, live_fitness)})
     evolved = str((genome.provenance or {}).get('engine', config.physics.engine))
     other = next(e for e in ENGINES if e != evolved)
     median = scores[evolved]['perturbed']['median']

@@ -51,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=0, help='seed of the --transfer worlds')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trials of --transfer (default: the number of CPUs)')
+    parser.add_argument('--ros', action='store_true',
+                        help='--transfer: also run the first perturbed world through sim_node '
+                             '+ controller in real time (20 ms latency, 2 %% lost; takes the '
+                             "trial's length in wall time per engine)")
     parser.add_argument('--no-render', action='store_true',
                         help='skip the rendered snapshots and the GIF')
     parser.add_argument('--no-ablation', action='store_true',
@@ -104,7 +108,8 @@ def _transfer(args: argparse.Namespace) -> int:
     out = Path(args.out or f'transfer_{Path(args.transfer).stem}')
     with ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
         summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
-                                  seed=args.seed, executor=executor, out=out)
+                                  seed=args.seed, executor=executor, out=out,
+                                  ros_genome_path=Path(args.transfer) if args.ros else None)
     for row in summary['rows']:
         values = row['fitness']
         print(f'{row["engine"]:<9} {row["row"]:<34} {row.get("median", values[0]):8.2f}  '

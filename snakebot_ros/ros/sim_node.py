@@ -78,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--drop-rate', type=float, default=0.0, metavar='P',
                         help='lose each published state or scan with this probability '
                              '(seeded; default 0)')
+    parser.add_argument('--start-on-command', action='store_true',
+                        help='real time: hold the start pose (publishing it) until the first '
+                             'command comes, then start the trial: a run that does not lose '
+                             'its first periods to the controller starting up')
     parser.add_argument('--mode', choices=MODES, default='realtime',
                         help='realtime: 25 Hz on the wall clock (default); lockstep: one '
                              'period per command received')
@@ -130,6 +134,7 @@ class SimNode(Node):
         if not 0.0 <= options.drop_rate < 1.0:
             raise UsageError(f'--drop-rate: expected a probability below 1, got '
                              f'{options.drop_rate}')
+        self._start_on_command = bool(options.start_on_command)
         self._latency_s = options.latency_ms / 1000.0
         self._drop_rate = float(options.drop_rate)
         self._drop_rng = np.random.default_rng([config.world.noise_seed, 0xD809])
@@ -215,8 +220,12 @@ class SimNode(Node):
             self._advance()
 
     def _tick(self) -> None:
-        if not self.world.done:
-            self._advance()
+        if self.world.done:
+            return
+        if self._start_on_command and self._command is None:
+            self._publish_state()  # the start pose, until the controller answers
+            return
+        self._advance()
 
     def _advance(self) -> None:
         if self._first_step_s is None:
