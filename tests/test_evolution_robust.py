@@ -48,3 +48,13 @@ def test_robust_fitness_is_the_mean_over_the_generations_worlds(tmp_path: Path) 
     assert genome.fitness == float(np.mean(scores))
     # Fresh worlds each generation: generation 1 and 2 draw different worlds.
     assert generation_world_seeds(CONFIG.seed, 1, 2) != generation_world_seeds(CONFIG.seed, 2, 2)
+
+
+def test_a_fixed_set_of_worlds_keeps_the_elite_s_score(tmp_path: Path) -> None:
+    fixed = dataclasses.replace(CONFIG, robust_fresh=False)
+    with ProcessExecutor(2) as executor:
+        state = run_evolution(fixed, 0, tmp_path, executor)
+    best = [row.best for row in state.rows]
+    assert best == sorted(best)  # the same worlds every generation: the elite keeps its score
+    # Bred generations simulate only genomes not yet scored in those worlds.
+    assert all(row.evaluations <= fixed.population - fixed.elite for row in state.rows[1:])

@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='robust mode: score every genome in K perturbed worlds, fresh '
                              'each generation, fitness their mean (default 0: one nominal '
                              "trial, the paper's)")
+    parser.add_argument('--robust-fixed', action='store_true',
+                        help="--robust with one fixed set of K worlds for the whole run "
+                             "(generation 0's) instead of fresh worlds every generation")
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
     parser.add_argument('--scene', default=None,
@@ -104,7 +107,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                'trial_periods': args.trial_periods, 'engine': args.engine,
                'robust_worlds': args.robust, 'perturbation_set': args.perturb_set,
                'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
-               'start_from': args.resume_from}
+               'start_from': args.resume_from,
+               'robust_fresh': False if args.robust_fixed else None}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:

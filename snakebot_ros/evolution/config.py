@@ -84,6 +84,9 @@ class EvolutionConfig:
     set, fresh worlds each generation (so the elite is re-scored, and a lucky trajectory in
     one exact world does not survive), its fitness the mean over them. 0: one trial in the
     nominal world, the paper's."""
+    robust_fresh: bool = True
+    """Robust mode draws fresh worlds every generation (True) or keeps generation 0's worlds for
+    the whole run (False: a fixed set, elites not re-scored)."""
     perturbation_set: str = 'default'
     """Perturbation set of robust mode: ``default`` (shipped) or a JSON file."""
     start_from: str = ''
@@ -179,7 +182,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             population: int | None = None, generations: int | None = None,
             trial_periods: int | None = None, engine: str | None = None,
             robust_worlds: int | None = None,
-            perturbation_set: str | None = None, scene: str | None = None,
+            perturbation_set: str | None = None, robust_fresh: bool | None = None,
+            scene: str | None = None,
             limp: tuple[int, ...] | None = None, stuck: tuple[int, ...] | None = None,
             start_from: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
@@ -190,7 +194,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
     changes: dict[str, Any] = {name: value for name, value in (
         ('runs', runs), ('seed', seed), ('population', population),
         ('generations', generations), ('robust_worlds', robust_worlds),
-        ('perturbation_set', perturbation_set), ('start_from', start_from))
+        ('perturbation_set', perturbation_set), ('start_from', start_from),
+        ('robust_fresh', robust_fresh))
         if value is not None}
     trial = config.trial
     if trial_periods is not None:

@@ -53,7 +53,7 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
-                'start_from')
+                'start_from', 'robust_fresh')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -225,7 +225,7 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     for index, key in enumerate(keys):
         if key not in known and key not in dispatch:
             dispatch[key] = index
-    if config.robust_worlds:
+    if config.robust_worlds and config.robust_fresh:
         # Fresh worlds every generation: nothing is known from the last one, elites included.
         known = {}
         dispatch = {}
@@ -303,7 +303,8 @@ def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: i
     """Each genome's mean fitness over the generation's perturbed worlds, as one outcome."""
     perturbations = load_perturbation_set(config.perturbation_set)
     worlds = perturbed_trials(config.trial, perturbations,
-                              generation_world_seeds(seed, generation, config.robust_worlds))
+                              generation_world_seeds(seed, generation if config.robust_fresh
+                                                     else 0, config.robust_worlds))
     k = len(worlds)
     flat = executor.map([genome for genome in genomes for _ in range(k)], worlds * len(genomes),
                         on_done=lambda _, outcome: progress.trial_done(outcome))
@@ -410,7 +411,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored.setdefault('robust_worlds', 0)
         stored.setdefault('perturbation_set', 'default')
         for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
-                              ('start_from', '')):
+                              ('start_from', ''), ('robust_fresh', True)):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -440,7 +441,8 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'trial_periods': config.trial.periods, 'engine': config.trial.physics.engine,
             'robust_worlds': config.robust_worlds, 'perturbation_set': config.perturbation_set,
             'scene': config.trial.scene, 'limp': list(config.trial.world.limp_actuators),
-            'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from}
+            'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from,
+            'robust_fresh': config.robust_fresh}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
