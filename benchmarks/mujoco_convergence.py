@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_convergence import STRONG, reference_genomes  # noqa: E402
+from physics_convergence import STRONG, plot_convergence, reference_genomes  # noqa: E402
 
 from snakebot_ros.config import MujocoSettings, PhysicsConfig, TrialConfig  # noqa: E402
 from snakebot_ros.sim.trial import run_trial  # noqa: E402
@@ -117,28 +117,12 @@ def main() -> None:
     text = '\n'.join(lines)
     print(text)
     (out / 'summary.txt').write_text(text + '\n', encoding='utf-8')
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    floor = summary[1][1]
-    for ax in (ax1, ax2):
-        ax.axhline(floor, color='grey', ls='--', label='chaos floor (mass x (1+1e-9))')
-    for integrator, marker in (('implicitfast', 'o'), ('euler', 's')):
-        pts = [(s[1], e, t) for s, e, t in summary[2:] if s[0] == integrator and s[2] == 20]
-        ax1.plot([p[0] for p in pts], [p[1] for p in pts], marker=marker, label=integrator)
-        ax2.plot([p[2] for p in pts], [p[1] for p in pts], marker=marker, label=integrator)
-    ax1.set_xscale('log')
-    ax1.set_xlabel('physics step (ms)')
-    ax2.set_xlabel('wall time per 20 s trial (s)')
-    for ax in (ax1, ax2):
-        ax.set_ylabel('mean |fitness - reference|')
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle('MuJoCo: fitness error against a 0.5 ms implicitfast reference '
-                 f'({len(reference_genomes())} gaits x 2 scenes)')
-    fig.tight_layout()
-    fig.savefig(out / 'convergence.png', dpi=110)
+    series = {integrator: [(st[1], e, t) for st, e, t in summary[2:]
+                           if st[0] == integrator and st[2] == 20]
+              for integrator in ('implicitfast', 'euler')}
+    plot_convergence(series, summary[1][1], 'MuJoCo: fitness error against a 0.5 ms '
+                     f'implicitfast reference ({len(reference_genomes())} gaits x 2 scenes)',
+                     out / 'convergence.png')
     print(f'wrote {out}/convergence.csv, summary.txt and convergence.png')
 
 

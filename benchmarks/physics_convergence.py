@@ -65,6 +65,31 @@ def reference_genomes() -> dict[str, Genome]:
     return out
 
 
+def plot_convergence(series: dict[str, list[tuple[float, float, float]]], floor: float,
+                     title: str, path: Path) -> None:
+    """Mean fitness error against the step and against the cost of a trial, one line per
+    series of (step in ms, mean error, seconds per trial), with the chaos floor."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for ax in (ax1, ax2):
+        ax.axhline(floor, color='grey', ls='--', label='chaos floor (mass x (1+1e-9))')
+    for (name, points), marker in zip(series.items(), 'os^v', strict=False):
+        ax1.plot([p[0] for p in points], [p[1] for p in points], marker=marker, label=name)
+        ax2.plot([p[2] for p in points], [p[1] for p in points], marker=marker, label=name)
+    ax1.set_xscale('log')
+    ax1.set_xlabel('physics step (ms)')
+    ax2.set_xlabel('wall time per 20 s trial (s)')
+    for ax in (ax1, ax2):
+        ax.set_ylabel('mean |fitness - reference|')
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def one(job: tuple[str, str, tuple[str, int, int]]) -> dict[str, object]:
     """Score one gait in one scene with one setting."""
     gait, scene, (solver, substeps, iterations) = job
@@ -134,29 +159,12 @@ def main() -> None:
         summary.append((label, 40 / setting[1], float(np.mean(errs)), max(errs), secs, speed))
         print(f'{label:<18}{40 / setting[1]:>7.2f}{np.mean(errs):>12.2f}{max(errs):>11.2f}'
               f'{bias:>8.2f}{strong_err:>10.2f}{secs:>9.2f}{speed:>11.0f}')
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    floor = summary[1][2]
-    for ax in (ax1, ax2):
-        ax.axhline(floor, color='grey', ls='--', label='chaos floor (mass x (1+1e-9))')
-    for solver, marker in (('dantzig', 'o'), ('pgs', 's')):
-        pts = [s for s, st in zip(summary, [REFERENCE, CHAOS, *SETTINGS], strict=True)
-               if st[0] == solver and st[2] == 50 and st != REFERENCE]
-        ax1.plot([p[1] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
-        ax2.plot([p[4] for p in pts], [p[2] for p in pts], marker=marker, label=solver)
-    ax1.set_xscale('log')
-    ax1.set_xlabel('physics step (ms)')
-    ax2.set_xlabel('wall time per 20 s trial (s)')
-    for ax in (ax1, ax2):
-        ax.set_ylabel('mean |fitness - reference|')
-        ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle('Fitness error against a 0.5 ms Dantzig reference '
-                 f'({len(GAITS) + 1} gaits x 2 scenes)')
-    fig.tight_layout()
-    fig.savefig(out / 'convergence.png', dpi=110)
+    series = {solver: [(p[1], p[2], p[4]) for p, st in
+                       zip(summary, [REFERENCE, CHAOS, *SETTINGS], strict=True)
+                       if st[0] == solver and st[2] == 50 and st != REFERENCE]
+              for solver in ('dantzig', 'pgs')}
+    plot_convergence(series, summary[1][2], 'Fitness error against a 0.5 ms Dantzig reference '
+                     f'({len(GAITS) + 1} gaits x 2 scenes)', out / 'convergence.png')
     print(f'strong gaits (reference fitness >= {STRONG:.0f}): '
           + ', '.join(f'{g} {sc}' for g, sc in sorted(strong)))
     print(f'wrote {out / "convergence.csv"} and {out / "convergence.png"}')
