@@ -5,6 +5,7 @@ For a run directory (``results/evolution/paper/run_00``), from its ``generations
 
 - how many bred offspring per generation were new genomes (needed a trial), the rest copies of
   genomes already scored: a measure of how fast the search stops exploring;
+- which operators made each new best (crossover or copy of which component, mutation, jitter);
 - the best genome's tree sizes per generation, and the final population's distinct genomes,
   tree sizes and numeric constants (range, share outside the initial [0, 2]);
 - how often the best genome's commands ask a servo for more than its top speed (the waves it
@@ -54,11 +55,21 @@ def main() -> int:
     new_share = [int(r['evaluations']) / (population if int(r['generation']) == 0 else
                                           population - elite) for r in rows]
     sizes = []
+    improvements = []
+    previous = -math.inf
     for r in rows:
         path = run_dir / f'best_gen_{int(r["generation"]):03d}.json'
         if path.is_file():
             g = load_genome(path)
             sizes.append((len(g.horizontal), len(g.vertical)))
+            if float(r['best']) > previous:
+                # Which operators made the new best (recorded from this version on).
+                improvements.append({'generation': int(r['generation']),
+                                     'best': float(r['best']),
+                                     'operators': (g.provenance or {}).get(
+                                         'operators', 'initial population'
+                                         if int(r['generation']) == 0 else 'not recorded')})
+        previous = max(previous, float(r['best']))
     final: dict[str, object] = {}
     checkpoint = run_dir / 'checkpoint.json'
     if checkpoint.is_file():
@@ -87,6 +98,7 @@ def main() -> int:
         'blind_fitness': blind.fitness,
         'new_offspring_share': new_share,
         'best_tree_sizes': sizes,
+        'improvements': improvements,
         'final_population': final,
         'command_speed_over_limit_share': saturated,
         'command_speed_p95_deg_s': float(np.degrees(np.percentile(asked, 95))),

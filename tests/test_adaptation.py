@@ -71,6 +71,7 @@ def test_a_run_can_be_diagnosed(source: Path, tmp_path: Path) -> None:
     assert 0.0 <= report['command_speed_over_limit_share'] <= 1.0
     assert report['final_population']['population'] == 8
     assert (tmp_path / 'diagnostics.png').is_file()
+    assert report['improvements'][0]['operators'] == 'initial population'
     bad = subprocess.run([sys.executable, str(REPO / 'scripts' / 'diagnose_run.py'),
                           str(tmp_path / 'nothing')], capture_output=True, text=True, cwd=REPO)
     assert bad.returncode == 2 and 'not a run directory' in bad.stderr

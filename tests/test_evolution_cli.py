@@ -78,8 +78,12 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         assert (config['run'], config['seed']) == (run, 5 + run)
         for generation in range(3):
             best = load_genome(directory / f'best_gen_{generation:03d}.json')
-            assert best.provenance == {'run': run, 'generation': generation, 'seed': 5 + run,
-                                    'engine': 'mujoco'}
+            assert best.provenance is not None
+            recorded = {key: value for key, value in best.provenance.items()
+                        if key != 'operators'}  # what made it, for bred genomes
+            assert recorded == {'run': run, 'generation': generation, 'seed': 5 + run,
+                                'engine': 'mujoco'}
+            assert generation > 0 or 'operators' not in best.provenance
             assert best.fitness == pytest.approx(float(rows[1 + generation][1]), abs=1e-6)
         best = load_genome(directory / 'best.json')
         assert best.provenance is not None and best.provenance['seed'] == 5 + run

@@ -269,3 +269,15 @@ def test_the_improved_preset_breeds_no_duplicates() -> None:
     copies = breed(population, [float(i % 3) for i in range(30)], np.random.default_rng(0),
                    paper)
     assert len({genome_key(g) for g in copies}) < 30  # Table 1 breeds copies
+
+
+def test_every_offspring_records_the_operators_that_made_it() -> None:
+    parents = initial_population(rng(4), CONFIG)
+    children = breed(parents, [float(i) for i in range(len(parents))], rng(5), CONFIG)
+    bred = children[CONFIG.elite:]
+    made = [child.provenance['operators'] for child in bred if child.provenance]
+    assert len(made) == len(bred)
+    assert all(m.startswith(('crossover(', 'copy')) for m in made)
+    assert any(m.startswith('crossover(') for m in made) and any(m == 'copy' for m in made)
+    # The record is not part of a genome's identity.
+    assert genome_key(dataclasses.replace(bred[0], provenance=None)) == genome_key(bred[0])

@@ -222,21 +222,33 @@ def jitter_constants(genome: Genome, rng: np.random.Generator) -> Genome:
                       nudged)
 
 
+def _changed(before: Genome, after: Genome) -> str:
+    """Which components an operator changed, for the offspring's record."""
+    parts = [name for name in COMPONENTS if getattr(before, name) != getattr(after, name)]
+    return ','.join(parts) or 'nothing'
+
+
 def _offspring(population: Sequence[Genome], fitness: Sequence[float],
                rng: np.random.Generator, config: EvolutionConfig) -> Genome:
     ops = config.operators
+    made: list[str] = []
     if rng.random() < ops.crossover_fraction:
         first = population[tournament(rng, fitness, ops.tournament_size)]
         second = population[tournament(rng, fitness, ops.tournament_size)]
         child = crossover(first, second, rng, ops)
+        made.append(f'crossover({_changed(first, child)})')
     else:
         winner = population[tournament(rng, fitness, ops.tournament_size)]
         child = dataclasses.replace(winner, fitness=None, provenance=None)
+        made.append('copy')
     if rng.random() < ops.mutation_rate:
-        child = mutate(child, rng, ops, config.max_range_cm)
+        before, child = child, mutate(child, rng, ops, config.max_range_cm)
+        made.append(f'mutation({_changed(before, child)})')
     if ops.constant_jitter and rng.random() < ops.constant_jitter:
-        child = jitter_constants(child, rng)
-    return child
+        before, child = child, jitter_constants(child, rng)
+        made.append(f'jitter({_changed(before, child)})')
+    # What made the offspring: not part of its identity (nor of any trial), kept for analysis.
+    return dataclasses.replace(child, provenance={'operators': ' + '.join(made)})
 
 
 def breed(population: Sequence[Genome], fitness: Sequence[float], rng: np.random.Generator,

@@ -178,8 +178,10 @@ def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunSt
 
 def _with_provenance(genome: Genome, run: int, generation: int, seed: int,
                      engine: str) -> Genome:
-    return dataclasses.replace(genome, provenance={'run': run, 'generation': generation,
-                                                   'seed': seed, 'engine': engine})
+    made = (genome.provenance or {}).get('operators')
+    return dataclasses.replace(genome, provenance={
+        'run': run, 'generation': generation, 'seed': seed, 'engine': engine,
+        **({'operators': made} if made else {})})
 
 
 def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) -> None:
