@@ -16,7 +16,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
-# The main job: a short evolution (the quick preset, about 5 minutes on 2 cores) in a new
+# The main job: a short evolution (the quick preset, about a minute on 2 cores) in a new
 # folder under out/, then its analysis (figures and a report) inside that folder; analyze
 # prints the report's path last.
 run: $(STAMP)

@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         'in the corridor (genetic algorithm + strongly typed GP with an ADF).')
     parser.add_argument('--preset', default=None, metavar='NAME',
                         help=f'starting configuration: {", ".join(PRESETS)} (default quick: '
-                             'about 5 minutes on 2 cores; paper: Table 1, 20 runs; improved: '
+                             'about a minute on 2 cores; paper: Table 1, 20 runs; improved: '
                              'the same budget with a better search, see README)')
     parser.add_argument('--runs', type=int, help='independent runs (seeds SEED, SEED+1, ...)')
     parser.add_argument('--seed', type=int, help='seed of the first run (default 0)')

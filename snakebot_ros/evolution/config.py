@@ -1,7 +1,7 @@
 """Frozen configuration of an evolutionary experiment (SPEC section 6, the paper's Table 1).
 
 ``EvolutionConfig()`` is the paper's setting; ``PRESETS`` names it ``paper`` next to ``quick``, a
-small experiment that shows evolution at work in about five minutes on two cores. Everything
+small experiment that shows evolution at work in about a minute on two cores. Everything
 that changes a run's result lives here, so that a run is a pure function of this configuration
 and its seed; the number of workers and the executor are deliberately not part of it.
 """
@@ -164,8 +164,8 @@ PAPER = EvolutionConfig()
 """Table 1: population 200, at most 40 generations, 16 without improvement, 20 runs."""
 QUICK = EvolutionConfig(population=40, generations=20, runs=1)
 """A demonstration: one run of 40 individuals over at most 20 generations of full 20 s trials,
-at most 724 trials, of which about two thirds get simulated (known genomes are not): about
-five minutes at the 1.5 trials/s of two idle cores. Too small to clear the corridor reliably;
+at most 724 trials, of which about two thirds get simulated (known genomes are not): 45 s on
+two busy cores with MuJoCo (about five minutes with PyBullet). Too small to clear the corridor;
 the Table 1 operators are unchanged."""
 IMPROVED = EvolutionConfig(
     robust_worlds=2,
