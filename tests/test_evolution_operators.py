@@ -281,3 +281,15 @@ def test_every_offspring_records_the_operators_that_made_it() -> None:
     assert any(m.startswith('crossover(') for m in made) and any(m == 'copy' for m in made)
     # The record is not part of a genome's identity.
     assert genome_key(dataclasses.replace(bred[0], provenance=None)) == genome_key(bred[0])
+
+
+def test_wave_seeds_replace_the_tail_of_generation_0_and_nothing_else() -> None:
+    plain = initial_population(rng(8), CONFIG)
+    seeded_config = dataclasses.replace(CONFIG, operators=dataclasses.replace(
+        CONFIG.operators, wave_seeds=0.25))
+    seeded = initial_population(rng(8), seeded_config)
+    assert seeded[:30] == plain[:30]  # the random trees are drawn exactly as without seeds
+    for genome in seeded[30:]:
+        assert uses(genome.horizontal, 'segment_id') and uses(genome.vertical, 'time')
+        assert genome.horizontal[2] == 'cos' and genome.vertical[2] == 'sin'
+        assert genome.horizontal[3:] == genome.vertical[3:]  # one wave, two actuators

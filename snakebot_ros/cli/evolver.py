@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--robust-fixed', action='store_true',
                         help="--robust with one fixed set of K worlds for the whole run "
                              "(generation 0's) instead of fresh worlds every generation")
+    parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
+                        help='share of generation 0 drawn as travelling waves (the sidewinding '
+                             'family) instead of random trees (default 0, as in Table 1)')
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
     parser.add_argument('--scene', default=None,
@@ -108,7 +111,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                'robust_worlds': args.robust, 'perturbation_set': args.perturb_set,
                'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
                'start_from': args.resume_from,
-               'robust_fresh': False if args.robust_fixed else None}
+               'robust_fresh': False if args.robust_fixed else None,
+               'wave_seeds': args.wave_seeds}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:

@@ -53,6 +53,10 @@ class OperatorConfig:
     """Probability that an offspring's numeric constants (of one component drawn uniformly
     among its two trees) are each nudged by a Gaussian of 10 % of their size plus 0.05: fine
     tuning of amplitudes and frequencies, which subtree mutation cannot do. 0 in Table 1."""
+    wave_seeds: float = 0.0
+    """Share of generation 0 drawn as travelling waves (``operators.wave_genome``: the
+    sidewinding family with random numbers) instead of random trees: domain knowledge the
+    paper's evolution had to find alone. 0 in Table 1."""
     reject_duplicates: bool = False
     """Breed again (up to 20 times) an offspring identical to a genome of the parents or of
     the offspring so far: a converged population otherwise spends its trials on copies."""
@@ -185,7 +189,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             perturbation_set: str | None = None, robust_fresh: bool | None = None,
             scene: str | None = None,
             limp: tuple[int, ...] | None = None, stuck: tuple[int, ...] | None = None,
-            start_from: str | None = None) -> EvolutionConfig:
+            start_from: str | None = None,
+            wave_seeds: float | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -197,6 +202,10 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         ('perturbation_set', perturbation_set), ('start_from', start_from),
         ('robust_fresh', robust_fresh))
         if value is not None}
+    if wave_seeds is not None:
+        if not 0.0 <= wave_seeds <= 1.0:
+            raise ConfigError(f'--wave-seeds: expected a share in [0, 1], got {wave_seeds}')
+        changes['operators'] = dataclasses.replace(config.operators, wave_seeds=wave_seeds)
     trial = config.trial
     if trial_periods is not None:
         trial = dataclasses.replace(trial, periods=trial_periods)

@@ -116,7 +116,22 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
                 break
         seen.add(genome_key(genome))
         population.append(genome)
+    # Drawn after the ramped trees, so that without wave seeds the draws are Table 1's.
+    seeds = int(round(ops.wave_seeds * config.population))
+    for index in range(config.population - seeds, config.population):
+        population[index] = wave_genome(rng, config.max_range_cm)
     return population
+
+
+def wave_genome(rng: np.random.Generator, max_range_cm: float) -> Genome:
+    """A travelling wave in both trees, the sidewinding family:
+    ``A cos(w t + k i)`` lifting and ``B sin(w t + k i)`` bending, with random amplitudes
+    (A of either sign, which sets the direction), frequency and phase per segment."""
+    a = float(rng.uniform(0.1, 0.9)) * (1.0 if rng.random() < 0.5 else -1.0)
+    b, w, k = (float(rng.uniform(lo, hi)) for lo, hi in ((0.1, 0.9), (1.0, 6.0), (0.2, 1.2)))
+    wave: Tree = ('+', '*', w, 'time', '*', k, 'segment_id')
+    return Genome(lrf=random_lrf(rng, max_range_cm), horizontal=('*', a, 'cos', *wave),
+                  vertical=('*', b, 'sin', *wave))
 
 
 def tournament(rng: np.random.Generator, fitness: Sequence[float], size: int = 2) -> int:
