@@ -83,6 +83,22 @@ def test_ray_in_local_mode_gives_the_same_run_as_the_process_pool(
         assert result_of(executor, tmp_path) == reference
 
 
+def test_ray_and_the_process_pool_give_the_same_mujoco_run(ray_session: object,
+                                                          tmp_path: Path) -> None:
+    from snakebot_ros.evolution.executors import RayExecutor
+    config = dataclasses.replace(CONFIG, trial=dataclasses.replace(
+        CONFIG.trial, physics=dataclasses.replace(CONFIG.trial.physics, engine='mujoco')))
+
+    def run(executor: Executor, directory: Path) -> object:
+        state = run_evolution(config, 0, directory, executor)
+        return [(genome_key(g), g.fitness) for g in state.population]
+
+    with ProcessExecutor(2) as processes:
+        expected = run(processes, tmp_path / 'processes')
+    with RayExecutor(2) as actors:
+        assert run(actors, tmp_path / 'ray') == expected
+
+
 # -- dying workers --------------------------------------------------------------------------
 def _marker(genome: Genome) -> Path:
     digest = hashlib.sha256(repr(genome_key(genome)).encode()).hexdigest()[:16]
