@@ -85,11 +85,18 @@ def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
                      'the probe to discover both nodes')
     probe.spin(0.5)
     first = json.loads(summary.read_text())
-    summary.unlink()
-    probe.clear()
-    _reset(graph)
-    probe.spin_until(summary.exists, 120, 'the end of the second trial')
-    probe.spin(0.3)  # the last messages in flight
+    # A probe that the graph lists may still miss a trial's first messages while its readers
+    # match the writers (seen on a loaded machine): a trial it did not hear whole is run again.
+    for _ in range(3):
+        summary.unlink()
+        probe.clear()
+        _reset(graph)
+        probe.spin_until(summary.exists, 120, 'the end of the trial after a reset')
+        probe.spin(0.3)  # the last messages in flight
+        heard = stamps(probe.since(JOINT_STATES_TOPIC, 0.0))
+        if (len(probe.since(COMMANDS_TOPIC, 0.0)) >= PERIODS
+                and {stamp // 40_000_000 for stamp in heard} >= set(range(PERIODS))):
+            break
     second = json.loads(summary.read_text())
     assert sim.alive() and controller.alive(), sim.log() + controller.log()
     assert 'a new trial' in controller.log()
