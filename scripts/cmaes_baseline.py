@@ -124,7 +124,7 @@ HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
                        '(cos (+ (+ (* {omega} time) (* {k} segment_id)) {phi}))) {offset_h})')
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
-RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0')
+RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0', 'max_rate_deg_s')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -151,15 +151,16 @@ def coefficients(params: dict[str, float]) -> dict[str, float]:
     return values
 
 
-def gait_genome(x: Sequence[float], **metadata: Any) -> Genome:
-    """The genome of a point of the unit box (``metadata``: fitness, provenance)."""
+def gait_genome(x: Sequence[float], max_rate_deg_s: float = 0.0, **metadata: Any) -> Genome:
+    """The genome of a point of the unit box, its commands rate-limited to ``max_rate_deg_s``
+    (0: no limit; ``metadata``: fitness, provenance)."""
     values = {name: repr(float(value)) for name, value in coefficients(physical(x)).items()}
     return Genome(lrf=LRF,
                   horizontal=parse(HORIZONTAL_TEMPLATE.format(**values), field='horizontal',
                                    allow_adf=False),
                   vertical=parse(VERTICAL_TEMPLATE.format(**values), field='vertical',
                                  allow_adf=True),
-                  **metadata)
+                  max_rate_deg_s=max_rate_deg_s or None, **metadata)
 
 
 # -- options -------------------------------------------------------------------------------------
@@ -180,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f'initial step size in the unit box (default {SIGMA0})')
     parser.add_argument('--duration', type=float, metavar='SECONDS',
                         help='trial length (default 20)')
+    parser.add_argument('--max-rate', type=float, metavar='DEG_S',
+                        help='rate-limit the gait\'s commands to DEG_S deg/s (default 0: none)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -197,6 +200,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'popsize': args.popsize if args.popsize is not None else DEFAULT_POPSIZE,
         'duration_s': float(args.duration) if args.duration is not None else 20.0,
         'sigma0': float(args.sigma0) if args.sigma0 is not None else SIGMA0,
+        'max_rate_deg_s': float(args.max_rate) if args.max_rate is not None else 0.0,
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -207,6 +211,9 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f'--duration {options["duration_s"]}: expected 0 < seconds <= 3600')
     if not 0 < options['sigma0'] <= 1:
         raise UsageError(f'--sigma0 {options["sigma0"]}: expected 0 < sigma0 <= 1')
+    if options['max_rate_deg_s'] != 0 and not 1 <= options['max_rate_deg_s'] <= 1000:
+        raise UsageError(f'--max-rate {options["max_rate_deg_s"]:g}: expected 0 (none) or 1 '
+                         'to 1000 deg/s')
     if any(seed < 0 or seed >= 4_000_000 for seed in seeds):
         raise UsageError('--seeds: seeds are integers from 0 to 3999999')
     if len(set(seeds)) != len(seeds):
@@ -254,13 +261,14 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
         record = json.loads(record_path.read_text(encoding='utf-8'))
         if record.get('format') != BASELINE_FORMAT:
             raise ValueError(f'not a {BASELINE_FORMAT} record')
-        stored = record['options']
+        stored = {'max_rate_deg_s': 0.0, **record['options']}  # older records: no limit
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
              'popsize': args.popsize,
              'duration_s': None if args.duration is None else float(args.duration),
-             'sigma0': None if args.sigma0 is None else float(args.sigma0)}
+             'sigma0': None if args.sigma0 is None else float(args.sigma0),
+             'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate)}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -410,7 +418,8 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
             fitness, blew_up, failed = list(old.fitness), list(old.blew_up), list(old.failed)
             fresh = x[done:]
         if fresh:
-            outcomes = executor.map([gait_genome(v) for v in fresh], trial)
+            outcomes = executor.map([gait_genome(v, options['max_rate_deg_s']) for v in fresh],
+                                    trial)
             fitness += [float(o.fitness) for o in outcomes]
             blew_up += [bool(o.blew_up) for o in outcomes]
             failed += [bool(o.failed) for o in outcomes]
@@ -455,7 +464,8 @@ def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
         'coefficients': {k: v for k, v in coefficients(params).items() if k.startswith('a_')},
         'unit_box': gen.x[index],
     }
-    return gait_genome(gen.x[index], fitness=value, provenance=provenance)
+    return gait_genome(gen.x[index], options['max_rate_deg_s'], fitness=value,
+                       provenance=provenance)
 
 
 def rescore(genome: Genome, state: RunState, options: dict[str, Any], directory: Path,

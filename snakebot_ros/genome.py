@@ -8,8 +8,10 @@ A genome file is data, read against the format ``snakebot-genome/1``:
      "vertical": "(* 0.9 (sin (+ (* 3.5 time) (* 0.5 segment_id))))",
      "fitness": 123.4, "provenance": {"run": 3, "generation": 17, "seed": 3}}
 
-``fitness`` and ``provenance`` are optional. Everything else is checked, and a refusal is a
-``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
+``fitness`` and ``provenance`` are optional. So is ``controller``, this package's extension:
+``{"max_rate_deg_s": 60.0}`` rate-limits the commands the controller sends, part of what the
+genome does and so kept with it (``sim.rate_limit``). Everything else is checked, and a refusal
+is a ``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
 """
 from __future__ import annotations
 
@@ -43,7 +45,9 @@ THRESHOLD_LIMITS_DEG = (-55.0, 55.0)
 
 _LRF_FIELDS = ('orientation_deg', 'range_cm', 'threshold_deg')
 _REQUIRED = ('format', 'lrf', 'horizontal', 'vertical')
-_OPTIONAL = ('fitness', 'provenance')
+_OPTIONAL = ('fitness', 'provenance', 'controller')
+MAX_RATE_LIMITS_DEG_S = (1.0, 1000.0)
+"""Inclusive range of a genome's command rate limit. Degrees per second."""
 # Provenance is free-form but must stay plain JSON; this bounds its nesting (and breaks cycles).
 _MAX_PROVENANCE_DEPTH = 32
 
@@ -86,6 +90,10 @@ class Genome:
     vertical: Tree
     fitness: float | None = None
     provenance: Mapping[str, Any] | None = field(default=None, hash=False)
+    max_rate_deg_s: float | None = None
+    """Fastest the controller's commands may move, per actuator: each period's command is
+    moved towards the expressions' value by at most this rate times the time since the last
+    one (``sim.rate_limit``). None: no limit, the paper's controller. Degrees per second."""
 
     @property
     def size(self) -> int:
@@ -104,6 +112,8 @@ class Genome:
             data['fitness'] = float(self.fitness)
         if self.provenance is not None:
             data['provenance'] = copy.deepcopy(dict(self.provenance))
+        if self.max_rate_deg_s is not None:
+            data['controller'] = {'max_rate_deg_s': float(self.max_rate_deg_s)}
         return data
 
 
@@ -237,7 +247,29 @@ def genome_from_dict(data: object, *, source: str = '<genome>',
                               source)
         provenance = _plain_json(provenance, 'provenance', source)
     return Genome(lrf=lrf, horizontal=horizontal, vertical=vertical, fitness=fitness,
-                  provenance=provenance)
+                  provenance=provenance, max_rate_deg_s=_controller(data.get('controller'),
+                                                                    source))
+
+
+def _controller(data: object, source: str) -> float | None:
+    """The command rate limit of the optional ``controller`` object; None when absent."""
+    if data is None:
+        return None
+    if not isinstance(data, Mapping):
+        raise GenomeError('controller', f'must be an object with max_rate_deg_s, got '
+                          f'{_type_name(data)}', source)
+    unknown = sorted(str(key) for key in data if key != 'max_rate_deg_s')
+    if unknown:
+        raise GenomeError(f'controller.{unknown[0]}', 'unknown field; allowed: max_rate_deg_s',
+                          source)
+    if 'max_rate_deg_s' not in data:
+        raise GenomeError('controller.max_rate_deg_s', 'missing', source)
+    rate = _number(data['max_rate_deg_s'], 'controller.max_rate_deg_s', source)
+    low, high = MAX_RATE_LIMITS_DEG_S
+    if not low <= rate <= high:
+        raise GenomeError('controller.max_rate_deg_s', f'{rate:g} deg/s is outside '
+                          f'[{low:g}, {high:g}]', source)
+    return rate
 
 
 def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:

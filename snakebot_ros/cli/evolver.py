@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
+    parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
+                        help='rate-limit every genome\'s commands to DEG_S deg/s (kept in the '
+                             'genome file; 0: no limit, as in Table 1)')
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
     parser.add_argument('--scene', default=None,
@@ -112,7 +115,7 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
                'start_from': args.resume_from,
                'robust_fresh': False if args.robust_fixed else None,
-               'wave_seeds': args.wave_seeds}
+               'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:

@@ -93,6 +93,10 @@ class EvolutionConfig:
     the whole run (False: a fixed set, elites not re-scored)."""
     perturbation_set: str = 'default'
     """Perturbation set of robust mode: ``default`` (shipped) or a JSON file."""
+    max_rate_deg_s: float = 0.0
+    """Command rate limit stamped on every genome of generation 0 (``Genome.max_rate_deg_s``,
+    inherited by all offspring): the controller never asks a servo to move faster than this.
+    0: no limit, Table 1's controller. Degrees per second."""
     start_from: str = ''
     """Adaptation: a run directory whose last population (its checkpoint) is generation 0,
     re-scored in this configuration's scene and world; '' for a random generation 0."""
@@ -137,6 +141,9 @@ class EvolutionConfig:
         if self.trial.physics.engine not in ENGINES:
             raise ConfigError(f'--engine: unknown engine {self.trial.physics.engine!r}; choose '
                               f'one of {", ".join(ENGINES)}')
+        if self.max_rate_deg_s != 0.0 and not 1.0 <= self.max_rate_deg_s <= 1000.0:
+            raise ConfigError(f'--max-rate {self.max_rate_deg_s:g}: expected 0 (no limit) or '
+                              '1 to 1000 deg/s')
         if not 0 <= self.robust_worlds <= 64:
             raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
         if self.trial.periods < 1:
@@ -190,7 +197,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             scene: str | None = None,
             limp: tuple[int, ...] | None = None, stuck: tuple[int, ...] | None = None,
             start_from: str | None = None,
-            wave_seeds: float | None = None) -> EvolutionConfig:
+            wave_seeds: float | None = None,
+            max_rate: float | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -200,7 +208,7 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         ('runs', runs), ('seed', seed), ('population', population),
         ('generations', generations), ('robust_worlds', robust_worlds),
         ('perturbation_set', perturbation_set), ('start_from', start_from),
-        ('robust_fresh', robust_fresh))
+        ('robust_fresh', robust_fresh), ('max_rate_deg_s', max_rate))
         if value is not None}
     if wave_seeds is not None:
         if not 0.0 <= wave_seeds <= 1.0:

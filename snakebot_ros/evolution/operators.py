@@ -51,6 +51,8 @@ def genome_key(genome: Genome) -> GenomeKey:
     is what lets elites and copies skip their trial; fitness and provenance are left out.
     """
     lrf = ' '.join(float(getattr(genome.lrf, name)).hex() for name in ALLELES)
+    if genome.max_rate_deg_s is not None:
+        lrf += f' rate {float(genome.max_rate_deg_s).hex()}'
     return lrf, to_sexpr(genome.horizontal), to_sexpr(genome.vertical)
 
 
@@ -120,6 +122,9 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
     seeds = int(round(ops.wave_seeds * config.population))
     for index in range(config.population - seeds, config.population):
         population[index] = wave_genome(rng, config.max_range_cm)
+    if config.max_rate_deg_s:
+        population = [dataclasses.replace(genome, max_rate_deg_s=config.max_rate_deg_s)
+                      for genome in population]
     return population
 
 

@@ -53,7 +53,7 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
-                'start_from', 'robust_fresh', 'wave_seeds')
+                'start_from', 'robust_fresh', 'wave_seeds', 'max_rate')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -413,7 +413,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored.setdefault('robust_worlds', 0)
         stored.setdefault('perturbation_set', 'default')
         for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
-                              ('start_from', ''), ('robust_fresh', True), ('wave_seeds', 0.0)):
+                              ('start_from', ''), ('robust_fresh', True), ('wave_seeds', 0.0),
+                              ('max_rate', 0.0)):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -444,7 +445,8 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'robust_worlds': config.robust_worlds, 'perturbation_set': config.perturbation_set,
             'scene': config.trial.scene, 'limp': list(config.trial.world.limp_actuators),
             'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from,
-            'robust_fresh': config.robust_fresh, 'wave_seeds': config.operators.wave_seeds}
+            'robust_fresh': config.robust_fresh, 'wave_seeds': config.operators.wave_seeds,
+            'max_rate': config.max_rate_deg_s}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,

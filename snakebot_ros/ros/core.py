@@ -22,6 +22,7 @@ from snakebot_ros.scene import SIDES, Scene, with_width_scale
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, gate_range,
                                       proximity, readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
+from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.sim.trial import TrialResult
 from snakebot_ros.sim.watchdog import Watchdog
 
@@ -32,7 +33,9 @@ class ControllerCore:
     :meth:`command` is the lockstep path (period index k, the trial's precomputed tables, so the
     floats are those of the offline trial); :meth:`command_at` is the real-time path (any time in
     seconds, the plain interpreter). Both first apply the genome's range to the raw readings and
-    sample-and-hold them on the actual angles of the horizontal actuators.
+    sample-and-hold them on the actual angles of the horizontal actuators, and last its command
+    rate limit, if it has one (over one period in lockstep, over the time since the previous
+    command in real time).
     """
 
     def __init__(self, genome: Genome, config: TrialConfig = TrialConfig()) -> None:
@@ -44,10 +47,18 @@ class ControllerCore:
         self.program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
                                    period_ns=config.period_ns, periods=config.periods,
                                    limit_rad=robot.joint_limit_rad)
+        self.period_s = config.period_s
+        self.limiter = (None if genome.max_rate_deg_s is None else
+                        RateLimiter(2 * robot.n_joints, genome.max_rate_deg_s))
+        self._last_time_s: float | None = None
 
     def reset(self) -> None:
-        """Start a new trial: forget the angle history and the held readings."""
+        """Start a new trial: forget the angle history, the held readings and the last
+        command (the rate limit starts from the rest pose)."""
         self.sampler.reset()
+        if self.limiter is not None:
+            self.limiter.reset()
+        self._last_time_s = None
 
     def sense(self, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
         """One period's ``lrf`` terminal values (joints 1..14) from raw readings and angles."""
@@ -59,14 +70,23 @@ class ControllerCore:
     def command(self, k: int, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
         """The 28 commands of control period ``k`` (horizontal 1..14, then vertical). Radians."""
         horizontal, vertical = self.program.commands(k, self.sense(raw_m, joint_angles_rad))
-        return np.concatenate([horizontal, vertical])
+        command = np.concatenate([horizontal, vertical])
+        if self.limiter is None:
+            return command
+        return self.limiter.limit(command, self.period_s)
 
     def command_at(self, time_s: float, raw_m: np.ndarray,
                    joint_angles_rad: np.ndarray) -> np.ndarray:
         """The 28 commands at ``time_s`` seconds since the trial started. Radians."""
         horizontal, vertical = self.program.commands_at(time_s,
                                                         self.sense(raw_m, joint_angles_rad))
-        return np.concatenate([horizontal, vertical])
+        command = np.concatenate([horizontal, vertical])
+        if self.limiter is None:
+            return command
+        # The first command of a trial is one period's move from rest, as in lockstep.
+        dt = self.period_s if self._last_time_s is None else time_s - self._last_time_s
+        self._last_time_s = time_s
+        return self.limiter.limit(command, dt)
 
 
 class SimWorld:

@@ -17,6 +17,7 @@ from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
+from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.scene import SIDES, Scene, load_scene, with_width_scale
 from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, proximity,
                                       readings_from_fractions, sensor_rays)
@@ -173,6 +174,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     # Commands reach the servos ``delay_periods`` later; stuck servos hold 0 rad.
     pending = [np.zeros(2 * nj)] * world.delay_periods
     stuck = np.array(world.stuck_actuators, dtype=int)
+    limiter = None if genome.max_rate_deg_s is None else RateLimiter(2 * nj,
+                                                                     genome.max_rate_deg_s)
     for k in range(periods):
         if noisy:
             noise = noise_rng.normal(0.0, world.lrf_noise_m, n)
@@ -203,6 +206,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
                                                                  mounting.range_m)[1:]
         command = trace.commands[k]
         command[:nj], command[nj:] = program.commands(k, lrf)
+        if limiter is not None:
+            command[:] = limiter.limit(command, config.period_s)
         applied = command
         if pending:
             pending.append(command.copy())
