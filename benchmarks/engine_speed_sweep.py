@@ -4,9 +4,12 @@ Open-loop sidewinders, horizontal ``-a cos(w t + 0.6 i)`` and vertical ``a sin(w
 for amplitudes ``a`` and frequencies ``w`` whose peak commanded speed ``a w`` runs from well
 below the servos' 100 deg/s (1.75 rad/s) to three times it, on the open plane in both engines.
 Prints the MuJoCo / PyBullet ratio of the planar distance against the peak commanded speed, and
-writes ``sweep.csv`` and ``sweep.png``. Run:
+writes ``sweep.csv`` and ``sweep.png``. ``--max-rate 60`` rate-limits the waves' commands to
+60 deg/s (``Genome.max_rate_deg_s``). Run:
 
     .venv/bin/python benchmarks/engine_speed_sweep.py [--out results/engine_speed_sweep]
+    .venv/bin/python benchmarks/engine_speed_sweep.py --max-rate 60 \
+        --out results/engine_speed_sweep/rate_60
 """
 from __future__ import annotations
 
@@ -26,18 +29,19 @@ AMPLITUDES = (0.2, 0.4, 0.6, 0.8)
 OMEGAS = (2.0, 4.0, 6.0)
 
 
-def wave(a: float, w: float) -> Genome:
+def wave(a: float, w: float, max_rate_deg_s: float | None = None) -> Genome:
     """The sidewinder of amplitude ``a`` (rad) and frequency ``w`` (rad/s)."""
     phase = f'(+ (* {w} time) (* 0.6 segment_id))'
     return Genome(LrfGenes(0.0, 30.0, 0.0),
                   parse(f'(* {-a} (cos {phase}))', field='horizontal', allow_adf=False),
-                  parse(f'(* {a} (sin {phase}))', field='vertical', allow_adf=True))
+                  parse(f'(* {a} (sin {phase}))', field='vertical', allow_adf=True),
+                  max_rate_deg_s=max_rate_deg_s)
 
 
-def one(job: tuple[float, float, str]) -> dict[str, object]:
+def one(job: tuple[float, float, str, float | None]) -> dict[str, object]:
     """Distance of one wave on one engine."""
-    a, w, engine = job
-    result = run_trial(wave(a, w), TrialConfig(scene='open',
+    a, w, engine, rate = job
+    result = run_trial(wave(a, w, rate), TrialConfig(scene='open',
                                                physics=PhysicsConfig(engine=engine)),
                        full_trace=False)
     return {'amplitude_rad': a, 'omega_rad_s': w, 'peak_speed_deg_s': math.degrees(a * w),
@@ -49,10 +53,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--out', default='results/engine_speed_sweep')
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
+    parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
+                        help='rate-limit the commands to DEG_S deg/s (default: no limit)')
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(a, w, e) for a in AMPLITUDES for w in OMEGAS for e in ENGINES]
+    jobs = [(a, w, e, args.max_rate) for a in AMPLITUDES for w in OMEGAS for e in ENGINES]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(one, jobs))
     with open(out / 'sweep.csv', 'w', newline='') as fh:
@@ -84,7 +90,8 @@ def main() -> None:
     ax.set_yscale('log')
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title('Sidewinders on the open plane in both engines')
+    ax.set_title('Sidewinders on the open plane in both engines' + (
+        f',\ncommands rate-limited to {args.max_rate:g} deg/s' if args.max_rate else ''))
     fig.tight_layout()
     fig.savefig(out / 'sweep.png', dpi=110)
     print(f'wrote {out}/sweep.csv and sweep.png')

@@ -49,7 +49,8 @@ def random_genome(rng: np.random.Generator) -> Genome:
         vertical=random_tree(rng, 8, ('time', 'segment_id', 'lrf', 'pi', 'adf')),
         fitness=float(rng.uniform(0, 200)) if rng.random() < 0.5 else None,
         provenance={'run': int(rng.integers(20)), 'history': [1.5, None, 'x', {'a': True}]}
-        if rng.random() < 0.5 else None)
+        if rng.random() < 0.5 else None,
+        max_rate_deg_s=float(rng.uniform(1, 1000)) if rng.random() < 0.5 else None)
 
 
 def test_spec_example_is_read_as_written() -> None:
@@ -219,6 +220,17 @@ REFUSALS: list[tuple[str, Edit, str, str]] = [
      'nested deeper than 32 levels'),
     ('provenance cyclic', _set('provenance', _cyclic()), 'provenance' + '.self' * 33,
      'nested deeper than 32 levels'),
+    ('controller not an object', _set('controller', 60), 'controller',
+     'must be an object with max_rate_deg_s, got int'),
+    ('controller unknown field', _set('controller', {'max_rate_deg_s': 60, 'gain': 1}),
+     'controller.gain', 'unknown field; allowed: max_rate_deg_s'),
+    ('controller rate missing', _set('controller', {}), 'controller.max_rate_deg_s', 'missing'),
+    ('controller rate string', _set('controller', {'max_rate_deg_s': '60'}),
+     'controller.max_rate_deg_s', 'must be a number, got a string'),
+    ('controller rate zero', _set('controller', {'max_rate_deg_s': 0}),
+     'controller.max_rate_deg_s', '0 deg/s is outside [1, 1000]'),
+    ('controller rate huge', _set('controller', {'max_rate_deg_s': 1e4}),
+     'controller.max_rate_deg_s', 'outside [1, 1000]'),
 ]
 
 
@@ -328,3 +340,14 @@ def test_provenance_is_copied_not_shared() -> None:
     genome = genome_from_dict(data)
     data['provenance']['run'] = 99
     assert genome.provenance == {'run': 3, 'generation': 17, 'seed': 3}
+
+
+def test_a_rate_limit_is_kept_with_the_genome(tmp_path: Path) -> None:
+    genome = genome_from_dict({**SPEC_EXAMPLE, 'controller': {'max_rate_deg_s': 60}})
+    assert genome.max_rate_deg_s == 60.0
+    assert genome.to_dict()['controller'] == {'max_rate_deg_s': 60.0}
+    # Absent means no limit, and the file says nothing about it.
+    assert genome_from_dict(SPEC_EXAMPLE).max_rate_deg_s is None
+    assert 'controller' not in genome_from_dict(SPEC_EXAMPLE).to_dict()
+    save_genome(genome, tmp_path / 'rated.json')
+    assert load_genome(tmp_path / 'rated.json') == genome

@@ -147,9 +147,11 @@ def test_sensing_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
 
 
 def test_mujoco_engine_gives_the_fitness_of_evaluate(graph: RosGraph, tmp_path: Path) -> None:
+    # On MuJoCo, and with the genome's commands rate-limited: the limit travels in the file.
+    rated = {**SENSING, 'controller': {'max_rate_deg_s': 60.0}}
     path = tmp_path / 'sensing.json'
-    path.write_text(json.dumps(SENSING))
-    genome = genome_from_dict(SENSING)
+    path.write_text(json.dumps(rated))
+    genome = genome_from_dict(rated)
     config = TrialConfig(periods=PERIODS, physics=PhysicsConfig(engine='mujoco'))
     ablated = run_trial(genome, config, ablate_lrf=True)
     summary = _lockstep(graph, path, tmp_path, engine='mujoco')
@@ -159,6 +161,10 @@ def test_mujoco_engine_gives_the_fitness_of_evaluate(graph: RosGraph, tmp_path: 
     assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1
     pybullet = run_trial(genome, TrialConfig(periods=PERIODS))
     assert summary['fitness'] != pybullet.fitness
+    # The limit binds: without it the commands are others.
+    unlimited = run_trial(genome_from_dict(SENSING), config)
+    assert unlimited.trace is not None
+    assert np.abs(reference.trace.commands - unlimited.trace.commands).max() > 0.1
     _assert_same_trial(graph, summary, reference)
     # And `evaluate --engine mujoco` prints that same fitness.
     done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome',
