@@ -182,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, metavar='SECONDS',
                         help='trial length (default 20)')
     parser.add_argument('--max-rate', type=float, metavar='DEG_S',
-                        help='rate-limit the gait\'s commands to DEG_S deg/s (default 0: none)')
+                        help="rate-limit the gait's commands to DEG_S deg/s (default 0: none)")
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')

@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
     parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
-                        help='rate-limit every genome\'s commands to DEG_S deg/s (kept in the '
+                        help="rate-limit every genome's commands to DEG_S deg/s (kept in the "
                              'genome file; 0: no limit, as in Table 1)')
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
