@@ -22,6 +22,11 @@ own seed option ``1000 s + r + 1`` (CMA reads 0 as "seed from the clock") and th
 whatever ``--workers``, and the run with budget N is the first N trials of the run with any
 larger budget. The result files hold no wall times (those are in the progress lines).
 
+``--max-rate R`` rate-limits the gait's commands to R deg/s (kept in every genome file, see
+``snakebot_ros/sim/rate_limit.py``). ``--robust K`` scores every candidate in K worlds of the
+default perturbation set, fresh each generation (seeded as the evolver's robust mode), its
+fitness their mean: a candidate then costs K trials, and ``--trials`` counts candidates.
+
 Layout of ``--out DIR``::
 
     baseline.json               options, parameter ranges, gait templates
@@ -59,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.evolution.executors import mean_over_worlds
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, LrfGenes, save_genome
 from snakebot_ros.gp.tree import parse
@@ -124,7 +130,8 @@ HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
                        '(cos (+ (+ (* {omega} time) (* {k} segment_id)) {phi}))) {offset_h})')
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
-RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0', 'max_rate_deg_s')
+RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
+                  'max_rate_deg_s', 'robust_worlds')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -183,6 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='trial length (default 20)')
     parser.add_argument('--max-rate', type=float, metavar='DEG_S',
                         help="rate-limit the gait's commands to DEG_S deg/s (default 0: none)")
+    parser.add_argument('--robust', type=int, metavar='K',
+                        help='score every candidate in K perturbed worlds of the default set, '
+                             'fresh each generation, its fitness their mean (default 0: one '
+                             'nominal trial)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -201,6 +212,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'duration_s': float(args.duration) if args.duration is not None else 20.0,
         'sigma0': float(args.sigma0) if args.sigma0 is not None else SIGMA0,
         'max_rate_deg_s': float(args.max_rate) if args.max_rate is not None else 0.0,
+        'robust_worlds': args.robust if args.robust is not None else 0,
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -214,6 +226,8 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
     if options['max_rate_deg_s'] != 0 and not 1 <= options['max_rate_deg_s'] <= 1000:
         raise UsageError(f'--max-rate {options["max_rate_deg_s"]:g}: expected 0 (none) or 1 '
                          'to 1000 deg/s')
+    if not 0 <= options['robust_worlds'] <= 64:
+        raise UsageError(f'--robust {options["robust_worlds"]}: expected 0 (off) to 64 worlds')
     if any(seed < 0 or seed >= 4_000_000 for seed in seeds):
         raise UsageError('--seeds: seeds are integers from 0 to 3999999')
     if len(set(seeds)) != len(seeds):
@@ -229,6 +243,17 @@ def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialCon
     return TrialConfig(scene=options['scene'],
                        periods=max(1, round(options['duration_s'] / base.period_s)),
                        physics=PhysicsConfig(engine=engine or options['engine']))
+
+
+def generation_worlds(trial: TrialConfig, seed: int, generation: int,
+                      count: int) -> list[TrialConfig]:
+    """The perturbed worlds every candidate of one generation is scored in (``--robust``),
+    seeded as the evolver's robust mode seeds them."""
+    from snakebot_ros.evolution.run import generation_world_seeds
+    from snakebot_ros.perturb import load_perturbation_set
+    from snakebot_ros.sim.robust import perturbed_trials
+    return perturbed_trials(trial, load_perturbation_set(PERTURBATION_SET),
+                            generation_world_seeds(seed, generation, count))
 
 
 def other_engine(name: str) -> str:
@@ -261,14 +286,16 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
         record = json.loads(record_path.read_text(encoding='utf-8'))
         if record.get('format') != BASELINE_FORMAT:
             raise ValueError(f'not a {BASELINE_FORMAT} record')
-        stored = {'max_rate_deg_s': 0.0, **record['options']}  # older records: no limit
+        # Records older than an option ran without it.
+        stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
              'popsize': args.popsize,
              'duration_s': None if args.duration is None else float(args.duration),
              'sigma0': None if args.sigma0 is None else float(args.sigma0),
-             'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate)}
+             'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
+             'robust_worlds': args.robust}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -418,8 +445,12 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
             fitness, blew_up, failed = list(old.fitness), list(old.blew_up), list(old.failed)
             fresh = x[done:]
         if fresh:
-            outcomes = executor.map([gait_genome(v, options['max_rate_deg_s']) for v in fresh],
-                                    trial)
+            genomes = [gait_genome(v, options['max_rate_deg_s']) for v in fresh]
+            if options['robust_worlds']:
+                outcomes = mean_over_worlds(executor, genomes, generation_worlds(
+                    trial, seed, number_of_generation, options['robust_worlds']))
+            else:
+                outcomes = executor.map(genomes, trial)
             fitness += [float(o.fitness) for o in outcomes]
             blew_up += [bool(o.blew_up) for o in outcomes]
             failed += [bool(o.failed) for o in outcomes]

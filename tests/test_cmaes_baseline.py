@@ -75,3 +75,24 @@ def test_tiny_runs_are_complete_reproducible_and_resumable(baseline: ModuleType,
     with open(second / 'seed_3' / 'trials.csv', encoding='utf-8') as stream:
         original = list(csv.DictReader(stream))
     assert len(extended) == 10 and extended[:8] == original
+
+
+def test_robust_and_rate_limited_candidates_score_their_mean_over_fresh_worlds(
+        baseline: ModuleType, tmp_path: Path) -> None:
+    out = tmp_path / 'robust'
+    args = ['--scene', 'open', '--seeds', '1', '--popsize', '4', '--trials', '4',
+            '--duration', '1', '--workers', '2', '--robust', '2', '--max-rate', '60']
+    assert baseline.main([*args, '--out', str(out)]) == 0
+    genome = load_genome(out / 'seed_1' / 'best.json')
+    assert genome.max_rate_deg_s == 60.0
+    worlds = baseline.generation_worlds(TrialConfig(scene='open', periods=25,
+                                                    physics=PhysicsConfig(engine='mujoco')),
+                                        1, 0, 2)
+    assert len({world.world for world in worlds}) == 2
+    scores = [run_trial(genome, world, full_trace=False).fitness for world in worlds]
+    assert genome.fitness == pytest.approx(sum(scores) / 2, rel=1e-12)
+    # The options are recorded, and resuming with another value is refused.
+    record = json.loads((out / 'baseline.json').read_text(encoding='utf-8'))
+    assert record['options']['robust_worlds'] == 2
+    assert record['options']['max_rate_deg_s'] == 60.0
+    assert baseline.main(['--resume', '--robust', '3', '--out', str(out)]) == 2

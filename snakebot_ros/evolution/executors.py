@@ -22,6 +22,8 @@ from multiprocessing.connection import Connection, wait
 from types import TracebackType
 from typing import Any, Protocol
 
+import numpy as np
+
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.tree import to_sexpr
@@ -128,6 +130,24 @@ class Executor(Protocol):
 
     def close(self) -> None:
         """Stop the workers."""
+
+
+def mean_over_worlds(executor: Executor, genomes: Sequence[Genome],
+                     worlds: Sequence[TrialConfig], *,
+                     on_done: DoneCallback | None = None) -> list[TrialOutcome]:
+    """Each genome's trial in every one of ``worlds``, as one outcome per genome: the mean
+    fitness, blown up if any world blew up, failed if every world failed (robust scoring)."""
+    k = len(worlds)
+    flat = executor.map([genome for genome in genomes for _ in range(k)],
+                        list(worlds) * len(genomes), on_done=on_done)
+    outcomes = []
+    for i in range(len(genomes)):
+        mine = flat[i * k:(i + 1) * k]
+        outcomes.append(TrialOutcome(
+            float(np.mean([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
+            failed=all(o.failed for o in mine), seconds=sum(o.seconds for o in mine),
+            cpu_seconds=sum(o.cpu_seconds for o in mine)))
+    return outcomes
 
 
 def per_genome(genomes: Sequence[Genome],

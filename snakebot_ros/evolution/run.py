@@ -30,7 +30,7 @@ import numpy as np
 
 from snakebot_ros.config import ENGINES
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
-from snakebot_ros.evolution.executors import Executor, TrialOutcome
+from snakebot_ros.evolution.executors import Executor, TrialOutcome, mean_over_worlds
 from snakebot_ros.evolution.operators import breed, elite_indices, genome_key, initial_population
 from snakebot_ros.evolution.stats import (
     GenerationStats,
@@ -307,17 +307,8 @@ def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: i
     worlds = perturbed_trials(config.trial, perturbations,
                               generation_world_seeds(seed, generation if config.robust_fresh
                                                      else 0, config.robust_worlds))
-    k = len(worlds)
-    flat = executor.map([genome for genome in genomes for _ in range(k)], worlds * len(genomes),
-                        on_done=lambda _, outcome: progress.trial_done(outcome))
-    outcomes = []
-    for i in range(len(genomes)):
-        mine = flat[i * k:(i + 1) * k]
-        outcomes.append(TrialOutcome(
-            float(np.mean([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
-            failed=all(o.failed for o in mine), seconds=sum(o.seconds for o in mine),
-            cpu_seconds=sum(o.cpu_seconds for o in mine)))
-    return outcomes
+    return mean_over_worlds(executor, genomes, worlds,
+                            on_done=lambda _, outcome: progress.trial_done(outcome))
 
 
 def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
