@@ -131,7 +131,7 @@ HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
 RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
-                  'max_rate_deg_s', 'robust_worlds')
+                  'max_rate_deg_s', 'robust_worlds', 'robust_set')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -194,6 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='score every candidate in K perturbed worlds of the default set, '
                              'fresh each generation, its fitness their mean (default 0: one '
                              'nominal trial)')
+    parser.add_argument('--perturb-set', metavar='SET',
+                        help="perturbation set of --robust: 'default', 'model' or a JSON file "
+                             "(the final check of every best always uses 'default')")
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -213,6 +216,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'sigma0': float(args.sigma0) if args.sigma0 is not None else SIGMA0,
         'max_rate_deg_s': float(args.max_rate) if args.max_rate is not None else 0.0,
         'robust_worlds': args.robust if args.robust is not None else 0,
+        'robust_set': args.perturb_set if args.perturb_set is not None else PERTURBATION_SET,
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -228,6 +232,11 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
                          'to 1000 deg/s')
     if not 0 <= options['robust_worlds'] <= 64:
         raise UsageError(f'--robust {options["robust_worlds"]}: expected 0 (off) to 64 worlds')
+    from snakebot_ros.perturb import PerturbationError, load_perturbation_set
+    try:
+        load_perturbation_set(options['robust_set'])
+    except PerturbationError as error:
+        raise UsageError(f'--perturb-set: {error}') from None
     if any(seed < 0 or seed >= 4_000_000 for seed in seeds):
         raise UsageError('--seeds: seeds are integers from 0 to 3999999')
     if len(set(seeds)) != len(seeds):
@@ -245,14 +254,14 @@ def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialCon
                        physics=PhysicsConfig(engine=engine or options['engine']))
 
 
-def generation_worlds(trial: TrialConfig, seed: int, generation: int,
-                      count: int) -> list[TrialConfig]:
+def generation_worlds(trial: TrialConfig, seed: int, generation: int, count: int,
+                      perturbation_set: str = PERTURBATION_SET) -> list[TrialConfig]:
     """The perturbed worlds every candidate of one generation is scored in (``--robust``),
     seeded as the evolver's robust mode seeds them."""
     from snakebot_ros.evolution.run import generation_world_seeds
     from snakebot_ros.perturb import load_perturbation_set
     from snakebot_ros.sim.robust import perturbed_trials
-    return perturbed_trials(trial, load_perturbation_set(PERTURBATION_SET),
+    return perturbed_trials(trial, load_perturbation_set(perturbation_set),
                             generation_world_seeds(seed, generation, count))
 
 
@@ -287,7 +296,8 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
         if record.get('format') != BASELINE_FORMAT:
             raise ValueError(f'not a {BASELINE_FORMAT} record')
         # Records older than an option ran without it.
-        stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, **record['options']}
+        stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
+                  **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
@@ -295,7 +305,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
              'duration_s': None if args.duration is None else float(args.duration),
              'sigma0': None if args.sigma0 is None else float(args.sigma0),
              'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
-             'robust_worlds': args.robust}
+             'robust_worlds': args.robust, 'robust_set': args.perturb_set}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -448,7 +458,8 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
             genomes = [gait_genome(v, options['max_rate_deg_s']) for v in fresh]
             if options['robust_worlds']:
                 outcomes = mean_over_worlds(executor, genomes, generation_worlds(
-                    trial, seed, number_of_generation, options['robust_worlds']))
+                    trial, seed, number_of_generation, options['robust_worlds'],
+                    options['robust_set']))
             else:
                 outcomes = executor.map(genomes, trial)
             fitness += [float(o.fitness) for o in outcomes]

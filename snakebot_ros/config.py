@@ -136,6 +136,16 @@ class WorldVariation:
     """Turn of the start pose about world Z. Radians."""
     corridor_width_scale: float = 1.0
     """Factor on the width of every wall pair (about its centre line)."""
+    servo_stiffness_scale: float = 1.0
+    """Factor on the slope of the servos' torque-speed line (``MujocoSettings.servo_stiffness``:
+    how hard the servo's position loop drives its motor, a firmware gain no datasheet gives).
+    Model uncertainty of MuJoCo's servo; PyBullet's speed-clamped servo has no such slope."""
+    rotor_inertia_scale: float = 1.0
+    """Factor on the servos' reflected rotor inertia (``MujocoSettings.armature_kg_m2``).
+    MuJoCo only: PyBullet's model has none."""
+    contact_timeconst_scale: float = 1.0
+    """Factor on the contacts' time constant (``MujocoSettings.contact_timeconst_s``, their
+    softness; MuJoCo never goes below two steps). MuJoCo only: PyBullet's contacts are rigid."""
     noise_seed: int = 0
     """Seed of the sensor noise and dropouts of the trial."""
 

@@ -28,6 +28,9 @@ from snakebot_ros.files import read_data_file
 
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
 DEFAULT_SET = 'default'
+BUILTIN_SETS = (DEFAULT_SET, 'model')
+"""Shipped sets: ``default`` and ``model`` (the default's and the MuJoCo model's own
+uncertainty), in ``snakebot_ros/data/perturbations/``."""
 PARAMETERS: dict[str, str] = {
     'segment_mass': 'relative',
     'ground_friction': 'relative',
@@ -41,8 +44,14 @@ PARAMETERS: dict[str, str] = {
     'start_y': 'cm',
     'start_heading': 'deg',
     'corridor_width': 'relative',
+    'servo_stiffness': 'relative',
+    'rotor_inertia': 'relative',
+    'contact_softness': 'relative',
 }
-"""Every quantity a set may perturb, with the unit its values are in, in drawing order."""
+"""Every quantity a set may perturb, with the unit its values are in, in drawing order (new
+ones go last, so that a set without them draws what it always drew). The last three are the
+MuJoCo model's own uncertainty (the servo's torque-speed slope, its rotor inertia, the contacts'
+softness), which PyBullet's model has no parameter for: it ignores them."""
 DISTRIBUTIONS = ('uniform', 'normal', 'choice', 'fixed')
 
 
@@ -120,6 +129,12 @@ def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> 
         world = replace(world, speed_scale=scale('servo_speed'))
     if 'corridor_width' in values:
         world = replace(world, corridor_width_scale=scale('corridor_width'))
+    if 'servo_stiffness' in values:
+        world = replace(world, servo_stiffness_scale=scale('servo_stiffness'))
+    if 'rotor_inertia' in values:
+        world = replace(world, rotor_inertia_scale=scale('rotor_inertia'))
+    if 'contact_softness' in values:
+        world = replace(world, contact_timeconst_scale=scale('contact_softness'))
     if 'lrf_noise' in values:
         world = replace(world, lrf_noise_m=abs(float(values['lrf_noise'])) / 100.0)
     if 'lrf_dropout' in values:
@@ -209,8 +224,8 @@ def set_from_dict(data: Any, *, source: str) -> PerturbationSet:
 
 
 def load_perturbation_set(name_or_path: str | Path = DEFAULT_SET) -> PerturbationSet:
-    """The shipped set ``default`` or a perturbation-set JSON file by path."""
-    data, source = read_data_file(name_or_path, folder='perturbations', builtin=(DEFAULT_SET,),
+    """A shipped set (``default``, ``model``) or a perturbation-set JSON file by path."""
+    data, source = read_data_file(name_or_path, folder='perturbations', builtin=BUILTIN_SETS,
                                   what='perturbation set', error=PerturbationError)
     return set_from_dict(data, source=source)
 

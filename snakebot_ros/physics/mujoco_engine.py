@@ -76,7 +76,8 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
     # A numerical failure must end the trial through the watchdog, never silently restart the
     # body at its rest pose, which MuJoCo does by default.
     opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    solref = [settings.contact_timeconst_s, settings.contact_dampratio]
+    solref = [settings.contact_timeconst_s * world.contact_timeconst_scale,
+              settings.contact_dampratio]
     # condim 3: sliding friction only (no torsional or rolling friction), as in PyBullet.
     friction = [robot.friction, 0.0, 0.0]
     ground_mu = robot.friction if world.ground_friction is None else world.ground_friction
@@ -119,7 +120,7 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
                                pos=[0.0, half, 0.0], axis=axis,
                                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                                range=[-robot.joint_limit_rad, robot.joint_limit_rad],
-                               armature=settings.armature_kg_m2)
+                               armature=settings.armature_kg_m2 * world.rotor_inertia_scale)
         body.add_geom(name=f'sphere_{i:02d}', type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[robot.radius_m, 0, 0], mass=robot.mass_kg * masses[i],
                       friction=friction,
@@ -127,6 +128,7 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
         parent = body
     torque = robot.max_torque_nm * world.torque_scale
     speed = robot.max_speed_rad_s * world.speed_scale
+    stiffness = settings.servo_stiffness * world.servo_stiffness_scale
     index = 0
     for suffix in ('horizontal', 'vertical'):
         for i in range(1, robot.n_segments):
@@ -136,11 +138,10 @@ def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,
             limp = index in world.limp_actuators
             index += 1
             # A limp servo gives no torque at all: its joint swings freely.
-            actuator.set_to_velocity(kv=0.0 if limp else
-                                     settings.servo_stiffness * torque / speed)
+            actuator.set_to_velocity(kv=0.0 if limp else stiffness * torque / speed)
             actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             actuator.ctrlrange = [-speed, speed]
-            if settings.servo_stiffness > 1.0:
+            if stiffness > 1.0:
                 actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 actuator.forcerange = [-torque, torque]
     return spec
