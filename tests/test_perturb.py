@@ -117,6 +117,40 @@ def test_masses_frictions_and_servos_reach_the_mujoco_model() -> None:
     np.testing.assert_allclose(np.delete(kv, 3) * top, ROBOT.max_torque_nm * 0.5)
 
 
+def test_the_model_set_adds_the_model_s_own_uncertainty_to_the_default_worlds() -> None:
+    default, model = load_perturbation_set(), load_perturbation_set('model')
+    assert model.name == 'model'
+    fields = ('servo_stiffness_scale', 'rotor_inertia_scale', 'contact_timeconst_scale')
+    for seed in range(20):
+        world = model.draw(seed)
+        # What the default set perturbs is drawn exactly as the default set draws it.
+        assert replace(world, **{name: 1.0 for name in fields}) == default.draw(seed)
+        assert 1.0 <= world.servo_stiffness_scale <= 3.0
+        assert 0.5 <= world.rotor_inertia_scale <= 2.0
+        assert 0.8 <= world.contact_timeconst_scale <= 1.5
+    assert len({model.draw(seed).servo_stiffness_scale for seed in range(5)}) == 5
+
+
+def test_the_model_s_uncertainty_reaches_the_mujoco_model_and_changes_its_servos() -> None:
+    world = WorldVariation(servo_stiffness_scale=2.5, rotor_inertia_scale=0.5,
+                           contact_timeconst_scale=1.5)
+    engine = make_engine('mujoco')
+    scene = load_scene('open', length_m=ROBOT.length_m)
+    engine.build(ROBOT, PhysicsConfig(engine='mujoco'), scene, 0.04, world)
+    model = engine.model  # type: ignore[attr-defined]
+    top = math.radians(100)
+    np.testing.assert_allclose(model.actuator_gainprm[:, 0] * top, 2.5 * ROBOT.max_torque_nm)
+    np.testing.assert_allclose(model.actuator_forcerange[:, 1], ROBOT.max_torque_nm)
+    np.testing.assert_allclose(model.dof_armature[6:], 0.5e-3)
+    np.testing.assert_allclose(model.geom_solref[:, 0], 0.03)
+    # And the gait moves differently with the other servo, rotor and contacts.
+    genome = load_genome(GENOMES / 'sidewinder.json')
+    config = TrialConfig(scene='open', periods=100, physics=PhysicsConfig(engine='mujoco'))
+    nominal = run_trial(genome, config, full_trace=False).fitness
+    stiff = run_trial(genome, replace(config, world=world), full_trace=False).fitness
+    assert stiff != nominal
+
+
 @pytest.mark.parametrize('engine_name', ENGINES)
 def test_stuck_servos_hold_zero_and_delay_holds_the_first_period(engine_name: str,
                                                                  sensing: Genome) -> None:
