@@ -10,6 +10,8 @@ writes ``sweep.csv`` and ``sweep.png``. ``--max-rate 60`` rate-limits the waves'
     .venv/bin/python benchmarks/engine_speed_sweep.py [--out results/engine_speed_sweep]
     .venv/bin/python benchmarks/engine_speed_sweep.py --max-rate 60 \
         --out results/engine_speed_sweep/rate_60
+    .venv/bin/python benchmarks/engine_speed_sweep.py --max-rate 60 --amplitudes 0.5 \
+        --omegas 4 6 8 --phases 0.2 0.4 0.6 --out results/engine_speed_sweep/rate_60_phases
 """
 from __future__ import annotations
 
@@ -29,23 +31,25 @@ AMPLITUDES = (0.2, 0.4, 0.6, 0.8)
 OMEGAS = (2.0, 4.0, 6.0)
 
 
-def wave(a: float, w: float, max_rate_deg_s: float | None = None) -> Genome:
-    """The sidewinder of amplitude ``a`` (rad) and frequency ``w`` (rad/s)."""
-    phase = f'(+ (* {w} time) (* 0.6 segment_id))'
+def wave(a: float, w: float, max_rate_deg_s: float | None = None, k: float = 0.6) -> Genome:
+    """The sidewinder of amplitude ``a`` (rad), frequency ``w`` (rad/s) and phase ``k`` (rad)
+    per joint."""
+    phase = f'(+ (* {w} time) (* {k} segment_id))'
     return Genome(LrfGenes(0.0, 30.0, 0.0),
                   parse(f'(* {-a} (cos {phase}))', field='horizontal', allow_adf=False),
                   parse(f'(* {a} (sin {phase}))', field='vertical', allow_adf=True),
                   max_rate_deg_s=max_rate_deg_s)
 
 
-def one(job: tuple[float, float, str, float | None]) -> dict[str, object]:
+def one(job: tuple[float, float, float, str, float | None]) -> dict[str, object]:
     """Distance of one wave on one engine."""
-    a, w, engine, rate = job
-    result = run_trial(wave(a, w, rate), TrialConfig(scene='open',
-                                               physics=PhysicsConfig(engine=engine)),
+    a, w, k, engine, rate = job
+    result = run_trial(wave(a, w, rate, k), TrialConfig(scene='open',
+                                                        physics=PhysicsConfig(engine=engine)),
                        full_trace=False)
-    return {'amplitude_rad': a, 'omega_rad_s': w, 'peak_speed_deg_s': math.degrees(a * w),
-            'engine': engine, 'distance_cm': result.distance_cm, 'blew_up': result.blew_up}
+    return {'amplitude_rad': a, 'omega_rad_s': w, 'phase_rad': k,
+            'peak_speed_deg_s': math.degrees(a * w), 'engine': engine,
+            'distance_cm': result.distance_cm, 'blew_up': result.blew_up}
 
 
 def main() -> None:
@@ -55,29 +59,33 @@ def main() -> None:
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
     parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
                         help='rate-limit the commands to DEG_S deg/s (default: no limit)')
+    parser.add_argument('--amplitudes', type=float, nargs='+', default=list(AMPLITUDES))
+    parser.add_argument('--omegas', type=float, nargs='+', default=list(OMEGAS))
+    parser.add_argument('--phases', type=float, nargs='+', default=[0.6],
+                        help='phase per joint k (rad), default 0.6')
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(a, w, e, args.max_rate) for a in AMPLITUDES for w in OMEGAS for e in ENGINES]
+    waves = [(a, w, k) for a in args.amplitudes for w in args.omegas for k in args.phases]
+    jobs = [(a, w, k, e, args.max_rate) for a, w, k in waves for e in ENGINES]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(one, jobs))
     with open(out / 'sweep.csv', 'w', newline='') as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    by = {(r['amplitude_rad'], r['omega_rad_s'], r['engine']): r for r in rows}
+    by = {(r['amplitude_rad'], r['omega_rad_s'], r['phase_rad'], r['engine']): r for r in rows}
     top = math.degrees(RobotConfig().max_speed_rad_s)
     points = []
-    print(f'{"a rad":>6}{"w rad/s":>9}{"peak deg/s":>12}{"PyBullet cm":>13}{"MuJoCo cm":>11}'
-          f'{"ratio":>8}')
-    for a in AMPLITUDES:
-        for w in OMEGAS:
-            pb = float(by[(a, w, 'pybullet')]['distance_cm'])  # type: ignore[arg-type]
-            mj = float(by[(a, w, 'mujoco')]['distance_cm'])  # type: ignore[arg-type]
-            ratio = mj / pb if pb > 1.0 else float('nan')
-            peak = math.degrees(a * w)
-            points.append((peak, ratio))
-            print(f'{a:>6.1f}{w:>9.1f}{peak:>12.0f}{pb:>13.1f}{mj:>11.1f}{ratio:>8.2f}')
+    print(f'{"a rad":>6}{"w rad/s":>9}{"k rad":>7}{"peak deg/s":>12}{"PyBullet cm":>13}'
+          f'{"MuJoCo cm":>11}{"ratio":>8}')
+    for a, w, k in waves:
+        pb = float(by[(a, w, k, 'pybullet')]['distance_cm'])  # type: ignore[arg-type]
+        mj = float(by[(a, w, k, 'mujoco')]['distance_cm'])  # type: ignore[arg-type]
+        ratio = mj / pb if pb > 1.0 else float('nan')
+        peak = math.degrees(a * w)
+        points.append((peak, ratio))
+        print(f'{a:>6.1f}{w:>9.1f}{k:>7.1f}{peak:>12.0f}{pb:>13.1f}{mj:>11.1f}{ratio:>8.2f}')
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
