@@ -50,10 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def format_summary(result: TrialResult, genome_path: str) -> str:
+def format_summary(result: TrialResult, genome_path: str,
+                   max_rate_deg_s: float | None = None) -> str:
     """A short human-readable report of one trial."""
     lines = [
-        f'genome        {genome_path}',
+        f'genome        {genome_path}' + (f' (commands rate-limited to {max_rate_deg_s:g} deg/s)'
+                                          if max_rate_deg_s is not None else ''),
         f'scene         {result.scene} ({result.engine})',
         f'fitness       {result.fitness:.2f}  (150 = end of the corridor in 20 s)',
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
@@ -136,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             print(json.dumps(result.summary()))
         else:
-            print(format_summary(result, args.genome))
+            print(format_summary(result, args.genome, genome.max_rate_deg_s))
         return 0
 
     return run_cli(PROG, body)

@@ -97,7 +97,9 @@ class ControllerNode(Node):
         self.get_logger().info(
             f'{"sim-time" if self.sim_time else "real-time"} controller; LRF orientation '
             f'{lrf.orientation_deg:g} deg, range {lrf.range_cm:g} cm, threshold '
-            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.core.program.uses_lrf}')
+            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.core.program.uses_lrf}'
+            + ('' if genome.max_rate_deg_s is None else
+               f'; commands rate-limited to {genome.max_rate_deg_s:g} deg/s'))
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
