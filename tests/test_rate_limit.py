@@ -98,3 +98,22 @@ def test_evolution_stamps_the_rate_on_generation_zero() -> None:
     assert genome_key(population[0]) != genome_key(free[0])
     assert genome_key(dataclasses.replace(population[0], max_rate_deg_s=None)) == \
         genome_key(free[0])
+
+
+def test_experiments_recorded_before_the_limit_resume_without_it() -> None:
+    # A committed experiment of the improved preset from before the preset had the limit, the
+    # model set and wave seeds: resuming it keeps what it was made with.
+    from pathlib import Path
+
+    from snakebot_ros.evolution.run import OPTION_NAMES, plan_experiment
+    old = Path(__file__).resolve().parents[1] / 'results' / 'evolution' / 'improved_small'
+    record = (old / 'experiment.json').read_text(encoding='utf-8')
+    assert 'max_rate' not in record and '"improved"' in record
+    experiment = plan_experiment(old, dict.fromkeys(OPTION_NAMES), resume=True)
+    assert experiment.config.max_rate_deg_s == 0.0
+    assert experiment.config.perturbation_set == 'default'
+    assert experiment.config.operators.wave_seeds == 0.0
+    # Today's preset has all three.
+    new = resolve('improved')
+    assert new.max_rate_deg_s == 60.0 and new.perturbation_set == 'model'
+    assert new.operators.wave_seeds == 0.25

@@ -179,12 +179,16 @@ at most 724 trials, of which about two thirds get simulated (known genomes are n
 two busy cores with MuJoCo (about five minutes with PyBullet). Too small to clear the corridor;
 the Table 1 operators are unchanged."""
 IMPROVED = EvolutionConfig(
-    robust_worlds=2,
-    operators=OperatorConfig(mutation_rate=0.3, constant_jitter=0.3, reject_duplicates=True))
-"""Table 1's population and budget with a search that does not stall and does not reward luck:
-every offspring mutated with probability 0.3 (not 0.01), constants fine-tuned, duplicates bred
-again, and every genome scored in 2 perturbed worlds drawn fresh each generation (elites
-re-scored), so that a lucky trajectory in one exact world does not survive (see README)."""
+    robust_worlds=2, perturbation_set='model', max_rate_deg_s=60.0,
+    operators=OperatorConfig(mutation_rate=0.3, constant_jitter=0.3, reject_duplicates=True,
+                             wave_seeds=0.25))
+"""Table 1's population and budget with a search that does not stall, does not reward luck and
+does not lean on one engine's idealisations: every offspring mutated with probability 0.3 (not
+0.01), constants fine-tuned, duplicates bred again, a quarter of generation 0 drawn as
+travelling waves, commands rate-limited to 60 deg/s, and every genome scored in 2 worlds of the
+``model`` perturbation set (the default set's differences and the MuJoCo model's own
+uncertainty) drawn fresh each generation (elites re-scored), so that a lucky trajectory in one
+exact world, or one exact servo model, does not survive (see README)."""
 PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'improved': IMPROVED}
 """Named configurations of ``evolver --preset``."""
 
