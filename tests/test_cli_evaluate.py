@@ -84,3 +84,15 @@ def test_the_mujoco_engine_is_one_option_away_and_deterministic() -> None:
     assert pybullet['engine'] == 'pybullet'  # the default, as SPEC 8 asks
     bad = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--engine', 'ode')
     assert bad.returncode == 2 and "unknown engine 'ode'" in bad.stderr
+
+
+def test_a_reader_that_goes_away_gets_no_traceback() -> None:
+    # `evaluate ... | head -1`: the pipe closes before the report is written.
+    process = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome',
+                                str(GENOMES / 'sidewinder.json'), '--duration', '0.2'],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert process.stdout is not None and process.stderr is not None
+    process.stdout.close()
+    errors = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141
+    assert 'Traceback' not in errors
