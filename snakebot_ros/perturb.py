@@ -105,6 +105,14 @@ class PerturbationSet:
             for name, d in self.parameters.items()}}
 
 
+SCALED_FIELDS = {'servo_torque': 'torque_scale', 'servo_speed': 'speed_scale',
+                 'corridor_width': 'corridor_width_scale',
+                 'servo_stiffness': 'servo_stiffness_scale',
+                 'rotor_inertia': 'rotor_inertia_scale',
+                 'contact_softness': 'contact_timeconst_scale'}
+"""Relative parameters that scale one factor of the world (at least 0.05 of nominal)."""
+
+
 def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> WorldVariation:
     """A world from drawn parameter values (in the parameters' units)."""
     world = WorldVariation(noise_seed=noise_seed)
@@ -123,18 +131,9 @@ def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> 
         world = replace(world, ground_friction=friction('ground_friction'))
     if 'wall_friction' in values:
         world = replace(world, wall_friction=friction('wall_friction'))
-    if 'servo_torque' in values:
-        world = replace(world, torque_scale=scale('servo_torque'))
-    if 'servo_speed' in values:
-        world = replace(world, speed_scale=scale('servo_speed'))
-    if 'corridor_width' in values:
-        world = replace(world, corridor_width_scale=scale('corridor_width'))
-    if 'servo_stiffness' in values:
-        world = replace(world, servo_stiffness_scale=scale('servo_stiffness'))
-    if 'rotor_inertia' in values:
-        world = replace(world, rotor_inertia_scale=scale('rotor_inertia'))
-    if 'contact_softness' in values:
-        world = replace(world, contact_timeconst_scale=scale('contact_softness'))
+    for name, field in SCALED_FIELDS.items():
+        if name in values:
+            world = replace(world, **{field: scale(name)})
     if 'lrf_noise' in values:
         world = replace(world, lrf_noise_m=abs(float(values['lrf_noise'])) / 100.0)
     if 'lrf_dropout' in values:
