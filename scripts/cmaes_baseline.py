@@ -65,7 +65,7 @@ import numpy as np
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.evolution.executors import mean_over_worlds
-from snakebot_ros.files import write_json, write_text
+from snakebot_ros.files import code_version, write_json, write_text
 from snakebot_ros.genome import Genome, LrfGenes, save_genome
 from snakebot_ros.gp.tree import parse
 from snakebot_ros.scene import SceneError, load_scene
@@ -273,7 +273,7 @@ def other_engine(name: str) -> str:
 def baseline_record(options: dict[str, Any]) -> dict[str, Any]:
     import cma
     return {'format': BASELINE_FORMAT,
-            'options': options,
+            'options': options, 'code': [code_version()],
             'trial_periods': trial_config(options).periods,
             'perturbation_set': PERTURBATION_SET, 'worlds': WORLDS,
             'cma_version': cma.__version__, 'tolx': TOLX,
@@ -620,7 +620,12 @@ def main(argv: list[str] | None = None) -> int:
         run_seeds = options.pop('run_seeds', options['seeds'])
         out: Path = args.out
         out.mkdir(parents=True, exist_ok=True)
-        write_json(out / BASELINE_FILE, baseline_record(options))
+        record = baseline_record(options)
+        if args.resume:  # every version of the code that ran part of the experiment
+            before = json.loads((out / BASELINE_FILE).read_text(encoding='utf-8')).get('code', [])
+            codes = [before] if isinstance(before, str) else list(before)
+            record['code'] = codes + [c for c in record['code'] if c not in codes]
+        write_json(out / BASELINE_FILE, record)
         from snakebot_ros.evolution.executors import ProcessExecutor
         workers = args.workers or os.cpu_count() or 1
         summaries: dict[int, dict[str, Any]] = {}

@@ -55,3 +55,24 @@ def read_data_file(name_or_path: str | os.PathLike[str], *, folder: str, builtin
     except json.JSONDecodeError as exc:
         raise error(f'{source}: not valid JSON (line {exc.lineno}, column {exc.colno}: '
                     f'{exc.msg})') from None
+
+
+def code_version() -> str:
+    """Which code is running, for the record of a result: ``git describe --always --dirty`` of
+    the checkout the package is imported from (a frozen worktree gives its commit), or the
+    installed package's version when it is not a git checkout."""
+    import subprocess
+    here = Path(__file__).resolve().parent
+    try:
+        done = subprocess.run(['git', 'describe', '--always', '--dirty', '--abbrev=12',
+                               '--exclude', '*'],
+                              cwd=here, capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        done = None
+    if done is not None and done.returncode == 0 and done.stdout.strip():
+        return f'git {done.stdout.strip()}'
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return f'snakebot_ros {version("snakebot_ros")}'
+    except PackageNotFoundError:
+        return 'unknown'

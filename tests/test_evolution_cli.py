@@ -76,6 +76,11 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         assert [row[0] for row in rows[1:]] == ['0', '1', '2']
         config = json.loads((directory / 'config.json').read_text())
         assert (config['run'], config['seed']) == (run, 5 + run)
+        # Which code made the run: this checkout's commit.
+        head = subprocess.run(['git', 'rev-parse', '--short=12', 'HEAD'], cwd=REPO,
+                              capture_output=True, text=True, check=True).stdout.strip()
+        assert config['code'].startswith(f'git {head}')
+        assert json.loads((finished / 'experiment.json').read_text())['code'] == config['code']
         for generation in range(3):
             best = load_genome(directory / f'best_gen_{generation:03d}.json')
             assert best.provenance is not None

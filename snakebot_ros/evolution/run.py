@@ -38,7 +38,7 @@ from snakebot_ros.evolution.stats import (
     write_generations,
     write_summary,
 )
-from snakebot_ros.files import write_json
+from snakebot_ros.files import code_version, write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, perturbed_trials, robust_score
@@ -325,6 +325,7 @@ def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: 
     state = load_checkpoint(directory, config, run)
     if state is None:
         write_json(directory / 'config.json', {'run': run, 'seed': config.run_seed(run),
+                                               'code': code_version(),
                                                'config': config.to_dict()})
     else:
         # A kill after some files of the next generation were written leaves them newer than
@@ -357,7 +358,7 @@ class Experiment:
 
     def record(self) -> dict[str, Any]:
         """What ``experiment.json`` holds."""
-        return {'format': EXPERIMENT_FORMAT, 'options': self.options,
+        return {'format': EXPERIMENT_FORMAT, 'options': self.options, 'code': code_version(),
                 'config': self.config.to_dict()}
 
 
