@@ -131,9 +131,9 @@ def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> 
         world = replace(world, ground_friction=friction('ground_friction'))
     if 'wall_friction' in values:
         world = replace(world, wall_friction=friction('wall_friction'))
-    for name, field in SCALED_FIELDS.items():
-        if name in values:
-            world = replace(world, **{field: scale(name)})
+    scaled: dict[str, Any] = {field: scale(name) for name, field in SCALED_FIELDS.items()
+                              if name in values}
+    world = replace(world, **scaled)
     if 'lrf_noise' in values:
         world = replace(world, lrf_noise_m=abs(float(values['lrf_noise'])) / 100.0)
     if 'lrf_dropout' in values:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,16 +101,20 @@ def test_evolution_stamps_the_rate_on_generation_zero() -> None:
         genome_key(free[0])
 
 
-def test_experiments_recorded_before_the_limit_resume_without_it() -> None:
+def test_experiments_recorded_before_the_limit_resume_without_it(tmp_path: Path) -> None:
     # A committed experiment of the improved preset from before the preset had the limit, the
     # model set and wave seeds: resuming it keeps what it was made with.
-    from pathlib import Path
-
     from snakebot_ros.evolution.run import OPTION_NAMES, plan_experiment
     old = Path(__file__).resolve().parents[1] / 'results' / 'evolution' / 'improved_small'
     record = (old / 'experiment.json').read_text(encoding='utf-8')
     assert 'max_rate' not in record and '"improved"' in record
-    experiment = plan_experiment(old, dict.fromkeys(OPTION_NAMES), resume=True)
+    # Its record, with a checkpoint to resume from (checkpoints of finished small experiments
+    # are not kept in git).
+    copy = tmp_path / 'improved_small'
+    (copy / 'run_00').mkdir(parents=True)
+    (copy / 'experiment.json').write_text(record, encoding='utf-8')
+    (copy / 'run_00' / 'checkpoint.json').write_text('{}', encoding='utf-8')
+    experiment = plan_experiment(copy, dict.fromkeys(OPTION_NAMES), resume=True)
     assert experiment.config.max_rate_deg_s == 0.0
     assert experiment.config.perturbation_set == 'default'
     assert experiment.config.operators.wave_seeds == 0.0
