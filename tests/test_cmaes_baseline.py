@@ -96,3 +96,17 @@ def test_robust_and_rate_limited_candidates_score_their_mean_over_fresh_worlds(
     assert record['options']['robust_worlds'] == 2
     assert record['options']['max_rate_deg_s'] == 60.0
     assert baseline.main(['--resume', '--robust', '3', '--out', str(out)]) == 2
+
+
+@pytest.mark.parametrize(('args', 'words'), [
+    (['--max-rate', '0.5'], '--max-rate 0.5'),
+    (['--robust', '99'], '--robust 99'),
+    (['--perturb-set', 'nosuch'], '--perturb-set'),
+])
+def test_bad_options_are_refused_with_status_2(baseline: ModuleType, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str],
+                                               args: list[str], words: str) -> None:
+    out = tmp_path / 'new'
+    assert baseline.main([*args, '--out', str(out)]) == 2
+    assert words in capsys.readouterr().err
+    assert not out.exists()

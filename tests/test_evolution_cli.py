@@ -178,6 +178,8 @@ def check_refused(result: subprocess.CompletedProcess[str], words: str) -> None:
     (['--population', 'many'], "invalid int value: 'many'"),
     (['--workers', '0'], '--workers 0'),
     (['--executor', 'mpi'], "unknown executor 'mpi'"),
+    (['--max-rate', '0.5'], '--max-rate 0.5: expected 0 (no limit) or 1 to 1000 deg/s'),
+    (['--robust', '2', '--perturb-set', 'nosuch'], 'nosuch'),
 ])
 def test_bad_options_are_refused_before_anything_is_written(args: list[str], words: str,
                                                             tmp_path: Path) -> None:
