@@ -66,7 +66,7 @@ import numpy as np
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.evolution.executors import mean_over_worlds
 from snakebot_ros.files import code_version, write_json, write_text
-from snakebot_ros.genome import Genome, LrfGenes, save_genome
+from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S, Genome, LrfGenes, save_genome
 from snakebot_ros.gp.tree import parse
 from snakebot_ros.scene import SceneError, load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
@@ -227,9 +227,10 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f'--duration {options["duration_s"]}: expected 0 < seconds <= 3600')
     if not 0 < options['sigma0'] <= 1:
         raise UsageError(f'--sigma0 {options["sigma0"]}: expected 0 < sigma0 <= 1')
-    if options['max_rate_deg_s'] != 0 and not 1 <= options['max_rate_deg_s'] <= 1000:
-        raise UsageError(f'--max-rate {options["max_rate_deg_s"]:g}: expected 0 (none) or 1 '
-                         'to 1000 deg/s')
+    low, high = MAX_RATE_LIMITS_DEG_S
+    if options['max_rate_deg_s'] != 0 and not low <= options['max_rate_deg_s'] <= high:
+        raise UsageError(f'--max-rate {options["max_rate_deg_s"]:g}: expected 0 (none) or '
+                         f'{low:g} to {high:g} deg/s')
     if not 0 <= options['robust_worlds'] <= 64:
         raise UsageError(f'--robust {options["robust_worlds"]}: expected 0 (off) to 64 worlds')
     from snakebot_ros.perturb import PerturbationError, load_perturbation_set

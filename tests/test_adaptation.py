@@ -75,3 +75,14 @@ def test_a_run_can_be_diagnosed(source: Path, tmp_path: Path) -> None:
     bad = subprocess.run([sys.executable, str(REPO / 'scripts' / 'diagnose_run.py'),
                           str(tmp_path / 'nothing')], capture_output=True, text=True, cwd=REPO)
     assert bad.returncode == 2 and 'not a run directory' in bad.stderr
+
+
+def test_an_adapted_population_gets_the_rate_limit_asked_for(source: Path) -> None:
+    from snakebot_ros.evolution.config import resolve
+    from snakebot_ros.evolution.run import adapted_population
+    # The source ran without a limit; --max-rate on the adaptation stamps it on generation 0.
+    rated = adapted_population(resolve('quick', population=8, start_from=str(source),
+                                       max_rate=60.0))
+    assert {genome.max_rate_deg_s for genome in rated} == {60.0}
+    kept = adapted_population(resolve('quick', population=8, start_from=str(source)))
+    assert {genome.max_rate_deg_s for genome in kept} == {None}

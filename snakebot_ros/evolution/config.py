@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
 
 
@@ -141,9 +142,10 @@ class EvolutionConfig:
         if self.trial.physics.engine not in ENGINES:
             raise ConfigError(f'--engine: unknown engine {self.trial.physics.engine!r}; choose '
                               f'one of {", ".join(ENGINES)}')
-        if self.max_rate_deg_s != 0.0 and not 1.0 <= self.max_rate_deg_s <= 1000.0:
+        low, high = MAX_RATE_LIMITS_DEG_S
+        if self.max_rate_deg_s != 0.0 and not low <= self.max_rate_deg_s <= high:
             raise ConfigError(f'--max-rate {self.max_rate_deg_s:g}: expected 0 (no limit) or '
-                              '1 to 1000 deg/s')
+                              f'{low:g} to {high:g} deg/s')
         if not 0 <= self.robust_worlds <= 64:
             raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
         if self.trial.periods < 1:

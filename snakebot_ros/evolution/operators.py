@@ -122,10 +122,16 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
     seeds = int(round(ops.wave_seeds * config.population))
     for index in range(config.population - seeds, config.population):
         population[index] = wave_genome(rng, config.max_range_cm)
-    if config.max_rate_deg_s:
-        population = [dataclasses.replace(genome, max_rate_deg_s=config.max_rate_deg_s)
-                      for genome in population]
-    return population
+    return with_rate_limit(population, config)
+
+
+def with_rate_limit(population: list[Genome], config: EvolutionConfig) -> list[Genome]:
+    """Generation 0 with the configuration's command rate limit stamped on every genome (all
+    offspring inherit it); unchanged when the configuration sets none (0)."""
+    if not config.max_rate_deg_s:
+        return population
+    return [dataclasses.replace(genome, max_rate_deg_s=config.max_rate_deg_s)
+            for genome in population]
 
 
 def wave_genome(rng: np.random.Generator, max_range_cm: float) -> Genome:

@@ -31,7 +31,8 @@ import numpy as np
 from snakebot_ros.config import ENGINES
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, mean_over_worlds
-from snakebot_ros.evolution.operators import breed, elite_indices, genome_key, initial_population
+from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
+                                              initial_population, with_rate_limit)
 from snakebot_ros.evolution.stats import (
     GenerationStats,
     RunSummary,
@@ -287,7 +288,8 @@ def adapted_population(config: EvolutionConfig) -> list[Genome]:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume-from {config.start_from}: no usable checkpoint '
                           f'({error})') from None
-    population = [dataclasses.replace(genome, fitness=None) for genome in state.population]
+    population = with_rate_limit([dataclasses.replace(genome, fitness=None)
+                                  for genome in state.population], config)
     if len(population) != config.population:
         raise ConfigError(f'--resume-from {config.start_from}: its population is '
                           f"{len(population)}, this experiment's {config.population}")
