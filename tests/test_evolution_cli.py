@@ -180,6 +180,9 @@ def check_refused(result: subprocess.CompletedProcess[str], words: str) -> None:
     (['--executor', 'mpi'], "unknown executor 'mpi'"),
     (['--max-rate', '0.5'], '--max-rate 0.5: expected 0 (no limit) or 1 to 1000 deg/s'),
     (['--robust', '2', '--perturb-set', 'nosuch'], 'nosuch'),
+    (['--robust', '2', '--robust-engines', 'mujoco,ode'], "unknown engine 'ode'"),
+    (['--robust', '1', '--robust-engines', 'mujoco,pybullet'], 'needs --robust 2 or more'),
+    (['--robust', '2', '--robust-engines', 'mujoco,mujoco'], 'named twice'),
 ])
 def test_bad_options_are_refused_before_anything_is_written(args: list[str], words: str,
                                                             tmp_path: Path) -> None:

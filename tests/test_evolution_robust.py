@@ -10,7 +10,7 @@ import numpy as np
 from snakebot_ros.evolution.config import EVOLUTION_TRIAL, EvolutionConfig
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
-from snakebot_ros.evolution.run import RunState, generation_world_seeds, run_evolution
+from snakebot_ros.evolution.run import RunState, generation_world_seeds, on_engines, run_evolution
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 
@@ -58,3 +58,25 @@ def test_a_fixed_set_of_worlds_keeps_the_elite_s_score(tmp_path: Path) -> None:
     assert best == sorted(best)  # the same worlds every generation: the elite keeps its score
     # Bred generations simulate only genomes not yet scored in those worlds.
     assert all(row.evaluations <= fixed.population - fixed.elite for row in state.rows[1:])
+
+
+def test_robust_mode_across_engines_scores_each_world_on_its_engine(tmp_path: Path) -> None:
+    both = dataclasses.replace(CONFIG, generations=1, robust_engines=('mujoco', 'pybullet'))
+    with ProcessExecutor(2) as executor:
+        state = run_evolution(both, 0, tmp_path, executor)
+    perturbations = load_perturbation_set()
+    genome = max(state.population, key=lambda g: float(g.fitness or 0.0))
+    seeds = generation_world_seeds(CONFIG.seed, 0, 2)
+    scores = [run_trial(genome, dataclasses.replace(
+        CONFIG.trial, physics=dataclasses.replace(CONFIG.trial.physics, engine=engine),
+        world=perturbations.draw(seed, CONFIG.trial.robot))).fitness
+        for seed, engine in zip(seeds, ('mujoco', 'pybullet'), strict=True)]
+    assert scores[0] != scores[1]  # two engines, two trajectories
+    assert genome.fitness == float(np.mean(scores))
+
+
+def test_on_engines_alternates_and_leaves_worlds_alone_without_engines() -> None:
+    worlds = [CONFIG.trial] * 5
+    assert on_engines(worlds, ()) == worlds
+    engines = [w.physics.engine for w in on_engines(worlds, ('mujoco', 'pybullet'))]
+    assert engines == ['mujoco', 'pybullet', 'mujoco', 'pybullet', 'mujoco']

@@ -39,6 +39,10 @@ def _actuators(text: str) -> list[int]:
             from None
 
 
+def _engines(text: str) -> list[str]:
+    return [part.strip() for part in text.split(',') if part.strip()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``evolver``."""
     parser = _Parser(
@@ -67,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--robust-fixed', action='store_true',
                         help="--robust with one fixed set of K worlds for the whole run "
                              "(generation 0's) instead of fresh worlds every generation")
+    parser.add_argument('--robust-engines', type=_engines, default=None, metavar='A,B',
+                        help='--robust across engines: world j of K runs on the j-th of these '
+                             'in turn (mujoco,pybullet: every gait scored under both servo '
+                             'models; default: all on --engine)')
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
@@ -115,7 +123,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
                'start_from': args.resume_from,
                'robust_fresh': False if args.robust_fixed else None,
-               'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate}
+               'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate,
+               'robust_engines': args.robust_engines}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:

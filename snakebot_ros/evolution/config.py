@@ -94,6 +94,11 @@ class EvolutionConfig:
     the whole run (False: a fixed set, elites not re-scored)."""
     perturbation_set: str = 'default'
     """Perturbation set of robust mode: ``default`` (shipped) or a JSON file."""
+    robust_engines: tuple[str, ...] = ()
+    """Robust mode across engines: world ``j`` of a genome's ``robust_worlds`` runs on
+    ``robust_engines[j % len(robust_engines)]`` (the other settings of ``trial.physics``
+    unchanged), so that a gait is scored under both servo models. Empty: every world on the
+    trial's engine."""
     max_rate_deg_s: float = 0.0
     """Command rate limit stamped on every genome of generation 0 (``Genome.max_rate_deg_s``,
     inherited by all offspring): the controller never asks a servo to move faster than this.
@@ -148,6 +153,17 @@ class EvolutionConfig:
                               f'{low:g} to {high:g} deg/s')
         if not 0 <= self.robust_worlds <= 64:
             raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
+        if self.robust_engines:
+            flag = '--robust-engines ' + ','.join(self.robust_engines)
+            unknown = [name for name in self.robust_engines if name not in ENGINES]
+            if unknown:
+                raise ConfigError(f'{flag}: unknown engine {unknown[0]!r}; choose from '
+                                  f'{", ".join(ENGINES)}')
+            if len(set(self.robust_engines)) != len(self.robust_engines):
+                raise ConfigError(f'{flag}: an engine is named twice')
+            if self.robust_worlds < len(self.robust_engines):
+                raise ConfigError(f'{flag} needs --robust {len(self.robust_engines)} or more '
+                                  f'(got {self.robust_worlds}): a world on every engine')
         if self.trial.periods < 1:
             raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
         if ops.tournament_size < 1:
@@ -204,7 +220,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             limp: tuple[int, ...] | None = None, stuck: tuple[int, ...] | None = None,
             start_from: str | None = None,
             wave_seeds: float | None = None,
-            max_rate: float | None = None) -> EvolutionConfig:
+            max_rate: float | None = None,
+            robust_engines: tuple[str, ...] | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -216,6 +233,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         ('perturbation_set', perturbation_set), ('start_from', start_from),
         ('robust_fresh', robust_fresh), ('max_rate_deg_s', max_rate))
         if value is not None}
+    if robust_engines is not None:
+        changes['robust_engines'] = tuple(robust_engines)
     if wave_seeds is not None:
         if not 0.0 <= wave_seeds <= 1.0:
             raise ConfigError(f'--wave-seeds: expected a share in [0, 1], got {wave_seeds}')

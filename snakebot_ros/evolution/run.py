@@ -54,7 +54,7 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
-                'start_from', 'robust_fresh', 'wave_seeds', 'max_rate')
+                'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -301,14 +301,26 @@ def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
     return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
 
 
+def on_engines(worlds: Sequence[TrialConfig],
+               engines: Sequence[str]) -> list[TrialConfig]:
+    """World ``j`` on ``engines[j % len(engines)]`` (robust mode across engines); ``worlds``
+    unchanged when no engines are named."""
+    if not engines:
+        return list(worlds)
+    return [dataclasses.replace(world, physics=dataclasses.replace(
+        world.physics, engine=engines[j % len(engines)])) for j, world in enumerate(worlds)]
+
+
 def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: int,
                      generation: int, executor: Executor,
                      progress: Progress) -> list[TrialOutcome]:
     """Each genome's mean fitness over the generation's perturbed worlds, as one outcome."""
     perturbations = load_perturbation_set(config.perturbation_set)
-    worlds = perturbed_trials(config.trial, perturbations,
-                              generation_world_seeds(seed, generation if config.robust_fresh
-                                                     else 0, config.robust_worlds))
+    worlds = on_engines(perturbed_trials(config.trial, perturbations,
+                                         generation_world_seeds(seed, generation
+                                                                if config.robust_fresh else 0,
+                                                                config.robust_worlds)),
+                        config.robust_engines)
     return mean_over_worlds(executor, genomes, worlds,
                             on_done=lambda _, outcome: progress.trial_done(outcome))
 
@@ -408,7 +420,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored.setdefault('perturbation_set', 'default')
         for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
                               ('start_from', ''), ('robust_fresh', True), ('wave_seeds', 0.0),
-                              ('max_rate', 0.0)):
+                              ('max_rate', 0.0), ('robust_engines', [])):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -440,7 +452,7 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'scene': config.trial.scene, 'limp': list(config.trial.world.limp_actuators),
             'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from,
             'robust_fresh': config.robust_fresh, 'wave_seeds': config.operators.wave_seeds,
-            'max_rate': config.max_rate_deg_s}
+            'max_rate': config.max_rate_deg_s, 'robust_engines': list(config.robust_engines)}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
