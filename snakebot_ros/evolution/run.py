@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from snakebot_ros.config import ENGINES
+from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, mean_over_worlds
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
