@@ -26,6 +26,8 @@ larger budget. The result files hold no wall times (those are in the progress li
 ``snakebot_ros/sim/rate_limit.py``). ``--robust K`` scores every candidate in K worlds of the
 default perturbation set, fresh each generation (seeded as the evolver's robust mode), its
 fitness their mean: a candidate then costs K trials, and ``--trials`` counts candidates.
+``--robust-engines mujoco,pybullet`` runs world j of the K on the j-th engine in turn (the
+evolver's option of the same name), so that a candidate is scored under both servo models.
 
 Layout of ``--out DIR``::
 
@@ -131,7 +133,7 @@ HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
 RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
-                  'max_rate_deg_s', 'robust_worlds', 'robust_set')
+                  'max_rate_deg_s', 'robust_worlds', 'robust_set', 'robust_engines')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -197,6 +199,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--perturb-set', metavar='SET',
                         help="perturbation set of --robust: 'default', 'model' or a JSON file "
                              "(the final check of every best always uses 'default')")
+    parser.add_argument('--robust-engines', metavar='A,B',
+                        type=lambda text: [p.strip() for p in text.split(',') if p.strip()],
+                        help='--robust across engines: world j of K on the j-th of these in '
+                             'turn (default: all on --engine)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -217,6 +223,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'max_rate_deg_s': float(args.max_rate) if args.max_rate is not None else 0.0,
         'robust_worlds': args.robust if args.robust is not None else 0,
         'robust_set': args.perturb_set if args.perturb_set is not None else PERTURBATION_SET,
+        'robust_engines': args.robust_engines if args.robust_engines is not None else [],
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -233,6 +240,10 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
                          f'{low:g} to {high:g} deg/s')
     if not 0 <= options['robust_worlds'] <= 64:
         raise UsageError(f'--robust {options["robust_worlds"]}: expected 0 (off) to 64 worlds')
+    from snakebot_ros.evolution.config import robust_engines_problem
+    problem = robust_engines_problem(options['robust_engines'], options['robust_worlds'])
+    if problem:
+        raise UsageError(problem)
     from snakebot_ros.perturb import PerturbationError, load_perturbation_set
     try:
         load_perturbation_set(options['robust_set'])
@@ -256,14 +267,16 @@ def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialCon
 
 
 def generation_worlds(trial: TrialConfig, seed: int, generation: int, count: int,
-                      perturbation_set: str = PERTURBATION_SET) -> list[TrialConfig]:
+                      perturbation_set: str = PERTURBATION_SET,
+                      engines: Sequence[str] = ()) -> list[TrialConfig]:
     """The perturbed worlds every candidate of one generation is scored in (``--robust``),
-    seeded as the evolver's robust mode seeds them."""
-    from snakebot_ros.evolution.run import generation_world_seeds
+    seeded and spread over ``engines`` as the evolver's robust mode does."""
+    from snakebot_ros.evolution.run import generation_world_seeds, on_engines
     from snakebot_ros.perturb import load_perturbation_set
     from snakebot_ros.sim.robust import perturbed_trials
-    return perturbed_trials(trial, load_perturbation_set(perturbation_set),
-                            generation_world_seeds(seed, generation, count))
+    return on_engines(perturbed_trials(trial, load_perturbation_set(perturbation_set),
+                                       generation_world_seeds(seed, generation, count)),
+                      engines)
 
 
 def other_engine(name: str) -> str:
@@ -298,7 +311,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
             raise ValueError(f'not a {BASELINE_FORMAT} record')
         # Records older than an option ran without it.
         stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
-                  **record['options']}
+                  'robust_engines': [], **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
@@ -306,7 +319,8 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
              'duration_s': None if args.duration is None else float(args.duration),
              'sigma0': None if args.sigma0 is None else float(args.sigma0),
              'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
-             'robust_worlds': args.robust, 'robust_set': args.perturb_set}
+             'robust_worlds': args.robust, 'robust_set': args.perturb_set,
+             'robust_engines': args.robust_engines}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -460,7 +474,7 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
             if options['robust_worlds']:
                 outcomes = mean_over_worlds(executor, genomes, generation_worlds(
                     trial, seed, number_of_generation, options['robust_worlds'],
-                    options['robust_set']))
+                    options['robust_set'], options['robust_engines']))
             else:
                 outcomes = executor.map(genomes, trial)
             fitness += [float(o.fitness) for o in outcomes]

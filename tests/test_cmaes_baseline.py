@@ -98,7 +98,24 @@ def test_robust_and_rate_limited_candidates_score_their_mean_over_fresh_worlds(
     assert baseline.main(['--resume', '--robust', '3', '--out', str(out)]) == 2
 
 
+def test_robust_engines_score_each_world_on_its_engine(baseline: ModuleType,
+                                                       tmp_path: Path) -> None:
+    out = tmp_path / 'both'
+    assert baseline.main(['--scene', 'open', '--seeds', '2', '--popsize', '2', '--trials', '2',
+                          '--duration', '1', '--workers', '2', '--robust', '2',
+                          '--robust-engines', 'mujoco,pybullet', '--out', str(out)]) == 0
+    genome = load_genome(out / 'seed_2' / 'best.json')
+    trial = TrialConfig(scene='open', periods=25, physics=PhysicsConfig(engine='mujoco'))
+    worlds = baseline.generation_worlds(trial, 2, 0, 2, engines=['mujoco', 'pybullet'])
+    assert [world.physics.engine for world in worlds] == ['mujoco', 'pybullet']
+    scores = [run_trial(genome, world, full_trace=False).fitness for world in worlds]
+    assert genome.fitness == pytest.approx(sum(scores) / 2, rel=1e-12)
+    record = json.loads((out / 'baseline.json').read_text(encoding='utf-8'))
+    assert record['options']['robust_engines'] == ['mujoco', 'pybullet']
+
+
 @pytest.mark.parametrize(('args', 'words'), [
+    (['--robust', '1', '--robust-engines', 'mujoco,pybullet'], 'needs --robust 2'),
     (['--max-rate', '0.5'], '--max-rate 0.5'),
     (['--robust', '99'], '--robust 99'),
     (['--perturb-set', 'nosuch'], '--perturb-set'),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
@@ -153,17 +154,9 @@ class EvolutionConfig:
                               f'{low:g} to {high:g} deg/s')
         if not 0 <= self.robust_worlds <= 64:
             raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
-        if self.robust_engines:
-            flag = '--robust-engines ' + ','.join(self.robust_engines)
-            unknown = [name for name in self.robust_engines if name not in ENGINES]
-            if unknown:
-                raise ConfigError(f'{flag}: unknown engine {unknown[0]!r}; choose from '
-                                  f'{", ".join(ENGINES)}')
-            if len(set(self.robust_engines)) != len(self.robust_engines):
-                raise ConfigError(f'{flag}: an engine is named twice')
-            if self.robust_worlds < len(self.robust_engines):
-                raise ConfigError(f'{flag} needs --robust {len(self.robust_engines)} or more '
-                                  f'(got {self.robust_worlds}): a world on every engine')
+        problem = robust_engines_problem(self.robust_engines, self.robust_worlds)
+        if problem:
+            raise ConfigError(problem)
         if self.trial.periods < 1:
             raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
         if ops.tournament_size < 1:
@@ -187,6 +180,23 @@ class EvolutionConfig:
                               f'{ops.mutation_max_depth}')
         if not ops.constant_low <= ops.constant_high:
             raise ConfigError('constant_low must not exceed constant_high')
+
+
+def robust_engines_problem(engines: Sequence[str], worlds: int) -> str:
+    """What is wrong with robust mode across ``engines`` in ``worlds`` worlds ('' if
+    nothing), as a message naming the options (shared by the evolver and the baseline)."""
+    if not engines:
+        return ''
+    flag = '--robust-engines ' + ','.join(engines)
+    unknown = [name for name in engines if name not in ENGINES]
+    if unknown:
+        return f'{flag}: unknown engine {unknown[0]!r}; choose from {", ".join(ENGINES)}'
+    if len(set(engines)) != len(engines):
+        return f'{flag}: an engine is named twice'
+    if worlds < len(engines):
+        return (f'{flag} needs --robust {len(engines)} or more (got {worlds}): a world on '
+                'every engine')
+    return ''
 
 
 PAPER = EvolutionConfig()
