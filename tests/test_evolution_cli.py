@@ -98,6 +98,7 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         # The first transfer check: the best genome scored on the other engine.
         other = json.loads((directory / 'other_engine.json').read_text())
         assert other['engine'] == 'pybullet' and other['evolved_engine'] == 'mujoco'
+        assert other['scored_in_evolution'] is False  # single trials on MuJoCo only
         pybullet = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
                                                                           engine='pybullet'))
         assert other['fitness'] == run_trial(best, pybullet).fitness

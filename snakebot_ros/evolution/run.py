@@ -578,7 +578,10 @@ def rescore_in_other_engine(directory: Path, state: RunState, config: EvolutionC
               'genome_fitness': state.best.fitness, 'engine': engine,
               'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
               'failed': outcome.failed, 'message': outcome.message,
-              'reached_end': outcome.fitness >= config.success_fitness}
+              'reached_end': outcome.fitness >= config.success_fitness,
+              # Robust mode across engines scored the gait in this engine's perturbed worlds
+              # during evolution: its nominal world is unseen, the engine is not.
+              'scored_in_evolution': engine in config.robust_engines}
     write_json(path, record)
     return record
 
