@@ -39,14 +39,16 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
     fitness = best.get('fitness') if isinstance(best, dict) else None
     done = bool(stop) and other is not None and robust is not None
     other_text = '-' if other is None else (
-        f'{other["fitness"]:.2f}' + (' (blew up)' if other.get('blew_up') else ''))
+        f'{other["fitness"]:.2f}' + (' (blew up)' if other.get('blew_up') else '')
+        + (' *' if other.get('scored_in_evolution') else ''))
     robust_text = '-' if robust is None else f'{robust["median"]:.2f} / {robust["p10"]:.2f}'
     robust_success = (done and robust is not None and other is not None
                       and robust['median'] >= REACHED and other['fitness'] >= REACHED)
     row = (f'| {directory.name.removeprefix("run_")} | {seed} | {ended} | '
            f'{"-" if fitness is None else f"{fitness:.2f}"} | {other_text} | {robust_text} |')
     return row, {'done': bool(stop), 'reached': fitness is not None and fitness >= REACHED,
-                 'robust_success': robust_success}
+                 'robust_success': robust_success,
+                 'seen': bool(other and other.get('scored_in_evolution'))}
 
 
 def table(experiment: Path) -> str:
@@ -61,6 +63,9 @@ def table(experiment: Path) -> str:
              f'{len(done)} run(s) finished; {sum(f["reached"] for f in done)} reached 150 '
              f'(single trial); {sum(f["robust_success"] for f in done)} robust success(es) '
              '(perturbed median and other engine both at least 150).']
+    if any(f['seen'] for f in facts):
+        lines.append('* the other engine scored this gait in perturbed worlds during evolution '
+                     '(--robust-engines): its nominal world is unseen, the engine is not.')
     return '\n'.join(lines) + '\n'
 
 

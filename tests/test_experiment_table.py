@@ -44,3 +44,13 @@ def test_rows_and_counts(script: ModuleType, tmp_path: Path,
     assert '| 02 | 2 | 4 so far | 40.00 | - | - |' in out
     assert '2 run(s) finished; 2 reached 150 (single trial); 1 robust success(es)' in out
     assert script.main([str(tmp_path / 'missing')]) == 2
+
+
+def test_an_other_engine_seen_in_evolution_is_marked(script: ModuleType, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    _run(tmp_path / 'run_00', 0, 9, 'generations', 100.0, other=90.0, median=99.0)
+    other = tmp_path / 'run_00' / 'other_engine.json'
+    other.write_text(json.dumps({'fitness': 90.0, 'scored_in_evolution': True}))
+    assert script.main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert '| 100.00 | 90.00 * |' in out and 'its nominal world is unseen' in out
