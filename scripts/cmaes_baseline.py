@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
-from snakebot_ros.evolution.executors import mean_over_worlds
+from snakebot_ros.evolution.executors import score_over_worlds
 from snakebot_ros.files import code_version, write_json, write_text
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S, Genome, LrfGenes, save_genome
 from snakebot_ros.gp.tree import parse
@@ -133,7 +133,8 @@ HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
 RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
-                  'max_rate_deg_s', 'robust_worlds', 'robust_set', 'robust_engines')
+                  'max_rate_deg_s', 'robust_worlds', 'robust_set', 'robust_engines',
+                  'robust_statistic')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -203,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
                         type=lambda text: [p.strip() for p in text.split(',') if p.strip()],
                         help='--robust across engines: world j of K on the j-th of these in '
                              'turn (default: all on --engine)')
+    parser.add_argument('--robust-statistic', choices=('mean', 'min'),
+                        help="--robust: a candidate's fitness is the mean of its worlds "
+                             '(default) or the min (its worst world)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -224,6 +228,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'robust_worlds': args.robust if args.robust is not None else 0,
         'robust_set': args.perturb_set if args.perturb_set is not None else PERTURBATION_SET,
         'robust_engines': args.robust_engines if args.robust_engines is not None else [],
+        'robust_statistic': args.robust_statistic or 'mean',
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -311,7 +316,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
             raise ValueError(f'not a {BASELINE_FORMAT} record')
         # Records older than an option ran without it.
         stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
-                  'robust_engines': [], **record['options']}
+                  'robust_engines': [], 'robust_statistic': 'mean', **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
@@ -320,7 +325,8 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
              'sigma0': None if args.sigma0 is None else float(args.sigma0),
              'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
              'robust_worlds': args.robust, 'robust_set': args.perturb_set,
-             'robust_engines': args.robust_engines}
+             'robust_engines': args.robust_engines,
+             'robust_statistic': args.robust_statistic}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -472,9 +478,10 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
         if fresh:
             genomes = [gait_genome(v, options['max_rate_deg_s']) for v in fresh]
             if options['robust_worlds']:
-                outcomes = mean_over_worlds(executor, genomes, generation_worlds(
+                outcomes = score_over_worlds(executor, genomes, generation_worlds(
                     trial, seed, number_of_generation, options['robust_worlds'],
-                    options['robust_set'], options['robust_engines']))
+                    options['robust_set'], options['robust_engines']),
+                    statistic=options['robust_statistic'])
             else:
                 outcomes = executor.map(genomes, trial)
             fitness += [float(o.fitness) for o in outcomes]

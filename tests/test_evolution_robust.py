@@ -10,7 +10,8 @@ import numpy as np
 from snakebot_ros.evolution.config import EVOLUTION_TRIAL, EvolutionConfig
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
-from snakebot_ros.evolution.run import (RunState, generation_world_seeds, on_engines,
+from snakebot_ros.evolution.run import (NoProgress, RunState, _robust_outcomes,
+                                        generation_world_seeds, on_engines,
                                         rescore_in_other_engine, run_evolution)
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
@@ -78,6 +79,11 @@ def test_robust_mode_across_engines_scores_each_world_on_its_engine(tmp_path: Pa
     with ProcessExecutor(1) as executor:
         other = rescore_in_other_engine(tmp_path, state, both, executor)
     assert other['engine'] == 'pybullet' and other['scored_in_evolution'] is True
+    # Scored by the worst world instead, the same genome gets the smaller of the two.
+    worst = dataclasses.replace(both, robust_statistic='min')
+    with ProcessExecutor(1) as executor:
+        outcome = _robust_outcomes([genome], worst, CONFIG.seed, 0, executor, NoProgress())[0]
+    assert outcome.fitness == min(scores)
 
 
 def test_on_engines_alternates_and_leaves_worlds_alone_without_engines() -> None:

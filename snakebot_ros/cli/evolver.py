@@ -75,6 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='--robust across engines: world j of K runs on the j-th of these '
                              'in turn (mujoco,pybullet: every gait scored under both servo '
                              'models; default: all on --engine)')
+    parser.add_argument('--robust-statistic', default=None, metavar='NAME',
+                        help="--robust: a genome's fitness is the mean of its worlds (default) "
+                             'or the min (its worst world)')
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
@@ -124,7 +127,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
                'start_from': args.resume_from,
                'robust_fresh': False if args.robust_fixed else None,
                'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate,
-               'robust_engines': args.robust_engines}
+               'robust_engines': args.robust_engines,
+               'robust_statistic': args.robust_statistic}
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:

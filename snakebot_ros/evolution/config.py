@@ -14,6 +14,7 @@ from typing import Any
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
+from snakebot_ros.evolution.executors import ROBUST_STATISTICS
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
 
 
@@ -100,6 +101,9 @@ class EvolutionConfig:
     ``robust_engines[j % len(robust_engines)]`` (the other settings of ``trial.physics``
     unchanged), so that a gait is scored under both servo models. Empty: every world on the
     trial's engine."""
+    robust_statistic: str = 'mean'
+    """How robust mode sums up a genome's worlds: ``mean`` or ``min`` (its worst world), one
+    of ``executors.ROBUST_STATISTICS``."""
     max_rate_deg_s: float = 0.0
     """Command rate limit stamped on every genome of generation 0 (``Genome.max_rate_deg_s``,
     inherited by all offspring): the controller never asks a servo to move faster than this.
@@ -154,6 +158,9 @@ class EvolutionConfig:
                               f'{low:g} to {high:g} deg/s')
         if not 0 <= self.robust_worlds <= 64:
             raise ConfigError(f'--robust {self.robust_worlds}: expected 0 (off) to 64 worlds')
+        if self.robust_statistic not in ROBUST_STATISTICS:
+            raise ConfigError(f'--robust-statistic: expected one of '
+                              f'{", ".join(ROBUST_STATISTICS)}, got {self.robust_statistic!r}')
         problem = robust_engines_problem(self.robust_engines, self.robust_worlds)
         if problem:
             raise ConfigError(problem)
@@ -231,7 +238,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             start_from: str | None = None,
             wave_seeds: float | None = None,
             max_rate: float | None = None,
-            robust_engines: tuple[str, ...] | None = None) -> EvolutionConfig:
+            robust_engines: tuple[str, ...] | None = None,
+            robust_statistic: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -241,7 +249,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         ('runs', runs), ('seed', seed), ('population', population),
         ('generations', generations), ('robust_worlds', robust_worlds),
         ('perturbation_set', perturbation_set), ('start_from', start_from),
-        ('robust_fresh', robust_fresh), ('max_rate_deg_s', max_rate))
+        ('robust_fresh', robust_fresh), ('max_rate_deg_s', max_rate),
+        ('robust_statistic', robust_statistic))
         if value is not None}
     if robust_engines is not None:
         changes['robust_engines'] = tuple(robust_engines)

@@ -132,11 +132,19 @@ class Executor(Protocol):
         """Stop the workers."""
 
 
-def mean_over_worlds(executor: Executor, genomes: Sequence[Genome],
-                     worlds: Sequence[TrialConfig], *,
-                     on_done: DoneCallback | None = None) -> list[TrialOutcome]:
-    """Each genome's trial in every one of ``worlds``, as one outcome per genome: the mean
-    fitness, blown up if any world blew up, failed if every world failed (robust scoring)."""
+ROBUST_STATISTICS: dict[str, Callable[[Sequence[float]], Any]] = {'mean': np.mean,
+                                                                  'min': np.min}
+"""How robust scoring sums up a genome's fitness over its worlds: the mean, or the worst
+world (a gait must then work in every one, on every engine)."""
+
+
+def score_over_worlds(executor: Executor, genomes: Sequence[Genome],
+                      worlds: Sequence[TrialConfig], *, statistic: str = 'mean',
+                      on_done: DoneCallback | None = None) -> list[TrialOutcome]:
+    """Each genome's trial in every one of ``worlds``, as one outcome per genome: the
+    ``statistic`` (:data:`ROBUST_STATISTICS`) of its fitness, blown up if any world blew up,
+    failed if every world failed (robust scoring)."""
+    summary = ROBUST_STATISTICS[statistic]
     k = len(worlds)
     flat = executor.map([genome for genome in genomes for _ in range(k)],
                         list(worlds) * len(genomes), on_done=on_done)
@@ -144,7 +152,7 @@ def mean_over_worlds(executor: Executor, genomes: Sequence[Genome],
     for i in range(len(genomes)):
         mine = flat[i * k:(i + 1) * k]
         outcomes.append(TrialOutcome(
-            float(np.mean([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
+            float(summary([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
             failed=all(o.failed for o in mine), seconds=sum(o.seconds for o in mine),
             cpu_seconds=sum(o.cpu_seconds for o in mine)))
     return outcomes

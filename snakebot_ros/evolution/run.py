@@ -30,7 +30,7 @@ import numpy as np
 
 from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
-from snakebot_ros.evolution.executors import Executor, TrialOutcome, mean_over_worlds
+from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
                                               initial_population, with_rate_limit)
 from snakebot_ros.evolution.stats import (
@@ -54,7 +54,8 @@ OTHER_ENGINE_FILE = 'other_engine.json'
 CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
-                'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines')
+                'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
+                'robust_statistic')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -321,8 +322,8 @@ def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: i
                                                                 if config.robust_fresh else 0,
                                                                 config.robust_worlds)),
                         config.robust_engines)
-    return mean_over_worlds(executor, genomes, worlds,
-                            on_done=lambda _, outcome: progress.trial_done(outcome))
+    return score_over_worlds(executor, genomes, worlds, statistic=config.robust_statistic,
+                             on_done=lambda _, outcome: progress.trial_done(outcome))
 
 
 def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
@@ -420,7 +421,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         stored.setdefault('perturbation_set', 'default')
         for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
                               ('start_from', ''), ('robust_fresh', True), ('wave_seeds', 0.0),
-                              ('max_rate', 0.0), ('robust_engines', [])):
+                              ('max_rate', 0.0), ('robust_engines', []),
+                              ('robust_statistic', 'mean')):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -452,7 +454,8 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'scene': config.trial.scene, 'limp': list(config.trial.world.limp_actuators),
             'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from,
             'robust_fresh': config.robust_fresh, 'wave_seeds': config.operators.wave_seeds,
-            'max_rate': config.max_rate_deg_s, 'robust_engines': list(config.robust_engines)}
+            'max_rate': config.max_rate_deg_s, 'robust_engines': list(config.robust_engines),
+            'robust_statistic': config.robust_statistic}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
