@@ -1,0 +1,114 @@
+"""How the bests of evolver or baseline runs transfer: one Markdown row per run.
+
+For every run folder (an evolver experiment's ``run_*`` or a baseline's ``seed_*``) the best
+genome (``best.json``) is scored once more in the nominal world of the engine and scene it was
+made in, and set beside the checks the run already wrote: its median over the 8 perturbed
+worlds of the default set (``robust.json``) and its score on the other engine (the nominal world;
+``other_engine.json``, or the baseline's ``robust.json``), each also as a share of the nominal
+score. A gait that transfers keeps at least 80 % of it on both counts (issue 9's goal).
+
+    .venv/bin/python scripts/transfer_table.py results/robust_mode/open_both [more dirs ...]
+
+Prints the table and a last line with the count of runs meeting both 80 % goals. Exit status 2
+if a folder holds no finished run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.sim.trial import run_trial
+
+GOAL = 0.8
+"""Share of the nominal fitness a transferring gait keeps (issue 9)."""
+
+
+def _json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def checks(run: Path) -> dict[str, Any] | None:
+    """The run's own checks (perturbed median, other engine), or None if it has none yet."""
+    robust = _json(run / 'robust.json')
+    if robust is None or not (run / 'best.json').is_file():
+        return None
+    if 'perturbed' in robust:  # a baseline seed: both checks in robust.json
+        return {'median': robust['perturbed']['median'],
+                'engine': robust['perturbed']['engine'],
+                'other': robust['other_engine']['fitness'],
+                'other_engine': robust['other_engine']['engine'], 'seen': False}
+    other = _json(run / 'other_engine.json')
+    if other is None:
+        return None
+    # Runs made before other_engine.json said so: the experiment's options tell.
+    options = (_json(run.parent / 'experiment.json') or {}).get('options', {})
+    seen = other.get('scored_in_evolution',
+                     other['engine'] in options.get('robust_engines', []))
+    return {'median': robust['median'], 'engine': robust['engine'],
+            'other': other['fitness'], 'other_engine': other['engine'], 'seen': bool(seen)}
+
+
+def scene_of(run: Path) -> str:
+    """The scene the run's trials were in (its config, or the baseline's record)."""
+    config = _json(run / 'config.json')
+    if config is not None:
+        return str(config['config']['trial']['scene'])
+    record = _json(run.parent / 'baseline.json') or {}
+    return str(record.get('options', {}).get('scene', 'corridor'))
+
+
+def row(run: Path) -> tuple[str, bool] | None:
+    """The table row of one run and whether it meets both goals (None: not finished)."""
+    found = checks(run)
+    if found is None:
+        return None
+    genome = load_genome(run / 'best.json')
+    trial = TrialConfig(scene=scene_of(run), physics=PhysicsConfig(engine=found['engine']))
+    nominal = run_trial(genome, trial, full_trace=False).fitness
+    shares = [value / nominal if nominal > 0 else 0.0
+              for value in (found['median'], found['other'])]
+    mark = ' *' if found['seen'] else ''
+    text = (f'| {run.parent.name}/{run.name} | {float(genome.fitness or 0.0):.1f} | '
+            f'{nominal:.1f} | {found["median"]:.1f} ({shares[0]:.0%}) | '
+            f'{found["other"]:.1f} ({shares[1]:.0%}){mark} |')
+    return text, all(share >= GOAL for share in shares)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('folders', type=Path, nargs='+',
+                        help='evolver experiment or baseline output folders')
+    args = parser.parse_args(argv)
+    rows: list[tuple[str, bool]] = []
+    for folder in args.folders:
+        runs = sorted(p for p in folder.glob('*') if p.is_dir()
+                      and p.name.startswith(('run_', 'seed_')))
+        found = [r for r in (row(run) for run in runs) if r is not None]
+        if not found:
+            print(f'transfer_table: error: {folder} holds no finished run', file=sys.stderr)
+            return 2
+        rows += found
+    print('| run | selection fitness | nominal | perturbed median (share) | '
+          'other engine (share) |')
+    print('| --- | --- | --- | --- | --- |')
+    for text, _ in rows:
+        print(text)
+    print(f'\n{sum(ok for _, ok in rows)} of {len(rows)} keep at least {GOAL:.0%} of their '
+          'nominal fitness both over perturbed worlds and on the other engine.')
+    if any(text.endswith('* |') for text, _ in rows):
+        print('* the other engine scored this gait in perturbed worlds during evolution '
+              '(--robust-engines): its nominal world is unseen, the engine is not.')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

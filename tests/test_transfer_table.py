@@ -1,0 +1,57 @@
+"""scripts/transfer_table.py: each run's best, nominal, perturbed and on the other engine."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.sim.trial import run_trial
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / 'scripts' / 'transfer_table.py'
+
+
+@pytest.fixture(scope='module')
+def script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location('transfer_table', SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules['transfer_table'] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(directory: Path, median_share: float, other_share: float, nominal: float,
+         seen: bool) -> None:
+    directory.mkdir(parents=True)
+    shutil.copy(ROOT / 'genomes' / 'sidewinder.json', directory / 'best.json')
+    (directory / 'config.json').write_text(json.dumps({'config': {'trial': {'scene': 'open'}}}))
+    (directory / 'robust.json').write_text(json.dumps(
+        {'median': median_share * nominal, 'engine': 'mujoco'}))
+    (directory / 'other_engine.json').write_text(json.dumps(
+        {'fitness': other_share * nominal, 'engine': 'pybullet', 'scored_in_evolution': seen}))
+
+
+def test_shares_of_the_nominal_score_and_the_goal_count(
+        script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = load_genome(ROOT / 'genomes' / 'sidewinder.json')
+    nominal = run_trial(genome, TrialConfig(scene='open', physics=PhysicsConfig(
+        engine='mujoco')), full_trace=False).fitness
+    _run(tmp_path / 'exp' / 'run_00', 0.9, 0.85, nominal, seen=False)
+    _run(tmp_path / 'exp' / 'run_01', 0.95, 0.5, nominal, seen=True)
+    (tmp_path / 'exp' / 'run_02').mkdir()  # under way: no row
+    assert script.main([str(tmp_path / 'exp')]) == 0
+    out = capsys.readouterr().out
+    assert f'| exp/run_00 | {float(genome.fitness or 0.0):.1f} | {nominal:.1f} | {0.9 * nominal:.1f} (90%) | ' \
+           f'{0.85 * nominal:.1f} (85%) |' in out
+    assert '(50%) * |' in out and 'the engine is not' in out
+    assert '1 of 2 keep at least 80%' in out
+    (tmp_path / 'empty').mkdir()
+    assert script.main([str(tmp_path / 'empty')]) == 2
