@@ -49,8 +49,9 @@ def test_shares_of_the_nominal_score_and_the_goal_count(
     (tmp_path / 'exp' / 'run_02').mkdir()  # under way: no row
     assert script.main([str(tmp_path / 'exp')]) == 0
     out = capsys.readouterr().out
-    assert f'| exp/run_00 | {float(genome.fitness or 0.0):.1f} | {nominal:.1f} | {0.9 * nominal:.1f} (90%) | ' \
-           f'{0.85 * nominal:.1f} (85%) |' in out
+    selection = float(genome.fitness or 0.0)
+    assert (f'| exp/run_00 | {selection:.1f} | {nominal:.1f} | {0.9 * nominal:.1f} (90%) | '
+            f'{0.85 * nominal:.1f} (85%) |') in out
     assert '(50%) * |' in out and 'the engine is not' in out
     assert '1 of 2 keep at least 80%' in out
     (tmp_path / 'empty').mkdir()
