@@ -4,24 +4,31 @@ For every run folder (an evolver experiment's ``run_*`` or a baseline's ``seed_*
 genome (``best.json``) is scored once more in the nominal world of the engine and scene it was
 made in, and set beside the checks the run already wrote: its median over the 8 perturbed
 worlds of the default set (``robust.json``) and its score on the other engine (the nominal world;
-``other_engine.json``, or the baseline's ``robust.json``), each also as a share of the nominal
-score. A gait that transfers keeps at least 80 % of it on both counts (issue 9's goal).
+``other_engine.json``, or the baseline's ``robust.json``), and its median on the other engine
+over the same 8 perturbed worlds (``robust.json``'s ``other_engine_perturbed``, or simulated here
+for runs made before it was recorded), each also as a share of the nominal score. A gait that
+transfers keeps at least 80 % of it over perturbed worlds and on the other engine (issue 9's
+goal); the count is given with the other engine's nominal score and with its median.
 
     .venv/bin/python scripts/transfer_table.py results/robust_mode/open_both [more dirs ...]
 
-Prints the table and a last line with the count of runs meeting both 80 % goals. Exit status 2
-if a folder holds no finished run.
+Prints the table and the counts of runs meeting the 80 % goals. Exit status 2 if a folder holds
+no finished run.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from snakebot_ros.config import PhysicsConfig, TrialConfig
-from snakebot_ros.genome import load_genome
+from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 
 GOAL = 0.8
@@ -43,9 +50,10 @@ def checks(run: Path) -> dict[str, Any] | None:
         return None
     if 'perturbed' in robust:  # a baseline seed: both checks in robust.json
         return {'median': robust['perturbed']['median'],
-                'engine': robust['perturbed']['engine'],
+                'engine': robust['perturbed']['engine'], 'seeds': robust['perturbed']['seeds'],
                 'other': robust['other_engine']['fitness'],
-                'other_engine': robust['other_engine']['engine'], 'seen': False}
+                'other_engine': robust['other_engine']['engine'], 'seen': False,
+                'other_median': None}
     other = _json(run / 'other_engine.json')
     if other is None:
         return None
@@ -53,8 +61,17 @@ def checks(run: Path) -> dict[str, Any] | None:
     options = (_json(run.parent / 'experiment.json') or {}).get('options', {})
     seen = other.get('scored_in_evolution',
                      other['engine'] in options.get('robust_engines', []))
-    return {'median': robust['median'], 'engine': robust['engine'],
-            'other': other['fitness'], 'other_engine': other['engine'], 'seen': bool(seen)}
+    return {'median': robust['median'], 'engine': robust['engine'], 'seeds': robust['seeds'],
+            'other': other['fitness'], 'other_engine': other['engine'], 'seen': bool(seen),
+            'other_median': robust.get('other_engine_perturbed', {}).get('median')}
+
+
+def median_elsewhere(genome: Genome, trial: TrialConfig, seeds: list[int]) -> float:
+    """The genome's median over the default set's worlds of ``seeds`` in ``trial``."""
+    perturbations = load_perturbation_set()
+    return float(np.median([run_trial(genome, dataclasses.replace(
+        trial, world=perturbations.draw(seed, trial.robot)), full_trace=False).fitness
+        for seed in seeds]))
 
 
 def scene_of(run: Path) -> str:
@@ -66,21 +83,28 @@ def scene_of(run: Path) -> str:
     return str(record.get('options', {}).get('scene', 'corridor'))
 
 
-def row(run: Path) -> tuple[str, bool] | None:
-    """The table row of one run and whether it meets both goals (None: not finished)."""
+def row(run: Path) -> tuple[str, bool, bool] | None:
+    """The table row of one run and whether it meets the goals with the other engine's
+    nominal score and with its median (None: not finished)."""
     found = checks(run)
     if found is None:
         return None
     genome = load_genome(run / 'best.json')
     trial = TrialConfig(scene=scene_of(run), physics=PhysicsConfig(engine=found['engine']))
     nominal = run_trial(genome, trial, full_trace=False).fitness
+    other_median = found['other_median']
+    if other_median is None:
+        other_median = median_elsewhere(genome, dataclasses.replace(
+            trial, physics=PhysicsConfig(engine=found['other_engine'])), found['seeds'])
     shares = [value / nominal if nominal > 0 else 0.0
-              for value in (found['median'], found['other'])]
+              for value in (found['median'], found['other'], other_median)]
     mark = ' *' if found['seen'] else ''
     text = (f'| {run.parent.name}/{run.name} | {float(genome.fitness or 0.0):.1f} | '
             f'{nominal:.1f} | {found["median"]:.1f} ({shares[0]:.0%}) | '
-            f'{found["other"]:.1f} ({shares[1]:.0%}){mark} |')
-    return text, all(share >= GOAL for share in shares)
+            f'{found["other"]:.1f} ({shares[1]:.0%}) | '
+            f'{other_median:.1f} ({shares[2]:.0%}){mark} |')
+    return (text, shares[0] >= GOAL and shares[1] >= GOAL,
+            shares[0] >= GOAL and shares[2] >= GOAL)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('folders', type=Path, nargs='+',
                         help='evolver experiment or baseline output folders')
     args = parser.parse_args(argv)
-    rows: list[tuple[str, bool]] = []
+    rows: list[tuple[str, bool, bool]] = []
     for folder in args.folders:
         runs = sorted(p for p in folder.glob('*') if p.is_dir()
                       and p.name.startswith(('run_', 'seed_')))
@@ -98,13 +122,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         rows += found
     print('| run | selection fitness | nominal | perturbed median (share) | '
-          'other engine (share) |')
-    print('| --- | --- | --- | --- | --- |')
-    for text, _ in rows:
+          'other engine, nominal (share) | other engine, perturbed median (share) |')
+    print('| --- | --- | --- | --- | --- | --- |')
+    for text, _, _ in rows:
         print(text)
-    print(f'\n{sum(ok for _, ok in rows)} of {len(rows)} keep at least {GOAL:.0%} of their '
-          'nominal fitness both over perturbed worlds and on the other engine.')
-    if any(text.endswith('* |') for text, _ in rows):
+    print(f'\n{sum(ok for _, ok, _ in rows)} of {len(rows)} keep at least {GOAL:.0%} of their '
+          'nominal fitness both over perturbed worlds and on the other engine (nominal); '
+          f"{sum(ok for _, _, ok in rows)} with the other engine's perturbed median.")
+    if any(text.endswith('* |') for text, _, _ in rows):
         print('* the other engine scored this gait in perturbed worlds during evolution '
               '(--robust-engines): its nominal world is unseen, the engine is not.')
     return 0

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from snakebot_ros.genome import load_genome
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 from snakebot_ros.evolution.config import EVOLUTION_TRIAL
 
@@ -108,6 +109,14 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         robust = json.loads((finished / f'run_{run:02d}' / 'robust.json').read_text())
         assert robust['worlds'] == 8 and robust['seeds'][0] == (5 + run) * 1000
         assert robust['robust_success'] is False
+        # ... and the same 8 worlds on the other engine.
+        elsewhere = robust['other_engine_perturbed']
+        assert elsewhere['engine'] == 'pybullet' and len(elsewhere['fitness']) == 8
+        best = load_genome(finished / f'run_{run:02d}' / 'best.json')
+        world = load_perturbation_set().draw(robust['seeds'][3], trial.robot)
+        assert elsewhere['fitness'][3] == pytest.approx(run_trial(best, dataclasses.replace(
+            trial, world=world, physics=dataclasses.replace(trial.physics, engine='pybullet'))
+        ).fitness, abs=1e-6)
     assert summary['robust_successes'] == 0 and 'median' in summary['robust_success_rule']
 
 

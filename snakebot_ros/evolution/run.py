@@ -533,21 +533,29 @@ ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the defau
 def check_robustness(directory: Path, state: RunState, config: EvolutionConfig,
                      executor: Executor, other: dict[str, Any]) -> dict[str, Any]:
     """Score the run's best genome in 8 worlds of the default perturbation set (seeds
-    ``seed * 1000 + i``), once, next to it (``robust.json``): with the other engine's score,
-    whether it is a robust success (SPEC 8)."""
+    ``seed * 1000 + i``) on both engines, once, next to it (``robust.json``): with the other
+    engine's nominal score, whether it is a robust success (SPEC 8). The other engine's
+    distribution over the same worlds (``other_engine_perturbed``) says whether its one
+    nominal score is typical of the gait there or one draw of a chaotic one."""
     path = directory / ROBUST_FILE
     if path.exists():
         try:
             record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
-            if record.get('genome_fitness') == state.best.fitness:
+            if (record.get('genome_fitness') == state.best.fitness
+                    and 'other_engine_perturbed' in record):
                 return record
         except (OSError, ValueError):
             pass
     perturbations = load_perturbation_set(DEFAULT_SET)
-    score = robust_score(state.best, config.trial, perturbations,
-                         world_seeds(state.seed, ROBUST_SUCCESS_WORLDS), executor)
+    seeds = world_seeds(state.seed, ROBUST_SUCCESS_WORLDS)
+    score = robust_score(state.best, config.trial, perturbations, seeds, executor)
+    elsewhere = dataclasses.replace(config.trial, physics=dataclasses.replace(
+        config.trial.physics, engine=other_engine(config.trial.physics.engine)))
+    other_score = robust_score(state.best, elsewhere, perturbations, seeds, executor)
     record = {'run': state.run, 'genome': 'best.json', 'genome_fitness': state.best.fitness,
               **score.to_dict(), 'other_engine_fitness': other.get('fitness'),
+              'other_engine_perturbed': {key: value for key, value in other_score.to_dict().items()
+                                         if key not in ('perturbation_set', 'seeds')},
               'robust_success': bool(score.median >= config.success_fitness
                                      and float(other.get('fitness') or 0.0)
                                      >= config.success_fitness)}
