@@ -49,10 +49,12 @@ def checks(run: Path) -> dict[str, Any] | None:
     if robust is None or not (run / 'best.json').is_file():
         return None
     if 'perturbed' in robust:  # a baseline seed: both checks in robust.json
+        options = (_json(run.parent / 'baseline.json') or {}).get('options', {})
+        other_engine = robust['other_engine']['engine']
         return {'median': robust['perturbed']['median'],
                 'engine': robust['perturbed']['engine'], 'seeds': robust['perturbed']['seeds'],
-                'other': robust['other_engine']['fitness'],
-                'other_engine': robust['other_engine']['engine'], 'seen': False,
+                'other': robust['other_engine']['fitness'], 'other_engine': other_engine,
+                'seen': other_engine in options.get('robust_engines', []),
                 'other_median': None}
     other = _json(run / 'other_engine.json')
     if other is None:
