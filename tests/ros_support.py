@@ -24,6 +24,7 @@ rclpy = pytest.importorskip('rclpy')
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -105,6 +106,14 @@ class Received:
     msg: Any
 
 
+PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                       reliability=messages.TOPIC_QOS.reliability,
+                       durability=messages.TOPIC_QOS.durability)
+"""The probe records: the topics' QoS with a deep queue, so that a test process starved on a
+loaded machine for more than ten periods does not lose the older messages from its queue
+(a gap the tests would take for a sim that skipped a period)."""
+
+
 class Probe:
     """A node in the test process that listens to and talks on the Snakebot topics."""
 
@@ -116,7 +125,7 @@ class Probe:
             JOINT_STATES_TOPIC: [], LRF_TOPIC: [], COMMANDS_TOPIC: []}
         for topic, kind in ((JOINT_STATES_TOPIC, JointState), (LRF_TOPIC, LaserScan),
                             (COMMANDS_TOPIC, Float64MultiArray)):
-            self.node.create_subscription(kind, topic, self._keep(topic), messages.TOPIC_QOS)
+            self.node.create_subscription(kind, topic, self._keep(topic), PROBE_QOS)
         self._publishers: dict[str, Any] = {}
 
     def publish(self, topic: str, msg: Any) -> None:
