@@ -204,9 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
                         type=lambda text: [p.strip() for p in text.split(',') if p.strip()],
                         help='--robust across engines: world j of K on the j-th of these in '
                              'turn (default: all on --engine)')
-    parser.add_argument('--robust-statistic', choices=('mean', 'min'),
+    parser.add_argument('--robust-statistic', choices=('mean', 'min', 'engine_min'),
                         help="--robust: a candidate's fitness is the mean of its worlds "
-                             '(default) or the min (its worst world)')
+                             "(default), the min (its worst world) or engine_min (its worse "
+                             "engine's mean, with --robust-engines)")
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from snakebot_ros.evolution.config import EVOLUTION_TRIAL, EvolutionConfig
-from snakebot_ros.evolution.executors import ProcessExecutor
+from snakebot_ros.evolution.executors import ROBUST_STATISTICS, ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
 from snakebot_ros.evolution.run import (NoProgress, RunState, _robust_outcomes,
                                         generation_world_seeds, on_engines,
@@ -84,6 +84,13 @@ def test_robust_mode_across_engines_scores_each_world_on_its_engine(tmp_path: Pa
     with ProcessExecutor(1) as executor:
         outcome = _robust_outcomes([genome], worst, CONFIG.seed, 0, executor, NoProgress())[0]
     assert outcome.fitness == min(scores)
+
+
+def test_the_worst_engine_s_mean_lets_no_engine_carry_a_gait() -> None:
+    worst = ROBUST_STATISTICS['engine_min']
+    assert worst([100.0, 10.0, 80.0, 30.0], ['mujoco', 'pybullet'] * 2) == 20.0
+    assert worst([100.0, 10.0], ['mujoco', 'mujoco']) == 55.0  # one engine: the mean
+    assert ROBUST_STATISTICS['mean']([100.0, 10.0], ['mujoco', 'pybullet']) == 55.0
 
 
 def test_on_engines_alternates_and_leaves_worlds_alone_without_engines() -> None:

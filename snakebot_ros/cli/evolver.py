@@ -76,8 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'in turn (mujoco,pybullet: every gait scored under both servo '
                              'models; default: all on --engine)')
     parser.add_argument('--robust-statistic', default=None, metavar='NAME',
-                        help="--robust: a genome's fitness is the mean of its worlds (default) "
-                             'or the min (its worst world)')
+                        help="--robust: a genome's fitness is the mean of its worlds (default), "
+                             "the min (its worst world) or engine_min (its worse engine's "
+                             'mean, with --robust-engines)')
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')

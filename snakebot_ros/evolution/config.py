@@ -102,8 +102,8 @@ class EvolutionConfig:
     unchanged), so that a gait is scored under both servo models. Empty: every world on the
     trial's engine."""
     robust_statistic: str = 'mean'
-    """How robust mode sums up a genome's worlds: ``mean`` or ``min`` (its worst world), one
-    of ``executors.ROBUST_STATISTICS``."""
+    """How robust mode sums up a genome's worlds: ``mean``, ``min`` (its worst world) or
+    ``engine_min`` (its worse engine's mean), one of ``executors.ROBUST_STATISTICS``."""
     max_rate_deg_s: float = 0.0
     """Command rate limit stamped on every genome of generation 0 (``Genome.max_rate_deg_s``,
     inherited by all offspring): the controller never asks a servo to move faster than this.

@@ -132,10 +132,21 @@ class Executor(Protocol):
         """Stop the workers."""
 
 
-ROBUST_STATISTICS: dict[str, Callable[[Sequence[float]], Any]] = {'mean': np.mean,
-                                                                  'min': np.min}
-"""How robust scoring sums up a genome's fitness over its worlds: the mean, or the worst
-world (a gait must then work in every one, on every engine)."""
+def _worst_engine_mean(fitness: Sequence[float], engines: Sequence[str]) -> float:
+    """The lowest of the engines' mean fitness (one engine: the mean)."""
+    by_engine: dict[str, list[float]] = {}
+    for value, engine in zip(fitness, engines, strict=True):
+        by_engine.setdefault(engine, []).append(value)
+    return min(float(np.mean(values)) for values in by_engine.values())
+
+
+ROBUST_STATISTICS: dict[str, Callable[[Sequence[float], Sequence[str]], float]] = {
+    'mean': lambda fitness, engines: float(np.mean(fitness)),
+    'min': lambda fitness, engines: float(np.min(fitness)),
+    'engine_min': _worst_engine_mean}
+"""How robust scoring sums up a genome's fitness over its worlds (given each world's engine):
+the mean; the worst world (a gait must then work in every one, on every engine); or the worst
+engine's mean (with ``robust_engines``: neither engine can carry a gait the other fails)."""
 
 
 def score_over_worlds(executor: Executor, genomes: Sequence[Genome],
@@ -146,13 +157,14 @@ def score_over_worlds(executor: Executor, genomes: Sequence[Genome],
     failed if every world failed (robust scoring)."""
     summary = ROBUST_STATISTICS[statistic]
     k = len(worlds)
+    engines = [world.physics.engine for world in worlds]
     flat = executor.map([genome for genome in genomes for _ in range(k)],
                         list(worlds) * len(genomes), on_done=on_done)
     outcomes = []
     for i in range(len(genomes)):
         mine = flat[i * k:(i + 1) * k]
         outcomes.append(TrialOutcome(
-            float(summary([o.fitness for o in mine])), blew_up=any(o.blew_up for o in mine),
+            summary([o.fitness for o in mine], engines), blew_up=any(o.blew_up for o in mine),
             failed=all(o.failed for o in mine), seconds=sum(o.seconds for o in mine),
             cpu_seconds=sum(o.cpu_seconds for o in mine)))
     return outcomes
