@@ -9,20 +9,16 @@ paper reports (reached 150) next to the robust ones. Runs still under way show h
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.files import read_json_object
+
 REACHED = 150.0
 
 
-def _json(path: Path) -> dict[str, Any] | None:
-    try:
-        data = json.loads(path.read_text(encoding='utf-8'))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
+_json = read_json_object
 
 
 def run_row(directory: Path) -> tuple[str, dict[str, Any]]:

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from snakebot_ros.files import read_json_object
 
 import numpy as np
 
@@ -35,12 +36,7 @@ GOAL = 0.8
 """Share of the nominal fitness a transferring gait keeps (issue 9)."""
 
 
-def _json(path: Path) -> dict[str, Any] | None:
-    try:
-        data = json.loads(path.read_text(encoding='utf-8'))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
+_json = read_json_object
 
 
 def checks(run: Path) -> dict[str, Any] | None:

@@ -33,6 +33,16 @@ def write_json(path: str | os.PathLike[str], data: Any) -> None:
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + '\n')
 
 
+def read_json_object(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or None if it is missing, unreadable or not an object (for
+    scripts that tabulate whatever result files a folder holds)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def read_data_file(name_or_path: str | os.PathLike[str], *, folder: str, builtin: tuple[str, ...],
                    what: str, error: type[ValueError]) -> tuple[Any, str]:
     """Parsed JSON of a shipped data file (``name`` in ``builtin``, from
