@@ -79,6 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--robust: a genome's fitness is the mean of its worlds (default), "
                              "the min (its worst world) or engine_min (its worse engine's "
                              'mean, with --robust-engines)')
+    parser.add_argument('--holdout', type=int, default=0, metavar='V',
+                        help="choose each run's answer (selected.json) among its generations' "
+                             'bests by their median over V worlds no selection used (see '
+                             'README); also on --resume of a finished experiment')
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
@@ -117,6 +121,9 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     node); bad or contradictory options raise :class:`UsageError` before anything is written."""
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    if args.holdout < 0:
+        raise UsageError(f'--holdout {args.holdout}: the number of holdout worlds cannot be '
+                         'negative')
     if args.executor not in ('process', 'ray'):
         raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
                          'or ray')
@@ -160,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
               f'{executor.workers} {args.executor} '
               f'worker(s), into {args.out}', flush=True)
         try:
-            summary = run_experiment(experiment, executor, progress=progress)
+            summary = run_experiment(experiment, executor, progress=progress,
+                                     holdout_worlds=args.holdout)
         except ExperimentError as error:
             print(f'{PROG}: error: {error}', file=sys.stderr)
             return 1
@@ -173,6 +181,13 @@ def main(argv: list[str] | None = None) -> int:
               f'{config.success_fitness:g}; best fitness {best["fitness"]:.2f} (run '
               f'{best["run"]}, generation {best["generation"]}): {args.out / best["genome"]}',
               flush=True)
+        for chosen in summary.get('holdout', []):
+            checks = chosen['checks']
+            print(f'{PROG}: run {chosen["run"]:02d} selected on {args.holdout} holdout worlds: '
+                  f'generation {chosen["generation"]} (holdout score '
+                  f'{chosen["holdout_score"]:.1f}; nominal {checks["nominal"]:.1f}, perturbed '
+                  f'median {checks["perturbed_median"]:.1f}, {checks["other_engine"]} '
+                  f'{checks["other_nominal"]:.1f}): {args.out / chosen["genome"]}', flush=True)
         return 0
 
     return run_cli(PROG, body)

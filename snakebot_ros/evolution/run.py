@@ -28,9 +28,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.config import ENGINES
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
+from snakebot_ros.evolution.holdout import SELECTED_FILE, select_on_holdout
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
                                               initial_population, with_rate_limit)
 from snakebot_ros.evolution.stats import (
@@ -42,7 +43,8 @@ from snakebot_ros.evolution.stats import (
 from snakebot_ros.files import code_version, write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
-from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, perturbed_trials, robust_score
+from snakebot_ros.sim.robust import (ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials,
+                                     robust_score)
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
@@ -302,16 +304,6 @@ def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
     return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
 
 
-def on_engines(worlds: Sequence[TrialConfig],
-               engines: Sequence[str]) -> list[TrialConfig]:
-    """World ``j`` on ``engines[j % len(engines)]`` (robust mode across engines); ``worlds``
-    unchanged when no engines are named."""
-    if not engines:
-        return list(worlds)
-    return [dataclasses.replace(world, physics=dataclasses.replace(
-        world.physics, engine=engines[j % len(engines)])) for j, world in enumerate(worlds)]
-
-
 def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: int,
                      generation: int, executor: Executor,
                      progress: Progress) -> list[TrialOutcome]:
@@ -460,8 +452,11 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
                    progress: Progress | None = None,
-                   on_run_done: Callable[[RunState], None] | None = None) -> dict[str, Any]:
-    """Run every run of the experiment not yet finished, then write the summary; return it."""
+                   on_run_done: Callable[[RunState], None] | None = None,
+                   holdout_worlds: int = 0) -> dict[str, Any]:
+    """Run every run of the experiment not yet finished, then write the summary; return it.
+    With ``holdout_worlds``, every finished run's answer is also chosen on that many holdout
+    worlds (:mod:`snakebot_ros.evolution.holdout`), which does not change the runs."""
     config, out = experiment.config, experiment.out
     out.mkdir(parents=True, exist_ok=True)
     if not experiment.resume:
@@ -469,6 +464,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
     summaries: list[RunSummary] = []
     transfers: list[dict[str, Any]] = []
     robust: list[dict[str, Any]] = []
+    holdouts: list[dict[str, Any]] = []
     for run in range(config.runs):
         directory = run_directory(out, run)
         state = load_checkpoint(directory, config, run)
@@ -479,6 +475,12 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
         summaries.append(state.summary(config))
         transfers.append(rescore_in_other_engine(directory, state, config, executor))
         robust.append(check_robustness(directory, state, config, executor, transfers[-1]))
+        if holdout_worlds:
+            holdouts.append(select_on_holdout(
+                directory, trial=config.trial, seed=state.seed, generations=len(state.rows),
+                perturbation_set=config.perturbation_set, engines=config.robust_engines,
+                other=other_engine(config.trial.physics.engine), worlds=holdout_worlds,
+                executor=executor, max_range_cm=config.max_range_cm))
         if config.start_from:
             write_adaptation(directory, state, config)
         if on_run_done is not None:
@@ -488,7 +490,18 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
                          success_generations=config.success_generations,
                          extra={'other_engine': transfers, 'robust': robust,
                                 'robust_successes': sum(r['robust_success'] for r in robust),
-                                'robust_success_rule': ROBUST_RULE})
+                                'robust_success_rule': ROBUST_RULE,
+                                **({'holdout': [_holdout_summary(run, record)
+                                                for run, record in enumerate(holdouts)]}
+                                   if holdouts else {})})
+
+
+def _holdout_summary(run: int, record: dict[str, Any]) -> dict[str, Any]:
+    """A run's holdout choice as the experiment summary lists it."""
+    row = record['rows'][record['selected']]
+    return {'run': run, 'genome': f'{run_directory(Path(), run).name}/{SELECTED_FILE}',
+            'generation': record['selected_generation'], 'fitness': row['fitness'],
+            'holdout_score': row['holdout_score'], 'checks': record['checks']}
 
 
 def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) -> None:

@@ -145,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         reporter = GenerationReporter(node, args.out, experiment.config, PlainProgress(),
                                       bags=not args.no_bags)
         try:
-            summary = run_experiment(experiment, executor, progress=reporter)
+            summary = run_experiment(experiment, executor, progress=reporter,
+                                     holdout_worlds=args.holdout)
         finally:
             executor.close()
             spinner.shutdown()

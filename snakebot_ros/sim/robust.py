@@ -73,6 +73,15 @@ def perturbed_trials(config: TrialConfig, perturbations: PerturbationSet,
             for seed in seeds]
 
 
+def on_engines(worlds: Sequence[TrialConfig], engines: Sequence[str]) -> list[TrialConfig]:
+    """World ``j`` on ``engines[j % len(engines)]`` (robust mode across engines); ``worlds``
+    unchanged when no engines are named."""
+    if not engines:
+        return list(worlds)
+    return [dataclasses.replace(world, physics=dataclasses.replace(
+        world.physics, engine=engines[j % len(engines)])) for j, world in enumerate(worlds)]
+
+
 def robust_score(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
                  seeds: Sequence[int], executor: Executor) -> RobustScore:
     """Score ``genome`` in the world of every seed, on ``executor``'s workers."""

@@ -1,0 +1,146 @@
+"""Choosing a run's answer in worlds no selection has seen (``evolver --holdout V``).
+
+In robust mode with fresh worlds every generation, a run's ``best.json`` is the genome whose
+score, in one generation's few worlds, was the highest of the whole run: the highest of many
+noisy estimates, which overstates that genome (the winner's curse) and can crown a gait that is
+chaotic elsewhere. The remedy is the one of any model selection: the candidates (the best of
+every generation, each distinct genome once) are scored again in ``V`` validation worlds drawn
+from the run's own perturbation set with seeds that neither evolution nor the end-of-run checks
+use, on the run's engines in turn, and the one with the highest *holdout score* is the run's
+*selected* genome (``selected.json``). The holdout score is the median over the worlds, and with
+``robust_engines`` the lower of the engines' medians, so that neither one chaotic world nor one
+engine decides.
+
+The selected genome then gets the same checks as ``best.json`` (nominal world on both engines,
+8 worlds of the default set on both), recorded in ``holdout.json`` beside every candidate's
+scores: the test set stays untouched by the choice.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.evolution.executors import Executor
+from snakebot_ros.evolution.operators import genome_key
+from snakebot_ros.files import write_json
+from snakebot_ros.genome import Genome, load_genome, save_genome
+from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
+from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials
+
+HOLDOUT_FILE = 'holdout.json'
+"""Every candidate's holdout scores, the choice, and the selected genome's checks."""
+SELECTED_FILE = 'selected.json'
+"""The run's genome chosen on the holdout worlds."""
+HOLDOUT_SEED_BASE = 10 ** 12
+"""Holdout world seeds are ``HOLDOUT_SEED_BASE + run seed * 1000 + i``: far above evolution's
+``(seed * 1000 + generation) * 1000 + i`` and the checks' ``seed * 1000 + i``."""
+
+
+def holdout_world_seeds(seed: int, count: int) -> list[int]:
+    """Seeds of a run's ``count`` holdout worlds."""
+    return [HOLDOUT_SEED_BASE + seed * 1000 + i for i in range(count)]
+
+
+def candidates(directory: Path, generations: int, *, max_range_cm: float) -> list[Genome]:
+    """The distinct genomes among the bests of generations ``0 .. generations - 1``
+    (``best_gen_XXX.json``), first appearance first; fitness and provenance as recorded."""
+    found: dict[Any, Genome] = {}
+    for generation in range(generations):
+        genome = load_genome(directory / f'best_gen_{generation:03d}.json',
+                             max_range_cm=max_range_cm)
+        found.setdefault(genome_key(genome), genome)
+    return list(found.values())
+
+
+def holdout_score(fitness: Sequence[float], engines: Sequence[str]) -> tuple[float,
+                                                                              dict[str, float]]:
+    """The lowest of the engines' median fitness, and each engine's median."""
+    by_engine: dict[str, list[float]] = {}
+    for value, engine in zip(fitness, engines, strict=True):
+        by_engine.setdefault(engine, []).append(value)
+    medians = {engine: float(np.median(values)) for engine, values in by_engine.items()}
+    return min(medians.values()), medians
+
+
+def score_on_worlds(executor: Executor, genomes: Sequence[Genome],
+                    worlds: Sequence[TrialConfig]) -> list[list[float]]:
+    """Every genome's fitness in every world (one batch on the executor)."""
+    k = len(worlds)
+    flat = executor.map([genome for genome in genomes for _ in range(k)], list(worlds) *
+                        len(genomes))
+    return [[o.fitness for o in flat[i * k:(i + 1) * k]] for i in range(len(genomes))]
+
+
+def transfer_checks(genome: Genome, trial: TrialConfig, seed: int, other: str,
+                    executor: Executor) -> dict[str, Any]:
+    """The checks every run's answer gets: the nominal world and the default set's
+    :data:`ROBUST_SUCCESS_WORLDS` worlds of ``seed``, on ``trial``'s engine and on ``other``."""
+    elsewhere = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
+                                                                       engine=other))
+    seeds = world_seeds(seed, ROBUST_SUCCESS_WORLDS)
+    perturbations = load_perturbation_set(DEFAULT_SET)
+    worlds = [trial, elsewhere, *perturbed_trials(trial, perturbations, seeds),
+              *perturbed_trials(elsewhere, perturbations, seeds)]
+    fitness = score_on_worlds(executor, [genome], worlds)[0]
+    n = len(seeds)
+    return {'engine': trial.physics.engine, 'other_engine': other, 'nominal': fitness[0],
+            'other_nominal': fitness[1], 'perturbation_set': perturbations.name,
+            'seeds': seeds, 'perturbed': fitness[2:2 + n],
+            'perturbed_median': float(np.median(fitness[2:2 + n])),
+            'other_perturbed': fitness[2 + n:],
+            'other_perturbed_median': float(np.median(fitness[2 + n:]))}
+
+
+def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generations: int,
+                      perturbation_set: str, engines: Sequence[str], other: str,
+                      worlds: int, executor: Executor, max_range_cm: float) -> dict[str, Any]:
+    """Score the run's candidates in ``worlds`` holdout worlds, write ``selected.json`` and
+    ``holdout.json``, and return the record. A record made with the same candidates and worlds
+    is returned as it is (the work is done once, also across ``--resume``)."""
+    path = directory / HOLDOUT_FILE
+    found = candidates(directory, generations, max_range_cm=max_range_cm)
+    seeds = holdout_world_seeds(seed, worlds)
+    engines = list(engines) or [trial.physics.engine]
+    identity = {'seeds': seeds, 'perturbation_set': perturbation_set, 'engines': engines,
+                'candidates': [int((g.provenance or {}).get('generation', -1)) for g in found]}
+    try:
+        record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
+        if all(record.get(key) == value for key, value in identity.items()) and \
+                (directory / SELECTED_FILE).is_file():
+            return record
+    except (OSError, ValueError):
+        pass
+    trials = on_engines(perturbed_trials(trial, load_perturbation_set(perturbation_set), seeds),
+                        engines)
+    scores = score_on_worlds(executor, found, trials)
+    rows: list[dict[str, Any]] = []
+    totals: list[float] = []
+    for genome, fitness in zip(found, scores, strict=True):
+        score, medians = holdout_score(fitness, [t.physics.engine for t in trials])
+        totals.append(score)
+        rows.append({'generation': int((genome.provenance or {}).get('generation', -1)),
+                     'fitness': genome.fitness, 'holdout_score': score,
+                     'medians': medians, 'holdout_fitness': fitness})
+    chosen = int(np.argmax(totals))
+    selected = found[chosen]
+    save_genome(dataclasses.replace(selected, provenance={
+        **dict(selected.provenance or {}), 'selected_on_holdout': {
+            'worlds': worlds, 'holdout_score': rows[chosen]['holdout_score']}}),
+        directory / SELECTED_FILE, max_range_cm=max_range_cm)
+    record = {**identity, 'worlds': worlds,
+              'rule': 'highest lowest-engine median fitness over the holdout worlds',
+              'rows': rows, 'selected': chosen,
+              'selected_generation': rows[chosen]['generation'],
+              'checks': transfer_checks(selected, trial, seed, other, executor)}
+    write_json(path, record)
+    return record
+
+
+__all__ = ['HOLDOUT_FILE', 'SELECTED_FILE', 'candidates', 'holdout_score',
+           'holdout_world_seeds', 'select_on_holdout', 'transfer_checks']
