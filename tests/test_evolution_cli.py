@@ -195,6 +195,7 @@ def check_refused(result: subprocess.CompletedProcess[str], words: str) -> None:
     (['--robust', '2', '--robust-engines', 'mujoco,mujoco'], 'named twice'),
     (['--robust', '2', '--robust-statistic', 'median'], '--robust-statistic: expected one of'),
     (['--holdout', '-1'], '--holdout -1'),
+    (['--holdout', '4', '--holdout-set', 'nosuch'], 'nosuch'),
 ])
 def test_bad_options_are_refused_before_anything_is_written(args: list[str], words: str,
                                                             tmp_path: Path) -> None:

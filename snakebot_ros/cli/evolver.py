@@ -83,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="choose each run's answer (selected.json) among its generations' "
                              'bests by their median over V worlds no selection used (see '
                              'README); also on --resume of a finished experiment')
+    parser.add_argument('--holdout-set', default=None, metavar='SET',
+                        help="perturbation set of the --holdout worlds: 'default', 'model' or "
+                             "a JSON file (default: the experiment's own --perturb-set)")
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
@@ -143,6 +146,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
             load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
         if experiment.config.start_from:
             adapted_population(experiment.config)  # refused here if unusable
+        if args.holdout_set is not None:
+            load_perturbation_set(args.holdout_set)  # refused here if bad
         load_scene(experiment.config.trial.scene,
                    length_m=experiment.config.trial.robot.length_m)
         executor = make_executor(args.executor, args.workers, address=args.ray_address)
@@ -168,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
               f'worker(s), into {args.out}', flush=True)
         try:
             summary = run_experiment(experiment, executor, progress=progress,
-                                     holdout_worlds=args.holdout)
+                                     holdout_worlds=args.holdout,
+                                     holdout_set=args.holdout_set)
         except ExperimentError as error:
             print(f'{PROG}: error: {error}', file=sys.stderr)
             return 1

@@ -5,11 +5,11 @@ score, in one generation's few worlds, was the highest of the whole run: the hig
 noisy estimates, which overstates that genome (the winner's curse) and can crown a gait that is
 chaotic elsewhere. The remedy is the one of any model selection: the candidates (the best of
 every generation, each distinct genome once) are scored again in ``V`` validation worlds drawn
-from the run's own perturbation set with seeds that neither evolution nor the end-of-run checks
-use, on the run's engines in turn, and the one with the highest *holdout score* is the run's
-*selected* genome (``selected.json``). The holdout score is the median over the worlds, and with
-``robust_engines`` the lower of the engines' medians, so that neither one chaotic world nor one
-engine decides.
+from a perturbation set (``--holdout-set``; the run's own by default) with seeds that neither
+evolution nor the end-of-run checks use, on the run's engines in turn, and the one with the
+highest *holdout score* is the run's *selected* genome (``selected.json``). The holdout score
+is the median over the worlds, and with ``robust_engines`` the lower of the engines' medians,
+so that neither one chaotic world nor one engine decides.
 
 The selected genome then gets the same checks as ``best.json`` (nominal world on both engines,
 8 worlds of the default set on both), recorded in ``holdout.json`` beside every candidate's

@@ -453,10 +453,11 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
 def run_experiment(experiment: Experiment, executor: Executor, *,
                    progress: Progress | None = None,
                    on_run_done: Callable[[RunState], None] | None = None,
-                   holdout_worlds: int = 0) -> dict[str, Any]:
+                   holdout_worlds: int = 0, holdout_set: str | None = None) -> dict[str, Any]:
     """Run every run of the experiment not yet finished, then write the summary; return it.
     With ``holdout_worlds``, every finished run's answer is also chosen on that many holdout
-    worlds (:mod:`snakebot_ros.evolution.holdout`), which does not change the runs."""
+    worlds (:mod:`snakebot_ros.evolution.holdout`) drawn from ``holdout_set`` (None: the
+    experiment's own perturbation set), which does not change the runs."""
     config, out = experiment.config, experiment.out
     out.mkdir(parents=True, exist_ok=True)
     if not experiment.resume:
@@ -478,7 +479,8 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
         if holdout_worlds:
             holdouts.append(select_on_holdout(
                 directory, trial=config.trial, seed=state.seed, generations=len(state.rows),
-                perturbation_set=config.perturbation_set, engines=config.robust_engines,
+                perturbation_set=holdout_set or config.perturbation_set,
+                engines=config.robust_engines,
                 other=other_engine(config.trial.physics.engine), worlds=holdout_worlds,
                 executor=executor, max_range_cm=config.max_range_cm))
         if config.start_from:

@@ -146,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                                       bags=not args.no_bags)
         try:
             summary = run_experiment(experiment, executor, progress=reporter,
-                                     holdout_worlds=args.holdout)
+                                     holdout_worlds=args.holdout,
+                                     holdout_set=args.holdout_set)
         finally:
             executor.close()
             spinner.shutdown()
