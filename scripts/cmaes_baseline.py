@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Open-loop baseline (issue 10, item 3): CMA-ES over a parametric sidewinding gait family.
+"""Baselines (issue 10, item 3): CMA-ES over a parametric sidewinding gait family.
 
 The gait is written as two ordinary genome expressions (no ``lrf`` terminal), for joint i
 (``segment_id``, 1..14) at time t:
@@ -28,6 +28,12 @@ default perturbation set, fresh each generation (seeded as the evolver's robust 
 fitness their mean: a candidate then costs K trials, and ``--trials`` counts candidates.
 ``--robust-engines mujoco,pybullet`` runs world j of the K on the j-th engine in turn (the
 evolver's option of the same name), so that a candidate is scored under both servo models.
+
+``--family sensing`` closes the loop: the bending wave of joint i gets ``g * lrf`` added, g
+searched in [-1, 1] rad, ``lrf`` the proximity its segment's range finder last held (0: nothing
+in range, 1: touching), and the LRF chromosome (orientation, range, firing angle) is searched
+with the waves: 13 numbers, the paper's co-evolution of sensing and gait in a form CMA-ES can
+tune. ``--family open`` (the default) is the nine-number open-loop family above.
 
 Layout of ``--out DIR``::
 
@@ -126,15 +132,63 @@ PARAMETERS = (
     Parameter('offset_v', -0.4, 0.4, 'rad', 'constant c_v added to the bending angle (an arc)'),
 )
 DIMENSION = len(PARAMETERS)
-DEFAULT_POPSIZE = 4 + int(3 * math.log(DIMENSION))
-"""CMA's default population size for nine numbers (10)."""
 HORIZONTAL_TEMPLATE = ('(+ (* (+ {a_h0} (* {a_h1} segment_id)) '
                        '(cos (+ (+ (* {omega} time) (* {k} segment_id)) {phi}))) {offset_h})')
 VERTICAL_TEMPLATE = ('(+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                      '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v})')
+SENSING_PARAMETERS = (
+    Parameter('lrf_gain', -1.0, 1.0, 'rad', 'bending added per unit of proximity (lrf)'),
+    Parameter('lrf_orientation_deg', -180.0, 180.0, 'deg', 'LRF direction about the segment'),
+    Parameter('lrf_range_cm', 5.0, 69.0, 'cm', 'LRF range'),
+    Parameter('lrf_threshold_deg', -55.0, 55.0, 'deg', 'lifting angle whose rise fires the LRF'),
+)
+SENSING_VERTICAL_TEMPLATE = ('(+ (+ (* (+ {a_v0} (* {a_v1} segment_id)) '
+                             '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v}) '
+                             '(* {lrf_gain} lrf))')
+
+
+@dataclass(frozen=True)
+class Family:
+    """A gait family: the searched numbers and the two expression templates."""
+
+    name: str
+    parameters: tuple[Parameter, ...]
+    horizontal: str
+    vertical: str
+    description: str
+
+    @property
+    def dimension(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def default_popsize(self) -> int:
+        """CMA's default population size for this many numbers."""
+        return 4 + int(3 * math.log(self.dimension))
+
+    def lrf(self, params: dict[str, float]) -> LrfGenes:
+        """The LRF chromosome of a point (fixed and unread in the open-loop family)."""
+        if 'lrf_range_cm' not in params:
+            return LRF
+        return LrfGenes(orientation_deg=params['lrf_orientation_deg'],
+                        range_cm=params['lrf_range_cm'],
+                        threshold_deg=params['lrf_threshold_deg'])
+
+
+FAMILIES = {
+    'open': Family('open', PARAMETERS, HORIZONTAL_TEMPLATE, VERTICAL_TEMPLATE,
+                   'open-loop sidewinding: two amplitude-graded travelling waves (9 numbers)'),
+    'sensing': Family('sensing', PARAMETERS + SENSING_PARAMETERS, HORIZONTAL_TEMPLATE,
+                      SENSING_VERTICAL_TEMPLATE,
+                      "the same waves, each joint bending by a gain times its segment's LRF "
+                      'proximity, with the LRF chromosome searched too (13 numbers)'),
+}
+"""The gait families ``--family`` chooses from."""
+DEFAULT_POPSIZE = FAMILIES['open'].default_popsize
+"""CMA's default population size for nine numbers (10)."""
 RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
                   'max_rate_deg_s', 'robust_worlds', 'robust_set', 'robust_engines',
-                  'robust_statistic')
+                  'robust_statistic', 'family')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -144,9 +198,9 @@ class UsageError(Exception):
 
 
 # -- the gait family ------------------------------------------------------------------------------
-def physical(x: Sequence[float]) -> dict[str, float]:
-    """The nine named physical parameters of a point of the unit box."""
-    return {p.name: p.value(v) for p, v in zip(PARAMETERS, x, strict=True)}
+def physical(x: Sequence[float], family: Family = FAMILIES['open']) -> dict[str, float]:
+    """The named physical parameters of a point of the family's unit box."""
+    return {p.name: p.value(v) for p, v in zip(family.parameters, x, strict=True)}
 
 
 def coefficients(params: dict[str, float]) -> dict[str, float]:
@@ -161,14 +215,16 @@ def coefficients(params: dict[str, float]) -> dict[str, float]:
     return values
 
 
-def gait_genome(x: Sequence[float], max_rate_deg_s: float = 0.0, **metadata: Any) -> Genome:
-    """The genome of a point of the unit box, its commands rate-limited to ``max_rate_deg_s``
-    (0: no limit; ``metadata``: fitness, provenance)."""
-    values = {name: repr(float(value)) for name, value in coefficients(physical(x)).items()}
-    return Genome(lrf=LRF,
-                  horizontal=parse(HORIZONTAL_TEMPLATE.format(**values), field='horizontal',
+def gait_genome(x: Sequence[float], max_rate_deg_s: float = 0.0,
+                family: Family = FAMILIES['open'], **metadata: Any) -> Genome:
+    """The genome of a point of the family's unit box, its commands rate-limited to
+    ``max_rate_deg_s`` (0: no limit; ``metadata``: fitness, provenance)."""
+    params = physical(x, family)
+    values = {name: repr(float(value)) for name, value in coefficients(params).items()}
+    return Genome(lrf=family.lrf(params),
+                  horizontal=parse(family.horizontal.format(**values), field='horizontal',
                                    allow_adf=False),
-                  vertical=parse(VERTICAL_TEMPLATE.format(**values), field='vertical',
+                  vertical=parse(family.vertical.format(**values), field='vertical',
                                  allow_adf=True),
                   max_rate_deg_s=max_rate_deg_s or None, **metadata)
 
@@ -185,8 +241,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help='one run per seed (default 0)')
     parser.add_argument('--trials', type=int, metavar='N',
                         help=f'trials per run (default {PAPER_BUDGET}, the paper GP budget)')
+    parser.add_argument('--family', choices=tuple(FAMILIES),
+                        help='gait family: open (default; open-loop, 9 numbers) or sensing '
+                             "(the same waves steered by each segment's LRF, 13 numbers)")
     parser.add_argument('--popsize', type=int, metavar='P',
-                        help=f'CMA population size (default {DEFAULT_POPSIZE})')
+                        help="CMA population size (default CMA's for the family: 10 for "
+                             'open, 11 for sensing)')
     parser.add_argument('--sigma0', type=float,
                         help=f'initial step size in the unit box (default {SIGMA0})')
     parser.add_argument('--duration', type=float, metavar='SECONDS',
@@ -222,7 +282,8 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'scene': args.scene if args.scene is not None else 'corridor',
         'engine': args.engine if args.engine is not None else 'mujoco',
         'trials': args.trials if args.trials is not None else PAPER_BUDGET,
-        'popsize': args.popsize if args.popsize is not None else DEFAULT_POPSIZE,
+        'popsize': (args.popsize if args.popsize is not None
+                    else FAMILIES[args.family or 'open'].default_popsize),
         'duration_s': float(args.duration) if args.duration is not None else 20.0,
         'sigma0': float(args.sigma0) if args.sigma0 is not None else SIGMA0,
         'max_rate_deg_s': float(args.max_rate) if args.max_rate is not None else 0.0,
@@ -230,6 +291,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'robust_set': args.perturb_set if args.perturb_set is not None else PERTURBATION_SET,
         'robust_engines': args.robust_engines if args.robust_engines is not None else [],
         'robust_statistic': args.robust_statistic or 'mean',
+        'family': args.family or 'open',
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -292,13 +354,15 @@ def other_engine(name: str) -> str:
 
 def baseline_record(options: dict[str, Any]) -> dict[str, Any]:
     import cma
+    family = FAMILIES[options['family']]
     return {'format': BASELINE_FORMAT,
             'options': options, 'code': [code_version()],
             'trial_periods': trial_config(options).periods,
             'perturbation_set': PERTURBATION_SET, 'worlds': WORLDS,
             'cma_version': cma.__version__, 'tolx': TOLX,
-            'parameters': [dataclasses.asdict(p) for p in PARAMETERS],
-            'horizontal': HORIZONTAL_TEMPLATE, 'vertical': VERTICAL_TEMPLATE,
+            'family': family.description,
+            'parameters': [dataclasses.asdict(p) for p in family.parameters],
+            'horizontal': family.horizontal, 'vertical': family.vertical,
             'amplitude': 'A(i) = a0 + a1 * i, a1 = (A_tail - A_head) / 13, a0 = A_head - a1'}
 
 
@@ -317,7 +381,8 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
             raise ValueError(f'not a {BASELINE_FORMAT} record')
         # Records older than an option ran without it.
         stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
-                  'robust_engines': [], 'robust_statistic': 'mean', **record['options']}
+                  'robust_engines': [], 'robust_statistic': 'mean', 'family': 'open',
+                  **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
@@ -327,7 +392,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
              'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
              'robust_worlds': args.robust, 'robust_set': args.perturb_set,
              'robust_engines': args.robust_engines,
-             'robust_statistic': args.robust_statistic}
+             'robust_statistic': args.robust_statistic, 'family': args.family}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -389,7 +454,8 @@ class RunState:
 
 def new_strategy(seed: int, restart: int, options: dict[str, Any]) -> Any:
     import cma
-    x0 = np.random.default_rng([seed, restart]).uniform(0.1, 0.9, DIMENSION)
+    dimension = FAMILIES[options['family']].dimension
+    x0 = np.random.default_rng([seed, restart]).uniform(0.1, 0.9, dimension)
     return cma.CMAEvolutionStrategy(list(x0), options['sigma0'], {
         'seed': 1000 * seed + restart + 1, 'popsize': options['popsize'], 'bounds': [0, 1],
         'tolx': TOLX, 'verbose': -9, 'verb_disp': 0, 'verb_log': 0, 'maxiter': math.inf,
@@ -421,16 +487,16 @@ def number(value: float, digits: int = 6) -> str:
     return f'{value:.{digits}f}'
 
 
-def write_run_files(directory: Path, state: RunState) -> None:
+def write_run_files(directory: Path, state: RunState, family: Family) -> None:
     """Rewrite the run's CSVs, then its checkpoint (the commit point), from ``state``."""
-    names = [p.name for p in PARAMETERS]
+    names = [p.name for p in family.parameters]
     rows, trial_rows, used, best = [], [], 0, -math.inf
     for gen in state.generations:
         for index, value in enumerate(gen.fitness):
             used += 1
             trial_rows.append([used, gen.generation, gen.restart, number(value),
                                int(gen.blew_up[index]), int(gen.failed[index]),
-                               *physical(gen.x[index]).values()])
+                               *physical(gen.x[index], family).values()])
         best = max(best, *gen.fitness)
         rows.append([gen.generation, gen.restart, used, number(best), number(max(gen.fitness)),
                      number(float(np.mean(gen.fitness))), number(float(np.median(gen.fitness))),
@@ -451,6 +517,7 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
     directory.mkdir(parents=True, exist_ok=True)
     stored = load_checkpoint(directory, seed)
     trial = trial_config(options)
+    family = FAMILIES[options['family']]
     budget, popsize = options['trials'], options['popsize']
     state = RunState(seed)
     restart = 0
@@ -477,7 +544,7 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
             fitness, blew_up, failed = list(old.fitness), list(old.blew_up), list(old.failed)
             fresh = x[done:]
         if fresh:
-            genomes = [gait_genome(v, options['max_rate_deg_s']) for v in fresh]
+            genomes = [gait_genome(v, options['max_rate_deg_s'], family) for v in fresh]
             if options['robust_worlds']:
                 outcomes = score_over_worlds(executor, genomes, generation_worlds(
                     trial, seed, number_of_generation, options['robust_worlds'],
@@ -498,7 +565,7 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
         state.generations.append(Generation(number_of_generation, restart, x, fitness, blew_up,
                                             failed, told, sigma, stop))
         if fresh:
-            write_run_files(directory, state)
+            write_run_files(directory, state, family)
             print(f'seed {seed} gen {number_of_generation:4d} restart {restart} trials '
                   f'{state.trials}/{budget} best {max(state.fitness):7.2f} gen-best '
                   f'{max(fitness):7.2f} mean {np.mean(fitness):7.2f} sigma {sigma:.4f} '
@@ -510,16 +577,17 @@ def run_cmaes(seed: int, options: dict[str, Any], directory: Path, executor: Any
     if len(stored) > len(state.generations):
         raise UsageError(f'--resume: the checkpoint of seed {seed} holds more trials than '
                          f'--trials {budget}')
-    write_run_files(directory, state)
+    write_run_files(directory, state, family)
     return state
 
 
 def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
     value, trial_number, gen, index = state.best()
-    params = physical(gen.x[index])
+    family = FAMILIES[options['family']]
+    params = physical(gen.x[index], family)
     import cma
     provenance = {
-        'origin': 'cmaes_baseline: CMA-ES over an open-loop sidewinding gait family',
+        'origin': f'cmaes_baseline: CMA-ES over the {family.name} sidewinding gait family',
         'seed': state.seed, 'trials': state.trials, 'trial_of_best': trial_number,
         'generation': gen.generation, 'restart': gen.restart,
         'engine': options['engine'], 'scene': options['scene'],
@@ -529,7 +597,7 @@ def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
         'coefficients': {k: v for k, v in coefficients(params).items() if k.startswith('a_')},
         'unit_box': gen.x[index],
     }
-    return gait_genome(gen.x[index], options['max_rate_deg_s'], fitness=value,
+    return gait_genome(gen.x[index], options['max_rate_deg_s'], family, fitness=value,
                        provenance=provenance)
 
 
@@ -604,7 +672,7 @@ def write_summary(out: Path, options: dict[str, Any], runs: list[dict[str, Any]]
     write_json(out / 'summary.json', {'format': SUMMARY_FORMAT, 'options': options,
                                       'aggregate': aggregate, 'runs': runs})
     flat = [name for name in runs[0] if name not in ('parameters',)] if runs else []
-    names = [p.name for p in PARAMETERS]
+    names = [p.name for p in FAMILIES[options['family']].parameters]
     rows = [[r[name] for name in flat] + [r['parameters'][n] for n in names] for r in runs]
     write_text(out / 'summary.csv', csv_text(flat + names, rows))
 
@@ -621,8 +689,8 @@ def plot(out: Path, options: dict[str, Any], states: list[RunState]) -> None:
                  label='150: reached the end')
     axes.set_xlabel('trials')
     axes.set_ylabel('best fitness so far')
-    axes.set_title(f'CMA-ES open-loop baseline: {options["scene"]}, {options["engine"]}, '
-                   f'popsize {options["popsize"]}')
+    axes.set_title(f'CMA-ES {options["family"]} baseline: {options["scene"]}, '
+                   f'{options["engine"]}, popsize {options["popsize"]}')
     axes.grid(alpha=0.3)
     axes.legend(loc='best', fontsize='small')
     figure.tight_layout()

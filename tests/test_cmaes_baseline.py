@@ -127,3 +127,29 @@ def test_bad_options_are_refused_with_status_2(baseline: ModuleType, tmp_path: P
     assert baseline.main([*args, '--out', str(out)]) == 2
     assert words in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_sensing_family_steers_by_the_lrf_it_searches(baseline: ModuleType,
+                                                          tmp_path: Path) -> None:
+    out = tmp_path / 'sensing'
+    assert baseline.main([*ARGS, '--family', 'sensing', '--out', str(out)]) == 0
+    genome = load_genome(out / 'seed_3' / 'best.json')
+    assert uses(genome.vertical, 'lrf') and not uses(genome.horizontal, 'lrf')
+    provenance = genome.provenance or {}
+    family = baseline.FAMILIES['sensing']
+    assert set(provenance['parameters']) == {p.name for p in family.parameters}
+    assert family.dimension == 13 and len(provenance['unit_box']) == 13
+    # The LRF chromosome is the searched one, not the open-loop family's fixed one.
+    params = provenance['parameters']
+    assert genome.lrf.range_cm == params['lrf_range_cm']
+    assert genome.lrf.orientation_deg == params['lrf_orientation_deg']
+    fresh = run_trial(genome, TrialConfig(scene='corridor', periods=25,
+                                          physics=PhysicsConfig(engine='mujoco')),
+                      full_trace=False)
+    assert genome.fitness == fresh.fitness
+    assert -1.0 <= params['lrf_gain'] <= 1.0 and params['lrf_gain'] != 0.0
+    record = json.loads((out / 'baseline.json').read_text(encoding='utf-8'))
+    assert record['options']['family'] == 'sensing' and 'lrf' in record['vertical']
+    # The family is part of the experiment: a resume cannot change it.
+    assert baseline.main(['--resume', '--family', 'open', '--out', str(out)]) == 2
+    assert baseline.main(['--resume', '--trials', '10', '--out', str(out)]) == 0
