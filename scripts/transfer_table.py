@@ -12,6 +12,10 @@ goal); the count is given with the other engine's nominal score and with its med
 
     .venv/bin/python scripts/transfer_table.py results/robust_mode/open_both [more dirs ...]
 
+With ``--selected``, each evolver run's answer chosen on holdout worlds (``evolver --holdout``:
+``selected.json``, its checks in ``holdout.json``) instead of ``best.json``; the selection column
+is then its holdout score.
+
 Prints the table and the counts of runs meeting the 80 % goals. Exit status 2 if a folder holds
 no finished run.
 """
@@ -37,6 +41,20 @@ GOAL = 0.8
 
 
 _json = read_json_object
+
+
+def selected_checks(run: Path) -> dict[str, Any] | None:
+    """The checks of the run's holdout choice, or None if it has none."""
+    record = _json(run / 'holdout.json')
+    if record is None or not (run / 'selected.json').is_file():
+        return None
+    found = record['checks']
+    return {'genome': 'selected.json', 'median': found['perturbed_median'],
+            'engine': found['engine'], 'seeds': found['seeds'],
+            'other': found['other_nominal'], 'other_engine': found['other_engine'],
+            'seen': found['other_engine'] in record['engines'],
+            'other_median': found['other_perturbed_median'],
+            'selection': record['rows'][record['selected']]['holdout_score']}
 
 
 def checks(run: Path) -> dict[str, Any] | None:
@@ -81,13 +99,13 @@ def scene_of(run: Path) -> str:
     return str(record.get('options', {}).get('scene', 'corridor'))
 
 
-def row(run: Path) -> tuple[str, bool, bool] | None:
-    """The table row of one run and whether it meets the goals with the other engine's
-    nominal score and with its median (None: not finished)."""
-    found = checks(run)
+def row(run: Path, selected: bool = False) -> tuple[str, bool, bool] | None:
+    """The table row of one run (its holdout choice if ``selected``) and whether it meets the
+    goals with the other engine's nominal score and with its median (None: not finished)."""
+    found = selected_checks(run) if selected else checks(run)
     if found is None:
         return None
-    genome = load_genome(run / 'best.json')
+    genome = load_genome(run / found.get('genome', 'best.json'))
     trial = TrialConfig(scene=scene_of(run), physics=PhysicsConfig(engine=found['engine']))
     nominal = run_trial(genome, trial, full_trace=False).fitness
     other_median = found['other_median']
@@ -97,7 +115,8 @@ def row(run: Path) -> tuple[str, bool, bool] | None:
     shares = [value / nominal if nominal > 0 else 0.0
               for value in (found['median'], found['other'], other_median)]
     mark = ' *' if found['seen'] else ''
-    text = (f'| {run.parent.name}/{run.name} | {float(genome.fitness or 0.0):.1f} | '
+    selection = found.get('selection', genome.fitness)
+    text = (f'| {run.parent.name}/{run.name} | {float(selection or 0.0):.1f} | '
             f'{nominal:.1f} | {found["median"]:.1f} ({shares[0]:.0%}) | '
             f'{found["other"]:.1f} ({shares[1]:.0%}) | '
             f'{other_median:.1f} ({shares[2]:.0%}){mark} |')
@@ -109,17 +128,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('folders', type=Path, nargs='+',
                         help='evolver experiment or baseline output folders')
+    parser.add_argument('--selected', action='store_true',
+                        help="each run's answer chosen on holdout worlds (selected.json, "
+                             'evolver --holdout) instead of best.json')
     args = parser.parse_args(argv)
     rows: list[tuple[str, bool, bool]] = []
     for folder in args.folders:
         runs = sorted(p for p in folder.glob('*') if p.is_dir()
                       and p.name.startswith(('run_', 'seed_')))
-        found = [r for r in (row(run) for run in runs) if r is not None]
+        found = [r for r in (row(run, args.selected) for run in runs) if r is not None]
         if not found:
-            print(f'transfer_table: error: {folder} holds no finished run', file=sys.stderr)
+            what = 'run with a holdout choice' if args.selected else 'finished run'
+            print(f'transfer_table: error: {folder} holds no {what}', file=sys.stderr)
             return 2
         rows += found
-    print('| run | selection fitness | nominal | perturbed median (share) | '
+    selection = 'holdout score' if args.selected else 'selection fitness'
+    print(f'| run | {selection} | nominal | perturbed median (share) | '
           'other engine, nominal (share) | other engine, perturbed median (share) |')
     print('| --- | --- | --- | --- | --- | --- |')
     for text, _, _ in rows:

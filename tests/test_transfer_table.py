@@ -68,3 +68,30 @@ def test_shares_of_the_nominal_score_and_the_goal_count(
     assert f"{int(median / nominal >= 0.8)} with the other engine's perturbed median" in out
     (tmp_path / 'empty').mkdir()
     assert script.main([str(tmp_path / 'empty')]) == 2
+
+
+def test_the_holdout_choice_is_tabled_with_its_own_checks(
+        script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = load_genome(ROOT / 'genomes' / 'sidewinder.json')
+    nominal = run_trial(genome, TrialConfig(scene='open', physics=PhysicsConfig(
+        engine='mujoco')), full_trace=False).fitness
+    run = tmp_path / 'exp' / 'run_00'
+    _run(run, 0.2, 0.2, nominal, seen=False, other_median_share=0.2)  # best.json fails
+    shutil.copy(ROOT / 'genomes' / 'sidewinder.json', run / 'selected.json')
+    (run / 'holdout.json').write_text(json.dumps({
+        'engines': ['mujoco', 'pybullet'], 'selected': 1,
+        'rows': [{'holdout_score': 10.0}, {'holdout_score': 77.0}],
+        'checks': {'engine': 'mujoco', 'other_engine': 'pybullet', 'seeds': [7000],
+                   'perturbed_median': 0.9 * nominal, 'other_nominal': 0.95 * nominal,
+                   'other_perturbed_median': 0.85 * nominal}}))
+    assert script.main(['--selected', str(tmp_path / 'exp')]) == 0
+    out = capsys.readouterr().out
+    assert '| run | holdout score |' in out
+    assert (f'| exp/run_00 | 77.0 | {nominal:.1f} | {0.9 * nominal:.1f} (90%) | '
+            f'{0.95 * nominal:.1f} (95%) | {0.85 * nominal:.1f} (85%) * |') in out
+    assert '1 of 1 keep at least 80%' in out
+    assert script.main([str(tmp_path / 'exp')]) == 0  # best.json: the run fails the goal
+    assert '0 of 1 keep at least 80%' in capsys.readouterr().out
+    (tmp_path / 'plain' / 'run_00').parent.mkdir()
+    _run(tmp_path / 'plain' / 'run_00', 0.9, 0.9, nominal, seen=False, other_median_share=0.9)
+    assert script.main(['--selected', str(tmp_path / 'plain')]) == 2  # no holdout choice
