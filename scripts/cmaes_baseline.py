@@ -33,7 +33,9 @@ evolver's option of the same name), so that a candidate is scored under both ser
 searched in [-1, 1] rad, ``lrf`` the proximity its segment's range finder last held (0: nothing
 in range, 1: touching), and the LRF chromosome (orientation, range, firing angle) is searched
 with the waves: 13 numbers, the paper's co-evolution of sensing and gait in a form CMA-ES can
-tune. ``--family open`` (the default) is the nine-number open-loop family above.
+tune. ``--family sensing_on`` fixes the firing angle at the lifting wave's centre c_h, which
+the wave crosses every cycle, so that the search cannot switch the sensors off by their firing
+angle (12 numbers). ``--family open`` (the default) is the nine-number open-loop family above.
 
 Layout of ``--out DIR``::
 
@@ -167,12 +169,15 @@ class Family:
         return 4 + int(3 * math.log(self.dimension))
 
     def lrf(self, params: dict[str, float]) -> LrfGenes:
-        """The LRF chromosome of a point (fixed and unread in the open-loop family)."""
+        """The LRF chromosome of a point (fixed and unread in the open-loop family). Without
+        a searched firing angle, the sensors fire as the lifting wave rises through its own
+        centre, c_h, which it crosses every cycle: they cannot be switched off that way."""
         if 'lrf_range_cm' not in params:
             return LRF
+        threshold = params.get('lrf_threshold_deg',
+                               round(max(-55.0, min(55.0, math.degrees(params['offset_h']))), 6))
         return LrfGenes(orientation_deg=params['lrf_orientation_deg'],
-                        range_cm=params['lrf_range_cm'],
-                        threshold_deg=params['lrf_threshold_deg'])
+                        range_cm=params['lrf_range_cm'], threshold_deg=threshold)
 
 
 FAMILIES = {
@@ -183,6 +188,11 @@ FAMILIES = {
                       "the same waves, each joint bending by a gain times its segment's LRF "
                       'proximity, with the LRF chromosome searched too (13 numbers)'),
 }
+FAMILIES['sensing_on'] = Family(
+    'sensing_on', PARAMETERS + SENSING_PARAMETERS[:3], HORIZONTAL_TEMPLATE,
+    SENSING_VERTICAL_TEMPLATE,
+    "the sensing family with the firing angle fixed at the lifting wave's centre, so that "
+    'every sensor fires once a cycle (12 numbers)')
 """The gait families ``--family`` chooses from."""
 DEFAULT_POPSIZE = FAMILIES['open'].default_popsize
 """CMA's default population size for nine numbers (10)."""
@@ -242,8 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--trials', type=int, metavar='N',
                         help=f'trials per run (default {PAPER_BUDGET}, the paper GP budget)')
     parser.add_argument('--family', choices=tuple(FAMILIES),
-                        help='gait family: open (default; open-loop, 9 numbers) or sensing '
-                             "(the same waves steered by each segment's LRF, 13 numbers)")
+                        help='gait family: open (default; open-loop, 9 numbers), sensing '
+                             "(the same waves steered by each segment's LRF, 13 numbers) or "
+                             'sensing_on (sensing, every sensor firing once a cycle, 12)')
     parser.add_argument('--popsize', type=int, metavar='P',
                         help="CMA population size (default CMA's for the family: 10 for "
                              'open, 11 for sensing)')

@@ -153,3 +153,24 @@ def test_the_sensing_family_steers_by_the_lrf_it_searches(baseline: ModuleType,
     # The family is part of the experiment: a resume cannot change it.
     assert baseline.main(['--resume', '--family', 'open', '--out', str(out)]) == 2
     assert baseline.main(['--resume', '--trials', '10', '--out', str(out)]) == 0
+
+
+def test_sensing_on_fires_every_sensor_at_the_lifting_wave_s_centre(
+        baseline: ModuleType) -> None:
+    import dataclasses
+    import math
+
+    family = baseline.FAMILIES['sensing_on']
+    assert family.dimension == 12
+    x = [0.5] * family.dimension
+    x[[p.name for p in family.parameters].index('offset_h')] = 0.75  # c_h = 0.2 rad
+    genome = baseline.gait_genome(x, family=family)
+    assert genome.lrf.threshold_deg == round(math.degrees(0.2), 6)
+    trial = TrialConfig(scene='corridor', periods=100, physics=PhysicsConfig(engine='mujoco'))
+    trace = run_trial(genome, trial).trace
+    assert trace is not None
+    # Every sensor fires, again and again (sensors 0 and 1 both with joint 1).
+    assert (trace.fired.sum(axis=0) >= 2).all()
+    blind = run_trial(dataclasses.replace(genome, lrf=dataclasses.replace(
+        genome.lrf, threshold_deg=54.0)), trial).trace
+    assert blind is not None and not blind.fired.any()  # outside the swing: never fires
