@@ -132,12 +132,18 @@ class Executor(Protocol):
         """Stop the workers."""
 
 
+def by_engine(fitness: Sequence[float], engines: Sequence[str],
+              summary: Callable[[list[float]], Any] = np.mean) -> dict[str, float]:
+    """Each engine's ``summary`` (mean by default) of the fitness of its worlds."""
+    grouped: dict[str, list[float]] = {}
+    for value, engine in zip(fitness, engines, strict=True):
+        grouped.setdefault(engine, []).append(value)
+    return {engine: float(summary(values)) for engine, values in grouped.items()}
+
+
 def _worst_engine_mean(fitness: Sequence[float], engines: Sequence[str]) -> float:
     """The lowest of the engines' mean fitness (one engine: the mean)."""
-    by_engine: dict[str, list[float]] = {}
-    for value, engine in zip(fitness, engines, strict=True):
-        by_engine.setdefault(engine, []).append(value)
-    return min(float(np.mean(values)) for values in by_engine.values())
+    return min(by_engine(fitness, engines).values())
 
 
 ROBUST_STATISTICS: dict[str, Callable[[Sequence[float], Sequence[str]], float]] = {

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.evolution.executors import Executor
+from snakebot_ros.evolution.executors import Executor, by_engine
 from snakebot_ros.evolution.operators import genome_key
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, load_genome, save_genome
@@ -61,10 +61,7 @@ def candidates(directory: Path, generations: int, *, max_range_cm: float) -> lis
 def holdout_score(fitness: Sequence[float], engines: Sequence[str]) -> tuple[float,
                                                                               dict[str, float]]:
     """The lowest of the engines' median fitness, and each engine's median."""
-    by_engine: dict[str, list[float]] = {}
-    for value, engine in zip(fitness, engines, strict=True):
-        by_engine.setdefault(engine, []).append(value)
-    medians = {engine: float(np.median(values)) for engine, values in by_engine.items()}
+    medians = by_engine(fitness, engines, np.median)
     return min(medians.values()), medians
 
 
