@@ -98,3 +98,13 @@ def test_on_engines_alternates_and_leaves_worlds_alone_without_engines() -> None
     assert on_engines(worlds, ()) == worlds
     engines = [w.physics.engine for w in on_engines(worlds, ('mujoco', 'pybullet'))]
     assert engines == ['mujoco', 'pybullet', 'mujoco', 'pybullet', 'mujoco']
+
+
+def test_the_time_estimate_counts_every_world_and_the_re_scored_elite() -> None:
+    from snakebot_ros.evolution.run import trials_per_run
+    plain = dataclasses.replace(CONFIG, robust_worlds=0)
+    assert trials_per_run(plain) == 6 + 2 * (6 - plain.elite)
+    assert trials_per_run(CONFIG) == 3 * 6 * 2  # fresh worlds: all 6 scored in 2 worlds each
+    fixed = dataclasses.replace(CONFIG, robust_fresh=False)
+    assert trials_per_run(fixed) == (6 + 2 * (6 - fixed.elite)) * 2
+    assert trials_per_run(CONFIG, 0) == 0 and trials_per_run(CONFIG, 1) == 12

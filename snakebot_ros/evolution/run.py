@@ -204,9 +204,14 @@ def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) ->
 
 
 def trials_per_run(config: EvolutionConfig, generations: int | None = None) -> int:
-    """Upper bound of the trials of ``generations`` generations of a run (default: all)."""
+    """Upper bound of the trials of ``generations`` generations of a run (default: all): the
+    elite is not scored again unless robust mode draws fresh worlds, and a genome costs one
+    trial per robust world."""
     count = config.generations if generations is None else generations
-    return config.population + max(count - 1, 0) * (config.population - config.elite)
+    rescored = config.robust_worlds and config.robust_fresh
+    bred = config.population if rescored else config.population - config.elite
+    genomes = config.population + max(count - 1, 0) * bred if count else 0
+    return genomes * max(1, config.robust_worlds)
 
 
 def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
