@@ -37,6 +37,12 @@ tune. ``--family sensing_on`` fixes the firing angle at the lifting wave's centr
 the wave crosses every cycle, so that the search cannot switch the sensors off by their firing
 angle (12 numbers). ``--family open`` (the default) is the nine-number open-loop family above.
 
+``--start-from BEST.json`` starts the first CMA of every run at another baseline run's best
+point (the unit-box point kept in its provenance; same family), so that a gait found in one
+setting (the open plane, one engine) can be refined in another (the corridor, both engines);
+``--sigma0`` then sets how far the search strays from it. Restarts start from random points as
+before. The point is recorded as the option ``x0``.
+
 Layout of ``--out DIR``::
 
     baseline.json               options, parameter ranges, gait templates
@@ -198,7 +204,7 @@ DEFAULT_POPSIZE = FAMILIES['open'].default_popsize
 """CMA's default population size for nine numbers (10)."""
 RESULT_OPTIONS = ('scene', 'engine', 'trials', 'popsize', 'duration_s', 'sigma0',
                   'max_rate_deg_s', 'robust_worlds', 'robust_set', 'robust_engines',
-                  'robust_statistic', 'family')
+                  'robust_statistic', 'family', 'x0')
 """Options that decide a run's result (what --resume must not change, but for a larger
 --trials)."""
 
@@ -279,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--robust: a candidate's fitness is the mean of its worlds "
                              "(default), the min (its worst world) or engine_min (its worse "
                              "engine's mean, with --robust-engines)")
+    parser.add_argument('--start-from', type=Path, metavar='BEST_JSON',
+                        help="start each run's first CMA at this baseline genome's point "
+                             '(a best.json written by this script, same --family)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trial processes (default: CPU count)')
     parser.add_argument('--out', required=True, type=Path, help='new output directory')
@@ -303,6 +312,7 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'robust_engines': args.robust_engines if args.robust_engines is not None else [],
         'robust_statistic': args.robust_statistic or 'mean',
         'family': args.family or 'open',
+        'x0': start_point(args.start_from, args.family or 'open'),
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -335,6 +345,31 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
     return {**options, 'seeds': seeds}
+
+
+def start_point(path: Path | None, family: str) -> list[float] | None:
+    """The unit-box point of a baseline genome (``--start-from``), checked against ``family``."""
+    if path is None:
+        return None
+    from snakebot_ros.genome import GenomeError, load_genome
+    try:
+        genome = load_genome(path)
+    except (OSError, GenomeError) as error:
+        raise UsageError(f'--start-from {path}: {error}') from None
+    provenance = genome.provenance or {}
+    point = provenance.get('unit_box')
+    if not isinstance(point, list) or not provenance.get('origin', '').startswith(PROG):
+        raise UsageError(f'--start-from {path}: not a best.json of {PROG} (no unit_box in its '
+                         'provenance)')
+    # Genomes written before the family was recorded name it in their origin.
+    recorded = provenance.get('family') or provenance['origin'].split(' over the ')[-1].split()[0]
+    dimension = FAMILIES[family].dimension
+    if recorded != family or len(point) != dimension:
+        raise UsageError(f'--start-from {path}: a point of the {recorded} family '
+                         f'({len(point)} numbers), not of --family {family} ({dimension})')
+    if not all(isinstance(v, (int, float)) and 0.0 <= v <= 1.0 for v in point):
+        raise UsageError(f'--start-from {path}: unit_box values must lie in [0, 1]')
+    return [float(v) for v in point]
 
 
 def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialConfig:
@@ -393,7 +428,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
         # Records older than an option ran without it.
         stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
                   'robust_engines': [], 'robust_statistic': 'mean', 'family': 'open',
-                  **record['options']}
+                  'x0': None, **record['options']}
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,
@@ -403,7 +438,9 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
              'max_rate_deg_s': None if args.max_rate is None else float(args.max_rate),
              'robust_worlds': args.robust, 'robust_set': args.perturb_set,
              'robust_engines': args.robust_engines,
-             'robust_statistic': args.robust_statistic, 'family': args.family}
+             'robust_statistic': args.robust_statistic, 'family': args.family,
+             'x0': (start_point(args.start_from, args.family or stored['family'])
+                    if args.start_from is not None else None)}
     if given['trials'] is not None and given['trials'] > stored['trials']:
         stored = {**stored, 'trials': given['trials']}  # a larger budget continues every run
     for name in RESULT_OPTIONS:
@@ -467,6 +504,8 @@ def new_strategy(seed: int, restart: int, options: dict[str, Any]) -> Any:
     import cma
     dimension = FAMILIES[options['family']].dimension
     x0 = np.random.default_rng([seed, restart]).uniform(0.1, 0.9, dimension)
+    if restart == 0 and options.get('x0') is not None:
+        x0 = np.array(options['x0'], dtype=float)
     return cma.CMAEvolutionStrategy(list(x0), options['sigma0'], {
         'seed': 1000 * seed + restart + 1, 'popsize': options['popsize'], 'bounds': [0, 1],
         'tolx': TOLX, 'verbose': -9, 'verb_disp': 0, 'verb_log': 0, 'maxiter': math.inf,
@@ -599,7 +638,8 @@ def best_genome(state: RunState, options: dict[str, Any]) -> Genome:
     import cma
     provenance = {
         'origin': f'cmaes_baseline: CMA-ES over the {family.name} sidewinding gait family',
-        'seed': state.seed, 'trials': state.trials, 'trial_of_best': trial_number,
+        'family': family.name, 'seed': state.seed, 'trials': state.trials,
+        'trial_of_best': trial_number,
         'generation': gen.generation, 'restart': gen.restart,
         'engine': options['engine'], 'scene': options['scene'],
         'duration_s': options['duration_s'], 'popsize': options['popsize'],

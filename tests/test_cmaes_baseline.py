@@ -7,7 +7,9 @@ import json
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
+import numpy as np
 import pytest
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig
@@ -174,3 +176,50 @@ def test_sensing_on_fires_every_sensor_at_the_lifting_wave_s_centre(
     blind = run_trial(dataclasses.replace(genome, lrf=dataclasses.replace(
         genome.lrf, threshold_deg=54.0)), trial).trace
     assert blind is not None and not blind.fired.any()  # outside the swing: never fires
+
+
+def test_start_from_begins_the_search_at_another_run_s_best(baseline: ModuleType,
+                                                            tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]
+                                                            ) -> None:
+    source = tmp_path / 'source'
+    assert baseline.main([*ARGS, '--out', str(source)]) == 0
+    best = source / 'seed_3' / 'best.json'
+    point = (load_genome(best).provenance or {})['unit_box']
+    assert (load_genome(best).provenance or {})['family'] == 'open'
+
+    out = tmp_path / 'refined'
+    args = ['--scene', 'open', '--seeds', '5', '--popsize', '4', '--trials', '4',
+            '--duration', '1', '--workers', '2', '--sigma0', '0.05']
+    assert baseline.main([*args, '--start-from', str(best), '--out', str(out)]) == 0
+    record = json.loads((out / 'baseline.json').read_text(encoding='utf-8'))
+    assert record['options']['x0'] == point
+    checkpoint = json.loads((out / 'seed_5' / 'checkpoint.json').read_text(encoding='utf-8'))
+    candidates = np.array(checkpoint['generations'][0]['x'])
+    # CMA's first candidates lie around the given point, a few sigma0 away at most, and not
+    # around the random start a run without --start-from has.
+    assert np.abs(candidates - np.array(point)).max() < 0.25
+    plain = baseline.new_strategy(5, 0, {**record['options'], 'x0': None})
+    assert not np.allclose(plain.mean, point)
+    # The start point is part of the experiment: resuming from another one is refused.
+    other = tmp_path / 'other'
+    assert baseline.main([*ARGS[:2], '--seeds', '4', *ARGS[4:], '--out', str(other)]) == 0
+    assert baseline.main(['--resume', '--start-from', str(other / 'seed_4' / 'best.json'),
+                          '--out', str(out)]) == 2
+    assert 'x0' in capsys.readouterr().err
+    assert baseline.main(['--resume', '--start-from', str(best), '--trials', '8',
+                          '--out', str(out)]) == 0
+
+
+@pytest.mark.parametrize(('make', 'words'), [
+    (lambda d: d / 'missing.json', 'no such genome file'),
+    (lambda d: Path(__file__).resolve().parents[1] / 'genomes' / 'sidewinder.json',
+     'not a best.json of cmaes_baseline'),
+])
+def test_start_from_refuses_what_is_not_a_baseline_point(baseline: ModuleType, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str],
+                                                         make: Any, words: str) -> None:
+    out = tmp_path / 'new'
+    assert baseline.main([*ARGS, '--start-from', str(make(tmp_path)), '--out', str(out)]) == 2
+    assert words in capsys.readouterr().err
+    assert not out.exists()
