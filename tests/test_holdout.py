@@ -143,3 +143,31 @@ def test_holdout_on_resume_of_a_finished_experiment(tmp_path: Path) -> None:
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['holdout'][0]['genome'] == f'run_00/{SELECTED_FILE}'
     assert load_genome(out / 'run_00' / SELECTED_FILE).fitness is not None
+
+
+class FailingFirst(Counting):
+    """Like :class:`Counting`, with the first trial of every batch reported as not run."""
+
+    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig],
+            **kwargs: Any) -> list[TrialOutcome]:
+        outcomes = super().map(genomes, trial, **kwargs)
+        return [TrialOutcome(0.0, failed=True, message='worker died'), *outcomes[1:]]
+
+
+def test_a_holdout_with_trials_that_could_not_run_is_made_again(run: tuple[Path, int],
+                                                                tmp_path: Path) -> None:
+    source, generations = run
+    directory = tmp_path / 'run'
+    directory.mkdir()
+    for generation in range(generations):
+        name = f'best_gen_{generation:03d}.json'
+        (directory / name).write_bytes((source / name).read_bytes())
+    with ProcessExecutor(1) as workers:
+        broken = _select(directory, generations, FailingFirst(workers))
+        assert broken['failed'] == 2  # one in the candidates' batch, one in the checks'
+        again = Counting(workers)
+        record = _select(directory, generations, again)
+    assert again.trials > 0 and record['failed'] == 0
+    # The lost trial is run this time; the others are the same real trials as before.
+    first, lost = record['rows'][0]['holdout_fitness'], broken['rows'][0]['holdout_fitness']
+    assert lost[0] == 0.0 and first[1:] == lost[1:]

@@ -193,7 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                   f'generation {chosen["generation"]} (holdout score '
                   f'{chosen["holdout_score"]:.1f}; nominal {checks["nominal"]:.1f}, perturbed '
                   f'median {checks["perturbed_median"]:.1f}, {checks["other_engine"]} '
-                  f'{checks["other_nominal"]:.1f}): {args.out / chosen["genome"]}', flush=True)
+                  f'{checks["other_nominal"]:.1f}): {args.out / chosen["genome"]}'
+                  + (f'; {chosen["failed"]} trials could not be run, --resume scores them '
+                     'again' if chosen['failed'] else ''), flush=True)
         return 0
 
     return run_cli(PROG, body)

@@ -66,12 +66,14 @@ def holdout_score(fitness: Sequence[float], engines: Sequence[str]) -> tuple[flo
 
 
 def score_on_worlds(executor: Executor, genomes: Sequence[Genome],
-                    worlds: Sequence[TrialConfig]) -> list[list[float]]:
-    """Every genome's fitness in every world (one batch on the executor)."""
+                    worlds: Sequence[TrialConfig]) -> tuple[list[list[float]], int]:
+    """Every genome's fitness in every world (one batch on the executor), and how many of
+    those trials could not be run at all (scored 0)."""
     k = len(worlds)
     flat = executor.map([genome for genome in genomes for _ in range(k)], list(worlds) *
                         len(genomes))
-    return [[o.fitness for o in flat[i * k:(i + 1) * k]] for i in range(len(genomes))]
+    return ([[o.fitness for o in flat[i * k:(i + 1) * k]] for i in range(len(genomes))],
+            sum(o.failed for o in flat))
 
 
 def transfer_checks(genome: Genome, trial: TrialConfig, seed: int, other: str,
@@ -84,9 +86,11 @@ def transfer_checks(genome: Genome, trial: TrialConfig, seed: int, other: str,
     perturbations = load_perturbation_set(DEFAULT_SET)
     worlds = [trial, elsewhere, *perturbed_trials(trial, perturbations, seeds),
               *perturbed_trials(elsewhere, perturbations, seeds)]
-    fitness = score_on_worlds(executor, [genome], worlds)[0]
+    scores, failed = score_on_worlds(executor, [genome], worlds)
+    fitness = scores[0]
     n = len(seeds)
-    return {'engine': trial.physics.engine, 'other_engine': other, 'nominal': fitness[0],
+    return {'failed': failed, 'engine': trial.physics.engine, 'other_engine': other,
+            'nominal': fitness[0],
             'other_nominal': fitness[1], 'perturbation_set': perturbations.name,
             'seeds': seeds, 'perturbed': fitness[2:2 + n],
             'perturbed_median': float(np.median(fitness[2:2 + n])),
@@ -99,7 +103,8 @@ def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generat
                       worlds: int, executor: Executor, max_range_cm: float) -> dict[str, Any]:
     """Score the run's candidates in ``worlds`` holdout worlds, write ``selected.json`` and
     ``holdout.json``, and return the record. A record made with the same candidates and worlds
-    is returned as it is (the work is done once, also across ``--resume``)."""
+    is returned as it is (the work is done once, also across ``--resume``), unless some of its
+    trials could not be run: then it is made again."""
     path = directory / HOLDOUT_FILE
     found = candidates(directory, generations, max_range_cm=max_range_cm)
     seeds = holdout_world_seeds(seed, worlds)
@@ -109,13 +114,13 @@ def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generat
     try:
         record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
         if all(record.get(key) == value for key, value in identity.items()) and \
-                (directory / SELECTED_FILE).is_file():
+                record.get('failed', 0) == 0 and (directory / SELECTED_FILE).is_file():
             return record
     except (OSError, ValueError):
         pass
     trials = on_engines(perturbed_trials(trial, load_perturbation_set(perturbation_set), seeds),
                         engines)
-    scores = score_on_worlds(executor, found, trials)
+    scores, failed = score_on_worlds(executor, found, trials)
     rows: list[dict[str, Any]] = []
     totals: list[float] = []
     for genome, fitness in zip(found, scores, strict=True):
@@ -130,11 +135,12 @@ def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generat
         **dict(selected.provenance or {}), 'selected_on_holdout': {
             'worlds': worlds, 'holdout_score': rows[chosen]['holdout_score']}}),
         directory / SELECTED_FILE, max_range_cm=max_range_cm)
+    checks = transfer_checks(selected, trial, seed, other, executor)
     record = {**identity, 'worlds': worlds,
               'rule': 'highest lowest-engine median fitness over the holdout worlds',
               'rows': rows, 'selected': chosen,
               'selected_generation': rows[chosen]['generation'],
-              'checks': transfer_checks(selected, trial, seed, other, executor)}
+              'failed': failed + checks['failed'], 'checks': checks}
     write_json(path, record)
     return record
 

@@ -508,7 +508,8 @@ def _holdout_summary(run: int, record: dict[str, Any]) -> dict[str, Any]:
     row = record['rows'][record['selected']]
     return {'run': run, 'genome': f'{run_directory(Path(), run).name}/{SELECTED_FILE}',
             'generation': record['selected_generation'], 'fitness': row['fitness'],
-            'holdout_score': row['holdout_score'], 'checks': record['checks']}
+            'holdout_score': row['holdout_score'], 'failed': record.get('failed', 0),
+            'checks': record['checks']}
 
 
 def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) -> None:
