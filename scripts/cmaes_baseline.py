@@ -361,8 +361,11 @@ def start_point(path: Path | None, family: str) -> list[float] | None:
     if not isinstance(point, list) or not provenance.get('origin', '').startswith(PROG):
         raise UsageError(f'--start-from {path}: not a best.json of {PROG} (no unit_box in its '
                          'provenance)')
-    # Genomes written before the family was recorded name it in their origin.
-    recorded = provenance.get('family') or provenance['origin'].split(' over the ')[-1].split()[0]
+    # Genomes written before the family was recorded name it in their origin ("over the
+    # sensing sidewinding gait family"); the first ones had only the open-loop family.
+    origin = provenance['origin']
+    recorded = provenance.get('family') or next(
+        (name for name in FAMILIES if f' over the {name} ' in origin), 'open')
     dimension = FAMILIES[family].dimension
     if recorded != family or len(point) != dimension:
         raise UsageError(f'--start-from {path}: a point of the {recorded} family '

@@ -209,6 +209,17 @@ def test_start_from_begins_the_search_at_another_run_s_best(baseline: ModuleType
     assert 'x0' in capsys.readouterr().err
     assert baseline.main(['--resume', '--start-from', str(best), '--trials', '8',
                           '--out', str(out)]) == 0
+    # Genomes written before the family was recorded are read by their origin.
+    old = json.loads(best.read_text(encoding='utf-8'))
+    del old['provenance']['family']
+    old['provenance']['origin'] = ('cmaes_baseline: CMA-ES over an open-loop sidewinding '
+                                   'gait family')
+    (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
+    assert baseline.start_point(tmp_path / 'old.json', 'open') == point
+    old['provenance']['origin'] = 'cmaes_baseline: CMA-ES over the sensing sidewinding gait family'
+    (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
+    with pytest.raises(baseline.UsageError, match='sensing family'):
+        baseline.start_point(tmp_path / 'old.json', 'open')
 
 
 @pytest.mark.parametrize(('make', 'words'), [
