@@ -35,13 +35,18 @@ in range, 1: touching), and the LRF chromosome (orientation, range, firing angle
 with the waves: 13 numbers, the paper's co-evolution of sensing and gait in a form CMA-ES can
 tune. ``--family sensing_on`` fixes the firing angle at the lifting wave's centre c_h, which
 the wave crosses every cycle, so that the search cannot switch the sensors off by their firing
-angle (12 numbers). ``--family open`` (the default) is the nine-number open-loop family above.
+angle (12 numbers). ``--family sensing_amp`` (12 numbers, firing as ``sensing_on``) puts the
+proximity into the bending amplitude instead, A_v(i) = a_v0 + a_v1 i + g * lrf: a segment that
+sees something changes its stride, which turns a sidewinder rather than bending it. ``--family
+open`` (the default) is the nine-number open-loop family above.
 
 ``--start-from BEST.json`` starts the first CMA of every run at another baseline run's best
 point (the unit-box point kept in its provenance; same family), so that a gait found in one
 setting (the open plane, one engine) can be refined in another (the corridor, both engines);
 ``--sigma0`` then sets how far the search strays from it. Restarts start from random points as
-before. The point is recorded as the option ``x0``.
+before. The point is recorded as the option ``x0``. A point of a family whose numbers come first
+in ``--family``'s (an ``open`` point for a sensing family) starts with the added numbers at the
+middle of their ranges: a gain of 0, so the search starts from the open-loop gait itself.
 
 Layout of ``--out DIR``::
 
@@ -153,6 +158,10 @@ SENSING_PARAMETERS = (
 SENSING_VERTICAL_TEMPLATE = ('(+ (+ (* (+ {a_v0} (* {a_v1} segment_id)) '
                              '(sin (+ (* {omega} time) (* {k} segment_id)))) {offset_v}) '
                              '(* {lrf_gain} lrf))')
+AMPLITUDE_SENSING_VERTICAL_TEMPLATE = ('(+ (* (+ (+ {a_v0} (* {a_v1} segment_id)) '
+                                       '(* {lrf_gain} lrf)) '
+                                       '(sin (+ (* {omega} time) (* {k} segment_id)))) '
+                                       '{offset_v})')
 
 
 @dataclass(frozen=True)
@@ -199,6 +208,11 @@ FAMILIES['sensing_on'] = Family(
     SENSING_VERTICAL_TEMPLATE,
     "the sensing family with the firing angle fixed at the lifting wave's centre, so that "
     'every sensor fires once a cycle (12 numbers)')
+FAMILIES['sensing_amp'] = Family(
+    'sensing_amp', PARAMETERS + SENSING_PARAMETERS[:3], HORIZONTAL_TEMPLATE,
+    AMPLITUDE_SENSING_VERTICAL_TEMPLATE,
+    "the open-loop waves with each joint's bending amplitude changed by a gain times its "
+    "segment's LRF proximity, every sensor firing once a cycle (12 numbers)")
 """The gait families ``--family`` chooses from."""
 DEFAULT_POPSIZE = FAMILIES['open'].default_popsize
 """CMA's default population size for nine numbers (10)."""
@@ -260,7 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--family', choices=tuple(FAMILIES),
                         help='gait family: open (default; open-loop, 9 numbers), sensing '
                              "(the same waves steered by each segment's LRF, 13 numbers) or "
-                             'sensing_on (sensing, every sensor firing once a cycle, 12)')
+                             'sensing_on (sensing, every sensor firing once a cycle, 12) or '
+                             "sensing_amp (the LRF changes each joint's bending amplitude "
+                             'instead of its offset, 12)')
     parser.add_argument('--popsize', type=int, metavar='P',
                         help="CMA population size (default CMA's for the family: 10 for "
                              'open, 11 for sensing)')
@@ -366,13 +382,15 @@ def start_point(path: Path | None, family: str) -> list[float] | None:
     origin = provenance['origin']
     recorded = provenance.get('family') or next(
         (name for name in FAMILIES if f' over the {name} ' in origin), 'open')
-    dimension = FAMILIES[family].dimension
-    if recorded != family or len(point) != dimension:
+    source, target = FAMILIES.get(recorded), FAMILIES[family]
+    if (source is None or len(point) != source.dimension
+            or target.parameters[:source.dimension] != source.parameters):
         raise UsageError(f'--start-from {path}: a point of the {recorded} family '
-                         f'({len(point)} numbers), not of --family {family} ({dimension})')
+                         f'({len(point)} numbers), which does not begin --family {family}')
     if not all(isinstance(v, (int, float)) and 0.0 <= v <= 1.0 for v in point):
         raise UsageError(f'--start-from {path}: unit_box values must lie in [0, 1]')
-    return [float(v) for v in point]
+    # Numbers the source family lacks start at the middle of their ranges (a gain of 0).
+    return [float(v) for v in point] + [0.5] * (target.dimension - source.dimension)
 
 
 def trial_config(options: dict[str, Any], engine: str | None = None) -> TrialConfig:

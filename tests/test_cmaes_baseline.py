@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -220,6 +221,33 @@ def test_start_from_begins_the_search_at_another_run_s_best(baseline: ModuleType
     (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
     with pytest.raises(baseline.UsageError, match='sensing family'):
         baseline.start_point(tmp_path / 'old.json', 'open')
+
+
+def test_an_open_loop_point_starts_a_sensing_family_as_the_same_gait(
+        baseline: ModuleType, tmp_path: Path) -> None:
+    source = tmp_path / 'source'
+    assert baseline.main([*ARGS, '--out', str(source)]) == 0
+    best = source / 'seed_3' / 'best.json'
+    point = (load_genome(best).provenance or {})['unit_box']
+    start = baseline.start_point(best, 'sensing_amp')
+    assert start == [*point, 0.5, 0.5, 0.5]
+    family = baseline.FAMILIES['sensing_amp']
+    assert baseline.physical(start, family)['lrf_gain'] == 0.0
+    steered = baseline.gait_genome(start, family=family)
+    assert uses(steered.vertical, 'lrf')
+    trial = TrialConfig(scene='corridor', periods=150, physics=PhysicsConfig(engine='mujoco'))
+    # A gain of 0 is the open-loop gait itself.
+    assert run_trial(steered, trial, full_trace=False).fitness == \
+        run_trial(load_genome(best), trial, full_trace=False).fitness
+    # With a gain, what the sensors hold changes the bending amplitude, and so the motion.
+    x = list(start)
+    x[[p.name for p in family.parameters].index('lrf_gain')] = 1.0
+    x[[p.name for p in family.parameters].index('lrf_range_cm')] = 1.0
+    sensing = run_trial(baseline.gait_genome(x, family=family), trial)
+    assert sensing.trace is not None and (sensing.trace.held_lrf > 0).any()
+    blind = baseline.gait_genome(x, family=family)
+    blind = dataclasses.replace(blind, lrf=dataclasses.replace(blind.lrf, range_cm=0.5))
+    assert run_trial(blind, trial, full_trace=False).fitness != sensing.fitness
 
 
 @pytest.mark.parametrize(('make', 'words'), [
