@@ -5,8 +5,8 @@ For one genome, the centre of mass path and the final body of the nominal trial 
 perturbed worlds (seeds ``seed * 1000 + i`` of a perturbation set, as ``evaluate --perturb``
 draws them), one panel per engine over the scene's walls, each path labelled with its fitness.
 A gait that is robust draws one bundle of paths; a chaotic one a fan, and where the fan stops
-says which wall or corner holds it. The fitness of every trial goes to a JSON file beside the
-picture.
+says which wall or corner holds it. The fitness and the heading (the direction of the centre of
+mass's displacement, degrees from +X) of every trial go to a JSON file beside the picture.
 
     .venv/bin/python scripts/world_paths.py --genome G.json [--scene corridor] [--worlds 8]
         [--perturb-set default] [--seed 0] [--engines mujoco,pybullet] --out paths.png
@@ -61,7 +61,9 @@ def one_trial(genome: Any, trial: TrialConfig) -> dict[str, Any]:
     result = run_trial(genome, trial)
     trace = result.trace
     assert trace is not None
+    shift = trace.com[-1, :2] - trace.com[0, :2]
     return {'fitness': float(result.fitness), 'blew_up': bool(result.blew_up),
+            'heading_deg': float(np.degrees(np.arctan2(shift[1], shift[0]))),
             'com': trace.com[:, :2], 'final': trace.positions[-1][:, :2]}
 
 
@@ -89,8 +91,18 @@ def draw(found: dict[str, list[dict[str, Any]]], scene: Any, title: str, png: Pa
     import matplotlib.pyplot as plt
 
     from snakebot_ros.analysis.figures import draw_scene
-    figure, axes = plt.subplots(len(found), 1, figsize=(10, 3.2 * len(found)), squeeze=False)
-    for axis, (engine, trials) in zip(axes[:, 0], found.items(), strict=True):
+    points = np.concatenate([t['com'] for trials in found.values() for t in trials] +
+                            [np.array([[b.centre_m[0], b.centre_m[1]]]) for b in scene.boxes])
+    width, height = np.ptp(points, axis=0) + 0.5
+    n = len(found)
+    if width > 2 * height:  # a corridor: panels one above the other
+        figure, grid = plt.subplots(n, 1, figsize=(10, 1.2 + 10 * n * height / width + n),
+                                    squeeze=False)
+        axes = grid[:, 0]
+    else:
+        figure, grid = plt.subplots(1, n, figsize=(5.5 * n, 6), squeeze=False)
+        axes = grid[0, :]
+    for axis, (engine, trials) in zip(axes, found.items(), strict=True):
         draw_scene(axis, scene)
         for index, trial in enumerate(trials):
             if trial['com'] is None:
@@ -108,7 +120,7 @@ def draw(found: dict[str, list[dict[str, Any]]], scene: Any, title: str, png: Pa
         axis.set_aspect('equal')
         axis.set_xlabel('x (m)')
         axis.set_ylabel('y (m)')
-        axis.legend(fontsize=6, ncol=5, loc='best')
+        axis.legend(fontsize=6, ncol=3, loc='best', framealpha=0.6)
     figure.suptitle(title, fontsize=10)
     figure.tight_layout()
     figure.savefig(png, dpi=100, metadata={'Software': None})
@@ -147,8 +159,10 @@ def main(argv: list[str] | None = None) -> int:
             for engine, trials in found.items()}})
     for engine, trials in found.items():
         values = [t['fitness'] for t in trials]
+        headings = [t['heading_deg'] for t in trials]
         print(f'{engine}: nominal {values[0]:.1f}; perturbed '
-              + ', '.join(f'{v:.1f}' for v in values[1:]), flush=True)
+              + ', '.join(f'{v:.1f}' for v in values[1:])
+              + f'; heading {min(headings):.0f} to {max(headings):.0f} deg', flush=True)
     print(f'wrote {args.out}', flush=True)
     return 0
 

@@ -18,7 +18,7 @@ SCENE_FORMAT = 'snakebot-scene/1'
 SIDES = ('left', 'right', 'back')
 """Wall sides: left is +Y (to the left of a bot moving along +X), right is -Y, back closes -X."""
 BUILTIN_SCENES = ('corridor', 'open', 'corridor_narrow', 'corridor_sharp', 'corridor_grippy',
-                  'rough', 'corridor_rough')
+                  'rough', 'corridor_rough', 'open_x')
 
 
 class SceneError(ValueError):

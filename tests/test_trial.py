@@ -179,3 +179,15 @@ def test_corridor_scene_numbers() -> None:
     assert all(b.half_extents_m[2] * 2 >= 0.15 for b in scene.boxes)
     assert scene.goal_distance_m == pytest.approx(7 * L)
     assert {b.side for b in scene.boxes} == {'left', 'right', 'back'}
+
+
+def test_the_open_x_scene_counts_only_progress_along_x(sidewinder: Genome) -> None:
+    # No walls, and sideways motion earns nothing there, as in the corridor.
+    length = TrialConfig().robot.length_m
+    open_x, open_plane = load_scene('open_x', length_m=length), load_scene('open', length_m=length)
+    assert open_x.boxes == () and not open_x.planar_fitness
+    assert open_x.goal_distance_m == open_plane.goal_distance_m
+    velocity = (0.03, 0.04, 0.0)
+    along = run_trial(sidewinder, TrialConfig(scene='open_x'), engine=ScriptedEngine(velocity))
+    planar = run_trial(sidewinder, TrialConfig(scene='open'), engine=ScriptedEngine(velocity))
+    assert along.fitness == pytest.approx(planar.fitness * 3 / 5, rel=1e-9)
