@@ -96,7 +96,7 @@ def draw(found: dict[str, list[dict[str, Any]]], scene: Any, title: str, png: Pa
     width, height = np.ptp(points, axis=0) + 0.5
     n = len(found)
     if width > 2 * height:  # a corridor: panels one above the other
-        figure, grid = plt.subplots(n, 1, figsize=(10, 1.2 + 10 * n * height / width + n),
+        figure, grid = plt.subplots(n, 1, figsize=(10, 0.8 + n * (8.5 * height / width + 1.2)),
                                     squeeze=False)
         axes = grid[:, 0]
     else:
