@@ -1,7 +1,7 @@
 """Where the two engines send the same gait, and whether its joints or its contacts decide it.
 
-For each genome, one nominal trial on PyBullet and one on MuJoCo (and MuJoCo with its contact
-hardened or softened) in ``--scene`` (``open_x`` by default: the open plane, progress along
+For each genome, one nominal trial on PyBullet and one on MuJoCo (and MuJoCo with its friction
+or its contacts hardened) in ``--scene`` (``open_x`` by default: the open plane, progress along
 +X). Prints per engine the fitness and the heading (direction of the centre of mass's
 displacement, degrees from +X), then, measured in this one run:
 

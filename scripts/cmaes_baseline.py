@@ -328,7 +328,8 @@ def resolve_options(args: argparse.Namespace) -> dict[str, Any]:
         'robust_engines': args.robust_engines if args.robust_engines is not None else [],
         'robust_statistic': args.robust_statistic or 'mean',
         'family': args.family or 'open',
-        'x0': start_point(args.start_from, args.family or 'open'),
+        # On --resume the recorded family decides (prepare_out checks the point).
+        'x0': None if args.resume else start_point(args.start_from, args.family or 'open'),
     }
     seeds = list(args.seeds) if args.seeds is not None else [0]
     if options['trials'] < 1:
@@ -373,20 +374,24 @@ def start_point(path: Path | None, family: str) -> list[float] | None:
     except (OSError, GenomeError) as error:
         raise UsageError(f'--start-from {path}: {error}') from None
     provenance = genome.provenance or {}
-    point = provenance.get('unit_box')
-    if not isinstance(point, list) or not provenance.get('origin', '').startswith(PROG):
+    point, origin = provenance.get('unit_box'), provenance.get('origin')
+    if not isinstance(point, list) or not isinstance(origin, str) or \
+            not origin.startswith(PROG):
         raise UsageError(f'--start-from {path}: not a best.json of {PROG} (no unit_box in its '
                          'provenance)')
     # Genomes written before the family was recorded name it in their origin ("over the
     # sensing sidewinding gait family"); the first ones had only the open-loop family.
-    origin = provenance['origin']
     recorded = provenance.get('family') or next(
         (name for name in FAMILIES if f' over the {name} ' in origin), 'open')
     source, target = FAMILIES.get(recorded), FAMILIES[family]
-    if (source is None or len(point) != source.dimension
-            or target.parameters[:source.dimension] != source.parameters):
+    # The same family, or the open-loop one into a family that extends it. Families with the
+    # same numbers but other templates (sensing_on, sensing_amp) are different gaits.
+    extends = recorded == 'open' and target.parameters[:len(PARAMETERS)] == PARAMETERS
+    if source is None or len(point) != source.dimension or \
+            not (recorded == family or extends):
         raise UsageError(f'--start-from {path}: a point of the {recorded} family '
-                         f'({len(point)} numbers), which does not begin --family {family}')
+                         f'({len(point)} numbers), not of --family {family} or of the '
+                         'open-loop family it extends')
     if not all(isinstance(v, (int, float)) and 0.0 <= v <= 1.0 for v in point):
         raise UsageError(f'--start-from {path}: unit_box values must lie in [0, 1]')
     # Numbers the source family lacks start at the middle of their ranges (a gain of 0).

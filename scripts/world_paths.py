@@ -107,7 +107,7 @@ def draw(found: dict[str, list[dict[str, Any]]], scene: Any, title: str, png: Pa
         for index, trial in enumerate(trials):
             if trial['com'] is None:
                 continue
-            label = f'{"nominal" if index == 0 else "world " + str(index - 1)}: ' \
+            label = f'{"nominal" if index == 0 else "world " + str(trial["world"])}: ' \
                     f'{trial["fitness"]:.0f}'
             (line,) = axis.plot(trial['com'][:, 0], trial['com'][:, 1],
                                 linewidth=2.2 if index == 0 else 0.9, label=label, zorder=3)
@@ -134,6 +134,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f'--out {args.out}: exists; give a new file')
         if not 0 < args.duration <= 3600:
             raise ValueError(f'--duration {args.duration}: expected 0 < seconds <= 3600')
+        if args.seed < 0:
+            raise ValueError(f'--seed {args.seed}: expected 0 or more')
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f'--workers {args.workers}: at least 1 worker is needed')
         if args.worlds < 0:
             raise ValueError(f'--worlds {args.worlds}: expected 0 or more')
         unknown = [e for e in args.engines if e not in ENGINES]
@@ -153,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     draw(found, scene, f'{args.genome} in {args.scene}: {args.worlds} worlds of '
          f'{perturbations.name} (seed {args.seed})', args.out)
     write_json(args.out.with_suffix('.json'), {
-        'genome': str(args.genome), 'scene': args.scene, 'perturbation_set': perturbations.name,
+        'genome': str(args.genome), 'scene': args.scene, 'duration_s': args.duration,
+        'perturbation_set': perturbations.name,
         'seeds': seeds, 'engines': {
             engine: [{k: v for k, v in t.items() if k not in ('com', 'final')} for t in trials]
             for engine, trials in found.items()}})

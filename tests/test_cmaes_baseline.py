@@ -200,8 +200,9 @@ def test_start_from_begins_the_search_at_another_run_s_best(baseline: ModuleType
     # CMA's first candidates lie around the given point, a few sigma0 away at most, and not
     # around the random start a run without --start-from has.
     assert np.abs(candidates - np.array(point)).max() < 0.25
+    # (The premise: without it the run starts elsewhere.)
     plain = baseline.new_strategy(5, 0, {**record['options'], 'x0': None})
-    assert not np.allclose(plain.mean, point)
+    assert np.abs(np.array(plain.mean) - np.array(point)).max() > 0.25
     # The start point is part of the experiment: resuming from another one is refused.
     other = tmp_path / 'other'
     assert baseline.main([*ARGS[:2], '--seeds', '4', *ARGS[4:], '--out', str(other)]) == 0
@@ -221,6 +222,17 @@ def test_start_from_begins_the_search_at_another_run_s_best(baseline: ModuleType
     (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
     with pytest.raises(baseline.UsageError, match='sensing family'):
         baseline.start_point(tmp_path / 'old.json', 'open')
+    # A family with the same numbers but another law is another gait: refused.
+    old['provenance']['family'] = 'sensing_on'
+    old['provenance']['unit_box'] = point + [0.5] * 3
+    (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
+    assert baseline.start_point(tmp_path / 'old.json', 'sensing_on') == point + [0.5] * 3
+    with pytest.raises(baseline.UsageError, match='sensing_on family'):
+        baseline.start_point(tmp_path / 'old.json', 'sensing_amp')
+    old['provenance']['origin'] = None
+    (tmp_path / 'old.json').write_text(json.dumps(old), encoding='utf-8')
+    with pytest.raises(baseline.UsageError, match='not a best.json'):
+        baseline.start_point(tmp_path / 'old.json', 'sensing_on')
 
 
 def test_an_open_loop_point_starts_a_sensing_family_as_the_same_gait(
@@ -231,6 +243,13 @@ def test_an_open_loop_point_starts_a_sensing_family_as_the_same_gait(
     point = (load_genome(best).provenance or {})['unit_box']
     start = baseline.start_point(best, 'sensing_amp')
     assert start == [*point, 0.5, 0.5, 0.5]
+    # A run of the family from that point resumes with the same --start-from, the recorded
+    # family deciding (no --family given).
+    out = tmp_path / 'amp'
+    tiny = ['--scene', 'open', '--seeds', '1', '--popsize', '2', '--trials', '2', '--duration',
+            '0.4', '--workers', '1', '--start-from', str(best)]
+    assert baseline.main([*tiny, '--family', 'sensing_amp', '--out', str(out)]) == 0
+    assert baseline.main(['--resume', '--start-from', str(best), '--out', str(out)]) == 0
     family = baseline.FAMILIES['sensing_amp']
     assert baseline.physical(start, family)['lrf_gain'] == 0.0
     steered = baseline.gait_genome(start, family=family)

@@ -72,6 +72,8 @@ def test_the_command_line_writes_the_picture_and_the_scores(script: ModuleType,
     (['--genome', str(GENOME), '--engines', 'ode'], '--engines'),
     (['--genome', str(GENOME), '--perturb-set', 'nosuch'], 'nosuch'),
     (['--genome', str(GENOME), '--worlds', '-1'], '--worlds -1'),
+    (['--genome', str(GENOME), '--seed', '-1'], '--seed -1'),
+    (['--genome', str(GENOME), '--workers', '0'], '--workers 0'),
 ])
 def test_bad_input_is_refused_with_status_2(script: ModuleType, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str],
