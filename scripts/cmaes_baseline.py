@@ -44,9 +44,9 @@ open`` (the default) is the nine-number open-loop family above.
 point (the unit-box point kept in its provenance; same family), so that a gait found in one
 setting (the open plane, one engine) can be refined in another (the corridor, both engines);
 ``--sigma0`` then sets how far the search strays from it. Restarts start from random points as
-before. The point is recorded as the option ``x0``. A point of a family whose numbers come first
-in ``--family``'s (an ``open`` point for a sensing family) starts with the added numbers at the
-middle of their ranges: a gain of 0, so the search starts from the open-loop gait itself.
+before. The point is recorded as the option ``x0``. An ``open`` point may also start a sensing
+family, whose numbers begin with the open family's: the added numbers start at the middle of
+their ranges, a gain of 0, so the search starts from the open-loop gait itself.
 
 Layout of ``--out DIR``::
 

@@ -105,8 +105,6 @@ def draw(found: dict[str, list[dict[str, Any]]], scene: Any, title: str, png: Pa
     for axis, (engine, trials) in zip(axes, found.items(), strict=True):
         draw_scene(axis, scene)
         for index, trial in enumerate(trials):
-            if trial['com'] is None:
-                continue
             label = f'{"nominal" if index == 0 else "world " + str(trial["world"])}: ' \
                     f'{trial["fitness"]:.0f}'
             (line,) = axis.plot(trial['com'][:, 0], trial['com'][:, 1],
