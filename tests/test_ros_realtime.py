@@ -69,6 +69,7 @@ def test_without_readings_the_controller_holds_its_last_command_and_warns(
         graph: RosGraph) -> None:
     probe = graph.probe
     sim, controller = _pair(graph)
+    killed = time.monotonic()
     sim.kill()
     probe.spin(0.5)  # what was in flight, and the readings' 0.2 s timeout
     mark = time.monotonic()
@@ -77,7 +78,9 @@ def test_without_readings_the_controller_holds_its_last_command_and_warns(
     assert len(held) > 25 and (held == held[0]).all()
     warnings = [line for line in controller.log().splitlines()
                 if 'holding the last command' in line]
-    assert 1 <= len(warnings) <= 5  # throttled: one a second, not one a period
+    # Throttled: one a second, not one a period (25 a second), over however long the wait
+    # took on a loaded machine.
+    assert 1 <= len(warnings) <= int(time.monotonic() - killed) + 2
     # A new sim: the controller takes it as a new trial and moves again.
     graph.sim('--genome', str(SIDEWINDER), '--mode', 'realtime', '--duration', '0',
               name='sim2')
