@@ -4,10 +4,11 @@
 A closed loop can keep a bot in the corridor only through a lever that turns the body one way
 when pushed one way and the other way when pushed back, in every world and on both engines.
 For each genome of the open-loop family (``scripts/cmaes_baseline.py``'s ``best.json``) and
-each lever of ``scripts/steering_oracle.py`` (``taper``: the bending amplitude graded along
-the body; ``arc``: a bending offset on every joint) held at ``u = -1, 0, +1`` times a
-magnitude, this measures on the open plane how many degrees the body's axis (first sphere to
-last) turns over the trial, in the nominal world and ``--worlds`` perturbed ones, per engine.
+each lever of ``scripts/steering_oracle.py`` (``--levers``; by default ``taper``, the bending
+amplitude graded along the body, and ``arc``, a bending offset on every joint) held at
+``u = -1, 0, +1`` times a magnitude, this measures on the open plane how many degrees the
+body's axis (first sphere to last) turns over the trial, in the nominal world and ``--worlds``
+perturbed ones, per engine.
 
 A lever *steers* in a world when pushing it each way turns the body opposite ways relative
 to not pushing it (``turn(+1) - turn(0)`` and ``turn(-1) - turn(0)`` of opposite signs), and
@@ -37,7 +38,6 @@ from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E40
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
 
 PROG = 'steering_levers'
-LEVERS = ('taper', 'arc')
 PUSHES = (-1.0, 0.0, 1.0)
 
 
@@ -58,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('genomes', nargs='+', type=Path)
     parser.add_argument('--magnitudes', nargs='+', type=float, default=[0.08])
     parser.add_argument('--worlds', type=int, default=3)
+    parser.add_argument('--levers', nargs='+', choices=list(oracle.LEVERS),
+                        default=oracle.DEFAULT_LEVERS,
+                        help='the levers to hold (default: ' + ' '.join(oracle.DEFAULT_LEVERS)
+                        + ')')
     oracle.add_common(parser, 10.0)
     args = parser.parse_args(argv)
     try:
@@ -65,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.worlds < 0:
             raise ValueError(f'--worlds {args.worlds}: expected 0 or more')
         starts = {str(path): oracle.read_start(path) for path in args.genomes}
+        levers = tuple(dict.fromkeys(args.levers))
     except (OSError, ValueError) as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
@@ -72,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     keys, jobs = [], []
     for name, (box, rate) in starts.items():
         gait = oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK)))
-        for lever in LEVERS:
+        for lever in levers:
             for magnitude in args.magnitudes:
                 for engine in oracle.ENGINES:
                     base = TrialConfig(scene='open_x', periods=periods,
@@ -91,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         cell = table.setdefault((name, lever, magnitude), {})
         cell.setdefault(engine, {p: [] for p in PUSHES})[push].append(
             round(outcome.body_turn_deg, 1))
-        if push == 0.0 and lever == LEVERS[0] and magnitude == args.magnitudes[0]:
+        if push == 0.0 and lever == levers[0] and magnitude == args.magnitudes[0]:
             speed.setdefault((name, engine), []).append(round(outcome.fitness, 1))
     lines = [f'Body turn over {args.duration:g} s on `open_x`, degrees (nominal world, then '
              f'default-set worlds 0-{args.worlds - 1}), with the lever held at u = -1 / 0 / +1.',

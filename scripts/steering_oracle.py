@@ -9,17 +9,20 @@ family can make the corridor robust, with the best signal there is: the simulato
 The controller is the open-loop family of ``scripts/cmaes_baseline.py`` (two amplitude-graded
 travelling waves) plus a feedback ``u = tanh(k_e e / 10 cm + k_psi psi / 0.3 rad)``, where ``e``
 is the centre of mass's distance to the left of the corridor's centre line and ``psi`` the
-direction it moved in over the last second. ``u`` acts through two levers: ``taper`` adds
-``u T (i - 7.5) / 6.5`` to joint i's bending amplitude (conical sidewinding turns the body),
-``arc`` adds ``u A`` to every bending angle. A real robot has no such signal; if even this
-oracle cannot keep a gait robust in the corridor, no LRF law of the family can.
+direction it moved in over the last second. ``u`` acts through levers (``--levers``; by
+default the first two): ``taper`` adds ``u T (i - 7.5) / 6.5`` to joint i's bending amplitude
+(conical sidewinding turns the body), ``arc`` adds ``u A`` to every bending angle,
+``lift_taper`` grades the lifting amplitude as ``taper`` does the bending one, and ``phase``
+shifts the lifting wave against the bending wave by ``u P``. A real robot has no such signal;
+if even this oracle cannot keep a gait robust in the corridor, no LRF law of the family can.
 
-CMA-ES (``cma``) searches the 9 gait numbers and the 4 feedback numbers (``k_e``, ``k_psi``,
-``T``, ``A``), each candidate scored like ``cmaes_baseline.py --robust 4 --perturb-set model
---robust-engines mujoco,pybullet --robust-statistic engine_min``: in 4 worlds drawn fresh each
-generation, 2 per engine, as the worse engine's mean. Two answers are then re-scored in the
-nominal world and 8 worlds of ``--check-set`` on each engine, which is SPEC 8's robust-success
-test: the best candidate (the highest of many noisy scores) and CMA's final mean.
+CMA-ES (``cma``) searches the 9 gait numbers, the 2 gains (``k_e``, ``k_psi``) and one number
+per lever (``T``, ``A``, ...), each candidate scored like ``cmaes_baseline.py --robust 4
+--perturb-set model --robust-engines mujoco,pybullet --robust-statistic engine_min``: in 4
+worlds drawn fresh each generation, 2 per engine, as the worse engine's mean. Two answers
+are then re-scored in the nominal world and 8 worlds of ``--check-set`` on each engine, which
+is SPEC 8's robust-success test: the best candidate (the highest of many noisy scores) and
+CMA's final mean.
 
     .venv/bin/python scripts/steering_oracle.py --start-from results/baselines/corridor_2500/\\
         seed_0/best.json --seed 0 --candidates 300 --out results/steering_oracle/seed_0
@@ -59,12 +62,20 @@ from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
 from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, Watchdog  # noqa: E402
 
 PROG = 'steering_oracle'
-FEEDBACK = (
+GAINS = (
     baseline.Parameter('k_e', -3.0, 3.0, '1/(10 cm)', 'gain on the lateral offset'),
     baseline.Parameter('k_psi', -3.0, 3.0, '1/(0.3 rad)', 'gain on the direction of motion'),
+)
+LEVERS = {p.name: p for p in (
     baseline.Parameter('taper', -0.4, 0.4, 'rad', 'bending amplitude taper at u = 1'),
     baseline.Parameter('arc', -0.4, 0.4, 'rad', 'bending offset at u = 1'),
-)
+    baseline.Parameter('lift_taper', -0.4, 0.4, 'rad', 'lifting amplitude taper at u = 1'),
+    baseline.Parameter('phase', -1.0, 1.0, 'rad',
+                       'shift of the lifting wave against the bending wave at u = 1'),
+)}
+DEFAULT_LEVERS = ('taper', 'arc')
+"""The levers searched unless ``--levers`` names others (those of the session 7 runs)."""
+FEEDBACK = GAINS + tuple(LEVERS[name] for name in DEFAULT_LEVERS)
 PARAMETERS = baseline.PARAMETERS + FEEDBACK
 ENGINES = ('mujoco', 'pybullet')
 WINDOW_PERIODS = 25
@@ -161,7 +172,8 @@ def simulate(job: Job) -> Outcome:
             # The genome's own arithmetic, operation for operation: with no feedback this is
             # the start gait's trial bit for bit.
             phase = c['omega'] * (k * trial.period_ns / 1e9) + c['k'] * joints
-            lift = lift_amp * np.cos(phase + c['phi']) + c['offset_h']
+            lift = (lift_amp + v['lift_taper'] * u * taper) \
+                * np.cos(phase + c['phi'] + v['phase'] * u) + c['offset_h']
             bend = (bend_amp + v['taper'] * u * taper) * np.sin(phase) + c['offset_v'] \
                 + v['arc'] * u
             command = clip_command(np.concatenate([lift, bend]), robot.joint_limit_rad)
@@ -193,8 +205,18 @@ def simulate(job: Job) -> Outcome:
         engine.close()
 
 
-def values_of(x: np.ndarray) -> dict[str, float]:
-    return {p.name: p.value(u) for p, u in zip(PARAMETERS, x, strict=True)}
+def feedback_parameters(levers: tuple[str, ...] = DEFAULT_LEVERS) -> tuple[Any, ...]:
+    """The searched feedback numbers: the two gains, then the given levers."""
+    return GAINS + tuple(LEVERS[name] for name in levers)
+
+
+def values_of(x: np.ndarray, levers: tuple[str, ...] = DEFAULT_LEVERS) -> dict[str, float]:
+    """A point of the unit box (the gait, the gains, the given levers) as values; every
+    lever not searched is 0."""
+    values = {name: 0.0 for name in LEVERS}
+    values.update({p.name: p.value(u) for p, u in
+                   zip(baseline.PARAMETERS + feedback_parameters(levers), x, strict=True)})
+    return values
 
 
 def corridor(engine: str, periods: int) -> TrialConfig:
@@ -247,14 +269,16 @@ def read_start(path: Path) -> tuple[list[float], float | None]:
 
 
 def write_gait(path: Path, name: str, point: list[float], out: Path,
-               max_rate_deg_s: float | None = None) -> None:
+               max_rate_deg_s: float | None = None,
+               levers: tuple[str, ...] = DEFAULT_LEVERS) -> None:
     """The gait of an answer without its feedback, as an open-family genome file: ``evaluate``
     runs it open-loop, and ``cmaes_baseline.py --start-from`` starts a family from it."""
     box = point[:len(baseline.PARAMETERS)]
-    values = values_of(np.asarray(point))
+    values = values_of(np.asarray(point), levers)
     save_genome(baseline.gait_genome(box, max_rate_deg_s or 0.0, provenance={
         'origin': f'{PROG}: the gait of the {name} answer in {out}, its feedback dropped',
-        'family': 'open', 'feedback': {f.name: values[f.name] for f in FEEDBACK},
+        'family': 'open',
+        'feedback': {f.name: values[f.name] for f in feedback_parameters(levers)},
         'unit_box': box}), path)
 
 
@@ -268,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--sigma0', type=float, default=0.15)
     parser.add_argument('--check-set', default='default')
     add_common(parser, 20.0)
+    parser.add_argument('--levers', nargs='+', choices=list(LEVERS), default=DEFAULT_LEVERS,
+                        help='the levers u acts through (default: ' + ' '.join(DEFAULT_LEVERS)
+                        + ')')
     parser.add_argument('--feedback', nargs='*', default=[], metavar='NAME=VALUE',
                         help='start feedback values (default: all 0, the start gait itself), '
                              'e.g. k_e=-3 arc=0.08')
@@ -281,13 +308,15 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f'--sigma0 {args.sigma0}: expected 0 < step <= 1 (the unit box)')
         if args.seed < 0:
             raise ValueError(f'--seed {args.seed}: expected 0 or more')
-        feedback = {p.name: 0.5 for p in FEEDBACK}
+        levers = tuple(dict.fromkeys(args.levers))
+        searched = feedback_parameters(levers)
+        feedback = {p.name: 0.5 for p in searched}
         for item in args.feedback:
             name, _, text = item.partition('=')
-            parameter = next((p for p in FEEDBACK if p.name == name), None)
+            parameter = next((p for p in searched if p.name == name), None)
             if parameter is None or not text:
                 raise ValueError(f'--feedback {item}: expected NAME=VALUE with NAME one of '
-                                 + ', '.join(p.name for p in FEEDBACK))
+                                 + ', '.join(p.name for p in searched))
             try:
                 value = float(text)
             except ValueError:
@@ -302,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     import cma
-    x0 = start + [feedback[p.name] for p in FEEDBACK]
+    x0 = start + [feedback[p.name] for p in searched]
     strategy = cma.CMAEvolutionStrategy(x0, args.sigma0, {
         'bounds': [0.0, 1.0], 'seed': args.seed + 1, 'verbose': -9})
     args.out.mkdir(parents=True)
@@ -313,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         while used < args.candidates:
             xs = strategy.ask()
             trials = worlds(args.seed, generation, model, periods)
-            jobs = [Job(values_of(np.asarray(x)), t, max_rate_deg_s=rate) for x in xs
+            jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate) for x in xs
                     for t in trials]
             scores = np.array(list(pool.map(steered_trial, jobs))).reshape(len(xs), 4)
             objective = np.minimum(scores[:, :2].mean(axis=1), scores[:, 2:].mean(axis=1))
@@ -333,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         answers = [('best', best[1]), ('mean', [float(u) for u in strategy.result.xfavorite])] \
             if used else [('start', [float(u) for u in x0])]  # --candidates 0: check the start
         for name, point in answers:
-            values = values_of(np.asarray(point))
+            values = values_of(np.asarray(point), levers)
             checks: dict[str, Any] = {}
             for engine in ENGINES:
                 base = corridor(engine, periods)
@@ -347,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
             robust = robust_success(checks)
             choices[name] = {'unit_box': point, 'values': values, 'checks': checks,
                              'robust_success': robust}
-            write_gait(args.out / f'{name}_gait.json', name, point, args.out, rate)
+            write_gait(args.out / f'{name}_gait.json', name, point, args.out, rate, levers)
             rule = 'SPEC 8' if args.check_set == 'default' else \
                 f'SPEC 8 rule, {args.check_set} set'
             print(f'{PROG}: {name}: robust success ({rule}) on '
@@ -360,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
         'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None else
                                                      sys.argv[1:])]),
         'start_from': str(args.start_from), 'seed': args.seed, 'candidates': used,
-        'sigma0': args.sigma0, 'start_feedback': args.feedback,
+        'sigma0': args.sigma0, 'start_feedback': args.feedback, 'levers': list(levers),
         'objective': 'worse engine mean over 4 fresh model worlds',
         'best_objective': best[0] if used else None, 'best_generation': best[2],
         'check_set': args.check_set,

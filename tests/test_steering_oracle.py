@@ -63,6 +63,38 @@ def test_feedback_changes_the_motion_through_the_body_state(script: ModuleType) 
     assert script.centre_y(6.5 * 0.69, 0.69) == pytest.approx(0.405 * 0.69)
 
 
+@pytest.mark.parametrize('engine', ['mujoco', 'pybullet'])
+def test_the_lifting_levers_held_at_one_are_the_shifted_open_gait(script: ModuleType,
+                                                                 engine: str) -> None:
+    open_loop = script.values_of(np.array(unit_box() + [0.5] * 4))
+    trial = TrialConfig(scene='open_x', periods=25, physics=PhysicsConfig(engine=engine))
+    # u = 1 through lift_taper T adds T (i - 7.5) / 6.5 to joint i's lifting amplitude: the
+    # head's (joint 1) falls by T and the tail's (joint 14) rises by T.
+    tapered = script.simulate(script.Job(dict(open_loop, lift_taper=0.1), trial, constant_u=1.0))
+    moved = dict(open_loop, amp_h_head=open_loop['amp_h_head'] - 0.1,
+                 amp_h_tail=open_loop['amp_h_tail'] + 0.1)
+    assert tapered.fitness == pytest.approx(script.simulate(script.Job(moved, trial)).fitness,
+                                            abs=1e-6)
+    # u = -1 through phase P shifts the lifting wave by -P.
+    shifted = script.simulate(script.Job(dict(open_loop, phase=0.3), trial, constant_u=-1.0))
+    later = dict(open_loop, phi=open_loop['phi'] - 0.3)
+    assert shifted.fitness == pytest.approx(script.simulate(script.Job(later, trial)).fitness,
+                                            abs=1e-6)
+    unchanged = script.simulate(script.Job(open_loop, trial)).fitness
+    assert tapered.fitness != pytest.approx(unchanged, abs=1e-3)
+    assert shifted.fitness != pytest.approx(unchanged, abs=1e-3)
+
+
+def test_only_the_chosen_levers_are_searched(script: ModuleType) -> None:
+    box = unit_box()
+    values = script.values_of(np.array(box + [0.5, 0.5, 1.0, 0.0]), ('lift_taper', 'phase'))
+    assert (values['lift_taper'], values['phase']) == (0.4, -1.0)
+    assert values['taper'] == values['arc'] == 0.0
+    assert [p.name for p in script.feedback_parameters(('phase',))] == ['k_e', 'k_psi', 'phase']
+    with pytest.raises(ValueError):
+        script.values_of(np.array(box + [0.5] * 4), ('phase',))
+
+
 def test_the_command_line_searches_and_checks(script: ModuleType, tmp_path: Path) -> None:
     out = tmp_path / 'oracle'
     assert script.main(['--start-from', str(START), '--candidates', '1', '--duration', '0.4',
@@ -153,6 +185,11 @@ def test_the_levers_command_line_measures_turns(levers: ModuleType, tmp_path: Pa
                         '--out', str(out)]) == 0
     record = json.loads((out / 'levers.json').read_text())
     assert [(r['lever'], r['worlds']) for r in record['levers']] == [('taper', 4), ('arc', 4)]
+    chosen = tmp_path / 'chosen'
+    assert levers.main([str(START), '--worlds', '0', '--duration', '0.2', '--workers', '1',
+                        '--levers', 'phase', 'lift_taper', '--out', str(chosen)]) == 0
+    assert [r['lever'] for r in json.loads((chosen / 'levers.json').read_text())['levers']] \
+        == ['phase', 'lift_taper']
     turns = record['levers'][1]['turns_deg']['mujoco']
     assert len(turns['1.0']) == 2 and turns['1.0'] != turns['-1.0']
     assert '| arc 0.08 | pybullet |' in (out / 'levers.md').read_text()
@@ -229,3 +266,23 @@ def test_a_stuck_actuator_is_held_at_0_as_in_a_trial(script: ModuleType) -> None
         run_trial(load_genome(START), world).fitness
     assert script.steered_trial(script.Job(values, world)) != \
         script.steered_trial(script.Job(values, base))
+
+
+def test_the_command_line_takes_other_levers(script: ModuleType, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'phase'
+    assert script.main(['--start-from', str(START), '--candidates', '0', '--duration', '0.2',
+                        '--workers', '1', '--levers', 'phase', '--feedback', 'k_e=-3',
+                        'phase=0.5', '--out', str(out)]) == 0
+    result = json.loads((out / 'result.json').read_text())
+    assert result['levers'] == ['phase']
+    start = result['choices']['start']
+    assert len(start['unit_box']) == len(unit_box()) + 3
+    assert (start['values']['phase'], start['values']['arc']) == (0.5, 0.0)
+    assert load_genome(out / 'start_gait.json').provenance['feedback'] == {
+        'k_e': -3.0, 'k_psi': 0.0, 'phase': 0.5}
+    capsys.readouterr()
+    assert script.main(['--start-from', str(START), '--candidates', '0', '--levers', 'phase',
+                        '--feedback', 'arc=0.1', '--out', str(tmp_path / 'arc')]) == 2
+    assert 'NAME one of k_e, k_psi, phase' in capsys.readouterr().err
+    assert not (tmp_path / 'arc').exists()
