@@ -56,6 +56,8 @@ from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E40
 from snakebot_ros.physics.engine import make_engine  # noqa: E402
 from snakebot_ros.scene import load_scene, with_width_scale  # noqa: E402
 from snakebot_ros.gp.evaluate import clip_command  # noqa: E402
+from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings,  # noqa: E402
+                                      proximity, readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, fitness  # noqa: E402
 from snakebot_ros.sim.rate_limit import RateLimiter  # noqa: E402
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
@@ -86,6 +88,23 @@ CORRIDOR = json.loads((Path(baseline.__file__).resolve().parents[1] / 'snakebot_
 
 
 @dataclass(frozen=True)
+class Sensing:
+    """Range finders on every segment, as SPEC 2's three genes place and fire them."""
+    orientation_deg: float
+    range_cm: float
+    threshold_deg: float
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """The lateral offset read from the range finders: ``bias + weights . lrf``, where
+    ``lrf`` is every segment's held proximity (``1 - d / range``, 0 for nothing), head first."""
+    sensing: Sensing
+    weights: tuple[float, ...]
+    bias: float
+
+
+@dataclass(frozen=True)
 class Job:
     values: dict[str, float]
     trial: TrialConfig
@@ -93,6 +112,10 @@ class Job:
     """Hold ``u`` at this value instead of the feedback (to measure what a lever does)."""
     max_rate_deg_s: float | None = None
     """The start genome's rate limit on the commands (None: none), applied as a trial does."""
+    estimator: Estimator | None = None
+    """Steer by this estimate of the offset instead of the true one (a sensor controller)."""
+    record: tuple[Sensing, ...] = ()
+    """Range finders whose held proximities are recorded every period (they steer nothing)."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +125,11 @@ class Outcome:
     body_turn_deg: float
     """How far the body's axis (the first sphere to the last) turned over the trial,
     unwrapped: a body that spins once counterclockwise turned 360."""
+    held: np.ndarray | None = None
+    """(sensings, periods, segments): the held proximities at each period's start, for the
+    estimator's range finders (first) and those recorded."""
+    offsets: np.ndarray | None = None
+    """(periods,): the true offset at each period's start (with ``held``)."""
 
 
 def centre_y(x_m: float, length_m: float) -> float:
@@ -136,6 +164,39 @@ def body_angle(positions: np.ndarray) -> float:
     return math.atan2(axis[1], axis[0])
 
 
+class Sensors:
+    """Range finders read every period as a trial's full loop reads them: the world's noise
+    and dropouts (drawn as there, one draw per period shared by all the sets), sampled and
+    held at each set's firing angle."""
+
+    def __init__(self, sensings: list[Sensing], robot: Any, trial: TrialConfig) -> None:
+        self.mountings = [LrfMounting.from_genes(s.orientation_deg, s.range_cm, robot.radius_m)
+                          for s in sensings]
+        self.samplers = [SampleAndHold(robot.n_segments, math.radians(s.threshold_deg))
+                         for s in sensings]
+        world = trial.world
+        self.n, self.nj = robot.n_segments, robot.n_joints
+        self.noise_m, self.dropout = world.lrf_noise_m, world.lrf_dropout
+        self.noisy = world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0
+        self.rng = np.random.default_rng([world.noise_seed, 0x15E4])
+
+    def read(self, engine: Any, state: Any) -> np.ndarray:
+        """(sets, segments): every set's held proximities after this period's reading."""
+        if self.noisy:
+            noise = self.rng.normal(0.0, self.noise_m, self.n)
+            dropped = self.rng.random(self.n) < self.dropout
+        found = np.zeros((len(self.mountings), self.n))
+        for j, (mounting, sampler) in enumerate(zip(self.mountings, self.samplers, strict=True)):
+            starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
+            hits = engine.cast_rays(starts, ends)
+            raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+            if self.noisy:
+                raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
+            sampler.update(raw, state.joint_angles[:self.nj])
+            found[j] = proximity(sampler.held_m, mounting.range_m)
+        return found
+
+
 def simulate(job: Job) -> Outcome:
     """The steered gait in the job's world."""
     v, trial = job.values, job.trial
@@ -160,10 +221,19 @@ def simulate(job: Job) -> Outcome:
         limiter = None if job.max_rate_deg_s is None else RateLimiter(2 * robot.n_joints,
                                                                        job.max_rate_deg_s)
         stuck = np.array(trial.world.stuck_actuators, dtype=int)
+        sensings = ([job.estimator.sensing] if job.estimator else []) + list(job.record)
+        sensors = Sensors(sensings, robot, trial)
+        held = np.zeros((len(sensings), trial.periods, robot.n_segments))
+        offsets = np.zeros(trial.periods)
         for k in range(trial.periods):
             com = state.positions.mean(axis=0)
             path.append(com[:2])
-            offset = com[1] - centre_y(com[0], robot.length_m)
+            offset = offsets[k] = com[1] - centre_y(com[0], robot.length_m)
+            if sensings:
+                held[:, k] = sensors.read(engine, state)
+                if job.estimator is not None:
+                    offset = job.estimator.bias + float(
+                        np.dot(job.estimator.weights, held[0, k]))
             psi = 0.0
             if len(path) > WINDOW_PERIODS:
                 step = path[-1] - path[-1 - WINDOW_PERIODS]
@@ -200,7 +270,8 @@ def simulate(job: Job) -> Outcome:
         return Outcome(float(fitness(start, state.positions.mean(axis=0),
                                      goal_distance_m=scene.goal_distance_m,
                                      planar=scene.planar_fitness)),
-                       float(np.degrees(turned[-1] - turned[0])))
+                       float(np.degrees(turned[-1] - turned[0])),
+                       held if sensings else None, offsets if sensings else None)
     finally:
         engine.close()
 

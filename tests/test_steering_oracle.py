@@ -286,3 +286,44 @@ def test_the_command_line_takes_other_levers(script: ModuleType, tmp_path: Path,
                         '--feedback', 'arc=0.1', '--out', str(tmp_path / 'arc')]) == 2
     assert 'NAME one of k_e, k_psi, phase' in capsys.readouterr().err
     assert not (tmp_path / 'arc').exists()
+
+
+@pytest.mark.parametrize('engine', ['mujoco', 'pybullet'])
+def test_recorded_range_finders_read_what_the_trial_holds(script: ModuleType,
+                                                          engine: str) -> None:
+    genome = load_genome(START)
+    box, _ = script.read_start(START)
+    values = script.values_of(np.array(box + [0.5] * 4))
+    base = TrialConfig(scene='corridor', periods=60, physics=PhysicsConfig(engine=engine))
+    # A world with noisy, dropping range finders: the noise is drawn as the trial draws it.
+    world = next(w for w in perturbed_trials(base, load_perturbation_set('default'),
+                                             world_seeds(0, 4)) if w.world.lrf_noise_m > 0)
+    genes = script.Sensing(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                           genome.lrf.threshold_deg)
+    outcome = script.simulate(script.Job(values, world, record=(genes, genes)))
+    trace = run_trial(genome, world).trace
+    expected = np.where(trace.held_lrf <= genome.lrf.range_cm / 100,
+                        1 - trace.held_lrf / (genome.lrf.range_cm / 100), 0.0)
+    assert outcome.held.shape == (2, 60, 15) and outcome.held[0].any()
+    np.testing.assert_array_equal(outcome.held[0], expected)
+    np.testing.assert_array_equal(outcome.held[1], expected)
+    assert outcome.fitness == run_trial(genome, world).fitness
+    com = trace.positions.mean(axis=1)
+    np.testing.assert_allclose(outcome.offsets, com[:, 1], atol=1e-12)  # centre line y = 0
+
+
+def test_an_estimator_steers_by_what_the_range_finders_hold(script: ModuleType) -> None:
+    box, _ = script.read_start(START)
+    values = dict(script.values_of(np.array(box + [0.5] * 4)), k_e=-3.0, arc=0.08)
+    trial = TrialConfig(scene='corridor', periods=60)
+    genes = script.Sensing(0.0, 60.0, 0.0)
+    # An estimate that is the bias alone is a constant push: the gait with u held there.
+    constant = script.Estimator(genes, (0.0,) * 15, 0.05)
+    steered = script.simulate(script.Job(values, trial, estimator=constant))
+    held = script.simulate(script.Job(values, trial,
+                                      constant_u=script.feedback(values, 0.05, 0.0)))
+    assert steered.fitness == held.fitness
+    # Weights on the readings change the motion, and the estimator's readings are recorded.
+    reading = script.simulate(script.Job(values, trial, estimator=script.Estimator(
+        genes, (0.2,) * 15, 0.05)))
+    assert reading.fitness != steered.fitness and reading.held[0].any()

@@ -1,0 +1,247 @@
+#!/usr/bin/env python3
+"""Steer by the range finders: read the oracle's offset from what every segment's LRF holds.
+
+``scripts/steering_oracle.py`` steers the sidewinding family by the centre of mass's true
+offset ``e`` from the corridor's centre line, and keeps the corridor far better than open
+loop. A robot has no such signal. This asks whether its range finders give it: a linear
+read-out ``e_hat = bias + w . lrf`` of the held proximities of all 15 segments (SPEC 2's
+sensors, their three genes shared), fitted by ridge regression and then put in the oracle's
+place, ``u = tanh(k_e e_hat / 10 cm + ...)``. It is a controller a robot can run; the genome
+grammar cannot express it, as its ``lrf`` terminal gives joint i its own segment's reading
+only.
+
+1. The oracle-steered gait (``--start-from``, ``--feedback``) runs in ``--train-worlds`` and
+   ``--test-worlds`` worlds of the ``model`` set per engine (seeds 2000+ and 3000+, which no
+   other check uses), recording at every period the true offset and the held proximities of
+   each range finder of the grid (``--orientations`` x ``--thresholds``, at ``--range``).
+2. For each range finder a read-out is fitted on the training worlds of both engines together,
+   and scored by R^2 on each engine's test worlds.
+3. The range finder with the best worse-engine R^2 steers: the nominal world and worlds 0-7
+   of ``--check-set`` on each engine, as the oracle's checks. ``--rounds`` more times the
+   read-out is then fitted again with the states its own steering reached added (the true
+   offsets as labels, trained as DAgger does), and checked again.
+
+    .venv/bin/python scripts/lrf_steering.py --start-from results/baselines/open_x_from_open_\\
+        engine_min_300/seed_1/best.json --feedback k_e=-3 arc=0.08 \\
+        --out results/steering_oracle/lrf_steering
+
+Writes ``result.json`` (every read-out's R^2, the chosen weights, the checks) and
+``lrf_steering.md`` in ``--out``; progress on stdout. Exit status 2 for bad options or an
+existing ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import steering_oracle as oracle  # noqa: E402
+
+from snakebot_ros.files import write_json  # noqa: E402
+from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
+from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
+
+PROG = 'lrf_steering'
+TRAIN_SEED, TEST_SEED = 2000, 3000
+RIDGE = 1e-3
+"""Ridge penalty per sample on the weights (proximities lie in [0, 1])."""
+
+
+def fit(features: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, float]:
+    """Ridge regression of ``targets`` (n,) on ``features`` (n, m): weights and bias (the
+    bias is not penalised)."""
+    mean_x, mean_y = features.mean(axis=0), targets.mean()
+    x, y = features - mean_x, targets - mean_y
+    weights = np.linalg.solve(x.T @ x + RIDGE * len(x) * np.eye(x.shape[1]), x.T @ y)
+    return weights, float(mean_y - mean_x @ weights)
+
+
+def r_squared(features: np.ndarray, targets: np.ndarray, weights: np.ndarray,
+              bias: float) -> float:
+    """The share of the targets' variance the read-out explains (can be negative)."""
+    residual = targets - (features @ weights + bias)
+    spread = float(((targets - targets.mean()) ** 2).sum())
+    return 1.0 - float((residual ** 2).sum()) / spread if spread > 0 else 0.0
+
+
+def parse_feedback(items: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` items of the oracle's feedback numbers (gains and levers)."""
+    names = {p.name: p for p in oracle.GAINS + tuple(oracle.LEVERS.values())}
+    found = {}
+    for item in items:
+        name, _, text = item.partition('=')
+        if name not in names or not text:
+            raise ValueError(f'--feedback {item}: expected NAME=VALUE with NAME one of '
+                             + ', '.join(names))
+        try:
+            found[name] = float(text)
+        except ValueError:
+            raise ValueError(f'--feedback {item}: {text!r} is not a number') from None
+        if not names[name].low <= found[name] <= names[name].high:
+            raise ValueError(f'--feedback {item}: {name} must lie in '
+                             f'[{names[name].low:g}, {names[name].high:g}]')
+    if found.get('k_psi', 0.0) != 0.0:
+        raise ValueError('--feedback k_psi: the range finders give no direction of motion; '
+                         'keep k_psi at 0')
+    if found.get('k_e', 0.0) == 0.0:
+        raise ValueError('--feedback: k_e is 0, so nothing would be steered by the offset')
+    return found
+
+
+def check(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | None,
+          estimator: oracle.Estimator | None, check_set: Any, periods: int,
+          label: str) -> dict[str, Any]:
+    """The nominal world and worlds 0-7 of the check set on each engine."""
+    checks: dict[str, Any] = {}
+    for engine in oracle.ENGINES:
+        base = oracle.corridor(engine, periods)
+        trials = [base, *perturbed_trials(base, check_set, world_seeds(0, 8))]
+        found = [o.fitness for o in pool.map(oracle.simulate, [
+            oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator) for t in trials])]
+        checks[engine] = {'nominal': found[0], 'perturbed': found[1:],
+                          'median': float(np.median(found[1:]))}
+        print(f'{PROG}: {label}: {engine}: nominal {found[0]:.1f}, perturbed median '
+              f'{checks[engine]["median"]:.1f} (' + ', '.join(f'{f:.1f}' for f in found[1:])
+              + ')', flush=True)
+    return checks
+
+
+def collect(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | None,
+            estimator: oracle.Estimator | None, sensings: tuple[oracle.Sensing, ...],
+            model: Any, periods: int, first_seed: int, count: int
+            ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per engine: held proximities (sensings, samples, segments) and true offsets (samples,)
+    over ``count`` model worlds; blown-up trials give none."""
+    data = {}
+    for engine in oracle.ENGINES:
+        base = oracle.corridor(engine, periods)
+        trials = perturbed_trials(base, model, [first_seed + i for i in range(count)])
+        outcomes = [o for o in pool.map(oracle.simulate, [
+            oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator, record=sensings)
+            for t in trials]) if o.held is not None]
+        skip = 1 if estimator is not None else 0  # the estimator's own set comes first
+        data[engine] = (np.concatenate([o.held[skip:] for o in outcomes], axis=1),
+                        np.concatenate([o.offsets for o in outcomes]))
+    return data
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+    parser.add_argument('--start-from', type=Path, required=True,
+                        help="an open-family baseline genome (its provenance's unit_box)")
+    parser.add_argument('--feedback', nargs='+', required=True, metavar='NAME=VALUE',
+                        help='the oracle feedback to imitate, e.g. k_e=-3 arc=0.08')
+    parser.add_argument('--orientations', nargs='+', type=float,
+                        default=[0.0, 30.0, -30.0, 60.0, -60.0, 90.0, 150.0, 180.0, -150.0])
+    parser.add_argument('--thresholds', nargs='+', type=float, default=[-40.0, 0.0, 40.0])
+    parser.add_argument('--range', type=float, default=69.0, metavar='CM')
+    parser.add_argument('--train-worlds', type=int, default=6)
+    parser.add_argument('--test-worlds', type=int, default=4)
+    parser.add_argument('--rounds', type=int, default=1,
+                        help='refits on the states the read-out itself reached (default 1)')
+    parser.add_argument('--check-set', default='default')
+    oracle.add_common(parser, 20.0)
+    args = parser.parse_args(argv)
+    try:
+        periods = oracle.check_common(args)
+        box, rate = oracle.read_start(args.start_from)
+        feedback = parse_feedback(args.feedback)
+        if not 5.0 <= args.range <= 69.0:
+            raise ValueError(f'--range {args.range}: expected 5 to 69 cm (SPEC 2)')
+        bad = [o for o in args.orientations if not -180 <= o <= 180] + \
+            [t for t in args.thresholds if not -55 <= t <= 55]
+        if bad:
+            raise ValueError(f'{bad[0]:g}: orientations lie in [-180, 180], thresholds in '
+                             '[-55, 55] degrees (SPEC 2)')
+        if args.train_worlds < 1 or args.test_worlds < 1 or args.rounds < 0:
+            raise ValueError('--train-worlds and --test-worlds need at least 1, --rounds 0 '
+                             'or more')
+        model = load_perturbation_set('model')
+        check_set = load_perturbation_set(args.check_set)
+    except (OSError, ValueError) as error:
+        print(f'{PROG}: error: {error}', file=sys.stderr)
+        return 2
+    values = dict(oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK))), **feedback)
+    sensings = tuple(oracle.Sensing(o, args.range, t) for o in args.orientations
+                     for t in args.thresholds)
+    began = time.monotonic()
+    args.out.mkdir(parents=True)
+    with ProcessPoolExecutor(args.workers) as pool:
+        print(f'{PROG}: recording {len(sensings)} range finder sets under the oracle in '
+              f'{args.train_worlds} + {args.test_worlds} worlds per engine', flush=True)
+        train = collect(pool, values, rate, None, sensings, model, periods, TRAIN_SEED,
+                        args.train_worlds)
+        test = collect(pool, values, rate, None, sensings, model, periods, TEST_SEED,
+                       args.test_worlds)
+        scored = []
+        for j, sensing in enumerate(sensings):
+            weights, bias = fit(np.concatenate([train[e][0][j] for e in oracle.ENGINES]),
+                                np.concatenate([train[e][1] for e in oracle.ENGINES]))
+            r2 = {e: r_squared(test[e][0][j], test[e][1], weights, bias)
+                  for e in oracle.ENGINES}
+            scored.append({'sensing': vars(sensing), 'test_r2': r2,
+                           'weights': [float(w) for w in weights], 'bias': bias})
+        chosen = max(range(len(sensings)), key=lambda j: min(scored[j]['test_r2'].values()))
+        sensing = sensings[chosen]
+        print(f'{PROG}: best read-out: orientation {sensing.orientation_deg:g}, firing '
+              f'{sensing.threshold_deg:g} degrees: test R^2 ' + ', '.join(
+                  f'{e} {r:.2f}' for e, r in scored[chosen]['test_r2'].items()), flush=True)
+        oracle_checks = check(pool, values, rate, None, check_set, periods, 'oracle')
+        features = np.concatenate([train[e][0][chosen] for e in oracle.ENGINES])
+        targets = np.concatenate([train[e][1] for e in oracle.ENGINES])
+        weights = np.array(scored[chosen]['weights'])
+        bias = scored[chosen]['bias']
+        rounds = []
+        for round_ in range(args.rounds + 1):
+            estimator = oracle.Estimator(sensing, tuple(float(w) for w in weights), bias)
+            checks = check(pool, values, rate, estimator, check_set, periods,
+                           f'read-out, round {round_}')
+            r2 = {e: r_squared(test[e][0][chosen], test[e][1], weights, bias)
+                  for e in oracle.ENGINES}
+            rounds.append({'round': round_, 'samples': len(targets),
+                           'weights': [float(w) for w in weights], 'bias': bias,
+                           'test_r2_under_oracle': r2, 'checks': checks,
+                           'robust_success': oracle.robust_success(checks)})
+            if round_ == args.rounds:
+                break
+            reached = collect(pool, values, rate, estimator, (sensing,), model, periods,
+                              TRAIN_SEED + 100 * (round_ + 1), args.train_worlds)
+            features = np.concatenate([features] + [reached[e][0][0] for e in oracle.ENGINES])
+            targets = np.concatenate([targets] + [reached[e][1] for e in oracle.ENGINES])
+            weights, bias = fit(features, targets)
+    lines = [f'Read-outs of the offset from the held LRF proximities of all segments, range '
+             f'{args.range:g} cm, fitted under the oracle in {args.train_worlds} `model` '
+             f'worlds per engine, R^2 in {args.test_worlds} others.', '',
+             '| orientation (deg) | firing angle (deg) | R^2 MuJoCo | R^2 PyBullet |',
+             '| --- | --- | --- | --- |']
+    lines += [f'| {s["sensing"]["orientation_deg"]:g} | {s["sensing"]["threshold_deg"]:g} | '
+              f'{s["test_r2"]["mujoco"]:.2f} | {s["test_r2"]["pybullet"]:.2f} |' for s in scored]
+    lines += ['', f'Corridor checks (nominal, median of {args.check_set} worlds 0-7):', '',
+              '| steered by | MuJoCo nominal | MuJoCo median | PyBullet nominal | '
+              'PyBullet median |', '| --- | --- | --- | --- | --- |']
+    for label, checks in [('oracle (true offset)', oracle_checks)] + [
+            (f'read-out, round {r["round"]}', r['checks']) for r in rounds]:
+        lines.append(f'| {label} | ' + ' | '.join(
+            f'{checks[e]["nominal"]:.1f} | {checks[e]["median"]:.1f}' for e in oracle.ENGINES)
+            + ' |')
+    (args.out / 'lrf_steering.md').write_text('\n'.join(lines) + '\n')
+    write_json(args.out / 'result.json', {
+        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None
+                                                     else sys.argv[1:])]),
+        'start_from': str(args.start_from), 'feedback': feedback, 'range_cm': args.range,
+        'train_worlds': args.train_worlds, 'test_worlds': args.test_worlds,
+        'check_set': args.check_set, 'read_outs': scored, 'chosen': scored[chosen]['sensing'],
+        'oracle_checks': oracle_checks, 'rounds': rounds,
+        'seconds': round(time.monotonic() - began, 1)})
+    print('\n'.join(lines), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
