@@ -21,6 +21,10 @@ only.
    read-out is then fitted again with the states its own steering reached added (the true
    offsets as labels, trained as DAgger does), and checked again.
 
+``--layouts`` adds range finders outside SPEC 2, to tell what limits the read-out: the same
+radial rays read every period instead of held (``radial_raw``), and one ray at each end along
+the body's axis (``ends``). Each layout's best read-out steers.
+
     .venv/bin/python scripts/lrf_steering.py --start-from results/baselines/open_x_from_open_\\
         engine_min_300/seed_1/best.json --feedback k_e=-3 arc=0.08 \\
         --out results/steering_oracle/lrf_steering
@@ -141,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
                         default=[0.0, 30.0, -30.0, 60.0, -60.0, 90.0, 150.0, 180.0, -150.0])
     parser.add_argument('--thresholds', nargs='+', type=float, default=[-40.0, 0.0, 40.0])
     parser.add_argument('--range', type=float, default=69.0, metavar='CM')
+    parser.add_argument('--layouts', nargs='+', choices=oracle.LAYOUTS, default=['radial'],
+                        help="radial (SPEC 2, held), radial_raw (read every period), ends "
+                             "(one ray along the body's axis at each end); default radial")
     parser.add_argument('--train-worlds', type=int, default=6)
     parser.add_argument('--test-worlds', type=int, default=4)
     parser.add_argument('--rounds', type=int, default=1,
@@ -168,8 +175,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     values = dict(oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK))), **feedback)
-    sensings = tuple(oracle.Sensing(o, args.range, t) for o in args.orientations
-                     for t in args.thresholds)
+    layouts = tuple(dict.fromkeys(args.layouts))
+    sensings = tuple(
+        [oracle.Sensing(o, args.range, t) for o in args.orientations for t in args.thresholds]
+        if 'radial' in layouts else []) + tuple(
+        [oracle.Sensing(o, args.range, 0.0, 'radial_raw') for o in args.orientations]
+        if 'radial_raw' in layouts else []) + tuple(
+        [oracle.Sensing(0.0, args.range, 0.0, 'ends')] if 'ends' in layouts else [])
     began = time.monotonic()
     args.out.mkdir(parents=True)
     with ProcessPoolExecutor(args.workers) as pool:
@@ -187,46 +199,35 @@ def main(argv: list[str] | None = None) -> int:
                   for e in oracle.ENGINES}
             scored.append({'sensing': vars(sensing), 'test_r2': r2,
                            'weights': [float(w) for w in weights], 'bias': bias})
-        chosen = max(range(len(sensings)), key=lambda j: min(scored[j]['test_r2'].values()))
-        sensing = sensings[chosen]
-        print(f'{PROG}: best read-out: orientation {sensing.orientation_deg:g}, firing '
-              f'{sensing.threshold_deg:g} degrees: test R^2 ' + ', '.join(
-                  f'{e} {r:.2f}' for e, r in scored[chosen]['test_r2'].items()), flush=True)
         oracle_checks = check(pool, values, rate, None, check_set, periods, 'oracle')
-        features = np.concatenate([train[e][0][chosen] for e in oracle.ENGINES])
-        targets = np.concatenate([train[e][1] for e in oracle.ENGINES])
-        weights = np.array(scored[chosen]['weights'])
-        bias = scored[chosen]['bias']
-        rounds = []
-        for round_ in range(args.rounds + 1):
-            estimator = oracle.Estimator(sensing, tuple(float(w) for w in weights), bias)
-            checks = check(pool, values, rate, estimator, check_set, periods,
-                           f'read-out, round {round_}')
-            r2 = {e: r_squared(test[e][0][chosen], test[e][1], weights, bias)
-                  for e in oracle.ENGINES}
-            rounds.append({'round': round_, 'samples': len(targets),
-                           'weights': [float(w) for w in weights], 'bias': bias,
-                           'test_r2_under_oracle': r2, 'checks': checks,
-                           'robust_success': oracle.robust_success(checks)})
-            if round_ == args.rounds:
-                break
-            reached = collect(pool, values, rate, estimator, (sensing,), model, periods,
-                              TRAIN_SEED + 100 * (round_ + 1), args.train_worlds)
-            features = np.concatenate([features] + [reached[e][0][0] for e in oracle.ENGINES])
-            targets = np.concatenate([targets] + [reached[e][1] for e in oracle.ENGINES])
-            weights, bias = fit(features, targets)
-    lines = [f'Read-outs of the offset from the held LRF proximities of all segments, range '
+        steered = []
+        for layout in layouts:
+            # Each layout's read-out with the best worse-engine R^2 steers.
+            chosen = max((j for j, s in enumerate(sensings) if s.layout == layout),
+                         key=lambda j: min(scored[j]['test_r2'].values()))
+            sensing = sensings[chosen]
+            print(f'{PROG}: {layout}: best read-out: orientation {sensing.orientation_deg:g}, '
+                  f'firing {sensing.threshold_deg:g} degrees: test R^2 ' + ', '.join(
+                      f'{e} {r:.2f}' for e, r in scored[chosen]['test_r2'].items()), flush=True)
+            steered.append({'layout': layout, 'sensing': vars(sensing),
+                            'rounds': steer(pool, values, rate, sensing, chosen, train, test,
+                                            scored[chosen], model, check_set, periods,
+                                            args)})
+    lines = [f'Read-outs of the offset from the LRF proximities of all segments, range '
              f'{args.range:g} cm, fitted under the oracle in {args.train_worlds} `model` '
              f'worlds per engine, R^2 in {args.test_worlds} others.', '',
-             '| orientation (deg) | firing angle (deg) | R^2 MuJoCo | R^2 PyBullet |',
-             '| --- | --- | --- | --- |']
-    lines += [f'| {s["sensing"]["orientation_deg"]:g} | {s["sensing"]["threshold_deg"]:g} | '
-              f'{s["test_r2"]["mujoco"]:.2f} | {s["test_r2"]["pybullet"]:.2f} |' for s in scored]
+             '| layout | orientation (deg) | firing angle (deg) | R^2 MuJoCo | R^2 PyBullet |',
+             '| --- | --- | --- | --- | --- |']
+    lines += [f'| {s["sensing"]["layout"]} | {s["sensing"]["orientation_deg"]:g} | '
+              + (f'{s["sensing"]["threshold_deg"]:g}' if s['sensing']['layout'] == 'radial'
+                 else '-') + f' | {s["test_r2"]["mujoco"]:.2f} | '
+              f'{s["test_r2"]["pybullet"]:.2f} |' for s in scored]
     lines += ['', f'Corridor checks (nominal, median of {args.check_set} worlds 0-7):', '',
               '| steered by | MuJoCo nominal | MuJoCo median | PyBullet nominal | '
               'PyBullet median |', '| --- | --- | --- | --- | --- |']
     for label, checks in [('oracle (true offset)', oracle_checks)] + [
-            (f'read-out, round {r["round"]}', r['checks']) for r in rounds]:
+            (f'{run["layout"]} read-out, round {r["round"]}', r['checks'])
+            for run in steered for r in run['rounds']]:
         lines.append(f'| {label} | ' + ' | '.join(
             f'{checks[e]["nominal"]:.1f} | {checks[e]["median"]:.1f}' for e in oracle.ENGINES)
             + ' |')
@@ -236,11 +237,40 @@ def main(argv: list[str] | None = None) -> int:
                                                      else sys.argv[1:])]),
         'start_from': str(args.start_from), 'feedback': feedback, 'range_cm': args.range,
         'train_worlds': args.train_worlds, 'test_worlds': args.test_worlds,
-        'check_set': args.check_set, 'read_outs': scored, 'chosen': scored[chosen]['sensing'],
-        'oracle_checks': oracle_checks, 'rounds': rounds,
-        'seconds': round(time.monotonic() - began, 1)})
+        'check_set': args.check_set, 'read_outs': scored, 'oracle_checks': oracle_checks,
+        'steered': steered, 'seconds': round(time.monotonic() - began, 1)})
     print('\n'.join(lines), flush=True)
     return 0
+
+
+def steer(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | None,
+          sensing: oracle.Sensing, index: int, train: dict[str, Any], test: dict[str, Any],
+          read_out: dict[str, Any], model: Any, check_set: Any, periods: int,
+          args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The read-out steering, checked, then refitted ``args.rounds`` times on the states it
+    reached itself (in fresh training worlds) and checked again."""
+    features = np.concatenate([train[e][0][index] for e in oracle.ENGINES])
+    targets = np.concatenate([train[e][1] for e in oracle.ENGINES])
+    weights, bias = np.array(read_out['weights']), read_out['bias']
+    rounds = []
+    for round_ in range(args.rounds + 1):
+        estimator = oracle.Estimator(sensing, tuple(float(w) for w in weights), bias)
+        checks = check(pool, values, rate, estimator, check_set, periods,
+                       f'{sensing.layout} read-out, round {round_}')
+        rounds.append({'round': round_, 'samples': len(targets),
+                       'weights': [float(w) for w in weights], 'bias': bias,
+                       'test_r2_under_oracle': {
+                           e: r_squared(test[e][0][index], test[e][1], weights, bias)
+                           for e in oracle.ENGINES},
+                       'checks': checks, 'robust_success': oracle.robust_success(checks)})
+        if round_ == args.rounds:
+            break
+        reached = collect(pool, values, rate, estimator, (sensing,), model, periods,
+                          TRAIN_SEED + 100 * (round_ + 1), args.train_worlds)
+        features = np.concatenate([features] + [reached[e][0][0] for e in oracle.ENGINES])
+        targets = np.concatenate([targets] + [reached[e][1] for e in oracle.ENGINES])
+        weights, bias = fit(features, targets)
+    return rounds
 
 
 if __name__ == '__main__':

@@ -56,8 +56,9 @@ from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E40
 from snakebot_ros.physics.engine import make_engine  # noqa: E402
 from snakebot_ros.scene import load_scene, with_width_scale  # noqa: E402
 from snakebot_ros.gp.evaluate import clip_command  # noqa: E402
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings,  # noqa: E402
-                                      proximity, readings_from_fractions, sensor_rays)
+from snakebot_ros.sensing.lrf import (RAY_START_OFFSET_M, LrfMounting,  # noqa: E402
+                                      SampleAndHold, corrupt_readings, proximity,
+                                      readings_from_fractions, sensor_rays)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, fitness  # noqa: E402
 from snakebot_ros.sim.rate_limit import RateLimiter  # noqa: E402
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
@@ -87,12 +88,20 @@ CORRIDOR = json.loads((Path(baseline.__file__).resolve().parents[1] / 'snakebot_
                        'scenes' / 'corridor.json').read_text())
 
 
+LAYOUTS = ('radial', 'radial_raw', 'ends')
+
+
 @dataclass(frozen=True)
 class Sensing:
-    """Range finders on every segment, as SPEC 2's three genes place and fire them."""
+    """Range finders: by default on every segment, as SPEC 2's three genes place and fire
+    them (``radial``). Two layouts outside SPEC 2 measure what it costs: ``radial_raw``, the
+    same rays read every period instead of held; ``ends``, one ray from each end segment
+    along the body's axis (outward from its neighbour), read every period (the other
+    segments read nothing; orientation and firing angle unused)."""
     orientation_deg: float
     range_cm: float
     threshold_deg: float
+    layout: str = 'radial'
 
 
 @dataclass(frozen=True)
@@ -174,6 +183,11 @@ class Sensors:
                           for s in sensings]
         self.samplers = [SampleAndHold(robot.n_segments, math.radians(s.threshold_deg))
                          for s in sensings]
+        self.layouts = [s.layout for s in sensings]
+        unknown = set(self.layouts) - set(LAYOUTS)
+        if unknown:
+            raise ValueError(f'range finder layout {unknown.pop()!r}: expected one of '
+                             + ', '.join(LAYOUTS))
         world = trial.world
         self.n, self.nj = robot.n_segments, robot.n_joints
         self.noise_m, self.dropout = world.lrf_noise_m, world.lrf_dropout
@@ -186,14 +200,30 @@ class Sensors:
             noise = self.rng.normal(0.0, self.noise_m, self.n)
             dropped = self.rng.random(self.n) < self.dropout
         found = np.zeros((len(self.mountings), self.n))
-        for j, (mounting, sampler) in enumerate(zip(self.mountings, self.samplers, strict=True)):
-            starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-            hits = engine.cast_rays(starts, ends)
-            raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+        for j, (mounting, sampler, layout) in enumerate(zip(self.mountings, self.samplers,
+                                                            self.layouts, strict=True)):
+            if layout == 'ends':
+                ends_of = [(0, 1), (self.n - 1, self.n - 2)]
+                toward = np.array([state.positions[a] - state.positions[b] for a, b in ends_of])
+                toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+                centres = state.positions[[0, self.n - 1]]
+                starts = centres + (mounting.radius_m + RAY_START_OFFSET_M) * toward
+                stops = centres + (mounting.radius_m + mounting.range_m) * toward
+                hits = engine.cast_rays(starts, stops)
+                raw = np.full(self.n, np.inf)
+                raw[[0, self.n - 1]] = readings_from_fractions(hits.fractions, hits.hit,
+                                                               mounting)
+            else:
+                starts, stops, _ = sensor_rays(state.positions, state.rotations, mounting)
+                hits = engine.cast_rays(starts, stops)
+                raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
             if self.noisy:
                 raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
-            sampler.update(raw, state.joint_angles[:self.nj])
-            found[j] = proximity(sampler.held_m, mounting.range_m)
+            if layout == 'radial':
+                sampler.update(raw, state.joint_angles[:self.nj])
+                found[j] = proximity(sampler.held_m, mounting.range_m)
+            else:
+                found[j] = proximity(raw, mounting.range_m)
         return found
 
 

@@ -55,18 +55,24 @@ def test_the_command_line_fits_steers_and_refits(script: ModuleType, tmp_path: P
     assert script.main(['--start-from', str(START), '--feedback', 'k_e=-3', 'arc=0.08',
                         '--orientations', '0', '30', '--thresholds', '0', '--train-worlds',
                         '1', '--test-worlds', '1', '--duration', '0.8', '--workers', '1',
-                        '--out', str(out)]) == 0
+                        '--layouts', 'radial', 'ends', '--out', str(out)]) == 0
     result = json.loads((out / 'result.json').read_text())
-    assert [r['sensing']['orientation_deg'] for r in result['read_outs']] == [0.0, 30.0]
+    assert [(r['sensing']['layout'], r['sensing']['orientation_deg'])
+            for r in result['read_outs']] == [('radial', 0.0), ('radial', 30.0), ('ends', 0.0)]
     assert all(len(r['weights']) == 15 for r in result['read_outs'])
-    assert result['chosen'] in [r['sensing'] for r in result['read_outs']]
-    # The plain fit, then one refit on the states the read-out reached: more samples.
-    assert [r['round'] for r in result['rounds']] == [0, 1]
-    assert result['rounds'][1]['samples'] > result['rounds'][0]['samples']
-    for checks in [result['oracle_checks']] + [r['checks'] for r in result['rounds']]:
-        assert set(checks) == {'mujoco', 'pybullet'}
-        assert all(len(c['perturbed']) == 8 for c in checks.values())
-    assert '| read-out, round 1 |' in (out / 'lrf_steering.md').read_text()
+    # The end rays fill the end segments' columns only: the others carry no weight.
+    ends = result['read_outs'][2]['weights']
+    assert ends[1:-1] == [0.0] * 13
+    assert [s['layout'] for s in result['steered']] == ['radial', 'ends']
+    for run in result['steered']:
+        assert run['sensing'] in [r['sensing'] for r in result['read_outs']]
+        # The plain fit, then one refit on the states the read-out reached: more samples.
+        assert [r['round'] for r in run['rounds']] == [0, 1]
+        assert run['rounds'][1]['samples'] > run['rounds'][0]['samples']
+        for checks in [result['oracle_checks']] + [r['checks'] for r in run['rounds']]:
+            assert set(checks) == {'mujoco', 'pybullet'}
+            assert all(len(c['perturbed']) == 8 for c in checks.values())
+    assert '| ends read-out, round 1 |' in (out / 'lrf_steering.md').read_text()
     capsys.readouterr()
     assert script.main(['--start-from', str(START), '--feedback', 'k_e=-3',
                         '--out', str(out)]) == 2

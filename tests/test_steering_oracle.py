@@ -327,3 +327,23 @@ def test_an_estimator_steers_by_what_the_range_finders_hold(script: ModuleType) 
     reading = script.simulate(script.Job(values, trial, estimator=script.Estimator(
         genes, (0.2,) * 15, 0.05)))
     assert reading.fitness != steered.fitness and reading.held[0].any()
+
+
+def test_the_end_rays_see_along_the_body_and_raw_rays_are_not_held(script: ModuleType) -> None:
+    box, _ = script.read_start(START)
+    values = script.values_of(np.array(box + [0.5] * 4))
+    trial = TrialConfig(scene='corridor', periods=30)
+    held, raw, ends = (script.Sensing(0.0, 69.0, 0.0, layout)
+                       for layout in ('radial', 'radial_raw', 'ends'))
+    outcome = script.simulate(script.Job(values, trial, record=(held, raw, ends)))
+    # At rest the body, L long from surface to surface, lies along Y across the first pair
+    # of walls, L apart: each end's ray, along the axis, reads its wall at 0 (proximity 1).
+    assert outcome.held[2, :, 1:-1].max() == 0.0
+    np.testing.assert_allclose(outcome.held[2, 0, [0, -1]], 1.0, atol=1e-5)
+    # Radially (orientation 0 is +X at rest) nothing is that near.
+    assert outcome.held[1, 0].max() < 0.5
+    # Held readings change only when a sensor fires; raw ones change every period.
+    changes = [np.count_nonzero(np.diff(outcome.held[j], axis=0)) for j in (0, 1)]
+    assert changes[1] > changes[0]
+    with pytest.raises(ValueError, match="layout 'axial'"):
+        script.simulate(script.Job(values, trial, record=(script.Sensing(0, 69, 0, 'axial'),)))
