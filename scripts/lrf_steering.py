@@ -116,9 +116,16 @@ def check(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | Non
     return checks
 
 
+def smoothed(held: np.ndarray, window: int) -> np.ndarray:
+    """(sets, periods, segments) proximities as an estimator of that ``window`` sees them
+    at each period (``steering_oracle.windowed``)."""
+    return np.stack([np.array([oracle.windowed(readings[:k + 1], window)
+                               for k in range(len(readings))]) for readings in held])
+
+
 def collect(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | None,
             estimator: oracle.Estimator | None, sensings: tuple[oracle.Sensing, ...],
-            model: Any, periods: int, first_seed: int, count: int
+            model: Any, periods: int, first_seed: int, count: int, window: int
             ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per engine: held proximities (sensings, samples, segments) and true offsets (samples,)
     over ``count`` model worlds; blown-up trials give none."""
@@ -130,7 +137,8 @@ def collect(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | N
             oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator, record=sensings)
             for t in trials]) if o.held is not None]
         skip = 1 if estimator is not None else 0  # the estimator's own set comes first
-        data[engine] = (np.concatenate([o.held[skip:] for o in outcomes], axis=1),
+        data[engine] = (np.concatenate([smoothed(o.held[skip:], window) for o in outcomes],
+                                       axis=1),
                         np.concatenate([o.offsets for o in outcomes]))
     return data
 
@@ -150,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
                              "(one ray along the body's axis at each end); default radial")
     parser.add_argument('--train-worlds', type=int, default=6)
     parser.add_argument('--test-worlds', type=int, default=4)
+    parser.add_argument('--window', type=int, default=1, metavar='PERIODS',
+                        help='read out the mean proximities of the last PERIODS periods '
+                             '(default 1: the current ones; 25 is one cycle of a 1 Hz gait)')
     parser.add_argument('--rounds', type=int, default=1,
                         help='refits on the states the read-out itself reached (default 1)')
     parser.add_argument('--check-set', default='default')
@@ -166,9 +177,10 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             raise ValueError(f'{bad[0]:g}: orientations lie in [-180, 180], thresholds in '
                              '[-55, 55] degrees (SPEC 2)')
-        if args.train_worlds < 1 or args.test_worlds < 1 or args.rounds < 0:
-            raise ValueError('--train-worlds and --test-worlds need at least 1, --rounds 0 '
-                             'or more')
+        if args.train_worlds < 1 or args.test_worlds < 1 or args.rounds < 0 \
+                or args.window < 1:
+            raise ValueError('--train-worlds, --test-worlds and --window need at least 1, '
+                             '--rounds 0 or more')
         model = load_perturbation_set('model')
         check_set = load_perturbation_set(args.check_set)
     except (OSError, ValueError) as error:
@@ -188,9 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: recording {len(sensings)} range finder sets under the oracle in '
               f'{args.train_worlds} + {args.test_worlds} worlds per engine', flush=True)
         train = collect(pool, values, rate, None, sensings, model, periods, TRAIN_SEED,
-                        args.train_worlds)
+                        args.train_worlds, args.window)
         test = collect(pool, values, rate, None, sensings, model, periods, TEST_SEED,
-                       args.test_worlds)
+                       args.test_worlds, args.window)
         scored = []
         for j, sensing in enumerate(sensings):
             weights, bias = fit(np.concatenate([train[e][0][j] for e in oracle.ENGINES]),
@@ -213,9 +225,10 @@ def main(argv: list[str] | None = None) -> int:
                             'rounds': steer(pool, values, rate, sensing, chosen, train, test,
                                             scored[chosen], model, check_set, periods,
                                             args)})
-    lines = [f'Read-outs of the offset from the LRF proximities of all segments, range '
-             f'{args.range:g} cm, fitted under the oracle in {args.train_worlds} `model` '
-             f'worlds per engine, R^2 in {args.test_worlds} others.', '',
+    lines = [f'Read-outs of the offset from the LRF proximities of all segments (mean of the '
+             f'last {args.window} period(s)), range {args.range:g} cm, fitted under the oracle '
+             f'in {args.train_worlds} `model` worlds per engine, R^2 in {args.test_worlds} '
+             'others.', '',
              '| layout | orientation (deg) | firing angle (deg) | R^2 MuJoCo | R^2 PyBullet |',
              '| --- | --- | --- | --- | --- |']
     lines += [f'| {s["sensing"]["layout"]} | {s["sensing"]["orientation_deg"]:g} | '
@@ -237,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
                                                      else sys.argv[1:])]),
         'start_from': str(args.start_from), 'feedback': feedback, 'range_cm': args.range,
         'train_worlds': args.train_worlds, 'test_worlds': args.test_worlds,
+        'window_periods': args.window,
         'check_set': args.check_set, 'read_outs': scored, 'oracle_checks': oracle_checks,
         'steered': steered, 'seconds': round(time.monotonic() - began, 1)})
     print('\n'.join(lines), flush=True)
@@ -254,7 +268,8 @@ def steer(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | Non
     weights, bias = np.array(read_out['weights']), read_out['bias']
     rounds = []
     for round_ in range(args.rounds + 1):
-        estimator = oracle.Estimator(sensing, tuple(float(w) for w in weights), bias)
+        estimator = oracle.Estimator(sensing, tuple(float(w) for w in weights), bias,
+                                     args.window)
         checks = check(pool, values, rate, estimator, check_set, periods,
                        f'{sensing.layout} read-out, round {round_}')
         rounds.append({'round': round_, 'samples': len(targets),
@@ -266,7 +281,7 @@ def steer(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | Non
         if round_ == args.rounds:
             break
         reached = collect(pool, values, rate, estimator, (sensing,), model, periods,
-                          TRAIN_SEED + 100 * (round_ + 1), args.train_worlds)
+                          TRAIN_SEED + 100 * (round_ + 1), args.train_worlds, args.window)
         features = np.concatenate([features] + [reached[e][0][0] for e in oracle.ENGINES])
         targets = np.concatenate([targets] + [reached[e][1] for e in oracle.ENGINES])
         weights, bias = fit(features, targets)

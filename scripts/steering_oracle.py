@@ -111,6 +111,9 @@ class Estimator:
     sensing: Sensing
     weights: tuple[float, ...]
     bias: float
+    window: int = 1
+    """``lrf`` is the mean of the proximities of the last ``window`` periods (1: the
+    current ones): over a gait cycle, it averages out where in the wave each segment is."""
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,12 @@ def robust_success(checks: dict[str, dict[str, Any]]) -> dict[str, bool]:
 def body_angle(positions: np.ndarray) -> float:
     axis = positions[-1, :2] - positions[0, :2]
     return math.atan2(axis[1], axis[0])
+
+
+def windowed(readings: np.ndarray, window: int) -> np.ndarray:
+    """The mean of the last ``window`` rows of ``readings`` (periods, segments); fewer at
+    the start."""
+    return readings[max(0, len(readings) - window):].mean(axis=0)
 
 
 class Sensors:
@@ -262,8 +271,8 @@ def simulate(job: Job) -> Outcome:
             if sensings:
                 held[:, k] = sensors.read(engine, state)
                 if job.estimator is not None:
-                    offset = job.estimator.bias + float(
-                        np.dot(job.estimator.weights, held[0, k]))
+                    offset = job.estimator.bias + float(np.dot(
+                        job.estimator.weights, windowed(held[0, :k + 1], job.estimator.window)))
             psi = 0.0
             if len(path) > WINDOW_PERIODS:
                 step = path[-1] - path[-1 - WINDOW_PERIODS]

@@ -80,3 +80,25 @@ def test_the_command_line_fits_steers_and_refits(script: ModuleType, tmp_path: P
     assert script.main(['--start-from', str(START), '--feedback', 'k_e=-3', '--range', '80',
                         '--out', str(tmp_path / 'far')]) == 2
     assert '--range 80' in capsys.readouterr().err and not (tmp_path / 'far').exists()
+
+
+def test_a_windowed_read_out_sees_in_training_what_it_steers_by(script: ModuleType) -> None:
+    oracle = script.oracle
+    box, _ = oracle.read_start(START)
+    values = dict(oracle.values_of(np.array(box + [0.5] * 4)), k_e=-3.0, arc=0.08)
+    trial = oracle.corridor('mujoco', 40)
+    sensing = oracle.Sensing(150.0, 69.0, 0.0, 'radial_raw')
+    rng = np.random.default_rng(1)
+    estimator = oracle.Estimator(sensing, tuple(rng.normal(0, 0.3, 15)), 0.01, window=5)
+    outcome = oracle.simulate(oracle.Job(values, trial, estimator=estimator))
+    # The features the read-out is fitted on are the means it steers by.
+    features = script.smoothed(outcome.held, 5)[0]
+    np.testing.assert_array_equal(features[3], outcome.held[0, :4].mean(axis=0))
+    np.testing.assert_array_equal(features[20], outcome.held[0, 16:21].mean(axis=0))
+    for k in (3, 20):
+        np.testing.assert_array_equal(features[k], oracle.windowed(outcome.held[0, :k + 1], 5))
+    # And the window is what the estimator steers by: without it the motion differs.
+    assert outcome.held[0].any()
+    current = oracle.Estimator(sensing, estimator.weights, estimator.bias)
+    assert oracle.simulate(oracle.Job(values, trial, estimator=current)).fitness != \
+        outcome.fitness
