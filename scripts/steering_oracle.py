@@ -333,13 +333,19 @@ def corridor(engine: str, periods: int) -> TrialConfig:
     return TrialConfig(scene='corridor', periods=periods, physics=PhysicsConfig(engine=engine))
 
 
-def worlds(seed: int, generation: int, perturbations: Any, periods: int) -> list[TrialConfig]:
-    """A generation's 4 fresh worlds, 2 per engine (seeds no check uses)."""
+MAX_SEARCH_WORLDS = 5
+"""Worlds per engine and generation at most (a generation's seeds span 10)."""
+
+
+def worlds(seed: int, generation: int, perturbations: Any, periods: int,
+           per_engine: int = 2) -> list[TrialConfig]:
+    """A generation's fresh worlds, ``per_engine`` on each engine in turn (seeds no check
+    uses)."""
     found = []
     for index, engine in enumerate(ENGINES):
         base = corridor(engine, periods)
-        first = 10_000_000 + seed * 100_000 + generation * 10 + 2 * index
-        found += perturbed_trials(base, perturbations, [first, first + 1])
+        first = 10_000_000 + seed * 100_000 + generation * 10 + per_engine * index
+        found += perturbed_trials(base, perturbations, range(first, first + per_engine))
     return found
 
 
@@ -401,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='candidates to score (0: only check the start point)')
     parser.add_argument('--sigma0', type=float, default=0.15)
     parser.add_argument('--check-set', default='default')
+    parser.add_argument('--search-worlds', type=int, default=2, metavar='N',
+                        help='fresh model worlds per engine for each generation (default 2)')
     add_common(parser, 20.0)
     parser.add_argument('--levers', nargs='+', choices=list(LEVERS), default=DEFAULT_LEVERS,
                         help='the levers u acts through (default: ' + ' '.join(DEFAULT_LEVERS)
@@ -418,6 +426,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f'--sigma0 {args.sigma0}: expected 0 < step <= 1 (the unit box)')
         if args.seed < 0:
             raise ValueError(f'--seed {args.seed}: expected 0 or more')
+        if not 1 <= args.search_worlds <= MAX_SEARCH_WORLDS:
+            raise ValueError(f'--search-worlds {args.search_worlds}: expected 1 to '
+                             f'{MAX_SEARCH_WORLDS}')
         levers = tuple(dict.fromkeys(args.levers))
         searched = feedback_parameters(levers)
         feedback = {p.name: 0.5 for p in searched}
@@ -451,11 +462,11 @@ def main(argv: list[str] | None = None) -> int:
         generation, used = 0, 0
         while used < args.candidates:
             xs = strategy.ask()
-            trials = worlds(args.seed, generation, model, periods)
+            trials = worlds(args.seed, generation, model, periods, args.search_worlds)
             jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate) for x in xs
                     for t in trials]
-            scores = np.array(list(pool.map(steered_trial, jobs))).reshape(len(xs), 4)
-            objective = np.minimum(scores[:, :2].mean(axis=1), scores[:, 2:].mean(axis=1))
+            scores = np.array(list(pool.map(steered_trial, jobs))).reshape(len(xs), 2, -1)
+            objective = scores.mean(axis=2).min(axis=1)
             strategy.tell(xs, list(-objective))
             top = int(np.argmax(objective))
             if objective[top] > best[0]:
@@ -500,7 +511,8 @@ def main(argv: list[str] | None = None) -> int:
                                                      sys.argv[1:])]),
         'start_from': str(args.start_from), 'seed': args.seed, 'candidates': used,
         'sigma0': args.sigma0, 'start_feedback': args.feedback, 'levers': list(levers),
-        'objective': 'worse engine mean over 4 fresh model worlds',
+        'objective': f'worse engine mean over {2 * args.search_worlds} fresh model worlds',
+        'search_worlds_per_engine': args.search_worlds,
         'best_objective': best[0] if used else None, 'best_generation': best[2],
         'check_set': args.check_set,
         'choices': choices, 'seconds': round(time.monotonic() - began, 1)})

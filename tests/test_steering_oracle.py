@@ -138,6 +138,7 @@ def test_the_command_line_searches_and_checks(script: ModuleType, tmp_path: Path
     (['--candidates', '-1'], '--candidates -1'),
     (['--sigma0', '0'], '--sigma0 0'),
     (['--seed', '-1'], '--seed -1'),
+    (['--search-worlds', '6'], '--search-worlds 6: expected 1 to 5'),
 ])
 def test_refusals_name_the_problem(script: ModuleType, tmp_path: Path,
                                    capsys: pytest.CaptureFixture[str], argv: list[str],
@@ -347,3 +348,15 @@ def test_the_end_rays_see_along_the_body_and_raw_rays_are_not_held(script: Modul
     assert changes[1] > changes[0]
     with pytest.raises(ValueError, match="layout 'axial'"):
         script.simulate(script.Job(values, trial, record=(script.Sensing(0, 69, 0, 'axial'),)))
+
+
+def test_more_search_worlds_are_fresh_and_split_between_the_engines(script: ModuleType) -> None:
+    model = load_perturbation_set('model')
+    two = script.worlds(0, 3, model, 10)
+    assert two == script.worlds(0, 3, model, 10, per_engine=2)
+    found = [script.worlds(0, g, model, 10, per_engine=5) for g in (3, 4)]
+    for generation in found:
+        assert [w.physics.engine for w in generation] == ['mujoco'] * 5 + ['pybullet'] * 5
+    # Ten different worlds in a generation, none shared with the next generation's.
+    draws = [repr(w.world) for generation in found for w in generation]
+    assert len(set(draws)) == 20
