@@ -11,11 +11,13 @@ grammar cannot express it, as its ``lrf`` terminal gives joint i its own segment
 only.
 
 1. The oracle-steered gait (``--start-from``, ``--feedback``) runs in ``--train-worlds`` and
-   ``--test-worlds`` worlds of the ``model`` set per engine (seeds 2000+ and 3000+, which no
-   other check uses), recording at every period the true offset and the held proximities of
-   each range finder of the grid (``--orientations`` x ``--thresholds``, at ``--range``).
+   ``--test-worlds`` worlds of the ``model`` set per engine (seeds 2000+ and 3000+, apart
+   from the checks' worlds 0-7 and the searches' 10 000 000+), recording at every period the
+   true offset and the proximities of each range finder of the grid (``--orientations`` x
+   ``--thresholds``, at ``--range``).
 2. For each range finder a read-out is fitted on the training worlds of both engines together,
-   and scored by R^2 on each engine's test worlds.
+   and scored by R^2 on each engine's test worlds. The best of a layout is picked by those
+   scores, so its R^2 is the best of many on the same worlds: an optimistic figure.
 3. The range finder with the best worse-engine R^2 steers: the nominal world and worlds 0-7
    of ``--check-set`` on each engine, as the oracle's checks. ``--rounds`` more times the
    read-out is then fitted again with the states its own steering reached added (the true
@@ -127,18 +129,19 @@ def collect(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | N
             estimator: oracle.Estimator | None, sensings: tuple[oracle.Sensing, ...],
             model: Any, periods: int, first_seed: int, count: int, window: int
             ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per engine: held proximities (sensings, samples, segments) and true offsets (samples,)
-    over ``count`` model worlds; blown-up trials give none."""
+    """Per engine: proximities (sensings, samples, segments) and true offsets (samples,)
+    over ``count`` model worlds. Trials scored 0 by the blow-up or wall tests give none (a
+    refit then lacks the states that failed)."""
     data = {}
     for engine in oracle.ENGINES:
         base = oracle.corridor(engine, periods)
         trials = perturbed_trials(base, model, [first_seed + i for i in range(count)])
+        # With an estimator its own range finders are recorded first (``Outcome.held``).
         outcomes = [o for o in pool.map(oracle.simulate, [
-            oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator, record=sensings)
+            oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator,
+                       record=() if estimator is not None else sensings)
             for t in trials]) if o.held is not None]
-        skip = 1 if estimator is not None else 0  # the estimator's own set comes first
-        data[engine] = (np.concatenate([smoothed(o.held[skip:], window) for o in outcomes],
-                                       axis=1),
+        data[engine] = (np.concatenate([smoothed(o.held, window) for o in outcomes], axis=1),
                         np.concatenate([o.offsets for o in outcomes]))
     return data
 
@@ -280,7 +283,7 @@ def steer(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | Non
                        'checks': checks, 'robust_success': oracle.robust_success(checks)})
         if round_ == args.rounds:
             break
-        reached = collect(pool, values, rate, estimator, (sensing,), model, periods,
+        reached = collect(pool, values, rate, estimator, (), model, periods,
                           TRAIN_SEED + 100 * (round_ + 1), args.train_worlds, args.window)
         features = np.concatenate([features] + [reached[e][0][0] for e in oracle.ENGINES])
         targets = np.concatenate([targets] + [reached[e][1] for e in oracle.ENGINES])

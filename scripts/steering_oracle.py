@@ -107,7 +107,8 @@ class Sensing:
 @dataclass(frozen=True)
 class Estimator:
     """The lateral offset read from the range finders: ``bias + weights . lrf``, where
-    ``lrf`` is every segment's held proximity (``1 - d / range``, 0 for nothing), head first."""
+    ``lrf`` is every segment's proximity (``1 - d / range``, 0 for nothing; held or read
+    every period as the layout has it), head first."""
     sensing: Sensing
     weights: tuple[float, ...]
     bias: float
@@ -138,10 +139,13 @@ class Outcome:
     """How far the body's axis (the first sphere to the last) turned over the trial,
     unwrapped: a body that spins once counterclockwise turned 360."""
     held: np.ndarray | None = None
-    """(sensings, periods, segments): the held proximities at each period's start, for the
-    estimator's range finders (first) and those recorded."""
+    """(sensings, periods, segments): the proximities at each period's start (held, or read
+    then, as each layout has it), for the estimator's range finders (first) and those
+    recorded. None for a trial scored 0 by the blow-up or wall tests."""
     offsets: np.ndarray | None = None
     """(periods,): the true offset at each period's start (with ``held``)."""
+    estimates: np.ndarray | None = None
+    """(periods,): the estimator's offset at each period's start (with an estimator)."""
 
 
 def centre_y(x_m: float, length_m: float) -> float:
@@ -264,6 +268,7 @@ def simulate(job: Job) -> Outcome:
         sensors = Sensors(sensings, robot, trial)
         held = np.zeros((len(sensings), trial.periods, robot.n_segments))
         offsets = np.zeros(trial.periods)
+        estimates = np.zeros(trial.periods)
         for k in range(trial.periods):
             com = state.positions.mean(axis=0)
             path.append(com[:2])
@@ -271,7 +276,7 @@ def simulate(job: Job) -> Outcome:
             if sensings:
                 held[:, k] = sensors.read(engine, state)
                 if job.estimator is not None:
-                    offset = job.estimator.bias + float(np.dot(
+                    offset = estimates[k] = job.estimator.bias + float(np.dot(
                         job.estimator.weights, windowed(held[0, :k + 1], job.estimator.window)))
             psi = 0.0
             if len(path) > WINDOW_PERIODS:
@@ -310,7 +315,8 @@ def simulate(job: Job) -> Outcome:
                                      goal_distance_m=scene.goal_distance_m,
                                      planar=scene.planar_fitness)),
                        float(np.degrees(turned[-1] - turned[0])),
-                       held if sensings else None, offsets if sensings else None)
+                       held if sensings else None, offsets if sensings else None,
+                       estimates if job.estimator is not None else None)
     finally:
         engine.close()
 
@@ -347,6 +353,12 @@ def worlds(seed: int, generation: int, perturbations: Any, periods: int,
         first = 10_000_000 + seed * 100_000 + generation * 10 + per_engine * index
         found += perturbed_trials(base, perturbations, range(first, first + per_engine))
     return found
+
+
+def search_objective(scores: np.ndarray, candidates: int) -> np.ndarray:
+    """Each candidate's worse engine mean, from the scores of its jobs in order: candidate
+    by candidate, each first on MuJoCo's worlds, then on PyBullet's (``worlds``)."""
+    return scores.reshape(candidates, len(ENGINES), -1).mean(axis=2).min(axis=1)
 
 
 def add_common(parser: argparse.ArgumentParser, duration_s: float) -> None:
@@ -465,8 +477,8 @@ def main(argv: list[str] | None = None) -> int:
             trials = worlds(args.seed, generation, model, periods, args.search_worlds)
             jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate) for x in xs
                     for t in trials]
-            scores = np.array(list(pool.map(steered_trial, jobs))).reshape(len(xs), 2, -1)
-            objective = scores.mean(axis=2).min(axis=1)
+            objective = search_objective(np.array(list(pool.map(steered_trial, jobs))),
+                                         len(xs))
             strategy.tell(xs, list(-objective))
             top = int(np.argmax(objective))
             if objective[top] > best[0]:

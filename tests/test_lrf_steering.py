@@ -91,14 +91,18 @@ def test_a_windowed_read_out_sees_in_training_what_it_steers_by(script: ModuleTy
     rng = np.random.default_rng(1)
     estimator = oracle.Estimator(sensing, tuple(rng.normal(0, 0.3, 15)), 0.01, window=5)
     outcome = oracle.simulate(oracle.Job(values, trial, estimator=estimator))
-    # The features the read-out is fitted on are the means it steers by.
+    # The estimate it steered by at period k is the read-out of the mean of the last 5
+    # periods' proximities (fewer at the start), as training computes the features.
+    held = outcome.held[0]
+    assert held.any()
+    for k in (0, 3, 20, 39):
+        mean = held[max(0, k - 4):k + 1].sum(axis=0) / min(k + 1, 5)
+        assert outcome.estimates[k] == pytest.approx(
+            estimator.bias + mean @ np.array(estimator.weights), abs=1e-12)
     features = script.smoothed(outcome.held, 5)[0]
-    np.testing.assert_array_equal(features[3], outcome.held[0, :4].mean(axis=0))
-    np.testing.assert_array_equal(features[20], outcome.held[0, 16:21].mean(axis=0))
-    for k in (3, 20):
-        np.testing.assert_array_equal(features[k], oracle.windowed(outcome.held[0, :k + 1], 5))
+    np.testing.assert_allclose(estimator.bias + features @ np.array(estimator.weights),
+                               outcome.estimates, atol=1e-12)
     # And the window is what the estimator steers by: without it the motion differs.
-    assert outcome.held[0].any()
     current = oracle.Estimator(sensing, estimator.weights, estimator.bias)
     assert oracle.simulate(oracle.Job(values, trial, estimator=current)).fitness != \
         outcome.fitness

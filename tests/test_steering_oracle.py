@@ -352,11 +352,23 @@ def test_the_end_rays_see_along_the_body_and_raw_rays_are_not_held(script: Modul
 
 def test_more_search_worlds_are_fresh_and_split_between_the_engines(script: ModuleType) -> None:
     model = load_perturbation_set('model')
-    two = script.worlds(0, 3, model, 10)
-    assert two == script.worlds(0, 3, model, 10, per_engine=2)
+    # Two per engine are the seeds the session 7 searches drew.
+    first = 10_000_000 + 3 * 100_000 + 4 * 10
+    old = [*perturbed_trials(script.corridor('mujoco', 10), model, [first, first + 1]),
+           *perturbed_trials(script.corridor('pybullet', 10), model, [first + 2, first + 3])]
+    assert script.worlds(3, 4, model, 10) == old
     found = [script.worlds(0, g, model, 10, per_engine=5) for g in (3, 4)]
     for generation in found:
         assert [w.physics.engine for w in generation] == ['mujoco'] * 5 + ['pybullet'] * 5
     # Ten different worlds in a generation, none shared with the next generation's.
     draws = [repr(w.world) for generation in found for w in generation]
     assert len(set(draws)) == 20
+
+
+def test_the_search_objective_is_the_worse_engines_mean(script: ModuleType) -> None:
+    # Two candidates, three worlds per engine: MuJoCo's first, then PyBullet's.
+    scores = np.array([10.0, 20.0, 30.0, 1.0, 2.0, 3.0,
+                       50.0, 50.0, 50.0, 90.0, 60.0, 60.0])
+    np.testing.assert_array_equal(script.search_objective(scores, 2), [2.0, 50.0])
+    two = np.array([4.0, 8.0, 1.0, 2.0])
+    assert script.search_objective(two, 1)[0] == min(two[:2].mean(), two[2:].mean())
