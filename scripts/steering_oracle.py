@@ -129,6 +129,10 @@ class Job:
     """Steer by this estimate of the offset instead of the true one (a sensor controller)."""
     record: tuple[Sensing, ...] = ()
     """Range finders whose held proximities are recorded every period (they steer nothing)."""
+    band_m: float | None = None
+    """End the trial at the first period that starts with the centre of mass farther than
+    this from the centre line (a corridor without walls, for a scene without them); it scores
+    where it stopped."""
 
 
 @dataclass(frozen=True)
@@ -273,6 +277,8 @@ def simulate(job: Job) -> Outcome:
             com = state.positions.mean(axis=0)
             path.append(com[:2])
             offset = offsets[k] = com[1] - centre_y(com[0], robot.length_m)
+            if job.band_m is not None and abs(offset) > job.band_m:
+                break
             if sensings:
                 held[:, k] = sensors.read(engine, state)
                 if job.estimator is not None:
@@ -335,8 +341,8 @@ def values_of(x: np.ndarray, levers: tuple[str, ...] = DEFAULT_LEVERS) -> dict[s
     return values
 
 
-def corridor(engine: str, periods: int) -> TrialConfig:
-    return TrialConfig(scene='corridor', periods=periods, physics=PhysicsConfig(engine=engine))
+def corridor(engine: str, periods: int, scene: str = 'corridor') -> TrialConfig:
+    return TrialConfig(scene=scene, periods=periods, physics=PhysicsConfig(engine=engine))
 
 
 MAX_SEARCH_WORLDS = 5
@@ -344,12 +350,12 @@ MAX_SEARCH_WORLDS = 5
 
 
 def worlds(seed: int, generation: int, perturbations: Any, periods: int,
-           per_engine: int = 2) -> list[TrialConfig]:
+           per_engine: int = 2, scene: str = 'corridor') -> list[TrialConfig]:
     """A generation's fresh worlds, ``per_engine`` on each engine in turn (seeds no check
     uses)."""
     found = []
     for index, engine in enumerate(ENGINES):
-        base = corridor(engine, periods)
+        base = corridor(engine, periods, scene)
         first = 10_000_000 + seed * 100_000 + generation * 10 + per_engine * index
         found += perturbed_trials(base, perturbations, range(first, first + per_engine))
     return found
@@ -421,6 +427,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--check-set', default='default')
     parser.add_argument('--search-worlds', type=int, default=2, metavar='N',
                         help='fresh model worlds per engine for each generation (default 2)')
+    parser.add_argument('--search-scene', default='corridor',
+                        help='the scene candidates are scored in (default corridor; the checks '
+                             'are always in the corridor), e.g. open_x with --band')
+    parser.add_argument('--band', type=float, default=None, metavar='L',
+                        help='in the search, end a trial when the centre of mass strays this '
+                             "many robot lengths from the corridor's centre line")
     add_common(parser, 20.0)
     parser.add_argument('--levers', nargs='+', choices=list(LEVERS), default=DEFAULT_LEVERS,
                         help='the levers u acts through (default: ' + ' '.join(DEFAULT_LEVERS)
@@ -438,6 +450,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f'--sigma0 {args.sigma0}: expected 0 < step <= 1 (the unit box)')
         if args.seed < 0:
             raise ValueError(f'--seed {args.seed}: expected 0 or more')
+        if args.band is not None and not 0 < args.band <= 1:
+            raise ValueError(f'--band {args.band}: expected 0 < robot lengths <= 1')
+        load_scene(args.search_scene, length_m=TrialConfig().robot.length_m)
         if not 1 <= args.search_worlds <= MAX_SEARCH_WORLDS:
             raise ValueError(f'--search-worlds {args.search_worlds}: expected 1 to '
                              f'{MAX_SEARCH_WORLDS}')
@@ -464,6 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
     import cma
+    band = None if args.band is None else args.band * TrialConfig().robot.length_m
     x0 = start + [feedback[p.name] for p in searched]
     strategy = cma.CMAEvolutionStrategy(x0, args.sigma0, {
         'bounds': [0.0, 1.0], 'seed': args.seed + 1, 'verbose': -9})
@@ -474,9 +490,10 @@ def main(argv: list[str] | None = None) -> int:
         generation, used = 0, 0
         while used < args.candidates:
             xs = strategy.ask()
-            trials = worlds(args.seed, generation, model, periods, args.search_worlds)
-            jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate) for x in xs
-                    for t in trials]
+            trials = worlds(args.seed, generation, model, periods, args.search_worlds,
+                            args.search_scene)
+            jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate, band_m=band)
+                    for x in xs for t in trials]
             objective = search_objective(np.array(list(pool.map(steered_trial, jobs))),
                                          len(xs))
             strategy.tell(xs, list(-objective))
@@ -524,7 +541,8 @@ def main(argv: list[str] | None = None) -> int:
         'start_from': str(args.start_from), 'seed': args.seed, 'candidates': used,
         'sigma0': args.sigma0, 'start_feedback': args.feedback, 'levers': list(levers),
         'objective': f'worse engine mean over {2 * args.search_worlds} fresh model worlds',
-        'search_worlds_per_engine': args.search_worlds,
+        'search_worlds_per_engine': args.search_worlds, 'search_scene': args.search_scene,
+        'band_robot_lengths': args.band,
         'best_objective': best[0] if used else None, 'best_generation': best[2],
         'check_set': args.check_set,
         'choices': choices, 'seconds': round(time.monotonic() - began, 1)})

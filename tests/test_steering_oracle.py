@@ -372,3 +372,39 @@ def test_the_search_objective_is_the_worse_engines_mean(script: ModuleType) -> N
     np.testing.assert_array_equal(script.search_objective(scores, 2), [2.0, 50.0])
     two = np.array([4.0, 8.0, 1.0, 2.0])
     assert script.search_objective(two, 1)[0] == min(two[:2].mean(), two[2:].mean())
+
+
+def test_a_band_ends_the_trial_where_the_body_leaves_it(script: ModuleType) -> None:
+    box, _ = script.read_start(START)
+    values = script.values_of(np.array(box + [0.5] * 4))
+    trial = TrialConfig(scene='open_x', periods=200)
+    free = script.simulate(script.Job(values, trial, record=(script.Sensing(0, 69, 0),)))
+    strays = np.abs(free.offsets)
+    band = float(np.quantile(strays, 0.5))
+    leaves = int(np.argmax(strays > band))
+    assert 0 < leaves < 200
+    # The banded trial is the free one cut at the first period that starts outside the band:
+    # its score is the free trial's over those periods.
+    banded = script.simulate(script.Job(values, trial, band_m=band))
+    cut = script.simulate(script.Job(values, TrialConfig(scene='open_x', periods=leaves)))
+    assert banded.fitness == cut.fitness != free.fitness
+    # A band wider than any stray changes nothing.
+    assert script.simulate(script.Job(values, trial, band_m=10.0)).fitness == free.fitness
+
+
+def test_the_search_can_score_candidates_in_another_scene(script: ModuleType,
+                                                         tmp_path: Path) -> None:
+    out = tmp_path / 'open_x'
+    assert script.main(['--start-from', str(START), '--candidates', '10', '--duration', '0.4',
+                        '--workers', '1', '--search-scene', 'open_x', '--band', '0.3',
+                        '--search-worlds', '1', '--out', str(out)]) == 0
+    result = json.loads((out / 'result.json').read_text())
+    assert (result['search_scene'], result['band_robot_lengths']) == ('open_x', 0.3)
+    assert result['objective'] == 'worse engine mean over 2 fresh model worlds'
+    model = load_perturbation_set('model')
+    assert {w.scene for w in script.worlds(0, 0, model, 10, 1, 'open_x')} == {'open_x'}
+    assert script.main(['--start-from', str(START), '--search-scene', 'nowhere',
+                        '--out', str(tmp_path / 'x')]) == 2
+    assert script.main(['--start-from', str(START), '--band', '0',
+                        '--out', str(tmp_path / 'y')]) == 2
+    assert not (tmp_path / 'x').exists() and not (tmp_path / 'y').exists()
