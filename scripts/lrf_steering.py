@@ -78,20 +78,7 @@ def r_squared(features: np.ndarray, targets: np.ndarray, weights: np.ndarray,
 
 def parse_feedback(items: list[str]) -> dict[str, float]:
     """``NAME=VALUE`` items of the oracle's feedback numbers (gains and levers)."""
-    names = {p.name: p for p in oracle.GAINS + tuple(oracle.LEVERS.values())}
-    found = {}
-    for item in items:
-        name, _, text = item.partition('=')
-        if name not in names or not text:
-            raise ValueError(f'--feedback {item}: expected NAME=VALUE with NAME one of '
-                             + ', '.join(names))
-        try:
-            found[name] = float(text)
-        except ValueError:
-            raise ValueError(f'--feedback {item}: {text!r} is not a number') from None
-        if not names[name].low <= found[name] <= names[name].high:
-            raise ValueError(f'--feedback {item}: {name} must lie in '
-                             f'[{names[name].low:g}, {names[name].high:g}]')
+    found = oracle.parse_feedback(items, oracle.GAINS + tuple(oracle.LEVERS.values()))
     if found.get('k_psi', 0.0) != 0.0:
         raise ValueError('--feedback k_psi: the range finders give no direction of motion; '
                          'keep k_psi at 0')

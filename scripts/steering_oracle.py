@@ -367,6 +367,27 @@ def search_objective(scores: np.ndarray, candidates: int) -> np.ndarray:
     return scores.reshape(candidates, len(ENGINES), -1).mean(axis=2).min(axis=1)
 
 
+def parse_feedback(items: list[str], parameters: tuple[Any, ...]) -> dict[str, float]:
+    """``--feedback`` items ``NAME=VALUE`` of the given feedback numbers, checked against their
+    ranges (ValueError naming the item): their physical values."""
+    found = {}
+    for item in items:
+        name, _, text = item.partition('=')
+        parameter = next((p for p in parameters if p.name == name), None)
+        if parameter is None or not text:
+            raise ValueError(f'--feedback {item}: expected NAME=VALUE with NAME one of '
+                             + ', '.join(p.name for p in parameters))
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f'--feedback {item}: {text!r} is not a number') from None
+        if not parameter.low <= value <= parameter.high:
+            raise ValueError(f'--feedback {item}: {name} must lie in '
+                             f'[{parameter.low:g}, {parameter.high:g}]')
+        found[name] = value
+    return found
+
+
 def add_common(parser: argparse.ArgumentParser, duration_s: float) -> None:
     """The options every steering script has: trial length, workers, output directory."""
     parser.add_argument('--duration', type=float, default=duration_s, metavar='SECONDS',
@@ -458,21 +479,9 @@ def main(argv: list[str] | None = None) -> int:
                              f'{MAX_SEARCH_WORLDS}')
         levers = tuple(dict.fromkeys(args.levers))
         searched = feedback_parameters(levers)
-        feedback = {p.name: 0.5 for p in searched}
-        for item in args.feedback:
-            name, _, text = item.partition('=')
-            parameter = next((p for p in searched if p.name == name), None)
-            if parameter is None or not text:
-                raise ValueError(f'--feedback {item}: expected NAME=VALUE with NAME one of '
-                                 + ', '.join(p.name for p in searched))
-            try:
-                value = float(text)
-            except ValueError:
-                raise ValueError(f'--feedback {item}: {text!r} is not a number') from None
-            if not parameter.low <= value <= parameter.high:
-                raise ValueError(f'--feedback {item}: {name} must lie in '
-                                 f'[{parameter.low:g}, {parameter.high:g}]')
-            feedback[name] = (value - parameter.low) / (parameter.high - parameter.low)
+        given = parse_feedback(args.feedback, searched)
+        feedback = {p.name: (given[p.name] - p.low) / (p.high - p.low) if p.name in given
+                    else 0.5 for p in searched}
         model = load_perturbation_set('model')
         check = load_perturbation_set(args.check_set)
     except (OSError, ValueError) as error:
