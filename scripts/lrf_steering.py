@@ -49,7 +49,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import steering_oracle as oracle  # noqa: E402
 
-from snakebot_ros.files import write_json  # noqa: E402
+from snakebot_ros.files import script_command, write_report  # noqa: E402
 from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
 
@@ -234,10 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f'| {label} | ' + ' | '.join(
             f'{checks[e]["nominal"]:.1f} | {checks[e]["median"]:.1f}' for e in oracle.ENGINES)
             + ' |')
-    (args.out / 'lrf_steering.md').write_text('\n'.join(lines) + '\n')
-    write_json(args.out / 'result.json', {
-        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None
-                                                     else sys.argv[1:])]),
+    write_report(args.out, 'lrf_steering.md', lines, 'result.json', {
+        'command': script_command(PROG, argv),
         'start_from': str(args.start_from), 'feedback': feedback, 'range_cm': args.range,
         'train_worlds': args.train_worlds, 'test_worlds': args.test_worlds,
         'window_periods': args.window,

@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import steering_oracle as oracle  # noqa: E402
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.files import write_json  # noqa: E402
+from snakebot_ros.files import script_command, write_report  # noqa: E402
 from snakebot_ros.genome import Genome, GenomeError, load_genome  # noqa: E402
 from snakebot_ros.gp.evaluate import GaitProgram  # noqa: E402
 from snakebot_ros.gp.tree import uses  # noqa: E402
@@ -222,10 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                      + ' | '.join('{1:+.2f} ({0})'.format(*strongest(r[f'{end}_held_correlation']))
                                   for end in ('head', 'tail')) + ' |')
     args.out.mkdir(parents=True)
-    (args.out / 'signal.md').write_text('\n'.join(lines) + '\n')
-    write_json(args.out / 'signal.json', {
-        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None
-                                                     else sys.argv[1:])]),
+    write_report(args.out, 'signal.md', lines, 'signal.json', {
+        'command': script_command(PROG, argv),
         'rows': rows})
     print('\n'.join(lines), flush=True)
     return 0

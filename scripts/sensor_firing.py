@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig
-from snakebot_ros.files import write_json
+from snakebot_ros.files import script_command, write_report
 from snakebot_ros.genome import GenomeError, load_genome
 from snakebot_ros.gp.tree import uses
 from snakebot_ros.sensing.lrf import trigger_joint_index
@@ -89,10 +89,8 @@ def main(argv: list[str] | None = None) -> int:
               f' | {r["sensors_fired"]} of {r["sensors"]} | {r["held_share"]:.2f} |'
               for r in rows]
     args.out.mkdir(parents=True)
-    (args.out / 'sensor_firing.md').write_text('\n'.join(lines) + '\n')
-    write_json(args.out / 'sensor_firing.json', {
-        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None
-                                                     else sys.argv[1:])]),
+    write_report(args.out, 'sensor_firing.md', lines, 'sensor_firing.json', {
+        'command': script_command(PROG, argv),
         'engine': args.engine, 'duration_s': args.duration, 'genomes': rows})
     print('\n'.join(lines), flush=True)
     return 0

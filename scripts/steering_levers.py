@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import steering_oracle as oracle  # noqa: E402
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.files import write_json  # noqa: E402
+from snakebot_ros.files import script_command, write_report  # noqa: E402
 from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
 
@@ -118,10 +118,8 @@ def main(argv: list[str] | None = None) -> int:
                        'steers_in': steers, 'worlds': count, 'alike': alike,
                        'open_x_fitness': {e: speed[name, e] for e in cell}})
     args.out.mkdir(parents=True)
-    (args.out / 'levers.md').write_text('\n'.join(lines) + '\n')
-    write_json(args.out / 'levers.json', {
-        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None
-                                                     else sys.argv[1:])]),
+    write_report(args.out, 'levers.md', lines, 'levers.json', {
+        'command': script_command(PROG, argv),
         'duration_s': args.duration, 'worlds': args.worlds, 'levers': record})
     print('\n'.join(lines), flush=True)
     return 0

@@ -50,7 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cmaes_baseline as baseline  # noqa: E402
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.files import write_json  # noqa: E402
+from snakebot_ros.files import script_command, write_json  # noqa: E402
 from snakebot_ros.genome import GenomeError, load_genome, save_genome  # noqa: E402
 from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
 from snakebot_ros.physics.engine import make_engine  # noqa: E402
@@ -545,8 +545,7 @@ def main(argv: list[str] | None = None) -> int:
         'generation,candidates,best,median,seconds\n'
         + ''.join(','.join(str(v) for v in row) + '\n' for row in rows))
     write_json(args.out / 'result.json', {
-        'command': ' '.join([f'scripts/{PROG}.py', *(argv if argv is not None else
-                                                     sys.argv[1:])]),
+        'command': script_command(PROG, argv),
         'start_from': str(args.start_from), 'seed': args.seed, 'candidates': used,
         'sigma0': args.sigma0, 'start_feedback': args.feedback, 'levers': list(levers),
         'objective': f'worse engine mean over {2 * args.search_worlds} fresh model worlds',

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,20 @@ def write_text(path: str | os.PathLike[str], text: str) -> None:
 def write_json(path: str | os.PathLike[str], data: Any) -> None:
     """Write plain JSON atomically, indented, NaN refused."""
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + '\n')
+
+
+def script_command(script: str, argv: Sequence[str] | None) -> str:
+    """How a result says what made it: ``scripts/<script>.py`` and its arguments (the
+    process's own when ``argv`` is None)."""
+    return ' '.join([f'scripts/{script}.py', *(argv if argv is not None else sys.argv[1:])])
+
+
+def write_report(directory: Path, markdown_name: str, lines: Sequence[str], json_name: str,
+                 record: Any) -> None:
+    """A result's two files in ``directory``: the table (``lines``, one per line) and its
+    data, each written atomically."""
+    write_text(directory / markdown_name, '\n'.join(lines) + '\n')
+    write_json(directory / json_name, record)
 
 
 def read_json_object(path: str | os.PathLike[str]) -> dict[str, Any] | None:
