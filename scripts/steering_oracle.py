@@ -49,7 +49,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cmaes_baseline as baseline  # noqa: E402
 
-from snakebot_ros.config import PhysicsConfig, TrialConfig  # noqa: E402
+from snakebot_ros.config import PhysicsConfig, RobotConfig, TrialConfig  # noqa: E402
 from snakebot_ros.files import script_command, write_json  # noqa: E402
 from snakebot_ros.genome import GenomeError, load_genome, save_genome  # noqa: E402
 from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
@@ -118,6 +118,50 @@ class Estimator:
 
 
 @dataclass(frozen=True)
+class WallEstimator:
+    """The lateral offset from where the rays hit the side walls: a state estimator, where
+    ``Estimator`` is a read-out. Each period the hits on either side of the centre of mass
+    (``hit_points``: the body's shape and attitude, which joint encoders and an inertial unit
+    give a robot, and the readings) place that wall at their median; the offset is minus the
+    mean of the two walls' places, or half the nominal width from the one wall seen, using a
+    wall's last place for ``memory`` periods. With no wall seen yet it is 0."""
+    sensing: Sensing
+    memory: int = 25
+    width_m: float = 0.9 * RobotConfig().length_m
+    """The corridor's nominal width (SPEC 4: 0.9 L after the first pair)."""
+    speed_m_s: float | None = None
+    """Estimate the direction of motion too, as ``atan2(change of the estimated offset over
+    the last second, speed_m_s x 1 s)``: the robot's forward speed taken as known. None: the
+    true direction (the oracle's)."""
+
+
+class WallTracker:
+    """``WallEstimator``'s running state: each wall's last place and when it was seen."""
+
+    def __init__(self, estimator: WallEstimator) -> None:
+        self.estimator = estimator
+        self.seen: dict[int, tuple[float, int]] = {}
+        self.offset_m = 0.0
+
+    def update(self, points: np.ndarray, period: int) -> float:
+        """The offset after this period's hit points (segments, 3; NaN for none)."""
+        across = points[:, 1][np.isfinite(points[:, 1])]
+        for side in (1, -1):
+            mine = across[side * across > 0]
+            if mine.size:
+                self.seen[side] = (float(np.median(mine)), period)
+        fresh = {side: place for side, (place, when) in self.seen.items()
+                 if period - when <= self.estimator.memory}
+        half = self.estimator.width_m / 2
+        if len(fresh) == 2:
+            self.offset_m = -(fresh[1] + fresh[-1]) / 2
+        elif fresh:
+            side, place = next(iter(fresh.items()))
+            self.offset_m = side * half - place
+        return self.offset_m
+
+
+@dataclass(frozen=True)
 class Job:
     values: dict[str, float]
     trial: TrialConfig
@@ -125,7 +169,7 @@ class Job:
     """Hold ``u`` at this value instead of the feedback (to measure what a lever does)."""
     max_rate_deg_s: float | None = None
     """The start genome's rate limit on the commands (None: none), applied as a trial does."""
-    estimator: Estimator | None = None
+    estimator: Estimator | WallEstimator | None = None
     """Steer by this estimate of the offset instead of the true one (a sensor controller)."""
     record: tuple[Sensing, ...] = ()
     """Range finders whose held proximities are recorded every period (they steer nothing)."""
@@ -150,6 +194,8 @@ class Outcome:
     """(periods,): the true offset at each period's start (with ``held``)."""
     estimates: np.ndarray | None = None
     """(periods,): the estimator's offset at each period's start (with an estimator)."""
+    points: np.ndarray | None = None
+    """(sensings, periods, segments, 3): the hit points with ``held`` (``Sensors.points``)."""
 
 
 def centre_y(x_m: float, length_m: float) -> float:
@@ -210,6 +256,10 @@ class Sensors:
         self.noise_m, self.dropout = world.lrf_noise_m, world.lrf_dropout
         self.noisy = world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0
         self.rng = np.random.default_rng([world.noise_seed, 0x15E4])
+        self.radius_m = robot.radius_m
+        self.points = [np.full((self.n, 3), np.nan) for _ in sensings]
+        """Per set, each segment's hit point relative to the centre of mass when it was read,
+        held as its reading is (``hit_points``; NaN for none)."""
 
     def read(self, engine: Any, state: Any) -> np.ndarray:
         """(sets, segments): every set's held proximities after this period's reading."""
@@ -230,18 +280,49 @@ class Sensors:
                 raw = np.full(self.n, np.inf)
                 raw[[0, self.n - 1]] = readings_from_fractions(hits.fractions, hits.hit,
                                                                mounting)
+                origins, directions = np.full((2, self.n, 3), np.nan)
+                origins[[0, self.n - 1]], directions[[0, self.n - 1]] = centres, toward
             else:
-                starts, stops, _ = sensor_rays(state.positions, state.rotations, mounting)
+                starts, stops, directions = sensor_rays(state.positions, state.rotations,
+                                                        mounting)
                 hits = engine.cast_rays(starts, stops)
                 raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+                origins = state.positions
             if self.noisy:
                 raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
+            points = hit_points(origins, directions, raw, self.radius_m, state.positions)
             if layout == 'radial':
-                sampler.update(raw, state.joint_angles[:self.nj])
+                fired = sampler.update(raw, state.joint_angles[:self.nj])
+                self.points[j][fired] = points[fired]
                 found[j] = proximity(sampler.held_m, mounting.range_m)
             else:
+                self.points[j] = points
                 found[j] = proximity(raw, mounting.range_m)
         return found
+
+
+FLOOR_M = 0.002
+"""A hit lower than this is on the floor."""
+SELF_M = 0.002
+"""A hit closer than this to a segment's sphere is on the robot itself."""
+WALL_FACING = 0.5
+"""A ray sees a side wall's face only if it points this much across the corridor (the
+cosine of its angle to the walls' normal, about 60 degrees): others see the back wall or a
+step's end face, which tell nothing of the offset."""
+
+
+def hit_points(origins: np.ndarray, directions: np.ndarray, raw_m: np.ndarray,
+               radius_m: float, positions: np.ndarray) -> np.ndarray:
+    """(n, 3) where each ray hit, relative to the centre of mass, from its sphere's centre,
+    direction and reading (from the surface): what the robot's joint angles and an inertial
+    unit give it. NaN for no reading, the floor, the robot itself, or a ray that does not face
+    a side wall (``WALL_FACING``)."""
+    with np.errstate(invalid='ignore'):
+        points = origins + (radius_m + raw_m)[:, None] * directions
+        near = np.linalg.norm(points[:, None, :] - positions[None], axis=2).min(axis=1)
+        good = np.isfinite(raw_m) & (points[:, 2] >= FLOOR_M) \
+            & (near >= radius_m + SELF_M) & (np.abs(directions[:, 1]) >= WALL_FACING)
+    return np.where(good[:, None], points - positions.mean(axis=0), np.nan)
 
 
 def simulate(job: Job) -> Outcome:
@@ -271,8 +352,12 @@ def simulate(job: Job) -> Outcome:
         sensings = ([job.estimator.sensing] if job.estimator else []) + list(job.record)
         sensors = Sensors(sensings, robot, trial)
         held = np.zeros((len(sensings), trial.periods, robot.n_segments))
+        points = np.full((len(sensings), trial.periods, robot.n_segments, 3), np.nan)
         offsets = np.zeros(trial.periods)
         estimates = np.zeros(trial.periods)
+        walls = isinstance(job.estimator, WallEstimator)
+        tracker = WallTracker(job.estimator) if walls else None
+        speed = job.estimator.speed_m_s if walls else None
         for k in range(trial.periods):
             com = state.positions.mean(axis=0)
             path.append(com[:2])
@@ -281,11 +366,18 @@ def simulate(job: Job) -> Outcome:
                 break
             if sensings:
                 held[:, k] = sensors.read(engine, state)
-                if job.estimator is not None:
+                points[:, k] = sensors.points
+                if tracker is not None:
+                    offset = estimates[k] = tracker.update(sensors.points[0], k)
+                elif job.estimator is not None:
                     offset = estimates[k] = job.estimator.bias + float(np.dot(
                         job.estimator.weights, windowed(held[0, :k + 1], job.estimator.window)))
             psi = 0.0
-            if len(path) > WINDOW_PERIODS:
+            if speed is not None:
+                if k >= WINDOW_PERIODS:
+                    psi = math.atan2(estimates[k] - estimates[k - WINDOW_PERIODS],
+                                     speed * WINDOW_PERIODS * trial.period_s)
+            elif len(path) > WINDOW_PERIODS:
                 step = path[-1] - path[-1 - WINDOW_PERIODS]
                 psi = math.atan2(step[1], step[0]) if np.hypot(*step) > 0.01 else 0.0
             u = feedback(v, offset, psi) if job.constant_u is None else job.constant_u
@@ -322,7 +414,8 @@ def simulate(job: Job) -> Outcome:
                                      planar=scene.planar_fitness)),
                        float(np.degrees(turned[-1] - turned[0])),
                        held if sensings else None, offsets if sensings else None,
-                       estimates if job.estimator is not None else None)
+                       estimates if job.estimator is not None else None,
+                       points if sensings else None)
     finally:
         engine.close()
 
@@ -437,6 +530,32 @@ def write_gait(path: Path, name: str, point: list[float], out: Path,
         'unit_box': box}), path)
 
 
+def parse_walls(items: list[str] | None, memory: int, speed_m_s: float | None
+                ) -> WallEstimator | None:
+    """``--walls LAYOUT ORIENTATION RANGE FIRING`` and its two options as a wall estimator
+    (None without ``--walls``), checked against SPEC 2's ranges (ValueError naming the item)."""
+    if items is None:
+        if memory != 25 or speed_m_s is not None:
+            raise ValueError('--wall-memory and --wall-speed need --walls')
+        return None
+    layout, *numbers = items
+    if layout not in LAYOUTS:
+        raise ValueError(f'--walls {layout}: expected a layout, one of ' + ', '.join(LAYOUTS))
+    try:
+        orientation, range_cm, firing = (float(n) for n in numbers)
+    except ValueError:
+        raise ValueError(f'--walls {" ".join(numbers)}: expected three numbers') from None
+    if not (-180 <= orientation <= 180 and 5 <= range_cm <= 69 and -55 <= firing <= 55):
+        raise ValueError(f'--walls {" ".join(numbers)}: orientation lies in [-180, 180], '
+                         'range in [5, 69] cm, firing angle in [-55, 55] degrees (SPEC 2)')
+    if memory < 1:
+        raise ValueError(f'--wall-memory {memory}: at least 1 period')
+    if speed_m_s is not None and not 0 < speed_m_s <= 2:
+        raise ValueError(f'--wall-speed {speed_m_s}: expected 0 < m/s <= 2')
+    return WallEstimator(Sensing(orientation, range_cm, firing, layout), memory,
+                         speed_m_s=speed_m_s)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
     parser.add_argument('--start-from', type=Path, required=True,
@@ -461,10 +580,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--feedback', nargs='*', default=[], metavar='NAME=VALUE',
                         help='start feedback values (default: all 0, the start gait itself), '
                              'e.g. k_e=-3 arc=0.08')
+    parser.add_argument('--walls', nargs=4, default=None,
+                        metavar=('LAYOUT', 'ORIENTATION', 'RANGE', 'FIRING'),
+                        help='steer by the wall estimator on these range finders instead of '
+                             'the true offset (degrees, cm, degrees), e.g. radial_raw 0 69 0')
+    parser.add_argument('--wall-memory', type=int, default=25, metavar='PERIODS',
+                        help="with --walls: how long a wall's last place is used (default 25)")
+    parser.add_argument('--wall-speed', type=float, default=None, metavar='M_S',
+                        help='with --walls: estimate the direction of motion too, taking this '
+                             'forward speed as known (default: the true direction)')
     args = parser.parse_args(argv)
     try:
         periods = check_common(args)
         start, rate = read_start(args.start_from)
+        estimator = parse_walls(args.walls, args.wall_memory, args.wall_speed)
         if args.candidates < 0:
             raise ValueError(f'--candidates {args.candidates}: expected 0 or more')
         if not 0 < args.sigma0 <= 1:
@@ -501,8 +630,8 @@ def main(argv: list[str] | None = None) -> int:
             xs = strategy.ask()
             trials = worlds(args.seed, generation, model, periods, args.search_worlds,
                             args.search_scene)
-            jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate, band_m=band)
-                    for x in xs for t in trials]
+            jobs = [Job(values_of(np.asarray(x), levers), t, max_rate_deg_s=rate, band_m=band,
+                        estimator=estimator) for x in xs for t in trials]
             objective = search_objective(np.array(list(pool.map(steered_trial, jobs))),
                                          len(xs))
             strategy.tell(xs, list(-objective))
@@ -526,8 +655,8 @@ def main(argv: list[str] | None = None) -> int:
             for engine in ENGINES:
                 base = corridor(engine, periods)
                 trials = [base, *perturbed_trials(base, check, world_seeds(0, 8))]
-                found = list(pool.map(steered_trial, [Job(values, t, max_rate_deg_s=rate)
-                                                      for t in trials]))
+                found = list(pool.map(steered_trial, [
+                    Job(values, t, max_rate_deg_s=rate, estimator=estimator) for t in trials]))
                 checks[engine] = {'nominal': found[0], 'perturbed': found[1:],
                                   'median': float(np.median(found[1:]))}
                 print(f'{PROG}: {name}: {engine}: nominal {found[0]:.1f}, {args.check_set} '
@@ -551,6 +680,9 @@ def main(argv: list[str] | None = None) -> int:
         'objective': f'worse engine mean over {2 * args.search_worlds} fresh model worlds',
         'search_worlds_per_engine': args.search_worlds, 'search_scene': args.search_scene,
         'band_robot_lengths': args.band,
+        'walls': None if estimator is None else {
+            'sensing': vars(estimator.sensing), 'memory_periods': estimator.memory,
+            'width_m': estimator.width_m, 'speed_m_s': estimator.speed_m_s},
         'best_objective': best[0] if used else None, 'best_generation': best[2],
         'check_set': args.check_set,
         'choices': choices, 'seconds': round(time.monotonic() - began, 1)})
