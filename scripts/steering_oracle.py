@@ -303,8 +303,9 @@ class Sensors:
 
 FLOOR_M = 0.002
 """A hit lower than this is on the floor."""
-SELF_M = 0.002
-"""A hit closer than this to a segment's sphere is on the robot itself."""
+SELF_M = 0.01
+"""A hit closer than this to another segment's sphere is on the robot itself (PyBullet's rays
+stop up to 5 mm outside a sphere, its collision margin)."""
 WALL_FACING = 0.5
 """A ray sees a side wall's face only if it points this much across the corridor (the
 cosine of its angle to the walls' normal, about 60 degrees): others see the back wall or a
@@ -315,11 +316,13 @@ def hit_points(origins: np.ndarray, directions: np.ndarray, raw_m: np.ndarray,
                radius_m: float, positions: np.ndarray) -> np.ndarray:
     """(n, 3) where each ray hit, relative to the centre of mass, from its sphere's centre,
     direction and reading (from the surface): what the robot's joint angles and an inertial
-    unit give it. NaN for no reading, the floor, the robot itself, or a ray that does not face
-    a side wall (``WALL_FACING``)."""
+    unit give it. Ray i starts on sphere i. NaN for no reading, the floor, another of the
+    robot's spheres, or a ray that does not face a side wall (``WALL_FACING``)."""
     with np.errstate(invalid='ignore'):
         points = origins + (radius_m + raw_m)[:, None] * directions
-        near = np.linalg.norm(points[:, None, :] - positions[None], axis=2).min(axis=1)
+        apart = np.linalg.norm(points[:, None, :] - positions[None], axis=2)
+        np.fill_diagonal(apart, np.inf)
+        near = apart.min(axis=1)
         good = np.isfinite(raw_m) & (points[:, 2] >= FLOOR_M) \
             & (near >= radius_m + SELF_M) & (np.abs(directions[:, 1]) >= WALL_FACING)
     return np.where(good[:, None], points - positions.mean(axis=0), np.nan)
