@@ -408,3 +408,115 @@ def test_the_search_can_score_candidates_in_another_scene(script: ModuleType,
     assert script.main(['--start-from', str(START), '--band', '0',
                         '--out', str(tmp_path / 'y')]) == 2
     assert not (tmp_path / 'x').exists() and not (tmp_path / 'y').exists()
+
+
+def test_hit_points_keep_only_what_the_side_walls_tell(script: ModuleType) -> None:
+    radius = 0.03
+    positions = np.array([[0.0, 0.0, radius], [0.1, 0.0, radius]])  # centre of mass x 0.05
+    origins = positions.copy()
+    across = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    points = script.hit_points(origins, across, np.array([0.2, 0.3]), radius, positions)
+    np.testing.assert_allclose(points, [[-0.05, 0.23, 0.0], [0.05, -0.33, 0.0]])
+    # Nothing read, the floor, the robot's own other sphere, a ray along the corridor.
+    down = np.array([[0.0, 0.6, -0.8], [0.0, -1.0, 0.0]])
+    assert np.isnan(script.hit_points(origins, down, np.array([0.5, np.inf]), radius,
+                                      positions)).all()
+    toward_neighbour = np.array([[1.0, 0.0, 0.0], [0.0, 0.9, 0.436]])
+    points = script.hit_points(origins, toward_neighbour, np.array([0.04, 0.1]), radius,
+                               positions)
+    assert np.isnan(points[0]).all() and np.isfinite(points[1]).all()
+    along = np.array([[0.8, 0.6, 0.0], [0.87, 0.49, 0.0]])
+    points = script.hit_points(origins, along, np.array([0.5, 0.5]), radius, positions)
+    assert np.isfinite(points[0]).all() and np.isnan(points[1]).all()  # 0.49 < 0.5
+
+
+def test_the_wall_tracker_places_the_walls_and_remembers_them(script: ModuleType) -> None:
+    sensing = script.Sensing(0.0, 69.0, 0.0, 'radial_raw')
+    tracker = script.WallTracker(script.WallEstimator(sensing, memory=2, width_m=0.6))
+    nothing = np.full((3, 3), np.nan)
+    assert tracker.update(nothing, 0) == 0.0
+    both = np.array([[0.0, 0.34, 0.1], [0.0, 0.30, 0.1], [0.1, -0.26, 0.1]])
+    # The left wall at the median 0.32, the right at -0.26: 3 cm left of the middle.
+    assert tracker.update(both, 1) == pytest.approx(-0.03)
+    left = np.array([[0.0, 0.25, 0.1], [np.nan] * 3, [np.nan] * 3])
+    assert tracker.update(left, 2) == pytest.approx(-(0.25 - 0.26) / 2)
+    assert tracker.update(nothing, 3) == pytest.approx(-(0.25 - 0.26) / 2)
+    # The right wall was last seen at period 1, more than 2 periods ago: half the width
+    # from the left wall alone.
+    assert tracker.update(nothing, 4) == pytest.approx(0.3 - 0.25)
+    # Both forgotten: the last estimate stays.
+    assert tracker.update(nothing, 5) == pytest.approx(0.05)
+
+
+def test_at_rest_the_end_rays_place_both_walls_of_the_first_pair(script: ModuleType) -> None:
+    box, _ = script.read_start(START)
+    values = script.values_of(np.array(box + [0.5] * 4))
+    ends = script.Sensing(0.0, 69.0, 0.0, 'ends')
+    outcome = script.simulate(script.Job(values, TrialConfig(scene='corridor', periods=2),
+                                         record=(ends,)))
+    # The body, L long, lies along Y across walls L apart: each tip touches its wall.
+    length = TrialConfig().robot.length_m
+    tips = outcome.points[0, 0, [0, -1], 1]
+    np.testing.assert_allclose(sorted(tips), [-length / 2, length / 2], atol=1e-4)
+    assert np.isnan(outcome.points[0, 0, 1:-1]).all()
+    tracker = script.WallTracker(script.WallEstimator(ends))
+    assert abs(tracker.update(outcome.points[0, 0], 0) - outcome.offsets[0]) < 1e-4
+
+
+PLATEAU = ROOT / 'results' / 'steering_oracle' / 'continued_4levers_8worlds_seed_1'
+
+
+@pytest.mark.parametrize('engine', ['mujoco', 'pybullet'])
+def test_a_wall_estimator_steers_by_the_walls_it_tracks(script: ModuleType, engine: str) -> None:
+    # The most robust oracle-steered gait, its gains and levers.
+    values = json.loads((PLATEAU / 'result.json').read_text())['choices']['best']['values']
+    trial = TrialConfig(scene='corridor', periods=100, physics=PhysicsConfig(engine=engine))
+    estimator = script.WallEstimator(script.Sensing(0.0, 69.0, 0.0, 'radial_raw'), memory=5)
+    outcome = script.simulate(script.Job(values, trial, estimator=estimator))
+    # The estimates are the tracker's, replayed on the recorded hit points.
+    tracker = script.WallTracker(estimator)
+    replay = [tracker.update(outcome.points[0, k], k) for k in range(trial.periods)]
+    np.testing.assert_array_equal(outcome.estimates, replay)
+    assert np.isfinite(outcome.points[0]).any(axis=(1, 2)).mean() > 0.5
+    # Near the true offset (within 2 cm on average over the first 4 s), and not equal to it.
+    error = np.abs(outcome.estimates - outcome.offsets)
+    assert 0 < error.mean() < 0.02
+    assert outcome.fitness != script.simulate(script.Job(values, trial)).fitness
+    # The direction estimated from the offsets matters only through k_psi.
+    timed = script.WallEstimator(estimator.sensing, memory=5, speed_m_s=0.2)
+    for k_psi, same in ((0.0, True), (values['k_psi'], False)):
+        gains = dict(values, k_psi=k_psi)
+        assert (script.simulate(script.Job(gains, trial, estimator=timed)).fitness ==
+                script.simulate(script.Job(gains, trial, estimator=estimator)).fitness) == same
+
+
+def test_the_command_line_checks_a_wall_estimator(script: ModuleType, tmp_path: Path) -> None:
+    out = tmp_path / 'walls'
+    assert script.main(['--start-from', str(START), '--candidates', '0', '--duration', '0.4',
+                        '--workers', '1', '--feedback', 'k_e=-3', '--walls', 'radial_raw',
+                        '0', '69', '0', '--wall-memory', '5', '--out', str(out)]) == 0
+    result = json.loads((out / 'result.json').read_text())
+    assert result['walls']['sensing'] == {'orientation_deg': 0.0, 'range_cm': 69.0,
+                                          'threshold_deg': 0.0, 'layout': 'radial_raw'}
+    assert result['walls']['memory_periods'] == 5 and result['walls']['speed_m_s'] is None
+    start = result['choices']['start']
+    estimator = script.WallEstimator(script.Sensing(0.0, 69.0, 0.0, 'radial_raw'), memory=5)
+    for engine in ('mujoco', 'pybullet'):
+        assert start['checks'][engine]['nominal'] == script.steered_trial(
+            script.Job(start['values'], script.corridor(engine, 10), estimator=estimator))
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--walls', 'axial', '0', '69', '0'], '--walls axial: expected a layout'),
+    (['--walls', 'radial', '0', '99', '0'], 'range in [5, 69] cm'),
+    (['--walls', 'radial', '0', 'far', '0'], 'expected three numbers'),
+    (['--wall-speed', '0.2'], 'need --walls'),
+    (['--walls', 'ends', '0', '69', '0', '--wall-memory', '0'], '--wall-memory 0'),
+    (['--walls', 'ends', '0', '69', '0', '--wall-speed', '-1'], '--wall-speed -1'),
+])
+def test_wall_estimator_refusals_name_the_problem(script: ModuleType, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str],
+                                                  argv: list[str], message: str) -> None:
+    out = tmp_path / 'new'
+    assert script.main(['--start-from', str(START), '--out', str(out), *argv]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
