@@ -88,8 +88,8 @@ def parse_feedback(items: list[str]) -> dict[str, float]:
 
 
 def check(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | None,
-          estimator: oracle.Estimator | None, check_set: Any, periods: int,
-          label: str) -> dict[str, Any]:
+          estimator: oracle.Estimator | oracle.WallEstimator | None, check_set: Any,
+          periods: int, label: str, prog: str = PROG) -> dict[str, Any]:
     """The nominal world and worlds 0-7 of the check set on each engine."""
     checks: dict[str, Any] = {}
     for engine in oracle.ENGINES:
@@ -99,7 +99,7 @@ def check(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | Non
             oracle.Job(values, t, max_rate_deg_s=rate, estimator=estimator) for t in trials])]
         checks[engine] = {'nominal': found[0], 'perturbed': found[1:],
                           'median': float(np.median(found[1:]))}
-        print(f'{PROG}: {label}: {engine}: nominal {found[0]:.1f}, perturbed median '
+        print(f'{prog}: {label}: {engine}: nominal {found[0]:.1f}, perturbed median '
               f'{checks[engine]["median"]:.1f} (' + ', '.join(f'{f:.1f}' for f in found[1:])
               + ')', flush=True)
     return checks
