@@ -57,8 +57,8 @@ from snakebot_ros.physics.engine import make_engine  # noqa: E402
 from snakebot_ros.scene import load_scene, with_width_scale  # noqa: E402
 from snakebot_ros.gp.evaluate import clip_command  # noqa: E402
 from snakebot_ros.sensing.lrf import (RAY_START_OFFSET_M, LrfMounting,  # noqa: E402
-                                      SampleAndHold, corrupt_readings, proximity,
-                                      readings_from_fractions, sensor_rays)
+                                      ReadingNoise, SampleAndHold, proximity, read_sensors,
+                                      readings_from_fractions)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, fitness  # noqa: E402
 from snakebot_ros.sim.rate_limit import RateLimiter  # noqa: E402
 from snakebot_ros.sim.robust import perturbed_trials  # noqa: E402
@@ -251,11 +251,8 @@ class Sensors:
         if unknown:
             raise ValueError(f'range finder layout {unknown.pop()!r}: expected one of '
                              + ', '.join(LAYOUTS))
-        world = trial.world
         self.n, self.nj = robot.n_segments, robot.n_joints
-        self.noise_m, self.dropout = world.lrf_noise_m, world.lrf_dropout
-        self.noisy = world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0
-        self.rng = np.random.default_rng([world.noise_seed, 0x15E4])
+        self.noise = ReadingNoise(self.n, trial.world)
         self.radius_m = robot.radius_m
         self.points = [np.full((self.n, 3), np.nan) for _ in sensings]
         """Per set, each segment's hit point relative to the centre of mass when it was read,
@@ -263,9 +260,7 @@ class Sensors:
 
     def read(self, engine: Any, state: Any) -> np.ndarray:
         """(sets, segments): every set's held proximities after this period's reading."""
-        if self.noisy:
-            noise = self.rng.normal(0.0, self.noise_m, self.n)
-            dropped = self.rng.random(self.n) < self.dropout
+        self.noise.draw()
         found = np.zeros((len(self.mountings), self.n))
         for j, (mounting, sampler, layout) in enumerate(zip(self.mountings, self.samplers,
                                                             self.layouts, strict=True)):
@@ -280,16 +275,13 @@ class Sensors:
                 raw = np.full(self.n, np.inf)
                 raw[[0, self.n - 1]] = readings_from_fractions(hits.fractions, hits.hit,
                                                                mounting)
+                raw = self.noise.corrupt(raw, mounting.range_m)
                 origins, directions = np.full((2, self.n, 3), np.nan)
                 origins[[0, self.n - 1]], directions[[0, self.n - 1]] = centres, toward
             else:
-                starts, stops, directions = sensor_rays(state.positions, state.rotations,
-                                                        mounting)
-                hits = engine.cast_rays(starts, stops)
-                raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+                raw, directions = read_sensors(engine, state.positions, state.rotations,
+                                               mounting, self.noise)
                 origins = state.positions
-            if self.noisy:
-                raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
             points = hit_points(origins, directions, raw, self.radius_m, state.positions)
             if layout == 'radial':
                 fired = sampler.update(raw, state.joint_angles[:self.nj])

@@ -8,7 +8,9 @@ import pytest
 
 from snakebot_ros.physics.pybullet_engine import PyBulletEngine
 from snakebot_ros.scene import Box
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, gate_range, proximity,
+from snakebot_ros.config import WorldVariation
+from snakebot_ros.sensing.lrf import (LrfMounting, ReadingNoise, SampleAndHold, corrupt_readings,
+                                      gate_range, proximity, read_sensors,
                                       readings_from_fractions, sensor_rays)
 from tests.conftest import build, wall_scene
 
@@ -78,3 +80,50 @@ def test_held_value_changes_only_on_ascending_crossings() -> None:
     assert held_history[2].tolist()[:2] == [2.0, 2.0]
     assert held_history[3].tolist() == [2.0, 2.0, 4.0]
     assert held_history[4].tolist() == [5.0, 5.0, 4.0]
+
+
+def test_reading_noise_is_the_worlds_own_stream_drawn_once_per_period() -> None:
+    raw = np.array([0.1, 0.2, np.inf, 0.3])
+    perfect = ReadingNoise(4, WorldVariation())
+    perfect.draw()
+    assert not perfect.active and perfect.corrupt(raw, 0.4) is raw
+    world = WorldVariation(lrf_noise_m=0.01, lrf_dropout=0.3, noise_seed=7)
+    first, second = ReadingNoise(4, world), ReadingNoise(4, world)
+    draws = []
+    for noise in (first, second):
+        noise.draw()
+        draws.append((noise.noise.copy(), noise.dropped.copy()))
+    np.testing.assert_array_equal(draws[0][0], draws[1][0])
+    np.testing.assert_array_equal(draws[0][1], draws[1][1])
+    expected = corrupt_readings(raw, first.noise, first.dropped, 0.4)
+    np.testing.assert_array_equal(first.corrupt(raw, 0.4), expected)
+    # A mask reads only those sensors, with their own draws.
+    mask = np.array([True, False, False, True])
+    np.testing.assert_array_equal(first.corrupt(raw[mask], 0.4, mask), expected[mask])
+    first.draw()
+    assert not np.array_equal(first.noise, draws[0][0])
+    other = ReadingNoise(4, WorldVariation(lrf_noise_m=0.01, lrf_dropout=0.3, noise_seed=8))
+    other.draw()
+    assert not np.array_equal(other.noise, draws[0][0])
+
+
+def test_reading_a_subset_of_sensors_reads_what_all_of_them_would(engine: PyBulletEngine
+                                                                  ) -> None:
+    build(engine, wall_scene(Box((0.03 + 0.15 + 0.05, 0.0, 0.1), (0.05, 1.0, 0.1), 'back')))
+    state = engine.read_state()
+    mounting = LrfMounting(0.0, 0.3)
+    world = WorldVariation(lrf_noise_m=0.005, noise_seed=3)
+    noise = ReadingNoise(len(state.positions), world)
+    noise.draw()
+    everything, directions = read_sensors(engine, state.positions, state.rotations, mounting,
+                                          noise)
+    np.testing.assert_allclose(everything, 0.15, atol=0.03)
+    assert not np.allclose(everything, _readings(engine, mounting))  # the noise is applied
+    np.testing.assert_array_equal(directions, sensor_rays(state.positions, state.rotations,
+                                                          mounting)[2])
+    mask = np.zeros(len(state.positions), dtype=bool)
+    mask[[2, 5, 11]] = True
+    some, some_directions = read_sensors(engine, state.positions, state.rotations, mounting,
+                                         noise, mask)
+    np.testing.assert_array_equal(some, everything[mask])
+    np.testing.assert_array_equal(some_directions, directions[mask])

@@ -19,8 +19,8 @@ from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene, with_width_scale
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, gate_range,
-                                      proximity, readings_from_fractions, sensor_rays)
+from snakebot_ros.sensing.lrf import (LrfMounting, ReadingNoise, SampleAndHold, gate_range,
+                                      proximity, read_sensors)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
 from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.sim.trial import TrialResult
@@ -128,7 +128,7 @@ class SimWorld:
         world = self.config.world
         # The world's imperfect sensors and servos, drawn as the offline trial draws them, so
         # that a perturbed trial through ROS in lockstep is the offline one.
-        self._noise_rng = np.random.default_rng([world.noise_seed, 0x15E4])
+        self._noise = ReadingNoise(self.config.robot.n_segments, world)
         self._pending = [np.zeros(2 * self.config.robot.n_joints)] * world.delay_periods
         self._last_command = np.zeros(2 * self.config.robot.n_joints)
 
@@ -140,16 +140,9 @@ class SimWorld:
     def readings(self) -> np.ndarray:
         """The 15 raw readings of the current state: metres from the sensor, ``+inf`` for none."""
         if self._raw is None:
-            starts, ends, _ = sensor_rays(self.state.positions, self.state.rotations,
-                                          self.mounting)
-            hits = self.engine.cast_rays(starts, ends)
-            self._raw = readings_from_fractions(hits.fractions, hits.hit, self.mounting)
-            world = self.config.world
-            if world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0:
-                n = len(self._raw)
-                noise = self._noise_rng.normal(0.0, world.lrf_noise_m, n)
-                dropped = self._noise_rng.random(n) < world.lrf_dropout
-                self._raw = corrupt_readings(self._raw, noise, dropped, self.mounting.range_m)
+            self._noise.draw()
+            self._raw, _ = read_sensors(self.engine, self.state.positions,
+                                        self.state.rotations, self.mounting, self._noise)
         return self._raw
 
     def step(self, command: np.ndarray | None) -> None:

@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from snakebot_ros.config import WorldVariation
+    from snakebot_ros.physics.engine import PhysicsEngine
 
 RAY_START_OFFSET_M = 1e-6
 """Rays start this far outside their own sphere so that they never report their own segment;
@@ -74,6 +79,50 @@ def corrupt_readings(raw_m: np.ndarray, noise_m: np.ndarray, dropped: np.ndarray
     noisy = np.where(dropped, np.inf, np.asarray(raw_m, dtype=float) + noise_m)
     gated = np.where(np.isfinite(noisy) & (noisy >= 0.0) & (noisy <= range_m), noisy, np.inf)
     return gated.astype(np.float32).astype(np.float64)
+
+
+class ReadingNoise:
+    """A world's imperfect range finders: noise and dropouts for all sensors, drawn once per
+    period from the world's own stream (its noise seed), so that every loop that reads them
+    (the offline trial's two, the ROS simulation's, the evidence scripts') senses alike."""
+
+    def __init__(self, n_sensors: int, world: WorldVariation) -> None:
+        self.noise_m, self.dropout = world.lrf_noise_m, world.lrf_dropout
+        self.active = self.noise_m > 0.0 or self.dropout > 0.0
+        self._rng = np.random.default_rng([world.noise_seed, 0x15E4])
+        self.noise = np.zeros(n_sensors)
+        self.dropped = np.zeros(n_sensors, dtype=bool)
+
+    def draw(self) -> None:
+        """This period's noise and dropouts (nothing is drawn for perfect sensors)."""
+        if self.active:
+            n = len(self.noise)
+            self.noise = self._rng.normal(0.0, self.noise_m, n)
+            self.dropped = self._rng.random(n) < self.dropout
+
+    def corrupt(self, raw_m: np.ndarray, range_m: float,
+                which: np.ndarray | None = None) -> np.ndarray:
+        """Exact readings of the sensors ``which`` (a mask; all by default) as this period's
+        imperfect range finders give them (:func:`corrupt_readings`)."""
+        if not self.active:
+            return raw_m
+        if which is None:
+            return corrupt_readings(raw_m, self.noise, self.dropped, range_m)
+        return corrupt_readings(raw_m, self.noise[which], self.dropped[which], range_m)
+
+
+def read_sensors(engine: PhysicsEngine, positions: np.ndarray, rotations: np.ndarray,
+                 mounting: LrfMounting, noise: ReadingNoise,
+                 which: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Cast the rays of the sensors ``which`` (a mask; all by default) and read them as the
+    range finders do: the raw readings (:func:`readings_from_fractions`, then this period's
+    ``noise``) and the rays' directions."""
+    if which is not None:
+        positions, rotations = positions[which], rotations[which]
+    starts, ends, directions = sensor_rays(positions, rotations, mounting)
+    hits = engine.cast_rays(starts, ends)
+    raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
+    return noise.corrupt(raw, mounting.range_m, which), directions
 
 
 def gate_range(raw_m: np.ndarray, range_m: float) -> np.ndarray:

@@ -19,8 +19,8 @@ from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.scene import SIDES, Scene, load_scene, with_width_scale
-from snakebot_ros.sensing.lrf import (LrfMounting, SampleAndHold, corrupt_readings, proximity,
-                                      readings_from_fractions, sensor_rays)
+from snakebot_ros.sensing.lrf import (LrfMounting, ReadingNoise, SampleAndHold, proximity,
+                                      read_sensors)
 from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
 from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, WALL_REASON, Watchdog
 
@@ -168,24 +168,16 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     world = config.world
     # An imperfect range finder: noise and dropouts drawn for all sensors every period in
     # both loops, so that the fast loop senses exactly what the full one does.
-    noisy = world.lrf_noise_m > 0.0 or world.lrf_dropout > 0.0
-    noise_rng = np.random.default_rng([world.noise_seed, 0x15E4])
-    noise, dropped = np.zeros(n), no_fire
+    noise = ReadingNoise(n, world)
     # Commands reach the servos ``delay_periods`` later; stuck servos hold 0 rad.
     pending = [np.zeros(2 * nj)] * world.delay_periods
     stuck = np.array(world.stuck_actuators, dtype=int)
     limiter = None if genome.max_rate_deg_s is None else RateLimiter(2 * nj,
                                                                      genome.max_rate_deg_s)
     for k in range(periods):
-        if noisy:
-            noise = noise_rng.normal(0.0, world.lrf_noise_m, n)
-            dropped = noise_rng.random(n) < world.lrf_dropout
+        noise.draw()
         if full_trace:
-            starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-            hits = engine.cast_rays(starts, ends)
-            raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
-            if noisy:
-                raw = corrupt_readings(raw, noise, dropped, mounting.range_m)
+            raw, _ = read_sensors(engine, state.positions, state.rotations, mounting, noise)
             fired = sampler.update(raw, state.joint_angles[:nj])
             trace.raw_lrf[k] = raw
             trace.contacts[k] = engine.wall_contacts()
@@ -194,12 +186,8 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
         else:
             fired = sampler.fire(state.joint_angles[:nj])
             if fired.any():
-                starts, ends, _ = sensor_rays(state.positions[fired], state.rotations[fired],
-                                              mounting)
-                hits = engine.cast_rays(starts, ends)
-                raw = readings_from_fractions(hits.fractions, hits.hit, mounting)
-                if noisy:
-                    raw = corrupt_readings(raw, noise[fired], dropped[fired], mounting.range_m)
+                raw, _ = read_sensors(engine, state.positions, state.rotations, mounting,
+                                      noise, fired)
                 sampler.hold(fired, raw)
                 trace.raw_lrf[k, fired] = raw
         lrf = zeros if ablate_lrf or not sensing else proximity(sampler.held_m,
