@@ -120,19 +120,21 @@ class Estimator:
 @dataclass(frozen=True)
 class WallEstimator:
     """The lateral offset from where the rays hit the side walls: a state estimator, where
-    ``Estimator`` is a read-out. Each period the hits on either side of the centre of mass
+    ``Estimator`` is a read-out. Each period the new hits on either side of the centre of mass
     (``hit_points``: the body's shape and attitude, which joint encoders and an inertial unit
-    give a robot, and the readings) place that wall at their median; the offset is minus the
-    mean of the two walls' places, or half the nominal width from the one wall seen, using a
-    wall's last place for ``memory`` periods. With no wall seen yet it is 0."""
+    give a robot, and the readings; for held rays, those that fired) place that wall at their
+    median. The offset is minus the mean of the two walls' places, or half the nominal width
+    from the one wall seen, using a wall's last place for ``memory`` periods; with neither, the
+    last offset stays (0 before any wall is seen). The nominal width is 0.9 L, so in the first
+    pair (1.0 L wide) one wall alone misplaces the centre line by 0.05 L (3.45 cm)."""
     sensing: Sensing
     memory: int = 25
     width_m: float = 0.9 * RobotConfig().length_m
     """The corridor's nominal width (SPEC 4: 0.9 L after the first pair)."""
     speed_m_s: float | None = None
     """Estimate the direction of motion too, as ``atan2(change of the estimated offset over
-    the last second, speed_m_s x 1 s)``: the robot's forward speed taken as known. None: the
-    true direction (the oracle's)."""
+    the last second, speed_m_s x 1 s)``, from period 25 (0 before): the robot's forward speed
+    taken as known. None: the true direction (the oracle's)."""
 
 
 class WallTracker:
@@ -195,7 +197,8 @@ class Outcome:
     estimates: np.ndarray | None = None
     """(periods,): the estimator's offset at each period's start (with an estimator)."""
     points: np.ndarray | None = None
-    """(sensings, periods, segments, 3): the hit points with ``held`` (``Sensors.points``)."""
+    """(sensings, periods, segments, 3): each period's new hit points with ``held``
+    (``Sensors.points``)."""
 
 
 def centre_y(x_m: float, length_m: float) -> float:
@@ -255,8 +258,9 @@ class Sensors:
         self.noise = ReadingNoise(self.n, trial.world)
         self.radius_m = robot.radius_m
         self.points = [np.full((self.n, 3), np.nan) for _ in sensings]
-        """Per set, each segment's hit point relative to the centre of mass when it was read,
-        held as its reading is (``hit_points``; NaN for none)."""
+        """Per set, each segment's hit point of this period's reading relative to the centre
+        of mass (``hit_points``): every ray for a layout read every period, only the rays that
+        fired for a held one (NaN for the others, and for none)."""
 
     def read(self, engine: Any, state: Any) -> np.ndarray:
         """(sets, segments): every set's held proximities after this period's reading."""
@@ -285,7 +289,7 @@ class Sensors:
             points = hit_points(origins, directions, raw, self.radius_m, state.positions)
             if layout == 'radial':
                 fired = sampler.update(raw, state.joint_angles[:self.nj])
-                self.points[j][fired] = points[fired]
+                self.points[j] = np.where(fired[:, None], points, np.nan)
                 found[j] = proximity(sampler.held_m, mounting.range_m)
             else:
                 self.points[j] = points
@@ -299,9 +303,9 @@ SELF_M = 0.01
 """A hit closer than this to another segment's sphere is on the robot itself (PyBullet's rays
 stop up to 5 mm outside a sphere, its collision margin)."""
 WALL_FACING = 0.5
-"""A ray sees a side wall's face only if it points this much across the corridor (the
-cosine of its angle to the walls' normal, about 60 degrees): others see the back wall or a
-step's end face, which tell nothing of the offset."""
+"""A ray sees a side wall's face only if it points this much across the corridor (its
+direction's world Y component in size; for a horizontal ray, within 60 degrees of the walls'
+normal): others see the back wall or a step's end face, which tell nothing of the offset."""
 
 
 def hit_points(origins: np.ndarray, directions: np.ndarray, raw_m: np.ndarray,

@@ -11,7 +11,8 @@ is minus the mean of the two walls' places (or half the nominal width from the o
 1. The oracle-steered gait (``--start-from``, ``--feedback``) runs in ``--worlds`` worlds of
    the ``model`` set per engine (seeds 3000+), recording every estimator's hit points; each
    estimator's offsets, replayed on them, are scored against the true ones (R^2, RMS error).
-   The estimator is causal, so this is what it would estimate in that trajectory.
+   The estimator is causal, so this is what it would estimate in that trajectory. A world
+   whose trial the blow-up or wall tests score 0 records nothing (``recorded_worlds``).
 2. Each estimator then steers in the oracle's place: the nominal world and worlds 0-7 of
    ``--check-set`` on each engine, as the oracle's checks (SPEC 8's robust-success rule).
 
@@ -186,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     write_report(args.out, 'wall_steering.md', lines, 'result.json', {
         'command': script_command(PROG, argv), 'start_from': str(args.start_from),
         'feedback': feedback, 'range_cm': args.range, 'worlds': args.worlds,
+        'recorded_worlds': {engine: len(outcomes) for engine, outcomes in recorded.items()},
         'check_set': args.check_set, 'oracle_checks': oracle_checks, 'estimators': rows,
         'seconds': round(time.monotonic() - began, 1)})
     print('\n'.join(lines), flush=True)

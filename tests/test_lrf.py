@@ -100,6 +100,10 @@ def test_reading_noise_is_the_worlds_own_stream_drawn_once_per_period() -> None:
     # A mask reads only those sensors, with their own draws.
     mask = np.array([True, False, False, True])
     np.testing.assert_array_equal(first.corrupt(raw[mask], 0.4, mask), expected[mask])
+    # The stream is the world's own: normal noise, then the dropouts, for all sensors.
+    stream = np.random.default_rng([7, 0x15E4])
+    np.testing.assert_array_equal(draws[0][0], stream.normal(0.0, 0.01, 4))
+    np.testing.assert_array_equal(draws[0][1], stream.random(4) < 0.3)
     first.draw()
     assert not np.array_equal(first.noise, draws[0][0])
     other = ReadingNoise(4, WorldVariation(lrf_noise_m=0.01, lrf_dropout=0.3, noise_seed=8))

@@ -436,7 +436,8 @@ def test_the_wall_tracker_places_the_walls_and_remembers_them(script: ModuleType
     nothing = np.full((3, 3), np.nan)
     assert tracker.update(nothing, 0) == 0.0
     both = np.array([[0.0, 0.34, 0.1], [0.0, 0.30, 0.1], [0.1, -0.26, 0.1]])
-    # The left wall at the median 0.32, the right at -0.26: 3 cm left of the middle.
+    # The left wall at the median 0.32, the right at -0.26: the centre of mass is 3 cm right
+    # of the middle.
     assert tracker.update(both, 1) == pytest.approx(-0.03)
     left = np.array([[0.0, 0.25, 0.1], [np.nan] * 3, [np.nan] * 3])
     assert tracker.update(left, 2) == pytest.approx(-(0.25 - 0.26) / 2)
@@ -446,6 +447,26 @@ def test_the_wall_tracker_places_the_walls_and_remembers_them(script: ModuleType
     assert tracker.update(nothing, 4) == pytest.approx(0.3 - 0.25)
     # Both forgotten: the last estimate stays.
     assert tracker.update(nothing, 5) == pytest.approx(0.05)
+    # The right wall alone, 0.2 m to the right: the centre of mass is 0.1 m right of the
+    # middle of walls 0.6 apart.
+    right = np.array([[0.0, -0.2, 0.1], [np.nan] * 3, [np.nan] * 3])
+    assert tracker.update(right, 6) == pytest.approx(-0.1)
+
+
+def test_held_rays_give_a_wall_only_when_they_fire(script: ModuleType) -> None:
+    box, _ = script.read_start(START)
+    values = script.values_of(np.array(box + [0.5] * 4))
+    held = script.Sensing(0.0, 69.0, 0.0)
+    outcome = script.simulate(script.Job(values, TrialConfig(scene='corridor', periods=60),
+                                         record=(held, script.Sensing(0.0, 69.0, 0.0,
+                                                                      'radial_raw'))))
+    new = np.isfinite(outcome.points[0, :, :, 0])
+    # A held ray gives a point only in a period its sensor fired: where its held proximity
+    # changed (its hits on the floor or the robot give none).
+    changed = np.zeros_like(new)
+    changed[1:] = np.diff(outcome.held[0], axis=0) != 0
+    assert new.any() and not (new & ~changed).any()
+    assert new.sum() < np.isfinite(outcome.points[1, :, :, 0]).sum()
 
 
 def test_at_rest_the_end_rays_place_both_walls_of_the_first_pair(script: ModuleType) -> None:
@@ -504,6 +525,26 @@ def test_the_command_line_checks_a_wall_estimator(script: ModuleType, tmp_path: 
     for engine in ('mujoco', 'pybullet'):
         assert start['checks'][engine]['nominal'] == script.steered_trial(
             script.Job(start['values'], script.corridor(engine, 10), estimator=estimator))
+
+
+def test_the_search_steers_its_candidates_by_the_wall_estimator(script: ModuleType,
+                                                                tmp_path: Path) -> None:
+    out = tmp_path / 'search'
+    assert script.main(['--start-from', str(START), '--candidates', '1', '--duration', '0.4',
+                        '--workers', '1', '--feedback', 'k_e=-3', '--walls', 'ends', '0',
+                        '69', '0', '--out', str(out)]) == 0
+    result = json.loads((out / 'result.json').read_text())
+    best = result['choices']['best']
+    # The best objective is that candidate's, scored again steered by the estimator in its
+    # generation's worlds.
+    estimator = script.WallEstimator(script.Sensing(0.0, 69.0, 0.0, 'ends'))
+    trials = script.worlds(0, result['best_generation'], load_perturbation_set('model'), 10)
+    scores = np.array([script.steered_trial(script.Job(best['values'], t,
+                                                       estimator=estimator)) for t in trials])
+    assert script.search_objective(scores, 1)[0] == result['best_objective']
+    oracle_scores = np.array([script.steered_trial(script.Job(best['values'], t))
+                              for t in trials])
+    assert not np.array_equal(scores, oracle_scores)
 
 
 @pytest.mark.parametrize('argv, message', [

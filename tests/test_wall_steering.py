@@ -71,8 +71,14 @@ def test_the_command_line_scores_and_steers_each_estimator(script: ModuleType,
             steered = oracle.simulate(oracle.Job(values, oracle.corridor(engine, 30),
                                                  estimator=estimator))
             assert row['checks'][engine]['nominal'] == steered.fitness
-            assert row['accuracy_under_oracle'][engine]['r2'] <= 1.0
+            # The accuracy is the estimator's, replayed on the oracle's trial in world 3000.
+            world = script.perturbed_trials(oracle.corridor(engine, 30),
+                                            script.load_perturbation_set('model'), [3000])[0]
+            recorded = oracle.simulate(oracle.Job(values, world, record=(sensing,)))
+            assert row['accuracy_under_oracle'][engine] == script.accuracy(
+                script.replay(estimator, recorded.points[0]), recorded.offsets)
             assert row['accuracy_under_oracle'][engine]['rms_cm'] > 0.0
+    assert result['recorded_worlds'] == {'mujoco': 1, 'pybullet': 1}
     assert result['oracle_checks']['mujoco']['nominal'] == oracle.simulate(
         oracle.Job(values, oracle.corridor('mujoco', 30))).fitness
 
