@@ -39,11 +39,18 @@ def build(engine: PyBulletEngine, scene: Scene) -> None:
 
 def load_script(name: str) -> ModuleType:
     """``scripts/<name>.py`` as a module, registered under its name (so that a process pool
-    can pickle its functions), with ``scripts/`` importable for the scripts it imports."""
+    can pickle its functions), with ``scripts/`` importable for the scripts it imports; the
+    module already loaded, if there is one."""
     scripts = str(REPO / 'scripts')
     if scripts not in sys.path:
         sys.path.insert(0, scripts)
-    spec = importlib.util.spec_from_file_location(name, REPO / 'scripts' / f'{name}.py')
+    path = REPO / 'scripts' / f'{name}.py'
+    loaded = sys.modules.get(name)
+    if loaded is not None and Path(getattr(loaded, '__file__', '') or '').resolve() == path:
+        # Loaded already (here or by another script's import): one module, so that the
+        # functions other scripts hold are the ones a pool finds by name.
+        return loaded
+    spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
