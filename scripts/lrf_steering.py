@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -133,16 +134,37 @@ def collect(pool: ProcessPoolExecutor, values: dict[str, float], rate: float | N
     return data
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+def add_imitation(parser: argparse.ArgumentParser, example: str) -> None:
+    """The options of a script that steers an oracle-steered gait by its range finders: the
+    gait, its feedback (``example``), the rays' range, the check set, and the common ones."""
     parser.add_argument('--start-from', type=Path, required=True,
                         help="an open-family baseline genome (its provenance's unit_box)")
     parser.add_argument('--feedback', nargs='+', required=True, metavar='NAME=VALUE',
-                        help='the oracle feedback to imitate, e.g. k_e=-3 arc=0.08')
+                        help=f'the oracle feedback, e.g. {example}')
+    parser.add_argument('--range', type=float, default=69.0, metavar='CM')
+    parser.add_argument('--check-set', default='default')
+    oracle.add_common(parser, 20.0)
+
+
+def read_imitation(args: argparse.Namespace,
+                   parse: Callable[[list[str]], dict[str, float]]
+                   ) -> tuple[int, list[float], float | None, dict[str, float]]:
+    """``add_imitation``'s options checked (ValueError naming the option): the trial's
+    periods, the gait's unit box and rate limit, and the feedback as ``parse`` reads it."""
+    periods = oracle.check_common(args)
+    box, rate = oracle.read_start(args.start_from)
+    feedback = parse(args.feedback)
+    if not 5.0 <= args.range <= 69.0:
+        raise ValueError(f'--range {args.range}: expected 5 to 69 cm (SPEC 2)')
+    return periods, box, rate, feedback
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
+    add_imitation(parser, 'k_e=-3 arc=0.08')
     parser.add_argument('--orientations', nargs='+', type=float,
                         default=[0.0, 30.0, -30.0, 60.0, -60.0, 90.0, 150.0, 180.0, -150.0])
     parser.add_argument('--thresholds', nargs='+', type=float, default=[-40.0, 0.0, 40.0])
-    parser.add_argument('--range', type=float, default=69.0, metavar='CM')
     parser.add_argument('--layouts', nargs='+', choices=oracle.LAYOUTS, default=['radial'],
                         help="radial (SPEC 2, held), radial_raw (read every period), ends "
                              "(one ray along the body's axis at each end); default radial")
@@ -153,15 +175,9 @@ def main(argv: list[str] | None = None) -> int:
                              '(default 1: the current ones; 25 is one cycle of a 1 Hz gait)')
     parser.add_argument('--rounds', type=int, default=1,
                         help='refits on the states the read-out itself reached (default 1)')
-    parser.add_argument('--check-set', default='default')
-    oracle.add_common(parser, 20.0)
     args = parser.parse_args(argv)
     try:
-        periods = oracle.check_common(args)
-        box, rate = oracle.read_start(args.start_from)
-        feedback = parse_feedback(args.feedback)
-        if not 5.0 <= args.range <= 69.0:
-            raise ValueError(f'--range {args.range}: expected 5 to 69 cm (SPEC 2)')
+        periods, box, rate, feedback = read_imitation(args, parse_feedback)
         bad = [o for o in args.orientations if not -180 <= o <= 180] + \
             [t for t in args.thresholds if not -55 <= t <= 55]
         if bad:

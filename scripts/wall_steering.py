@@ -106,28 +106,19 @@ def replay(estimator: oracle.WallEstimator, points: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n\n')[0])
-    parser.add_argument('--start-from', type=Path, required=True,
-                        help="an open-family baseline genome (its provenance's unit_box)")
-    parser.add_argument('--feedback', nargs='+', required=True, metavar='NAME=VALUE',
-                        help='the oracle feedback, e.g. k_e=-1.8 k_psi=-0.3 arc=0.09')
+    lrf_steering.add_imitation(parser, 'k_e=-1.8 k_psi=-0.3 arc=0.09')
     parser.add_argument('--sensings', nargs='+', metavar='LAYOUT:ORIENTATION[:FIRING]',
                         default=['radial_raw:0', 'radial:0:0', 'ends'])
-    parser.add_argument('--range', type=float, default=69.0, metavar='CM')
     parser.add_argument('--memories', nargs='+', type=int, default=[5, 25], metavar='PERIODS')
     parser.add_argument('--speeds', nargs='+', default=['true', '0.2'], metavar='M_S',
                         help="'true' (the oracle's direction of motion) or forward speeds")
     parser.add_argument('--worlds', type=int, default=4,
                         help='model worlds per engine the accuracy is measured in')
-    parser.add_argument('--check-set', default='default')
-    oracle.add_common(parser, 20.0)
     args = parser.parse_args(argv)
     try:
-        periods = oracle.check_common(args)
-        box, rate = oracle.read_start(args.start_from)
-        feedback = oracle.parse_feedback(args.feedback,
-                                         oracle.GAINS + tuple(oracle.LEVERS.values()))
-        if not 5.0 <= args.range <= 69.0:
-            raise ValueError(f'--range {args.range}: expected 5 to 69 cm (SPEC 2)')
+        periods, box, rate, feedback = lrf_steering.read_imitation(
+            args, lambda items: oracle.parse_feedback(
+                items, oracle.GAINS + tuple(oracle.LEVERS.values())))
         sensings = tuple(dict.fromkeys(parse_sensing(t, args.range) for t in args.sensings))
         speeds = [parse_speed(t) for t in dict.fromkeys(args.speeds)]
         if args.worlds < 1 or min(args.memories) < 1:
