@@ -148,15 +148,17 @@ def add_imitation(parser: argparse.ArgumentParser, example: str) -> None:
 
 def read_imitation(args: argparse.Namespace,
                    parse: Callable[[list[str]], dict[str, float]]
-                   ) -> tuple[int, list[float], float | None, dict[str, float]]:
-    """``add_imitation``'s options checked (ValueError naming the option): the trial's
-    periods, the gait's unit box and rate limit, and the feedback as ``parse`` reads it."""
+                   ) -> tuple[int, dict[str, float], float | None, dict[str, float], Any]:
+    """``add_imitation``'s options checked (ValueError or OSError naming the option): the
+    trial's periods, the steered gait's values (its feedback as ``parse`` reads it, the other
+    levers 0), its rate limit, the feedback, and the check set."""
     periods = oracle.check_common(args)
     box, rate = oracle.read_start(args.start_from)
     feedback = parse(args.feedback)
     if not 5.0 <= args.range <= 69.0:
         raise ValueError(f'--range {args.range}: expected 5 to 69 cm (SPEC 2)')
-    return periods, box, rate, feedback
+    values = dict(oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK))), **feedback)
+    return periods, values, rate, feedback, load_perturbation_set(args.check_set)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='refits on the states the read-out itself reached (default 1)')
     args = parser.parse_args(argv)
     try:
-        periods, box, rate, feedback = read_imitation(args, parse_feedback)
+        periods, values, rate, feedback, check_set = read_imitation(args, parse_feedback)
         bad = [o for o in args.orientations if not -180 <= o <= 180] + \
             [t for t in args.thresholds if not -55 <= t <= 55]
         if bad:
@@ -188,11 +190,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError('--train-worlds, --test-worlds and --window need at least 1, '
                              '--rounds 0 or more')
         model = load_perturbation_set('model')
-        check_set = load_perturbation_set(args.check_set)
     except (OSError, ValueError) as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
-    values = dict(oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK))), **feedback)
     layouts = tuple(dict.fromkeys(args.layouts))
     sensings = tuple(
         [oracle.Sensing(o, args.range, t) for o in args.orientations for t in args.thresholds]

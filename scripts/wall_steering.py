@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='model worlds per engine the accuracy is measured in')
     args = parser.parse_args(argv)
     try:
-        periods, box, rate, feedback = lrf_steering.read_imitation(
+        periods, values, rate, feedback, check_set = lrf_steering.read_imitation(
             args, lambda items: oracle.parse_feedback(
                 items, oracle.GAINS + tuple(oracle.LEVERS.values())))
         sensings = tuple(dict.fromkeys(parse_sensing(t, args.range) for t in args.sensings))
@@ -124,11 +124,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.worlds < 1 or min(args.memories) < 1:
             raise ValueError('--worlds and --memories need at least 1')
         model = load_perturbation_set('model')
-        check_set = load_perturbation_set(args.check_set)
     except (OSError, ValueError) as error:
         print(f'{PROG}: error: {error}', file=sys.stderr)
         return 2
-    values = dict(oracle.values_of(np.array(box + [0.5] * len(oracle.FEEDBACK))), **feedback)
     estimators = [oracle.WallEstimator(s, m, speed_m_s=v) for s in sensings
                   for m in dict.fromkeys(args.memories) for v in speeds]
     began = time.monotonic()
