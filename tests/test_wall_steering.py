@@ -99,3 +99,27 @@ def test_refusals_name_the_problem(script: ModuleType, tmp_path: Path,
         base += ['--feedback', 'k_e=-1']
     assert script.main(base + argv) == 2
     assert message in capsys.readouterr().err and not out.exists()
+
+
+def test_the_figure_shows_the_estimate_against_the_truth(tmp_path: Path) -> None:
+    figure = load_script('wall_estimate_figure')
+    oracle = figure.oracle
+    out = tmp_path / 'figure'
+    assert figure.main(['--start-from', str(PLATEAU / 'best_gait.json'), '--feedback',
+                        *FEEDBACK, '--duration', '1.2', '--memory', '3', '--out',
+                        str(out)]) == 0
+    assert (out / 'wall_estimate.png').read_bytes()[:4] == b'\x89PNG'
+    record = json.loads((out / 'wall_estimate.json').read_text())
+    values = dict(oracle.values_of(np.array(oracle.read_start(PLATEAU / 'best_gait.json')[0]
+                                            + [0.5] * 4)),
+                  **oracle.parse_feedback(FEEDBACK, oracle.GAINS + tuple(oracle.LEVERS.values())))
+    sensing = oracle.Sensing(0.0, 69.0, 0.0, 'radial_raw')
+    world = figure.perturbed_trials(oracle.corridor('pybullet', 30),
+                                    figure.load_perturbation_set('model'), [3000])[0]
+    recorded = oracle.simulate(oracle.Job(values, world, record=(sensing,)))
+    expected = figure.wall_steering.accuracy(figure.wall_steering.replay(
+        oracle.WallEstimator(sensing, 3), recorded.points[0]), recorded.offsets)
+    assert record['accuracy']['pybullet'] == dict(expected, fitness=recorded.fitness)
+    assert figure.main(['--start-from', str(PLATEAU / 'best_gait.json'), '--feedback',
+                        *FEEDBACK, '--memory', '0', '--out', str(tmp_path / 'x')]) == 2
+    assert not (tmp_path / 'x').exists()
