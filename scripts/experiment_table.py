@@ -3,8 +3,12 @@
 run with its seed, how it ended, its best fitness and the best genome's re-scoring on the other
 engine and over perturbed worlds (``other_engine.json``, ``robust.json``), then the counts the
 paper reports (reached 150) next to the robust ones. Runs still under way show how far they got.
+With ``--baseline DIR`` (a ``scripts/cmaes_baseline.py`` output folder, repeatable), it also
+says how many finished runs beat the baseline's best, median and weakest run, by best fitness
+and by perturbed median (the fair comparison when a run selects on a mean over perturbed worlds).
 
-    .venv/bin/python scripts/experiment_table.py results/evolution/paper
+    .venv/bin/python scripts/experiment_table.py results/evolution/paper \
+        --baseline results/baselines/corridor_7844
 """
 from __future__ import annotations
 
@@ -19,6 +23,10 @@ REACHED = 150.0
 
 
 _json = read_json_object
+
+
+class TableError(Exception):
+    """An input folder that is not what the table needs."""
 
 
 def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
@@ -43,15 +51,44 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
     row = (f'| {directory.name.removeprefix("run_")} | {seed} | {ended} | '
            f'{"-" if fitness is None else f"{fitness:.2f}"} | {other_text} | {robust_text} |')
     return row, {'done': bool(stop), 'reached': fitness is not None and fitness >= REACHED,
+                 'best': fitness, 'median': None if robust is None else robust['median'],
                  'robust_success': robust_success,
                  'seen': bool(other and other.get('scored_in_evolution'))}
 
 
-def table(experiment: Path) -> str:
-    """The Markdown table and totals of every ``run_*`` folder of ``experiment``."""
+def _beaten(values: list[float], references: list[float]) -> str:
+    ordered = sorted(references)
+    best, median, weakest = ordered[-1], ordered[(len(ordered) - 1) // 2], ordered[0]
+    return (f'{sum(v > best for v in values)} beat its best run ({best:.1f}), '
+            f'{sum(v > median for v in values)} its median run ({median:.1f}), '
+            f'{sum(v > weakest for v in values)} its weakest ({weakest:.1f})')
+
+
+def against(facts: list[dict[str, Any]], baseline: Path) -> str:
+    """How the finished runs compare with a CMA-ES baseline's runs, run for run."""
+    summary = _json(baseline / 'summary.json')
+    if summary is None or not summary.get('runs'):
+        raise TableError(f'{baseline}: no summary.json with runs (a scripts/cmaes_baseline.py '
+                         'output folder)')
+    done = [f for f in facts if f['done'] and f['best'] is not None]
+    scored = [f for f in done if f['median'] is not None]
+    options = summary.get('options', {})
+    trials = sorted({int(run['trials']) for run in summary['runs']})
+    by_best = _beaten([f['best'] for f in done], [r['best_fitness'] for r in summary['runs']])
+    by_median = _beaten([f['median'] for f in scored],
+                        [r['perturbed_median'] for r in summary['runs']])
+    return (f'Against `{baseline}` ({len(summary["runs"])} CMA-ES runs of '
+            f'{"/".join(map(str, trials))} candidates, scene {options.get("scene", "?")}): '
+            f'of {len(done)} finished runs, by best fitness {by_best}; by perturbed median, of '
+            f'{len(scored)}, {by_median}.')
+
+
+def table(experiment: Path, baselines: list[Path] | None = None) -> str:
+    """The Markdown table and totals of every ``run_*`` folder of ``experiment``, and how its
+    finished runs compare with each of ``baselines``."""
     runs = sorted(p for p in experiment.glob('run_*') if p.is_dir())
     if not runs:
-        raise SystemExit(f'experiment_table: error: {experiment} holds no run_* folder')
+        raise TableError(f'{experiment} holds no run_* folder')
     rows, facts = zip(*(run_row(run) for run in runs), strict=True)
     done = [f for f in facts if f['done']]
     lines = ['| run | seed | generations | best (evolved engine) | other engine | '
@@ -62,17 +99,26 @@ def table(experiment: Path) -> str:
     if any(f['seen'] for f in facts):
         lines.append('* the other engine scored this gait in perturbed worlds during evolution '
                      '(--robust-engines): its nominal world is unseen, the engine is not.')
+    for baseline in baselines or []:
+        lines += ['', against(list(facts), baseline)]
     return '\n'.join(lines) + '\n'
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('experiment', type=Path)
+    parser.add_argument('--baseline', type=Path, action='append', default=[], metavar='DIR',
+                        help='a CMA-ES baseline folder to compare the runs with (repeatable)')
     args = parser.parse_args(argv)
     if not args.experiment.is_dir():
         print(f'experiment_table: error: {args.experiment}: no such directory', file=sys.stderr)
         return 2
-    print(table(args.experiment), end='')
+    try:
+        text = table(args.experiment, args.baseline)
+    except TableError as error:
+        print(f'experiment_table: error: {error}', file=sys.stderr)
+        return 2
+    print(text, end='')
     return 0
 
 

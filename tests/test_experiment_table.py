@@ -54,3 +54,29 @@ def test_an_other_engine_seen_in_evolution_is_marked(script: ModuleType, tmp_pat
     assert script.main([str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert '| 100.00 | 90.00 * |' in out and 'its nominal world is unseen' in out
+
+
+def _baseline(directory: Path, runs: list[tuple[float, float]]) -> Path:
+    directory.mkdir(parents=True)
+    (directory / 'summary.json').write_text(json.dumps({
+        'options': {'scene': 'corridor'},
+        'runs': [{'trials': 7844, 'best_fitness': best, 'perturbed_median': median}
+                 for best, median in runs]}))
+    return directory
+
+
+def test_runs_are_compared_with_a_baseline_run_for_run(script: ModuleType, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = tmp_path / 'experiment'
+    _run(experiment / 'run_00', 0, 39, 'generations', 140.0, other=10.0, median=90.0)
+    _run(experiment / 'run_01', 1, 20, 'stagnation', 100.0, other=10.0, median=30.0)
+    _run(experiment / 'run_02', 2, 3, '', 200.0)  # under way: not compared
+    baseline = _baseline(tmp_path / 'cma', [(148.2, 18.3), (130.5, 84.2), (126.0, 102.3)])
+    assert script.main([str(experiment), '--baseline', str(baseline)]) == 0
+    out = capsys.readouterr().out
+    assert ('(3 CMA-ES runs of 7844 candidates, scene corridor): of 2 finished runs, by best '
+            'fitness 0 beat its best run (148.2), 1 its median run (130.5), 1 its weakest '
+            '(126.0); by perturbed median, of 2, 0 beat its best run (102.3), 1 its median run '
+            '(84.2), 2 its weakest (18.3).') in out
+    assert script.main([str(experiment), '--baseline', str(tmp_path / 'none')]) == 2
+    assert 'no summary.json' in capsys.readouterr().err
