@@ -3,6 +3,7 @@ genome, a cut-off bag, and every kind of bad input (one line naming the path, ex
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import shutil
@@ -166,7 +167,8 @@ def test_a_separate_process_prints_no_pybullet_banner_and_the_report_once(
 
 
 def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
-                genome: bool = True) -> None:
+                genome: bool = True, robust_worlds: int = 0,
+                recorded: float | None = None) -> None:
     directory.mkdir(parents=True)
     with open(directory / 'generations.csv', 'w', newline='') as stream:
         writer = csv.writer(stream)
@@ -178,9 +180,13 @@ def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
     trial = {'period_s': 0.04, 'periods': periods, 'scene': 'corridor'}
     (directory / 'config.json').write_text(json.dumps(
         {'run': seed, 'seed': seed, 'config': {'success_fitness': 150.0,
-                                               'success_generations': 40, 'trial': trial}}))
+                                               'success_generations': 40, 'trial': trial,
+                                               'robust_worlds': robust_worlds}}))
     if genome:
-        save_genome(load_genome(GENOMES / 'sidewinder.json'), directory / 'best.json')
+        best_genome = load_genome(GENOMES / 'sidewinder.json')
+        if recorded is not None:
+            best_genome = dataclasses.replace(best_genome, fitness=recorded)
+        save_genome(best_genome, directory / 'best.json')
 
 
 def test_experiment_convergence_successes_and_strategies(
@@ -216,6 +222,23 @@ def test_experiment_convergence_successes_and_strategies(
                           capsys)
     assert code == 0
     assert json.loads((single / 'summary.json').read_text())['successes'] == 0
+
+
+def test_a_robust_run_is_not_reported_as_failing_to_replay(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A run that recorded a mean over perturbed worlds cannot replay to it in the nominal
+    # world; a run scored in the nominal world must.
+    experiment = tmp_path / 'exp'
+    _run_folder(experiment / 'run_00', [10.0, 99.0], periods=30, seed=0, robust_worlds=2,
+                recorded=99.0)
+    _run_folder(experiment / 'run_01', [10.0, 99.0], periods=30, seed=1, recorded=99.0)
+    out = tmp_path / 'out'
+    code, printed, _ = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
+    assert code == 0, printed
+    notes = json.loads((out / 'summary.json').read_text())['notes']
+    assert [n for n in notes if 'replaying' in n] == [
+        next(n for n in notes if n.startswith('run_01: replaying best.json scored'))]
+    assert any('robust mode' in n and n.endswith(': run_00 (2)') for n in notes)
 
 
 def _empty_bag(path: Path) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 from snakebot_ros.analysis import figures, render, report
 from snakebot_ros.analysis.inputs import TrialSource
-from snakebot_ros.analysis.runs import AnalysisInputError, Experiment, trial_config
+from snakebot_ros.analysis.runs import AnalysisInputError, Experiment, RunStatistics, trial_config
 from snakebot_ros.analysis.metrics import (MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, json_ready,
                                            principal_instants, trial_summary)
 from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVENTS,
@@ -157,6 +157,13 @@ def strategies_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
+def _robust_worlds(run: RunStatistics) -> int:
+    """How many perturbed worlds each genome of ``run`` was scored in (0: the nominal one)."""
+    inner = run.config.get('config')
+    worlds = inner.get('robust_worlds', 0) if isinstance(inner, dict) else 0
+    return worlds if isinstance(worlds, int) and not isinstance(worlds, bool) else 0
+
+
 def analyze_experiment(experiment: Experiment, out: Path, options: Options = Options(), *,
                        periods: int | None = None) -> dict[str, Any]:
     """Convergence, success count and strategy table of an experiment (or one run).
@@ -174,6 +181,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
     best_source: TrialSource | None = None
     best_strategy: Strategy | None = None
     best_key, best_run = float('-inf'), ''
+    robust_runs: list[str] = []
     for run in runs:
         reached = run.reached(experiment.success_fitness, experiment.success_generations)
         row: dict[str, Any] = {'run': run.name, 'seed': run.config.get('seed'),
@@ -195,7 +203,11 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         strategy, intact, _ = assess(genome, config, scene=scene)
         row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
         row['genome'] = str(run.best_genome)
-        if periods is None and genome.fitness is not None and \
+        worlds = _robust_worlds(run)
+        if worlds:
+            # Recorded as a mean over perturbed worlds: the nominal replay differs by design.
+            robust_runs.append(f'{run.name} ({worlds})')
+        elif periods is None and genome.fitness is not None and \
                 abs(intact.fitness - genome.fitness) > REPLAY_TOLERANCE:
             notes.append(f'{run.name}: replaying best.json scored {intact.fitness:.4f}, the run '
                          f'recorded {genome.fitness:.4f}')
@@ -208,6 +220,11 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
                 origin=f'genome {run.best_genome}', trace=intact.trace, scene=scene,
                 config=config, genome=genome, complete=True, result=intact,
                 notes=(f'best-of-run genome of {run.name}, the best of the experiment',))
+    if robust_runs:
+        notes.append('runs scored in perturbed worlds (robust mode; worlds per genome in '
+                     'brackets): their best fitness is a mean over those worlds, and its replay '
+                     'in the nominal world ("replayed") differs from it by design: '
+                     + ', '.join(robust_runs))
     assessed = [row for row in rows if 'label' in row and row['label'] in LABELS]
     counted = sum(bool(row['reached']) for row in rows)
     if 'successes' in experiment.summary and experiment.summary['successes'] != counted:
