@@ -445,6 +445,35 @@ def generation_worlds(trial: TrialConfig, seed: int, generation: int, count: int
                       engines)
 
 
+def recorded_options(record: dict[str, Any]) -> dict[str, Any]:
+    """A ``baseline.json`` record's options, with the defaults of options added since: records
+    older than an option ran without it."""
+    return {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
+            'robust_engines': [], 'robust_statistic': 'mean', 'family': 'open', 'x0': None,
+            **record['options']}
+
+
+def replay_best(best_path: Path) -> float:
+    """A run's ``best.json`` scored again as its run scored it (the nominal world, or its
+    generation's perturbed worlds with ``--robust``): its recorded fitness, for this code's
+    physics, since every trial is deterministic."""
+    from snakebot_ros.evolution.executors import ROBUST_STATISTICS
+    from snakebot_ros.genome import load_genome
+    from snakebot_ros.sim.trial import run_trial
+    options = recorded_options(json.loads((best_path.parent.parent / BASELINE_FILE).read_text(
+        encoding='utf-8')))
+    genome = load_genome(best_path)
+    provenance = genome.provenance or {}
+    trial = trial_config(options)
+    worlds = (generation_worlds(trial, int(provenance['seed']), int(provenance['generation']),
+                                options['robust_worlds'], options['robust_set'],
+                                options['robust_engines'])
+              if options['robust_worlds'] else [trial])
+    fitness = [run_trial(genome, world, full_trace=False).fitness for world in worlds]
+    return ROBUST_STATISTICS[options['robust_statistic']](
+        fitness, [world.physics.engine for world in worlds])
+
+
 def other_engine(name: str) -> str:
     """The engine a result is checked on: the one it was not made with."""
     return next(engine for engine in ENGINES if engine != name)
@@ -477,10 +506,7 @@ def prepare_out(args: argparse.Namespace, options: dict[str, Any]) -> dict[str, 
         record = json.loads(record_path.read_text(encoding='utf-8'))
         if record.get('format') != BASELINE_FORMAT:
             raise ValueError(f'not a {BASELINE_FORMAT} record')
-        # Records older than an option ran without it.
-        stored = {'max_rate_deg_s': 0.0, 'robust_worlds': 0, 'robust_set': PERTURBATION_SET,
-                  'robust_engines': [], 'robust_statistic': 'mean', 'family': 'open',
-                  'x0': None, **record['options']}
+        stored = recorded_options(record)
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UsageError(f'--resume: cannot read {record_path} ({error})') from None
     given = {'scene': args.scene, 'engine': args.engine, 'trials': args.trials,

@@ -168,7 +168,7 @@ def test_a_separate_process_prints_no_pybullet_banner_and_the_report_once(
 
 def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
                 genome: bool = True, robust_worlds: int = 0,
-                recorded: float | None = None) -> None:
+                recorded: float | None = None, generation: int | None = None) -> None:
     directory.mkdir(parents=True)
     with open(directory / 'generations.csv', 'w', newline='') as stream:
         writer = csv.writer(stream)
@@ -186,6 +186,8 @@ def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
         best_genome = load_genome(GENOMES / 'sidewinder.json')
         if recorded is not None:
             best_genome = dataclasses.replace(best_genome, fitness=recorded)
+        if generation is not None:
+            best_genome = dataclasses.replace(best_genome, provenance={'generation': generation})
         save_genome(best_genome, directory / 'best.json')
 
 
@@ -224,21 +226,37 @@ def test_experiment_convergence_successes_and_strategies(
     assert json.loads((single / 'summary.json').read_text())['successes'] == 0
 
 
-def test_a_robust_run_is_not_reported_as_failing_to_replay(
+def test_a_robust_run_is_replayed_in_its_own_worlds(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # A run that recorded a mean over perturbed worlds cannot replay to it in the nominal
-    # world; a run scored in the nominal world must.
+    # world, but must in the worlds of its best's generation; a run scored in the nominal
+    # world must replay there.
+    from snakebot_ros.analysis.runs import load_run, replay_as_scored, scored_as
     experiment = tmp_path / 'exp'
     _run_folder(experiment / 'run_00', [10.0, 99.0], periods=30, seed=0, robust_worlds=2,
-                recorded=99.0)
+                recorded=99.0, generation=1)
+    run = load_run(experiment / 'run_00')
+    how = scored_as(run, 1)
+    # (seed * 1000 + generation) * 1000 + i
+    assert how.seeds == (1000, 1001) and len(how.trials) == 2
+    assert how.trials[0].world != how.trials[1].world
+    genome = load_genome(experiment / 'run_00' / 'best.json')
+    again = replay_as_scored(run, genome, 1)
+    assert again == pytest.approx(np.mean([run_trial(genome, t).fitness for t in how.trials]),
+                                  abs=1e-12)
+    save_genome(dataclasses.replace(genome, fitness=again), experiment / 'run_00' / 'best.json')
     _run_folder(experiment / 'run_01', [10.0, 99.0], periods=30, seed=1, recorded=99.0)
+    _run_folder(experiment / 'run_02', [10.0, 99.0], periods=30, seed=2, robust_worlds=2,
+                recorded=99.0, generation=1)
     out = tmp_path / 'out'
     code, printed, _ = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
     assert code == 0, printed
     notes = json.loads((out / 'summary.json').read_text())['notes']
-    assert [n for n in notes if 'replaying' in n] == [
-        next(n for n in notes if n.startswith('run_01: replaying best.json scored'))]
-    assert any('robust mode' in n and n.endswith(': run_00 (2)') for n in notes)
+    replays = sorted(n for n in notes if 'replaying' in n)
+    assert len(replays) == 2
+    assert replays[0].startswith('run_01: replaying best.json scored')
+    assert replays[1].startswith('run_02: replaying best.json in the worlds of its generation 1')
+    assert any('robust mode' in n and n.endswith(': run_00 (2), run_02 (2)') for n in notes)
 
 
 def _empty_bag(path: Path) -> None:

@@ -17,7 +17,8 @@ from typing import Any
 
 from snakebot_ros.analysis import figures, render, report
 from snakebot_ros.analysis.inputs import TrialSource
-from snakebot_ros.analysis.runs import AnalysisInputError, Experiment, RunStatistics, trial_config
+from snakebot_ros.analysis.runs import (AnalysisInputError, Experiment, RunStatistics,
+                                        replay_as_scored, trial_config)
 from snakebot_ros.analysis.metrics import (MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, json_ready,
                                            principal_instants, trial_summary)
 from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVENTS,
@@ -205,8 +206,16 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         row['genome'] = str(run.best_genome)
         worlds = _robust_worlds(run)
         if worlds:
-            # Recorded as a mean over perturbed worlds: the nominal replay differs by design.
+            # Recorded as a mean over perturbed worlds: the nominal replay differs by design,
+            # and the replay in those worlds must give the recorded fitness.
             robust_runs.append(f'{run.name} ({worlds})')
+            generation = (genome.provenance or {}).get('generation')
+            if periods is None and genome.fitness is not None and isinstance(generation, int):
+                again = replay_as_scored(run, genome, generation)
+                if abs(again - genome.fitness) > REPLAY_TOLERANCE:
+                    notes.append(f'{run.name}: replaying best.json in the worlds of its '
+                                 f'generation {generation} scored {again:.4f}, the run '
+                                 f'recorded {genome.fitness:.4f}')
         elif periods is None and genome.fitness is not None and \
                 abs(intact.fitness - genome.fitness) > REPLAY_TOLERANCE:
             notes.append(f'{run.name}: replaying best.json scored {intact.fitness:.4f}, the run '
@@ -222,8 +231,9 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
                 notes=(f'best-of-run genome of {run.name}, the best of the experiment',))
     if robust_runs:
         notes.append('runs scored in perturbed worlds (robust mode; worlds per genome in '
-                     'brackets): their best fitness is a mean over those worlds, and its replay '
-                     'in the nominal world ("replayed") differs from it by design: '
+                     'brackets): their best fitness sums up those worlds of its generation '
+                     "(their mean, or the run's robust statistic), and its replay in the "
+                     'nominal world ("replayed") differs from it by design: '
                      + ', '.join(robust_runs))
     assessed = [row for row in rows if 'label' in row and row['label'] in LABELS]
     counted = sum(bool(row['reached']) for row in rows)

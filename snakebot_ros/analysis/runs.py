@@ -230,3 +230,57 @@ def trial_config(run: RunStatistics) -> TrialConfig:
     except TypeError as exc:
         raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: trial settings unusable '
                                  f'({exc})') from None
+
+
+@dataclass(frozen=True)
+class ScoredAs:
+    """How a run scored a genome: the trials (one per world) and the statistic over them."""
+
+    trials: tuple[TrialConfig, ...]
+    statistic: str
+    """A name of :data:`snakebot_ros.evolution.executors.ROBUST_STATISTICS`."""
+    seeds: tuple[int, ...] = ()
+    """The perturbed worlds' seeds (none: the run's nominal world)."""
+    perturbation_set: str = ''
+
+
+def scored_as(run: RunStatistics, generation: int) -> ScoredAs:
+    """The trials in which ``run`` scored the genomes of ``generation``: its nominal world, or,
+    in robust mode, the perturbed worlds of that generation (of generation 0 when they are
+    fixed), on the engines it named; a genome's recorded fitness is ``statistic`` over them."""
+    from snakebot_ros.evolution.run import generation_world_seeds
+    from snakebot_ros.perturb import PerturbationError, load_perturbation_set
+    from snakebot_ros.sim.robust import on_engines, perturbed_trials
+    trial = trial_config(run)
+    inner = run.config.get('config', {})
+    inner = inner if isinstance(inner, dict) else {}
+    path = run.directory / RUN_CONFIG_FILE
+    try:
+        worlds = int(inner.get('robust_worlds') or 0)
+        seed = int(run.config.get('seed', inner.get('seed')) or 0)
+    except (TypeError, ValueError):
+        raise AnalysisInputError(f'{path}: robust_worlds and seed must be integers') from None
+    if not worlds:
+        return ScoredAs(trials=(trial,), statistic='mean')
+    seeds = generation_world_seeds(seed, generation if inner.get('robust_fresh', True) else 0,
+                                   worlds)
+    name = str(inner.get('perturbation_set', 'default'))
+    try:
+        perturbations = load_perturbation_set(name)
+    except (OSError, PerturbationError) as error:
+        raise AnalysisInputError(f'{path}: perturbation set {name!r} unusable ({error})') from None
+    trials = on_engines(perturbed_trials(trial, perturbations, seeds),
+                        list(inner.get('robust_engines') or []))
+    return ScoredAs(trials=tuple(trials), statistic=str(inner.get('robust_statistic', 'mean')),
+                    seeds=tuple(seeds), perturbation_set=name)
+
+
+def replay_as_scored(run: RunStatistics, genome: Any, generation: int) -> float:
+    """``genome``'s fitness as ``run`` scored it in ``generation`` (``scored_as``), simulated
+    again here, one trial after another: equal to the recorded fitness for a run of this code's
+    physics, since every trial is deterministic."""
+    from snakebot_ros.evolution.executors import ROBUST_STATISTICS
+    from snakebot_ros.sim.trial import run_trial
+    how = scored_as(run, generation)
+    fitness = [run_trial(genome, trial, full_trace=False).fitness for trial in how.trials]
+    return ROBUST_STATISTICS[how.statistic](fitness, [t.physics.engine for t in how.trials])

@@ -7,6 +7,8 @@ import os
 import sys
 from dataclasses import replace
 
+import numpy as np
+
 from snakebot_ros.cli.common import UsageError, add_engine_option, run_cli, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
@@ -95,7 +97,8 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
     print(f'genome        {args.genome}\n'
           f'scene         {config.scene} ({config.physics.engine})\n'
           f'nominal       {nominal.fitness:.2f}\n'
-          f'perturbed     {score.median:.2f} median, {score.p10:.2f} 10th percentile over '
+          f'perturbed     {score.median:.2f} median, {float(np.mean(score.fitness)):.2f} mean, '
+          f'{score.p10:.2f} 10th percentile over '
           f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {args.seed}); '
           f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
           f'per world     ' + ' '.join(f'{f:.1f}' for f in score.fitness))

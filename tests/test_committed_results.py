@@ -1,0 +1,71 @@
+"""Every committed best genome gives its recorded fitness (issue 10, item 5).
+
+Each evolver run's ``best.json`` under ``results/`` is scored again as its run scored it: one
+trial in the run's nominal world, or, for a run in robust mode, the perturbed worlds of the
+generation that found it, summed up by the run's robust statistic. The same for each CMA-ES
+baseline run's ``best.json``. Trials are deterministic, so any difference means the physics,
+the genome's reading or the world drawing changed since the result was made: the result would
+then belong to older code, and its README would have to say so.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from snakebot_ros.analysis.runs import load_run, replay_as_scored
+from snakebot_ros.genome import load_genome
+from tests.conftest import REPO, load_script
+
+RESULTS = REPO / 'results'
+EVOLVED = sorted(path.parent for path in RESULTS.glob('**/run_*/best.json')
+                 if (path.parent / 'config.json').is_file())
+BASELINES = sorted(path.parent for path in RESULTS.glob('baselines/*/seed_*/best.json'))
+
+
+def _name(directory: Path) -> str:
+    return str(directory.relative_to(RESULTS))
+
+
+def test_the_committed_results_are_found() -> None:
+    # The globs must find the experiments the README cites, or the tests below check nothing.
+    names = {_name(d) for d in EVOLVED}
+    assert {'evolution/paper/run_00', 'evolution/paper/run_19',
+            'evolution/improved/run_00'} <= names
+    assert 'baselines/corridor_1000/seed_1' in {_name(d) for d in BASELINES}
+
+
+@pytest.mark.parametrize('run_dir', EVOLVED, ids=_name)
+def test_an_evolved_best_replays_to_its_recorded_fitness(run_dir: Path) -> None:
+    genome = load_genome(run_dir / 'best.json')
+    generation = (genome.provenance or {}).get('generation')
+    assert genome.fitness is not None and isinstance(generation, int)
+    again = replay_as_scored(load_run(run_dir), genome, generation)
+    assert again == pytest.approx(genome.fitness, abs=1e-6)
+
+
+@pytest.mark.parametrize('seed_dir', BASELINES, ids=_name)
+def test_a_baseline_best_replays_to_its_recorded_fitness(seed_dir: Path) -> None:
+    baseline = load_script('cmaes_baseline')
+    genome = load_genome(seed_dir / 'best.json')
+    assert genome.fitness is not None
+    assert baseline.replay_best(seed_dir / 'best.json') == pytest.approx(genome.fitness,
+                                                                         abs=1e-6)
+
+
+def test_evaluate_reproduces_a_robust_mode_best_as_the_readme_says() -> None:
+    # A robust-mode run scored generation g's genomes in the worlds (seed * 1000 + g) * 1000 + i,
+    # which are `evaluate --perturb K --seed (seed * 1000 + g)`'s worlds; the mean is the record.
+    best = RESULTS / 'evolution' / 'improved' / 'run_04' / 'best.json'
+    genome = load_genome(best)
+    assert genome.provenance is not None
+    seed = 1000 * genome.provenance['seed'] + genome.provenance['generation']
+    result = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome', str(best), '--engine',
+         'mujoco', '--perturb', '2', '--perturb-set', 'model', '--seed', str(seed), '--json',
+         '--workers', '1'], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)['mean'] == pytest.approx(genome.fitness, abs=1e-6)
