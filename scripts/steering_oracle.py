@@ -2,7 +2,8 @@
 """Would steering clear the corridor? An oracle that steers by the body's true state.
 
 Every open-loop gait tried so far turns by tens of degrees when the world changes by percents
-(docs/transfer-and-steering.md, "A gait that holds its heading"), and the corridor leaves a window of about 7 degrees.
+(docs/transfer-and-steering.md, "A gait that holds its heading"), and the corridor leaves a
+window of about 7 degrees.
 Before building steering on the LRFs, this asks whether *any* steering of the sidewinding
 family can make the corridor robust, with the best signal there is: the simulator's own state.
 

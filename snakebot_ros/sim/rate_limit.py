@@ -6,9 +6,9 @@ servos are then never asked to move faster than the rate. Past the servos' top s
 MuJoCo's DC motor and PyBullet's speed-clamped servo are two different robots, and every
 optimiser finds that regime; the limit keeps gaits out of it (``benchmarks/engine_speed_sweep.py
 --max-rate``), which narrows the engines' disagreement but does not end it: waves the limit
-turns into fast triangles can still part (docs/transfer-and-steering.md, "Gaits that transfer"). The offline trial,
-the lockstep controller and the real-time controller share this class, so their commands are
-the same floats.
+turns into fast triangles can still part (docs/transfer-and-steering.md, "Gaits that
+transfer"). The offline trial, the lockstep controller and the real-time controller share this
+class, so their commands are the same floats.
 """
 from __future__ import annotations
 
