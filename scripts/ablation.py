@@ -6,7 +6,8 @@ of the perturbed worlds its ``robust.json`` names, once as it is and once with t
 terminal held at 0 (``evaluate --world W [--ablate-lrf]``), on the run's engine. A bot uses
 its sensors when it loses fitness without them; it follows a wall without touching it when,
 besides, it makes no wall contact (SPEC 6's "contactless wall following", the paper's third
-strategy; the thresholds are the analysis's, ``verdict``). Writes ``ablation_<engine>.json``
+strategy; ``verdict`` uses the analysis's thresholds over the worlds' median, without its chaos
+floor: the worlds' spread stands for it). Writes ``ablation_<engine>.json``
 into each run folder and, with ``--table DIR``, one row per run to ``DIR/ablation.md`` and
 ``DIR/ablation.json``.
 
@@ -62,10 +63,12 @@ VERDICTS = ('contactless sensor user', 'sensor user', 'sensors change it, no gai
 
 
 def verdict(worlds: Sequence[dict[str, Any]]) -> str:
-    """The analysis's rules (``snakebot_ros.analysis.strategies``) over the worlds: ``blind``
-    if no world changes without the sensors; a ``sensor user`` if the median loss
-    is at least ``SENSOR_USE_MIN_DROP``, ``contactless`` if the median count of wall contacts
-    is at most ``CONTACTLESS_MAX_EVENTS`` too; otherwise the sensors only move it about."""
+    """The analysis's thresholds (``snakebot_ros.analysis.strategies``) over the worlds:
+    ``blind`` if no world changes without the sensors; a ``sensor user`` if the median of the
+    worlds' losses is at least ``SENSOR_USE_MIN_DROP`` (10 points), ``contactless`` if the
+    median count of wall contacts is at most ``CONTACTLESS_MAX_EVENTS`` too; otherwise the
+    sensors only move it about. The analysis's chaos floor (a 1e-9 change of mass in one world)
+    is not measured: a median over perturbed worlds already discounts one world's luck."""
     loss = [w['fitness'] - w['fitness_lrf_held_at_0'] for w in worlds]
     if not any(loss):
         return 'blind'
@@ -78,17 +81,20 @@ def verdict(worlds: Sequence[dict[str, Any]]) -> str:
 def table_lines(records: Sequence[dict[str, Any]], command: str) -> list[str]:
     """One Markdown row per run."""
     lines = ['| run | trees use `lrf` | worlds | sensors fire (median of the worlds) | median '
-             'fitness | median with `lrf` at 0 | worlds changed by the ablation | wall contacts '
-             '(median) | verdict |', '| --- ' * 9 + '|']
+             'fitness | median with `lrf` at 0 | worlds changed by the ablation | loss without '
+             'the sensors: median (range) | wall contacts (median) | verdict |',
+             '| --- ' * 10 + '|']
     for r in records:
         worlds = r['worlds']
         changed = sum(w['fitness'] != w['fitness_lrf_held_at_0'] for w in worlds)
+        loss = [w['fitness'] - w['fitness_lrf_held_at_0'] for w in worlds]
         lines.append(
             f'| `{r["run"]}` | {"yes" if r["uses_lrf"] else "no"} | {len(worlds)} '
             f'| {np.median([w["sensors_fired"] for w in worlds]):g} of {worlds[0]["sensors"]} '
             f'| {np.median([w["fitness"] for w in worlds]):.1f} '
             f'| {np.median([w["fitness_lrf_held_at_0"] for w in worlds]):.1f} '
-            f'| {changed} | {np.median([w["wall_contacts"] for w in worlds]):g} '
+            f'| {changed} | {np.median(loss):.1f} ({min(loss):.1f} to {max(loss):.1f}) '
+            f'| {np.median([w["wall_contacts"] for w in worlds]):g} '
             f'| {r["verdict"]} |')
     counts = {v: sum(r['verdict'] == v for r in records) for v in VERDICTS}
     lines += ['', f'{len(records)} run(s): ' + ', '.join(f'{n} {v}' for v, n in counts.items())
@@ -107,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
                         help='also write one row per run to DIR/ablation.md and .json')
     parser.add_argument('--workers', type=int, default=1)
     args = parser.parse_args(argv)
+    args.runs = list(dict.fromkeys(args.runs))  # a folder named twice is ablated once
     finished = [d for d in args.runs if (d / 'robust.json').is_file()]
     for directory in args.runs:
         robust = read_json_object(directory / 'robust.json')

@@ -12,8 +12,9 @@ the run's nominal world:
 - how often the best genome's commands ask a servo for more than its top speed (the waves it
   evolves are flattened by the servos then) and, for a rate-limited genome, how often its
   commands move at the limit (the controller flattens its waves then);
-- whether its trees make a travelling wave (``segment_id`` in them), its speed, how many of its
-  sensors fire, how much of its fitness rests on them, and its wall contacts per side.
+- whether its trees can make a travelling wave (``segment_id`` in them, ``travelling_wave``),
+  its speed, how many of its sensors fire, how much of its fitness rests on them, and its wall
+  contacts per side.
 
 Writes ``diagnostics.json`` and ``diagnostics.png`` into ``--out`` (default: the run directory).
 Given several runs (a shell glob), each gets its own files in its directory, and ``--table
@@ -36,7 +37,7 @@ import numpy as np
 
 from snakebot_ros.analysis.runs import load_run, trial_config
 from snakebot_ros.files import read_json_object, script_command, write_json, write_report
-from snakebot_ros.genome import genome_from_dict, load_genome
+from snakebot_ros.genome import Genome, genome_from_dict, load_genome
 from snakebot_ros.gp.tree import uses
 from snakebot_ros.sim.trial import run_trial
 
@@ -55,7 +56,7 @@ def _new_offspring_share(run_dir: Path) -> tuple[list[dict[str, str]], list[floa
     population, elite = int(experiment['population']), int(experiment['elite'])
     with open(run_dir / 'generations.csv', newline='') as fh:
         rows = list(csv.DictReader(fh))
-    if experiment.get('robust_fresh') and int(experiment.get('robust_worlds', 0)) > 0:
+    if experiment.get('robust_fresh', True) and int(experiment.get('robust_worlds', 0) or 0) > 0:
         return rows, None
     share = [int(r['evaluations']) / (population if int(r['generation']) == 0 else
                                       population - elite) for r in rows]
@@ -102,6 +103,16 @@ def _final_population(run_dir: Path) -> dict[str, Any]:
             if constants else 0.0}
 
 
+def travelling_wave(genome: Genome) -> dict[str, bool]:
+    """Whether each tree's command depends on the joint's place along the body: it uses
+    ``segment_id``, or (vertical) ``adf``, the horizontal tree's value, when that one does. (A
+    firing ``lrf`` differs from segment to segment too; ``sensors_fired`` says whether it can.)"""
+    horizontal = uses(genome.horizontal, 'segment_id')
+    return {'horizontal': horizontal,
+            'vertical': uses(genome.vertical, 'segment_id')
+            or (horizontal and uses(genome.vertical, 'adf'))}
+
+
 def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray]:
     """One run's diagnostics, and the speeds (rad/s) its best genome's commands ask."""
     config = trial_config(load_run(run_dir))
@@ -127,8 +138,7 @@ def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray]:
         'uses_lrf': bool(uses(best.horizontal, 'lrf') or uses(best.vertical, 'lrf')),
         'sensors_fired': int(result.trace.fired.any(axis=0).sum()),
         'sensors': int(result.trace.fired.shape[1]),
-        'travelling_wave': {'horizontal': uses(best.horizontal, 'segment_id'),
-                            'vertical': uses(best.vertical, 'segment_id')},
+        'travelling_wave': travelling_wave(best),
         'new_offspring_share': new_share,
         'best_tree_sizes': sizes,
         'improvements': improvements,
@@ -170,7 +180,8 @@ def _figure(report: dict[str, Any], rows: list[dict[str, str]], asked: np.ndarra
     ax2.set_yscale('log')
     ax2.set_xlabel("speed the best genome's commands ask (deg/s)")
     ax2.legend(fontsize=8)
-    fig.suptitle(f'{report["run"]}: best {report["best_fitness"]:.1f}, '
+    fig.suptitle(f'{report["run"]}: best recorded {report["recorded_fitness"]:.1f}, '
+                 f'nominal trial {report["best_fitness"]:.1f}, '
                  f'{100 * report["command_speed_over_limit_share"]:.0f} % of joint-periods '
                  'ask more than the servos give')
     fig.tight_layout()
@@ -211,9 +222,10 @@ def table_lines(reports: Sequence[dict[str, Any]], command: str) -> list[str]:
     lines += ['', f'Made by `{command}`. "Nominal fitness" is one trial in the run\'s nominal '
               'world (a robust-mode run records a mean over perturbed worlds instead); '
               '"perturbed median" is from the run\'s `robust.json`; "blind" is the nominal '
-              'trial with `lrf` held at 0; shares are of joint-periods. A run that scores every '
-              'genome again in fresh worlds each generation has no count of new offspring '
-              '(`-`).']
+              'trial with `lrf` held at 0; "varies along the body": the tree uses `segment_id` '
+              '(the vertical one also through `adf`), so a travelling wave is possible; shares '
+              'are of joint-periods. A run that scores every genome again in fresh worlds each '
+              'generation has no count of new offspring (`-`).']
     return lines
 
 

@@ -8,11 +8,12 @@ says how many finished runs beat the baseline's best, median and weakest run, by
 and by perturbed median (the fair comparison when a run selects on a mean over perturbed worlds).
 
     .venv/bin/python scripts/experiment_table.py results/evolution/paper \
-        --baseline results/baselines/corridor_7844
+        --baseline results/baselines/corridor_2500
 """
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -57,11 +58,10 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
 
 
 def _beaten(values: list[float], references: list[float]) -> str:
-    ordered = sorted(references)
-    best, median, weakest = ordered[-1], ordered[(len(ordered) - 1) // 2], ordered[0]
+    best, median, weakest = max(references), statistics.median(references), min(references)
     return (f'{sum(v > best for v in values)} beat its best run ({best:.1f}), '
-            f'{sum(v > median for v in values)} its median run ({median:.1f}), '
-            f'{sum(v > weakest for v in values)} its weakest ({weakest:.1f})')
+            f'{sum(v > median for v in values)} its median ({median:.1f}), '
+            f'{sum(v > weakest for v in values)} its weakest run ({weakest:.1f})')
 
 
 def against(facts: list[dict[str, Any]], baseline: Path) -> str:
@@ -70,6 +70,10 @@ def against(facts: list[dict[str, Any]], baseline: Path) -> str:
     if summary is None or not summary.get('runs'):
         raise TableError(f'{baseline}: no summary.json with runs (a scripts/cmaes_baseline.py '
                          'output folder)')
+    if not all(isinstance(run.get(key), (int, float)) for run in summary['runs']
+               for key in ('best_fitness', 'perturbed_median', 'trials')):
+        raise TableError(f'{baseline / "summary.json"}: a run without best_fitness, '
+                         'perturbed_median or trials')
     done = [f for f in facts if f['done'] and f['best'] is not None]
     scored = [f for f in done if f['median'] is not None]
     options = summary.get('options', {})

@@ -21,9 +21,22 @@ from snakebot_ros.genome import load_genome
 from tests.conftest import REPO, load_script
 
 RESULTS = REPO / 'results'
-EVOLVED = sorted(path.parent for path in RESULTS.glob('**/run_*/best.json')
-                 if (path.parent / 'config.json').is_file())
-BASELINES = sorted(path.parent for path in RESULTS.glob('baselines/*/seed_*/best.json'))
+
+
+def _committed(pattern: str) -> list[Path]:
+    """The folders of the committed files that match ``pattern`` (under ``results/``): what a
+    clean clone holds, not the experiments a working tree may be writing."""
+    try:
+        listed = subprocess.run(['git', 'ls-files', '-z', '--', 'results'], cwd=REPO,
+                                capture_output=True, check=True).stdout.decode().split('\0')
+        files = {REPO / name for name in listed if name}
+    except (OSError, subprocess.CalledProcessError):  # not a git checkout: all of it
+        files = set(RESULTS.rglob('*'))
+    return sorted(path.parent for path in RESULTS.glob(pattern) if path in files)
+
+
+EVOLVED = [d for d in _committed('**/run_*/best.json') if (d / 'config.json').is_file()]
+BASELINES = _committed('baselines/*/seed_*/best.json')
 
 
 def _name(directory: Path) -> str:

@@ -75,8 +75,17 @@ def test_runs_are_compared_with_a_baseline_run_for_run(script: ModuleType, tmp_p
     assert script.main([str(experiment), '--baseline', str(baseline)]) == 0
     out = capsys.readouterr().out
     assert ('(3 CMA-ES runs of 7844 candidates, scene corridor): of 2 finished runs, by best '
-            'fitness 0 beat its best run (148.2), 1 its median run (130.5), 1 its weakest '
-            '(126.0); by perturbed median, of 2, 0 beat its best run (102.3), 1 its median run '
-            '(84.2), 2 its weakest (18.3).') in out
+            'fitness 0 beat its best run (148.2), 1 its median (130.5), 1 its weakest run '
+            '(126.0); by perturbed median, of 2, 0 beat its best run (102.3), 1 its median '
+            '(84.2), 2 its weakest run (18.3).') in out
+    # Two baseline runs: the median is their mean.
+    pair = _baseline(tmp_path / 'pair', [(100.0, 50.0), (140.0, 100.0)])
+    assert script.main([str(experiment), '--baseline', str(pair)]) == 0
+    assert '1 its median (120.0)' in capsys.readouterr().out
     assert script.main([str(experiment), '--baseline', str(tmp_path / 'none')]) == 2
     assert 'no summary.json' in capsys.readouterr().err
+    broken = tmp_path / 'broken'
+    broken.mkdir()
+    (broken / 'summary.json').write_text(json.dumps({'runs': [{'trials': 1}]}))
+    assert script.main([str(experiment), '--baseline', str(broken)]) == 2
+    assert 'without best_fitness' in capsys.readouterr().err

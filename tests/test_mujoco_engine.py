@@ -110,7 +110,7 @@ def test_a_wave_asking_twice_the_top_speed_is_held_near_it(engine: MujocoEngine)
     # The PyBullet test's wave (0.9 rad at 4 rad/s asks 206 deg/s). A DC-motor servo brakes a
     # joint that the rest of the body drives faster than its top speed, but does not clamp it
     # as PyBullet's velocity constraint does: the measured worst is 133 deg/s per period
-    # (README, "Cross-engine calibration").
+    # (README, "The second engine: MuJoCo", its calibration against PyBullet).
     build(engine)
     i = np.arange(1, 15)
     angles = [engine.read_state().joint_angles]

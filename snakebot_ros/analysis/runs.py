@@ -257,11 +257,13 @@ def scored_as(run: RunStatistics, generation: int) -> ScoredAs:
     path = run.directory / RUN_CONFIG_FILE
     try:
         worlds = int(inner.get('robust_worlds') or 0)
-        seed = int(run.config.get('seed', inner.get('seed')) or 0)
     except (TypeError, ValueError):
-        raise AnalysisInputError(f'{path}: robust_worlds and seed must be integers') from None
+        raise AnalysisInputError(f'{path}: robust_worlds must be an integer') from None
     if not worlds:
         return ScoredAs(trials=(trial,), statistic='mean')
+    seed = run.config.get('seed')  # the run's own seed, which its worlds are drawn by
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise AnalysisInputError(f'{path}: no integer seed of the run')
     seeds = generation_world_seeds(seed, generation if inner.get('robust_fresh', True) else 0,
                                    worlds)
     name = str(inner.get('perturbation_set', 'default'))
