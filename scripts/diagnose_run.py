@@ -113,8 +113,9 @@ def travelling_wave(genome: Genome) -> dict[str, bool]:
             or (horizontal and uses(genome.vertical, 'adf'))}
 
 
-def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray]:
-    """One run's diagnostics, and the speeds (rad/s) its best genome's commands ask."""
+def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray, list[dict[str, str]]]:
+    """One run's diagnostics, the speeds (rad/s) its best genome's commands ask, and the
+    run's statistics rows (for the figure)."""
     config = trial_config(load_run(run_dir))
     rows, new_share = _new_offspring_share(run_dir)
     sizes, improvements = _history(run_dir, rows)
@@ -148,8 +149,9 @@ def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray]:
         'max_rate_deg_s': rate,
         'rate_limit_binding_share': binding,
         'wall_contacts': result.wall_contacts,
+        'servo_top_speed_rad_s': config.robot.max_speed_rad_s,
     }
-    return report, asked
+    return report, asked, rows
 
 
 def _figure(report: dict[str, Any], rows: list[dict[str, str]], asked: np.ndarray,
@@ -251,10 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     for run_dir in args.runs:
         out = args.out or run_dir
         out.mkdir(parents=True, exist_ok=True)
-        report, asked = diagnose(run_dir)
+        report, asked, rows = diagnose(run_dir)
         write_json(out / 'diagnostics.json', report)
-        rows, _ = _new_offspring_share(run_dir)
-        _figure(report, rows, asked, trial_config(load_run(run_dir)).robot.max_speed_rad_s, out)
+        _figure(report, rows, asked, report['servo_top_speed_rad_s'], out)
         print(json.dumps({k: v for k, v in report.items() if k not in ('new_offspring_share',
                                                                       'best_tree_sizes')}))
         reports.append(report)

@@ -97,7 +97,7 @@ def test_the_rate_limit_binding_is_measured(source: Path, tmp_path: Path) -> Non
         best = json.loads((run / 'best.json').read_text())
         best['controller'] = {'max_rate_deg_s': rate}
         (run / 'best.json').write_text(json.dumps(best))
-        report, asked = diagnose_run.diagnose(run)
+        report, asked, _ = diagnose_run.diagnose(run)
         assert report['max_rate_deg_s'] == rate
         shares[rate] = report['rate_limit_binding_share']
         assert asked.max() <= np.radians(rate) * (1 + 1e-9)

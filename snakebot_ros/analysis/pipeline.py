@@ -17,8 +17,8 @@ from typing import Any
 
 from snakebot_ros.analysis import figures, render, report
 from snakebot_ros.analysis.inputs import TrialSource
-from snakebot_ros.analysis.runs import (AnalysisInputError, Experiment, RunStatistics,
-                                        replay_as_scored, trial_config)
+from snakebot_ros.analysis.runs import (AnalysisInputError, Experiment, replay_as_scored,
+                                        robust_worlds, trial_config)
 from snakebot_ros.analysis.metrics import (MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, json_ready,
                                            principal_instants, trial_summary)
 from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVENTS,
@@ -158,13 +158,6 @@ def strategies_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def _robust_worlds(run: RunStatistics) -> int:
-    """How many perturbed worlds each genome of ``run`` was scored in (0: the nominal one)."""
-    inner = run.config.get('config')
-    worlds = inner.get('robust_worlds', 0) if isinstance(inner, dict) else 0
-    return worlds if isinstance(worlds, int) and not isinstance(worlds, bool) else 0
-
-
 def analyze_experiment(experiment: Experiment, out: Path, options: Options = Options(), *,
                        periods: int | None = None) -> dict[str, Any]:
     """Convergence, success count and strategy table of an experiment (or one run).
@@ -204,7 +197,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         strategy, intact, _ = assess(genome, config, scene=scene)
         row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
         row['genome'] = str(run.best_genome)
-        worlds = _robust_worlds(run)
+        worlds = robust_worlds(run)
         if worlds:
             # Recorded as a mean over perturbed worlds: the nominal replay differs by design,
             # and the replay in those worlds must give the recorded fitness.

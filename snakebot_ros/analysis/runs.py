@@ -244,6 +244,17 @@ class ScoredAs:
     perturbation_set: str = ''
 
 
+def robust_worlds(run: RunStatistics) -> int:
+    """How many perturbed worlds ``run`` scored each genome in (0: its nominal world)."""
+    inner = run.config.get('config', {})
+    worlds = inner.get('robust_worlds') if isinstance(inner, dict) else None
+    try:
+        return int(worlds or 0)
+    except (TypeError, ValueError):
+        raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: robust_worlds must be '
+                                 'an integer') from None
+
+
 def scored_as(run: RunStatistics, generation: int) -> ScoredAs:
     """The trials in which ``run`` scored the genomes of ``generation``: its nominal world, or,
     in robust mode, the perturbed worlds of that generation (of generation 0 when they are
@@ -255,10 +266,7 @@ def scored_as(run: RunStatistics, generation: int) -> ScoredAs:
     inner = run.config.get('config', {})
     inner = inner if isinstance(inner, dict) else {}
     path = run.directory / RUN_CONFIG_FILE
-    try:
-        worlds = int(inner.get('robust_worlds') or 0)
-    except (TypeError, ValueError):
-        raise AnalysisInputError(f'{path}: robust_worlds must be an integer') from None
+    worlds = robust_worlds(run)
     if not worlds:
         return ScoredAs(trials=(trial,), statistic='mean')
     seed = run.config.get('seed')  # the run's own seed, which its worlds are drawn by
