@@ -198,11 +198,15 @@ def test_experiment_convergence_successes_and_strategies(
     _run_folder(experiment / 'run_01', [5.0, 20.0, 30.0, 40.0], periods=30, seed=1)
     (experiment / 'run_02').mkdir()
     (experiment / 'run_02' / 'config.json').write_text('{}')  # started, no statistics yet
+    # run_00 has ended (the evolver rescored its best on the other engine); run_01 goes on.
+    (experiment / 'run_00' / 'other_engine.json').write_text('{}')
+    (experiment / 'run_01' / 'checkpoint.json').write_text('{"stop": ""}')
     out = tmp_path / 'out'
     code, printed, _ = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
     assert code == 0, printed
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['runs'] == 2 and summary['successes'] == 1
+    assert summary['unfinished'] == ['run_01']
     assert any(note.startswith('run_02') for note in summary['notes'])
     rows = {row['run']: row for row in summary['per_run']}
     assert rows['run_00']['best_fitness'] == 151.0 and rows['run_00']['reached'] is True
@@ -216,6 +220,7 @@ def test_experiment_convergence_successes_and_strategies(
     assert (out / 'best' / 'report.md').is_file() and (out / 'best' / 'trajectory.png').is_file()
     report = (out / 'report.md').read_text()
     assert '](convergence.png)' in report and '1 of 2 runs' in report
+    assert '1 of these runs has not finished (run_01)' in report
     assert '](best/trajectory.png)' in report
 
     # A single run folder is analysed the same way.
@@ -224,6 +229,24 @@ def test_experiment_convergence_successes_and_strategies(
                           capsys)
     assert code == 0
     assert json.loads((single / 'summary.json').read_text())['successes'] == 0
+
+
+def test_a_run_has_finished_by_the_files_the_evolver_writes_at_its_end(tmp_path: Path) -> None:
+    from snakebot_ros.analysis.runs import run_finished
+    run = tmp_path / 'exp' / 'run_00'
+    run.mkdir(parents=True)
+    assert not run_finished(run)
+    (run / 'checkpoint.json').write_text('{"stop": ""}')
+    assert not run_finished(run)
+    (run / 'checkpoint.json').write_text('{"stop": "stagnation"}')
+    assert run_finished(run)
+    (run / 'checkpoint.json').write_text('not json')
+    assert not run_finished(run)
+    (run / 'other_engine.json').write_text('{}')
+    assert run_finished(run)
+    (run / 'other_engine.json').unlink()
+    (tmp_path / 'exp' / 'summary.json').write_text('{}')  # the whole experiment has ended
+    assert run_finished(run)
 
 
 def test_a_robust_run_is_replayed_in_its_own_worlds(

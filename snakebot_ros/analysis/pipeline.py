@@ -180,7 +180,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         reached = run.reached(experiment.success_fitness, experiment.success_generations)
         row: dict[str, Any] = {'run': run.name, 'seed': run.config.get('seed'),
                                'best_fitness': run.best_fitness, 'reached': reached,
-                               'generations': int(run.generations.size)}
+                               'generations': int(run.generations.size),
+                               'finished': run.finished}
         if run.best_genome is None:
             row['label'] = 'no best.json'
             notes.append(f'{run.name}: no best.json, strategy not assessed')
@@ -237,6 +238,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'origin': f'{"experiment" if len(runs) > 1 or experiment.skipped else "run"} '
                   f'{experiment.directory}',
         'runs': len(runs),
+        'unfinished': [run.name for run in runs if not run.finished],
         'successes': counted,
         'plausible_successes': sum(bool(row['reached']) and row.get('label') != IMPLAUSIBLE
                                    for row in rows),

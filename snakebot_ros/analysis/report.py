@@ -137,6 +137,11 @@ def experiment_report(summary: dict[str, Any], *,
              f'**{summary["successes"]} of {summary["runs"]} runs** reached the end of the '
              f'corridor (rule: {summary["success_rule"]}); '
              f'{summary["plausible_successes"]} of them by believable locomotion.', '']
+    unfinished = summary.get('unfinished') or []
+    if unfinished:
+        lines += [f'{len(unfinished)} of these runs {"has" if len(unfinished) == 1 else "have"} '
+                  f'not finished ({", ".join(unfinished)}): '
+                  f'{"its" if len(unfinished) == 1 else "their"} rows give the best so far.', '']
     if summary.get('trial_periods') is not None:
         lines += [f'> **Note:** strategies were judged on shortened trials of '
                   f'{summary["trial_periods"]} periods.', '']

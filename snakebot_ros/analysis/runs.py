@@ -25,6 +25,10 @@ from snakebot_ros.sim.fitness import REACHED_FITNESS
 GENERATIONS_FILE = 'generations.csv'
 BEST_FILE = 'best.json'
 RUN_CONFIG_FILE = 'config.json'
+CHECKPOINT_FILE = 'checkpoint.json'
+OTHER_ENGINE_FILE = 'other_engine.json'
+EXPERIMENT_SUMMARY_FILE = 'summary.json'
+"""The files of :mod:`snakebot_ros.evolution.run` that say a run or an experiment ended."""
 REQUIRED_COLUMNS = ('generation', 'best')
 """Columns without which a ``generations.csv`` cannot be drawn."""
 OPTIONAL_COLUMNS = ('mean', 'median')
@@ -51,6 +55,9 @@ class RunStatistics:
     """``best.json`` of the run, when it exists."""
     config: dict[str, Any]
     """The run's ``config.json`` (empty when there is none)."""
+    finished: bool = True
+    """Whether the run has ended (see :func:`run_finished`); an unfinished run's best is its
+    best so far."""
 
     @property
     def best_fitness(self) -> float:
@@ -126,6 +133,24 @@ def run_folders(path: Path) -> list[Path]:
     return sorted(p for p in path.glob('run_*') if p.is_dir())
 
 
+def run_finished(directory: Path) -> bool:
+    """Whether a run folder holds a run that has ended: the evolver scores a run's best on the
+    other engine once it ends (``other_engine.json``), its checkpoint names why it stopped, and
+    an experiment's ``summary.json`` is written when all its runs have (older experiments
+    wrote no ``other_engine.json``)."""
+    if any(path.is_file() for path in (directory / OTHER_ENGINE_FILE,
+                                       directory.parent / EXPERIMENT_SUMMARY_FILE)):
+        return True
+    checkpoint = directory / CHECKPOINT_FILE
+    if not checkpoint.is_file():
+        return False
+    try:
+        stop = json.loads(checkpoint.read_text(encoding='utf-8')).get('stop')
+    except (OSError, ValueError, AttributeError):
+        return False
+    return bool(stop)
+
+
 def load_run(directory: Path) -> RunStatistics:
     """Read one run folder; without ``generations.csv`` it has no statistics: an error."""
     table = directory / GENERATIONS_FILE
@@ -141,7 +166,7 @@ def load_run(directory: Path) -> RunStatistics:
     return RunStatistics(name=directory.name, directory=directory,
                          generations=columns['generation'].astype(int), best=columns['best'],
                          mean=columns['mean'], best_genome=best if best.is_file() else None,
-                         config=config)
+                         config=config, finished=run_finished(directory))
 
 
 @dataclass(frozen=True)
@@ -192,7 +217,7 @@ def load_experiment(directory: Path) -> Experiment:
     record_path = directory / 'experiment.json'
     record = _read_json(record_path) if record_path.is_file() else runs[0].config
     fitness_value, generations = _success_rule(record if isinstance(record, dict) else {})
-    summary_path = directory / 'summary.json'
+    summary_path = directory / EXPERIMENT_SUMMARY_FILE
     summary = _read_json(summary_path) if summary_path.is_file() else {}
     return Experiment(directory, tuple(runs), tuple(skipped), fitness_value, generations,
                       summary if isinstance(summary, dict) else {})
