@@ -10,6 +10,7 @@ then belong to older code, and its README would have to say so.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -82,3 +83,48 @@ def test_evaluate_reproduces_a_robust_mode_best_as_the_readme_says() -> None:
          '--workers', '1'], capture_output=True, text=True, cwd=REPO, timeout=300)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)['mean'] == pytest.approx(genome.fitness, abs=1e-6)
+
+
+def _readme_evolver_commands() -> list[tuple[str, list[str]]]:
+    """The README's `evolver ...` commands that write a committed experiment (``--out
+    results/...`` with an ``experiment.json``), each as (folder, arguments); ``{a,b}`` in the
+    folder and an optional ``[--flag]`` expand to one command per folder, the flag given for
+    the second."""
+    commands = []
+    for command in re.findall(r'`evolver ([^`]+)`', (REPO / 'README.md').read_text()):
+        found = re.search(r'--out (results/\S+)', command)
+        if found is None:
+            continue
+        out = found.group(1)
+        braces = re.fullmatch(r'(.*)\{(\w+),(\w+)\}', out)
+        folders = ([braces.group(1) + braces.group(2), braces.group(1) + braces.group(3)]
+                   if braces else [out])
+        optional = re.search(r'\[(--[\w-]+)\]', command)
+        for i, folder in enumerate(folders):
+            words = re.sub(r'\[--[\w-]+\]', optional.group(1) if optional and i else '',
+                           command).replace(out, folder).split()
+            if (REPO / folder / 'experiment.json').is_file():
+                commands.append((folder, words))
+    return commands
+
+
+README_COMMANDS = _readme_evolver_commands()
+
+
+def test_the_readme_commands_are_found() -> None:
+    folders = {folder for folder, _ in README_COMMANDS}
+    assert {'results/evolution/paper', 'results/evolution/improved',
+            'results/evolution/improved_small', 'results/robust_mode/fixed'} <= folders
+
+
+@pytest.mark.parametrize('folder,words', README_COMMANDS, ids=[f for f, _ in README_COMMANDS])
+def test_a_readme_command_remakes_its_experiment(folder: str, words: list[str],
+                                                 tmp_path: Path) -> None:
+    # With today's presets, the README's command for a committed experiment must give the
+    # configuration that experiment recorded: otherwise it makes another experiment.
+    from snakebot_ros.cli.evolver import build_parser, experiment_options
+    from snakebot_ros.evolution.run import _as_json, _recorded_in, plan_experiment
+    args = build_parser().parse_args(words)
+    experiment = plan_experiment(tmp_path / 'new', experiment_options(args), resume=False)
+    recorded = json.loads((REPO / folder / 'experiment.json').read_text())
+    assert _recorded_in(recorded['config'], _as_json(experiment.config.to_dict())), folder

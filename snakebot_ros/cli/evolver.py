@@ -10,7 +10,7 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from snakebot_ros.cli.common import UsageError, fail, run_cli
 from snakebot_ros.evolution.config import PRESETS, ConfigError
@@ -130,18 +130,8 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     if args.executor not in ('process', 'ray'):
         raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
                          'or ray')
-    options = {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
-               'population': args.population, 'generations': args.generations,
-               'trial_periods': args.trial_periods, 'engine': args.engine,
-               'robust_worlds': args.robust, 'perturbation_set': args.perturb_set,
-               'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
-               'start_from': args.resume_from,
-               'robust_fresh': False if args.robust_fixed else None,
-               'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate,
-               'robust_engines': args.robust_engines,
-               'robust_statistic': args.robust_statistic}
     try:
-        experiment = plan_experiment(args.out, options, resume=args.resume)
+        experiment = plan_experiment(args.out, experiment_options(args), resume=args.resume)
         if experiment.config.robust_worlds:
             load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
         if experiment.config.start_from:
@@ -154,6 +144,21 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     except (ConfigError, ExecutorError) as error:
         raise UsageError(str(error)) from None
     return experiment, executor
+
+
+def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The experiment's options from the command line (None where not given), as
+    ``experiment.json`` records them."""
+    return {'preset': args.preset, 'runs': args.runs, 'seed': args.seed,
+            'population': args.population, 'generations': args.generations,
+            'trial_periods': args.trial_periods, 'engine': args.engine,
+            'robust_worlds': args.robust, 'perturbation_set': args.perturb_set,
+            'scene': args.scene, 'limp': args.limp, 'stuck': args.stuck,
+            'start_from': args.resume_from,
+            'robust_fresh': False if args.robust_fixed else None,
+            'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate,
+            'robust_engines': args.robust_engines,
+            'robust_statistic': args.robust_statistic}
 
 
 def main(argv: list[str] | None = None) -> int:
