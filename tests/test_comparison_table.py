@@ -1,0 +1,95 @@
+"""scripts/comparison_table.py: the README's headline table agrees with the committed results."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from tests.conftest import REPO, load_script
+
+
+@pytest.fixture(scope='module')
+def script() -> ModuleType:
+    return load_script('comparison_table')
+
+
+def test_the_readme_table_is_the_results(script: ModuleType) -> None:
+    assert script.differences(REPO / 'README.md') == []
+
+
+def test_a_changed_number_is_found(script: ModuleType, tmp_path: Path) -> None:
+    text = (REPO / 'README.md').read_text(encoding='utf-8')
+    row = next(line for line in text.split('\n') if line.startswith('| `paper` preset: '))
+    readme = tmp_path / 'README.md'
+    readme.write_text(text.replace(row, row.replace('20 of 20', '19 of 20', 1)),
+                      encoding='utf-8')
+    found = script.differences(readme)
+    assert len(found) == 1 and '19 of 20' in found[0]
+
+
+def _run(folder: Path, stop: str, best: float, median: float | None, other: float | None) -> None:
+    folder.mkdir(parents=True)
+    (folder / 'checkpoint.json').write_text(json.dumps(
+        {'seed': 0, 'generation': 5, 'stop': stop, 'best': {'fitness': best}}))
+    if median is not None:
+        (folder / 'robust.json').write_text(json.dumps({'median': median, 'p10': 0.0}))
+    if other is not None:
+        (folder / 'other_engine.json').write_text(json.dumps({'fitness': other}))
+
+
+def _results(repo: Path, script: ModuleType) -> None:
+    """A checkout whose experiments and baselines the table names: `paper` finished, with one
+    run of 1; `improved` under way, one run of 2 finished."""
+    for name, planned in (('paper', 1), ('improved', 2)):
+        folder = repo / 'results' / 'evolution' / name
+        folder.mkdir(parents=True)
+        (folder / 'experiment.json').write_text(json.dumps({'options': {'runs': planned}}))
+    _run(repo / 'results/evolution/paper/run_00', 'generations', 160.0, 155.0, 151.0)
+    _run(repo / 'results/evolution/improved/run_00', 'stagnation', 90.0, 80.0, 50.0)
+    _run(repo / 'results/evolution/improved/run_01', '', 40.0, None, None)
+    for row in script.ROWS:
+        if row.kind == 'baseline':
+            folder = repo / row.folder
+            folder.mkdir(parents=True)
+            (folder / 'summary.json').write_text(json.dumps({
+                'options': {'robust_worlds': 4},
+                'runs': [{'seed': 0, 'trials': 100, 'best_fitness': 120.0,
+                          'perturbed_median': 100.0, 'other_engine_fitness': 30.0,
+                          'robust_success': False}]}))
+
+
+def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: Path) -> None:
+    _results(tmp_path, script)
+    lines = [line for line, _ in script.rows(tmp_path)]
+    paper = next(line for line in lines if line.startswith('| `paper`'))
+    assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
+    improved = next(line for line in lines if line.startswith('| `improved`'))
+    assert '| 1 of 2 finished (under way) | 0 of 1 | 0 of 1 | 90.0 (run 00; 80.0, 50.0) |' \
+        in improved
+    baseline = lines[-1]
+    assert '| 1 × 400 trials | 0 of 1 | 0 of 1 | 120.0 (seed 0; 100.0, 30.0) |' in baseline
+
+    readme = tmp_path / 'README.md'
+    readme.write_text(f'# x\n\n{script.BEGIN}\n{script.END}\n\nafter\n', encoding='utf-8')
+    assert script.differences(readme, tmp_path)  # empty table
+    script.write(readme, tmp_path)
+    assert script.differences(readme, tmp_path) == []
+    assert readme.read_text(encoding='utf-8').endswith(f'{script.END}\n\nafter\n')
+    # A number of the experiment under way may lag; the finished one's may not.
+    text = readme.read_text(encoding='utf-8')
+    readme.write_text(text.replace('90.0 (run 00', '85.0 (run 00'), encoding='utf-8')
+    assert script.differences(readme, tmp_path) == []
+    readme.write_text(text.replace('160.0 (run 00', '150.0 (run 00'), encoding='utf-8')
+    assert len(script.differences(readme, tmp_path)) == 1
+
+
+def test_bad_input_exits_2_naming_the_file(script: ModuleType, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    assert script.main(['--check', str(tmp_path / 'missing.md')]) == 2
+    assert 'missing.md' in capsys.readouterr().err
+    plain = tmp_path / 'plain.md'
+    plain.write_text('# no markers\n', encoding='utf-8')
+    assert script.main(['--check', str(plain)]) == 2
+    assert 'plain.md' in capsys.readouterr().err and plain.read_text() == '# no markers\n'
