@@ -32,7 +32,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check snakebot_ros tests benchmarks
+	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks
 	$(PY) -m mypy snakebot_ros
 
 bench: $(STAMP)

@@ -15,8 +15,8 @@ def _tool(name: str) -> str:
 
 
 def test_ruff() -> None:
-    done = subprocess.run([_tool('ruff'), 'check', 'snakebot_ros', 'tests', 'benchmarks'],
-                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    done = subprocess.run([_tool('ruff'), 'check', 'snakebot_ros', 'tests', 'scripts',
+                           'benchmarks'], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
 
 

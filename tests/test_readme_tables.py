@@ -1,4 +1,4 @@
-"""scripts/comparison_table.py: the README's headline table agrees with the committed results."""
+"""scripts/readme_tables.py: the README's tables of results agree with the committed results."""
 from __future__ import annotations
 
 import json
@@ -12,7 +12,7 @@ from tests.conftest import REPO, load_script
 
 @pytest.fixture(scope='module')
 def script() -> ModuleType:
-    return load_script('comparison_table')
+    return load_script('readme_tables')
 
 
 def test_the_readme_table_is_the_results(script: ModuleType) -> None:
@@ -49,6 +49,17 @@ def _results(repo: Path, script: ModuleType) -> None:
     _run(repo / 'results/evolution/paper/run_00', 'generations', 160.0, 155.0, 151.0)
     _run(repo / 'results/evolution/improved/run_00', 'stagnation', 90.0, 80.0, 50.0)
     _run(repo / 'results/evolution/improved/run_01', '', 40.0, None, None)
+    diagnosed = {'speed_cm_s': 20.0, 'max_rate_deg_s': 0.0, 'rate_limit_binding_share': None,
+                 'travelling_wave': {'horizontal': False, 'vertical': False},
+                 'uses_lrf': True, 'sensors_fired': 0, 'blind_fitness': 70.0,
+                 'best_fitness': 70.0, 'wall_contacts': {'left': 3, 'right': 1, 'back': 0}}
+    (repo / 'results/evolution/paper/diagnostics.json').write_text(
+        json.dumps({'runs': [diagnosed]}))
+    (repo / 'results/evolution/paper/ablation.json').write_text(
+        json.dumps({'runs': [{'verdict': 'blind'}]}))
+    (repo / 'results/evolution/improved/diagnostics.json').write_text(json.dumps({'runs': [
+        diagnosed | {'max_rate_deg_s': 60.0, 'rate_limit_binding_share': 0.5,
+                     'blind_fitness': 50.0, 'speed_cm_s': 10.0}]}))
     for row in script.ROWS:
         if row.kind == 'baseline':
             folder = repo / row.folder
@@ -62,7 +73,7 @@ def _results(repo: Path, script: ModuleType) -> None:
 
 def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: Path) -> None:
     _results(tmp_path, script)
-    lines = [line for line, _ in script.rows(tmp_path)]
+    lines = [line for line, _ in script.comparison_rows(tmp_path)]
     paper = next(line for line in lines if line.startswith('| `paper`'))
     assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
     improved = next(line for line in lines if line.startswith('| `improved`'))
@@ -71,12 +82,19 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     baseline = lines[-1]
     assert '| 1 × 400 trials | 0 of 1 | 0 of 1 | 120.0 (seed 0; 100.0, 30.0) |' in baseline
 
+    bests = [line for line, _ in script.gp_bests_rows(tmp_path)]
+    assert '| 1 | 20.0-20.0 (20.0) | (no limit) | 1 | 0 | 1 | 1 | blind: 1 | 4-4 (4) |' \
+        in bests[2]
+    assert '| 1 of 2 (under way) | 10.0-10.0 (10.0) | 50-50 % (50 %) | 1 | 0 | 1 | 0 | - |' \
+        in bests[3]
+
     readme = tmp_path / 'README.md'
-    readme.write_text(f'# x\n\n{script.BEGIN}\n{script.END}\n\nafter\n', encoding='utf-8')
-    assert script.differences(readme, tmp_path)  # empty table
+    readme.write_text('# x\n\n<!-- comparison -->\n<!-- /comparison -->\n\ntext\n\n'
+                      '<!-- gp-bests -->\n<!-- /gp-bests -->\n\nafter\n', encoding='utf-8')
+    assert script.differences(readme, tmp_path)  # empty tables
     script.write(readme, tmp_path)
     assert script.differences(readme, tmp_path) == []
-    assert readme.read_text(encoding='utf-8').endswith(f'{script.END}\n\nafter\n')
+    assert readme.read_text(encoding='utf-8').endswith('<!-- /gp-bests -->\n\nafter\n')
     # A number of the experiment under way may lag; the finished one's may not.
     text = readme.read_text(encoding='utf-8')
     readme.write_text(text.replace('90.0 (run 00', '85.0 (run 00'), encoding='utf-8')

@@ -1,0 +1,278 @@
+#!/usr/bin/env python3
+"""The README's tables of results, made from the committed result files, so that they cannot
+go stale unnoticed:
+
+- ``comparison``: the paper's count next to the project's faithful preset (`paper`), its
+  `improved` preset and the open-loop CMA-ES baseline at each preset's budget (issue 10's "one
+  table"). Per row: how many runs, how many reached 150 in one trial (the paper's count), how
+  many are robust successes (the perturbed median over 8 worlds and the other engine both at
+  150 or more), the best run, and the spread of the perturbed medians and of the other
+  engine's scores over the finished runs.
+- ``gp-bests``: what the best-of-run bots of the two full-scale GP experiments do, from their
+  ``diagnostics.json`` (``scripts/diagnose_run.py``) and ``ablation.json``
+  (``scripts/ablation.py``).
+
+    .venv/bin/python scripts/readme_tables.py                 # print them
+    .venv/bin/python scripts/readme_tables.py --write README.md
+    .venv/bin/python scripts/readme_tables.py --check README.md
+
+``--write`` replaces each table between the README's ``<!-- NAME -->`` and ``<!-- /NAME -->``
+lines; ``--check`` exits 1 if a README table differs from the results (a row whose experiment
+is still under way is only checked for being there: its numbers change with every finished
+run).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from experiment_table import REACHED, TableError, run_row
+
+from snakebot_ros.files import read_json_object
+
+REPO = Path(__file__).resolve().parent.parent
+HEADER = ('| row | command | runs | reached 150 in one trial | robust successes | '
+          'best run: fitness (perturbed median, other engine) | perturbed medians: range '
+          '(median) | other engine: range (median) |')
+PAPER_ROW = ('| the paper (Table 1, its own simulator) | | 20 | 14 of 20 | not measured | | | |')
+
+
+@dataclass(frozen=True)
+class Row:
+    label: str
+    folder: str
+    command: str
+    kind: str
+    """'evolution' (an evolver experiment) or 'baseline' (a cmaes_baseline.py folder)."""
+
+
+ROWS = (
+    Row("`paper` preset: Table 1's operators, population 200 × 40 generations, MuJoCo",
+        'results/evolution/paper', '`evolver --preset paper --out results/evolution/paper`',
+        'evolution'),
+    Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
+        'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
+        'results/evolution/improved',
+        '`evolver --preset improved --workers 2 --out results/evolution/improved`', 'evolution'),
+    Row("CMA-ES over the 9-number open-loop sidewinding family, the `paper` preset's budget "
+        '(7844 trials a run)', 'results/baselines/corridor_7844',
+        '`scripts/cmaes_baseline.py --scene corridor --seeds 0 1 2 --trials 1000 --out DIR`, '
+        'then `--resume --trials 2500`, then `--resume --trials 7844`', 'baseline'),
+    Row("CMA-ES, the same family at the `improved` preset's settings (60 °/s, each candidate "
+        "the mean of 4 fresh `model` worlds) and budget (16,000 trials a run)",
+        'results/baselines/corridor_rate60_model4_4000',
+        '`scripts/cmaes_baseline.py --seeds 0 1 --trials 1000 --max-rate 60 --robust 4 '
+        '--perturb-set model --out DIR`, then `--resume --trials 4000`', 'baseline'),
+)
+
+
+def _spread(values: list[float]) -> str:
+    if not values:
+        return '-'
+    return f'{min(values):.1f}-{max(values):.1f} ({statistics.median(values):.1f})'
+
+
+def _evolution(row: Row, folder: Path) -> tuple[list[str], bool]:
+    runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
+    if not runs:
+        raise TableError(f'{folder} holds no run_* folder')
+    record = read_json_object(folder / 'experiment.json') or {}
+    planned = (record.get('options') or {}).get('runs') or len(runs)
+    facts = []
+    for run in runs:
+        _, fact = run_row(run)
+        other = read_json_object(run / 'other_engine.json') or {}
+        if fact['done'] and fact['median'] is not None and 'fitness' in other:
+            facts.append((run.name.removeprefix('run_'), fact, float(other['fitness'])))
+    finished = len(facts) == planned
+    if not facts:
+        return [f'0 of {planned} finished', '-', '-', '-', '-', '-'], finished
+    name, best, other = max(facts, key=lambda item: item[1]['best'])
+    return [f'{len(facts)} of {planned}' + ('' if finished else ' finished (under way)'),
+            f'{sum(f["reached"] for _, f, _ in facts)} of {len(facts)}',
+            f'{sum(f["robust_success"] for _, f, _ in facts)} of {len(facts)}',
+            f'{best["best"]:.1f} (run {name}; {best["median"]:.1f}, {other:.1f})',
+            _spread([f['median'] for _, f, _ in facts]),
+            _spread([o for _, _, o in facts])], finished
+
+
+def _baseline(folder: Path) -> list[str]:
+    summary = read_json_object(folder / 'summary.json')
+    if not summary or not summary.get('runs'):
+        raise TableError(f'{folder}: no summary.json with runs (a scripts/cmaes_baseline.py '
+                         'output folder)')
+    runs = summary['runs']
+    options = summary.get('options', {})
+    worlds = max(1, int(options.get('robust_worlds') or 0))
+    trials = sorted({int(run['trials']) * worlds for run in runs})
+    best = max(runs, key=lambda run: run['best_fitness'])
+    others = [float(run.get('other_engine_fitness') or 0.0) for run in runs]
+    return [f'{len(runs)} × {"/".join(map(str, trials))} trials',
+            f'{sum(run["best_fitness"] >= REACHED for run in runs)} of {len(runs)}',
+            f'{sum(bool(run.get("robust_success")) for run in runs)} of {len(runs)}',
+            f'{best["best_fitness"]:.1f} (seed {best["seed"]}; {best["perturbed_median"]:.1f}, '
+            f'{float(best.get("other_engine_fitness") or 0.0):.1f})',
+            _spread([float(run['perturbed_median']) for run in runs]), _spread(others)]
+
+
+Line = tuple[str, bool]
+"""A table line and whether it is final (False: the row of an experiment still under way)."""
+
+
+def comparison_rows(repo: Path = REPO) -> list[Line]:
+    """The lines of the ``comparison`` table."""
+    lines = [(HEADER, True), ('| ' + ' | '.join(['---'] * 8) + ' |', True), (PAPER_ROW, True)]
+    for row in ROWS:
+        folder = repo / row.folder
+        if row.kind == 'evolution':
+            cells, final = _evolution(row, folder)
+        else:
+            cells, final = _baseline(folder), True
+        lines.append((f'| {row.label} (`{row.folder}/`) | {row.command} | '
+                      + ' | '.join(cells) + ' |', final))
+    return lines
+
+
+GP_EXPERIMENTS = (('`paper`', 'results/evolution/paper'),
+                  ('`improved`', 'results/evolution/improved'))
+GP_HEADER = ('| experiment | bests diagnosed | speed, cm/s: range (median) | commands at the rate '
+             'limit, share of joint-periods: range (median) | no travelling wave (`segment_id` '
+             'in neither tree) | trees without `lrf` | sensors never fire (nominal world) | '
+             'blind bot scores the same (nominal world) | ablation over 8 worlds | wall '
+             'contacts a trial (nominal world): range (median) |')
+
+
+def _percent(values: list[float]) -> str:
+    return (f'{100 * min(values):.0f}-{100 * max(values):.0f} % '
+            f'({100 * statistics.median(values):.0f} %)')
+
+
+def _verdicts(folder: Path) -> str:
+    ablation = read_json_object(folder / 'ablation.json')
+    if not ablation or not ablation.get('runs'):
+        return '-'
+    counts: dict[str, int] = {}
+    for run in ablation['runs']:
+        counts[run['verdict']] = counts.get(run['verdict'], 0) + 1
+    return ', '.join(f'{verdict}: {count}' for verdict, count in sorted(
+        counts.items(), key=lambda item: -item[1]))
+
+
+def gp_bests_rows(repo: Path = REPO) -> list[Line]:
+    """The lines of the ``gp-bests`` table."""
+    lines = [(GP_HEADER, True), ('| ' + ' | '.join(['---'] * 10) + ' |', True)]
+    for label, name in GP_EXPERIMENTS:
+        folder = repo / name
+        diagnosed = (read_json_object(folder / 'diagnostics.json') or {}).get('runs') or []
+        if not diagnosed:
+            raise TableError(f'{folder / "diagnostics.json"}: no diagnosed runs '
+                             '(scripts/diagnose_run.py --table)')
+        planned = ((read_json_object(folder / 'experiment.json') or {}).get('options')
+                   or {}).get('runs') or len(diagnosed)
+        limited = [run for run in diagnosed if run.get('max_rate_deg_s')]
+        contacts = [run['wall_contacts']['left'] + run['wall_contacts']['right']
+                    for run in diagnosed]
+        cells = [
+            f'{len(diagnosed)}' + ('' if len(diagnosed) == planned else
+                                   f' of {planned} (under way)'),
+            _spread([run['speed_cm_s'] for run in diagnosed]),
+            _percent([run['rate_limit_binding_share'] for run in limited]) if limited
+            else '(no limit)',
+            str(sum(not any(run['travelling_wave'].values()) for run in diagnosed)),
+            str(sum(not run['uses_lrf'] for run in diagnosed)),
+            str(sum(run['sensors_fired'] == 0 for run in diagnosed)),
+            str(sum(abs(run['blind_fitness'] - run['best_fitness']) <= 1e-9
+                    for run in diagnosed)),
+            _verdicts(folder),
+            f'{min(contacts)}-{max(contacts)} ({statistics.median(contacts):g})']
+        lines.append((f'| {label} (`{name}/`) | ' + ' | '.join(cells) + ' |',
+                      len(diagnosed) == planned))
+    return lines
+
+
+TABLES = {'comparison': comparison_rows, 'gp-bests': gp_bests_rows}
+"""Each README table by the name of its markers."""
+
+
+def table(name: str, repo: Path = REPO) -> str:
+    """One table, as Markdown."""
+    return '\n'.join(line for line, _ in TABLES[name](repo)) + '\n'
+
+
+def _markers(name: str) -> tuple[str, str]:
+    return f'<!-- {name} -->', f'<!-- /{name} -->'
+
+
+def _block(lines: list[str], name: str, path: Path) -> tuple[int, int]:
+    begin_marker, end_marker = _markers(name)
+    try:
+        begin, end = lines.index(begin_marker), lines.index(end_marker)
+    except ValueError:
+        raise TableError(f'{path}: no {begin_marker} ... {end_marker} lines') from None
+    if end < begin:
+        raise TableError(f'{path}: {end_marker} comes before {begin_marker}')
+    return begin, end
+
+
+def differences(readme: Path, repo: Path = REPO) -> list[str]:
+    """Where the README's tables differ from the results (empty: they do not)."""
+    lines = readme.read_text(encoding='utf-8').split('\n')
+    found = []
+    for name, make in TABLES.items():
+        begin, end = _block(lines, name, readme)
+        written = [line for line in lines[begin + 1:end] if line.strip()]
+        wanted = make(repo)
+        if len(written) != len(wanted):
+            found.append(f'{readme}: table {name} has {len(written)} lines, the results give '
+                         f'{len(wanted)}')
+            continue
+        for number, (have, (want, final)) in enumerate(zip(written, wanted, strict=True), 1):
+            label = want.split(' | ')[0]
+            if (final and have != want) or not have.startswith(label + ' | '):
+                found.append(f'{readme}: table {name}, line {number} differs from the '
+                             f'results:\n  written: {have}\n  results: {want}')
+    return found
+
+
+def write(readme: Path, repo: Path = REPO) -> None:
+    """Replace the README's tables with the ones the results give (all or nothing)."""
+    lines = readme.read_text(encoding='utf-8').split('\n')
+    for name in TABLES:
+        begin, end = _block(lines, name, readme)
+        lines[begin + 1:end] = table(name, repo).rstrip('\n').split('\n')
+    readme.write_text('\n'.join(lines), encoding='utf-8')
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    action = parser.add_mutually_exclusive_group()
+    action.add_argument('--write', type=Path, metavar='README',
+                        help='replace the table between the markers of this file')
+    action.add_argument('--check', type=Path, metavar='README',
+                        help="exit 1 if this file's table differs from the results")
+    args = parser.parse_args(argv)
+    target = args.write or args.check
+    if target is not None and not target.is_file():
+        print(f'readme_tables: error: {target}: no such file', file=sys.stderr)
+        return 2
+    try:
+        if args.write:
+            write(args.write)
+        elif args.check:
+            found = differences(args.check)
+            for item in found:
+                print(item, file=sys.stderr)
+            return 1 if found else 0
+        else:
+            print('\n'.join(table(name) for name in TABLES), end='')
+    except TableError as error:
+        print(f'readme_tables: error: {error}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
