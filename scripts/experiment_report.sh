@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The derived results of a full-scale evolution experiment, made again from its run folders:
-# the results table against CMA-ES baselines (table.md), the diagnostics of every finished run
+# the results table against CMA-ES baselines (table.md, and in the experiment's README.md
+# between its <!-- table --> lines), the diagnostics of every finished run
 # (diagnostics.md) and the sensor ablation in each finished run's own worlds (ablation.md);
 # a run has finished once its robust.json is written. Then the analysis of every run folder,
 # finished or under way: the convergence figure (the paper's Fig. 5) and the strategy table
@@ -29,8 +30,13 @@ done
 cd "$REPO"
 PY="${PYTHON:-.venv/bin/python}"
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
-# The table is written whole or not at all.
-"$PY" scripts/experiment_table.py "$OUT" "${BASELINES[@]}" > "$OUT/.table.md.tmp"
+# The table is written whole or not at all; so is the experiment README's copy of it, when the
+# README has <!-- table --> ... <!-- /table --> lines.
+README=()
+if [[ -f "$OUT/README.md" ]] && grep -qx '<!-- table -->' "$OUT/README.md"; then
+    README=(--readme "$OUT/README.md")
+fi
+"$PY" scripts/experiment_table.py "$OUT" "${BASELINES[@]}" "${README[@]}" > "$OUT/.table.md.tmp"
 mv "$OUT/.table.md.tmp" "$OUT/table.md"
 FINISHED=()
 for d in "$OUT"/run_*; do [[ -f "$d/robust.json" ]] && FINISHED+=("$d"); done

@@ -9,6 +9,9 @@ and by perturbed median (the fair comparison when a run selects on a mean over p
 
     .venv/bin/python scripts/experiment_table.py results/evolution/paper \
         --baseline results/baselines/corridor_2500
+
+With ``--readme FILE`` the table also replaces the lines between FILE's ``<!-- table -->`` and
+``<!-- /table -->`` lines (an experiment folder's README shows its current table).
 """
 from __future__ import annotations
 
@@ -108,17 +111,52 @@ def table(experiment: Path, baselines: list[Path] | None = None) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def markers(name: str) -> tuple[str, str]:
+    """The lines that open and close a generated block called ``name`` in a Markdown file."""
+    return f'<!-- {name} -->', f'<!-- /{name} -->'
+
+
+def block(lines: list[str], name: str, path: Path) -> tuple[int, int]:
+    """The indices of the marker lines of block ``name`` in ``lines`` (read from ``path``)."""
+    begin_marker, end_marker = markers(name)
+    try:
+        begin, end = lines.index(begin_marker), lines.index(end_marker)
+    except ValueError:
+        raise TableError(f'{path}: no {begin_marker} ... {end_marker} lines') from None
+    if end < begin:
+        raise TableError(f'{path}: {end_marker} comes before {begin_marker}')
+    return begin, end
+
+
+def replace_blocks(path: Path, blocks: dict[str, str]) -> None:
+    """Replace the lines between each block's markers in ``path`` with its text; nothing is
+    written unless every block's markers are there."""
+    lines = path.read_text(encoding='utf-8').split('\n')
+    for name, text in blocks.items():
+        begin, end = block(lines, name, path)
+        lines[begin + 1:end] = text.rstrip('\n').split('\n')
+    path.write_text('\n'.join(lines), encoding='utf-8')
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('experiment', type=Path)
     parser.add_argument('--baseline', type=Path, action='append', default=[], metavar='DIR',
                         help='a CMA-ES baseline folder to compare the runs with (repeatable)')
+    parser.add_argument('--readme', type=Path, default=None, metavar='FILE',
+                        help='also write the table into FILE, between its <!-- table --> and '
+                             '<!-- /table --> lines')
     args = parser.parse_args(argv)
     if not args.experiment.is_dir():
         print(f'experiment_table: error: {args.experiment}: no such directory', file=sys.stderr)
         return 2
+    if args.readme is not None and not args.readme.is_file():
+        print(f'experiment_table: error: {args.readme}: no such file', file=sys.stderr)
+        return 2
     try:
         text = table(args.experiment, args.baseline)
+        if args.readme is not None:
+            replace_blocks(args.readme, {'table': text})
     except TableError as error:
         print(f'experiment_table: error: {error}', file=sys.stderr)
         return 2

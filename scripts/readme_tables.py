@@ -29,7 +29,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from experiment_table import REACHED, TableError, run_row
+from experiment_table import REACHED, TableError, block, replace_blocks, run_row
 
 from snakebot_ros.files import read_json_object
 
@@ -202,27 +202,12 @@ def table(name: str, repo: Path = REPO) -> str:
     return '\n'.join(line for line, _ in TABLES[name](repo)) + '\n'
 
 
-def _markers(name: str) -> tuple[str, str]:
-    return f'<!-- {name} -->', f'<!-- /{name} -->'
-
-
-def _block(lines: list[str], name: str, path: Path) -> tuple[int, int]:
-    begin_marker, end_marker = _markers(name)
-    try:
-        begin, end = lines.index(begin_marker), lines.index(end_marker)
-    except ValueError:
-        raise TableError(f'{path}: no {begin_marker} ... {end_marker} lines') from None
-    if end < begin:
-        raise TableError(f'{path}: {end_marker} comes before {begin_marker}')
-    return begin, end
-
-
 def differences(readme: Path, repo: Path = REPO) -> list[str]:
     """Where the README's tables differ from the results (empty: they do not)."""
     lines = readme.read_text(encoding='utf-8').split('\n')
     found = []
     for name, make in TABLES.items():
-        begin, end = _block(lines, name, readme)
+        begin, end = block(lines, name, readme)
         written = [line for line in lines[begin + 1:end] if line.strip()]
         wanted = make(repo)
         if len(written) != len(wanted):
@@ -239,11 +224,7 @@ def differences(readme: Path, repo: Path = REPO) -> list[str]:
 
 def write(readme: Path, repo: Path = REPO) -> None:
     """Replace the README's tables with the ones the results give (all or nothing)."""
-    lines = readme.read_text(encoding='utf-8').split('\n')
-    for name in TABLES:
-        begin, end = _block(lines, name, readme)
-        lines[begin + 1:end] = table(name, repo).rstrip('\n').split('\n')
-    readme.write_text('\n'.join(lines), encoding='utf-8')
+    replace_blocks(readme, {name: table(name, repo) for name in TABLES})
 
 
 def main(argv: list[str] | None = None) -> int:

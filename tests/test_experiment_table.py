@@ -89,3 +89,23 @@ def test_runs_are_compared_with_a_baseline_run_for_run(script: ModuleType, tmp_p
     (broken / 'summary.json').write_text(json.dumps({'runs': [{'trials': 1}]}))
     assert script.main([str(experiment), '--baseline', str(broken)]) == 2
     assert 'without best_fitness' in capsys.readouterr().err
+
+
+def test_the_table_is_written_into_a_readme_between_its_markers(
+        script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = tmp_path / 'experiment'
+    _run(experiment / 'run_00', 0, 39, 'generations', 140.0, other=10.0, median=90.0)
+    readme = experiment / 'README.md'
+    readme.write_text('# An experiment\n\n<!-- table -->\nold\n<!-- /table -->\n\nNotes.\n')
+    assert script.main([str(experiment), '--readme', str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith('# An experiment\n\n<!-- table -->\n| run | seed |')
+    assert '| 00 | 0 | 40 (generations) | 140.00 | 10.00 | 90.00 / 1.00 |' in text
+    assert '\nold\n' not in text
+    assert text.endswith('0 robust success(es) (perturbed median and other engine both at '
+                         'least 150).\n<!-- /table -->\n\nNotes.\n')
+    capsys.readouterr()
+    plain = tmp_path / 'plain.md'
+    plain.write_text('no markers\n')
+    assert script.main([str(experiment), '--readme', str(plain)]) == 2
+    assert 'plain.md' in capsys.readouterr().err and plain.read_text() == 'no markers\n'
