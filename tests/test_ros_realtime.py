@@ -69,15 +69,18 @@ def test_without_readings_the_controller_holds_its_last_command_and_warns(
         graph: RosGraph) -> None:
     probe = graph.probe
     sim, controller = _pair(graph)
-    killed = time.monotonic()
+    killed, killed_wall = time.monotonic(), time.time()
     sim.kill()
     probe.spin(0.5)  # what was in flight, and the readings' 0.2 s timeout
     mark = time.monotonic()
     probe.spin(2.5)
     held = command_array(probe.since(COMMANDS_TOPIC, mark))
     assert len(held) > 25 and (held == held[0]).all()
+    # The warnings since the kill, by their wall-clock stamps ("[WARN] [1797354268.17...]"):
+    # a sim slow to start on a loaded machine can make the controller warn before it, too.
     warnings = [line for line in controller.log().splitlines()
-                if 'holding the last command' in line]
+                if 'holding the last command' in line
+                and float(line.split('] [', 1)[1].split(']', 1)[0]) >= killed_wall]
     # Throttled: one a second, not one a period (25 a second), over however long the wait
     # took on a loaded machine.
     assert 1 <= len(warnings) <= int(time.monotonic() - killed) + 2
