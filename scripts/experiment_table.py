@@ -56,6 +56,7 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
            f'{"-" if fitness is None else f"{fitness:.2f}"} | {other_text} | {robust_text} |')
     return row, {'done': bool(stop), 'reached': fitness is not None and fitness >= REACHED,
                  'best': fitness, 'median': None if robust is None else robust['median'],
+                 'other': None if other is None else other.get('fitness'),
                  'robust_success': robust_success,
                  'seen': bool(other and other.get('scored_in_evolution'))}
 

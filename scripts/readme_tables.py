@@ -75,18 +75,22 @@ def _spread(values: list[float]) -> str:
     return f'{min(values):.1f}-{max(values):.1f} ({statistics.median(values):.1f})'
 
 
-def _evolution(row: Row, folder: Path) -> tuple[list[str], bool]:
+def _planned(folder: Path, found: int) -> int:
+    """How many runs the experiment in ``folder`` was started with (``found`` if unrecorded)."""
+    record = read_json_object(folder / 'experiment.json') or {}
+    return int((record.get('options') or {}).get('runs') or found)
+
+
+def _evolution(folder: Path) -> tuple[list[str], bool]:
     runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
     if not runs:
         raise TableError(f'{folder} holds no run_* folder')
-    record = read_json_object(folder / 'experiment.json') or {}
-    planned = (record.get('options') or {}).get('runs') or len(runs)
+    planned = _planned(folder, len(runs))
     facts = []
     for run in runs:
         _, fact = run_row(run)
-        other = read_json_object(run / 'other_engine.json') or {}
-        if fact['done'] and fact['median'] is not None and 'fitness' in other:
-            facts.append((run.name.removeprefix('run_'), fact, float(other['fitness'])))
+        if fact['done'] and fact['median'] is not None and fact['other'] is not None:
+            facts.append((run.name.removeprefix('run_'), fact, float(fact['other'])))
     finished = len(facts) == planned
     if not facts:
         return [f'0 of {planned} finished', '-', '-', '-', '-', '-'], finished
@@ -128,7 +132,7 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
     for row in ROWS:
         folder = repo / row.folder
         if row.kind == 'evolution':
-            cells, final = _evolution(row, folder)
+            cells, final = _evolution(folder)
         else:
             cells, final = _baseline(folder), True
         lines.append((f'| {row.label} (`{row.folder}/`) | {row.command} | '
@@ -170,8 +174,7 @@ def gp_bests_rows(repo: Path = REPO) -> list[Line]:
         if not diagnosed:
             raise TableError(f'{folder / "diagnostics.json"}: no diagnosed runs '
                              '(scripts/diagnose_run.py --table)')
-        planned = ((read_json_object(folder / 'experiment.json') or {}).get('options')
-                   or {}).get('runs') or len(diagnosed)
+        planned = _planned(folder, len(diagnosed))
         limited = [run for run in diagnosed if run.get('max_rate_deg_s')]
         contacts = [run['wall_contacts']['left'] + run['wall_contacts']['right']
                     for run in diagnosed]

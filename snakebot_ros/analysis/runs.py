@@ -20,15 +20,14 @@ import numpy as np
 
 from snakebot_ros.config import (MujocoSettings, PhysicsConfig, RobotConfig, TrialConfig,
                                  WorldVariation)
+from snakebot_ros.evolution.run import CHECKPOINT_FILE, OTHER_ENGINE_FILE
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 GENERATIONS_FILE = 'generations.csv'
 BEST_FILE = 'best.json'
 RUN_CONFIG_FILE = 'config.json'
-CHECKPOINT_FILE = 'checkpoint.json'
-OTHER_ENGINE_FILE = 'other_engine.json'
 EXPERIMENT_SUMMARY_FILE = 'summary.json'
-"""The files of :mod:`snakebot_ros.evolution.run` that say a run or an experiment ended."""
+"""What the evolver writes into an experiment folder once all its runs have ended."""
 REQUIRED_COLUMNS = ('generation', 'best')
 """Columns without which a ``generations.csv`` cannot be drawn."""
 OPTIONAL_COLUMNS = ('mean', 'median')
