@@ -7,9 +7,24 @@ GENOME ?= genomes/sidewinder.json
 SCENE ?= open
 RUN_OUT ?= out/quick-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: run demo test lint bench clean
+.PHONY: run demo test lint bench clean ode-library
 
-$(STAMP): requirements.txt setup.py setup.cfg package.xml
+# The ODE engine (--engine ode) is built against the Open Dynamics Engine (Debian: libode-dev).
+# As root with apt, a missing libode is installed here (as CI is); otherwise one line says what
+# to install, and the package builds without the ODE engine.
+ode-library:
+	@if [ ! -f /usr/include/ode/ode.h ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo 'installing libode-dev (the ODE engine)'; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libode-dev \
+	      >/dev/null; \
+	  else \
+	    echo 'note: --engine ode needs libode-dev (apt-get install libode-dev), then make again'; \
+	  fi; \
+	fi
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml snakebot_ros/physics/_odesim.c \
+		| ode-library
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt

@@ -1,9 +1,15 @@
 """Packaging for snakebot_ros: an ament_python package that also installs with plain pip."""
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = 'snakebot_ros'
+
+# The ODE engine's world stepper, C over libode (Debian: libode-dev). Optional: without ODE's
+# headers the package still installs, and ``--engine ode`` says which package to install.
+ODE_STEPPER = Extension(f'{PACKAGE}.physics._odesim', sources=[f'{PACKAGE}/physics/_odesim.c'],
+                        libraries=['ode'], extra_compile_args=['-O2', '-std=c99'],
+                        optional=True)
 
 setup(
     name=PACKAGE,
@@ -16,9 +22,11 @@ setup(
         (f'share/{PACKAGE}/genomes', glob('genomes/*.json')),
         (f'share/{PACKAGE}/msg_defs', glob('msg_defs/*.msg')),
     ],
-    install_requires=['setuptools', 'numpy', 'pybullet', 'rosbags', 'matplotlib', 'rich'],
+    install_requires=['setuptools', 'numpy', 'pybullet', 'mujoco', 'cma', 'rosbags', 'matplotlib',
+                      'rich'],
     extras_require={'ray': ['ray[default]'], 'test': ['pytest', 'ruff', 'mypy']},
     python_requires='>=3.11',
+    ext_modules=[ODE_STEPPER],
     zip_safe=False,
     maintainer='snakebot_ros maintainers',
     description='Co-evolved active sensing and sidewinding gaits for a simulated Snakebot, on ROS 2',

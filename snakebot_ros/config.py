@@ -45,8 +45,9 @@ class RobotConfig:
         return self.spacing_m * (self.n_segments - 1) + 2.0 * self.radius_m
 
 
-ENGINES = ('pybullet', 'mujoco')
-"""Physics engines a trial can run on: PyBullet (the reference) and MuJoCo (fast)."""
+ENGINES = ('pybullet', 'mujoco', 'ode')
+"""Physics engines a trial can run on: PyBullet (the reference), MuJoCo (fast) and ODE (the
+Open Dynamics Engine the paper used)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,59 @@ class MujocoSettings:
     spheres are driven far past the top speed by the rest of the body. kg·m²."""
 
 
+ODE_SOLVERS = ('quickstep', 'step')
+"""ODE's steppers: ``quickstep`` (iterative, SOR-LCP) and ``step`` (the direct Dantzig LCP)."""
+ODE_ACTUATORS = ('universal', 'amotor_euler')
+"""How the ODE model drives a joint's two actuators: the universal joint's own two motors, or a
+``dAMotorEuler`` angular motor beside it (the paper's Table 2)."""
+
+
+@dataclass(frozen=True)
+class OdeSettings:
+    """The Open Dynamics Engine's stepping, contact and actuator settings, chosen by
+    ``benchmarks/ode_convergence.py`` (see ``docs/ode.md``)."""
+
+    timestep_s: float = 0.04 / 3
+    """Physics step; a whole number of them makes one control period (here 3). Seconds. From 1
+    to 20 ms the direct solver's fitness error on the reference gaits is within the chaos
+    floor's band (at 40 ms it is not), and 13.3 ms is the coarsest step at which no random
+    genome of a generation 0 blows up."""
+    solver: str = 'step'
+    """One of :data:`ODE_SOLVERS`. Quickstep's 20 iterations do not hold the servos' motor
+    constraints along the chain (joints run at up to 3 x their top speed) and its fitness error
+    is 3 to 5 x the direct solver's at every step."""
+    iterations: int = 20
+    """Quickstep's iterations per step."""
+    sor_w: float = 1.3
+    """Quickstep's over-relaxation factor."""
+    erp: float = 0.2
+    """Error reduction of the joints (share of a joint error corrected per step)."""
+    cfm: float = 1e-5
+    """Constraint force mixing of the joints (softness)."""
+    contact_erp: float = 0.2
+    """Error reduction of the contacts."""
+    contact_cfm: float = 1e-5
+    """Constraint force mixing of the contacts."""
+    surface_layer_m: float = 0.001
+    """Depth contacts may sink before they are corrected: keeps resting contacts steady.
+    Metres."""
+    max_correcting_speed_m_s: float = 0.0
+    """Fastest speed at which ODE pushes penetrating contacts apart (0: no limit, ODE's
+    default). m/s."""
+    friction_approx1: bool = True
+    """``dContactApprox1``: each friction force bounded by mu times the contact's normal
+    force, along two tangent directions that ODE picks from the normal (world X and Y on the
+    ground): a friction box. False: ODE's approximation 0, a force bound of mu in newtons."""
+    friction_yaw_deg: float = 0.0
+    """Turns the ground contacts' friction box about the vertical by this angle (0: ODE's own
+    directions, world X and Y). For the heading study. Degrees."""
+    actuator: str = 'universal'
+    """One of :data:`ODE_ACTUATORS`. The universal joint's own two motors act about exactly
+    the two axes whose angles the servos read; ``amotor_euler`` adds a separate angular motor
+    per joint for the same two Euler axes and gives the same fitness within the chaos floor
+    (``benchmarks/ode_convergence.py``) at no gain."""
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """Integration settings, chosen by ``benchmarks/physics_convergence.py`` (see README)."""
@@ -99,7 +153,9 @@ class PhysicsConfig:
     servo_position_gain: float = 0.3
     """PyBullet position-servo gain (error-reduction fraction per step)."""
     mujoco: MujocoSettings = field(default_factory=MujocoSettings)
-    """Settings of the MuJoCo engine (unused by PyBullet)."""
+    """Settings of the MuJoCo engine (unused by the others)."""
+    ode: OdeSettings = field(default_factory=OdeSettings)
+    """Settings of the ODE engine (unused by the others)."""
 
 
 @dataclass(frozen=True)

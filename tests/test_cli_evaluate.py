@@ -82,8 +82,8 @@ def test_the_mujoco_engine_is_one_option_away_and_deterministic() -> None:
     pybullet = json.loads(evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
                               '--duration', '4', '--json').stdout)
     assert pybullet['engine'] == 'pybullet'  # the default, as SPEC 8 asks
-    bad = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--engine', 'ode')
-    assert bad.returncode == 2 and "unknown engine 'ode'" in bad.stderr
+    bad = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--engine', 'bullet3')
+    assert bad.returncode == 2 and "unknown engine 'bullet3'" in bad.stderr
 
 
 def test_a_reader_that_goes_away_gets_no_traceback() -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
@@ -96,28 +97,38 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         # The recorded fitness is that of a real trial of the saved genome.
         assert run_trial(best, trial).fitness == best.fitness
         assert best.fitness == pytest.approx(float(rows[-1][1]), abs=1e-6)
-        # The first transfer check: the best genome scored on the other engine.
+        # The first transfer check: the best genome scored on each other engine, the lower
+        # score on top.
         other = json.loads((directory / 'other_engine.json').read_text())
-        assert other['engine'] == 'pybullet' and other['evolved_engine'] == 'mujoco'
-        assert other['scored_in_evolution'] is False  # single trials on MuJoCo only
-        pybullet = dataclasses.replace(trial, physics=dataclasses.replace(trial.physics,
-                                                                          engine='pybullet'))
-        assert other['fitness'] == run_trial(best, pybullet).fitness
-    assert [entry['engine'] for entry in summary['other_engine']] == ['pybullet', 'pybullet']
+        assert other['evolved_engine'] == 'mujoco' and set(other['engines']) == {'pybullet',
+                                                                                 'ode'}
+        for engine, score in other['engines'].items():
+            assert score['scored_in_evolution'] is False  # single trials on MuJoCo only
+            assert score['fitness'] == run_trial(best, on(trial, engine)).fitness
+        assert other['fitness'] == min(s['fitness'] for s in other['engines'].values())
+        assert other['engines'][other['engine']]['fitness'] == other['fitness']
+    assert [set(entry['engines']) for entry in summary['other_engine']] == [{'pybullet',
+                                                                             'ode'}] * 2
     # The robust check: the best genome over 8 perturbed worlds, and the success count.
     for run in range(2):
         robust = json.loads((finished / f'run_{run:02d}' / 'robust.json').read_text())
         assert robust['worlds'] == 8 and robust['seeds'][0] == (5 + run) * 1000
         assert robust['robust_success'] is False
-        # ... and the same 8 worlds on the other engine.
-        elsewhere = robust['other_engine_perturbed']
-        assert elsewhere['engine'] == 'pybullet' and len(elsewhere['fitness']) == 8
+        # ... and the same 8 worlds on each other engine.
         best = load_genome(finished / f'run_{run:02d}' / 'best.json')
         world = load_perturbation_set().draw(robust['seeds'][3], trial.robot)
-        assert elsewhere['fitness'][3] == pytest.approx(run_trial(best, dataclasses.replace(
-            trial, world=world, physics=dataclasses.replace(trial.physics, engine='pybullet'))
-        ).fitness, abs=1e-6)
+        for engine, elsewhere in robust['other_engines_perturbed'].items():
+            assert elsewhere['engine'] == engine and len(elsewhere['fitness']) == 8
+            assert elsewhere['fitness'][3] == pytest.approx(run_trial(best, dataclasses.replace(
+                on(trial, engine), world=world)).fitness, abs=1e-6)
+        assert robust['other_engine_perturbed'] == robust['other_engines_perturbed'][
+            robust['other_engine']]
     assert summary['robust_successes'] == 0 and 'median' in summary['robust_success_rule']
+
+
+def on(trial: TrialConfig, engine: str) -> TrialConfig:
+    """``trial`` on another engine."""
+    return dataclasses.replace(trial, physics=dataclasses.replace(trial.physics, engine=engine))
 
 
 def test_plain_log_lines_when_stdout_is_not_a_terminal(tmp_path: Path) -> None:
@@ -190,7 +201,7 @@ def check_refused(result: subprocess.CompletedProcess[str], words: str) -> None:
     (['--executor', 'mpi'], "unknown executor 'mpi'"),
     (['--max-rate', '0.5'], '--max-rate 0.5: expected 0 (no limit) or 1 to 1000 deg/s'),
     (['--robust', '2', '--perturb-set', 'nosuch'], 'nosuch'),
-    (['--robust', '2', '--robust-engines', 'mujoco,ode'], "unknown engine 'ode'"),
+    (['--robust', '2', '--robust-engines', 'mujoco,bullet3'], "unknown engine 'bullet3'"),
     (['--robust', '1', '--robust-engines', 'mujoco,pybullet'], 'needs --robust 2 or more'),
     (['--robust', '2', '--robust-engines', 'mujoco,mujoco'], 'named twice'),
     (['--robust', '2', '--robust-statistic', 'median'], '--robust-statistic: expected one of'),

@@ -12,7 +12,7 @@ from snakebot_ros.evolution.executors import ROBUST_STATISTICS, ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
 from snakebot_ros.evolution.run import (NoProgress, RunState, _robust_outcomes,
                                         generation_world_seeds, on_engines,
-                                        rescore_in_other_engine, run_evolution)
+                                        rescore_in_other_engines, run_evolution)
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 
@@ -77,8 +77,12 @@ def test_robust_mode_across_engines_scores_each_world_on_its_engine(tmp_path: Pa
     assert genome.fitness == float(np.mean(scores))
     # The other engine's check says that engine was not unseen.
     with ProcessExecutor(1) as executor:
-        other = rescore_in_other_engine(tmp_path, state, both, executor)
-    assert other['engine'] == 'pybullet' and other['scored_in_evolution'] is True
+        other = rescore_in_other_engines(tmp_path, state, both, executor)
+    assert set(other['engines']) == {'pybullet', 'ode'}
+    assert other['engines']['pybullet']['scored_in_evolution'] is True
+    assert other['engines']['ode']['scored_in_evolution'] is False
+    # The top-level score is the lower one: the engine the gait transfers worst to.
+    assert other['fitness'] == min(e['fitness'] for e in other['engines'].values())
     # Scored by the worst world instead, the same genome gets the smaller of the two.
     worst = dataclasses.replace(both, robust_statistic='min')
     with ProcessExecutor(1) as executor:

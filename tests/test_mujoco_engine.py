@@ -237,7 +237,7 @@ def test_settings_that_cannot_run_are_refused(engine: MujocoEngine) -> None:
         engine.build(ROBOT, replace(MUJOCO, mujoco=replace(MujocoSettings(), integrator='rk9')),
                      wall_scene(), 0.04)
     with pytest.raises(ValueError, match='engine'):
-        make_engine('ode')
+        make_engine('bullet3')
 
 
 def test_the_shipped_sidewinder_is_within_the_calibrated_band_on_the_open_plane(

@@ -62,7 +62,7 @@ def test_the_command_line_writes_the_picture_and_the_scores(script: ModuleType,
 
 @pytest.mark.parametrize(('args', 'words'), [
     (['--genome', 'nosuch.json'], 'no such genome file'),
-    (['--genome', str(GENOME), '--engines', 'ode'], '--engines'),
+    (['--genome', str(GENOME), '--engines', 'bullet3'], '--engines'),
     (['--genome', str(GENOME), '--perturb-set', 'nosuch'], 'nosuch'),
     (['--genome', str(GENOME), '--worlds', '-1'], '--worlds -1'),
     (['--genome', str(GENOME), '--seed', '-1'], '--seed -1'),

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.config import (MujocoSettings, PhysicsConfig, RobotConfig, TrialConfig,
-                                 WorldVariation)
+from snakebot_ros.config import (MujocoSettings, OdeSettings, PhysicsConfig, RobotConfig,
+                                 TrialConfig, WorldVariation)
 from snakebot_ros.evolution.run import CHECKPOINT_FILE, OTHER_ENGINE_FILE
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
@@ -243,6 +243,7 @@ def trial_config(run: RunStatistics) -> TrialConfig:
         # Runs made before the MuJoCo engine stored no engine: they ran on PyBullet.
         known_physics['mujoco'] = MujocoSettings(**_known(MujocoSettings,
                                                           known_physics.get('mujoco')))
+        known_physics['ode'] = OdeSettings(**_known(OdeSettings, known_physics.get('ode')))
         physics = PhysicsConfig(**known_physics)
         stored: dict[str, Any] = {key: tuple(value) if isinstance(value, list) else value
                                   for key, value in _known(WorldVariation,

@@ -39,11 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help='length of simulated trials (default: 20 s, or what the run used)')
     parser.add_argument('--engine', default=None, metavar='NAME',
-                        help='physics engine of a simulated trial: pybullet (default) or mujoco;'
-                             ' a bag or a run is replayed on the engine it recorded')
+                        help='physics engine of a simulated trial: pybullet (default), mujoco or '
+                             'ode; a bag or a run is replayed on the engine it recorded')
     parser.add_argument('--transfer', metavar='G.json',
                         help='transfer report of a genome: nominal, perturbed (--worlds) and '
-                             'blind, on both engines, with a verdict per row')
+                             'blind, on every engine, with a verdict per row')
     parser.add_argument('--worlds', type=int, default=8, metavar='N',
                         help='perturbed worlds of --transfer (default 8)')
     parser.add_argument('--perturb-set', default='default', metavar='FILE',

@@ -9,6 +9,7 @@ from dataclasses import replace
 from typing import NoReturn
 
 from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.physics.engine import engine_problem
 
 from snakebot_ros.genome import GenomeError
 from snakebot_ros.perturb import PerturbationError
@@ -44,15 +45,18 @@ def run_cli(prog: str, body: Callable[[], int]) -> int:
         return 141
 
 
-def add_engine_option(parser: argparse.ArgumentParser, default: str) -> None:
+def add_engine_option(parser: argparse.ArgumentParser, default: str | None,
+                      default_text: str | None = None) -> None:
     """The ``--engine`` option every command that simulates shares."""
     parser.add_argument('--engine', default=default, metavar='NAME',
-                        help=f'physics engine: {" or ".join(ENGINES)} (default {default})')
+                        help=f'physics engine: {", ".join(ENGINES)} '
+                             f'(default {default_text or default})')
 
 
 def with_engine(config: TrialConfig, engine: str) -> TrialConfig:
-    """``config`` running on ``engine``; an unknown name is a :class:`UsageError`."""
-    if engine not in ENGINES:
-        raise UsageError(f'--engine: unknown engine {engine!r}; choose one of '
-                         f'{", ".join(ENGINES)}')
+    """``config`` running on ``engine``; an unknown name, or an engine that cannot run here,
+    is a :class:`UsageError`."""
+    problem = engine_problem(engine)
+    if problem:
+        raise UsageError(problem)
     return replace(config, physics=replace(config.physics, engine=engine))

@@ -6,6 +6,7 @@ import json
 import os
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
     parser.add_argument('--scene', default='corridor',
                         help="'corridor' (default), 'open', or a scene JSON file")
-    add_engine_option(parser, 'pybullet')
+    add_engine_option(parser, None, "the engine the genome's provenance records, else "
+                      'pybullet')
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help="trial length in seconds (default 20, the paper's)")
     parser.add_argument('--ablate-lrf', action='store_true',
@@ -50,6 +52,21 @@ def build_parser() -> argparse.ArgumentParser:
                              'directory BAG_DIR (refused if it exists)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
+
+
+def provenance_engine(path: str) -> tuple[str, str]:
+    """The engine a genome file's provenance records (SPEC 9), and a line saying it was taken
+    from there; PyBullet and '' when it records none (or the file is unreadable: loading it
+    afterwards reports that properly)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding='utf-8'))
+        engine = data.get('provenance', {}).get('engine')
+    except (OSError, ValueError, AttributeError):
+        return 'pybullet', ''
+    if isinstance(engine, str) and engine:
+        return engine, (f'{PROG}: engine {engine}, from the genome\'s provenance '
+                        '(--engine to choose another)')
+    return 'pybullet', ''
 
 
 def format_summary(result: TrialResult, genome_path: str,
@@ -110,7 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def body() -> int:
-        config = with_engine(TrialConfig(scene=args.scene), args.engine)
+        engine, told = args.engine, ''
+        if engine is None:
+            engine, told = provenance_engine(args.genome)
+        config = with_engine(TrialConfig(scene=args.scene), engine)
+        if told and not args.json:
+            print(told, file=sys.stderr)
         if args.duration is not None:
             if not 0 < args.duration <= 3600:
                 raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {args.duration}')

@@ -61,9 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="control periods per trial (default 500 = 20 s, the paper's); "
                              'shorter trials are for tests and smoke runs only')
     parser.add_argument('--engine', default=None, metavar='NAME',
-                        help='physics engine of the trials: mujoco (default, fast) or '
-                             "pybullet (the reference); each run's best is re-scored on the "
-                             'other')
+                        help='physics engine of the trials: mujoco (default, fast), pybullet '
+                             "(the reference) or ode (the paper's); each run's best is "
+                             're-scored on the others')
     parser.add_argument('--robust', type=int, default=None, metavar='K',
                         help='robust mode: score every genome in K perturbed worlds, fresh '
                              'each generation, fitness their mean (default 0: one nominal '

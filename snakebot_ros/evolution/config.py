@@ -16,6 +16,7 @@ from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
 from snakebot_ros.evolution.executors import ROBUST_STATISTICS
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
+from snakebot_ros.physics.engine import engine_problem
 
 
 EVOLUTION_TRIAL = TrialConfig(physics=PhysicsConfig(engine='mujoco'))
@@ -149,9 +150,9 @@ class EvolutionConfig:
             raise ConfigError(f'--seed {self.seed}: seeds are non-negative integers')
         if self.stagnation < 1:
             raise ConfigError(f'stagnation must be at least 1 generation, got {self.stagnation}')
-        if self.trial.physics.engine not in ENGINES:
-            raise ConfigError(f'--engine: unknown engine {self.trial.physics.engine!r}; choose '
-                              f'one of {", ".join(ENGINES)}')
+        problem = engine_problem(self.trial.physics.engine)
+        if problem:
+            raise ConfigError(problem)
         low, high = MAX_RATE_LIMITS_DEG_S
         if self.max_rate_deg_s != 0.0 and not low <= self.max_rate_deg_s <= high:
             raise ConfigError(f'--max-rate {self.max_rate_deg_s:g}: expected 0 (no limit) or '

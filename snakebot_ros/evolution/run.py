@@ -479,7 +479,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
             state = run_evolution(config, run, directory, executor, progress=progress,
                                   trials_after=later)
         summaries.append(state.summary(config))
-        transfers.append(rescore_in_other_engine(directory, state, config, executor))
+        transfers.append(rescore_in_other_engines(directory, state, config, executor))
         robust.append(check_robustness(directory, state, config, executor, transfers[-1]))
         if holdout_worlds:
             holdouts.append(select_on_holdout(
@@ -548,35 +548,44 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
 
 
 ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the default perturbation '
-               'set >= 150 on the evolving engine, and >= 150 on the other engine')
+               'set >= 150 on the evolving engine, and >= 150 on every other engine')
 
 
 def check_robustness(directory: Path, state: RunState, config: EvolutionConfig,
                      executor: Executor, other: dict[str, Any]) -> dict[str, Any]:
     """Score the run's best genome in 8 worlds of the default perturbation set (seeds
-    ``seed * 1000 + i``) on both engines, once, next to it (``robust.json``): with the other
-    engine's nominal score, whether it is a robust success (SPEC 8). The other engine's
-    distribution over the same worlds (``other_engine_perturbed``) says whether its one
-    nominal score is typical of the gait there or one draw of a chaotic one."""
+    ``seed * 1000 + i``) on every engine, once, next to it (``robust.json``): with the other
+    engines' nominal scores (``other``, from :func:`rescore_in_other_engines`), whether it is a
+    robust success (SPEC 8). The other engines' distributions over the same worlds
+    (``other_engines_perturbed``) say whether one nominal score is typical of the gait there or
+    one draw of a chaotic one; ``other_engine_perturbed`` is that of the engine with the lower
+    nominal score, the one the rule turns on."""
     path = directory / ROBUST_FILE
+    others = other_engines(config.trial.physics.engine)
     if path.exists():
         try:
             record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
             if (record.get('genome_fitness') == state.best.fitness
-                    and 'other_engine_perturbed' in record):
+                    and set(record.get('other_engines_perturbed', {})) == set(others)):
                 return record
         except (OSError, ValueError):
             pass
     perturbations = load_perturbation_set(DEFAULT_SET)
     seeds = world_seeds(state.seed, ROBUST_SUCCESS_WORLDS)
     score = robust_score(state.best, config.trial, perturbations, seeds, executor)
-    elsewhere = dataclasses.replace(config.trial, physics=dataclasses.replace(
-        config.trial.physics, engine=other_engine(config.trial.physics.engine)))
-    other_score = robust_score(state.best, elsewhere, perturbations, seeds, executor)
+    elsewhere: dict[str, dict[str, Any]] = {}
+    for engine in others:
+        trial = dataclasses.replace(config.trial, physics=dataclasses.replace(
+            config.trial.physics, engine=engine))
+        elsewhere[engine] = {key: value for key, value in robust_score(
+            state.best, trial, perturbations, seeds, executor).to_dict().items()
+            if key not in ('perturbation_set', 'seeds')}
+    worse = str(other.get('engine') or others[0])
     record = {'run': state.run, 'genome': 'best.json', 'genome_fitness': state.best.fitness,
-              **score.to_dict(), 'other_engine_fitness': other.get('fitness'),
-              'other_engine_perturbed': {key: value for key, value in other_score.to_dict().items()
-                                         if key not in ('perturbation_set', 'seeds')},
+              **score.to_dict(), 'other_engine': worse,
+              'other_engine_fitness': other.get('fitness'),
+              'other_engine_perturbed': elsewhere.get(worse, {}),
+              'other_engines_perturbed': elsewhere,
               'robust_success': bool(score.median >= config.success_fitness
                                      and float(other.get('fitness') or 0.0)
                                      >= config.success_fitness)}
@@ -584,36 +593,49 @@ def check_robustness(directory: Path, state: RunState, config: EvolutionConfig,
     return record
 
 
+def other_engines(name: str) -> tuple[str, ...]:
+    """The engines a result is checked on: all but the one it was made with, in
+    :data:`ENGINES` order."""
+    return tuple(engine for engine in ENGINES if engine != name)
+
+
 def other_engine(name: str) -> str:
-    """The engine a result is checked on: the one it was not made with."""
-    return next(engine for engine in ENGINES if engine != name)
+    """The first of :func:`other_engines`: the one a holdout choice is checked on."""
+    return other_engines(name)[0]
 
 
-def rescore_in_other_engine(directory: Path, state: RunState, config: EvolutionConfig,
-                            executor: Executor) -> dict[str, Any]:
-    """Score the run's best genome in the other engine, once, and keep the result next to it
-    (``other_engine.json``): the first transfer check of an evolved gait."""
+def rescore_in_other_engines(directory: Path, state: RunState, config: EvolutionConfig,
+                             executor: Executor) -> dict[str, Any]:
+    """Score the run's best genome in each other engine, once, and keep the result next to it
+    (``other_engine.json``): the first transfer check of an evolved gait. ``engines`` holds
+    every engine's score; the top-level ``engine`` and ``fitness`` are those of the engine
+    where the genome scores lowest, which decides whether it transfers."""
     path = directory / OTHER_ENGINE_FILE
     evolved = config.trial.physics.engine
+    others = other_engines(evolved)
     if path.exists():
         try:
             record: dict[str, Any] = json.loads(path.read_text(encoding='utf-8'))
-            if record.get('genome_fitness') == state.best.fitness and not record.get('failed'):
+            if (record.get('genome_fitness') == state.best.fitness and not record.get('failed')
+                    and set(record.get('engines', {})) == set(others)):
                 return record
         except (OSError, ValueError):
             pass  # unreadable: score it again
-    engine = other_engine(evolved)
-    trial = dataclasses.replace(config.trial, physics=dataclasses.replace(
-        config.trial.physics, engine=engine))
-    outcome = executor.map([state.best], trial)[0]
+    trials = [dataclasses.replace(config.trial, physics=dataclasses.replace(
+        config.trial.physics, engine=engine)) for engine in others]
+    outcomes = executor.map([state.best] * len(trials), trials)
+    scores = {engine: {'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
+                       'failed': outcome.failed, 'message': outcome.message,
+                       'reached_end': outcome.fitness >= config.success_fitness,
+                       # Robust mode across engines scored the gait in this engine's perturbed
+                       # worlds during evolution: its nominal world is unseen, the engine is not.
+                       'scored_in_evolution': engine in config.robust_engines}
+              for engine, outcome in zip(others, outcomes, strict=True)}
+    worst = min(others, key=lambda engine: scores[engine]['fitness'])
     record = {'run': state.run, 'genome': 'best.json', 'evolved_engine': evolved,
-              'genome_fitness': state.best.fitness, 'engine': engine,
-              'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
-              'failed': outcome.failed, 'message': outcome.message,
-              'reached_end': outcome.fitness >= config.success_fitness,
-              # Robust mode across engines scored the gait in this engine's perturbed worlds
-              # during evolution: its nominal world is unseen, the engine is not.
-              'scored_in_evolution': engine in config.robust_engines}
+              'genome_fitness': state.best.fitness, 'engine': worst, **scores[worst],
+              'failed': any(score['failed'] for score in scores.values()),
+              'engines': scores}
     write_json(path, record)
     return record
 

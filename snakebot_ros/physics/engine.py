@@ -2,7 +2,7 @@
 
 Sensing, control and evolution talk to a :class:`PhysicsEngine` only: build a scene, apply joint
 commands, step one control period, read the body's state, cast rays and list wall contacts. A
-second engine (MuJoCo, ODE, a real robot's state estimate) implements the same six calls, and
+engine (PyBullet, MuJoCo, ODE, or a real robot's state estimate) implements the same six calls, and
 :func:`make_engine` is the one place that turns an engine's name into an engine.
 """
 from __future__ import annotations
@@ -88,6 +88,20 @@ def start_quaternion(world: WorldVariation) -> tuple[float, float, float, float]
     return (math.cos(half), 0.0, 0.0, math.sin(half))
 
 
+def engine_problem(name: str) -> str:
+    """Why ``name`` cannot run here, as a one-line message naming the option ('' if it can):
+    an unknown name, or the ODE engine without libode or its built stepper."""
+    if name not in ENGINES:
+        return f'--engine: unknown engine {name!r}; choose one of {", ".join(ENGINES)}'
+    if name == 'ode':
+        from snakebot_ros.physics import ode_engine
+        try:
+            ode_engine.load_library()
+        except RuntimeError as error:
+            return str(error)
+    return ''
+
+
 def make_engine(name: str) -> PhysicsEngine:
     """A new engine of the named kind (one of ``config.ENGINES``); imported only when asked for,
     so that a PyBullet user never loads MuJoCo and the other way round."""
@@ -97,4 +111,7 @@ def make_engine(name: str) -> PhysicsEngine:
     if name == 'mujoco':
         from snakebot_ros.physics.mujoco_engine import MujocoEngine
         return MujocoEngine()
+    if name == 'ode':
+        from snakebot_ros.physics.ode_engine import OdeEngine
+        return OdeEngine()
     raise ValueError(f'engine: expected one of {", ".join(ENGINES)}, got {name!r}')

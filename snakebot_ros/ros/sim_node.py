@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scene', default='corridor',
                         help="'corridor' (default), 'open', or a scene JSON file")
     parser.add_argument('--engine', default='pybullet', metavar='NAME',
-                        help='physics engine: pybullet (default, the reference) or mujoco')
+                        help='physics engine: pybullet (default, the reference), mujoco or ode')
     parser.add_argument('--perturb-set', default='default', metavar='FILE',
                         help="perturbation set that --world draws from: 'default' or a file")
     parser.add_argument('--world', type=int, default=None, metavar='SEED',
