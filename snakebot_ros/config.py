@@ -94,11 +94,13 @@ class OdeSettings:
     """The Open Dynamics Engine's stepping, contact and actuator settings, chosen by
     ``benchmarks/ode_convergence.py`` (see ``docs/ode.md``)."""
 
-    timestep_s: float = 0.04 / 3
-    """Physics step; a whole number of them makes one control period (here 3). Seconds. From 1
+    timestep_s: float = 0.01
+    """Physics step; a whole number of them makes one control period (here 4). Seconds. From 1
     to 20 ms the direct solver's fitness error on the reference gaits is within the chaos
-    floor's band (at 40 ms it is not), and 13.3 ms is the coarsest step at which no random
-    genome of a generation 0 blows up."""
+    floor's band (at 40 ms it is not); what rules out coarser steps is generation 0 of a run,
+    whose random trees slam joints against their stops and fold the body onto itself: at
+    13.3 ms their joints are forced far past the stops (to 178 degrees), at 10 ms with rigid
+    stops by at most 14 degrees (``benchmarks/ode_convergence.py``)."""
     solver: str = 'step'
     """One of :data:`ODE_SOLVERS`. Quickstep's 20 iterations do not hold the servos' motor
     constraints along the chain (joints run at up to 3 x their top speed) and its fitness error
@@ -111,6 +113,12 @@ class OdeSettings:
     """Error reduction of the joints (share of a joint error corrected per step)."""
     cfm: float = 1e-5
     """Constraint force mixing of the joints (softness)."""
+    stop_erp: float = 0.95
+    """Error reduction of the joints' stops at +-55 degrees: a stop is a hard end of travel,
+    corrected almost at once (at ODE's default of 0.2, a folded body pushes its joints tens of
+    degrees past the stops)."""
+    stop_cfm: float = 0.0
+    """Constraint force mixing of the joints' stops (0: rigid)."""
     contact_erp: float = 0.2
     """Error reduction of the contacts."""
     contact_cfm: float = 1e-5

@@ -46,6 +46,8 @@ typedef struct {
     double sor_w;           /* quickstep over-relaxation */
     double erp;             /* world error reduction (joints) */
     double cfm;             /* world constraint force mixing (joints) */
+    double stop_erp;        /* error reduction of the joint stops */
+    double stop_cfm;        /* constraint force mixing of the joint stops */
     double contact_erp;
     double contact_cfm;
     double surface_layer_m;
@@ -241,6 +243,10 @@ Sim *ode_sim_new(const OdeParams *params, const double *masses, const double *re
         dJointSetUniversalParam(j, dParamHiStop, lim);
         dJointSetUniversalParam(j, dParamLoStop2, -lim);
         dJointSetUniversalParam(j, dParamHiStop2, lim);
+        dJointSetUniversalParam(j, dParamStopERP, p->stop_erp);
+        dJointSetUniversalParam(j, dParamStopERP2, p->stop_erp);
+        dJointSetUniversalParam(j, dParamStopCFM, p->stop_cfm);
+        dJointSetUniversalParam(j, dParamStopCFM2, p->stop_cfm);
         sim->joints[i] = j;
         if (p->actuator == ACTUATOR_AMOTOR_EULER) {
             /* Table 2's dAMotorEuler: Euler axis 0 on the first body (child, Z), axis 2 on

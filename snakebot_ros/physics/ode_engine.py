@@ -47,6 +47,7 @@ class _Params(ctypes.Structure):
                 ('substeps', ctypes.c_int), ('solver', ctypes.c_int),
                 ('iterations', ctypes.c_int), ('sor_w', ctypes.c_double),
                 ('erp', ctypes.c_double), ('cfm', ctypes.c_double),
+                ('stop_erp', ctypes.c_double), ('stop_cfm', ctypes.c_double),
                 ('contact_erp', ctypes.c_double), ('contact_cfm', ctypes.c_double),
                 ('surface_layer_m', ctypes.c_double),
                 ('max_correcting_vel_m_s', ctypes.c_double),
@@ -143,7 +144,8 @@ class OdeEngine:
             timestep_s=period_s / substeps, substeps=substeps,
             solver=_SOLVER_CODES[settings.solver],
             iterations=settings.iterations, sor_w=settings.sor_w, erp=settings.erp,
-            cfm=settings.cfm, contact_erp=settings.contact_erp,
+            cfm=settings.cfm, stop_erp=settings.stop_erp, stop_cfm=settings.stop_cfm,
+            contact_erp=settings.contact_erp,
             contact_cfm=settings.contact_cfm, surface_layer_m=settings.surface_layer_m,
             max_correcting_vel_m_s=settings.max_correcting_speed_m_s,
             ground_mu=robot.friction if world.ground_friction is None else
