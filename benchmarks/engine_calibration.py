@@ -1,11 +1,11 @@
-"""Cross-engine calibration: the same gaits in PyBullet (the reference) and MuJoCo, side by side.
+"""Cross-engine calibration: the same gaits in PyBullet (the reference), MuJoCo and ODE.
 
 The reference gaits of ``physics_convergence.py`` and the shipped ``genomes/sidewinder.json``,
-on the open plane and in the corridor, scored in both engines with their chosen settings:
+on the open plane and in the corridor, scored in every engine with its chosen settings:
 fitness, distance, heading of the centre of mass's displacement (degrees from +X) and the
-MuJoCo / PyBullet ratio. Strong gaits (PyBullet fitness >= 90) are the ones the calibration is
-judged on: a freely sidewinding body, where chaos barely matters; the others are marginal and
-flip on a change of one part in a billion in either engine. Run:
+MuJoCo / PyBullet and ODE / PyBullet ratios. Strong gaits (PyBullet fitness >= 90) are the
+ones the calibration is judged on: a freely sidewinding body, where chaos barely matters; the
+others are marginal and flip on a change of one part in a billion in any engine. Run:
 
     .venv/bin/python benchmarks/engine_calibration.py [--out results/engine_calibration]
 
@@ -53,7 +53,7 @@ def one(job: tuple[str, str, str]) -> dict[str, object]:
 
 
 def main() -> None:
-    """Run both engines and print the table."""
+    """Run every engine and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--out', default='results/engine_calibration')
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
@@ -68,22 +68,29 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     by = {(r['gait'], r['scene'], r['engine']): r for r in rows}
-    lines = [f'{"gait":<16}{"scene":<10}{"PyBullet":>10}{"MuJoCo":>9}{"ratio":>8}'
-             f'{"heading PB":>12}{"heading MJ":>12}{"contacts PB/MJ":>16}']
-    strong_ratios = []
+    lines = [f'{"gait":<16}{"scene":<10}{"PyBullet":>10}{"MuJoCo":>9}{"ODE":>9}{"MJ/PB":>8}'
+             f'{"ODE/PB":>8}{"heading PB":>12}{"MJ":>7}{"ODE":>7}{"contacts PB/MJ/ODE":>20}']
+    strong: dict[str, list[float]] = {'mujoco': [], 'ode': []}
     for gait in genomes():
         for scene in ('open', 'corridor'):
-            pb, mj = by[(gait, scene, 'pybullet')], by[(gait, scene, 'mujoco')]
-            fp, fm = float(pb['fitness']), float(mj['fitness'])  # type: ignore[arg-type]
-            ratio = fm / fp if abs(fp) > 1e-9 else float('nan')
+            found = {e: by[(gait, scene, e)] for e in ENGINES}
+            fit = {e: float(found[e]['fitness']) for e in ENGINES}  # type: ignore[arg-type]
+            fp = fit['pybullet']
+            ratios = {e: fit[e] / fp if abs(fp) > 1e-9 else float('nan')
+                      for e in ('mujoco', 'ode')}
             mark = ' *' if fp >= STRONG else ''
             if fp >= STRONG:
-                strong_ratios.append(ratio)
-            lines.append(f'{gait:<16}{scene:<10}{fp:>10.2f}{fm:>9.2f}{ratio:>8.3f}'
-                         f'{float(pb["heading_deg"]):>12.1f}{float(mj["heading_deg"]):>12.1f}'
-                         f'{pb["wall_contacts"]!s:>10}/{mj["wall_contacts"]!s:<5}{mark}')
-    lines.append(f'* strong gaits (PyBullet fitness >= {STRONG:.0f}): MuJoCo / PyBullet '
-                 + ', '.join(f'{r:.3f}' for r in strong_ratios))
+                for e in strong:
+                    strong[e].append(ratios[e])
+            contacts = '/'.join(str(found[e]['wall_contacts']) for e in ENGINES)
+            lines.append(f'{gait:<16}{scene:<10}{fp:>10.2f}{fit["mujoco"]:>9.2f}'
+                         f'{fit["ode"]:>9.2f}{ratios["mujoco"]:>8.3f}{ratios["ode"]:>8.3f}'
+                         + ''.join(f'{float(found[e]["heading_deg"]):>{w}.1f}'  # type: ignore
+                                   for e, w in zip(ENGINES, (12, 7, 7), strict=True))
+                         + f'{contacts:>20}{mark}')
+    for engine, values in strong.items():
+        lines.append(f'* strong gaits (PyBullet fitness >= {STRONG:.0f}): {engine} / PyBullet '
+                     + ', '.join(f'{r:.3f}' for r in values))
     text = '\n'.join(lines)
     print(text)
     (out / 'summary.txt').write_text(text + '\n', encoding='utf-8')

@@ -8,11 +8,15 @@ every segment's mass changed by one part in a billion: no setting can be expecte
 the reference better than that. Contact softness (ERP, CFM) is a property of the modelled
 material, held at its default. Besides the error, each row gives the cost of a trial and the
 fastest joint motion of any period (the servos' limit is 100 deg/s: a stepper that does not hold
-its motor constraints lets the joints run faster). Run:
+its motor constraints lets the joints run faster). The gaits evolution starts from are not
+gentle: the random trees of a generation 0 slam joints against their stops and fold the body
+onto itself, so every setting also scores 40 of them in the corridor, counting blow-ups and the
+largest joint angle reached (the stops are at 55 degrees), with rigid stops and, for three steps,
+ODE's default soft ones. Run:
 
     .venv/bin/python benchmarks/ode_convergence.py [--out results/ode_convergence]
 
-It writes ``convergence.csv``, ``summary.txt`` and ``convergence.png`` there.
+It writes ``convergence.csv``, ``stability.csv``, ``summary.txt`` and ``convergence.png`` there.
 """
 from __future__ import annotations
 
@@ -32,22 +36,37 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from physics_convergence import STRONG, plot_convergence, reference_genomes  # noqa: E402
 
 from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig  # noqa: E402
+from snakebot_ros.evolution.config import PAPER  # noqa: E402
+from snakebot_ros.evolution.operators import initial_population  # noqa: E402
+from snakebot_ros.genome import Genome  # noqa: E402
 from snakebot_ros.sim.trial import run_trial  # noqa: E402
 
-Setting = tuple[str, str, float, int]
-"""(solver, actuator, time step in ms, quickstep iterations)."""
+Setting = tuple[str, str, float, int, bool]
+"""(solver, actuator, time step in ms, quickstep iterations, soft stops: ODE's default stop
+ERP and CFM instead of rigid stops)."""
 SETTINGS: list[Setting] = (
-    [('step', 'universal', dt, 20) for dt in (1, 2, 4, 5, 8, 10, 20, 40)]
-    + [('quickstep', 'universal', dt, 20) for dt in (2, 4, 8, 10, 20)]
-    + [('quickstep', 'universal', 8, it) for it in (50, 100, 200)]
-    + [('step', 'amotor_euler', dt, 20) for dt in (4, 8, 10)])
-REFERENCE: Setting = ('step', 'universal', 0.5, 20)
-CHAOS: Setting = ('chaos', 'universal', 0.5, 20)
+    [('step', 'universal', dt, 20, False) for dt in (1, 2, 4, 5, 8, 10, 40 / 3, 20, 40)]
+    + [('step', 'universal', dt, 20, True) for dt in (8, 10, 40 / 3)]
+    + [('quickstep', 'universal', dt, 20, False) for dt in (2, 4, 8, 10, 20)]
+    + [('quickstep', 'universal', 8, it, False) for it in (50, 100, 200)]
+    + [('step', 'amotor_euler', dt, 20, False) for dt in (4, 8, 10)])
+REFERENCE: Setting = ('step', 'universal', 0.5, 20, False)
+CHAOS: Setting = ('chaos', 'universal', 0.5, 20, False)
+RANDOM_GENOMES = 40
+"""Generation 0 of a paper run (seed 0): random trees, scored in the corridor at every setting
+for blow-ups and for how far their joints are forced past the stops."""
+
+
+def random_genomes() -> list[Genome]:
+    """The first :data:`RANDOM_GENOMES` of a paper run's generation 0."""
+    config = replace(PAPER, population=RANDOM_GENOMES)
+    return initial_population(np.random.default_rng(PAPER.run_seed(0)), config)
 
 
 def one(job: tuple[str, str, Setting]) -> dict[str, object]:
-    """Score one gait in one scene with one setting."""
-    gait, scene, (solver, actuator, dt_ms, iterations) = job
+    """Score one gait in one scene with one setting (a gait named ``random N`` is the N-th
+    random genome)."""
+    gait, scene, (solver, actuator, dt_ms, iterations, soft) = job
     config = TrialConfig(scene=scene)
     if solver == 'chaos':
         solver = REFERENCE[0]
@@ -55,24 +74,31 @@ def one(job: tuple[str, str, Setting]) -> dict[str, object]:
                                                mass_kg=config.robot.mass_kg * (1 + 1e-9)))
     settings = replace(OdeSettings(), solver=solver, actuator=actuator,
                        timestep_s=dt_ms / 1000, iterations=iterations)
+    if soft:
+        settings = replace(settings, stop_erp=0.2, stop_cfm=1e-5)
     config = replace(config, physics=replace(PhysicsConfig(), engine='ode', ode=settings))
+    genome = (random_genomes()[int(gait.split()[1])] if gait.startswith('random ')
+              else reference_genomes()[gait])
     start = time.process_time()
-    result = run_trial(reference_genomes()[gait], config)
+    result = run_trial(genome, config)
     seconds = time.process_time() - start
     assert result.trace is not None
     angles = result.trace.joint_angles
     speed = np.abs(np.diff(angles, axis=0)).max() / config.period_s if len(angles) > 1 else 0.0
     return {'gait': gait, 'scene': scene, 'solver': job[2][0], 'actuator': actuator,
-            'timestep_ms': dt_ms, 'iterations': iterations, 'fitness': result.fitness,
-            'cpu_seconds': seconds, 'max_period_speed_deg_s': math.degrees(speed),
+            'timestep_ms': dt_ms, 'iterations': iterations, 'soft_stops': soft,
+            'fitness': result.fitness, 'cpu_seconds': seconds,
+            'max_period_speed_deg_s': math.degrees(speed),
+            'max_angle_deg': math.degrees(float(np.abs(angles).max())) if len(angles) else 0.0,
             'blew_up': result.blew_up}
 
 
 def label(setting: Setting) -> str:
     """Short name of a setting."""
-    solver, actuator, dt, iterations = setting
-    return (f'{solver}{"/amotor" if actuator == "amotor_euler" else ""}/{dt:g}ms'
-            + (f'/{iterations}it' if solver == 'quickstep' else ''))
+    solver, actuator, dt, iterations, soft = setting
+    return (f'{solver}{"/amotor" if actuator == "amotor_euler" else ""}/{dt:.3g}ms'
+            + (f'/{iterations}it' if solver == 'quickstep' else '')
+            + ('/soft stops' if soft else ''))
 
 
 def main() -> None:
@@ -86,10 +112,17 @@ def main() -> None:
     settings = [REFERENCE, CHAOS, *SETTINGS]
     jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
             for setting in settings]
+    randoms = [(f'random {i}', 'corridor', setting) for i in range(RANDOM_GENOMES)
+               for setting in SETTINGS]
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs))
-    for row, (_, _, setting) in zip(rows, jobs, strict=True):
+        rows = list(pool.map(one, jobs, chunksize=2))
+        stability = list(pool.map(one, randoms, chunksize=4))
+    for row, (_, _, setting) in zip(rows + stability, jobs + randoms, strict=True):
         row['setting'] = label(setting)
+    with open(out / 'stability.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(stability[0]))
+        writer.writeheader()
+        writer.writerows(stability)
     ref = {(r['gait'], r['scene']): float(r['fitness']) for r in rows  # type: ignore[arg-type]
            if r['setting'] == label(REFERENCE)}
     for r in rows:
@@ -99,8 +132,9 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     strong = {k for k, v in ref.items() if v >= STRONG}
-    lines = [f'{"setting":<26}{"mean |err|":>11}{"max |err|":>10}{"bias":>8}{"strong %":>10}'
-             f'{"CPU s/trial":>12}{"max speed":>11}{"blow-ups":>9}']
+    lines = [f'{"setting":<30}{"mean |err|":>11}{"max |err|":>10}{"bias":>8}{"strong %":>10}'
+             f'{"CPU s/trial":>12}{"max speed":>11}{"blow-ups":>9}   random genomes: '
+             f'{"blow-ups":>8}{"angle p90":>10}{"max":>7}{"CPU s":>7}']
     summary: dict[Setting, tuple[float, float]] = {}
     for setting in settings:
         sel = [r for r in rows if r['setting'] == label(setting)]
@@ -113,16 +147,25 @@ def main() -> None:
         speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore[arg-type]
         blown = sum(bool(r['blew_up']) for r in sel)
         summary[setting] = (float(errs.mean()), secs)
-        lines.append(f'{label(setting):<26}{errs.mean():>11.2f}{errs.max():>10.2f}'
-                     f'{np.mean(signed):>8.2f}{max(strong_errs, default=float("nan")):>10.2f}'
-                     f'{secs:>12.3f}{speed:>11.0f}{blown:>9d}')
+        line = (f'{label(setting):<30}{errs.mean():>11.2f}{errs.max():>10.2f}'
+                f'{np.mean(signed):>8.2f}{max(strong_errs, default=float("nan")):>10.2f}'
+                f'{secs:>12.3f}{speed:>11.0f}{blown:>9d}')
+        wild = [r for r in stability if r['setting'] == label(setting)]
+        if wild:
+            angles = [float(r['max_angle_deg']) for r in wild]  # type: ignore[arg-type]
+            line += (f'   {"":16}{sum(bool(r["blew_up"]) for r in wild):>8d}'
+                     f'{np.percentile(angles, 90):>10.1f}{max(angles):>7.1f}'
+                     f'{np.mean([float(r["cpu_seconds"]) for r in wild]):>7.3f}')  # type: ignore
+        lines.append(line)
     lines.append(f'strong gaits (reference fitness >= {STRONG:.0f}): '
                  + ', '.join(f'{g} {sc} ({ref[(g, sc)]:.1f})' for g, sc in sorted(strong)))
+    lines.append(f"random genomes: {RANDOM_GENOMES} of a paper run's generation 0 in the "
+                 'corridor; angle: the largest |joint angle| of a trial (stops at 55 deg)')
     text = '\n'.join(lines)
     print(text)
     (out / 'summary.txt').write_text(text + '\n', encoding='utf-8')
     series = {name: [(st[2], *summary[st]) for st in SETTINGS
-                     if st[0] == solver and st[1] == 'universal' and st[3] == 20]
+                     if st[0] == solver and st[1] == 'universal' and st[3] == 20 and not st[4]]
               for name, solver in (('step (Dantzig LCP)', 'step'),
                                    ('quickstep, 20 iterations', 'quickstep'))}
     plot_convergence(series, summary[CHAOS][0], 'ODE: fitness error against a 0.5 ms step '

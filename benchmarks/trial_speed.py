@@ -8,8 +8,9 @@ same servo commands replayed (PyBullet: the same targets through its servos; MuJ
 actuator controls, so the body makes exactly the same motions) and nothing else done. Times
 are the process's CPU time (one thread), so that waiting for a core another job holds is not
 counted; each figure is the best of ``--repeat`` interleaved runs. Ratios:
-trial / bare (the overhead of everything but physics; goal 1.10) and MuJoCo / PyBullet for the
-same genome (goal 0.2). Run:
+trial / bare (the overhead of everything but physics; goal 1.10), MuJoCo / PyBullet for the
+same genome (goal 0.2) and ODE / MuJoCo (goal 1.5). ODE's bare stepping replays the same
+targets through its servos, as PyBullet's does. Run:
 
     .venv/bin/python benchmarks/trial_speed.py [--scene corridor] [--repeat 5]
 """
@@ -98,12 +99,13 @@ def main() -> None:
                 for what, seconds in times.items():
                     key = (gname, name, what)
                     best[key] = min(best.get(key, float('inf')), seconds)
-    steps = {name: base.periods * (configs[name].physics.substeps if name == 'pybullet' else
-                                   round(base.period_s / configs[name].physics.mujoco.timestep_s))
-             for name in ENGINES}
+    physics = PhysicsConfig()
+    steps = {'pybullet': base.periods * physics.substeps,
+             'mujoco': base.periods * round(base.period_s / physics.mujoco.timestep_s),
+             'ode': base.periods * round(base.period_s / physics.ode.timestep_s)}
     print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; CPU s, '
-          f'best of {args.repeat} interleaved runs; PyBullet {steps["pybullet"]} steps, MuJoCo '
-          f'{steps["mujoco"]} steps')
+          f'best of {args.repeat} interleaved runs; ' + ', '.join(
+              f'{name} {steps[name]} steps' for name in ENGINES))
     for gname in genomes():
         print(f'\n{gname}')
         for name in ENGINES:
@@ -118,6 +120,9 @@ def main() -> None:
         ratio_full = best[(gname, 'mujoco', 'full trace')] / best[(gname, 'pybullet',
                                                                     'full trace')]
         print(f'  MuJoCo / PyBullet: evolution loop {ratio:.3f}, full trace {ratio_full:.3f}')
+        ode = best[(gname, 'ode', 'evolution loop')] / best[(gname, 'mujoco', 'evolution loop')]
+        ode_full = best[(gname, 'ode', 'full trace')] / best[(gname, 'mujoco', 'full trace')]
+        print(f'  ODE / MuJoCo: evolution loop {ode:.3f}, full trace {ode_full:.3f}')
 
 
 if __name__ == '__main__':

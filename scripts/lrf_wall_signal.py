@@ -91,7 +91,8 @@ def replay(job: tuple[Genome, TrialConfig, list[float], float]) -> dict[str, Any
     mountings = [LrfMounting.from_genes(o, range_cm, robot.radius_m) for o in orientations]
     program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
                           period_ns=trial.period_ns, periods=trial.periods,
-                          limit_rad=robot.joint_limit_rad)
+                          limit_rad=robot.joint_limit_rad,
+                          time_unit=genome.time_unit)
     engine = make_engine(trial.physics.engine)
     kinds = np.zeros((len(orientations), trial.periods, robot.n_segments), dtype=np.int8)
     walls = np.zeros((len(orientations), trial.periods, robot.n_segments))

@@ -8,9 +8,11 @@ A genome file is data, read against the format ``snakebot-genome/1``:
      "vertical": "(* 0.9 (sin (+ (* 3.5 time) (* 0.5 segment_id))))",
      "fitness": 123.4, "provenance": {"run": 3, "generation": 17, "seed": 3}}
 
-``fitness`` and ``provenance`` are optional. So is ``controller``, this package's extension:
-``{"max_rate_deg_s": 60.0}`` rate-limits the commands the controller sends, part of what the
-genome does and so kept with it (``sim.rate_limit``). Everything else is checked, and a refusal
+``fitness`` and ``provenance`` are optional. So is ``controller``, this package's extension,
+which holds what changes what the genome does and so is kept with it:
+``{"max_rate_deg_s": 60.0}`` rate-limits the commands the controller sends (``sim.rate_limit``),
+and ``{"time_unit": "step"}`` makes the ``time`` terminal count 40 ms control periods instead of
+seconds (one of the paper's open readings). Everything else is checked, and a refusal
 is a ``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
 """
 from __future__ import annotations
@@ -29,7 +31,7 @@ from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
 
 __all__ = [
     'DEFAULT_MAX_RANGE_CM', 'FORMAT', 'Genome', 'GenomeError', 'LrfGenes', 'genome_from_dict',
-    'load_genome', 'lrf_bounds', 'save_genome',
+    'TIME_UNITS', 'load_genome', 'lrf_bounds', 'save_genome',
 ]
 
 FORMAT = 'snakebot-genome/1'
@@ -48,6 +50,9 @@ _REQUIRED = ('format', 'lrf', 'horizontal', 'vertical')
 _OPTIONAL = ('fitness', 'provenance', 'controller')
 MAX_RATE_LIMITS_DEG_S = (1.0, 1000.0)
 """Inclusive range of a genome's command rate limit. Degrees per second."""
+TIME_UNITS = ('second', 'step')
+"""What a genome's ``time`` terminal counts: seconds since the trial's start (SPEC 3), or
+control periods (40 ms steps)."""
 # Provenance is free-form but must stay plain JSON; this bounds its nesting (and breaks cycles).
 _MAX_PROVENANCE_DEPTH = 32
 
@@ -94,6 +99,9 @@ class Genome:
     """Fastest the controller's commands may move, per actuator: each period's command is
     moved towards the expressions' value by at most this rate times the time since the last
     one (``sim.rate_limit``). None: no limit, the paper's controller. Degrees per second."""
+    time_unit: str = 'second'
+    """What the ``time`` terminal counts: ``second`` (SPEC 3) or ``step``, control periods
+    since the trial's start (one of :data:`TIME_UNITS`)."""
 
     @property
     def size(self) -> int:
@@ -112,8 +120,13 @@ class Genome:
             data['fitness'] = float(self.fitness)
         if self.provenance is not None:
             data['provenance'] = copy.deepcopy(dict(self.provenance))
+        controller: dict[str, Any] = {}
         if self.max_rate_deg_s is not None:
-            data['controller'] = {'max_rate_deg_s': float(self.max_rate_deg_s)}
+            controller['max_rate_deg_s'] = float(self.max_rate_deg_s)
+        if self.time_unit != 'second':
+            controller['time_unit'] = self.time_unit
+        if controller:
+            data['controller'] = controller
         return data
 
 
@@ -246,30 +259,36 @@ def genome_from_dict(data: object, *, source: str = '<genome>',
             raise GenomeError('provenance', f'must be an object, got {_type_name(provenance)}',
                               source)
         provenance = _plain_json(provenance, 'provenance', source)
+    rate, unit = _controller(data.get('controller'), source)
     return Genome(lrf=lrf, horizontal=horizontal, vertical=vertical, fitness=fitness,
-                  provenance=provenance, max_rate_deg_s=_controller(data.get('controller'),
-                                                                    source))
+                  provenance=provenance, max_rate_deg_s=rate, time_unit=unit)
 
 
-def _controller(data: object, source: str) -> float | None:
-    """The command rate limit of the optional ``controller`` object; None when absent."""
+def _controller(data: object, source: str) -> tuple[float | None, str]:
+    """The command rate limit (None when absent) and the time unit of the optional
+    ``controller`` object."""
     if data is None:
-        return None
-    if not isinstance(data, Mapping):
-        raise GenomeError('controller', f'must be an object with max_rate_deg_s, got '
-                          f'{_type_name(data)}', source)
-    unknown = sorted(str(key) for key in data if key != 'max_rate_deg_s')
+        return None, 'second'
+    allowed = ('max_rate_deg_s', 'time_unit')
+    if not isinstance(data, Mapping) or not data:
+        raise GenomeError('controller', f'must be an object with {" or ".join(allowed)}, got '
+                          f'{_type_name(data) if data != {} else "an empty object"}', source)
+    unknown = sorted(str(key) for key in data if key not in allowed)
     if unknown:
-        raise GenomeError(f'controller.{unknown[0]}', 'unknown field; allowed: max_rate_deg_s',
-                          source)
-    if 'max_rate_deg_s' not in data:
-        raise GenomeError('controller.max_rate_deg_s', 'missing', source)
-    rate = _number(data['max_rate_deg_s'], 'controller.max_rate_deg_s', source)
-    low, high = MAX_RATE_LIMITS_DEG_S
-    if not low <= rate <= high:
-        raise GenomeError('controller.max_rate_deg_s', f'{rate:g} deg/s is outside '
-                          f'[{low:g}, {high:g}]', source)
-    return rate
+        raise GenomeError(f'controller.{unknown[0]}', 'unknown field; allowed: '
+                          + ', '.join(allowed), source)
+    rate = None
+    if 'max_rate_deg_s' in data:
+        rate = _number(data['max_rate_deg_s'], 'controller.max_rate_deg_s', source)
+        low, high = MAX_RATE_LIMITS_DEG_S
+        if not low <= rate <= high:
+            raise GenomeError('controller.max_rate_deg_s', f'{rate:g} deg/s is outside '
+                              f'[{low:g}, {high:g}]', source)
+    unit = data.get('time_unit', 'second')
+    if unit not in TIME_UNITS:
+        raise GenomeError('controller.time_unit', f'expected one of {", ".join(TIME_UNITS)}, '
+                          f'got {unit!r}', source)
+    return rate, str(unit)
 
 
 def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:

@@ -86,7 +86,8 @@ def test_robust_mode_across_engines_scores_each_world_on_its_engine(tmp_path: Pa
     # Scored by the worst world instead, the same genome gets the smaller of the two.
     worst = dataclasses.replace(both, robust_statistic='min')
     with ProcessExecutor(1) as executor:
-        outcome = _robust_outcomes([genome], worst, CONFIG.seed, 0, executor, NoProgress())[0]
+        outcome = _robust_outcomes([genome], worst, worst.trial, CONFIG.seed, 0, executor,
+                                   NoProgress())[0]
     assert outcome.fitness == min(scores)
 
 

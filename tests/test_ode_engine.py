@@ -21,6 +21,7 @@ from snakebot_ros.sim.trial import run_trial
 from tests.conftest import GENOMES, ROBOT, wall_scene
 
 ODE = PhysicsConfig(engine='ode')
+NOMINAL = WorldVariation()
 TRIAL = TrialConfig(physics=ODE)
 
 
@@ -37,7 +38,7 @@ def sidewinder() -> Genome:
 
 
 def build(engine: OdeEngine, *boxes: Box, physics: PhysicsConfig = ODE,
-          world: WorldVariation = WorldVariation()) -> None:
+          world: WorldVariation = NOMINAL) -> None:
     engine.build(ROBOT, physics, wall_scene(*boxes), 0.04, world)
 
 

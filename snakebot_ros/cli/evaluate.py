@@ -64,7 +64,7 @@ def provenance_engine(path: str) -> tuple[str, str]:
     except (OSError, ValueError, AttributeError):
         return 'pybullet', ''
     if isinstance(engine, str) and engine:
-        return engine, (f'{PROG}: engine {engine}, from the genome\'s provenance '
+        return engine, (f"{PROG}: engine {engine}, from the genome's provenance "
                         '(--engine to choose another)')
     return 'pybullet', ''
 

@@ -94,6 +94,20 @@ def build_parser() -> argparse.ArgumentParser:
                              'genome file; 0: no limit, as in Table 1)')
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help="perturbation set of --robust: 'default' or a JSON file")
+    readings = parser.add_argument_group(
+        "readings of the paper's open points (defaults: SPEC 3 and 6, the paper preset's)")
+    readings.add_argument('--time-unit', default=None, metavar='UNIT',
+                          help='what the time terminal counts: second (default) or step (40 ms '
+                               'control periods; written in every genome file)')
+    readings.add_argument('--mutation-per', default=None, metavar='UNIT',
+                          help='the mutation ratio is per offspring (default) or per node')
+    readings.add_argument('--selection', default=None, metavar='READING',
+                          help='the selection ratio 0.1 is the share of copies (copy, '
+                               'default), a mating pool of the best 10 %% (mating_pool) or a '
+                               'generation gap replacing the worst 10 %% (generation_gap)')
+    readings.add_argument('--open-stage', type=int, default=None, metavar='G',
+                          help='incremental evolution: the first G generations on the open '
+                               'plane, then the rest in the scene (default 0: one stage)')
     parser.add_argument('--scene', default=None,
                         help="scene of the trials: 'corridor' (default), 'open' or a scene file")
     parser.add_argument('--limp', type=_actuators, default=None, metavar='A,B',
@@ -158,7 +172,9 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'robust_fresh': False if args.robust_fixed else None,
             'wave_seeds': args.wave_seeds, 'max_rate': args.max_rate,
             'robust_engines': args.robust_engines,
-            'robust_statistic': args.robust_statistic}
+            'robust_statistic': args.robust_statistic, 'time_unit': args.time_unit,
+            'mutation_per': args.mutation_per, 'selection': args.selection,
+            'open_stage': args.open_stage}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,8 +19,19 @@ from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
 from snakebot_ros.physics.engine import engine_problem
 
 
+OPEN_STAGE_SCENE = 'open'
+"""Scene of the first stage of incremental evolution."""
 EVOLUTION_TRIAL = TrialConfig(physics=PhysicsConfig(engine='mujoco'))
 """Evolution's default trial: the paper's, on MuJoCo."""
+
+
+MUTATION_UNITS = ('offspring', 'node')
+"""Readings of the mutation ratio: per offspring (SPEC 6) or per node."""
+SELECTIONS = ('copy', 'mating_pool', 'generation_gap')
+"""Readings of the selection ratio: the share copied (SPEC 6), a mating pool, a generation
+gap."""
+TIME_UNITS = ('second', 'step')
+"""Readings of the ``time`` terminal: seconds (SPEC 3) or 40 ms control steps."""
 
 
 class ConfigError(ValueError):
@@ -61,6 +72,19 @@ class OperatorConfig:
     """Share of generation 0 drawn as travelling waves (``operators.wave_genome``: the
     sidewinding family with random numbers) instead of random trees: domain knowledge the
     paper's evolution had to find alone. 0 in Table 1."""
+    mutation_per: str = 'offspring'
+    """What ``mutation_rate`` is the probability of (one of :data:`MUTATION_UNITS`): one
+    mutation of an offspring (``offspring``, SPEC 6), or a mutation at each node of its trees
+    and each allele of its chromosome independently (``node``: an offspring of 100 nodes gets
+    one on average). A reading of the paper's "mutation ratio 0.01"."""
+    selection: str = 'copy'
+    """What the paper's "selection ratio 0.1" is (one of :data:`SELECTIONS`): the share of
+    offspring that are tournament winners' copies (``copy``, SPEC 6); ``mating_pool``: parents
+    are drawn by tournament among the best ``selection_ratio`` of the population only;
+    ``generation_gap``: each generation replaces only the worst ``selection_ratio`` of the
+    population by offspring and keeps the rest with their fitness."""
+    selection_ratio: float = 0.1
+    """The share ``selection`` speaks of (mating pool or generation gap)."""
     reject_duplicates: bool = False
     """Breed again (up to 20 times) an offspring identical to a genome of the parents or of
     the offspring so far: a converged population otherwise spends its trials on copies."""
@@ -112,6 +136,15 @@ class EvolutionConfig:
     start_from: str = ''
     """Adaptation: a run directory whose last population (its checkpoint) is generation 0,
     re-scored in this configuration's scene and world; '' for a random generation 0."""
+    time_unit: str = 'second'
+    """What the ``time`` terminal counts in every genome of the run (one of
+    :data:`TIME_UNITS`, stamped on generation 0 and kept in every genome file): seconds since
+    the trial's start (SPEC 3) or control periods. A reading of the paper."""
+    open_stage: int = 0
+    """Incremental evolution: the first this many generations are scored on the open plane
+    (planar displacement, :data:`OPEN_STAGE_SCENE`); the next generation is the last open one
+    re-scored in the trial's scene, where the run goes on (its best and its stagnation count
+    start afresh there). 0: one stage, the paper's reading."""
     operators: OperatorConfig = field(default_factory=OperatorConfig)
     trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
     """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
@@ -188,6 +221,21 @@ class EvolutionConfig:
                               f'{ops.mutation_max_depth}')
         if not ops.constant_low <= ops.constant_high:
             raise ConfigError('constant_low must not exceed constant_high')
+        for flag, value, allowed in (('--mutation-per', ops.mutation_per, MUTATION_UNITS),
+                                     ('--selection', ops.selection, SELECTIONS),
+                                     ('--time-unit', self.time_unit, TIME_UNITS)):
+            if value not in allowed:
+                raise ConfigError(f'{flag}: expected one of {", ".join(allowed)}, got '
+                                  f'{value!r}')
+        if not 0.0 < ops.selection_ratio < 1.0:
+            raise ConfigError(f'selection_ratio must be in (0, 1), got {ops.selection_ratio}')
+        if ops.selection == 'generation_gap' and \
+                self.population - round(ops.selection_ratio * self.population) < self.elite:
+            raise ConfigError('--selection generation_gap: the survivors must include the '
+                              'elite')
+        if not 0 <= self.open_stage < self.generations:
+            raise ConfigError(f'--open-stage {self.open_stage}: expected 0 (one stage) to '
+                              f'{self.generations - 1}, fewer than --generations')
 
 
 def robust_engines_problem(engines: Sequence[str], worlds: int) -> str:
@@ -240,7 +288,9 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             wave_seeds: float | None = None,
             max_rate: float | None = None,
             robust_engines: tuple[str, ...] | None = None,
-            robust_statistic: str | None = None) -> EvolutionConfig:
+            robust_statistic: str | None = None, time_unit: str | None = None,
+            mutation_per: str | None = None, selection: str | None = None,
+            open_stage: int | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
@@ -251,14 +301,18 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         ('generations', generations), ('robust_worlds', robust_worlds),
         ('perturbation_set', perturbation_set), ('start_from', start_from),
         ('robust_fresh', robust_fresh), ('max_rate_deg_s', max_rate),
-        ('robust_statistic', robust_statistic))
+        ('robust_statistic', robust_statistic), ('time_unit', time_unit),
+        ('open_stage', open_stage))
         if value is not None}
     if robust_engines is not None:
         changes['robust_engines'] = tuple(robust_engines)
-    if wave_seeds is not None:
-        if not 0.0 <= wave_seeds <= 1.0:
-            raise ConfigError(f'--wave-seeds: expected a share in [0, 1], got {wave_seeds}')
-        changes['operators'] = dataclasses.replace(config.operators, wave_seeds=wave_seeds)
+    operators: dict[str, Any] = {name: value for name, value in (
+        ('wave_seeds', wave_seeds), ('mutation_per', mutation_per), ('selection', selection))
+        if value is not None}
+    if wave_seeds is not None and not 0.0 <= wave_seeds <= 1.0:
+        raise ConfigError(f'--wave-seeds: expected a share in [0, 1], got {wave_seeds}')
+    if operators:
+        changes['operators'] = dataclasses.replace(config.operators, **operators)
     trial = config.trial
     if trial_periods is not None:
         trial = dataclasses.replace(trial, periods=trial_periods)

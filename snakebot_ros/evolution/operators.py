@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -126,12 +127,16 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
 
 
 def with_rate_limit(population: list[Genome], config: EvolutionConfig) -> list[Genome]:
-    """Generation 0 with the configuration's command rate limit stamped on every genome (all
-    offspring inherit it); unchanged when the configuration sets none (0)."""
-    if not config.max_rate_deg_s:
+    """Generation 0 with the configuration's command rate limit and time unit stamped on every
+    genome (all offspring inherit them); unchanged when the configuration sets neither."""
+    changes: dict[str, Any] = {}
+    if config.max_rate_deg_s:
+        changes['max_rate_deg_s'] = config.max_rate_deg_s
+    if config.time_unit != 'second':
+        changes['time_unit'] = config.time_unit
+    if not changes:
         return population
-    return [dataclasses.replace(genome, max_rate_deg_s=config.max_rate_deg_s)
-            for genome in population]
+    return [dataclasses.replace(genome, **changes) for genome in population]
 
 
 def wave_genome(rng: np.random.Generator, max_range_cm: float) -> Genome:
@@ -230,11 +235,38 @@ def mutate(genome: Genome, rng: np.random.Generator, ops: OperatorConfig,
         value = float(rng.uniform(*lrf_bounds(max_range_cm)[name]))
         return dataclasses.replace(child, lrf=dataclasses.replace(genome.lrf, **{name: value}))
     tree: Tree = getattr(genome, component)
-    point = int(rng.integers(len(tree)))
+    return _with_tree(child, component,
+                      _replace_subtree(tree, int(rng.integers(len(tree))), component, rng, ops))
+
+
+def _replace_subtree(tree: Tree, point: int, component: str, rng: np.random.Generator,
+                     ops: OperatorConfig) -> Tree:
+    """``tree`` with the subtree at ``point`` replaced by a grown one (unchanged if that would
+    break the size or depth limits)."""
     grown = random_tree(rng, int(rng.integers(1, ops.mutation_max_depth + 1)), full=False,
                         allow_adf=component == 'vertical', ops=ops)
     mutated = tree[:point] + grown + tree[subtree_end(tree, point):]
-    return _with_tree(child, component, mutated if _within(mutated, ops) else tree)
+    return mutated if _within(mutated, ops) else tree
+
+
+def mutate_per_node(genome: Genome, rng: np.random.Generator, ops: OperatorConfig,
+                    max_range_cm: float) -> Genome:
+    """Mutation read per node: every allele is redrawn, and every node is the root of a new
+    subtree, each with probability ``mutation_rate``, independently. Within a tree the points
+    are taken from the last to the first, so a replaced subtree is never mutated again."""
+    child = dataclasses.replace(genome, fitness=None, provenance=None)
+    alleles = [name for name in ALLELES if rng.random() < ops.mutation_rate]
+    if alleles:
+        bounds = lrf_bounds(max_range_cm)
+        child = dataclasses.replace(child, lrf=dataclasses.replace(
+            child.lrf, **{name: float(rng.uniform(*bounds[name])) for name in alleles}))
+    for component in ('horizontal', 'vertical'):
+        tree: Tree = getattr(child, component)
+        points = np.flatnonzero(rng.random(len(tree)) < ops.mutation_rate)
+        for point in points[::-1]:
+            tree = _replace_subtree(tree, int(point), component, rng, ops)
+        child = _with_tree(child, component, tree)
+    return child
 
 
 def jitter_constants(genome: Genome, rng: np.random.Generator) -> Genome:
@@ -267,7 +299,11 @@ def _offspring(population: Sequence[Genome], fitness: Sequence[float],
         winner = population[tournament(rng, fitness, ops.tournament_size)]
         child = dataclasses.replace(winner, fitness=None, provenance=None)
         made.append('copy')
-    if rng.random() < ops.mutation_rate:
+    if ops.mutation_per == 'node':
+        before, child = child, mutate_per_node(child, rng, ops, config.max_range_cm)
+        if genome_key(before) != genome_key(child):
+            made.append(f'mutation({_changed(before, child)})')
+    elif rng.random() < ops.mutation_rate:
         before, child = child, mutate(child, rng, ops, config.max_range_cm)
         made.append(f'mutation({_changed(before, child)})')
     if ops.constant_jitter and rng.random() < ops.constant_jitter:
@@ -283,21 +319,34 @@ def breed(population: Sequence[Genome], fitness: Sequence[float], rng: np.random
 
     Each of the ``population - elite`` offspring is, with probability ``crossover_fraction``,
     the crossover of two binary-tournament winners, otherwise a copy of one winner; then, with
-    probability ``mutation_rate``, it is mutated once (and with ``constant_jitter`` its
-    constants are nudged). With ``reject_duplicates`` an offspring already among the parents or
+    probability ``mutation_rate``, it is mutated once (per node with ``mutation_per='node'``;
+    and with ``constant_jitter`` its constants are nudged). The ``selection`` reading
+    ``mating_pool`` holds the tournaments among the best ``selection_ratio`` of the population;
+    ``generation_gap`` keeps the best ``1 - selection_ratio`` (fitness kept) and breeds the
+    rest. With ``reject_duplicates`` an offspring already among the parents or
     the offspring so far is bred again, up to 20 times. Offspring carry no fitness.
     """
     ops = config.operators
     elite = [population[i] for i in elite_indices(fitness, config.elite)]
+    count = config.population - config.elite
+    parents, parent_fitness = population, fitness
+    if ops.selection == 'generation_gap':
+        # Only the worst share is replaced; the rest survive with their fitness.
+        count = max(1, round(ops.selection_ratio * config.population))
+        elite = [population[i] for i in elite_indices(fitness, config.population - count)]
+    elif ops.selection == 'mating_pool':
+        pool = elite_indices(fitness, max(2, round(ops.selection_ratio * config.population)))
+        parents = [population[i] for i in pool]
+        parent_fitness = [fitness[i] for i in pool]
     offspring: list[Genome] = []
     seen = {genome_key(genome) for genome in population} if ops.reject_duplicates else set()
-    for _ in range(config.population - config.elite):
-        child = _offspring(population, fitness, rng, config)
+    for _ in range(count):
+        child = _offspring(parents, parent_fitness, rng, config)
         if ops.reject_duplicates:
             for _ in range(20):
                 if genome_key(child) not in seen:
                     break
-                child = _offspring(population, fitness, rng, config)
+                child = _offspring(parents, parent_fitness, rng, config)
             seen.add(genome_key(child))
         offspring.append(child)
     return elite + offspring

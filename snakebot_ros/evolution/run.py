@@ -28,8 +28,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from snakebot_ros.config import ENGINES
-from snakebot_ros.evolution.config import ConfigError, EvolutionConfig, resolve
+from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.evolution.config import OPEN_STAGE_SCENE, ConfigError, EvolutionConfig, resolve
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
 from snakebot_ros.evolution.holdout import SELECTED_FILE, select_on_holdout
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
@@ -57,7 +57,7 @@ CHECKPOINT_FILE = 'checkpoint.json'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
-                'robust_statistic')
+                'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 
 
@@ -210,8 +210,20 @@ def trials_per_run(config: EvolutionConfig, generations: int | None = None) -> i
     count = config.generations if generations is None else generations
     rescored = config.robust_worlds and config.robust_fresh
     bred = config.population if rescored else config.population - config.elite
+    if config.operators.selection == 'generation_gap' and not rescored:
+        bred = max(1, round(config.operators.selection_ratio * config.population))
     genomes = config.population + max(count - 1, 0) * bred if count else 0
+    if config.open_stage and count > config.open_stage:
+        genomes += config.population - bred  # the switch re-scores the whole population
     return genomes * max(1, config.robust_worlds)
+
+
+def stage_trial(config: EvolutionConfig, generation: int) -> TrialConfig:
+    """The trial of a generation: the open plane during incremental evolution's first stage,
+    the configuration's own otherwise."""
+    if generation < config.open_stage:
+        return dataclasses.replace(config.trial, scene=OPEN_STAGE_SCENE)
+    return config.trial
 
 
 def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
@@ -221,11 +233,18 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     seed = config.run_seed(run)
     generation = 0 if state is None else state.generation + 1
     rng = generation_rng(seed, generation)
+    trial = stage_trial(config, generation)
+    # The first generation of incremental evolution's second stage: the last open-plane
+    # population as it is, to be scored anew in the scene.
+    switch = state is not None and generation == config.open_stage
     # Fitness already known for a genome identity: the previous generation's, elites included.
     known: dict[tuple[str, str, str], float] = {}
     if state is None:
         candidates = (initial_population(rng, config) if not config.start_from
                       else adapted_population(config))
+    elif switch:
+        assert state is not None
+        candidates = [dataclasses.replace(genome, fitness=None) for genome in state.population]
     else:
         parents = list(state.population)
         fitness = [float(genome.fitness or 0.0) for genome in parents]
@@ -246,9 +265,9 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
                                 [known[key] for key in keys if key in known], trials_after)
     unique = [candidates[index] for index in dispatch.values()]
     if config.robust_worlds:
-        outcomes = _robust_outcomes(unique, config, seed, generation, executor, progress)
+        outcomes = _robust_outcomes(unique, config, trial, seed, generation, executor, progress)
     else:
-        outcomes = executor.map(unique, config.trial,
+        outcomes = executor.map(unique, trial,
                                 on_done=lambda _, outcome: progress.trial_done(outcome))
     failed = sum(outcome.failed for outcome in outcomes)
     if failed > max(2, len(outcomes) // 2):
@@ -265,7 +284,8 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     values = [float(genome.fitness or 0.0) for genome in population]
     best_now = population[elite_indices(values, 1)[0]]
     best, best_generation, improved = best_now, generation, generation
-    if state is not None and not float(best_now.fitness or 0.0) > float(state.best.fitness or 0.0):
+    if state is not None and not switch and \
+            not float(best_now.fitness or 0.0) > float(state.best.fitness or 0.0):
         best, best_generation, improved = state.best, state.best_generation, state.improved
     stop = ''
     if generation + 1 >= config.generations:
@@ -309,12 +329,13 @@ def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
     return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
 
 
-def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, seed: int,
-                     generation: int, executor: Executor,
+def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
+                     seed: int, generation: int, executor: Executor,
                      progress: Progress) -> list[TrialOutcome]:
-    """Each genome's mean fitness over the generation's perturbed worlds, as one outcome."""
+    """Each genome's mean fitness over the generation's perturbed worlds of ``trial``, as one
+    outcome."""
     perturbations = load_perturbation_set(config.perturbation_set)
-    worlds = on_engines(perturbed_trials(config.trial, perturbations,
+    worlds = on_engines(perturbed_trials(trial, perturbations,
                                          generation_world_seeds(seed, generation
                                                                 if config.robust_fresh else 0,
                                                                 config.robust_worlds)),
@@ -419,7 +440,9 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         for name, default in (('scene', 'corridor'), ('limp', []), ('stuck', []),
                               ('start_from', ''), ('robust_fresh', True), ('wave_seeds', 0.0),
                               ('max_rate', 0.0), ('robust_engines', []),
-                              ('robust_statistic', 'mean')):
+                              ('robust_statistic', 'mean'), ('time_unit', 'second'),
+                              ('mutation_per', 'offspring'), ('selection', 'copy'),
+                              ('open_stage', 0)):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -452,7 +475,9 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'stuck': list(config.trial.world.stuck_actuators), 'start_from': config.start_from,
             'robust_fresh': config.robust_fresh, 'wave_seeds': config.operators.wave_seeds,
             'max_rate': config.max_rate_deg_s, 'robust_engines': list(config.robust_engines),
-            'robust_statistic': config.robust_statistic}
+            'robust_statistic': config.robust_statistic, 'time_unit': config.time_unit,
+            'mutation_per': config.operators.mutation_per,
+            'selection': config.operators.selection, 'open_stage': config.open_stage}
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
@@ -631,7 +656,8 @@ def rescore_in_other_engines(directory: Path, state: RunState, config: Evolution
                        # worlds during evolution: its nominal world is unseen, the engine is not.
                        'scored_in_evolution': engine in config.robust_engines}
               for engine, outcome in zip(others, outcomes, strict=True)}
-    worst = min(others, key=lambda engine: scores[engine]['fitness'])
+    fitness = {engine: outcome.fitness for engine, outcome in zip(others, outcomes, strict=True)}
+    worst = min(others, key=fitness.__getitem__)
     record = {'run': state.run, 'genome': 'best.json', 'evolved_engine': evolved,
               'genome_fitness': state.best.fitness, 'engine': worst, **scores[worst],
               'failed': any(score['failed'] for score in scores.values()),

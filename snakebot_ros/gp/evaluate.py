@@ -260,18 +260,22 @@ class GaitProgram:
 
     def __init__(self, horizontal: Tree, vertical: Tree, *, n_joints: int = 14,
                  period_ns: int = 40_000_000, periods: int = 500,
-                 limit_rad: float = DEFAULT_LIMIT_RAD) -> None:
+                 limit_rad: float = DEFAULT_LIMIT_RAD, time_unit: str = 'second') -> None:
         validate(horizontal, field='horizontal', allow_adf=False)
         validate(vertical, field='vertical', allow_adf=True)
+        if time_unit not in ('second', 'step'):
+            raise ValueError(f"time_unit: expected 'second' or 'step', got {time_unit!r}")
         self.horizontal = horizontal
         self.vertical = vertical
         self.n_joints = n_joints
         self.period_ns = period_ns
         self.periods = periods
         self.limit_rad = limit_rad
+        self.time_unit = time_unit
         self._segments = np.arange(1, n_joints + 1, dtype=np.float64)
         # Python's int product then true division, exactly what commands_at receives.
-        times = np.array([k * period_ns / 1e9 for k in range(periods)], dtype=np.float64)
+        times = np.array([self._time_value(k * period_ns / 1e9) for k in range(periods)],
+                         dtype=np.float64)
         grid = {'time': times.reshape(periods, 1),
                 'segment_id': self._segments.reshape(1, n_joints), 'pi': math.pi}
         compiler = _Compiler(n_joints, periods)
@@ -334,12 +338,20 @@ class GaitProgram:
         vertical = self._v_out.copy() if v_table is None else v_table[k]
         return horizontal, vertical
 
+    def _time_value(self, time_s: float) -> float:
+        """What the ``time`` terminal reads at ``time_s``: the seconds themselves, or with
+        ``time_unit='step'`` the number of the control period they fall in."""
+        if self.time_unit == 'step':
+            return float(round(time_s * 1e9 / self.period_ns))
+        return time_s
+
     def commands_at(self, time_s: float, lrf: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Clipped (horizontal, vertical) commands at any time, by the plain interpreter."""
         proximity = self._lrf(lrf)
-        raw_h = evaluate_tree(self.horizontal, time_s=time_s, segment_id=self._segments,
+        time = self._time_value(time_s)
+        raw_h = evaluate_tree(self.horizontal, time_s=time, segment_id=self._segments,
                               lrf=proximity)
-        raw_v = evaluate_tree(self.vertical, time_s=time_s, segment_id=self._segments,
+        raw_v = evaluate_tree(self.vertical, time_s=time, segment_id=self._segments,
                               lrf=proximity, adf=raw_h)
         return clip_command(raw_h, self.limit_rad), clip_command(raw_v, self.limit_rad)
 

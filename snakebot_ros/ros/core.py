@@ -46,7 +46,8 @@ class ControllerCore:
         self.sampler = SampleAndHold(robot.n_segments, math.radians(genome.lrf.threshold_deg))
         self.program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
                                    period_ns=config.period_ns, periods=config.periods,
-                                   limit_rad=robot.joint_limit_rad)
+                                   limit_rad=robot.joint_limit_rad,
+                                   time_unit=genome.time_unit)
         self.period_s = config.period_s
         self.limiter = (None if genome.max_rate_deg_s is None else
                         RateLimiter(2 * robot.n_joints, genome.max_rate_deg_s))

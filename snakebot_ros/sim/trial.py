@@ -148,7 +148,7 @@ def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene:
     sampler = SampleAndHold(n, math.radians(genome.lrf.threshold_deg))
     program = GaitProgram(genome.horizontal, genome.vertical, n_joints=nj,
                           period_ns=config.period_ns, periods=periods,
-                          limit_rad=robot.joint_limit_rad)
+                          limit_rad=robot.joint_limit_rad, time_unit=genome.time_unit)
     trace = Trace(
         time_s=np.arange(periods) * config.period_ns / 1e9, com=np.zeros((periods + 1, 3)),
         positions=np.zeros((periods, n, 3)), joint_angles=np.zeros((periods, 2 * nj)),
