@@ -1,4 +1,4 @@
-"""The transfer report: both engines, nominal, perturbed and blind rows, verdicts, figure."""
+"""The transfer report: every engine, nominal, perturbed and blind rows, verdicts, figure."""
 from __future__ import annotations
 
 import json
@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from snakebot_ros.config import ENGINES
 from tests.conftest import GENOMES, REPO
 
 
@@ -14,15 +15,15 @@ def _analyze(*args: str) -> subprocess.CompletedProcess[str]:
                           capture_output=True, text=True, cwd=REPO, timeout=600)
 
 
-def test_a_transfer_report_scores_both_engines_and_judges_each_row(tmp_path: Path) -> None:
+def test_a_transfer_report_scores_every_engine_and_judges_each_row(tmp_path: Path) -> None:
     out = tmp_path / 'transfer'
     result = _analyze('--transfer', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
                       '--duration', '4', '--worlds', '3', '--workers', '2', '--out', str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / 'transfer.json').read_text())
     assert [(r['engine'], r['row'].split(' ')[0]) for r in summary['rows']] == [
-        (e, row) for e in ('pybullet', 'mujoco') for row in ('nominal', 'perturbed', 'lrf')]
-    for engine in ('pybullet', 'mujoco'):
+        (e, row) for e in ENGINES for row in ('nominal', 'perturbed', 'lrf')]
+    for engine in ENGINES:
         scores = summary['engines'][engine]
         assert len(scores['perturbed']['fitness']) == 3
         # An open-loop gait does not notice its sensors held at 0.
@@ -49,8 +50,9 @@ def test_the_transfer_report_can_add_a_real_time_ros_row(tmp_path: Path) -> None
                       '--out', str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads((out / 'transfer.json').read_text())
-    for engine in ('pybullet', 'mujoco'):
+    for engine in ENGINES:
         live = summary['engines'][engine]['ros_realtime']
         # An open-loop gait through the live loop: within 20 % of the offline trial.
         assert live['world'] == 0 and abs(live['fitness'] / live['offline_fitness'] - 1) < 0.2
-    assert sum(row['row'].startswith('ROS real time') for row in summary['rows']) == 2
+    live_rows = [row for row in summary['rows'] if row['row'].startswith('ROS real time')]
+    assert len(live_rows) == len(ENGINES)

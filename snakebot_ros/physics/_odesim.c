@@ -11,6 +11,9 @@
  *
  * Loaded with ctypes by snakebot_ros/physics/ode_engine.py, which mirrors OdeParams.
  */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -406,3 +409,12 @@ void ode_sim_rays(Sim *sim, int n, const double *starts, const double *ends,
 }
 
 int ode_sim_params_size(void) { return (int)sizeof(OdeParams); }
+
+/* An importable (empty) module, so that the extension is a well-formed part of the package;
+ * the stepper's functions are reached through ctypes. */
+static struct PyModuleDef odesim_module = {
+    PyModuleDef_HEAD_INIT, "_odesim",
+    "The ODE engine's C stepper; used through ctypes by snakebot_ros.physics.ode_engine.", -1,
+    NULL, NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__odesim(void) { return PyModule_Create(&odesim_module); }
