@@ -96,3 +96,25 @@ def test_a_reader_that_goes_away_gets_no_traceback() -> None:
     errors = process.stderr.read().decode()
     assert process.wait(timeout=120) == 141
     assert 'Traceback' not in errors
+
+
+def test_the_engine_comes_from_the_genomes_provenance_unless_given(tmp_path: Path) -> None:
+    genome = _write(tmp_path, {**GOOD, 'provenance': {**GOOD['provenance'], 'engine': 'mujoco'}})
+    args = ['--genome', str(genome), '--scene', 'open', '--duration', '0.4']
+    told = evaluate(*args, '--json')
+    assert told.returncode == 0, told.stderr
+    assert json.loads(told.stdout)['engine'] == 'mujoco'
+    assert 'provenance' not in told.stderr  # --json keeps the streams quiet
+    plain = evaluate(*args)
+    assert plain.returncode == 0, plain.stderr
+    assert "evaluate: engine mujoco, from the genome's provenance" in plain.stderr
+    assert '(mujoco)' in plain.stdout
+    chosen = evaluate(*args, '--engine', 'pybullet', '--json')
+    assert chosen.returncode == 0, chosen.stderr
+    assert json.loads(chosen.stdout)['engine'] == 'pybullet'
+    assert 'provenance' not in chosen.stderr
+    # A genome that records no engine runs on PyBullet, without a word about it.
+    default = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                       '--duration', '0.4')
+    assert default.returncode == 0, default.stderr
+    assert '(pybullet)' in default.stdout and 'provenance' not in default.stderr
