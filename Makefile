@@ -7,7 +7,7 @@ GENOME ?= genomes/sidewinder.json
 SCENE ?= open
 RUN_OUT ?= out/quick-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: run demo test lint bench clean ode-library
+.PHONY: run demo test lint bench clean ode-library screen
 
 # The ODE engine (--engine ode) is built against the Open Dynamics Engine (Debian: libode-dev).
 # As root with apt, a missing libode is installed here (as CI is); otherwise one line says what
@@ -54,6 +54,24 @@ bench: $(STAMP)
 	$(PY) benchmarks/trial_speed.py
 	$(PY) benchmarks/evolution_throughput.py
 	$(PY) benchmarks/ros_lockstep.py
+
+# The screen of the paper's open readings: each reading one factor against the paper preset, on
+# SCREEN_ENGINE, SCREEN_RUNS runs of 100 x 20 with seeds 0...; every arm resumes where it
+# stopped. Hours of CPU: run it in a frozen worktree, outputs under SCREEN_OUT.
+SCREEN_ENGINE ?= ode
+SCREEN_RUNS ?= 10
+SCREEN_OUT ?= out/screen
+SCREEN_ARMS := faithful: time_steps:--time-unit=step mutation_per_node:--mutation-per=node \
+	mating_pool:--selection=mating_pool generation_gap:--selection=generation_gap \
+	incremental:--open-stage=6
+screen: $(STAMP)
+	@for arm in $(SCREEN_ARMS); do \
+	  name=$${arm%%:*}; option=$${arm#*:}; out=$(SCREEN_OUT)/$$name; \
+	  resume=; [ -f $$out/experiment.json ] && resume=--resume; \
+	  echo "screen arm $$name: $${option:-the paper preset}"; \
+	  $(VENV)/bin/evolver --preset paper --engine $(SCREEN_ENGINE) --runs $(SCREEN_RUNS) \
+	    --population 100 --generations 20 $$option --out $$out $$resume || exit $$?; \
+	done
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info
