@@ -364,3 +364,43 @@ def test_report_lists_gif_frames(recorded: tuple[Path, TrialResult], tmp_path: P
         assert animation.size == (320, 240)
         assert np.asarray(animation.convert('RGB')).std() > 5
     assert 'sensor_use' not in json.loads((out / 'summary.json').read_text())
+
+
+def test_out_must_be_new_empty_or_an_earlier_analysis(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = str(GENOMES / 'sidewinder.json')
+    quick = ['--genome', genome, '--duration', '0.4', '--no-render', '--no-ablation']
+    mine = tmp_path / 'mine'
+    mine.mkdir()
+    (mine / 'notes.txt').write_text('hello')
+    _fails([*quick, '--out', str(mine)], capsys, f'--out {mine}', 'did not write')
+    assert [p.name for p in mine.iterdir()] == ['notes.txt']
+    _fails(['--transfer', genome, '--out', str(mine)], capsys, f'--out {mine}', 'did not write')
+    assert [p.name for p in mine.iterdir()] == ['notes.txt']
+    a_file = tmp_path / 'file.txt'
+    a_file.write_text('x')
+    _fails([*quick, '--out', str(a_file)], capsys, f'--out {a_file}', 'not a directory')
+    # An experiment folder holds a summary.json too, the evolver's: not one analyze wrote.
+    experiment = tmp_path / 'exp'
+    _run_folder(experiment / 'run_00', [10.0, 20.0], periods=10, seed=0)
+    (experiment / 'summary.json').write_text(json.dumps({'runs': 1, 'successes': 0}))
+    before = sorted(p.name for p in experiment.iterdir())
+    _fails([str(experiment / 'run_00'), '--out', str(experiment)], capsys, f'--out {experiment}')
+    assert sorted(p.name for p in experiment.iterdir()) == before
+    # An empty folder is fine, and an analysis may be made again where it was made.
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    for _ in range(2):
+        code, _, err = _analyze([*quick, '--out', str(empty)], capsys)
+        assert code == 0, err
+    assert json.loads((empty / 'analysis.json').read_text())['kind'] == 'trial'
+    assert json.loads((empty / 'summary.json').read_text())['periods'] == 10
+    # So may a run's, into the folder an analysis of an earlier version wrote (no marker).
+    earlier = tmp_path / 'earlier'
+    earlier.mkdir()
+    (earlier / 'summary.json').write_text(json.dumps({'origin': 'run x', 'figures': {}}))
+    (earlier / 'report.md').write_text('# Experiment analysis\n')
+    code, _, err = _analyze([str(experiment / 'run_00'), '--out', str(earlier), '--no-render',
+                             '--duration', '0.4'], capsys)
+    assert code == 0, err
+    assert json.loads((earlier / 'summary.json').read_text())['runs'] == 1

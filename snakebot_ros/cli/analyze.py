@@ -3,7 +3,9 @@
 ``analyze BAG_DIR`` analyses a recorded trial (a cut-off one as far as it goes);
 ``analyze RUN_DIR`` or ``analyze EXPERIMENT_DIR`` the statistics and best-of-run genomes of an
 evolution; ``analyze --genome G.json`` a genome, simulated now. Everything lands in ``--out``:
-PNG figures, rendered snapshots, an animated GIF, ``summary.json`` and ``report.md``.
+PNG figures, rendered snapshots, an animated GIF, ``summary.json`` and ``report.md``, and
+``analysis.json``, the mark that lets a later analysis replace them; a folder holding anything
+else is refused.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.analysis.output import claim_output, output_problem
 from snakebot_ros.cli.common import UsageError, run_cli, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
@@ -31,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='simulate this genome and analyse the trial; with a bag, the '
                              'genome for the sensor-use ablation when the bag lacks it')
     parser.add_argument('--out', metavar='DIR',
-                        help='output folder (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
+                        help='output folder, new or empty, or an earlier analysis (whose files '
+                             'are replaced) (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
                              'analysis_GENOME for --genome)')
     parser.add_argument('--scene', default=None,
                         help="scene of a simulated trial ('corridor' by default, 'open', or a "
@@ -86,6 +90,15 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
     print(f'report: {out / "report.md"}')
 
 
+def _output(name: str) -> Path:
+    """The ``--out`` folder, refused before any work if it holds what analyze did not write."""
+    out = Path(name)
+    problem = output_problem(out)
+    if problem:
+        raise UsageError(problem)
+    return out
+
+
 def _transfer(args: argparse.Namespace) -> int:
     """``analyze --transfer G.json``."""
     import os
@@ -105,7 +118,8 @@ def _transfer(args: argparse.Namespace) -> int:
     config = replace(defaults, scene=args.scene or defaults.scene,
                      periods=_periods(args.duration, defaults.period_s) or defaults.periods)
     perturbations = load_perturbation_set(args.perturb_set)
-    out = Path(args.out or f'transfer_{Path(args.transfer).stem}')
+    out = _output(args.out or f'transfer_{Path(args.transfer).stem}')
+    claim_output(out, kind='transfer', source=f'genome {args.transfer}')
     with ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
         summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
                                   seed=args.seed, executor=executor, out=out,
@@ -148,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
                 config = with_engine(replace(defaults, scene=args.scene or defaults.scene,
                                              periods=periods or defaults.periods),
                                      args.engine or defaults.physics.engine)
-                out = Path(args.out or f'analysis_{Path(args.genome).stem}')
+                out = _output(args.out or f'analysis_{Path(args.genome).stem}')
                 source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
+                claim_output(out, kind='trial', source=source.origin)
                 _print_trial(pipeline.analyze_trial(source, out, options), out)
                 return 0
             if args.engine is not None:
@@ -160,16 +175,18 @@ def main(argv: list[str] | None = None) -> int:
             if kind == 'bag':
                 if periods is not None:
                     raise UsageError('--duration: a bag is analysed as recorded')
-                out = Path(args.out or f'{path.as_posix().rstrip("/")}_analysis')
+                out = _output(args.out or f'{path.as_posix().rstrip("/")}_analysis')
                 source = inputs.load_bag(path, scene_arg=args.scene, genome=genome)
+                claim_output(out, kind='trial', source=source.origin)
                 _print_trial(pipeline.analyze_trial(source, out, options), out)
                 return 0
             if genome is not None or args.scene is not None:
                 raise UsageError(f'{path}: --genome and --scene apply to a bag or a simulated '
                                  'trial; a run is replayed with its own settings')
-            out = Path(args.out) if args.out else path / 'analysis'
-            summary = pipeline.analyze_experiment(load_experiment(path), out, options,
-                                                  periods=periods)
+            out = _output(args.out or str(path / 'analysis'))
+            experiment = load_experiment(path)
+            claim_output(out, kind=kind, source=str(path))
+            summary = pipeline.analyze_experiment(experiment, out, options, periods=periods)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         print(f'{summary["successes"]} of {summary["runs"]} runs reached the end; '
