@@ -263,7 +263,9 @@ def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
     other = tmp_path / 'other'
     other.mkdir()
     (other / 'notes.txt').write_text('mine')
-    check_refused(evolver('--out', str(other)), 'already holds files')
+    refused = evolver('--out', str(other))
+    check_refused(refused, 'already holds files that are not an experiment')
+    assert '--resume' not in refused.stderr  # there is nothing to resume
     assert (other / 'notes.txt').read_text() == 'mine'
 
 

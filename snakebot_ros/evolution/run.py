@@ -422,9 +422,12 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
         if out.exists() and not out.is_dir():
             raise ConfigError(f'--out {out} is a file, not a directory')
         if out.is_dir() and any(out.iterdir()):
-            what = 'another experiment' if record_path.exists() else 'files'
-            raise ConfigError(f'--out {out} already holds {what}; pass --resume to continue '
-                              'it, or choose an empty or new directory')
+            if record_path.exists():
+                raise ConfigError(f'--out {out} already holds another experiment; pass '
+                                  '--resume to continue it, or choose an empty or new '
+                                  'directory')
+            raise ConfigError(f'--out {out} already holds files that are not an experiment '
+                              f'({EXPERIMENT_FILE} missing); choose an empty or new directory')
         config = resolve(options.get('preset') or 'quick', **{
             name: options.get(name) for name in OPTION_NAMES if name != 'preset'})
         return Experiment(out, _filled(options.get('preset') or 'quick', config), config, False)
