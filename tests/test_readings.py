@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from snakebot_ros.analysis.runs import load_run, replay_as_scored
 from snakebot_ros.evolution.config import (EVOLUTION_TRIAL, PAPER, ConfigError, EvolutionConfig,
                                            OperatorConfig, resolve)
 from snakebot_ros.evolution.executors import ProcessExecutor
@@ -140,11 +141,15 @@ def test_incremental_evolution_scores_an_open_stage_then_the_corridor(tmp_path: 
         state = run_evolution(config, 0, tmp_path, executor)
     open_trial = dataclasses.replace(config.trial, scene='open')
     assert run_trial(open_best, open_trial).fitness == open_best.fitness
+    # The analysis replays each generation where the run scored it.
+    run = load_run(tmp_path)
+    assert replay_as_scored(run, open_best, 1) == open_best.fitness
     # Generation 2 is generation 1's population, every genome scored anew in the corridor.
     assert state.rows[2].evaluations == len({genome_key(g) for g in last_open})
     best = load_genome(tmp_path / 'best.json')
     assert best.provenance is not None and best.provenance['generation'] >= 2
     assert run_trial(best, config.trial).fitness == best.fitness
+    assert replay_as_scored(run, best, best.provenance['generation']) == best.fitness
     assert trials_per_run(config) == 10 + 3 * 6 + 4
 
 

@@ -283,14 +283,19 @@ def robust_worlds(run: RunStatistics) -> int:
 def scored_as(run: RunStatistics, generation: int) -> ScoredAs:
     """The trials in which ``run`` scored the genomes of ``generation``: its nominal world, or,
     in robust mode, the perturbed worlds of that generation (of generation 0 when they are
-    fixed), on the engines it named; a genome's recorded fitness is ``statistic`` over them."""
+    fixed), on the engines it named, on the open plane during incremental evolution's first
+    stage; a genome's recorded fitness is ``statistic`` over them."""
     from snakebot_ros.evolution.run import generation_world_seeds
     from snakebot_ros.perturb import PerturbationError, load_perturbation_set
     from snakebot_ros.sim.robust import on_engines, perturbed_trials
+    from snakebot_ros.evolution.config import OPEN_STAGE_SCENE
     trial = trial_config(run)
     inner = run.config.get('config', {})
     inner = inner if isinstance(inner, dict) else {}
     path = run.directory / RUN_CONFIG_FILE
+    open_stage = inner.get('open_stage', 0)
+    if isinstance(open_stage, int) and generation < open_stage:
+        trial = dataclasses.replace(trial, scene=OPEN_STAGE_SCENE)  # incremental: first stage
     worlds = robust_worlds(run)
     if not worlds:
         return ScoredAs(trials=(trial,), statistic='mean')
