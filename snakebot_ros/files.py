@@ -59,11 +59,21 @@ def read_json_object(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     return data if isinstance(data, dict) else None
 
 
+def shipped_names(folder: str) -> tuple[str, ...]:
+    """The names of the data files shipped in ``snakebot_ros/data/<folder>/`` (each
+    ``<name>.json``), sorted: what the package holds, so a file added there is listed too."""
+    from importlib import resources
+    return tuple(sorted(entry.name.removesuffix('.json')
+                        for entry in (resources.files('snakebot_ros') / 'data' / folder).iterdir()
+                        if entry.name.endswith('.json') and entry.is_file()))
+
+
 def read_data_file(name_or_path: str | os.PathLike[str], *, folder: str, builtin: tuple[str, ...],
                    what: str, error: type[ValueError]) -> tuple[Any, str]:
     """Parsed JSON of a shipped data file (``name`` in ``builtin``, from
     ``snakebot_ros/data/<folder>/``) or of a user's file by path, and the name to report it by;
-    an unreadable or malformed file raises ``error`` naming the file."""
+    an unreadable or malformed file raises ``error`` naming the file, and a name that is neither
+    shipped nor a file lists the shipped ones."""
     from importlib import resources
     if str(name_or_path) in builtin:
         source = f'{what} {name_or_path!s}'
@@ -72,8 +82,15 @@ def read_data_file(name_or_path: str | os.PathLike[str], *, folder: str, builtin
     else:
         path = Path(name_or_path)
         source = str(path)
+        shipped = ', '.join(builtin)
+        if not path.exists() and path.suffix != '.json' and len(path.parts) == 1:
+            raise error(f'{path}: unknown {what}; give one of the shipped {what}s ({shipped}) '
+                        f'or the path of a {what} JSON file')
         try:
             text = path.read_text(encoding='utf-8')
+        except FileNotFoundError:
+            raise error(f'{path}: no such {what} file (the shipped {what}s are {shipped})') \
+                from None
         except OSError as exc:
             raise error(f'{path}: cannot read {what} file ({exc.strerror or exc})') from None
     try:

@@ -24,13 +24,13 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.config import RobotConfig, WorldVariation
-from snakebot_ros.files import read_data_file
+from snakebot_ros.files import read_data_file, shipped_names
 
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
 DEFAULT_SET = 'default'
-BUILTIN_SETS = (DEFAULT_SET, 'model')
-"""Shipped sets: ``default`` and ``model`` (the default's and the MuJoCo model's own
-uncertainty), in ``snakebot_ros/data/perturbations/``."""
+BUILTIN_SETS = shipped_names('perturbations')
+"""Shipped sets, by name: the files in ``snakebot_ros/data/perturbations/`` (``default``, and
+``model``: the default's and the MuJoCo model's own uncertainty)."""
 PARAMETERS: dict[str, str] = {
     'segment_mass': 'relative',
     'ground_friction': 'relative',
@@ -223,7 +223,8 @@ def set_from_dict(data: Any, *, source: str) -> PerturbationSet:
 
 
 def load_perturbation_set(name_or_path: str | Path = DEFAULT_SET) -> PerturbationSet:
-    """A shipped set (``default``, ``model``) or a perturbation-set JSON file by path."""
+    """A shipped set (one of :data:`BUILTIN_SETS`: ``default``, ``model``) or a
+    perturbation-set JSON file by path; an unknown name lists the shipped ones."""
     data, source = read_data_file(name_or_path, folder='perturbations', builtin=BUILTIN_SETS,
                                   what='perturbation set', error=PerturbationError)
     return set_from_dict(data, source=source)

@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.files import read_data_file
+from snakebot_ros.files import read_data_file, shipped_names
 
 SCENE_FORMAT = 'snakebot-scene/1'
 SIDES = ('left', 'right', 'back')
 """Wall sides: left is +Y (to the left of a bot moving along +X), right is -Y, back closes -X."""
-BUILTIN_SCENES = ('corridor', 'open', 'corridor_narrow', 'corridor_sharp', 'corridor_grippy',
-                  'rough', 'corridor_rough', 'open_x')
+BUILTIN_SCENES = shipped_names('scenes')
+"""The shipped scenes, by name: the files in ``snakebot_ros/data/scenes/``."""
 
 
 class SceneError(ValueError):
@@ -186,7 +186,8 @@ def scene_from_dict(data: object, *, length_m: float, source: str = '<scene>') -
 
 
 def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:
-    """Load a built-in scene (``corridor``, ``open``, ...) or a scene JSON file by path."""
+    """Load a shipped scene (one of :data:`BUILTIN_SCENES`: ``corridor``, ``open``, ...) or a
+    scene JSON file by path; an unknown name is a :class:`SceneError` listing the shipped ones."""
     data, text_source = read_data_file(name_or_path, folder='scenes', builtin=BUILTIN_SCENES,
                                        what='scene', error=SceneError)
     return scene_from_dict(data, length_m=length_m, source=text_source)

@@ -1,6 +1,7 @@
 """``evaluate`` from a user's seat: summaries, JSON, and clear refusals with exit status 2."""
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import GENOMES
+from tests.conftest import GENOMES, REPO
 
 GOOD = json.loads((GENOMES / 'sidewinder.json').read_text())
 
@@ -118,3 +119,46 @@ def test_the_engine_comes_from_the_genomes_provenance_unless_given(tmp_path: Pat
                        '--duration', '0.4')
     assert default.returncode == 0, default.stderr
     assert '(pybullet)' in default.stdout and 'provenance' not in default.stderr
+
+
+SHIPPED_SCENES = sorted(path.stem for path in (REPO / 'snakebot_ros/data/scenes').glob('*.json'))
+SHIPPED_SETS = sorted(path.stem for path in
+                      (REPO / 'snakebot_ros/data/perturbations').glob('*.json'))
+
+
+def _help_of(command: str) -> str:
+    if command == 'sim_node':
+        pytest.importorskip('rclpy')
+        from snakebot_ros.ros.sim_node import build_parser
+    else:
+        build_parser = importlib.import_module(f'snakebot_ros.cli.{command}').build_parser
+    return ' '.join(build_parser().format_help().split())  # argparse wraps the lines
+
+
+@pytest.mark.parametrize('command', ['evaluate', 'evolver', 'analyze', 'sim_node'])
+def test_every_shipped_scene_and_perturbation_set_is_in_the_help(command: str) -> None:
+    assert len(SHIPPED_SCENES) > 2 and len(SHIPPED_SETS) > 1
+    text = _help_of(command)
+    for option, shipped in (('--scene SCENE ', SHIPPED_SCENES),
+                            ('--perturb-set FILE ', SHIPPED_SETS)):
+        start = text.index(option)
+        listed = text[start:text.index('JSON file', start)]
+        assert [name for name in shipped if f"'{name}'" in listed] == shipped, listed
+
+
+def test_an_unknown_scene_or_set_is_refused_listing_the_shipped_ones() -> None:
+    genome = str(GENOMES / 'sidewinder.json')
+    done = evaluate('--genome', genome, '--scene', 'moon', '--duration', '0.1')
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith('evaluate: error: moon: unknown scene')
+    assert all(name in lines[0] for name in SHIPPED_SCENES), lines[0]
+    done = evaluate('--genome', genome, '--world', '1', '--perturb-set', 'nosuch',
+                    '--duration', '0.1')
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert lines[0].startswith('evaluate: error: nosuch: unknown perturbation set')
+    assert all(name in lines[0] for name in SHIPPED_SETS), lines[0]
+    done = evaluate('--genome', genome, '--scene', 'moon.json', '--duration', '0.1')
+    assert done.returncode == 2 and 'moon.json: no such scene file' in done.stderr
+    assert all(name in done.stderr for name in SHIPPED_SCENES)

@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from snakebot_ros.analysis.output import claim_output, output_problem
-from snakebot_ros.cli.common import UsageError, run_cli, with_engine
+from snakebot_ros.cli.common import (UsageError, perturb_set_help, run_cli, scene_help,
+                                     with_engine)
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.perturb import DEFAULT_SET
 
 PROG = 'analyze'
 
@@ -38,8 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
                              'are replaced) (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
                              'analysis_GENOME for --genome)')
     parser.add_argument('--scene', default=None,
-                        help="scene of a simulated trial ('corridor' by default, 'open', or a "
-                             "file), or of a bag whose scene is not built in")
+                        help=f'scene of a simulated trial: {scene_help()}; or the file of a '
+                             "bag's scene when it is not shipped")
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help='length of simulated trials (default: 20 s, or what the run used)')
     parser.add_argument('--engine', default=None, metavar='NAME',
@@ -50,8 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                              'blind, on every engine, with a verdict per row')
     parser.add_argument('--worlds', type=int, default=8, metavar='N',
                         help='perturbed worlds of --transfer (default 8)')
-    parser.add_argument('--perturb-set', default='default', metavar='FILE',
-                        help="perturbation set of --transfer: 'default' or a JSON file")
+    parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
+                        help=f'perturbation set of --transfer: {perturb_set_help()}')
     parser.add_argument('--seed', type=int, default=0, help='seed of the --transfer worlds')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trials of --transfer (default: the number of CPUs)')

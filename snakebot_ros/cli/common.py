@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import NoReturn
 
@@ -12,8 +12,8 @@ from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.physics.engine import engine_problem
 
 from snakebot_ros.genome import GenomeError
-from snakebot_ros.perturb import PerturbationError
-from snakebot_ros.scene import SceneError
+from snakebot_ros.perturb import BUILTIN_SETS, DEFAULT_SET, PerturbationError
+from snakebot_ros.scene import BUILTIN_SCENES, SceneError
 
 USER_ERRORS = (GenomeError, SceneError, PerturbationError)
 
@@ -60,3 +60,21 @@ def with_engine(config: TrialConfig, engine: str) -> TrialConfig:
     if problem:
         raise UsageError(problem)
     return replace(config, physics=replace(config.physics, engine=engine))
+
+
+def shipped_choices(names: Sequence[str], what: str, default: str | None) -> str:
+    """Help text of an option naming a shipped data file or a user's file: every shipped name
+    (``default`` marked), then a JSON file of ``what``."""
+    listed = ', '.join(f"'{name}'" + (' (default)' if name == default else '')
+                       for name in names)
+    return f'{listed}, or a {what} JSON file'
+
+
+def scene_help(default: str | None = 'corridor') -> str:
+    """What a ``--scene`` option takes: every shipped scene, or a scene file."""
+    return shipped_choices(BUILTIN_SCENES, 'scene', default)
+
+
+def perturb_set_help(default: str | None = DEFAULT_SET) -> str:
+    """What a ``--perturb-set`` option takes: every shipped perturbation set, or a file."""
+    return shipped_choices(BUILTIN_SETS, 'perturbation set', default)

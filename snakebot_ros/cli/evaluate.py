@@ -10,10 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from snakebot_ros.cli.common import UsageError, add_engine_option, run_cli, with_engine
+from snakebot_ros.cli.common import (UsageError, add_engine_option, perturb_set_help, run_cli,
+                                     scene_help, with_engine)
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
-from snakebot_ros.perturb import PerturbationSet, load_perturbation_set, world_seeds
+from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.trial import TrialResult, run_trial
 
@@ -25,8 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG, description='Run one trial of a genome and print its score.')
     parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
-    parser.add_argument('--scene', default='corridor',
-                        help="'corridor' (default), 'open', or a scene JSON file")
+    parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
     add_engine_option(parser, None, "the engine the genome's provenance records, else "
                       'pybullet')
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
@@ -37,8 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--perturb', type=int, metavar='N', default=None,
                         help='score the genome in N worlds drawn from the perturbation set '
                              '(in parallel) and print the distribution')
-    parser.add_argument('--perturb-set', default='default', metavar='FILE',
-                        help="perturbation set: 'default' (shipped) or a JSON file")
+    parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
+                        help=f'perturbation set of --perturb and --world: {perturb_set_help()}')
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of the perturbed worlds (world i of seed S is drawn by '
                              'S * 1000 + i; default 0)')

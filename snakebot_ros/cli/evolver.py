@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from snakebot_ros.cli.common import UsageError, fail, run_cli
+from snakebot_ros.cli.common import UsageError, fail, perturb_set_help, run_cli, scene_help
 from snakebot_ros.evolution.config import PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
@@ -84,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'bests by their median over V worlds no selection used (see '
                              'README); also on --resume of a finished experiment')
     parser.add_argument('--holdout-set', default=None, metavar='SET',
-                        help="perturbation set of the --holdout worlds: 'default', 'model' or "
-                             "a JSON file (default: the experiment's own --perturb-set)")
+                        help='perturbation set of the --holdout worlds: '
+                             f"{perturb_set_help(None)} (default: the experiment's own "
+                             '--perturb-set)')
     parser.add_argument('--wave-seeds', type=float, default=None, metavar='SHARE',
                         help='share of generation 0 drawn as travelling waves (the sidewinding '
                              'family) instead of random trees (default 0, as in Table 1)')
@@ -93,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="rate-limit every genome's commands to DEG_S deg/s (kept in the "
                              'genome file; 0: no limit, as in Table 1)')
     parser.add_argument('--perturb-set', default=None, metavar='FILE',
-                        help="perturbation set of --robust: 'default' or a JSON file")
+                        help=f'perturbation set of --robust: {perturb_set_help()}')
     readings = parser.add_argument_group(
         "readings of the paper's open points (defaults: SPEC 3 and 6, the paper preset's)")
     readings.add_argument('--time-unit', default=None, metavar='UNIT',
@@ -109,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help='incremental evolution: the first G generations on the open '
                                'plane, then the rest in the scene (default 0: one stage)')
     parser.add_argument('--scene', default=None,
-                        help="scene of the trials: 'corridor' (default), 'open' or a scene file")
+                        help=f'scene of the trials: {scene_help()}')
     parser.add_argument('--limp', type=_actuators, default=None, metavar='A,B',
                         help='damage: these actuators (0-13 horizontal of joints 1-14, 14-27 '
                              'vertical) give no torque')

@@ -31,11 +31,11 @@ from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from snakebot_ros.cli.common import UsageError, with_engine
+from snakebot_ros.cli.common import UsageError, perturb_set_help, scene_help, with_engine
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
-from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
 from snakebot_ros.scene import load_scene
@@ -62,12 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
         'lrf_range_cm.')
     parser.add_argument('--genome', help='genome JSON file whose LRF orientation and range '
                         'the sensors use (otherwise the lrf_* parameters)')
-    parser.add_argument('--scene', default='corridor',
-                        help="'corridor' (default), 'open', or a scene JSON file")
+    parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
     parser.add_argument('--engine', default='pybullet', metavar='NAME',
                         help='physics engine: pybullet (default, the reference), mujoco or ode')
-    parser.add_argument('--perturb-set', default='default', metavar='FILE',
-                        help="perturbation set that --world draws from: 'default' or a file")
+    parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
+                        help=f'perturbation set that --world draws from: {perturb_set_help()}')
     parser.add_argument('--world', type=int, default=None, metavar='SEED',
                         help='simulate the world this seed draws from the perturbation set '
                              '(masses, friction, servos, sensor noise and dropouts, actuation '
