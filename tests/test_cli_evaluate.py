@@ -162,3 +162,26 @@ def test_an_unknown_scene_or_set_is_refused_listing_the_shipped_ones() -> None:
     done = evaluate('--genome', genome, '--scene', 'moon.json', '--duration', '0.1')
     assert done.returncode == 2 and 'moon.json: no such scene file' in done.stderr
     assert all(name in done.stderr for name in SHIPPED_SCENES)
+
+
+def test_the_summary_says_what_150_means_in_the_scene() -> None:
+    genome = str(GENOMES / 'sidewinder.json')
+    done = evaluate('--genome', genome, '--scene', 'open', '--duration', '0.4')
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert '(150 = 7 L of planar displacement in 0.4 s)' in lines[2]
+    assert lines[4].split() in (['reached', '7', 'L', 'no'], ['reached', '7', 'L', 'yes'])
+    assert 'corridor' not in done.stdout
+    done = evaluate('--genome', genome, '--scene', 'open_x', '--duration', '0.4')
+    assert '(150 = 7 L of travel along +X in 0.4 s)' in done.stdout, done.stderr
+    # The corridor's summary is the paper's: its end, in the paper's 20 s trial.
+    from snakebot_ros.cli.evaluate import format_summary
+    from snakebot_ros.config import TrialConfig
+    from snakebot_ros.genome import load_genome
+    from snakebot_ros.scene import load_scene
+    from snakebot_ros.sim.trial import run_trial
+    config = TrialConfig()
+    result = run_trial(load_genome(genome), TrialConfig(periods=5))
+    corridor = load_scene('corridor', length_m=config.robot.length_m)
+    text = format_summary(result, genome, scene=corridor, config=config)
+    assert '(150 = end of the corridor in 20 s)' in text and '\nreached end   no\n' in text

@@ -15,7 +15,7 @@ from snakebot_ros.cli.common import (UsageError, add_engine_option, perturb_set_
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
-from snakebot_ros.scene import load_scene
+from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import TrialResult, run_trial
 
 PROG = 'evaluate'
@@ -69,17 +69,31 @@ def provenance_engine(path: str) -> tuple[str, str]:
     return 'pybullet', ''
 
 
+def fitness_goal(scene: Scene | None, length_m: float) -> tuple[str, str]:
+    """What fitness 150 stands for in ``scene`` (a robot ``length_m`` long), and the label of
+    the line that says whether the trial got there: the end of a corridor, or a displacement
+    in units of L on a scene without walls or scored in the plane."""
+    if scene is None or (scene.corridor and not scene.planar_fitness):
+        return 'end of the corridor', 'reached end'
+    goal = f'{scene.goal_distance_m / length_m:.3g} L'
+    return (f'{goal} of {"planar displacement" if scene.planar_fitness else "travel along +X"}',
+            f'reached {goal}')
+
+
 def format_summary(result: TrialResult, genome_path: str,
-                   max_rate_deg_s: float | None = None) -> str:
-    """A short human-readable report of one trial."""
+                   max_rate_deg_s: float | None = None, *, scene: Scene | None = None,
+                   config: TrialConfig = TrialConfig()) -> str:
+    """A short human-readable report of one trial in ``scene`` (the corridor when None) with
+    the trial settings ``config``."""
+    goal, reached = fitness_goal(scene, config.robot.length_m)
     lines = [
         f'genome        {genome_path}' + (f' (commands rate-limited to {max_rate_deg_s:g} deg/s)'
                                           if max_rate_deg_s is not None else ''),
         f'scene         {result.scene} ({result.engine})',
-        f'fitness       {result.fitness:.2f}  (150 = end of the corridor in 20 s)',
+        f'fitness       {result.fitness:.2f}  (150 = {goal} in {config.duration_s:g} s)',
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
         f'({result.speed_cm_s:.1f} cm/s)',
-        f'reached end   {"yes" if result.reached_end else "no"}',
+        f'{reached:<13} {"yes" if result.reached_end else "no"}',
         'wall contacts ' + ', '.join(f'{side} {count}'
                                      for side, count in result.wall_contacts.items()),
     ]
@@ -163,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             print(json.dumps(result.summary()))
         else:
-            print(format_summary(result, args.genome, genome.max_rate_deg_s))
+            print(format_summary(result, args.genome, genome.max_rate_deg_s, scene=scene,
+                                 config=config))
         return 0
 
     return run_cli(PROG, body)
