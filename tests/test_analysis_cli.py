@@ -404,3 +404,22 @@ def test_out_must_be_new_empty_or_an_earlier_analysis(
                              '--duration', '0.4'], capsys)
     assert code == 0, err
     assert json.loads((earlier / 'summary.json').read_text())['runs'] == 1
+
+
+def test_the_success_rule_reads_as_the_runs_own_configuration(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The quick preset: at most 20 generations, and the paper's window of 40 in its settings.
+    run = tmp_path / 'exp' / 'run_00'
+    _run_folder(run, [10.0, 20.0], periods=10, seed=0, genome=False)
+    record = json.loads((run / 'config.json').read_text())
+    record['config']['generations'] = 20
+    (run / 'config.json').write_text(json.dumps(record))
+    (tmp_path / 'exp' / 'experiment.json').write_text(json.dumps(
+        {'format': 'snakebot-evolution/1', 'config': record['config']}))
+    for source in (run, tmp_path / 'exp'):
+        out = tmp_path / f'out_{source.name}'
+        code, printed, err = _analyze([str(source), '--out', str(out), '--no-render'], capsys)
+        assert code == 0, err
+        rule = json.loads((out / 'summary.json').read_text())['success_rule']
+        assert rule == 'best fitness >= 150 within 20 generations'
+        assert f'(rule: {rule})' in (out / 'report.md').read_text()

@@ -69,6 +69,8 @@ def test_an_experiment_writes_its_statistics_and_genomes(finished: Path) -> None
         assert (finished / name).is_file()
     summary = json.loads((finished / 'summary.json').read_text())
     assert summary['runs'] == 2 and summary['successes'] == 0  # 1.2 s trials cannot reach 150
+    # The rule is that of these runs of at most 3 generations, not of the paper's 40.
+    assert summary['success_rule'] == 'best fitness >= 150 within 3 generations'
     trial = dataclasses.replace(EVOLUTION_TRIAL, periods=PERIODS)
     for run in (0, 1):
         directory = finished / f'run_{run:02d}'

@@ -183,13 +183,20 @@ class Experiment:
 
 
 def _success_rule(config: dict[str, Any]) -> tuple[float, int | None]:
+    """The success rule of a run or experiment configuration: the fitness to reach, and within
+    how many generations; never more than the run's own generations (the quick preset keeps
+    the paper's 40 for a run of at most 20), so that the rule reads as what the run could do."""
     inner = config.get('config', config)
     if not isinstance(inner, dict):
         return REACHED_FITNESS, None
     fitness_value = inner.get('success_fitness', REACHED_FITNESS)
-    generations = inner.get('success_generations')
+    within, generations = (value if isinstance(value, int) and not isinstance(value, bool)
+                           else None for value in (inner.get('success_generations'),
+                                                   inner.get('generations')))
+    if within is not None and generations is not None:
+        within = min(within, generations)
     return (float(fitness_value) if isinstance(fitness_value, (int, float)) else REACHED_FITNESS,
-            int(generations) if isinstance(generations, int) else None)
+            within)
 
 
 def load_experiment(directory: Path) -> Experiment:

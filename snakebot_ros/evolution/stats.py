@@ -127,11 +127,15 @@ def write_summary(directory: Path, summaries: Sequence[RunSummary], *,
     write_text(directory / 'summary.csv',
                _csv(SUMMARY_COLUMNS, [summary.csv_row() for summary in ordered]))
     best = max(ordered, key=lambda summary: (summary.best, -summary.run))
+    # A run has at most ``generations``: a longer window (the quick preset keeps the paper's
+    # 40 for at most 20) would describe generations no run has.
+    generations = config.get('generations')
+    within = (min(success_generations, generations) if isinstance(generations, int)
+              else success_generations)
     data = {
         'runs': len(ordered),
         'successes': sum(summary.success for summary in ordered),
-        'success_rule': f'best fitness >= {success_fitness:g} within {success_generations} '
-                        'generations',
+        'success_rule': f'best fitness >= {success_fitness:g} within {within} generations',
         'best': {'run': best.run, 'seed': best.seed, 'fitness': best.best,
                  'generation': best.best_generation, 'genome': f'run_{best.run:02d}/best.json'},
         'mean_best': float(np.mean([summary.best for summary in ordered])),
