@@ -423,3 +423,33 @@ def test_the_success_rule_reads_as_the_runs_own_configuration(
         rule = json.loads((out / 'summary.json').read_text())['success_rule']
         assert rule == 'best fitness >= 150 within 20 generations'
         assert f'(rule: {rule})' in (out / 'report.md').read_text()
+
+
+def test_a_generations_table_that_lost_its_end_is_analysed_with_a_warning(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = tmp_path / 'exp'
+    _run_folder(experiment / 'run_00', [10.0, 20.0, 151.0], periods=10, seed=0, genome=False)
+    _run_folder(experiment / 'run_01', [5.0, 6.0], periods=10, seed=1, genome=False)
+    table = experiment / 'run_00' / 'generations.csv'
+    # The last row loses its end: 151.000000 became 15, which would have read as a number.
+    text = table.read_text()
+    table.write_text(text[:text.rindex('151.0') + 2])
+    out = tmp_path / 'out'
+    code, printed, err = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
+    assert code == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith('analyze:')]
+    assert warnings == [f'analyze: warning: {table}: cut off in line 4 (the file lost its end): '
+                        'that generation is left out, the analysis ends at line 3']
+    summary = json.loads((out / 'summary.json').read_text())
+    rows = {row['run']: row for row in summary['per_run']}
+    assert rows['run_00']['generations'] == 2 and rows['run_00']['best_fitness'] == 20.0
+    assert summary['notes'][0] == warnings[0].removeprefix('analyze: warning: ')
+    assert str(table) in (out / 'report.md').read_text()
+    assert str(table) not in printed  # said once, on stderr
+    # A table whose only generation is cut off leaves nothing to analyse: refused.
+    single = tmp_path / 'run_single'
+    _run_folder(single, [10.0], periods=10, seed=0, genome=False)
+    (single / 'generations.csv').write_text((single / 'generations.csv').read_text()[:-3])
+    _fails([str(single), '--out', str(tmp_path / 'single_out')], capsys,
+           str(single / 'generations.csv'), 'cut off in line 2')
+    assert not (tmp_path / 'single_out').exists()

@@ -8,6 +8,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -269,6 +270,41 @@ def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
     check_refused(refused, 'already holds files that are not an experiment')
     assert '--resume' not in refused.stderr  # there is nothing to resume
     assert (other / 'notes.txt').read_text() == 'mine'
+
+
+def test_a_damaged_experiment_is_refused_in_one_line_naming_the_file(
+        finished: Path, tmp_path: Path) -> None:
+    cut = tmp_path / 'cut'
+    shutil.copytree(finished, cut)
+    checkpoint = cut / 'run_01' / 'checkpoint.json'
+    checkpoint.write_bytes(checkpoint.read_bytes()[:-200])  # it lost its last bytes
+    before = snapshot(cut)
+    check_refused(evolver('--resume', '--out', str(cut), '--workers', '1'),
+                  f'{checkpoint}: damaged checkpoint, not valid JSON')
+    checkpoint.write_text('[]')
+    check_refused(evolver('--resume', '--out', str(cut), '--workers', '1'),
+                  f'{checkpoint}: unreadable checkpoint (not a JSON object)')
+    checkpoint.write_text('{"format": "snakebot-evolution-checkpoint/1"}')
+    check_refused(evolver('--resume', '--out', str(cut), '--workers', '1'),
+                  f"{checkpoint}: damaged checkpoint (no 'run' field)")
+    after = snapshot(cut)
+    assert after.pop('run_01/checkpoint.json') and before.pop('run_01/checkpoint.json')
+    assert after == before  # nothing was written
+    mangled = tmp_path / 'mangled'
+    shutil.copytree(finished, mangled)
+    record = json.loads((mangled / 'experiment.json').read_text())
+    record['options']['population'] = 'six'
+    (mangled / 'experiment.json').write_text(json.dumps(record))
+    before = snapshot(mangled)
+    check_refused(evolver('--resume', '--out', str(mangled), '--workers', '1'),
+                  f"{mangled / 'experiment.json'} is unreadable (options.population: 'six' is "
+                  'not an integer)')
+    record['options']['population'] = 3  # fewer than the elite
+    (mangled / 'experiment.json').write_text(json.dumps(record))
+    check_refused(evolver('--resume', '--out', str(mangled), '--workers', '1'),
+                  f"the options recorded in {mangled / 'experiment.json'} cannot run")
+    assert {k: v for k, v in snapshot(mangled).items() if k != 'experiment.json'} == {
+        k: v for k, v in before.items() if k != 'experiment.json'}
 
 
 def test_the_plot_of_best_fitness_is_a_png(finished: Path, tmp_path: Path) -> None:

@@ -5,12 +5,14 @@ A run folder ``run_XX/`` holds ``generations.csv`` (one row per generation, the 
 provenance) and ``config.json`` (the run's configuration, trial settings included); an
 experiment folder holds the run folders and ``experiment.json``, ``summary.csv`` and
 ``summary.json``. Everything read is checked; a file that is missing or malformed is an
-:class:`AnalysisInputError` naming it.
+:class:`AnalysisInputError` naming it, and a ``generations.csv`` that lost its end is read up to
+its last whole row, with a warning naming it.
 """
 from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +59,9 @@ class RunStatistics:
     finished: bool = True
     """Whether the run has ended (see :func:`run_finished`); an unfinished run's best is its
     best so far."""
+    warnings: tuple[str, ...] = ()
+    """What is wrong with the run's files without stopping the analysis, each naming its file
+    (a ``generations.csv`` that lost its end)."""
 
     @property
     def best_fitness(self) -> float:
@@ -92,17 +97,34 @@ def _number(text: str | None, path: Path, line: int, column: str) -> float:
     return value
 
 
-def read_generations(path: Path) -> dict[str, np.ndarray]:
-    """The columns of a ``generations.csv`` as arrays, checked."""
+def read_generations(path: Path) -> tuple[dict[str, np.ndarray], str]:
+    """The columns of a ``generations.csv`` as arrays, checked, and a warning ('' if none).
+
+    The evolver replaces the file atomically, each row ending in a newline, so a file that
+    does not end in one lost its end afterwards: its last row may hold a cut number. That row
+    is left out, and the warning names the file and the line.
+    """
     try:
         with open(path, encoding='utf-8', newline='') as stream:
-            reader = csv.DictReader(stream)
-            header = reader.fieldnames or []
-            rows = list(reader)
+            text = stream.read()
+        reader = csv.DictReader(io.StringIO(text, newline=''))
+        header = reader.fieldnames or []
+        rows = list(reader)
     except OSError as exc:
         raise AnalysisInputError(f'{path}: cannot read ({exc.strerror or exc})') from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise AnalysisInputError(f'{path}: not a CSV table ({exc})') from None
+    warning = ''
+    if text and not text.endswith(('\n', '\r')):
+        if not rows:
+            raise AnalysisInputError(f'{path}: cut off in its header (the file lost its end)')
+        line = len(text.splitlines())
+        rows.pop()
+        if not rows:
+            raise AnalysisInputError(f'{path}: cut off in line {line}, its only generation (the '
+                                     'file lost its end)')
+        warning = (f'{path}: cut off in line {line} (the file lost its end): that generation '
+                   f'is left out, the analysis ends at line {line - 1}')
     missing = [name for name in REQUIRED_COLUMNS if name not in header]
     if missing:
         raise AnalysisInputError(f'{path}: not a generations table: column {missing[0]!r} '
@@ -117,7 +139,7 @@ def read_generations(path: Path) -> dict[str, np.ndarray]:
                 columns[name].append(_number(row.get(name), path, line, name))
             else:
                 columns[name].append(float('nan'))
-    return {name: np.asarray(values) for name, values in columns.items()}
+    return {name: np.asarray(values) for name, values in columns.items()}, warning
 
 
 def is_run_directory(path: Path) -> bool:
@@ -156,7 +178,7 @@ def load_run(directory: Path) -> RunStatistics:
     if not table.is_file():
         raise AnalysisInputError(f'{directory}: run folder without statistics '
                                  f'({GENERATIONS_FILE} missing)')
-    columns = read_generations(table)
+    columns, warning = read_generations(table)
     config_path = directory / RUN_CONFIG_FILE
     config = _read_json(config_path) if config_path.is_file() else {}
     if not isinstance(config, dict):
@@ -165,7 +187,8 @@ def load_run(directory: Path) -> RunStatistics:
     return RunStatistics(name=directory.name, directory=directory,
                          generations=columns['generation'].astype(int), best=columns['best'],
                          mean=columns['mean'], best_genome=best if best.is_file() else None,
-                         config=config, finished=run_finished(directory))
+                         config=config, finished=run_finished(directory),
+                         warnings=(warning,) if warning else ())
 
 
 @dataclass(frozen=True)
@@ -180,6 +203,11 @@ class Experiment:
     success_generations: int | None
     summary: dict[str, Any]
     """``summary.json`` when the experiment has finished, else empty."""
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The warnings of all its runs (see :attr:`RunStatistics.warnings`)."""
+        return tuple(warning for run in self.runs for warning in run.warnings)
 
 
 def _success_rule(config: dict[str, Any]) -> tuple[float, int | None]:

@@ -187,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                                  'trial; a run is replayed with its own settings')
             out = _output(args.out or str(path / 'analysis'))
             experiment = load_experiment(path)
+            for warning in experiment.warnings:  # now, not after minutes of replays
+                print(f'{PROG}: warning: {warning}', file=sys.stderr)
             claim_output(out, kind=kind, source=str(path))
             summary = pipeline.analyze_experiment(experiment, out, options, periods=periods)
         except AnalysisInputError as error:
@@ -195,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
               'strategies: ' + (', '.join(f'{label} {count}' for label, count in
                                           summary['strategies'].items()) or 'none'))
         for note in summary['notes']:
-            print(f'note: {note}')
+            if note not in experiment.warnings:
+                print(f'note: {note}')
         print(f'report: {out / "report.md"}')
         return 0
 

@@ -200,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         except ExperimentError as error:
             print(f'{PROG}: error: {error}', file=sys.stderr)
             return 1
+        except ConfigError as error:  # a run folder damaged while the experiment ran
+            raise UsageError(str(error)) from None
         finally:
             if isinstance(progress, RichProgress):
                 progress.close()

@@ -171,9 +171,19 @@ def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunSt
         return None
     try:
         data = json.loads(path.read_text(encoding='utf-8'))
+        if not isinstance(data, dict):
+            raise ValueError('not a JSON object')
         state = RunState.from_dict(data, source=str(path), max_range_cm=config.max_range_cm)
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ConfigError(f'{path}: unreadable checkpoint ({error})') from None
+    except json.JSONDecodeError as error:
+        # Checkpoints are replaced atomically: a file that is not JSON was damaged afterwards.
+        raise ConfigError(f'{path}: damaged checkpoint, not valid JSON (line {error.lineno}, '
+                          f'column {error.colno}: {error.msg}): it was cut off or changed after '
+                          'the evolver wrote it') from None
+    except KeyError as error:
+        raise ConfigError(f'{path}: damaged checkpoint (no {error.args[0]!r} field)') from None
+    except (OSError, ValueError, TypeError) as error:
+        reason = str(error).removeprefix(f'{path}: ')
+        raise ConfigError(f'{path}: unreadable checkpoint ({reason})') from None
     if state.run != run or state.seed != config.run_seed(run):
         raise ConfigError(f'{path}: checkpoint of run {state.run} seed {state.seed}, expected '
                           f'run {run} seed {config.run_seed(run)}')
@@ -449,6 +459,16 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
+        if not isinstance(record.get('config'), dict):
+            raise ValueError('no "config" object')
+        # Each option of the type a new experiment records (a number may be an integer).
+        for name, value in _filled('quick', resolve('quick')).items():
+            kind = type(value)
+            if isinstance(stored[name], bool) != (kind is bool) or not isinstance(
+                    stored[name], (int, float) if kind is float else kind):
+                raise ValueError(f'options.{name}: {stored[name]!r} is not '
+                                 + {bool: 'true or false', int: 'an integer', float: 'a number',
+                                    str: 'a string', list: 'a list'}[kind])
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume: {record_path} is unreadable ({error})') from None
     if not any(path.is_file() for path in out.glob(f'run_*/{CHECKPOINT_FILE}')):
@@ -460,12 +480,18 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
             flag = '--' + name.replace('_', '-')
             raise ConfigError(f"--resume: {flag} {given} differs from the experiment's "
                               f'{stored[name]}; leave it out to continue the experiment')
-    config = resolve(stored['preset'], **{name: stored[name] for name in OPTION_NAMES
-                                          if name != 'preset'})
+    try:
+        config = resolve(stored['preset'], **{name: stored[name] for name in OPTION_NAMES
+                                              if name != 'preset'})
+    except (ValueError, TypeError) as error:  # ConfigError among them
+        raise ConfigError(f'--resume: the options recorded in {record_path} cannot run '
+                          f'({error})') from None
     if not _recorded_in(record['config'], _as_json(config.to_dict())):
         raise ConfigError(f'--resume: the configuration recorded in {record_path} differs from '
                           'what its options give with this version; it cannot be continued '
                           'identically')
+    for run in range(config.runs):
+        load_checkpoint(run_directory(out, run), config, run)  # a damaged one is refused now
     return Experiment(out, dict(stored), config, True)
 
 
