@@ -3,6 +3,7 @@ the limit is what makes the two engines agree on a wave that asks more than the 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -104,7 +105,7 @@ def test_evolution_stamps_the_rate_on_generation_zero() -> None:
 def test_experiments_recorded_before_the_limit_resume_without_it(tmp_path: Path) -> None:
     # A committed experiment of the improved preset from before the preset had the limit, the
     # model set and wave seeds: resuming it keeps what it was made with.
-    from snakebot_ros.evolution.run import OPTION_NAMES, plan_experiment
+    from snakebot_ros.evolution.run import OPTION_NAMES, RunState, plan_experiment
     old = Path(__file__).resolve().parents[1] / 'results' / 'evolution' / 'improved_small'
     record = (old / 'experiment.json').read_text(encoding='utf-8')
     assert 'max_rate' not in record and '"improved"' in record
@@ -113,7 +114,12 @@ def test_experiments_recorded_before_the_limit_resume_without_it(tmp_path: Path)
     copy = tmp_path / 'improved_small'
     (copy / 'run_00').mkdir(parents=True)
     (copy / 'experiment.json').write_text(record, encoding='utf-8')
-    (copy / 'run_00' / 'checkpoint.json').write_text('{}', encoding='utf-8')
+    seed = json.loads(record)['config']['seed']
+    sidewinder = dataclasses.replace(load_genome(GENOMES / 'sidewinder.json'), fitness=1.0)
+    state = RunState(run=0, seed=seed, generation=0, population=(sidewinder,),
+                     best=sidewinder, best_generation=0, improved=0, rows=())
+    (copy / 'run_00' / 'checkpoint.json').write_text(json.dumps(state.to_dict()),
+                                                     encoding='utf-8')
     experiment = plan_experiment(copy, dict.fromkeys(OPTION_NAMES), resume=True)
     assert experiment.config.max_rate_deg_s == 0.0
     assert experiment.config.perturbation_set == 'default'
