@@ -1,25 +1,28 @@
 #!/usr/bin/env python3
-"""The README's tables of results, made from the committed result files, so that they cannot
-go stale unnoticed:
+"""Write and check the results tables of the README and docs/ from the committed results.
 
-- ``comparison``: the paper's count next to the project's faithful preset (`paper`), its
-  `improved` preset and the open-loop CMA-ES baseline at each preset's budget (issue 10's "one
-  table"). Per row: how many runs, how many reached 150 in one trial (the paper's count), how
-  many are robust successes (the perturbed median over 8 worlds and the other engine both at
-  150 or more), the best run, and the spread of the perturbed medians and of the other
-  engine's scores over the finished runs.
-- ``gp-bests``: what the best-of-run bots of the two full-scale GP experiments do, from their
-  ``diagnostics.json`` (``scripts/diagnose_run.py``) and ``ablation.json``
-  (``scripts/ablation.py``).
+The tables are made from the committed result files, so that they cannot go stale unnoticed:
+
+- ``comparison`` (``README.md``): the paper's count next to the project's faithful preset
+  (`paper`), its `improved` preset and the open-loop CMA-ES baseline at each preset's budget,
+  the README's one results table. Per row: how many runs, how many reached 150 in one trial
+  (the paper's count), how many are robust successes (the perturbed median over 8 worlds and
+  the other engine both at 150 or more), the best run, and the spread of the perturbed medians
+  and of the other engine's scores over the finished runs.
+- ``gp-bests`` (``docs/evolution-and-presets.md``): what the best-of-run bots of the two
+  full-scale GP experiments do, from their ``diagnostics.json`` (``scripts/diagnose_run.py``)
+  and ``ablation.json`` (``scripts/ablation.py``).
 
     .venv/bin/python scripts/readme_tables.py                 # print them
-    .venv/bin/python scripts/readme_tables.py --write README.md
-    .venv/bin/python scripts/readme_tables.py --check README.md
+    .venv/bin/python scripts/readme_tables.py --write         # rewrite them in their files
+    .venv/bin/python scripts/readme_tables.py --check         # exit 1 if a file disagrees
+    .venv/bin/python scripts/readme_tables.py --check README.md   # only that file's tables
 
-``--write`` replaces each table between the README's ``<!-- NAME -->`` and ``<!-- /NAME -->``
-lines; ``--check`` exits 1 if a README table differs from the results (a row whose experiment
-is still under way is only checked for being there: its numbers change with every finished
-run).
+Each table lives in one file (``HOMES``), between its ``<!-- NAME -->`` and ``<!-- /NAME -->``
+lines. ``--write`` replaces them (all or nothing); ``--check`` exits 1 if a written table
+differs from the results (a row whose experiment is still under way is only checked for being
+there: its numbers change with every finished run). With a FILE, only the tables that live in
+it.
 """
 from __future__ import annotations
 
@@ -197,7 +200,9 @@ def gp_bests_rows(repo: Path = REPO) -> list[Line]:
 
 
 TABLES = {'comparison': comparison_rows, 'gp-bests': gp_bests_rows}
-"""Each README table by the name of its markers."""
+"""Each table by the name of its markers."""
+HOMES = {'comparison': 'README.md', 'gp-bests': 'docs/evolution-and-presets.md'}
+"""The file each table lives in, relative to the repository."""
 
 
 def table(name: str, repo: Path = REPO) -> str:
@@ -205,48 +210,95 @@ def table(name: str, repo: Path = REPO) -> str:
     return '\n'.join(line for line, _ in TABLES[name](repo)) + '\n'
 
 
-def differences(readme: Path, repo: Path = REPO) -> list[str]:
-    """Where the README's tables differ from the results (empty: they do not)."""
-    lines = readme.read_text(encoding='utf-8').split('\n')
+def tables_in(path: Path, repo: Path = REPO) -> list[str]:
+    """The names of the tables that live in ``path`` (empty if none does)."""
+    return [name for name, home in HOMES.items()
+            if (repo / home).resolve() == path.resolve()]
+
+
+def _names(path: Path, repo: Path, names: list[str] | None) -> list[str]:
+    found = tables_in(path, repo) if names is None else names
+    if not found:
+        raise TableError(f'{path}: none of the generated tables lives here; they live in '
+                         + ', '.join(sorted(set(HOMES.values()))))
+    return found
+
+
+def differences(path: Path, repo: Path = REPO, names: list[str] | None = None) -> list[str]:
+    """Where the tables written in ``path`` differ from the results (empty: they do not);
+    ``names``: the tables to check, by default those that live in ``path``."""
+    lines = path.read_text(encoding='utf-8').split('\n')
     found = []
-    for name, make in TABLES.items():
-        begin, end = block(lines, name, readme)
+    for name in _names(path, repo, names):
+        begin, end = block(lines, name, path)
         written = [line for line in lines[begin + 1:end] if line.strip()]
-        wanted = make(repo)
+        wanted = TABLES[name](repo)
         if len(written) != len(wanted):
-            found.append(f'{readme}: table {name} has {len(written)} lines, the results give '
+            found.append(f'{path}: table {name} has {len(written)} lines, the results give '
                          f'{len(wanted)}')
             continue
         for number, (have, (want, final)) in enumerate(zip(written, wanted, strict=True), 1):
             label = want.split(' | ')[0]
             if (final and have != want) or not have.startswith(label + ' | '):
-                found.append(f'{readme}: table {name}, line {number} differs from the '
+                found.append(f'{path}: table {name}, line {number} differs from the '
                              f'results:\n  written: {have}\n  results: {want}')
     return found
 
 
-def write(readme: Path, repo: Path = REPO) -> None:
-    """Replace the README's tables with the ones the results give (all or nothing)."""
-    replace_blocks(readme, {name: table(name, repo) for name in TABLES})
+def _files(repo: Path) -> dict[Path, list[str]]:
+    files: dict[Path, list[str]] = {}
+    for name, home in HOMES.items():
+        files.setdefault(repo / home, []).append(name)
+    return files
+
+
+def check(repo: Path = REPO) -> list[str]:
+    """Where any table differs from the results, in the file it lives in."""
+    found = []
+    for path, names in _files(repo).items():
+        if not path.is_file():
+            found.append(f'{path}: no such file (it holds the tables {", ".join(names)})')
+            continue
+        found += differences(path, repo, names)
+    return found
+
+
+def write(paths: list[Path] | None = None, repo: Path = REPO) -> None:
+    """Replace the tables in ``paths`` (default: every file a table lives in) with the ones
+    the results give; nothing is written unless every file has every marker."""
+    files = _files(repo) if paths is None else {path: _names(path, repo, None)
+                                                 for path in paths}
+    blocks = {path: {name: table(name, repo) for name in names}
+              for path, names in files.items()}
+    for path, texts in blocks.items():
+        if not path.is_file():
+            raise TableError(f'{path}: no such file')
+        lines = path.read_text(encoding='utf-8').split('\n')
+        for name in texts:
+            block(lines, name, path)
+    for path, texts in blocks.items():
+        replace_blocks(path, texts)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     action = parser.add_mutually_exclusive_group()
-    action.add_argument('--write', type=Path, metavar='README',
-                        help='replace the table between the markers of this file')
-    action.add_argument('--check', type=Path, metavar='README',
-                        help="exit 1 if this file's table differs from the results")
+    action.add_argument('--write', nargs='?', const='', type=str, metavar='FILE',
+                        help='replace the tables between their markers (only those of FILE)')
+    action.add_argument('--check', nargs='?', const='', type=str, metavar='FILE',
+                        help='exit 1 if a written table differs from the results (only those '
+                             'of FILE)')
     args = parser.parse_args(argv)
-    target = args.write or args.check
-    if target is not None and not target.is_file():
-        print(f'readme_tables: error: {target}: no such file', file=sys.stderr)
+    target = args.write if args.write is not None else args.check
+    path = Path(target) if target else None
+    if path is not None and not path.is_file():
+        print(f'readme_tables: error: {path}: no such file', file=sys.stderr)
         return 2
     try:
-        if args.write:
-            write(args.write)
-        elif args.check:
-            found = differences(args.check)
+        if args.write is not None:
+            write(None if path is None else [path])
+        elif args.check is not None:
+            found = check() if path is None else differences(path)
             for item in found:
                 print(item, file=sys.stderr)
             return 1 if found else 0

@@ -85,26 +85,31 @@ def test_evaluate_reproduces_a_robust_mode_best_as_the_readme_says() -> None:
     assert json.loads(result.stdout)['mean'] == pytest.approx(genome.fitness, abs=1e-6)
 
 
+DOCUMENTS = [REPO / 'README.md', *sorted((REPO / 'docs').glob('*.md'))]
+"""The files whose `evolver ...` commands are checked: the README and the studies in docs/."""
+
+
 def _readme_evolver_commands() -> list[tuple[str, list[str]]]:
-    """The README's `evolver ...` commands that write a committed experiment (``--out
-    results/...`` with an ``experiment.json``), each as (folder, arguments); ``{a,b}`` in the
-    folder and an optional ``[--flag]`` expand to one command per folder, the flag given for
-    the second."""
+    """The `evolver ...` commands of the README and docs/ that write a committed experiment
+    (``--out results/...`` with an ``experiment.json``), each as (folder, arguments); ``{a,b}``
+    in the folder and an optional ``[--flag]`` expand to one command per folder, the flag given
+    for the second."""
     commands = []
-    for command in re.findall(r'`evolver ([^`]+)`', (REPO / 'README.md').read_text()):
-        found = re.search(r'--out (results/\S+)', command)
-        if found is None:
-            continue
-        out = found.group(1)
-        braces = re.fullmatch(r'(.*)\{(\w+),(\w+)\}', out)
-        folders = ([braces.group(1) + braces.group(2), braces.group(1) + braces.group(3)]
-                   if braces else [out])
-        optional = re.search(r'\[(--[\w-]+)\]', command)
-        for i, folder in enumerate(folders):
-            words = re.sub(r'\[--[\w-]+\]', optional.group(1) if optional and i else '',
-                           command).replace(out, folder).split()
-            if (REPO / folder / 'experiment.json').is_file():
-                commands.append((folder, words))
+    for path in DOCUMENTS:
+        for command in re.findall(r'`evolver ([^`]+)`', path.read_text(encoding='utf-8')):
+            found = re.search(r'--out (results/\S+)', command)
+            if found is None:
+                continue
+            out = found.group(1)
+            braces = re.fullmatch(r'(.*)\{(\w+),(\w+)\}', out)
+            folders = ([braces.group(1) + braces.group(2), braces.group(1) + braces.group(3)]
+                       if braces else [out])
+            optional = re.search(r'\[(--[\w-]+)\]', command)
+            for i, folder in enumerate(folders):
+                words = re.sub(r'\[--[\w-]+\]', optional.group(1) if optional and i else '',
+                               command).replace(out, folder).split()
+                if (REPO / folder / 'experiment.json').is_file():
+                    commands.append((folder, words))
     return commands
 
 
@@ -112,9 +117,11 @@ README_COMMANDS = _readme_evolver_commands()
 
 
 def test_the_readme_commands_are_found() -> None:
+    # The headline's commands are in the README, the other experiments' in docs/.
     folders = {folder for folder, _ in README_COMMANDS}
     assert {'results/evolution/paper', 'results/evolution/improved',
             'results/evolution/improved_small', 'results/robust_mode/fixed'} <= folders
+    assert REPO / 'docs' / 'evolution-and-presets.md' in DOCUMENTS
 
 
 @pytest.mark.parametrize('folder,words', README_COMMANDS, ids=[f for f, _ in README_COMMANDS])

@@ -1,4 +1,5 @@
-"""scripts/readme_tables.py: the README's tables of results agree with the committed results."""
+"""scripts/readme_tables.py: the results tables of the README and docs/ agree with the committed
+results."""
 from __future__ import annotations
 
 import json
@@ -15,8 +16,11 @@ def script() -> ModuleType:
     return load_script('readme_tables')
 
 
-def test_the_readme_table_is_the_results(script: ModuleType) -> None:
-    assert script.differences(REPO / 'README.md') == []
+def test_the_written_tables_are_the_results(script: ModuleType) -> None:
+    assert script.check() == []
+    # Each table is checked in the file it lives in: the headline in the README.
+    assert script.tables_in(REPO / 'README.md') == ['comparison']
+    assert script.tables_in(REPO / 'docs' / 'evolution-and-presets.md') == ['gp-bests']
 
 
 def test_a_changed_number_is_found(script: ModuleType, tmp_path: Path) -> None:
@@ -25,8 +29,23 @@ def test_a_changed_number_is_found(script: ModuleType, tmp_path: Path) -> None:
     readme = tmp_path / 'README.md'
     readme.write_text(text.replace(row, row.replace('20 of 20', '19 of 20', 1)),
                       encoding='utf-8')
-    found = script.differences(readme)
+    found = script.differences(readme, names=['comparison'])
     assert len(found) == 1 and '19 of 20' in found[0]
+
+
+def test_a_changed_number_in_docs_is_found(script: ModuleType, tmp_path: Path) -> None:
+    text = (REPO / 'docs' / 'evolution-and-presets.md').read_text(encoding='utf-8')
+    row = next(line for line in text.split('\n') if line.startswith('| `improved` ('))
+    changed = row.replace(' | 20 | ', ' | 19 | ', 1)
+    assert changed != row
+    (tmp_path / 'docs').mkdir()
+    (tmp_path / 'docs' / 'evolution-and-presets.md').write_text(text.replace(row, changed),
+                                                               encoding='utf-8')
+    (tmp_path / 'README.md').write_text((REPO / 'README.md').read_text(encoding='utf-8'),
+                                        encoding='utf-8')
+    found = [item for name, home in script.HOMES.items()
+             for item in script.differences(tmp_path / home, REPO, [name])]
+    assert len(found) == 1 and 'gp-bests' in found[0] and '| 19 |' in found[0]
 
 
 def _run(folder: Path, stop: str, best: float, median: float | None, other: float | None) -> None:
@@ -89,18 +108,28 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
         in bests[3]
 
     readme = tmp_path / 'README.md'
-    readme.write_text('# x\n\n<!-- comparison -->\n<!-- /comparison -->\n\ntext\n\n'
-                      '<!-- gp-bests -->\n<!-- /gp-bests -->\n\nafter\n', encoding='utf-8')
-    assert script.differences(readme, tmp_path)  # empty tables
-    script.write(readme, tmp_path)
-    assert script.differences(readme, tmp_path) == []
-    assert readme.read_text(encoding='utf-8').endswith('<!-- /gp-bests -->\n\nafter\n')
+    readme.write_text('# x\n\n<!-- comparison -->\n<!-- /comparison -->\n\nafter\n',
+                      encoding='utf-8')
+    docs = tmp_path / 'docs' / 'evolution-and-presets.md'
+    docs.parent.mkdir()
+    docs.write_text('# y\n\n<!-- gp-bests -->\n<!-- /gp-bests -->\n\nafter\n', encoding='utf-8')
+    assert len(script.check(tmp_path)) == 2  # empty tables, one in each file
+    script.write(repo=tmp_path)
+    assert script.check(tmp_path) == []
+    assert readme.read_text(encoding='utf-8').endswith('<!-- /comparison -->\n\nafter\n')
+    assert docs.read_text(encoding='utf-8').endswith('<!-- /gp-bests -->\n\nafter\n')
+    assert '<!-- gp-bests -->' not in readme.read_text(encoding='utf-8')
     # A number of the experiment under way may lag; the finished one's may not.
     text = readme.read_text(encoding='utf-8')
     readme.write_text(text.replace('90.0 (run 00', '85.0 (run 00'), encoding='utf-8')
-    assert script.differences(readme, tmp_path) == []
+    assert script.check(tmp_path) == []
     readme.write_text(text.replace('160.0 (run 00', '150.0 (run 00'), encoding='utf-8')
-    assert len(script.differences(readme, tmp_path)) == 1
+    assert len(script.check(tmp_path)) == 1
+    # A file that lost its markers: nothing is written anywhere.
+    docs.write_text('# y, no markers\n', encoding='utf-8')
+    with pytest.raises(script.TableError, match='gp-bests'):
+        script.write(repo=tmp_path)
+    assert readme.read_text(encoding='utf-8') == text.replace('160.0 (run 00', '150.0 (run 00')
 
 
 def test_bad_input_exits_2_naming_the_file(script: ModuleType, tmp_path: Path,
