@@ -5,7 +5,8 @@
 evolution; ``analyze --genome G.json`` a genome, simulated now. Everything lands in ``--out``:
 PNG figures, rendered snapshots, an animated GIF, ``summary.json`` and ``report.md``, and
 ``analysis.json``, the mark that lets a later analysis replace them; a folder holding anything
-else is refused.
+else is refused. ``analyze --urdf FILE`` only writes the robot description to a new FILE (with
+``--genome``, the frames of the genome's range finders).
 """
 from __future__ import annotations
 
@@ -61,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='--transfer: also run the first perturbed world through sim_node '
                              '+ controller in real time (20 ms latency, 2 %% lost; takes the '
                              "trial's length in wall time per engine)")
+    parser.add_argument('--urdf', metavar='FILE',
+                        help='write the robot description (the URDF sim_node publishes on '
+                             '/robot_description) to FILE, a new file, and stop; with --genome, '
+                             "it carries the frames of the genome's range finders")
     parser.add_argument('--no-render', action='store_true',
                         help='skip the rendered snapshots and the GIF')
     parser.add_argument('--no-ablation', action='store_true',
@@ -136,6 +141,34 @@ def _transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _urdf(args: argparse.Namespace) -> int:
+    """``analyze --urdf FILE [--genome G.json]``."""
+    from snakebot_ros.description import robot_urdf
+
+    if args.path is not None or args.transfer is not None:
+        raise UsageError('--urdf writes the robot description; no BAG_DIR, RUN_DIR or '
+                         '--transfer with it')
+    robot = TrialConfig().robot
+    orientation_deg = None
+    if args.genome is not None:
+        genome = load_genome(args.genome, max_range_cm=robot.length_m * 100)
+        orientation_deg = genome.lrf.orientation_deg
+    text = robot_urdf(robot, orientation_deg)
+    path = Path(args.urdf)
+    try:
+        # 'x': an existing file is never replaced, even one that appears meanwhile.
+        with open(path, 'x', encoding='utf-8') as stream:
+            stream.write(text)
+    except FileExistsError:
+        raise UsageError(f'--urdf {path}: the file exists; give a new file name') from None
+    except OSError as error:
+        raise UsageError(f'--urdf {path}: {error.strerror or error}') from None
+    frames = '' if orientation_deg is None else f', LRF frames at {orientation_deg:g} deg'
+    print(f'robot description: {path} ({robot.n_segments} segments, '
+          f'{2 * robot.n_joints} joints{frames})')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``analyze`` executable."""
     args = build_parser().parse_args(argv)
@@ -145,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         from snakebot_ros.analysis import inputs, pipeline
         from snakebot_ros.analysis.runs import AnalysisInputError, load_experiment
 
+        if args.urdf is not None:
+            return _urdf(args)
         if args.transfer is not None:
             return _transfer(args)
         if args.gif_every < 1:

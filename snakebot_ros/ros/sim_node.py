@@ -1,7 +1,9 @@
 """``sim_node``: the simulated Snakebot on the ROS graph (SPEC section 7).
 
 Publishes ``/snakebot/joint_states``, ``/snakebot/lrf`` (15 raw readings) and ``/clock`` (the
-trial's time, which also stamps the other two), and applies ``/snakebot/joint_commands``.
+trial's time, which also stamps the other two), and applies ``/snakebot/joint_commands``. At start
+it publishes the robot's URDF, with the frames of the range finders it simulates, on
+``/robot_description`` (latched: transient local, so a later subscriber gets it too).
 
 - ``realtime``: one 40 ms period per 40 ms of wall clock, with the latest valid command.
 - ``lockstep``: one period per command received, as fast as the two nodes go. The state of
@@ -25,14 +27,16 @@ from typing import Any
 import numpy as np
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from snakebot_ros.cli.common import UsageError, perturb_set_help, scene_help, with_engine
 from snakebot_ros.config import TrialConfig
+from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
@@ -51,13 +55,19 @@ RESEND_S = 0.5
 """Lockstep: publish the waiting state again after this long without a command. Seconds."""
 WARN_EVERY_S = 1.0
 """Shortest interval between two warnings of the same kind. Seconds."""
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""``/robot_description``: published once and kept for late subscribers, as
+robot_state_publisher does."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``sim_node``; each one is also the default of a ROS parameter."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings '
-        'and /clock, and applies joint commands. ROS parameters (--ros-args -p NAME:=VALUE) '
+        'and /clock, and applies joint commands; publishes the URDF on /robot_description. '
+        'ROS parameters (--ros-args -p NAME:=VALUE) '
         'override the options: mode, scene, engine, duration_s, lrf_orientation_deg, '
         'lrf_range_cm.')
     parser.add_argument('--genome', help='genome JSON file whose LRF orientation and range '
@@ -160,6 +170,10 @@ class SimNode(Node):
         self.create_subscription(Float64MultiArray, COMMANDS_TOPIC, self._on_command,
                                  messages.TOPIC_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
+        # Kept on the node: a latched message lives as long as its publisher.
+        self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
+                                                      DESCRIPTION_QOS)
+        self._description_pub.publish(String(data=robot_urdf(config.robot, orientation_deg)))
         if self.lockstep:
             self.create_timer(RESEND_S / 2, self._resend)
         else:
