@@ -21,6 +21,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.evolution.config import ConfigError
+from snakebot_ros.evolution.run import read_run_record
 from snakebot_ros.files import read_json_object
 
 REACHED = 150.0
@@ -35,16 +37,18 @@ class TableError(Exception):
 
 def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
     """The table row of one run folder and the facts the totals need."""
-    checkpoint = _json(directory / 'checkpoint.json') or {}
+    try:
+        status = read_run_record(directory) or {}
+    except ConfigError as error:
+        raise TableError(str(error)) from None
     config = _json(directory / 'config.json') or {}
     other = _json(directory / 'other_engine.json')
     robust = _json(directory / 'robust.json')
-    seed = checkpoint.get('seed', config.get('seed', '?'))
-    generations = int(checkpoint.get('generation', -1)) + 1
-    stop = checkpoint.get('stop') or ''
+    seed = status.get('seed', config.get('seed', '?'))
+    generations = int(status.get('generations', 0))
+    stop = status.get('stop') or ''
     ended = f'{generations} ({stop})' if stop else f'{generations} so far'
-    best = checkpoint.get('best') or {}
-    fitness = best.get('fitness') if isinstance(best, dict) else None
+    fitness = status.get('best_fitness')
     done = bool(stop) and other is not None and robust is not None
     other_text = '-' if other is None else (
         f'{other["fitness"]:.2f}' + (' (blew up)' if other.get('blew_up') else '')

@@ -236,9 +236,18 @@ def test_a_run_has_finished_by_the_files_the_evolver_writes_at_its_end(tmp_path:
     run = tmp_path / 'exp' / 'run_00'
     run.mkdir(parents=True)
     assert not run_finished(run)
-    (run / 'checkpoint.json').write_text('{"stop": ""}')
+    status = {'format': 'snakebot-run/1', 'run': 0, 'seed': 0, 'generations': 3, 'stop': '',
+              'best_fitness': 1.0, 'best_generation': 0, 'evaluations': 10}
+    (run / 'run.json').write_text(json.dumps(status))
     assert not run_finished(run)
-    (run / 'checkpoint.json').write_text('{"stop": "stagnation"}')
+    (run / 'run.json').write_text(json.dumps({**status, 'stop': 'stagnation'}))
+    assert run_finished(run)
+    (run / 'run.json').write_text('not json')
+    assert not run_finished(run)
+    # A folder written before there was a run.json: its checkpoint says the same.
+    (run / 'run.json').unlink()
+    (run / 'checkpoint.json').write_text(json.dumps({
+        'seed': 0, 'generation': 2, 'stop': 'generations', 'best': {'fitness': 1.0}}))
     assert run_finished(run)
     (run / 'checkpoint.json').write_text('not json')
     assert not run_finished(run)

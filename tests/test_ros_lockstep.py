@@ -161,6 +161,7 @@ def test_mujoco_engine_gives_the_fitness_of_evaluate(graph: RosGraph, tmp_path: 
     assert np.abs(reference.trace.commands - ablated.trace.commands).max() > 0.1
     pybullet = run_trial(genome, TrialConfig(periods=PERIODS))
     assert summary['fitness'] != pybullet.fitness
+    assert summary['engine'] == 'mujoco'  # the sim node's summary names its engine
     # The limit binds: without it the commands are others.
     unlimited = run_trial(genome_from_dict(SENSING), config)
     assert unlimited.trace is not None
@@ -190,6 +191,7 @@ def test_a_perturbed_world_through_ros_is_the_offline_trial_in_that_world(
     nominal = run_trial(genome, TrialConfig(periods=PERIODS,
                                             physics=PhysicsConfig(engine='mujoco')))
     assert summary['fitness'] != nominal.fitness  # the world did change the trial
+    assert summary['world'] == reference.summary()['world']  # and the summary says which
     _assert_same_trial(graph, summary, reference)
 
 

@@ -22,7 +22,8 @@ import numpy as np
 
 from snakebot_ros.config import (MujocoSettings, OdeSettings, PhysicsConfig, RobotConfig,
                                  TrialConfig, WorldVariation)
-from snakebot_ros.evolution.run import CHECKPOINT_FILE, OTHER_ENGINE_FILE
+from snakebot_ros.evolution.config import ConfigError
+from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, read_run_record
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 GENERATIONS_FILE = 'generations.csv'
@@ -156,20 +157,18 @@ def run_folders(path: Path) -> list[Path]:
 
 def run_finished(directory: Path) -> bool:
     """Whether a run folder holds a run that has ended: the evolver scores a run's best on the
-    other engine once it ends (``other_engine.json``), its checkpoint names why it stopped, and
+    other engine once it ends (``other_engine.json``), its status (``run.json``, or the checkpoint
+    of a folder written before there was one) names why it stopped, and
     an experiment's ``summary.json`` is written when all its runs have (older experiments
     wrote no ``other_engine.json``)."""
     if any(path.is_file() for path in (directory / OTHER_ENGINE_FILE,
                                        directory.parent / EXPERIMENT_SUMMARY_FILE)):
         return True
-    checkpoint = directory / CHECKPOINT_FILE
-    if not checkpoint.is_file():
-        return False
     try:
-        stop = json.loads(checkpoint.read_text(encoding='utf-8')).get('stop')
-    except (OSError, ValueError, AttributeError):
+        record = read_run_record(directory)
+    except ConfigError:
         return False
-    return bool(stop)
+    return bool(record and record.get('stop'))
 
 
 def load_run(directory: Path) -> RunStatistics:

@@ -54,6 +54,11 @@ ROBUST_FILE = 'robust.json'
 OTHER_ENGINE_FILE = 'other_engine.json'
 """A finished run's best genome scored in the other engine."""
 CHECKPOINT_FILE = 'checkpoint.json'
+"""The whole state of a run after its last generation, for ``--resume`` (kept out of git)."""
+RUN_FILE = 'run.json'
+"""A run's status in a few lines (seed, generations, why it stopped, its best): what a
+curated result keeps of the checkpoint."""
+RUN_FORMAT = 'snakebot-run/1'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
@@ -210,7 +215,59 @@ def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) ->
                                  engine),
                 directory / 'best.json', max_range_cm=config.max_range_cm)
     write_generations(directory / 'generations.csv', state.rows)
+    write_json(directory / RUN_FILE, run_record(state))
     write_json(directory / CHECKPOINT_FILE, state.to_dict())
+
+
+def run_record(state: RunState) -> dict[str, Any]:
+    """What ``run.json`` holds: the run's status without its population."""
+    return {'format': RUN_FORMAT, 'run': state.run, 'seed': state.seed,
+            'generations': state.generation + 1, 'stop': state.stop,
+            'best_fitness': state.best.fitness, 'best_generation': state.best_generation,
+            'improved': state.improved,
+            'evaluations': sum(row.evaluations for row in state.rows),
+            'seconds': round(sum(row.seconds for row in state.rows), 3)}
+
+
+def read_run_record(directory: Path) -> dict[str, Any] | None:
+    """A run folder's status: its ``run.json``, or, for a folder written before there was one,
+    the same fields taken from its checkpoint; None when it has neither. ``ConfigError``
+    naming the file and the field when the one it has is damaged."""
+    path = directory / RUN_FILE
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text(encoding='utf-8'))
+        except (OSError, ValueError) as error:
+            raise ConfigError(f'{path}: unreadable ({error})') from None
+        if not isinstance(data, dict) or data.get('format') != RUN_FORMAT:
+            raise ConfigError(f'{path}: not a {RUN_FORMAT} record')
+        for name, kind in (('run', int), ('seed', int), ('generations', int), ('stop', str),
+                           ('best_generation', int), ('evaluations', int)):
+            if not isinstance(data.get(name), kind) or isinstance(data.get(name), bool):
+                raise ConfigError(f'{path}: {name} must be {kind.__name__}, got '
+                                  f'{data.get(name)!r}')
+        if not isinstance(data.get('best_fitness'), (int, float)):
+            raise ConfigError(f'{path}: best_fitness must be a number, got '
+                              f'{data.get("best_fitness")!r}')
+        return data
+    checkpoint = directory / CHECKPOINT_FILE
+    if not checkpoint.is_file():
+        return None
+    # Only the status fields are read: the population is the resume's business.
+    try:
+        data = json.loads(checkpoint.read_text(encoding='utf-8'))
+        best = data.get('best') or {}
+        rows = data.get('rows') or []
+        return {'format': RUN_FORMAT, 'run': int(data.get('run', -1)),
+                'seed': int(data['seed']), 'generations': int(data['generation']) + 1,
+                'stop': str(data.get('stop') or ''),
+                'best_fitness': float(best['fitness']),
+                'best_generation': int(data.get('best_generation', -1)),
+                'improved': int(data.get('improved', -1)),
+                'evaluations': sum(int(row['evaluations']) for row in rows),
+                'seconds': round(sum(float(row['seconds']) for row in rows), 3)}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise ConfigError(f'{checkpoint}: damaged checkpoint ({error!r})') from None
 
 
 def trials_per_run(config: EvolutionConfig, generations: int | None = None) -> int:
@@ -697,6 +754,7 @@ def rescore_in_other_engines(directory: Path, state: RunState, config: Evolution
 
 __all__ = [
     'CHECKPOINT_FILE', 'EXPERIMENT_FILE', 'Experiment', 'NoProgress',
-    'OPTION_NAMES', 'Progress', 'RunState', 'generation_rng', 'load_checkpoint',
+    'OPTION_NAMES', 'Progress', 'RUN_FILE', 'RunState', 'generation_rng', 'load_checkpoint',
+    'read_run_record', 'run_record',
     'plan_experiment', 'run_directory', 'run_evolution', 'run_experiment', 'trials_per_run',
 ]

@@ -191,14 +191,16 @@ class SimWorld:
                                wall_contacts=contacts, periods=self.k,
                                duration_s=self.k * period_s, blew_up=True,
                                blow_up_reason=f'{self._reason} at t = {self.k * period_s:.2f} s',
-                               scene=self.scene.name)
+                               scene=self.scene.name, engine=self.config.physics.engine,
+                               world=self.config.world)
         planar = self.scene.planar_fitness
         score = fitness(self._com_start, self._com, goal_distance_m=self.scene.goal_distance_m,
                         planar=planar)
         distance = displacement_m(self._com_start, self._com, planar=planar)
         return TrialResult(fitness=score, distance_cm=100.0 * distance,
                            reached_end=score >= REACHED_FITNESS, wall_contacts=contacts,
-                           periods=self.k, duration_s=self.k * period_s, scene=self.scene.name)
+                           periods=self.k, duration_s=self.k * period_s, scene=self.scene.name,
+                           engine=self.config.physics.engine, world=self.config.world)
 
     def close(self) -> None:
         """Release the physics engine."""
