@@ -56,6 +56,9 @@ ROWS = (
     Row("`paper` preset: Table 1's operators, population 200 × 40 generations, MuJoCo",
         'results/evolution/paper', '`evolver --preset paper --out results/evolution/paper`',
         'evolution'),
+    Row("`paper` preset on ODE, the paper's own simulator (`docs/ode.md`); other engine: the "
+        'lower of PyBullet and MuJoCo', 'results/evolution/paper_ode',
+        '`evolver --preset paper --engine ode --out results/evolution/paper_ode`', 'evolution'),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
         'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
         'results/evolution/improved',

@@ -60,14 +60,16 @@ def _run(folder: Path, stop: str, best: float, median: float | None, other: floa
 
 def _results(repo: Path, script: ModuleType) -> None:
     """A checkout whose experiments and baselines the table names: `paper` finished, with one
-    run of 1; `improved` under way, one run of 2 finished."""
-    for name, planned in (('paper', 1), ('improved', 2)):
+    run of 1; `improved` under way, one run of 2 finished; `paper_ode` under way, none finished
+    yet."""
+    for name, planned in (('paper', 1), ('improved', 2), ('paper_ode', 20)):
         folder = repo / 'results' / 'evolution' / name
         folder.mkdir(parents=True)
         (folder / 'experiment.json').write_text(json.dumps({'options': {'runs': planned}}))
     _run(repo / 'results/evolution/paper/run_00', 'generations', 160.0, 155.0, 151.0)
     _run(repo / 'results/evolution/improved/run_00', 'stagnation', 90.0, 80.0, 50.0)
     _run(repo / 'results/evolution/improved/run_01', '', 40.0, None, None)
+    _run(repo / 'results/evolution/paper_ode/run_00', '', 30.0, None, None)
     diagnosed = {'speed_cm_s': 20.0, 'max_rate_deg_s': 0.0, 'rate_limit_binding_share': None,
                  'travelling_wave': {'horizontal': False, 'vertical': False},
                  'uses_lrf': True, 'sensors_fired': 0, 'blind_fitness': 70.0,
@@ -93,8 +95,10 @@ def _results(repo: Path, script: ModuleType) -> None:
 def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: Path) -> None:
     _results(tmp_path, script)
     lines = [line for line, _ in script.comparison_rows(tmp_path)]
-    paper = next(line for line in lines if line.startswith('| `paper`'))
+    paper = next(line for line in lines if line.startswith('| `paper` preset:'))
     assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
+    ode = next(line for line in lines if line.startswith('| `paper` preset on ODE'))
+    assert '| 0 of 20 finished | - |' in ode
     improved = next(line for line in lines if line.startswith('| `improved`'))
     assert '| 1 of 2 finished (under way) | 0 of 1 | 0 of 1 | 90.0 (run 00; 80.0, 50.0) |' \
         in improved
