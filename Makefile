@@ -7,7 +7,7 @@ GENOME ?= genomes/sidewinder.json
 SCENE ?= open
 RUN_OUT ?= out/quick-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: run demo test lint bench clean ode-library screen
+.PHONY: run demo test test-fast lint bench clean ode-library screen
 
 # The ODE engine (--engine ode) is built against the Open Dynamics Engine (Debian: libode-dev).
 # As root with apt, a missing libode is installed here (as CI is); otherwise one line says what
@@ -45,6 +45,10 @@ demo: $(STAMP)
 # The whole test suite (lint and type checks included).
 test: $(STAMP)
 	$(PY) -m pytest
+
+# The edit loop: everything but the slow and the ROS tests (a few minutes); make test runs all.
+test-fast: $(STAMP)
+	$(PY) -m pytest -m 'not slow and not ros'
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks

@@ -56,3 +56,22 @@ def load_script(name: str) -> ModuleType:
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+SLOW_MODULES = frozenset({
+    'test_committed_results', 'test_evolution_cli', 'test_evolution_parallel', 'test_transfer',
+    'test_steering_oracle', 'test_lrf_steering', 'test_wall_steering', 'test_lrf_wall_signal',
+    'test_cmaes_baseline', 'test_adaptation', 'test_holdout', 'test_colcon', 'test_readings',
+    'test_evolution_robust'})
+"""Modules whose tests take minutes in all (evolutions, replays of every committed result, a
+package build): marked ``slow``, which ``make test-fast`` leaves out."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the ROS tests (a module ``test_ros_*``) ``ros`` and the slow modules ``slow``."""
+    for item in items:
+        module = item.path.stem
+        if module.startswith('test_ros_'):
+            item.add_marker(pytest.mark.ros)
+        if module in SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)
