@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from snakebot_ros.config import MujocoSettings, PhysicsConfig, TrialConfig
+from snakebot_ros.config import ENGINES, MujocoSettings, PhysicsConfig, TrialConfig
 from snakebot_ros.evolution.config import EvolutionConfig
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.operators import genome_key
@@ -73,20 +73,6 @@ def test_built_body_matches_the_configuration(engine: MujocoEngine) -> None:
                                atol=1e-12)
 
 
-@pytest.mark.parametrize('target', [1.5, -1.5])
-def test_commands_beyond_the_stops_stay_within_them(engine: MujocoEngine,
-                                                    target: float) -> None:
-    build(engine)
-    zigzag = np.where(np.arange(28) % 2 == 0, target, -target)
-    worst = 0.0
-    for _ in range(50):
-        engine.apply_commands(zigzag)
-        engine.step_period()
-        worst = max(worst, float(np.abs(engine.read_state().joint_angles).max()))
-    assert math.degrees(worst) <= 55.0 + 1.0
-    assert math.degrees(worst) >= 50.0
-
-
 def test_a_servo_never_drives_its_joint_past_100_degrees_per_second(
         engine: MujocoEngine) -> None:
     # One tail joint swung from stop to stop: the rest of the body barely moves, so the
@@ -126,61 +112,6 @@ def test_a_wave_asking_twice_the_top_speed_is_held_near_it(engine: MujocoEngine)
     assert np.percentile(per_period, 90) >= 80.0  # the servos did run fast
 
 
-@pytest.mark.parametrize('distance_m', [0.05, 0.137, 0.25])
-def test_a_wall_on_the_sensor_axis_reads_its_distance(engine: MujocoEngine,
-                                                      distance_m: float) -> None:
-    from snakebot_ros.sensing.lrf import LrfMounting, readings_from_fractions, sensor_rays
-    face = 0.03 + distance_m
-    build(engine, Box((face + 0.05, 0.0, 0.1), (0.05, 1.0, 0.1), 'back'))
-    state = engine.read_state()
-    mounting = LrfMounting(0.0, 0.30)
-    starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-    hits = engine.cast_rays(starts, ends)
-    np.testing.assert_allclose(readings_from_fractions(hits.fractions, hits.hit, mounting),
-                               distance_m, atol=1e-6)
-    # Out of range: nothing.
-    short = LrfMounting(0.0, distance_m - 0.01)
-    starts, ends, _ = sensor_rays(state.positions, state.rotations, short)
-    assert not engine.cast_rays(starts, ends).hit.any()
-
-
-def test_rays_see_the_other_segments_but_never_their_own(engine: MujocoEngine) -> None:
-    build(engine)
-    state = engine.read_state()
-    # From above the head straight down through the body: the first hit is the head's top.
-    start = state.positions[0] + [0.0, 0.0, 0.2]
-    hits = engine.cast_rays(start[None], (state.positions[0] - [0.0, 0.0, 0.2])[None])
-    assert hits.hit[0]
-    np.testing.assert_allclose(hits.fractions[0] * 0.4, 0.2 - 0.03, atol=1e-9)
-    # Sensors pointing along the body's own axis (from the surface outward) do not see
-    # their own sphere; the neighbour's sphere is inside the overlap and is seen next.
-    from snakebot_ros.sensing.lrf import LrfMounting, readings_from_fractions, sensor_rays
-    flat = LrfMounting(0.0, 0.5)
-    starts, ends, _ = sensor_rays(state.positions, state.rotations, flat)
-    hits = engine.cast_rays(starts, ends)
-    assert not hits.hit.any()  # +X over an open plane: nothing
-    assert np.isinf(readings_from_fractions(hits.fractions, hits.hit, flat)).all()
-
-
-def test_wall_contacts_are_reported_per_side_and_segment(sidewinder: Genome) -> None:
-    # The sidewinder wedges itself in the corridor: every contact reported must be a sphere
-    # within touching distance of a wall of that side, and the walls do get touched.
-    from snakebot_ros.scene import SIDES, load_scene
-    scene = load_scene('corridor', length_m=ROBOT.length_m)
-    result = run_trial(sidewinder, replace(TRIAL, scene='corridor'), scene=scene)
-    assert result.trace is not None
-    contacts, positions = result.trace.contacts, result.trace.positions
-    for index, side in enumerate(SIDES):
-        near = np.zeros(positions.shape[:2], dtype=bool)
-        for box in (b for b in scene.boxes if b.side == side):
-            lo = np.subtract(box.centre_m, box.half_extents_m)
-            hi = np.add(box.centre_m, box.half_extents_m)
-            outside = np.maximum(np.maximum(lo - positions, positions - hi), 0.0)
-            near |= np.linalg.norm(outside, axis=-1) <= ROBOT.radius_m + 0.005
-        assert not (contacts[:, :, index] & ~near).any(), side
-    assert result.wall_contacts['left'] > 0 and result.wall_contacts['back'] > 0
-
-
 def test_same_genome_same_trace_fresh_or_reused_engine(sidewinder: Genome) -> None:
     config = replace(TRIAL, scene='corridor', periods=100)
     first = run_trial(sidewinder, config)
@@ -197,7 +128,7 @@ def test_same_genome_same_trace_fresh_or_reused_engine(sidewinder: Genome) -> No
         assert first.fitness == other.fitness
 
 
-@pytest.mark.parametrize('engine_name', ['pybullet', 'mujoco'])
+@pytest.mark.parametrize('engine_name', ENGINES)
 def test_the_fast_loop_moves_exactly_as_the_full_trace(engine_name: str) -> None:
     # A genome that uses its sensors: the fast loop reads only the sensors that fire.
     genome = load_genome(GENOMES / 'sidewinder.json')

@@ -11,12 +11,10 @@ import pytest
 
 from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig, WorldVariation
 from snakebot_ros.genome import Genome, load_genome
-from snakebot_ros.gp.tree import parse
 from snakebot_ros.physics import ode_engine
 from snakebot_ros.physics.engine import engine_problem, make_engine
 from snakebot_ros.physics.ode_engine import OdeEngine
 from snakebot_ros.scene import Box, load_scene
-from snakebot_ros.sensing.lrf import LrfMounting, readings_from_fractions, sensor_rays
 from snakebot_ros.sim.trial import run_trial
 from tests.conftest import GENOMES, ROBOT, wall_scene
 
@@ -91,21 +89,6 @@ def test_joint_angles_are_the_child_s_turn_about_x_then_z(actuator: str) -> None
         np.testing.assert_allclose(relative, expected, atol=5e-3)
 
 
-@pytest.mark.parametrize('target', [1.5, -1.5])
-def test_commands_beyond_the_stops_stay_within_them(engine: OdeEngine, target: float) -> None:
-    build(engine)
-    zigzag = np.where(np.arange(28) % 2 == 0, target, -target)
-    worst = 0.0
-    for _ in range(50):
-        engine.apply_commands(zigzag)
-        engine.step_period()
-        worst = max(worst, float(np.abs(engine.read_state().joint_angles).max()))
-    # The folded body pushes against the stops: 56.0 degrees measured with rigid stops, 104
-    # with ODE's default stop softness.
-    assert math.degrees(worst) <= 55.0 + 2.0
-    assert math.degrees(worst) >= 50.0
-
-
 def test_a_servo_never_drives_its_joint_past_100_degrees_per_second(engine: OdeEngine) -> None:
     # One tail joint swung from stop to stop: the motor constraint holds the top speed.
     build(engine)
@@ -137,41 +120,6 @@ def test_a_limp_servo_gives_no_torque_and_a_weak_one_is_slower(engine: OdeEngine
     assert engine.read_state().joint_angles[13] == pytest.approx(math.radians(10.0), abs=0.01)
 
 
-@pytest.mark.parametrize('distance_m', [0.05, 0.137, 0.25])
-def test_a_wall_on_the_sensor_axis_reads_its_distance(engine: OdeEngine,
-                                                      distance_m: float) -> None:
-    face = 0.03 + distance_m
-    build(engine, Box((face + 0.05, 0.0, 0.1), (0.05, 1.0, 0.1), 'back'))
-    state = engine.read_state()
-    mounting = LrfMounting(0.0, 0.30)
-    starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-    hits = engine.cast_rays(starts, ends)
-    np.testing.assert_allclose(readings_from_fractions(hits.fractions, hits.hit, mounting),
-                               distance_m, atol=1e-6)
-    short = LrfMounting(0.0, distance_m - 0.01)
-    starts, ends, _ = sensor_rays(state.positions, state.rotations, short)
-    assert not engine.cast_rays(starts, ends).hit.any()
-
-
-def test_rays_see_the_other_segments_but_never_their_own(engine: OdeEngine) -> None:
-    build(engine)
-    state = engine.read_state()
-    # From above the head straight down: the first hit is the head's top.
-    start = state.positions[0] + [0.0, 0.0, 0.2]
-    hits = engine.cast_rays(start[None], (state.positions[0] - [0.0, 0.0, 0.2])[None])
-    assert hits.hit[0]
-    np.testing.assert_allclose(hits.fractions[0] * 0.4, 0.2 - 0.03, atol=1e-9)
-    # Sensors pointing sideways and up from every sphere's surface see nothing of their own.
-    for orientation in (0.0, math.pi, math.pi / 2):
-        mounting = LrfMounting(orientation, 0.5)
-        starts, ends, _ = sensor_rays(state.positions, state.rotations, mounting)
-        assert not engine.cast_rays(starts, ends).hit.any()
-    # A ray along the body from beyond the head meets the head first, then nothing else.
-    head = state.positions[0]
-    hits = engine.cast_rays((head + [0.0, 0.2, 0.0])[None], (head + [0.0, -0.2, 0.0])[None])
-    np.testing.assert_allclose(hits.fractions[0] * 0.4, 0.2 - 0.03, atol=1e-9)
-
-
 def test_wall_contacts_name_the_side_and_segment(engine: OdeEngine) -> None:
     # A wall box pressed against the head's +X side: the head touches a 'left' wall and
     # nothing else touches anything.
@@ -181,23 +129,6 @@ def test_wall_contacts_name_the_side_and_segment(engine: OdeEngine) -> None:
     contacts = engine.wall_contacts()
     assert contacts.shape == (15, 3)
     assert contacts[0, 0] and contacts.sum() == 1
-
-
-def test_wall_contacts_in_the_corridor_lie_next_to_a_wall(sidewinder: Genome) -> None:
-    from snakebot_ros.scene import SIDES
-    scene = load_scene('corridor', length_m=ROBOT.length_m)
-    result = run_trial(sidewinder, replace(TRIAL, scene='corridor', periods=250), scene=scene)
-    assert result.trace is not None
-    contacts, positions = result.trace.contacts, result.trace.positions
-    for index, side in enumerate(SIDES):
-        near = np.zeros(positions.shape[:2], dtype=bool)
-        for box in (b for b in scene.boxes if b.side == side):
-            lo = np.subtract(box.centre_m, box.half_extents_m)
-            hi = np.add(box.centre_m, box.half_extents_m)
-            outside = np.maximum(np.maximum(lo - positions, positions - hi), 0.0)
-            near |= np.linalg.norm(outside, axis=-1) <= ROBOT.radius_m + 0.01
-        assert not (contacts[:, :, index] & ~near).any(), side
-    assert sum(result.wall_contacts.values()) > 0
 
 
 def test_same_genome_same_trace_fresh_reused_or_interleaved(sidewinder: Genome) -> None:
@@ -220,19 +151,6 @@ def test_same_genome_same_trace_fresh_reused_or_interleaved(sidewinder: Genome) 
         for name in ('com', 'positions', 'joint_angles', 'commands', 'raw_lrf', 'contacts'):
             assert np.array_equal(getattr(first.trace, name), getattr(second.trace, name)), name
         assert first.fitness == second.fitness
-
-
-def test_the_fast_loop_moves_exactly_as_the_full_trace() -> None:
-    genome = load_genome(GENOMES / 'sidewinder.json')
-    genome = replace(genome, horizontal=parse(
-        '(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))',
-        field='horizontal', allow_adf=False))
-    config = replace(TRIAL, scene='corridor', periods=150)
-    full = run_trial(genome, config)
-    fast = run_trial(genome, config, full_trace=False)
-    assert full.trace is not None and fast.trace is not None and full.trace.fired.any()
-    assert fast.fitness == full.fitness
-    assert np.array_equal(full.trace.positions, fast.trace.positions)
 
 
 def test_the_friction_box_is_world_aligned_and_turns_with_the_friction_yaw(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Iterable
 from typing import Protocol
 
 import numpy as np
@@ -70,6 +71,24 @@ class PhysicsEngine(Protocol):
 
     def close(self) -> None:
         """Release the engine's resources."""
+
+
+def choice(value: str, allowed: Iterable[str], field: str) -> None:
+    """Refuse a setting that is not one of ``allowed`` (names, or a mapping's keys), naming its
+    ``field``: ``ValueError``."""
+    names = list(allowed)
+    if value not in names:
+        raise ValueError(f'{field}: expected one of {", ".join(names)}, got {value!r}')
+
+
+def substeps_per_period(timestep_s: float, period_s: float, field: str) -> int:
+    """The whole number of physics steps of ``timestep_s`` that make one control period;
+    ``ValueError`` naming ``field`` when they do not."""
+    substeps = round(period_s / timestep_s)
+    if substeps < 1 or not math.isclose(substeps * timestep_s, period_s, rel_tol=1e-9):
+        raise ValueError(f'{field}: {timestep_s} s does not divide the control period of '
+                         f'{period_s} s')
+    return substeps
 
 
 def rest_positions(robot: RobotConfig, world: WorldVariation = NOMINAL_WORLD) -> np.ndarray:

@@ -18,14 +18,14 @@ what the engine simulated before.
 """
 from __future__ import annotations
 
-import math
 
 import mujoco
 import numpy as np
 
 from snakebot_ros.config import (NOMINAL_WORLD, MujocoSettings, PhysicsConfig, RobotConfig,
                                  WorldVariation)
-from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions, start_quaternion
+from snakebot_ros.physics.engine import (BodyState, RayHits, choice, rest_positions,
+                                         start_quaternion, substeps_per_period)
 from snakebot_ros.scene import SIDES, Scene
 
 INTEGRATORS = {'euler': mujoco.mjtIntegrator.mjINT_EULER,
@@ -42,18 +42,9 @@ mujoco.set_mju_user_warning(lambda message: None)
 
 def _check(settings: MujocoSettings, period_s: float) -> int:
     """Sub-steps per control period; refuses settings that cannot run, naming the field."""
-    if settings.integrator not in INTEGRATORS:
-        raise ValueError(f'physics.mujoco.integrator: expected one of {sorted(INTEGRATORS)}, '
-                         f'got {settings.integrator!r}')
-    if settings.solver not in SOLVERS:
-        raise ValueError(f'physics.mujoco.solver: expected one of {sorted(SOLVERS)}, '
-                         f'got {settings.solver!r}')
-    substeps = round(period_s / settings.timestep_s)
-    if substeps < 1 or not math.isclose(substeps * settings.timestep_s, period_s,
-                                        rel_tol=1e-9):
-        raise ValueError(f'physics.mujoco.timestep_s: {settings.timestep_s} s does not divide '
-                         f'the control period of {period_s} s')
-    return substeps
+    choice(settings.integrator, INTEGRATORS, 'physics.mujoco.integrator')
+    choice(settings.solver, SOLVERS, 'physics.mujoco.solver')
+    return substeps_per_period(settings.timestep_s, period_s, 'physics.mujoco.timestep_s')
 
 
 def build_spec(robot: RobotConfig, settings: MujocoSettings, scene: Scene,

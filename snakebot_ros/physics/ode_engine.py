@@ -27,7 +27,8 @@ import numpy as np
 
 from snakebot_ros.config import (NOMINAL_WORLD, ODE_ACTUATORS, ODE_SOLVERS, OdeSettings,
                                  PhysicsConfig, RobotConfig, WorldVariation)
-from snakebot_ros.physics.engine import BodyState, RayHits, rest_positions, start_quaternion
+from snakebot_ros.physics.engine import (BodyState, RayHits, choice, rest_positions,
+                                         start_quaternion, substeps_per_period)
 from snakebot_ros.scene import SIDES, Scene
 
 MISSING_MESSAGE = ('the ODE engine needs the Open Dynamics Engine 0.16 and its headers '
@@ -106,18 +107,9 @@ def _f64(array: np.ndarray) -> ctypes._Pointer[ctypes.c_double]:
 
 def substeps_of(settings: OdeSettings, period_s: float) -> int:
     """Physics steps per control period; refuses settings that cannot run, naming the field."""
-    if settings.solver not in ODE_SOLVERS:
-        raise ValueError(f'physics.ode.solver: expected one of {", ".join(ODE_SOLVERS)}, got '
-                         f'{settings.solver!r}')
-    if settings.actuator not in ODE_ACTUATORS:
-        raise ValueError(f'physics.ode.actuator: expected one of {", ".join(ODE_ACTUATORS)}, '
-                         f'got {settings.actuator!r}')
-    substeps = round(period_s / settings.timestep_s)
-    if substeps < 1 or not math.isclose(substeps * settings.timestep_s, period_s,
-                                        rel_tol=1e-9):
-        raise ValueError(f'physics.ode.timestep_s: {settings.timestep_s} s does not divide the '
-                         f'control period of {period_s} s')
-    return substeps
+    choice(settings.solver, ODE_SOLVERS, 'physics.ode.solver')
+    choice(settings.actuator, ODE_ACTUATORS, 'physics.ode.actuator')
+    return substeps_per_period(settings.timestep_s, period_s, 'physics.ode.timestep_s')
 
 
 class OdeEngine:
