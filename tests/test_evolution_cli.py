@@ -143,6 +143,10 @@ def test_plain_log_lines_when_stdout_is_not_a_terminal(tmp_path: Path) -> None:
     assert all('best' in line and 'mean' in line and 'trials/s' in line and 'left' in line
                for line in lines)
     assert '\x1b[' not in result.stdout  # no terminal control codes in a log
+    # No run reached 150: the last line says what to look at and try next.
+    last = result.stdout.splitlines()[-1]
+    assert last.startswith('evolver: next: watch the best bot with `analyze --genome ')
+    assert '--preset paper' in last and 'docs/evolution-and-presets.md' in last
 
 
 def test_a_killed_experiment_resumes_to_the_identical_result(finished: Path,

@@ -178,6 +178,16 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'open_stage': args.open_stage}
 
 
+def next_step_hint(config: Any, best_path: Path) -> str:
+    """What to look at or try after an experiment in which no run reached the goal."""
+    small = config.population * config.generations < 200 * 40
+    return (f'{PROG}: next: watch the best bot with `analyze --genome {best_path} --out DIR`'
+            + ("; this experiment is far smaller than the paper's (--preset paper: 20 runs of "
+               '200 x 40, hours on 2 cores)' if small else '')
+            + "; what the presets and the paper's open readings give: "
+              'docs/evolution-and-presets.md')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``evolver`` executable."""
     args = build_parser().parse_args(argv)
@@ -211,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
               f'{config.success_fitness:g}; best fitness {best["fitness"]:.2f} (run '
               f'{best["run"]}, generation {best["generation"]}): {args.out / best["genome"]}',
               flush=True)
+        if not summary['successes']:
+            print(next_step_hint(config, args.out / best['genome']), flush=True)
         for chosen in summary.get('holdout', []):
             checks = chosen['checks']
             print(f'{PROG}: run {chosen["run"]:02d} selected on {args.holdout} holdout worlds: '
