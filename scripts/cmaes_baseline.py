@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Baselines (issue 10, item 3): CMA-ES over a parametric sidewinding gait family.
+"""Baselines: CMA-ES over a parametric sidewinding gait family.
 
 The gait is written as two ordinary genome expressions (no ``lrf`` terminal), for joint i
 (``segment_id``, 1..14) at time t:

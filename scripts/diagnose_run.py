@@ -1,4 +1,4 @@
-"""Why a run does or does not clear the corridor, from the run itself (issue 10, item 4).
+"""Why a run does or does not clear the corridor, from the run itself.
 
 For a run directory (``results/evolution/paper/run_00``), from its ``generations.csv``,
 ``best_gen_XXX.json`` files and last checkpoint, and one re-simulation of its best genome in

@@ -1,5 +1,5 @@
 """A genome through ROS in real time, with latency, lost messages and a perturbed world, against
-the same world in lockstep (issue 9: the realistic ROS loop).
+the same world in lockstep (the realistic ROS loop).
 
 Runs ``sim_node`` + ``controller`` twice in their own processes on a private ROS domain: once in
 lockstep on sim time (which is the offline trial in that world, bit for bit), once in real time

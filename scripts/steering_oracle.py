@@ -78,7 +78,7 @@ LEVERS = {p.name: p for p in (
                        'shift of the lifting wave against the bending wave at u = 1'),
 )}
 DEFAULT_LEVERS = ('taper', 'arc')
-"""The levers searched unless ``--levers`` names others (those of the session 7 runs)."""
+"""The levers searched unless ``--levers`` names others (those of the committed oracle runs)."""
 FEEDBACK = GAINS + tuple(LEVERS[name] for name in DEFAULT_LEVERS)
 PARAMETERS = baseline.PARAMETERS + FEEDBACK
 ENGINES = ('mujoco', 'pybullet')

@@ -7,8 +7,8 @@ worlds of the default set (``robust.json``) and its score on the other engine (t
 ``other_engine.json``, or the baseline's ``robust.json``), and its median on the other engine
 over the same 8 perturbed worlds (``robust.json``'s ``other_engine_perturbed``, or simulated here
 for runs made before it was recorded), each also as a share of the nominal score. A gait that
-transfers keeps at least 80 % of it over perturbed worlds and on the other engine (issue 9's
-goal); the count is given with the other engine's nominal score and with its median.
+transfers keeps at least 80 % of it over perturbed worlds and on the other engine (the
+transfer goal); the count is given with the other engine's nominal score and with its median.
 
     .venv/bin/python scripts/transfer_table.py results/robust_mode/open_both [more dirs ...]
 
@@ -37,7 +37,7 @@ from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import run_trial
 
 GOAL = 0.8
-"""Share of the nominal fitness a transferring gait keeps (issue 9)."""
+"""Share of the nominal fitness a transferring gait keeps."""
 
 
 _json = read_json_object

@@ -1,4 +1,4 @@
-"""Every committed best genome gives its recorded fitness (issue 10, item 5).
+"""Every committed best genome gives its recorded fitness.
 
 Each evolver run's ``best.json`` under ``results/`` is scored again as its run scored it: one
 trial in the run's nominal world, or, for a run in robust mode, the perturbed worlds of the

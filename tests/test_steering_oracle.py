@@ -352,7 +352,7 @@ def test_the_end_rays_see_along_the_body_and_raw_rays_are_not_held(script: Modul
 
 def test_more_search_worlds_are_fresh_and_split_between_the_engines(script: ModuleType) -> None:
     model = load_perturbation_set('model')
-    # Two per engine are the seeds the session 7 searches drew.
+    # Two per engine are the seeds the committed oracle searches drew.
     first = 10_000_000 + 3 * 100_000 + 4 * 10
     old = [*perturbed_trials(script.corridor('mujoco', 10), model, [first, first + 1]),
            *perturbed_trials(script.corridor('pybullet', 10), model, [first + 2, first + 3])]
