@@ -21,6 +21,8 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/genomes', glob('genomes/*.json')),
         (f'share/{PACKAGE}/msg_defs', glob('msg_defs/*.msg')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'pybullet', 'mujoco', 'cma', 'rosbags', 'matplotlib',
                       'rich'],

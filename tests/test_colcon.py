@@ -52,6 +52,10 @@ def test_the_executables_are_installed_for_ros2_run(install: Path) -> None:
         assert Path(shebang[2:].strip()).resolve() == Path(sys.executable).resolve(), shebang
     index = install / 'snakebot_ros' / 'share' / 'ament_index' / 'resource_index'
     assert (index / 'packages' / 'snakebot_ros').is_file()
+    # The launch file and the parameter file, where `ros2 launch` and users look for them.
+    share = install / 'snakebot_ros' / 'share' / 'snakebot_ros'
+    assert (share / 'launch' / 'snakebot.launch.py').is_file()
+    assert (share / 'config' / 'snakebot.yaml').is_file()
 
 
 def test_installed_sim_node_help_runs(install: Path) -> None:
