@@ -60,22 +60,24 @@ bench: $(STAMP)
 	$(PY) benchmarks/ros_lockstep.py
 
 # The screen of the paper's open readings: each reading one factor against the paper preset, on
-# SCREEN_ENGINE, SCREEN_RUNS runs of 100 x 20 with seeds 0...; every arm resumes where it
-# stopped. Hours of CPU: run it in a frozen worktree, outputs under SCREEN_OUT.
-SCREEN_ENGINE ?= ode
+# SCREEN_ENGINE (MuJoCo, where the paper preset does best: mean best 70.7 against about 52 on
+# ODE), SCREEN_RUNS runs of 100 x 20 with seeds 0...; every arm resumes where it stopped. Hours
+# of CPU: run it in a frozen worktree, outputs under SCREEN_OUT. `make -j6 screen
+# SCREEN_WORKERS=1` runs the arms side by side, so that they stay level when it is stopped.
+SCREEN_ENGINE ?= mujoco
 SCREEN_RUNS ?= 10
 SCREEN_OUT ?= out/screen
+SCREEN_WORKERS ?= 2
 SCREEN_ARMS := faithful: time_steps:--time-unit=step mutation_per_node:--mutation-per=node \
 	mating_pool:--selection=mating_pool generation_gap:--selection=generation_gap \
 	incremental:--open-stage=6
-screen: $(STAMP)
-	@for arm in $(SCREEN_ARMS); do \
-	  name=$${arm%%:*}; option=$${arm#*:}; out=$(SCREEN_OUT)/$$name; \
-	  resume=; [ -f $$out/experiment.json ] && resume=--resume; \
-	  echo "screen arm $$name: $${option:-the paper preset}"; \
-	  $(VENV)/bin/evolver --preset paper --engine $(SCREEN_ENGINE) --runs $(SCREEN_RUNS) \
-	    --population 100 --generations 20 $$option --out $$out $$resume || exit $$?; \
-	done
+screen: $(foreach arm,$(SCREEN_ARMS),screen-$(firstword $(subst :, ,$(arm))))
+screen-%: $(STAMP)
+	@option="$(patsubst $*:%,%,$(filter $*:%,$(SCREEN_ARMS)))"; out=$(SCREEN_OUT)/$*; \
+	resume=; [ -f $$out/experiment.json ] && resume=--resume; \
+	echo "screen arm $*: $${option:-the paper preset}"; \
+	$(PY) -m snakebot_ros.cli.evolver --preset paper --engine $(SCREEN_ENGINE) --runs $(SCREEN_RUNS) \
+	  --population 100 --generations 20 --workers $(SCREEN_WORKERS) $$option --out $$out $$resume
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info
