@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.evolution.config import EvolutionConfig, OperatorConfig
+from snakebot_ros.evolution.families import gait_family
 from snakebot_ros.genome import Genome, LrfGenes, lrf_bounds
 from snakebot_ros.gp.tree import FUNCTIONS, Node, Tree, arity, depth, subtree_end, to_sexpr
 
@@ -41,6 +42,7 @@ _CONSTANT = 'constant'
 _HORIZONTAL_TERMINALS = ('time', 'segment_id', 'lrf', 'pi', _CONSTANT)
 _VERTICAL_TERMINALS = (*_HORIZONTAL_TERMINALS, 'adf')
 
+_WAVE_FAMILY = gait_family('wave')
 GenomeKey = tuple[str, str, str]
 """Identity of a genome for the fitness cache: exact texts of its alleles and trees."""
 
@@ -140,14 +142,14 @@ def with_rate_limit(population: list[Genome], config: EvolutionConfig) -> list[G
 
 
 def wave_genome(rng: np.random.Generator, max_range_cm: float) -> Genome:
-    """A travelling wave in both trees, the sidewinding family:
-    ``A cos(w t + k i)`` lifting and ``B sin(w t + k i)`` bending, with random amplitudes
-    (A of either sign, which sets the direction), frequency and phase per segment."""
+    """A travelling wave in both trees, the ``wave`` gait family
+    (:mod:`snakebot_ros.evolution.families`): ``A cos(w t + k i)`` lifting and
+    ``B sin(w t + k i)`` bending, with random amplitudes (A of either sign, which sets the
+    direction, and at least 0.1), frequency and phase per segment, and a random LRF."""
     a = float(rng.uniform(0.1, 0.9)) * (1.0 if rng.random() < 0.5 else -1.0)
     b, w, k = (float(rng.uniform(lo, hi)) for lo, hi in ((0.1, 0.9), (1.0, 6.0), (0.2, 1.2)))
-    wave: Tree = ('+', '*', w, 'time', '*', k, 'segment_id')
-    return Genome(lrf=random_lrf(rng, max_range_cm), horizontal=('*', a, 'cos', *wave),
-                  vertical=('*', b, 'sin', *wave))
+    return _WAVE_FAMILY.genome_of({'amp_h': a, 'amp_v': b, 'omega': w, 'k': k},
+                                  lrf=random_lrf(rng, max_range_cm))
 
 
 def tournament(rng: np.random.Generator, fitness: Sequence[float], size: int = 2) -> int:

@@ -1,0 +1,277 @@
+"""Parametric gait families: a few named numbers that make a genome of ordinary expressions.
+
+A family writes the two gait trees as templates over named coefficients; a point of the
+family becomes a genome by putting the numbers into the templates and parsing the text with
+:func:`snakebot_ros.gp.tree.parse`, like any genome file (nothing is evaluated as code). So a
+family's gait runs through the same trial, controller and ROS nodes as an evolved genome, and
+its ``best.json`` is an ordinary genome file.
+
+The sidewinding families are, for joint i (``segment_id``, 1 .. n_joints) at time t::
+
+    horizontal = A_h(i) * cos(w t + k i + phi) + c_h      (lifts the body: vertical plane)
+    vertical   = A_v(i) * sin(w t + k i) + c_v             (bends the body: horizontal plane)
+
+with amplitudes graded linearly along the body, A(i) = a0 + a1 i, set by their values at the
+head joint and at the tail joint. CMA-ES (``evolver --method cmaes``) searches a family's unit
+box [0, 1]^n, each coordinate mapped linearly to its parameter's physical range. The ``sensing``
+families add the LRF reading to the bending wave; ``wave`` is the plain travelling wave that
+``operators.wave_genome`` seeds a GP population with.
+
+Bounds that depend on the body come from :class:`snakebot_ros.config.RobotConfig`: the LRF range
+up to the body length L, the joint numbers, the middle of the body.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from snakebot_ros.config import RobotConfig
+from snakebot_ros.genome import (MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, THRESHOLD_LIMITS_DEG,
+                                 Genome, LrfGenes)
+from snakebot_ros.gp.tree import parse
+
+STOP_JOINT_RAD = 0.96
+"""Largest searched amplitude: the servos' +-55 deg stops (0.9599 rad) rounded up to two
+decimals, as every committed CMA-ES result was searched (the commands are clipped at the stops
+anyway). Radians."""
+FIXED_LRF = LrfGenes(orientation_deg=0.0, range_cm=30.0, threshold_deg=0.0)
+"""The LRF chromosome of a family that does not search one; its gait never reads the sensors,
+so it plays no part."""
+DEFAULT_FAMILY = 'open'
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One searched number: its name, physical range and unit, and what it is."""
+
+    name: str
+    low: float
+    high: float
+    unit: str
+    meaning: str
+
+    def value(self, unit_value: float) -> float:
+        """The physical value of a coordinate of the unit box (clipped to [0, 1]), rounded to
+        6 decimals so that a genome file shows it as searched."""
+        clipped = min(max(float(unit_value), 0.0), 1.0)
+        return round(self.low + (self.high - self.low) * clipped, 6)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON form."""
+        return {'name': self.name, 'low': self.low, 'high': self.high, 'unit': self.unit,
+                'meaning': self.meaning}
+
+
+class FamilyError(ValueError):
+    """A family name or point that does not exist."""
+
+
+@dataclass(frozen=True)
+class GaitFamily:
+    """A gait family: its searched numbers and the two expression templates they fill in."""
+
+    name: str
+    description: str
+    parameters: tuple[Parameter, ...]
+    horizontal: str
+    """Template of the horizontal-actuator tree (``str.format`` fields: coefficients)."""
+    vertical: str
+    """Template of the vertical-actuator tree."""
+    robot: RobotConfig
+    graded: bool = True
+    """Amplitudes given at the head and tail joints (``amp_h_head`` ...), turned into the
+    coefficients ``a_h0 + a_h1 i`` of the templates."""
+
+    @property
+    def dimension(self) -> int:
+        """How many numbers the family has."""
+        return len(self.parameters)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The parameters' names, in the order of the unit box."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def default_popsize(self) -> int:
+        """CMA-ES's default population size for this many numbers (10 for 9, 11 for 12)."""
+        return 4 + int(3 * math.log(self.dimension))
+
+    def physical(self, x: Sequence[float]) -> dict[str, float]:
+        """The named physical values of a point of the unit box."""
+        if len(x) != self.dimension:
+            raise FamilyError(f'family {self.name} has {self.dimension} numbers, got {len(x)}')
+        return {p.name: p.value(v) for p, v in zip(self.parameters, x, strict=True)}
+
+    def coefficients(self, params: Mapping[str, float]) -> dict[str, float]:
+        """The constants the templates take: the parameters, the graded amplitudes'
+        A(i) = a0 + a1 i through the head and tail values, and the body's middle joint."""
+        first, last = 1, self.robot.n_joints
+        values = dict(params)
+        if self.graded:
+            for wave in ('h', 'v'):
+                head, tail = params[f'amp_{wave}_head'], params[f'amp_{wave}_tail']
+                slope = (tail - head) / (last - first)
+                values[f'a_{wave}1'] = round(slope, 9)
+                values[f'a_{wave}0'] = round(head - slope * first, 9)
+        values['middle_joint'] = (first + last) / 2
+        values['half_body'] = (last - first) / 2
+        return values
+
+    def lrf(self, params: Mapping[str, float]) -> LrfGenes:
+        """The LRF chromosome of a point: the fixed one when the family searches none; without
+        a searched firing angle, the sensors fire as the lifting wave rises through its own
+        centre c_h, which it crosses every cycle, so the search cannot switch them off."""
+        if 'lrf_range_cm' not in params:
+            return FIXED_LRF
+        low, high = THRESHOLD_LIMITS_DEG
+        threshold = params.get('lrf_threshold_deg',
+                               round(max(low, min(high, math.degrees(params['offset_h']))), 6))
+        return LrfGenes(orientation_deg=params['lrf_orientation_deg'],
+                        range_cm=params['lrf_range_cm'], threshold_deg=threshold)
+
+    def genome_of(self, params: Mapping[str, float], *, lrf: LrfGenes | None = None,
+                  max_rate_deg_s: float = 0.0, **metadata: Any) -> Genome:
+        """The genome of physical values ``params`` (every parameter named), its commands
+        rate-limited to ``max_rate_deg_s`` (0: no limit); ``lrf`` replaces the family's LRF
+        chromosome; ``metadata``: fitness, provenance."""
+        missing = [name for name in self.names if name not in params]
+        if missing:
+            raise FamilyError(f'family {self.name}: no value for {missing[0]}')
+        values = {name: repr(float(value)) for name, value in self.coefficients(params).items()}
+        return Genome(lrf=lrf if lrf is not None else self.lrf(params),
+                      horizontal=parse(self.horizontal.format(**values), field='horizontal',
+                                       allow_adf=False),
+                      vertical=parse(self.vertical.format(**values), field='vertical',
+                                     allow_adf=True),
+                      max_rate_deg_s=max_rate_deg_s or None, **metadata)
+
+    def genome(self, x: Sequence[float], *, max_rate_deg_s: float = 0.0,
+               **metadata: Any) -> Genome:
+        """The genome of a point of the unit box (see :meth:`genome_of`)."""
+        return self.genome_of(self.physical(x), max_rate_deg_s=max_rate_deg_s, **metadata)
+
+    def describe(self) -> dict[str, Any]:
+        """What the family is, for an experiment's record."""
+        return {'name': self.name, 'description': self.description,
+                'parameters': [p.to_dict() for p in self.parameters],
+                'horizontal': self.horizontal, 'vertical': self.vertical}
+
+
+_WAVE = '(+ (* {omega} time) (* {k} segment_id))'
+_GRADED_H = '(+ {a_h0} (* {a_h1} segment_id))'
+_GRADED_V = '(+ {a_v0} (* {a_v1} segment_id))'
+_LIFT = f'(+ (* {_GRADED_H} (cos (+ {_WAVE} {{phi}}))) {{offset_h}})'
+_BEND = f'(* {_GRADED_V} (sin {_WAVE}))'
+FAMILY_NAMES = ('open', 'sensing', 'sensing_on', 'sensing_amp', 'sensing_arc', 'wave')
+"""The families ``evolver --method cmaes --family`` chooses from."""
+
+
+def _sidewinding(robot: RobotConfig) -> tuple[Parameter, ...]:
+    return (
+        Parameter('amp_h_head', 0.0, STOP_JOINT_RAD, 'rad', 'lifting amplitude A_h at joint 1'),
+        Parameter('amp_h_tail', 0.0, STOP_JOINT_RAD, 'rad',
+                  f'lifting amplitude A_h at joint {robot.n_joints}'),
+        Parameter('amp_v_head', 0.0, STOP_JOINT_RAD, 'rad', 'bending amplitude A_v at joint 1'),
+        Parameter('amp_v_tail', 0.0, STOP_JOINT_RAD, 'rad',
+                  f'bending amplitude A_v at joint {robot.n_joints}'),
+        Parameter('omega', 1.0, 8.0, 'rad/s', 'temporal frequency w of both waves'),
+        Parameter('k', 0.0, 1.5, 'rad', 'phase step k per segment of both waves'),
+        Parameter('phi', -math.pi, math.pi, 'rad',
+                  'phase of the lifting wave after the bending one'),
+        Parameter('offset_h', -0.4, 0.4, 'rad', 'constant c_h added to the lifting angle'),
+        Parameter('offset_v', -0.4, 0.4, 'rad',
+                  'constant c_v added to the bending angle (an arc)'),
+    )
+
+
+def _sensing(robot: RobotConfig) -> tuple[Parameter, ...]:
+    return (
+        Parameter('lrf_gain', -1.0, 1.0, 'rad', 'bending added per unit of proximity (lrf)'),
+        Parameter('lrf_orientation_deg', *ORIENTATION_LIMITS_DEG, 'deg',
+                  'LRF direction about the segment'),
+        Parameter('lrf_range_cm', MIN_RANGE_CM, robot.length_m * 100.0, 'cm',
+                  'LRF range, at most the body length L'),
+        Parameter('lrf_threshold_deg', *THRESHOLD_LIMITS_DEG, 'deg',
+                  'lifting angle whose rise fires the LRF'),
+    )
+
+
+def families(robot: RobotConfig | None = None) -> dict[str, GaitFamily]:
+    """Every family for ``robot`` (default: the paper's Snakebot), by name."""
+    robot = robot or RobotConfig()
+    waves, sensing = _sidewinding(robot), _sensing(robot)
+    bend = f'(+ {_BEND} {{offset_v}})'
+    every_cycle = ', every sensor firing once a cycle (12 numbers)'
+    return {
+        'open': GaitFamily(
+            'open', 'open-loop sidewinding: two amplitude-graded travelling waves (9 numbers)',
+            waves, _LIFT, bend, robot),
+        'sensing': GaitFamily(
+            'sensing', "the same waves, each joint bending by a gain times its segment's LRF "
+            'proximity, with the LRF chromosome searched too (13 numbers)',
+            waves + sensing, _LIFT, f'(+ {bend} (* {{lrf_gain}} lrf))', robot),
+        'sensing_on': GaitFamily(
+            'sensing_on', "the sensing family with the firing angle fixed at the lifting wave's "
+            'centre, so that every sensor fires once a cycle (12 numbers)',
+            waves + sensing[:3], _LIFT, f'(+ {bend} (* {{lrf_gain}} lrf))', robot),
+        'sensing_amp': GaitFamily(
+            'sensing_amp', "the open-loop waves with each joint's bending amplitude changed by "
+            "a gain times its segment's LRF proximity" + every_cycle,
+            waves + sensing[:3], _LIFT,
+            f'(+ (* (+ {_GRADED_V} (* {{lrf_gain}} lrf)) (sin {_WAVE})) {{offset_v}})', robot),
+        'sensing_arc': GaitFamily(
+            'sensing_arc', 'the open-loop waves with each joint bending by a gain times its '
+            "segment's LRF proximity times its place along the body, -1 at the head to +1 at "
+            'the tail' + every_cycle,
+            waves + sensing[:3], _LIFT,
+            f'(+ {bend} (* {{lrf_gain}} (* lrf (/ (- segment_id {{middle_joint}}) '
+            '{half_body}))))', robot),
+        'wave': GaitFamily(
+            'wave', 'a plain travelling wave in both trees, A cos(w t + k i) lifting and '
+            'B sin(w t + k i) bending (4 numbers; the wave seeds of a GP population)',
+            (Parameter('amp_h', -0.9, 0.9, 'rad', 'lifting amplitude A (its sign sets the '
+                       'direction)'),
+             Parameter('amp_v', 0.1, 0.9, 'rad', 'bending amplitude B'),
+             Parameter('omega', 1.0, 6.0, 'rad/s', 'temporal frequency w of both waves'),
+             Parameter('k', 0.2, 1.2, 'rad', 'phase step k per segment of both waves')),
+            f'(* {{amp_h}} (cos {_WAVE}))', f'(* {{amp_v}} (sin {_WAVE}))', robot,
+            graded=False),
+    }
+
+
+def gait_family(name: str, robot: RobotConfig | None = None) -> GaitFamily:
+    """The family called ``name`` for ``robot``; :class:`FamilyError` naming the choices."""
+    found = families(robot).get(name)
+    if found is None:
+        raise FamilyError(f'unknown gait family {name!r}; choose from {", ".join(FAMILY_NAMES)}')
+    return found
+
+
+def extends(source: GaitFamily, target: GaitFamily) -> bool:
+    """Whether a point of ``source`` starts ``target`` as the same gait: the same family, or the
+    open-loop family into one whose numbers begin with its own (the added numbers at the middle
+    of their ranges: a gain of 0). Families with the same numbers but other templates
+    (``sensing_on`` and ``sensing_amp``) are different gaits."""
+    if source.name == target.name:
+        return True
+    return source.name == 'open' and target.parameters[:source.dimension] == source.parameters
+
+
+def family_of(provenance: Mapping[str, Any]) -> str | None:
+    """The family a genome's provenance names: its ``family``, or, for the first CMA-ES genomes,
+    which recorded none, the one their ``origin`` names ("CMA-ES over the sensing sidewinding
+    gait family"; before there were others, "an open-loop" family)."""
+    recorded = provenance.get('family')
+    if isinstance(recorded, str):
+        return recorded
+    origin = provenance.get('origin')
+    if not isinstance(origin, str) or 'CMA-ES over' not in origin:
+        return None
+    return next((name for name in FAMILY_NAMES if f' over the {name} ' in origin), 'open')
+
+
+__all__ = ['DEFAULT_FAMILY', 'FAMILY_NAMES', 'FIXED_LRF', 'FamilyError', 'GaitFamily',
+           'Parameter', 'extends', 'families', 'family_of', 'gait_family']
