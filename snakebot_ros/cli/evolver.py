@@ -1,4 +1,6 @@
-"""``evolver``: co-evolve the LRF and the two gait expressions (SPEC sections 6 and 7).
+"""``evolver``: co-evolve the LRF and the two gait expressions (SPEC sections 6 and 7), or, with
+``--method cmaes``, search a parametric gait family with CMA-ES over the same trials and into
+the same run folders.
 
 Everything the user can get wrong is checked before anything is written or started, and is
 reported as one line with exit status 2; a previous experiment is never overwritten.
@@ -13,8 +15,9 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from snakebot_ros.cli.common import UsageError, fail, perturb_set_help, run_cli, scene_help
-from snakebot_ros.evolution.config import PRESETS, ConfigError
+from snakebot_ros.evolution.config import METHODS, PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
+from snakebot_ros.evolution.families import DEFAULT_FAMILY, families
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
 from snakebot_ros.evolution.run import (Experiment, ExperimentError, adapted_population,
                                         plan_experiment, run_experiment)
@@ -47,16 +50,35 @@ def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``evolver``."""
     parser = _Parser(
         prog=PROG, description='Co-evolve the laser range finders and the gait of the Snakebot '
-        'in the corridor (genetic algorithm + strongly typed GP with an ADF).')
+        'in the corridor (genetic algorithm + strongly typed GP with an ADF), or search a '
+        'parametric gait family with CMA-ES (--method cmaes).')
     parser.add_argument('--preset', default=None, metavar='NAME',
                         help=f'starting configuration: {", ".join(PRESETS)} (default quick: '
                              'about a minute on 2 cores; paper: Table 1, 20 runs; improved: '
                              'the same budget with a better search, see README)')
+    parser.add_argument('--method', default=None, metavar='NAME',
+                        help=f'optimiser: {" or ".join(METHODS)} (default gp: the co-evolution '
+                             'of the LRF and the two trees; cmaes: CMA-ES over the numbers of '
+                             'a parametric gait family, --family)')
     parser.add_argument('--runs', type=int, help='independent runs (seeds SEED, SEED+1, ...)')
     parser.add_argument('--seed', type=int, help='seed of the first run (default 0)')
-    parser.add_argument('--population', type=int, help='individuals per generation')
+    parser.add_argument('--population', type=int,
+                        help="individuals per generation (--method cmaes: CMA's population "
+                             "size, default CMA's own for the family's number of numbers)")
     parser.add_argument('--generations', type=int,
                         help='most generations per run, the initial one included')
+    cmaes = parser.add_argument_group('--method cmaes')
+    cmaes.add_argument('--family', default=None, metavar='NAME',
+                       help='gait family searched: '
+                            + '; '.join(f'{name} ({family.dimension} numbers)'
+                                        for name, family in families().items())
+                            + f' (default {DEFAULT_FAMILY}; see docs/evolution-and-presets.md)')
+    cmaes.add_argument('--sigma0', type=float, default=None, metavar='S',
+                       help="CMA's initial step size in the family's unit box (default 0.25)")
+    cmaes.add_argument('--budget', type=int, default=None, metavar='N',
+                       help='candidates per run, each one trial (K with --robust K) (default: '
+                            'the most genomes a GP run of the same preset scores, 7844 for '
+                            'paper)')
     parser.add_argument('--trial-periods', type=int, metavar='N',
                         help="control periods per trial (default 500 = 20 s, the paper's); "
                              'shorter trials are for tests and smoke runs only')
@@ -118,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='damage: these actuators hold 0 rad whatever they are commanded')
     parser.add_argument('--resume-from', default=None, metavar='RUN_DIR',
                         help="adaptation: start from that run's last population, re-scored in "
-                             'this scene and damage')
+                             'this scene and damage (--method cmaes: start the search at the '
+                             "best point of that CMA-ES run, or of its best.json file)")
     parser.add_argument('--workers', type=int,
                         help='parallel trials (default: the number of CPUs, or the Ray '
                              "cluster's CPUs)")
@@ -149,7 +172,7 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
         experiment = plan_experiment(args.out, experiment_options(args), resume=args.resume)
         if experiment.config.robust_worlds:
             load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
-        if experiment.config.start_from:
+        if experiment.config.start_from and experiment.config.method == 'gp':
             adapted_population(experiment.config)  # refused here if unusable
         if args.holdout_set is not None:
             load_perturbation_set(args.holdout_set)  # refused here if bad
@@ -175,7 +198,8 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'robust_engines': args.robust_engines,
             'robust_statistic': args.robust_statistic, 'time_unit': args.time_unit,
             'mutation_per': args.mutation_per, 'selection': args.selection,
-            'open_stage': args.open_stage}
+            'open_stage': args.open_stage, 'method': args.method, 'family': args.family,
+            'sigma0': args.sigma0, 'budget': args.budget}
 
 
 def next_step_hint(config: Any, best_path: Path) -> str:
@@ -198,10 +222,13 @@ def main(argv: list[str] | None = None) -> int:
         config = experiment.config
         interactive = sys.stdout.isatty() and os.environ.get('TERM') != 'dumb'
         progress = RichProgress() if interactive else PlainProgress()
+        size = (f'of population {config.population}, up to {config.generations} generations'
+                if config.cmaes is None else
+                f'of CMA-ES over the {config.cmaes.family} gait family, population '
+                f'{config.population}, {config.cmaes.budget} candidates each')
         print(f'{PROG}: {"resuming" if experiment.resume else "starting"} {config.runs} run(s) '
-              f'of population {config.population}, up to {config.generations} generations, '
-              f'{config.trial.duration_s:g} s trials on {config.trial.physics.engine}, on '
-              f'{executor.workers} {args.executor} '
+              f'{size}, {config.trial.duration_s:g} s trials on {config.trial.physics.engine}, '
+              f'on {executor.workers} {args.executor} '
               f'worker(s), into {args.out}', flush=True)
         try:
             summary = run_experiment(experiment, executor, progress=progress,

@@ -4,6 +4,10 @@
 small experiment that shows evolution at work in about a minute on two cores. Everything
 that changes a run's result lives here, so that a run is a pure function of this configuration
 and its seed; the number of workers and the executor are deliberately not part of it.
+
+The optimiser is a field too: ``method`` ``gp`` is the paper's co-evolution, ``cmaes`` is
+CMA-ES over the numbers of a parametric gait family (``CmaesConfig``), on the same trials,
+robust scoring, executors and run folders.
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from typing import Any
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
 from snakebot_ros.evolution.executors import ROBUST_STATISTICS
+from snakebot_ros.evolution.families import DEFAULT_FAMILY, FAMILY_NAMES, gait_family
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
 from snakebot_ros.physics.engine import engine_problem
 
@@ -32,6 +37,18 @@ SELECTIONS = ('copy', 'mating_pool', 'generation_gap')
 gap."""
 TIME_UNITS = ('second', 'step')
 """Readings of the ``time`` terminal: seconds (SPEC 3) or 40 ms control steps."""
+METHODS = ('gp', 'cmaes')
+"""Optimisers of ``evolver --method``: the co-evolution by GP (SPEC 6) and CMA-ES over a gait
+family."""
+GP_OPTIONS = {'generations': '--generations', 'wave_seeds': '--wave-seeds',
+              'mutation_per': '--mutation-per', 'selection': '--selection',
+              'open_stage': '--open-stage', 'time_unit': '--time-unit'}
+"""Options that only the GP reads (name: flag)."""
+CMAES_OPTIONS = {'family': '--family', 'sigma0': '--sigma0', 'budget': '--budget'}
+"""Options that only CMA-ES reads (name: flag)."""
+MAX_CMAES_SEED = 3_999_999
+"""Largest run seed of CMA-ES, whose restart r of seed s seeds CMA with 1000 s + r + 1 (below
+2^32)."""
 
 
 class ConfigError(ValueError):
@@ -91,6 +108,27 @@ class OperatorConfig:
 
 
 @dataclass(frozen=True)
+class CmaesConfig:
+    """CMA-ES over a parametric gait family (``evolver --method cmaes``, ``evolution.cmaes``):
+    each run searches the family's unit box from its own seed, restarting when CMA stops."""
+
+    family: str = DEFAULT_FAMILY
+    """The gait family searched, one of ``families.FAMILY_NAMES``."""
+    sigma0: float = 0.25
+    """Initial step size, in the unit box [0, 1]^n of the family's numbers."""
+    budget: int = 200 + 39 * 196
+    """Candidates per run (each one trial, or one per world in robust mode); when fewer remain
+    than a generation's population, the last generation scores only that many and is not told
+    to CMA. The default is the most a run of the paper preset's GP scores."""
+    tolx: float = 1e-4
+    """CMA stops, and restarts from a new random mean, once its steps are below this in every
+    coordinate of the unit box."""
+    x0: tuple[float, ...] | None = None
+    """Mean of every run's first CMA, a point of the unit box (``--resume-from``: another run's
+    best point); None: a random point, as after every restart."""
+
+
+@dataclass(frozen=True)
 class EvolutionConfig:
     """One experiment: ``runs`` independent runs with seeds ``seed`` ... ``seed + runs - 1``."""
 
@@ -145,6 +183,12 @@ class EvolutionConfig:
     (planar displacement, :data:`OPEN_STAGE_SCENE`); the next generation is the last open one
     re-scored in the trial's scene, where the run goes on (its best and its stagnation count
     start afresh there). 0: one stage, the paper's reading."""
+    method: str = 'gp'
+    """The optimiser, one of :data:`METHODS`: the GP co-evolution of the LRF chromosome and
+    the two trees (SPEC 6), or CMA-ES over a gait family's numbers (``cmaes``), its
+    ``population`` CMA's population size and ``generations`` what its budget takes."""
+    cmaes: CmaesConfig | None = None
+    """CMA-ES's settings (``method`` ``cmaes`` only)."""
     operators: OperatorConfig = field(default_factory=OperatorConfig)
     trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
     """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
@@ -166,22 +210,27 @@ class EvolutionConfig:
     def check(self) -> None:
         """Refuse a configuration that cannot run, naming the option: ``ConfigError``."""
         ops = self.operators
-        if self.elite < 0:
+        if self.method not in METHODS:
+            raise ConfigError(f'--method: unknown method {self.method!r}; choose '
+                              f'{" or ".join(METHODS)}')
+        gp = self.method == 'gp'
+        if gp and self.elite < 0:
             raise ConfigError(f'elite must be 0 or more, got {self.elite}')
-        if self.population <= self.elite:
+        if gp and self.population <= self.elite:
             raise ConfigError(
                 f'--population {self.population} must be larger than the elite of {self.elite}: '
                 'every generation keeps the elite and breeds at least one offspring')
         if self.population < 2:
-            raise ConfigError(f'--population {self.population}: a tournament needs at least 2')
-        if self.generations < 1:
+            raise ConfigError(f'--population {self.population}: '
+                              + ('a tournament' if gp else 'CMA-ES') + ' needs at least 2')
+        if gp and self.generations < 1:
             raise ConfigError(f'--generations {self.generations}: at least 1 generation (the '
                               'initial population) is needed')
         if self.runs < 1:
             raise ConfigError(f'--runs {self.runs}: at least 1 run is needed')
         if self.seed < 0:
             raise ConfigError(f'--seed {self.seed}: seeds are non-negative integers')
-        if self.stagnation < 1:
+        if gp and self.stagnation < 1:
             raise ConfigError(f'stagnation must be at least 1 generation, got {self.stagnation}')
         problem = engine_problem(self.trial.physics.engine)
         if problem:
@@ -200,6 +249,9 @@ class EvolutionConfig:
             raise ConfigError(problem)
         if self.trial.periods < 1:
             raise ConfigError(f'--trial-periods {self.trial.periods}: at least 1 control period')
+        if not gp:
+            self._check_cmaes()
+            return
         if ops.tournament_size < 1:
             raise ConfigError(f'tournament_size must be at least 1, got {ops.tournament_size}')
         for name in ('crossover_fraction', 'mutation_rate'):
@@ -236,6 +288,57 @@ class EvolutionConfig:
         if not 0 <= self.open_stage < self.generations:
             raise ConfigError(f'--open-stage {self.open_stage}: expected 0 (one stage) to '
                               f'{self.generations - 1}, fewer than --generations')
+
+    def _check_cmaes(self) -> None:
+        """What ``check`` refuses in a CMA-ES configuration."""
+        settings = self.cmaes
+        if settings is None:
+            raise ConfigError('--method cmaes: no CMA-ES settings')
+        if settings.family not in FAMILY_NAMES:
+            raise ConfigError(f'--family: unknown gait family {settings.family!r}; choose from '
+                              f'{", ".join(FAMILY_NAMES)}')
+        if settings.budget < 1:
+            raise ConfigError(f'--budget {settings.budget}: at least 1 candidate per run')
+        if not 0.0 < settings.sigma0 <= 1.0:
+            raise ConfigError(f'--sigma0 {settings.sigma0:g}: expected 0 < sigma0 <= 1 (a step '
+                              'in the unit box)')
+        if self.seed + self.runs - 1 > MAX_CMAES_SEED:
+            raise ConfigError(f'--seed {self.seed}: CMA-ES run seeds are integers from 0 to '
+                              f'{MAX_CMAES_SEED}')
+        if self.time_unit != 'second':
+            raise ConfigError('--time-unit: the gait families count time in seconds')
+        if self.open_stage:
+            raise ConfigError('--open-stage: an option of --method gp')
+        dimension = gait_family(settings.family, self.trial.robot).dimension
+        if settings.x0 is not None and (len(settings.x0) != dimension
+                                        or not all(0.0 <= v <= 1.0 for v in settings.x0)):
+            raise ConfigError(f'--resume-from: the start point must be {dimension} numbers in '
+                              f'[0, 1] (family {settings.family})')
+
+    def genomes_per_run(self, generations: int | None = None) -> int:
+        """Most genomes the GP scores in ``generations`` generations of a run (default: all):
+        the elite is not scored again unless robust mode draws fresh worlds."""
+        count = self.generations if generations is None else generations
+        rescored = self.robust_worlds and self.robust_fresh
+        bred = self.population if rescored else self.population - self.elite
+        if self.operators.selection == 'generation_gap' and not rescored:
+            bred = max(1, round(self.operators.selection_ratio * self.population))
+        genomes = self.population + max(count - 1, 0) * bred if count else 0
+        if self.open_stage and count > self.open_stage:
+            genomes += self.population - bred  # the switch re-scores the whole population
+        return genomes
+
+
+def method_problem(options: dict[str, Any]) -> str:
+    """What is wrong with giving these options (None: not given) to the method they name ('' if
+    nothing): the GP's own options to CMA-ES, or CMA-ES's to the GP."""
+    method = options.get('method') or 'gp'
+    foreign = CMAES_OPTIONS if method == 'gp' else GP_OPTIONS if method == 'cmaes' else {}
+    for name, flag in foreign.items():
+        if options.get(name) is not None:
+            other = 'cmaes' if method == 'gp' else 'gp'
+            return f'{flag} is an option of --method {other}, not of --method {method}'
+    return ''
 
 
 def robust_engines_problem(engines: Sequence[str], worlds: int) -> str:
@@ -290,8 +393,15 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             robust_engines: tuple[str, ...] | None = None,
             robust_statistic: str | None = None, time_unit: str | None = None,
             mutation_per: str | None = None, selection: str | None = None,
-            open_stage: int | None = None) -> EvolutionConfig:
-    """A preset with the given options replacing its values, checked (``ConfigError``)."""
+            open_stage: int | None = None, method: str | None = None,
+            family: str | None = None, sigma0: float | None = None,
+            budget: int | None = None) -> EvolutionConfig:
+    """A preset with the given options replacing its values, checked (``ConfigError``).
+
+    With ``method`` ``cmaes`` the preset gives the trial, the robust scoring and the number of
+    runs; the population is CMA's default for the family unless given, and the budget the
+    most genomes a GP run of the same preset and options scores. Options of the other method
+    are ignored here (:func:`method_problem` refuses them on a command line)."""
     if preset not in PRESETS:
         raise ConfigError(f'--preset: unknown preset {preset!r}; choose one of '
                           f'{", ".join(PRESETS)}')
@@ -333,5 +443,28 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             trial.world, stuck_actuators=tuple(sorted(set(stuck)))))
     changes['trial'] = trial
     config = dataclasses.replace(config, **changes)
+    if method is not None and method != 'gp':
+        config = _as_cmaes(config, method, family=family, sigma0=sigma0, budget=budget,
+                           population=population)
     config.check()
     return config
+
+
+def _as_cmaes(config: EvolutionConfig, method: str, *, family: str | None,
+              sigma0: float | None, budget: int | None,
+              population: int | None) -> EvolutionConfig:
+    """``config`` (a GP configuration with the options applied) as a CMA-ES one."""
+    name = family if family is not None else DEFAULT_FAMILY
+    if name not in FAMILY_NAMES:
+        raise ConfigError(f'--family: unknown gait family {name!r}; choose from '
+                          f'{", ".join(FAMILY_NAMES)}')
+    popsize = (population if population is not None
+               else gait_family(name, config.trial.robot).default_popsize)
+    candidates = budget if budget is not None else config.genomes_per_run()
+    settings = CmaesConfig(family=name, budget=candidates)
+    if sigma0 is not None:
+        settings = dataclasses.replace(settings, sigma0=float(sigma0))
+    # A generation is one CMA population: the budget decides how many there are.
+    generations = max(1, -(-candidates // max(popsize, 1)))
+    return dataclasses.replace(config, method=method, cmaes=settings, population=popsize,
+                               generations=generations, success_generations=generations)

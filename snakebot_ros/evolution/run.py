@@ -15,6 +15,11 @@ Layout under the experiment directory::
     run_00/best_gen_000.json best genome of each generation, with provenance
     run_00/best.json        best genome of the run, with provenance {run, generation, seed}
     run_00/checkpoint.json  population and bookkeeping after the last completed generation
+    run_00/run.json         the run's status: generations, why it stopped, its best
+    run_00/other_engine.json, run_00/robust.json   the finished run's best re-scored
+
+A CMA-ES experiment (``method`` ``cmaes``, :mod:`snakebot_ros.evolution.cmaes`) writes the same
+files (its checkpoint holds every candidate instead of a population) and ``trials.csv``.
 """
 from __future__ import annotations
 
@@ -24,12 +29,13 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from snakebot_ros.config import ENGINES, TrialConfig
-from snakebot_ros.evolution.config import OPEN_STAGE_SCENE, ConfigError, EvolutionConfig, resolve
+from snakebot_ros.evolution.config import (OPEN_STAGE_SCENE, ConfigError, EvolutionConfig,
+                                           method_problem, resolve)
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
 from snakebot_ros.evolution.holdout import SELECTED_FILE, select_on_holdout
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
@@ -45,6 +51,9 @@ from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
 from snakebot_ros.sim.robust import (ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials,
                                      robust_score)
+
+if TYPE_CHECKING:
+    from snakebot_ros.evolution.cmaes import CmaesState
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
@@ -62,8 +71,11 @@ RUN_FORMAT = 'snakebot-run/1'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
-                'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage')
+                'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
+                'method', 'family', 'sigma0', 'budget')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
+UNSET_CMAES_OPTIONS = {'family': '', 'sigma0': 0.0, 'budget': 0}
+"""What a GP experiment records for the options only CMA-ES reads."""
 
 
 def generation_rng(seed: int, generation: int) -> np.random.Generator:
@@ -169,8 +181,13 @@ class RunState:
             seconds=sum(row.seconds for row in self.rows))
 
 
-def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunState | None:
-    """The run's checkpoint, or None when it has none; ``ConfigError`` if it is not this run's."""
+def load_checkpoint(directory: Path, config: EvolutionConfig,
+                    run: int) -> RunState | CmaesState | None:
+    """The run's checkpoint, or None when it has none; ``ConfigError`` if it is not this run's.
+    A CMA-ES run's is a :class:`~snakebot_ros.evolution.cmaes.CmaesState`."""
+    if config.method == 'cmaes':
+        from snakebot_ros.evolution.cmaes import load_state
+        return load_state(directory, config, run)
     path = directory / CHECKPOINT_FILE
     if not path.exists():
         return None
@@ -192,6 +209,12 @@ def load_checkpoint(directory: Path, config: EvolutionConfig, run: int) -> RunSt
     if state.run != run or state.seed != config.run_seed(run):
         raise ConfigError(f'{path}: checkpoint of run {state.run} seed {state.seed}, expected '
                           f'run {run} seed {config.run_seed(run)}')
+    return state
+
+
+def _gp_state(state: RunState | CmaesState | None) -> RunState | None:
+    """A GP run's checkpoint as the GP loop needs it."""
+    assert state is None or isinstance(state, RunState)
     return state
 
 
@@ -219,7 +242,7 @@ def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) ->
     write_json(directory / CHECKPOINT_FILE, state.to_dict())
 
 
-def run_record(state: RunState) -> dict[str, Any]:
+def run_record(state: RunState | CmaesState) -> dict[str, Any]:
     """What ``run.json`` holds: the run's status without its population."""
     return {'format': RUN_FORMAT, 'run': state.run, 'seed': state.seed,
             'generations': state.generation + 1, 'stop': state.stop,
@@ -272,17 +295,13 @@ def read_run_record(directory: Path) -> dict[str, Any] | None:
 
 def trials_per_run(config: EvolutionConfig, generations: int | None = None) -> int:
     """Upper bound of the trials of ``generations`` generations of a run (default: all): the
-    elite is not scored again unless robust mode draws fresh worlds, and a genome costs one
-    trial per robust world."""
-    count = config.generations if generations is None else generations
-    rescored = config.robust_worlds and config.robust_fresh
-    bred = config.population if rescored else config.population - config.elite
-    if config.operators.selection == 'generation_gap' and not rescored:
-        bred = max(1, round(config.operators.selection_ratio * config.population))
-    genomes = config.population + max(count - 1, 0) * bred if count else 0
-    if config.open_stage and count > config.open_stage:
-        genomes += config.population - bred  # the switch re-scores the whole population
-    return genomes * max(1, config.robust_worlds)
+    GP's genomes (``EvolutionConfig.genomes_per_run``) or CMA-ES's candidates, each one trial
+    per robust world."""
+    worlds = max(1, config.robust_worlds)
+    if config.method == 'cmaes' and config.cmaes is not None:
+        count = config.generations if generations is None else generations
+        return min(config.cmaes.budget, count * config.population) * worlds
+    return config.genomes_per_run(generations) * worlds
 
 
 def stage_trial(config: EvolutionConfig, generation: int) -> TrialConfig:
@@ -331,18 +350,8 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     progress.generation_started(run, generation, len(dispatch) * max(1, config.robust_worlds),
                                 [known[key] for key in keys if key in known], trials_after)
     unique = [candidates[index] for index in dispatch.values()]
-    if config.robust_worlds:
-        outcomes = _robust_outcomes(unique, config, trial, seed, generation, executor, progress)
-    else:
-        outcomes = executor.map(unique, trial,
-                                on_done=lambda _, outcome: progress.trial_done(outcome))
-    failed = sum(outcome.failed for outcome in outcomes)
-    if failed > max(2, len(outcomes) // 2):
-        # Trials that cannot run at all (a broken install, workers on other code) would make
-        # a run of zeros that looks like a result: stop, resumable, and say why.
-        message = next(outcome.message for outcome in outcomes if outcome.failed)
-        raise ExperimentError(f'run {run} generation {generation}: {failed} of {len(outcomes)} '
-                              f'trials failed ({message}); fix the cause and --resume')
+    outcomes = score_genomes(unique, config, trial, seed, generation, executor, progress)
+    check_failures(outcomes, run, generation)
     results: dict[tuple[str, str, str], TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
     population = tuple(
         dataclasses.replace(genome, fitness=known[key] if key in known else
@@ -396,6 +405,30 @@ def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
     return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
 
 
+def score_genomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
+                  seed: int, generation: int, executor: Executor,
+                  progress: Progress) -> list[TrialOutcome]:
+    """Each genome's outcome as generation ``generation`` of the run with seed ``seed`` scores
+    it: one trial of ``trial``, or in robust mode the generation's perturbed worlds of it summed
+    up by the robust statistic (both methods score their genomes here)."""
+    if not config.robust_worlds:
+        return executor.map(list(genomes), trial,
+                            on_done=lambda _, outcome: progress.trial_done(outcome))
+    return _robust_outcomes(genomes, config, trial, seed, generation, executor, progress)
+
+
+def check_failures(outcomes: Sequence[TrialOutcome], run: int, generation: int) -> None:
+    """Stop the experiment, resumable, when most trials of a generation could not run at all
+    (:class:`ExperimentError`)."""
+    failed = sum(outcome.failed for outcome in outcomes)
+    if failed > max(2, len(outcomes) // 2):
+        # Trials that cannot run at all (a broken install, workers on other code) would make
+        # a run of zeros that looks like a result: stop, resumable, and say why.
+        message = next(outcome.message for outcome in outcomes if outcome.failed)
+        raise ExperimentError(f'run {run} generation {generation}: {failed} of {len(outcomes)} '
+                              f'trials failed ({message}); fix the cause and --resume')
+
+
 def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
                      seed: int, generation: int, executor: Executor,
                      progress: Progress) -> list[TrialOutcome]:
@@ -411,22 +444,31 @@ def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: 
                              on_done=lambda _, outcome: progress.trial_done(outcome))
 
 
+def write_run_config(directory: Path, config: EvolutionConfig, run: int) -> None:
+    """A new run's ``config.json``: its configuration, index, seed and code."""
+    write_json(directory / 'config.json', {'run': run, 'seed': config.run_seed(run),
+                                           'code': code_version(), 'config': config.to_dict()})
+
+
 def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
                   progress: Progress | None = None, trials_after: int = 0,
-                  stop_after: int | None = None) -> RunState:
-    """Run (or continue, from its checkpoint) run ``run`` of an experiment in ``directory``.
+                  stop_after: int | None = None) -> RunState | CmaesState:
+    """Run (or continue, from its checkpoint) run ``run`` of an experiment in ``directory``,
+    by the configuration's method.
 
     Returns the final state. ``trials_after`` (trials of later runs) only feeds the estimate of
     time left; ``stop_after`` ends the call after that many new generations, leaving the run
     resumable (for tests and benchmarks).
     """
+    if config.method == 'cmaes':
+        from snakebot_ros.evolution.cmaes import run_cmaes
+        return run_cmaes(config, run, directory, executor, progress=progress,
+                         trials_after=trials_after, stop_after=stop_after)
     progress = progress or NoProgress()
     directory.mkdir(parents=True, exist_ok=True)
-    state = load_checkpoint(directory, config, run)
+    state = _gp_state(load_checkpoint(directory, config, run))
     if state is None:
-        write_json(directory / 'config.json', {'run': run, 'seed': config.run_seed(run),
-                                               'code': code_version(),
-                                               'config': config.to_dict()})
+        write_run_config(directory, config, run)
     else:
         # A kill after some files of the next generation were written leaves them newer than
         # the checkpoint: put back those derived from it (later best_gen files get rewritten).
@@ -458,8 +500,15 @@ class Experiment:
 
     def record(self) -> dict[str, Any]:
         """What ``experiment.json`` holds."""
-        return {'format': EXPERIMENT_FORMAT, 'options': self.options, 'code': code_version(),
-                'config': self.config.to_dict()}
+        record = {'format': EXPERIMENT_FORMAT, 'options': self.options,
+                  'code': code_version(), 'config': self.config.to_dict()}
+        if self.config.method == 'cmaes':
+            import cma
+
+            from snakebot_ros.evolution.cmaes import family_of_config
+            record['family'] = family_of_config(self.config).describe()
+            record['cma_version'] = cma.__version__
+        return record
 
 
 def _as_json(data: Any) -> Any:
@@ -495,8 +544,11 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                                   'directory')
             raise ConfigError(f'--out {out} already holds files that are not an experiment '
                               f'({EXPERIMENT_FILE} missing); choose an empty or new directory')
-        config = resolve(options.get('preset') or 'quick', **{
-            name: options.get(name) for name in OPTION_NAMES if name != 'preset'})
+        problem = method_problem(options)
+        if problem:
+            raise ConfigError(problem)
+        config = _with_start_point(resolve(options.get('preset') or 'quick', **{
+            name: options.get(name) for name in OPTION_NAMES if name != 'preset'}))
         return Experiment(out, _filled(options.get('preset') or 'quick', config), config, False)
     if not record_path.exists():
         raise ConfigError(f'--resume: {out} holds no experiment ({EXPERIMENT_FILE} missing)')
@@ -512,7 +564,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                               ('max_rate', 0.0), ('robust_engines', []),
                               ('robust_statistic', 'mean'), ('time_unit', 'second'),
                               ('mutation_per', 'offspring'), ('selection', 'copy'),
-                              ('open_stage', 0)):
+                              ('open_stage', 0), ('method', 'gp'),
+                              *UNSET_CMAES_OPTIONS.items()):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
             raise ValueError(f'not a {EXPERIMENT_FORMAT} record')
@@ -538,8 +591,8 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
             raise ConfigError(f"--resume: {flag} {given} differs from the experiment's "
                               f'{stored[name]}; leave it out to continue the experiment')
     try:
-        config = resolve(stored['preset'], **{name: stored[name] for name in OPTION_NAMES
-                                              if name != 'preset'})
+        config = _with_start_point(resolve(stored['preset'], **{
+            name: stored[name] for name in OPTION_NAMES if name != 'preset'}))
     except (ValueError, TypeError) as error:  # ConfigError among them
         raise ConfigError(f'--resume: the options recorded in {record_path} cannot run '
                           f'({error})') from None
@@ -563,12 +616,25 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'max_rate': config.max_rate_deg_s, 'robust_engines': list(config.robust_engines),
             'robust_statistic': config.robust_statistic, 'time_unit': config.time_unit,
             'mutation_per': config.operators.mutation_per,
-            'selection': config.operators.selection, 'open_stage': config.open_stage}
+            'selection': config.operators.selection, 'open_stage': config.open_stage,
+            'method': config.method,
+            **({'family': config.cmaes.family, 'sigma0': config.cmaes.sigma0,
+                'budget': config.cmaes.budget} if config.cmaes is not None
+               else UNSET_CMAES_OPTIONS)}
+
+
+def _with_start_point(config: EvolutionConfig) -> EvolutionConfig:
+    """A CMA-ES configuration started at the point its ``start_from`` names; any other
+    configuration as it is (a GP adaptation reads its population when it starts)."""
+    if config.method != 'cmaes':
+        return config
+    from snakebot_ros.evolution.cmaes import with_start_point
+    return with_start_point(config)
 
 
 def run_experiment(experiment: Experiment, executor: Executor, *,
                    progress: Progress | None = None,
-                   on_run_done: Callable[[RunState], None] | None = None,
+                   on_run_done: Callable[[RunState | CmaesState], None] | None = None,
                    holdout_worlds: int = 0, holdout_set: str | None = None) -> dict[str, Any]:
     """Run every run of the experiment not yet finished, then write the summary; return it.
     With ``holdout_worlds``, every finished run's answer is also chosen on that many holdout
@@ -599,7 +665,7 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
                 engines=config.robust_engines,
                 other=other_engine(config.trial.physics.engine), worlds=holdout_worlds,
                 executor=executor, max_range_cm=config.max_range_cm))
-        if config.start_from:
+        if config.start_from and isinstance(state, RunState):
             write_adaptation(directory, state, config)
         if on_run_done is not None:
             on_run_done(state)
@@ -662,7 +728,7 @@ ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the defau
                'set >= 150 on the evolving engine, and >= 150 on every other engine')
 
 
-def check_robustness(directory: Path, state: RunState, config: EvolutionConfig,
+def check_robustness(directory: Path, state: RunState | CmaesState, config: EvolutionConfig,
                      executor: Executor, other: dict[str, Any]) -> dict[str, Any]:
     """Score the run's best genome in 8 worlds of the default perturbation set (seeds
     ``seed * 1000 + i``) on every engine, once, next to it (``robust.json``): with the other
@@ -715,8 +781,8 @@ def other_engine(name: str) -> str:
     return other_engines(name)[0]
 
 
-def rescore_in_other_engines(directory: Path, state: RunState, config: EvolutionConfig,
-                             executor: Executor) -> dict[str, Any]:
+def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
+                             config: EvolutionConfig, executor: Executor) -> dict[str, Any]:
     """Score the run's best genome in each other engine, once, and keep the result next to it
     (``other_engine.json``): the first transfer check of an evolved gait. ``engines`` holds
     every engine's score; the top-level ``engine`` and ``fitness`` are those of the engine
