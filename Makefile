@@ -79,5 +79,62 @@ screen-%: $(STAMP)
 	$(PY) -m snakebot_ros.cli.evolver --preset paper --engine $(SCREEN_ENGINE) --runs $(SCREEN_RUNS) \
 	  --population 100 --generations 20 --workers $(SCREEN_WORKERS) $$option --out $$out $$resume
 
+# The evidence of evolution experiments, made again from their folders (what analyze's evidence
+# options write; see `analyze --help`). Paths are written as seen from the checkout, so that
+# committed tables name them as a clone has them.
+.PHONY: evidence example report
+relative = $(foreach path,$(1),$(shell realpath -m --relative-to=$(CURDIR) $(path)))
+
+# The first, small evidence of evolution: 4 runs of Table 1's operators at population 40, at
+# most 12 generations, full 20 s trials in the corridor on PyBullet, 2 workers (10-15 minutes
+# on 2 free cores), then the plot of best fitness per generation. An EVIDENCE_OUT that holds an
+# experiment is continued (--resume), not replaced.
+EVIDENCE_OUT ?= results/evolution/mid
+evidence: $(STAMP)
+	resume=; [ -f $(EVIDENCE_OUT)/experiment.json ] && resume=--resume; \
+	$(VENV)/bin/evolver --preset paper --runs 4 --seed 0 --population 40 --generations 12 \
+	  --workers 2 --engine pybullet --out $(EVIDENCE_OUT) $$resume
+	$(PY) -m snakebot_ros.evolution.plot $(EVIDENCE_OUT) $(EVIDENCE_OUT)/best_fitness.png
+	@echo "plot: $(EVIDENCE_OUT)/best_fitness.png"
+
+# The committed example: what analyze makes of an experiment (EXAMPLE_FROM) and of its best
+# genome, that genome's trial also recorded as a rosbag2 MCAP bag and analysed from the bag
+# (into EXAMPLE_OUT/bag; the bag itself is not kept). About 20 s.
+EXAMPLE_FROM ?= results/evolution/large
+EXAMPLE_OUT ?= results/example
+example: $(STAMP)
+	$(VENV)/bin/analyze $(EXAMPLE_FROM) --out $(EXAMPLE_OUT)
+	@best=$$($(PY) -c 'import json, sys; s = json.load(open(sys.argv[1])); \
+	  print(next(r["genome"] for r in s["per_run"] if r["run"] == s["best"]["run"]))' \
+	  $(EXAMPLE_OUT)/summary.json) && bag=$$(mktemp -d) && \
+	echo "best genome: $$best" && \
+	$(VENV)/bin/evaluate --genome $$best --record $$bag/best && \
+	$(VENV)/bin/analyze $$bag/best --out $(EXAMPLE_OUT)/bag --no-render; \
+	status=$$?; rm -rf $$bag; exit $$status
+
+# The derived results of an evolution experiment, from its run folders:
+#   make report EXPERIMENT=results/evolution/improved BASELINES="results/baselines/corridor_7844"
+# the results table against the CMA-ES baselines (table.md, and the experiment's README.md
+# between its <!-- table --> lines), the diagnostics (diagnostics.md) and the sensor ablation
+# in each run's own worlds (ablation.md) of every finished run (one whose robust.json is
+# written), then the analysis of every run folder, finished or under way (analysis/: the
+# convergence figure, the paper's Fig. 5, and the strategy table). A few minutes on 2 cores.
+EXPERIMENT ?=
+BASELINES ?=
+REPORT_DIR = $(call relative,$(EXPERIMENT))
+report: $(STAMP)
+	@if [ -z "$(EXPERIMENT)" ] || [ ! -d "$(EXPERIMENT)" ]; then \
+	  echo 'make report: give EXPERIMENT=DIR, an experiment folder (and BASELINES="DIR ...")' \
+	    >&2; exit 2; fi
+	$(VENV)/bin/analyze --table $(REPORT_DIR) \
+	  $(foreach baseline,$(call relative,$(BASELINES)),--baseline $(baseline))
+	@if ls $(EXPERIMENT)/run_*/robust.json >/dev/null 2>&1; then \
+	  set -x; $(VENV)/bin/analyze --diagnose $(REPORT_DIR) >/dev/null && \
+	  $(VENV)/bin/analyze --ablation $(REPORT_DIR) --workers 2 >/dev/null; \
+	else echo 'make report: no run has finished yet: no diagnostics or ablation'; fi
+	$(VENV)/bin/analyze $(REPORT_DIR) --out $(REPORT_DIR)/analysis --no-render >/dev/null
+	@echo 'report: $(REPORT_DIR)/table.md $(REPORT_DIR)/diagnostics.md' \
+	  '$(REPORT_DIR)/ablation.md $(REPORT_DIR)/analysis/report.md'
+
 clean:
 	rm -rf $(VENV) build install log *.egg-info

@@ -10,8 +10,8 @@ The tables are made from the committed result files, so that they cannot go stal
   the other engine both at 150 or more), the best run, and the spread of the perturbed medians
   and of the other engine's scores over the finished runs.
 - ``gp-bests`` (``docs/evolution-and-presets.md``): what the best-of-run bots of the two
-  full-scale GP experiments do, from their ``diagnostics.json`` (``scripts/diagnose_run.py``)
-  and ``ablation.json`` (``scripts/ablation.py``).
+  full-scale GP experiments do, from their ``diagnostics.json`` (``analyze --diagnose``) and
+  ``ablation.json`` (``analyze --ablation``).
 
     .venv/bin/python scripts/readme_tables.py                 # print them
     .venv/bin/python scripts/readme_tables.py --write         # rewrite them in their files
@@ -32,8 +32,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from experiment_table import REACHED, TableError, block, replace_blocks, run_row
-
+from snakebot_ros.analysis.experiment_table import (REACHED, TableError, block, replace_blocks,
+                                                    run_row)
 from snakebot_ros.files import read_json_object
 
 REPO = Path(__file__).resolve().parent.parent
@@ -179,7 +179,7 @@ def gp_bests_rows(repo: Path = REPO) -> list[Line]:
         diagnosed = (read_json_object(folder / 'diagnostics.json') or {}).get('runs') or []
         if not diagnosed:
             raise TableError(f'{folder / "diagnostics.json"}: no diagnosed runs '
-                             '(scripts/diagnose_run.py --table)')
+                             '(analyze --diagnose EXPERIMENT_DIR)')
         planned = _planned(folder, len(diagnosed))
         limited = [run for run in diagnosed if run.get('max_rate_deg_s')]
         contacts = [run['wall_contacts']['left'] + run['wall_contacts']['right']

@@ -2,12 +2,10 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from tests.conftest import REPO
@@ -60,65 +58,6 @@ def test_bad_adaptation_options_are_refused(source: Path, tmp_path: Path) -> Non
                       str(tmp_path / 'z'))
     assert result.returncode == 2 and 'none.json' in result.stderr
     assert not (tmp_path / 'x').exists() and not (tmp_path / 'z').exists()
-
-
-def _diagnose(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, str(REPO / 'scripts' / 'diagnose_run.py'), *args],
-                          capture_output=True, text=True, cwd=REPO, timeout=300)
-
-
-def test_a_run_can_be_diagnosed(source: Path, tmp_path: Path) -> None:
-    result = _diagnose(str(source), '--out', str(tmp_path))
-    assert result.returncode == 0, result.stderr
-    report = json.loads((tmp_path / 'diagnostics.json').read_text())
-    assert report['best_fitness'] == report['recorded_fitness']
-    assert len(report['new_offspring_share']) == 3 and report['new_offspring_share'][0] == 1.0
-    assert 0.0 <= report['command_speed_over_limit_share'] <= 1.0
-    assert report['final_population']['population'] == 8
-    assert (tmp_path / 'diagnostics.png').is_file()
-    assert report['improvements'][0]['operators'] == 'initial population'
-    # The quick preset has no command rate limit, so nothing can bind.
-    assert report['max_rate_deg_s'] is None and report['rate_limit_binding_share'] is None
-    assert report['sensors'] == 15 and 0 <= report['sensors_fired'] <= 15
-    assert report['speed_cm_s'] >= 0.0 and isinstance(report['travelling_wave']['vertical'], bool)
-    bad = _diagnose(str(tmp_path / 'nothing'))
-    assert bad.returncode == 2 and 'not a finished run directory' in bad.stderr
-
-
-def test_the_rate_limit_binding_is_measured(source: Path, tmp_path: Path) -> None:
-    # The same run with its best genome rate-limited: at 1 deg/s nearly every command moves
-    # at the limit; at 1000 deg/s none does.
-    from tests.conftest import load_script
-    diagnose_run = load_script('diagnose_run')
-    shares = {}
-    for rate in (1.0, 1000.0):
-        run = tmp_path / f'rate_{rate:g}'
-        shutil.copytree(source, run)
-        best = json.loads((run / 'best.json').read_text())
-        best['controller'] = {'max_rate_deg_s': rate}
-        (run / 'best.json').write_text(json.dumps(best))
-        report, asked, _ = diagnose_run.diagnose(run)
-        assert report['max_rate_deg_s'] == rate
-        shares[rate] = report['rate_limit_binding_share']
-        assert asked.max() <= np.radians(rate) * (1 + 1e-9)
-    assert shares[1.0] > 0.9 and shares[1000.0] == 0.0
-
-
-def test_several_runs_make_one_table(source: Path, tmp_path: Path) -> None:
-    other = tmp_path / 'run_01'
-    shutil.copytree(source, other)
-    table = tmp_path / 'table'
-    result = _diagnose(str(source), str(other), '--table', str(table))
-    assert result.returncode == 0, result.stderr
-    lines = (table / 'diagnostics.md').read_text().splitlines()
-    rows = [line for line in lines if line.startswith('| `')]
-    assert len(rows) == 2 and rows[0].split('|')[2:] == rows[1].split('|')[2:]
-    record = json.loads((table / 'diagnostics.json').read_text())
-    assert len(record['runs']) == 2 and 'diagnose_run.py' in record['command']
-    assert (other / 'diagnostics.json').is_file()
-    refused = _diagnose(str(source), str(other), '--out', str(tmp_path / 'one'))
-    assert refused.returncode == 2 and '--out takes one run' in refused.stderr
-    assert not (tmp_path / 'one').exists()
 
 
 def test_an_adapted_population_gets_the_rate_limit_asked_for(source: Path) -> None:

@@ -1,27 +1,20 @@
-"""scripts/sensor_firing.py: whether an evolved bot's range finders ever fire."""
+"""``analyze --sensor-firing``: whether an evolved bot's range finders ever fire."""
 from __future__ import annotations
 
 import dataclasses
 import json
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
-from tests.conftest import load_script
 from snakebot_ros.genome import LrfGenes, load_genome, save_genome
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope='module')
-def script() -> ModuleType:
-    return load_script('sensor_firing')
+from tests.analyze_support import analyze, refused
+from tests.conftest import GENOMES
 
 
-def test_a_firing_angle_the_lifting_joints_never_reach_never_fires(script: ModuleType,
-                                                                   tmp_path: Path) -> None:
-    shipped = load_genome(ROOT / 'genomes' / 'sidewinder.json')
+def test_a_firing_angle_the_lifting_joints_never_reach_never_fires(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    shipped = load_genome(GENOMES / 'sidewinder.json')
     paths = []
     # The shipped sidewinder lifts its joints by at most 0.5 rad (29 degrees).
     for threshold in (0.0, 50.0):
@@ -30,19 +23,40 @@ def test_a_firing_angle_the_lifting_joints_never_reach_never_fires(script: Modul
         paths.append(tmp_path / f'threshold_{threshold:g}.json')
         save_genome(genome, paths[-1])
     out = tmp_path / 'out'
-    assert script.main([*map(str, paths), '--duration', '3', '--out', str(out)]) == 0
-    low, high = json.loads((out / 'sensor_firing.json').read_text())['genomes']
+    argv = ['--sensor-firing', *map(str, paths), '--duration', '3', '--workers', '2',
+            '--out', str(out)]
+    code, printed, err = analyze(argv, capsys)
+    assert code == 0, err
+    record = json.loads((out / 'sensor_firing.json').read_text())
+    assert record['engine'] == 'mujoco' and record['scene'] == 'corridor'
+    assert record['duration_s'] == 3.0 and record['command'] == 'analyze ' + ' '.join(argv)
+    low, high = record['genomes']
     assert low['sensors_fired'] == 15 and low['held_share'] > 0
     assert high['sensors_fired'] == 0 and high['held_share'] == 0.0
     assert high['lifting_deg'][1] < 50.0 < 55.0
-    assert '1 of 2 genomes never fire a sensor' in (out / 'sensor_firing.md').read_text()
+    table = (out / 'sensor_firing.md').read_text()
+    assert table.startswith('Sensor activity in the nominal corridor (mujoco, 3 s): 1 of 2 '
+                            'genomes never fire a sensor.')
+    assert f'report: {out / "sensor_firing.md"}' in printed
+    # An analysis may write its own folder again.
+    assert analyze(argv, capsys)[0] == 0
 
 
-def test_bad_input_is_refused(script: ModuleType, tmp_path: Path,
-                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_is_refused_and_nothing_is_written(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
     broken = tmp_path / 'broken.json'
     broken.write_text('{}')
-    assert script.main([str(broken), '--out', str(tmp_path / 'o')]) == 2
-    assert 'broken.json' in capsys.readouterr().err and not (tmp_path / 'o').exists()
-    assert script.main([str(ROOT / 'genomes' / 'sidewinder.json'), '--out', str(tmp_path)]) == 2
-    assert 'exists' in capsys.readouterr().err
+    out = tmp_path / 'o'
+    good = str(GENOMES / 'sidewinder.json')
+    refused(['--sensor-firing', good, str(broken), '--out', str(out)], capsys, 'broken.json')
+    refused(['--sensor-firing', good, '--engine', 'bullet', '--out', str(out)], capsys,
+            'bullet')
+    refused(['--sensor-firing', good, '--scene', 'nosuch', '--out', str(out)], capsys,
+            'nosuch')
+    refused(['--sensor-firing', good, '--duration', '0', '--out', str(out)], capsys,
+            '--duration')
+    assert not out.exists()
+    (tmp_path / 'notes.txt').write_text('mine')
+    refused(['--sensor-firing', good, '--out', str(tmp_path)], capsys, str(tmp_path),
+            'did not write')
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['broken.json', 'notes.txt']

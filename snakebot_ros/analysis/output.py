@@ -3,8 +3,8 @@
 An analysis overwrites its own files, so it must never write into a folder holding anything
 else (a run, a bag, a user's notes). ``analyze`` marks every folder it writes with
 :data:`MARKER_FILE` before its first figure, and may write again into a folder so marked, or
-into one holding the ``summary.json`` or ``transfer.json`` of an analysis made before the
-marker existed.
+into one holding the ``summary.json``, ``transfer.json`` or ``sensor_firing.json`` of an
+analysis made before the marker existed.
 """
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from snakebot_ros.files import write_json
 MARKER_FILE = 'analysis.json'
 MARKER_FORMAT = 'snakebot-analysis/1'
 EARLIER_RECORDS = {'summary.json': ('origin', 'figures'),
-                   'transfer.json': ('rows', 'robust_success_rule')}
+                   'transfer.json': ('rows', 'robust_success_rule'),
+                   'sensor_firing.json': ('command', 'genomes')}
 """What an analysis wrote before it marked its folder: a file, and keys only its own version
 of that file holds (an experiment folder's ``summary.json``, the evolver's, has neither)."""
 

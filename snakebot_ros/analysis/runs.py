@@ -23,7 +23,7 @@ import numpy as np
 from snakebot_ros.config import (MujocoSettings, OdeSettings, PhysicsConfig, RobotConfig,
                                  TrialConfig, WorldVariation)
 from snakebot_ros.evolution.config import ConfigError
-from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, read_run_record
+from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, ROBUST_FILE, read_run_record
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 GENERATIONS_FILE = 'generations.csv'
@@ -33,7 +33,9 @@ EXPERIMENT_SUMMARY_FILE = 'summary.json'
 """What the evolver writes into an experiment folder once all its runs have ended."""
 REQUIRED_COLUMNS = ('generation', 'best')
 """Columns without which a ``generations.csv`` cannot be drawn."""
-OPTIONAL_COLUMNS = ('mean', 'median')
+OPTIONAL_COLUMNS = ('mean', 'median', 'evaluations')
+"""Columns read when present (NaN otherwise); ``evaluations`` counts the trials a generation
+needed."""
 
 
 class AnalysisInputError(ValueError):
@@ -78,7 +80,9 @@ class RunStatistics:
         return bool((self.best[mask] >= success_fitness).any())
 
 
-def _read_json(path: Path) -> Any:
+def read_json(path: Path) -> Any:
+    """The JSON in ``path``; a file that cannot be read or parsed is an
+    :class:`AnalysisInputError` naming it."""
     try:
         return json.loads(path.read_text(encoding='utf-8'))
     except OSError as exc:
@@ -171,6 +175,12 @@ def run_finished(directory: Path) -> bool:
     return bool(record and record.get('stop'))
 
 
+def robustness_checked(directory: Path) -> bool:
+    """Whether a run folder holds a run that has ended and been checked: the evolver writes its
+    ``robust.json`` (the best genome over 8 perturbed worlds) last."""
+    return (directory / ROBUST_FILE).is_file()
+
+
 def load_run(directory: Path) -> RunStatistics:
     """Read one run folder; without ``generations.csv`` it has no statistics: an error."""
     table = directory / GENERATIONS_FILE
@@ -179,7 +189,7 @@ def load_run(directory: Path) -> RunStatistics:
                                  f'({GENERATIONS_FILE} missing)')
     columns, warning = read_generations(table)
     config_path = directory / RUN_CONFIG_FILE
-    config = _read_json(config_path) if config_path.is_file() else {}
+    config = read_json(config_path) if config_path.is_file() else {}
     if not isinstance(config, dict):
         raise AnalysisInputError(f'{config_path}: expected a JSON object')
     best = directory / BEST_FILE
@@ -248,10 +258,10 @@ def load_experiment(directory: Path) -> Experiment:
         raise AnalysisInputError(f'{directory}: no run folder has statistics yet '
                                  f'({"; ".join(skipped)})')
     record_path = directory / 'experiment.json'
-    record = _read_json(record_path) if record_path.is_file() else runs[0].config
+    record = read_json(record_path) if record_path.is_file() else runs[0].config
     fitness_value, generations = _success_rule(record if isinstance(record, dict) else {})
     summary_path = directory / EXPERIMENT_SUMMARY_FILE
-    summary = _read_json(summary_path) if summary_path.is_file() else {}
+    summary = read_json(summary_path) if summary_path.is_file() else {}
     return Experiment(directory, tuple(runs), tuple(skipped), fitness_value, generations,
                       summary if isinstance(summary, dict) else {})
 

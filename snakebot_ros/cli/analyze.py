@@ -7,10 +7,18 @@ PNG figures, rendered snapshots, an animated GIF, ``summary.json`` and ``report.
 ``analysis.json``, the mark that lets a later analysis replace them; a folder holding anything
 else is refused. ``analyze --urdf FILE`` only writes the robot description to a new FILE (with
 ``--genome``, the frames of the genome's range finders).
+
+The other modes each replace the analysis: ``--transfer G.json`` (a genome on every engine),
+and, for the evidence of evolution experiments, ``--diagnose DIR...`` and ``--ablation DIR...``
+(run folders, or an experiment folder: its finished runs and a table of them in it), ``--table
+EXPERIMENT_DIR`` (the results table, against ``--baseline`` folders), ``--transfer-table
+DIR...``, ``--sensor-firing G.json...`` and ``--paths G.json``. What they write is described in
+the option's help and its module under :mod:`snakebot_ros.analysis`.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -47,17 +55,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help='length of simulated trials (default: 20 s, or what the run used)')
     parser.add_argument('--engine', default=None, metavar='NAME',
                         help='physics engine of a simulated trial: pybullet (default), mujoco or '
-                             'ode; a bag or a run is replayed on the engine it recorded')
+                             "ode (--sensor-firing: default mujoco, the evolver's); a bag or a "
+                             'run is replayed on the engine it recorded')
     parser.add_argument('--transfer', metavar='G.json',
                         help='transfer report of a genome: nominal, perturbed (--worlds) and '
                              'blind, on every engine, with a verdict per row')
     parser.add_argument('--worlds', type=int, default=8, metavar='N',
-                        help='perturbed worlds of --transfer (default 8)')
+                        help='perturbed worlds of --transfer and --paths (default 8)')
     parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
-                        help=f'perturbation set of --transfer: {perturb_set_help()}')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the --transfer worlds')
+                        help=f'perturbation set of --transfer and --paths: {perturb_set_help()}')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='seed of the --transfer and --paths worlds (world i: seed * 1000 + '
+                             'i)')
     parser.add_argument('--workers', type=int, default=None,
-                        help='parallel trials of --transfer (default: the number of CPUs)')
+                        help='parallel trials of --transfer, --ablation, --sensor-firing and '
+                             '--paths (default: the number of CPUs)')
     parser.add_argument('--ros', action='store_true',
                         help='--transfer: also run the first perturbed world through sim_node '
                              '+ controller in real time (20 ms latency, 2 %% lost; takes the '
@@ -72,7 +84,62 @@ def build_parser() -> argparse.ArgumentParser:
                         help='skip the sensor-use ablation of a single trial')
     parser.add_argument('--gif-every', type=int, default=4, metavar='N',
                         help='one GIF frame every N control periods (default 4)')
+    evidence = parser.add_argument_group(
+        'evidence of evolution experiments',
+        'Each of these replaces the analysis. For --diagnose and --ablation, DIR is a run '
+        'folder or an experiment folder; of an experiment, the runs that have finished (whose '
+        'robust.json the evolver has written) are taken, and the table of them is written '
+        'into the experiment folder.')
+    evidence.add_argument('--diagnose', nargs='+', metavar='DIR',
+                          help='why runs do or do not clear the corridor (new offspring, '
+                               'operators, tree sizes, servo speed and rate limit, sensors, '
+                               'contacts): diagnostics.json and diagnostics.png in each run '
+                               'folder (or in --out, for one run folder); an experiment also '
+                               'gets diagnostics.md and diagnostics.json')
+    evidence.add_argument('--ablation', nargs='+', metavar='DIR',
+                          help="each finished run's best with and without its sensors in the "
+                               'worlds of its robust.json: ablation_ENGINE.json in the run '
+                               'folder; an experiment also gets ablation.md and ablation.json')
+    evidence.add_argument('--table', metavar='EXPERIMENT_DIR',
+                          help='the results table of an experiment (seed, end, best, other '
+                               'engine, perturbed median, the counts): printed, written to '
+                               'table.md and between the <!-- table --> and <!-- /table --> '
+                               'lines of its README.md, when it has them')
+    evidence.add_argument('--baseline', action='append', default=[], metavar='DIR',
+                          help='--table: compare the finished runs with this CMA-ES baseline '
+                               'folder, run for run (repeatable)')
+    evidence.add_argument('--transfer-table', nargs='+', metavar='DIR',
+                          help='how the bests of evolver or baseline experiments transfer: '
+                               'nominal, perturbed median and other engine, as shares of '
+                               'nominal, one row per finished run, printed')
+    evidence.add_argument('--selected', action='store_true',
+                          help="--transfer-table: each run's holdout choice (selected.json, "
+                               'evolver --holdout) instead of best.json')
+    evidence.add_argument('--sensor-firing', nargs='+', metavar='G.json',
+                          help="whether genomes' range finders ever fire in the nominal world "
+                               '(--scene, default corridor): sensor_firing.md and .json in '
+                               '--out (default sensor_firing)')
+    evidence.add_argument('--paths', metavar='G.json',
+                          help="a genome's centre-of-mass paths in the nominal and --worlds "
+                               'perturbed worlds (--scene, default corridor), one panel per '
+                               'engine, seen from above: a PNG at --out (a new file, default '
+                               'paths_G.png) and the fitness and heading of each trial in the '
+                               'JSON file of the same name')
+    evidence.add_argument('--engines', metavar='A,B',
+                          help='--paths: the engines, one panel each (default: every engine '
+                               'that runs here)')
     return parser
+
+
+MODES = {'urdf': '--urdf', 'transfer': '--transfer', 'diagnose': '--diagnose',
+         'ablation': '--ablation', 'table': '--table', 'transfer_table': '--transfer-table',
+         'sensor_firing': '--sensor-firing', 'paths': '--paths'}
+"""The options that replace the analysis of a bag, a run or a genome, one at a time."""
+EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths')
+NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'engines': 'paths'}
+"""Options that belong to one mode."""
+WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table')
+"""Modes that write beside what they read, or only print: no --out."""
 
 
 def _periods(duration: float | None, period_s: float) -> int | None:
@@ -118,8 +185,6 @@ def _transfer(args: argparse.Namespace) -> int:
         raise UsageError('--transfer takes the genome itself; no BAG_DIR, RUN_DIR or --genome')
     if not 1 <= args.worlds <= 1000:
         raise UsageError(f'--worlds: expected 1 to 1000, got {args.worlds}')
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
     defaults = TrialConfig()
     genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
     config = replace(defaults, scene=args.scene or defaults.scene,
@@ -169,19 +234,262 @@ def _urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_mode(args: argparse.Namespace) -> str | None:
+    """The mode asked for (a key of :data:`MODES`, None for the analysis), refused when two are
+    given or an option does not go with it."""
+    chosen = [mode for mode in MODES if getattr(args, mode) is not None]
+    if len(chosen) > 1:
+        raise UsageError(f'{MODES[chosen[0]]} and {MODES[chosen[1]]}: give one of them')
+    mode = chosen[0] if chosen else None
+    for option, owner in NEEDS.items():
+        if getattr(args, option) not in (None, False, []) and mode != owner:
+            raise UsageError(f'--{option.replace("_", "-")} goes with {MODES[owner]}')
+    if mode in EVIDENCE_MODES:
+        if args.path is not None or args.genome is not None:
+            raise UsageError(f'{MODES[mode]} takes its folders or genomes itself; no BAG_DIR, '
+                             'RUN_DIR or --genome')
+        if mode in WRITES_INTO_INPUT and args.out is not None:
+            raise UsageError(f'--out: {MODES[mode]} writes into the folders it reads, or only '
+                             'prints')
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    return mode
+
+
+def _folders(names: list[str]) -> list[Path]:
+    """Each folder once, in the order given; one that is not a directory is refused."""
+    folders = list(dict.fromkeys(Path(name) for name in names))
+    for folder in folders:
+        if not folder.is_dir():
+            raise UsageError(f'{folder}: no such directory')
+    return folders
+
+
+def _runs_of(folder: Path) -> tuple[Path | None, list[Path]]:
+    """An experiment folder and its runs that have finished (the others named on stderr), or
+    (None, [folder]) for a run folder."""
+    from snakebot_ros.analysis.runs import robustness_checked, run_folders
+
+    runs = run_folders(folder)
+    if not runs:
+        return None, [folder]
+    finished = [run for run in runs if robustness_checked(run)]
+    for run in runs:
+        if run not in finished:
+            print(f'{PROG}: {run}: not finished (no robust.json), left out', file=sys.stderr)
+    return folder, finished
+
+
+def _diagnose(args: argparse.Namespace, command: str) -> int:
+    """``analyze --diagnose DIR... [--out DIR]``."""
+    from snakebot_ros.analysis import diagnostics
+    from snakebot_ros.files import write_report
+
+    plan = [_runs_of(folder) for folder in _folders(args.diagnose)]
+    for experiment, members in plan:
+        if experiment is not None and not members:
+            raise UsageError(f'{experiment}: no run has finished yet (none has robust.json)')
+    runs = list(dict.fromkeys(run for _, found in plan for run in found))
+    out = None
+    if args.out is not None:
+        if len(plan) > 1 or plan[0][0] is not None:
+            raise UsageError('--out takes one run folder; the runs of an experiment, or several '
+                             'runs, are written into their own folders')
+        out = _output(args.out)
+    for run in runs:
+        diagnostics.check_run(run)
+    # Every run is diagnosed before anything is written: a damaged file stops it all.
+    found = [diagnostics.diagnose(run) for run in runs]
+    if out is not None:
+        claim_output(out, kind='diagnostics', source=str(runs[0]))
+    for run, diagnosis in zip(runs, found, strict=True):
+        diagnostics.write_run(diagnosis, out or run)
+        print(json.dumps({key: value for key, value in diagnosis.report.items()
+                          if key not in ('new_offspring_share', 'best_tree_sizes')}))
+    reports = {str(run): diagnosis.report for run, diagnosis in zip(runs, found, strict=True)}
+    for experiment, members in plan:
+        if experiment is not None:
+            rows = [reports[str(run)] for run in members]
+            write_report(experiment, diagnostics.TABLE_FILE,
+                         diagnostics.table_lines(rows, command), diagnostics.JSON_FILE,
+                         {'command': command, 'runs': rows})
+            print(f'table: {experiment / diagnostics.TABLE_FILE}')
+    return 0
+
+
+def _ablation(args: argparse.Namespace, command: str) -> int:
+    """``analyze --ablation DIR... [--workers N]``."""
+    import os
+
+    from snakebot_ros.analysis import ablation
+    from snakebot_ros.analysis.runs import robustness_checked
+    from snakebot_ros.files import write_report
+
+    plan: list[tuple[Path | None, list[ablation.FinishedRun]]] = []
+    for folder in _folders(args.ablation):
+        experiment, candidates = _runs_of(folder)
+        finished = []
+        for run in candidates:
+            if robustness_checked(run):
+                finished.append(ablation.finished_run(run))
+            elif ablation.is_run_folder(run):
+                print(f'{PROG}: {run}: not finished (no robust.json), left out', file=sys.stderr)
+            else:
+                raise UsageError(f'{run}: not a run folder (no generations.csv, config.json or '
+                                 'robust.json)')
+        plan.append((experiment, finished))
+    runs = list({run.directory: run for _, found in plan for run in found}.values())
+    if not runs:
+        raise UsageError('no finished run folder given (a finished run has robust.json)')
+    records = ablation.ablate(runs, workers=args.workers or os.cpu_count() or 1,
+                              command=command)
+    by_run = {record['run']: record for record in records}
+    for experiment, members in plan:
+        if experiment is not None and members:
+            rows = [by_run[str(run.directory)] for run in members]
+            write_report(experiment, ablation.TABLE_FILE, ablation.table_lines(rows, command),
+                         ablation.JSON_FILE, {'command': command, 'runs': rows})
+    print('\n'.join(ablation.table_lines(records, command)))
+    return 0
+
+
+def _table(args: argparse.Namespace) -> int:
+    """``analyze --table EXPERIMENT_DIR [--baseline DIR]...``."""
+    from snakebot_ros.analysis.experiment_table import baseline_problem, write_table
+
+    experiment = _folders([args.table])[0]
+    baselines = list(dict.fromkeys(Path(name) for name in args.baseline))
+    for baseline in baselines:
+        problem = baseline_problem(baseline)
+        if problem:
+            raise UsageError(f'--baseline {problem}')
+    text, written = write_table(experiment, baselines)
+    print(text, end='')
+    print('table: ' + ', '.join(map(str, written)))
+    return 0
+
+
+def _transfer_table(args: argparse.Namespace) -> int:
+    """``analyze --transfer-table DIR... [--selected]``."""
+    from snakebot_ros.analysis.transfer_table import table_lines
+
+    print('\n'.join(table_lines(_folders(args.transfer_table), selected=args.selected)))
+    return 0
+
+
+def _evidence_trial(duration: float | None) -> tuple[float, int]:
+    """The trial length of ``--sensor-firing`` and ``--paths`` (default 20 s) and its periods."""
+    seconds = 20.0 if duration is None else duration
+    periods = _periods(seconds, TrialConfig().period_s)
+    assert periods is not None  # a length was given
+    return seconds, periods
+
+
+def _sensor_firing(args: argparse.Namespace, command: str) -> int:
+    """``analyze --sensor-firing G.json... [--out DIR]``."""
+    from snakebot_ros.analysis.sensor_firing import TABLE_FILE, sensor_firing
+    from snakebot_ros.scene import load_scene
+
+    duration, periods = _evidence_trial(args.duration)
+    config = with_engine(replace(TrialConfig(), scene=args.scene or 'corridor', periods=periods),
+                         args.engine or 'mujoco')
+    load_scene(config.scene, length_m=config.robot.length_m)
+    genomes = [(name, load_genome(name)) for name in args.sensor_firing]
+    out = _output(args.out or 'sensor_firing')
+    claim_output(out, kind='sensor-firing', source=', '.join(args.sensor_firing))
+    lines = sensor_firing(genomes, config, duration_s=duration, workers=args.workers, out=out,
+                          command=command)
+    print('\n'.join(lines))
+    print(f'report: {out / TABLE_FILE}')
+    return 0
+
+
+def _engines(text: str | None) -> list[str]:
+    """The engines of ``--engines`` (default: every engine that runs here), each checked."""
+    from snakebot_ros.config import ENGINES
+    from snakebot_ros.physics.engine import engine_problem
+
+    if text is None:
+        return [engine for engine in ENGINES if not engine_problem(engine)]
+    names = list(dict.fromkeys(part.strip() for part in text.split(',') if part.strip()))
+    unknown = [name for name in names if name not in ENGINES]
+    if unknown or not names:
+        raise UsageError(f'--engines {text}: expected some of {", ".join(ENGINES)}, comma '
+                         'separated')
+    for name in names:
+        problem = engine_problem(name)
+        if problem:
+            raise UsageError(problem)
+    return names
+
+
+def _paths(args: argparse.Namespace) -> int:
+    """``analyze --paths G.json [--out F.png]``."""
+    from snakebot_ros.analysis import world_paths
+    from snakebot_ros.perturb import load_perturbation_set, world_seeds
+    from snakebot_ros.scene import load_scene
+
+    if not 0 <= args.worlds <= 1000:
+        raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
+    if args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: expected 0 or more')
+    engines = _engines(args.engines)
+    duration, periods = _evidence_trial(args.duration)
+    base = replace(TrialConfig(), scene=args.scene or 'corridor', periods=periods)
+    scene = load_scene(base.scene, length_m=base.robot.length_m)
+    genome = load_genome(args.paths)
+    perturbations = load_perturbation_set(args.perturb_set)
+    png = Path(args.out or f'paths_{Path(args.paths).stem}.png')
+    if png.suffix != '.png':
+        raise UsageError(f'--out {png}: --paths writes a PNG file; give a name ending in .png')
+    for path in (png, png.with_suffix('.json')):
+        if path.exists() or path.is_symlink():
+            raise UsageError(f'--out {png}: {path} exists; give a new file')
+    seeds = world_seeds(args.seed, args.worlds)
+    found = world_paths.paths(genome, base, engines, perturbations, seeds, args.workers)
+    record = world_paths.write_paths(found, scene, png, genome_path=args.paths,
+                                     scene_name=base.scene, duration_s=duration,
+                                     perturbations=perturbations, seed=args.seed, seeds=seeds)
+    for engine, trials in found.items():
+        values = [t['fitness'] for t in trials]
+        headings = [t['heading_deg'] for t in trials]
+        print(f'{engine}: nominal {values[0]:.1f}; perturbed '
+              + ', '.join(f'{v:.1f}' for v in values[1:])
+              + f'; heading {min(headings):.0f} to {max(headings):.0f} deg')
+    print(f'figure: {png} (numbers: {record})')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``analyze`` executable."""
     args = build_parser().parse_args(argv)
+    command = ' '.join([PROG, *(sys.argv[1:] if argv is None else argv)])
 
     def body() -> int:
         # Imported here so that ``analyze --help`` stays quick (matplotlib, PyBullet, rosbags).
         from snakebot_ros.analysis import inputs, pipeline
         from snakebot_ros.analysis.runs import AnalysisInputError, load_experiment
 
-        if args.urdf is not None:
+        mode = _check_mode(args)
+        if mode == 'urdf':
             return _urdf(args)
-        if args.transfer is not None:
+        if mode == 'transfer':
             return _transfer(args)
+        try:
+            if mode == 'diagnose':
+                return _diagnose(args, command)
+            if mode == 'ablation':
+                return _ablation(args, command)
+            if mode == 'table':
+                return _table(args)
+            if mode == 'transfer_table':
+                return _transfer_table(args)
+            if mode == 'sensor_firing':
+                return _sensor_firing(args, command)
+            if mode == 'paths':
+                return _paths(args)
+        except AnalysisInputError as error:
+            raise UsageError(str(error)) from None
         if args.gif_every < 1:
             raise UsageError(f'--gif-every: expected a positive number, got {args.gif_every}')
         options = pipeline.Options(render=not args.no_render, gif_every=args.gif_every,

@@ -1,8 +1,7 @@
-"""Why a run does or does not clear the corridor, from the run itself.
+"""Why a run does or does not clear the corridor, from the run itself (``analyze --diagnose``).
 
-For a run directory (``results/evolution/paper/run_00``), from its ``generations.csv``,
-``best_gen_XXX.json`` files and last checkpoint, and one re-simulation of its best genome in
-the run's nominal world:
+For a run folder, from its ``generations.csv``, ``best_gen_XXX.json`` files and last
+checkpoint, and one re-simulation of its best genome in the run's nominal world:
 
 - how many bred offspring per generation were new genomes (needed a trial), the rest copies of
   genomes already scored: a measure of how fast the search stops exploring;
@@ -16,81 +15,108 @@ the run's nominal world:
   its speed, how many of its sensors fire, how much of its fitness rests on them, and its wall
   contacts per side.
 
-Writes ``diagnostics.json`` and ``diagnostics.png`` into ``--out`` (default: the run directory).
-Given several runs (a shell glob), each gets its own files in its directory, and ``--table
-DIR`` writes one row per run to ``DIR/diagnostics.md`` and ``DIR/diagnostics.json``.
-
-Run: ``.venv/bin/python scripts/diagnose_run.py RUN_DIR... [--out DIR] [--table DIR]``.
+:func:`diagnose` computes it, :func:`write_run` writes ``diagnostics.json`` and
+``diagnostics.png``, :func:`table_lines` makes one Markdown row per run.
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import json
 import math
-import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from snakebot_ros.analysis.runs import load_run, trial_config
-from snakebot_ros.files import read_json_object, script_command, write_json, write_report
+from snakebot_ros.analysis.runs import (BEST_FILE, GENERATIONS_FILE, RUN_CONFIG_FILE,
+                                        AnalysisInputError, RunStatistics, read_json,
+                                        load_run, read_generations, trial_config)
+from snakebot_ros.evolution.run import CHECKPOINT_FILE, ROBUST_FILE
+from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, genome_from_dict, load_genome
 from snakebot_ros.gp.tree import uses
 from snakebot_ros.sim.trial import run_trial
 
-PROG = 'diagnose_run'
+JSON_FILE = 'diagnostics.json'
+FIGURE_FILE = 'diagnostics.png'
+TABLE_FILE = 'diagnostics.md'
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """One run's diagnostics and what its figure draws."""
+
+    report: dict[str, Any]
+    """What ``diagnostics.json`` holds."""
+    asked_rad_s: np.ndarray
+    """The speed each period's command change asks, per period and joint (rad/s)."""
+    generations: np.ndarray
+    best: np.ndarray
+    mean: np.ndarray
+    """The run's statistics per generation (mean NaN when not recorded)."""
 
 
 def _constants(tree: tuple[object, ...]) -> list[float]:
     return [float(node) for node in tree if isinstance(node, float)]
 
 
-def _new_offspring_share(run_dir: Path) -> tuple[list[dict[str, str]], list[float] | None]:
-    """The run's statistics rows, and the share of bred offspring per generation that needed a
-    trial (None when every genome is scored again each generation, in fresh worlds: the count
-    of trials then says nothing about novelty)."""
-    experiment = json.loads((run_dir / 'config.json').read_text())['config']
-    population, elite = int(experiment['population']), int(experiment['elite'])
-    with open(run_dir / 'generations.csv', newline='') as fh:
-        rows = list(csv.DictReader(fh))
-    if experiment.get('robust_fresh', True) and int(experiment.get('robust_worlds', 0) or 0) > 0:
-        return rows, None
-    share = [int(r['evaluations']) / (population if int(r['generation']) == 0 else
-                                      population - elite) for r in rows]
-    return rows, share
+def _integer(run: RunStatistics, key: str) -> int:
+    inner = run.config.get('config')
+    value = inner.get(key) if isinstance(inner, dict) else None
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: config.{key} must be an '
+                                 f'integer, got {value!r}')
+    return value
 
 
-def _history(run_dir: Path, rows: list[dict[str, str]]
-             ) -> tuple[list[tuple[int, int]], list[dict[str, Any]]]:
+def new_offspring_share(run: RunStatistics) -> list[float] | None:
+    """The share of bred offspring per generation that needed a trial (None when every genome
+    is scored again each generation, in fresh worlds: the count of trials then says nothing
+    about novelty)."""
+    inner = run.config.get('config')
+    inner = inner if isinstance(inner, dict) else {}
+    population, elite = _integer(run, 'population'), _integer(run, 'elite')
+    if inner.get('robust_fresh', True) and int(inner.get('robust_worlds', 0) or 0) > 0:
+        return None
+    path = run.directory / GENERATIONS_FILE
+    columns, _ = read_generations(path)
+    evaluations = columns['evaluations'][:run.generations.size]
+    if np.isnan(evaluations).any():
+        raise AnalysisInputError(f'{path}: column evaluations missing')
+    return [int(count) / (population if int(generation) == 0 else population - elite)
+            for count, generation in zip(evaluations, run.generations, strict=True)]
+
+
+def _history(run: RunStatistics) -> tuple[list[tuple[int, int]], list[dict[str, Any]]]:
     """The best genome's tree sizes per generation, and the operators of each new best."""
     sizes = []
     improvements = []
     previous = -math.inf
-    for r in rows:
-        path = run_dir / f'best_gen_{int(r["generation"]):03d}.json'
+    for generation, best in zip(run.generations, run.best, strict=True):
+        path = run.directory / f'best_gen_{int(generation):03d}.json'
         if path.is_file():
-            g = load_genome(path)
-            sizes.append((len(g.horizontal), len(g.vertical)))
-            if float(r['best']) > previous:
+            genome = load_genome(path)
+            sizes.append((len(genome.horizontal), len(genome.vertical)))
+            if float(best) > previous:
                 # Which operators made the new best (recorded from this version on).
-                improvements.append({'generation': int(r['generation']),
-                                     'best': float(r['best']),
-                                     'operators': (g.provenance or {}).get(
+                improvements.append({'generation': int(generation), 'best': float(best),
+                                     'operators': (genome.provenance or {}).get(
                                          'operators', 'initial population'
-                                         if int(r['generation']) == 0 else 'not recorded')})
-        previous = max(previous, float(r['best']))
+                                         if int(generation) == 0 else 'not recorded')})
+        previous = max(previous, float(best))
     return sizes, improvements
 
 
-def _final_population(run_dir: Path) -> dict[str, Any]:
-    checkpoint = run_dir / 'checkpoint.json'
+def _final_population(directory: Path) -> dict[str, Any]:
+    checkpoint = directory / CHECKPOINT_FILE
     if not checkpoint.is_file():
         return {}
+    data = read_json(checkpoint)
+    items = data.get('population') if isinstance(data, dict) else None
+    if not isinstance(items, list) or not items:
+        raise AnalysisInputError(f'{checkpoint}: population must be a list of genomes')
     genomes = [genome_from_dict(item, source=str(checkpoint), max_range_cm=float('inf'))
-               for item in json.loads(checkpoint.read_text())['population']]
+               for item in items]
     keys = {(g.horizontal, g.vertical, g.lrf) for g in genomes}
     constants = [c for g in genomes for c in _constants(g.horizontal) + _constants(g.vertical)]
     return {'distinct_genomes': len(keys), 'population': len(genomes),
@@ -103,6 +129,17 @@ def _final_population(run_dir: Path) -> dict[str, Any]:
             if constants else 0.0}
 
 
+def _perturbed_median(directory: Path) -> float | None:
+    path = directory / ROBUST_FILE
+    if not path.is_file():
+        return None
+    data = read_json(path)
+    median = data.get('median') if isinstance(data, dict) else None
+    if median is not None and (not isinstance(median, (int, float)) or isinstance(median, bool)):
+        raise AnalysisInputError(f'{path}: median must be a number, got {median!r}')
+    return None if median is None else float(median)
+
+
 def travelling_wave(genome: Genome) -> dict[str, bool]:
     """Whether each tree's command depends on the joint's place along the body: it uses
     ``segment_id``, or (vertical) ``adf``, the horizontal tree's value, when that one does. (A
@@ -113,28 +150,36 @@ def travelling_wave(genome: Genome) -> dict[str, bool]:
             or (horizontal and uses(genome.vertical, 'adf'))}
 
 
-def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray, list[dict[str, str]]]:
-    """One run's diagnostics, the speeds (rad/s) its best genome's commands ask, and the
-    run's statistics rows (for the figure)."""
-    config = trial_config(load_run(run_dir))
-    rows, new_share = _new_offspring_share(run_dir)
-    sizes, improvements = _history(run_dir, rows)
-    best = load_genome(run_dir / 'best.json')
+def check_run(directory: Path) -> RunStatistics:
+    """The run folder's statistics, refused (an :class:`AnalysisInputError` naming it) unless it
+    holds a run that can be diagnosed: statistics and a best genome."""
+    if not (directory / GENERATIONS_FILE).is_file() or not (directory / BEST_FILE).is_file():
+        raise AnalysisInputError(f'{directory}: not a run folder with {GENERATIONS_FILE} and '
+                                 f'{BEST_FILE}')
+    return load_run(directory)
+
+
+def diagnose(directory: Path) -> Diagnosis:
+    """One run's diagnostics (see the module's description)."""
+    run = check_run(directory)
+    config = trial_config(run)
+    new_share = new_offspring_share(run)
+    sizes, improvements = _history(run)
+    best = load_genome(directory / BEST_FILE)
+    final = _final_population(directory)
+    median = _perturbed_median(directory)
     result = run_trial(best, config)
     blind = run_trial(best, config, ablate_lrf=True, full_trace=False)
     assert result.trace is not None
-    commands = result.trace.commands
-    # The speed each period's command change asks.
-    asked = np.abs(np.diff(commands, axis=0)) / config.period_s
+    asked = np.abs(np.diff(result.trace.commands, axis=0)) / config.period_s
     rate = best.max_rate_deg_s
     binding = (float(np.mean(asked >= math.radians(rate) * (1.0 - 1e-9)))
                if rate is not None else None)
-    robust = read_json_object(run_dir / 'robust.json') or {}
     report = {
-        'run': str(run_dir), 'engine': config.physics.engine,
+        'run': str(directory), 'engine': config.physics.engine,
         'best_fitness': result.fitness, 'recorded_fitness': best.fitness,
         'speed_cm_s': result.speed_cm_s,
-        'perturbed_median': robust.get('median'),
+        'perturbed_median': median,
         'blind_fitness': blind.fitness,
         'uses_lrf': bool(uses(best.horizontal, 'lrf') or uses(best.vertical, 'lrf')),
         'sensors_fired': int(result.trace.fired.any(axis=0).sum()),
@@ -143,7 +188,7 @@ def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray, list[dict[str, 
         'new_offspring_share': new_share,
         'best_tree_sizes': sizes,
         'improvements': improvements,
-        'final_population': _final_population(run_dir),
+        'final_population': final,
         'command_speed_over_limit_share': float(np.mean(asked > config.robot.max_speed_rad_s)),
         'command_speed_p95_deg_s': float(np.degrees(np.percentile(asked, 95))),
         'max_rate_deg_s': rate,
@@ -151,18 +196,21 @@ def diagnose(run_dir: Path) -> tuple[dict[str, Any], np.ndarray, list[dict[str, 
         'wall_contacts': result.wall_contacts,
         'servo_top_speed_rad_s': config.robot.max_speed_rad_s,
     }
-    return report, asked, rows
+    return Diagnosis(report=report, asked_rad_s=asked, generations=run.generations,
+                     best=run.best, mean=run.mean)
 
 
-def _figure(report: dict[str, Any], rows: list[dict[str, str]], asked: np.ndarray,
-            max_speed_rad_s: float, out: Path) -> None:
+def figure(diagnosis: Diagnosis, png: Path) -> None:
+    """Best and mean fitness per generation with the share of new offspring, and the histogram
+    of the speeds the best genome's commands ask against the servos' top speed."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    report = diagnosis.report
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
-    generations = [int(r['generation']) for r in rows]
-    ax1.plot(generations, [float(r['best']) for r in rows], label='best')
-    ax1.plot(generations, [float(r['mean']) for r in rows], label='mean')
+    generations = [int(g) for g in diagnosis.generations]
+    ax1.plot(generations, [float(b) for b in diagnosis.best], label='best')
+    ax1.plot(generations, [float(m) for m in diagnosis.mean], label='mean')
     ax1.axhline(150, color='green', ls='--', lw=1)
     ax1.set_xlabel('generation')
     ax1.set_ylabel('fitness')
@@ -173,8 +221,8 @@ def _figure(report: dict[str, Any], rows: list[dict[str, str]], asked: np.ndarra
         ax1b.set_ylim(0, 1.05)
         ax1b.set_ylabel('share of bred offspring that were new')
     ax1.legend(loc='upper left', fontsize=8)
-    ax2.hist(np.degrees(asked.ravel()), bins=60, color='tab:blue')
-    ax2.axvline(math.degrees(max_speed_rad_s), color='red', ls='--',
+    ax2.hist(np.degrees(diagnosis.asked_rad_s.ravel()), bins=60, color='tab:blue')
+    ax2.axvline(math.degrees(report['servo_top_speed_rad_s']), color='red', ls='--',
                 label='servo top speed (100 deg/s)')
     if report['max_rate_deg_s'] is not None:
         ax2.axvline(report['max_rate_deg_s'], color='orange', ls=':',
@@ -187,8 +235,15 @@ def _figure(report: dict[str, Any], rows: list[dict[str, str]], asked: np.ndarra
                  f'{100 * report["command_speed_over_limit_share"]:.0f} % of joint-periods '
                  'ask more than the servos give')
     fig.tight_layout()
-    fig.savefig(out / 'diagnostics.png', dpi=110)
+    fig.savefig(png, dpi=110)
     plt.close(fig)
+
+
+def write_run(diagnosis: Diagnosis, out: Path) -> None:
+    """``diagnostics.json`` and ``diagnostics.png`` of one run, in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / JSON_FILE, diagnosis.report)
+    figure(diagnosis, out / FIGURE_FILE)
 
 
 def _share(value: float | None) -> str:
@@ -229,43 +284,3 @@ def table_lines(reports: Sequence[dict[str, Any]], command: str) -> list[str]:
               'are of joint-periods. A run that scores every genome again in fresh worlds each '
               'generation has no count of new offspring (`-`).']
     return lines
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Diagnose one run or several."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n')[0])
-    parser.add_argument('runs', type=Path, nargs='+', metavar='RUN_DIR')
-    parser.add_argument('--out', type=Path, default=None,
-                        help="where one run's diagnostics go (default: the run directory)")
-    parser.add_argument('--table', type=Path, default=None, metavar='DIR',
-                        help='also write one row per run to DIR/diagnostics.md and .json')
-    args = parser.parse_args(argv)
-    for run_dir in args.runs:
-        if not (run_dir / 'generations.csv').is_file() or not (run_dir / 'best.json').is_file():
-            print(f'{PROG}: error: {run_dir}: not a finished run directory (no generations.csv '
-                  'or best.json)', file=sys.stderr)
-            return 2
-    if args.out is not None and len(args.runs) > 1:
-        print(f'{PROG}: error: --out takes one run; several runs write into their own '
-              'directories', file=sys.stderr)
-        return 2
-    reports = []
-    for run_dir in args.runs:
-        out = args.out or run_dir
-        out.mkdir(parents=True, exist_ok=True)
-        report, asked, rows = diagnose(run_dir)
-        write_json(out / 'diagnostics.json', report)
-        _figure(report, rows, asked, report['servo_top_speed_rad_s'], out)
-        print(json.dumps({k: v for k, v in report.items() if k not in ('new_offspring_share',
-                                                                      'best_tree_sizes')}))
-        reports.append(report)
-    if args.table is not None:
-        args.table.mkdir(parents=True, exist_ok=True)
-        command = script_command(PROG, argv)
-        write_report(args.table, 'diagnostics.md', table_lines(reports, command),
-                     'diagnostics.json', {'command': command, 'runs': reports})
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

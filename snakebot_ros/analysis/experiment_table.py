@@ -1,38 +1,42 @@
-#!/usr/bin/env python3
-"""The results table of an evolution experiment, from its run folders: one Markdown row per
-run with its seed, how it ended, its best fitness and the best genome's re-scoring on the other
-engine and over perturbed worlds (``other_engine.json``, ``robust.json``), then the counts the
-paper reports (reached 150) next to the robust ones. Runs still under way show how far they got.
-With ``--baseline DIR`` (a ``scripts/cmaes_baseline.py`` output folder, repeatable), it also
-says how many finished runs beat the baseline's best, median and weakest run, by best fitness
-and by perturbed median (the fair comparison when a run selects on a mean over perturbed worlds).
+"""The results table of an evolution experiment, from its run folders (``analyze --table``).
 
-    .venv/bin/python scripts/experiment_table.py results/evolution/paper \
-        --baseline results/baselines/corridor_2500
-
-With ``--readme FILE`` the table also replaces the lines between FILE's ``<!-- table -->`` and
-``<!-- /table -->`` lines (an experiment folder's README shows its current table).
+One Markdown row per run with its seed, how it ended, its best fitness and the best genome's
+re-scoring on the other engine and over perturbed worlds (``other_engine.json``,
+``robust.json``), then the counts the paper reports (reached 150) next to the robust ones. Runs
+still under way show how far they got. Against a CMA-ES baseline folder (its ``summary.json``)
+it also says how many finished runs beat the baseline's best, median and weakest run, by best
+fitness and by perturbed median (the fair comparison when a run selects on a mean over
+perturbed worlds). A Markdown file may hold a generated block between ``<!-- NAME -->`` and
+``<!-- /NAME -->`` lines, which :func:`replace_blocks` rewrites (an experiment folder's README
+shows its current table in a block called ``table``).
 """
 from __future__ import annotations
 
-import argparse
 import statistics
-import sys
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.analysis.runs import AnalysisInputError, run_folders
 from snakebot_ros.evolution.config import ConfigError
-from snakebot_ros.evolution.run import read_run_record
-from snakebot_ros.files import read_json_object
+from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, ROBUST_FILE, read_run_record
+from snakebot_ros.files import read_json_object, write_text
 
 REACHED = 150.0
+TABLE_FILE = 'table.md'
+README_FILE = 'README.md'
+README_BLOCK = 'table'
+"""The block of an experiment's README that shows its table."""
 
 
-_json = read_json_object
+class TableError(AnalysisInputError):
+    """An input folder or file that is not what the table needs; the message names it."""
 
 
-class TableError(Exception):
-    """An input folder that is not what the table needs."""
+def _number(record: dict[str, Any], key: str, path: Path) -> float:
+    value = record.get(key)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise TableError(f'{path}: {key} must be a number, got {value!r}')
+    return float(value)
 
 
 def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
@@ -41,9 +45,14 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
         status = read_run_record(directory) or {}
     except ConfigError as error:
         raise TableError(str(error)) from None
-    config = _json(directory / 'config.json') or {}
-    other = _json(directory / 'other_engine.json')
-    robust = _json(directory / 'robust.json')
+    config = read_json_object(directory / 'config.json') or {}
+    other = read_json_object(directory / OTHER_ENGINE_FILE)
+    robust = read_json_object(directory / ROBUST_FILE)
+    if other is not None:
+        _number(other, 'fitness', directory / OTHER_ENGINE_FILE)
+    if robust is not None:
+        for key in ('median', 'p10'):
+            _number(robust, key, directory / ROBUST_FILE)
     seed = status.get('seed', config.get('seed', '?'))
     generations = int(status.get('generations', 0))
     stop = status.get('stop') or ''
@@ -72,16 +81,27 @@ def _beaten(values: list[float], references: list[float]) -> str:
             f'{sum(v > weakest for v in values)} its weakest run ({weakest:.1f})')
 
 
+def baseline_problem(baseline: Path) -> str:
+    """Why ``baseline`` is not a CMA-ES baseline folder the table can compare with ('' if it
+    is one)."""
+    summary = read_json_object(baseline / 'summary.json')
+    if summary is None or not isinstance(summary.get('runs'), list) or not summary['runs']:
+        return (f'{baseline}: no summary.json with runs (a CMA-ES baseline folder, as '
+                'scripts/cmaes_baseline.py writes)')
+    if not all(isinstance(run, dict) and isinstance(run.get(key), (int, float))
+               for run in summary['runs']
+               for key in ('best_fitness', 'perturbed_median', 'trials')):
+        return (f'{baseline / "summary.json"}: a run without best_fitness, perturbed_median or '
+                'trials')
+    return ''
+
+
 def against(facts: list[dict[str, Any]], baseline: Path) -> str:
     """How the finished runs compare with a CMA-ES baseline's runs, run for run."""
-    summary = _json(baseline / 'summary.json')
-    if summary is None or not summary.get('runs'):
-        raise TableError(f'{baseline}: no summary.json with runs (a scripts/cmaes_baseline.py '
-                         'output folder)')
-    if not all(isinstance(run.get(key), (int, float)) for run in summary['runs']
-               for key in ('best_fitness', 'perturbed_median', 'trials')):
-        raise TableError(f'{baseline / "summary.json"}: a run without best_fitness, '
-                         'perturbed_median or trials')
+    problem = baseline_problem(baseline)
+    if problem:
+        raise TableError(problem)
+    summary = read_json_object(baseline / 'summary.json') or {}
     done = [f for f in facts if f['done'] and f['best'] is not None]
     scored = [f for f in done if f['median'] is not None]
     options = summary.get('options', {})
@@ -98,7 +118,7 @@ def against(facts: list[dict[str, Any]], baseline: Path) -> str:
 def table(experiment: Path, baselines: list[Path] | None = None) -> str:
     """The Markdown table and totals of every ``run_*`` folder of ``experiment``, and how its
     finished runs compare with each of ``baselines``."""
-    runs = sorted(p for p in experiment.glob('run_*') if p.is_dir())
+    runs = run_folders(experiment)
     if not runs:
         raise TableError(f'{experiment} holds no run_* folder')
     rows, facts = zip(*(run_row(run) for run in runs), strict=True)
@@ -133,6 +153,15 @@ def block(lines: list[str], name: str, path: Path) -> tuple[int, int]:
     return begin, end
 
 
+def has_block(path: Path, name: str) -> bool:
+    """Whether the file ``path`` exists and has a line opening block ``name`` (whose end
+    :func:`replace_blocks` then checks)."""
+    try:
+        return markers(name)[0] in path.read_text(encoding='utf-8').split('\n')
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
 def replace_blocks(path: Path, blocks: dict[str, str]) -> None:
     """Replace the lines between each block's markers in ``path`` with its text; nothing is
     written unless every block's markers are there."""
@@ -140,34 +169,20 @@ def replace_blocks(path: Path, blocks: dict[str, str]) -> None:
     for name, text in blocks.items():
         begin, end = block(lines, name, path)
         lines[begin + 1:end] = text.rstrip('\n').split('\n')
-    path.write_text('\n'.join(lines), encoding='utf-8')
+    write_text(path, '\n'.join(lines))
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('experiment', type=Path)
-    parser.add_argument('--baseline', type=Path, action='append', default=[], metavar='DIR',
-                        help='a CMA-ES baseline folder to compare the runs with (repeatable)')
-    parser.add_argument('--readme', type=Path, default=None, metavar='FILE',
-                        help='also write the table into FILE, between its <!-- table --> and '
-                             '<!-- /table --> lines')
-    args = parser.parse_args(argv)
-    if not args.experiment.is_dir():
-        print(f'experiment_table: error: {args.experiment}: no such directory', file=sys.stderr)
-        return 2
-    if args.readme is not None and not args.readme.is_file():
-        print(f'experiment_table: error: {args.readme}: no such file', file=sys.stderr)
-        return 2
-    try:
-        text = table(args.experiment, args.baseline)
-        if args.readme is not None:
-            replace_blocks(args.readme, {'table': text})
-    except TableError as error:
-        print(f'experiment_table: error: {error}', file=sys.stderr)
-        return 2
-    print(text, end='')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+def write_table(experiment: Path, baselines: list[Path]) -> tuple[str, list[Path]]:
+    """The table of ``experiment`` (see :func:`table`) written to its ``table.md`` and, when its
+    ``README.md`` has a ``table`` block, into that block; nothing is written unless both can
+    be. Returns the table and the files written."""
+    text = table(experiment, baselines)
+    readme = experiment / README_FILE
+    written = [experiment / TABLE_FILE]
+    if has_block(readme, README_BLOCK):
+        block(readme.read_text(encoding='utf-8').split('\n'), README_BLOCK, readme)
+        written.append(readme)
+    write_text(experiment / TABLE_FILE, text)
+    if len(written) > 1:
+        replace_blocks(readme, {README_BLOCK: text})
+    return text, written
