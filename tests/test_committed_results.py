@@ -3,9 +3,10 @@
 Each evolver run's ``best.json`` under ``results/`` is scored again as its run scored it: one
 trial in the run's nominal world, or, for a run in robust mode, the perturbed worlds of the
 generation that found it, summed up by the run's robust statistic. The same for each CMA-ES
-baseline run's ``best.json``. Trials are deterministic, so any difference means the physics,
-the genome's reading or the world drawing changed since the result was made: the result would
-then belong to older code, and its README would have to say so.
+baseline run's ``best.json``, scored as ``evolver --method cmaes`` scores its candidates.
+Trials are deterministic, so any difference means the physics, the genome's reading or the
+world drawing changed since the result was made: the result would then belong to older code,
+and its README would have to say so.
 """
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ import pytest
 
 from snakebot_ros.analysis.runs import load_run, replay_as_scored
 from snakebot_ros.genome import load_genome
-from tests.conftest import REPO, load_script
+from tests.cmaes_support import replay_baseline_best
+from tests.conftest import REPO
 
 RESULTS = REPO / 'results'
 
@@ -63,10 +65,10 @@ def test_an_evolved_best_replays_to_its_recorded_fitness(run_dir: Path) -> None:
 
 @pytest.mark.parametrize('seed_dir', BASELINES, ids=_name)
 def test_a_baseline_best_replays_to_its_recorded_fitness(seed_dir: Path) -> None:
-    baseline = load_script('cmaes_baseline')
+    # Scored as evolver --method cmaes scores a candidate of the best's generation.
     genome = load_genome(seed_dir / 'best.json')
     assert genome.fitness is not None
-    assert baseline.replay_best(seed_dir / 'best.json') == pytest.approx(genome.fitness,
+    assert replay_baseline_best(seed_dir / 'best.json') == pytest.approx(genome.fitness,
                                                                          abs=1e-6)
 
 

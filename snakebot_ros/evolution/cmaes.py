@@ -197,7 +197,8 @@ def _state(config: EvolutionConfig, run: int, history: Sequence[CmaesGeneration]
 
 
 def _field(path: Path, where: str, value: Any, kind: type | tuple[type, ...]) -> Any:
-    if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float)):
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
         raise ConfigError(f'{path}: damaged checkpoint ({where} is {value!r})')
     return value
 
@@ -233,10 +234,51 @@ def _generation_from(path: Path, number: int, data: Any, dimension: int) -> Cmae
 
 def load_state(directory: Path, config: EvolutionConfig, run: int) -> CmaesState | None:
     """The run's checkpoint, or None when it has none; ``ConfigError`` naming the file and the
-    field if it is damaged or not this run's."""
+    field if it is damaged, not this run's, or does not replay through CMA identically."""
+    return _load(directory, config, run)[0]
+
+
+def _replay(path: Path, config: EvolutionConfig, seed: int,
+            history: Sequence[CmaesGeneration]) -> tuple[Any, int]:
+    """CMA after the stored generations (asked for the same candidates and told the same
+    fitness; none is simulated again) and its restarts so far; ``ConfigError`` unless every
+    generation comes out as stored."""
+    import cma
+    settings = settings_of(config)
+    restart, strategy = 0, new_strategy(config, seed, 0)
+    used = 0
+    for generation in history:
+        if used >= settings.budget:
+            raise ConfigError(f'{path}: holds {len(history)} generations, more than a budget '
+                              f'of {settings.budget} candidates gives')
+        count = min(config.population, settings.budget - used)
+        candidates = strategy.ask()
+        x = tuple(tuple(float(v) for v in point) for point in candidates[:count])
+        told = count == len(candidates)
+        stop = ''
+        if generation.restart == restart and generation.x == x and generation.told == told \
+                and told:
+            strategy.tell(candidates, [-value for value in generation.fitness])
+            reasons = strategy.stop()
+            stop = ';'.join(sorted(str(key) for key in reasons)) if reasons else ''
+        if generation.restart != restart or generation.x != x or generation.told != told or \
+                generation.stop != stop:
+            raise ConfigError(f'{path}: generation {generation.generation} does not replay '
+                              f'identically with cma {cma.__version__} (another cma version, '
+                              'or a changed file?); start a new --out')
+        used += count
+        if stop:
+            restart += 1
+            strategy = new_strategy(config, seed, restart)
+    return strategy, restart
+
+
+def _load(directory: Path, config: EvolutionConfig,
+          run: int) -> tuple[CmaesState | None, Any, int]:
+    """The run's checkpoint (None without one), and CMA replayed to where it stands."""
     path = directory / CHECKPOINT_FILE
     if not path.exists():
-        return None
+        return None, new_strategy(config, config.run_seed(run), 0), 0
     family = family_of_config(config)
     try:
         data = json.loads(path.read_text(encoding='utf-8'))
@@ -267,7 +309,8 @@ def load_state(directory: Path, config: EvolutionConfig, run: int) -> CmaesState
     if not history or len(rows) != len(history):
         raise ConfigError(f'{path}: damaged checkpoint ({len(history)} generations, '
                           f'{len(rows)} rows)')
-    return _state(config, run, history, rows)
+    strategy, restart = _replay(path, config, config.run_seed(run), history)
+    return _state(config, run, history, rows), strategy, restart
 
 
 def _trials_csv(state: CmaesState, family: GaitFamily) -> str:
@@ -308,79 +351,58 @@ def run_cmaes(config: EvolutionConfig, run: int, directory: Path, executor: Exec
     ``directory`` up to its budget; return the final state. ``trials_after`` (trials of later
     runs) only feeds the estimate of time left; ``stop_after`` ends the call after that many new
     generations, leaving the run resumable (for tests)."""
-    import cma
     progress = progress or NoProgress()
     settings = settings_of(config)
     directory.mkdir(parents=True, exist_ok=True)
-    state = load_state(directory, config, run)
+    state, strategy, restart = _load(directory, config, run)
     if state is None:
         write_run_config(directory, config, run)
     else:
         write_outputs(directory, state, config)  # put back what a kill left newer than it
-    stored = state.history if state is not None else ()
+    history = list(state.history) if state is not None else []
     rows = list(state.rows) if state is not None else []
     seed = config.run_seed(run)
     worlds = max(1, config.robust_worlds)
-    history: list[CmaesGeneration] = []
-    restart, strategy = 0, new_strategy(config, seed, 0)
-    used = done = 0
-    while used < settings.budget:
+    used = sum(len(generation.x) for generation in history)
+    done = 0
+    while used < settings.budget and (stop_after is None or done < stop_after):
+        started = time.perf_counter()
         number = len(history)
-        replaying = number < len(stored)
-        if not replaying and stop_after is not None and done >= stop_after:
-            break
         count = min(config.population, settings.budget - used)
         candidates = strategy.ask()
         x = tuple(tuple(float(v) for v in point) for point in candidates[:count])
         told = count == len(candidates)
-        if replaying:
-            generation = stored[number]
-            if generation.restart != restart or generation.x != x or generation.told != told:
-                raise ConfigError(
-                    f'{directory / CHECKPOINT_FILE}: generation {number} does not replay '
-                    f'identically with cma {cma.__version__} (another cma version or code?); '
-                    'start a new --out')
-        else:
-            started = time.perf_counter()
-            later = (settings.budget - used - count) * worlds + trials_after
-            progress.generation_started(run, number, count * worlds, [], later)
-            outcomes = score_genomes([candidate_genome(config, point) for point in x], config,
-                                     config.trial, seed, number, executor, progress)
-            check_failures(outcomes, run, number)
-            generation = CmaesGeneration(
-                number, restart, x, tuple(float(o.fitness) for o in outcomes),
-                tuple(bool(o.blew_up) for o in outcomes), tuple(bool(o.failed) for o in outcomes),
-                told, float(strategy.sigma))
+        sigma = float(strategy.sigma)  # the step size the candidates were drawn with
+        later = (settings.budget - used - count) * worlds + trials_after
+        progress.generation_started(run, number, count * worlds, [], later)
+        genomes = [candidate_genome(config, point) for point in x]
+        outcomes = score_genomes(genomes, config, config.trial, seed, number, executor,
+                                 progress)
+        check_failures(outcomes, run, number)
+        fitness = tuple(float(outcome.fitness) for outcome in outcomes)
         stop = ''
         if told:
-            strategy.tell(candidates, [-value for value in generation.fitness])
+            strategy.tell(candidates, [-value for value in fitness])
             reasons = strategy.stop()
             stop = ';'.join(sorted(str(key) for key in reasons)) if reasons else ''
-        if replaying and stop != generation.stop:
-            raise ConfigError(f'{directory / CHECKPOINT_FILE}: generation {number} does not '
-                              'replay identically (CMA stops differently); start a new --out')
-        history.append(dataclasses.replace(generation, stop=stop))
+        history.append(CmaesGeneration(
+            number, restart, x, fitness, tuple(bool(o.blew_up) for o in outcomes),
+            tuple(bool(o.failed) for o in outcomes), told, sigma, stop))
         used += count
-        if not replaying:
-            genomes = [candidate_genome(config, point) for point in x]
-            best_index = int(np.argmax(generation.fitness))
-            rows.append(GenerationStats.of(
-                number, generation.fitness, genomes[best_index].size, count,
-                time.perf_counter() - started, blew_up=sum(generation.blew_up),
-                failed=sum(generation.failed)))
-            state = _state(config, run, history, rows)
-            write_outputs(directory, state, config)
-            progress.generation_done(run, rows[-1], state.stop)
-            done += 1
+        rows.append(GenerationStats.of(
+            number, fitness, genomes[int(np.argmax(fitness))].size, count,
+            time.perf_counter() - started, blew_up=sum(o.blew_up for o in outcomes),
+            failed=sum(o.failed for o in outcomes)))
+        state = _state(config, run, history, rows)
+        write_outputs(directory, state, config)
+        progress.generation_done(run, rows[-1], state.stop)
+        done += 1
         if stop:
             restart += 1
             strategy = new_strategy(config, seed, restart)
-    if len(stored) > len(history):
-        raise ConfigError(f'{directory / CHECKPOINT_FILE}: holds {len(stored)} generations, '
-                          f'more than a budget of {settings.budget} candidates gives')
-    if not history:
+    if state is None:
         raise ConfigError(f'{directory}: stopped before its first generation')
-    return _state(config, run, history, rows)
+    return state
 
 
 def start_point(source: Path, config: EvolutionConfig) -> tuple[float, ...]:

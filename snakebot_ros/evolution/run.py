@@ -74,6 +74,9 @@ OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_pe
                 'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
                 'method', 'family', 'sigma0', 'budget')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
+OPTION_FLAGS = {'robust_worlds': '--robust', 'perturbation_set': '--perturb-set',
+                'start_from': '--resume-from', 'robust_fresh': '--robust-fixed'}
+"""The command-line flags of the options whose name is not the flag's."""
 UNSET_CMAES_OPTIONS = {'family': '', 'sigma0': 0.0, 'budget': 0}
 """What a GP experiment records for the options only CMA-ES reads."""
 
@@ -405,16 +408,34 @@ def generation_world_seeds(seed: int, generation: int, count: int) -> list[int]:
     return [(seed * 1000 + generation) * 1000 + i for i in range(count)]
 
 
+def generation_trials(config: EvolutionConfig, trial: TrialConfig, seed: int,
+                      generation: int) -> list[TrialConfig]:
+    """The trials in which generation ``generation`` of the run with seed ``seed`` scores each
+    of its genomes: ``trial`` itself, or in robust mode the generation's perturbed worlds of it
+    (generation 0's when they are fixed), spread over ``robust_engines``."""
+    if not config.robust_worlds:
+        return [trial]
+    perturbations = load_perturbation_set(config.perturbation_set)
+    seeds = generation_world_seeds(seed, generation if config.robust_fresh else 0,
+                                   config.robust_worlds)
+    return on_engines(perturbed_trials(trial, perturbations, seeds), config.robust_engines)
+
+
 def score_genomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
                   seed: int, generation: int, executor: Executor,
                   progress: Progress) -> list[TrialOutcome]:
     """Each genome's outcome as generation ``generation`` of the run with seed ``seed`` scores
-    it: one trial of ``trial``, or in robust mode the generation's perturbed worlds of it summed
-    up by the robust statistic (both methods score their genomes here)."""
+    it (both methods score their genomes here): one trial of ``trial``, or in robust mode its
+    fitness over the generation's worlds (:func:`generation_trials`) summed up by the robust
+    statistic."""
+    def done(_: int, outcome: TrialOutcome) -> None:
+        progress.trial_done(outcome)
+
     if not config.robust_worlds:
-        return executor.map(list(genomes), trial,
-                            on_done=lambda _, outcome: progress.trial_done(outcome))
-    return _robust_outcomes(genomes, config, trial, seed, generation, executor, progress)
+        return executor.map(list(genomes), trial, on_done=done)
+    return score_over_worlds(executor, genomes, generation_trials(config, trial, seed,
+                                                                  generation),
+                             statistic=config.robust_statistic, on_done=done)
 
 
 def check_failures(outcomes: Sequence[TrialOutcome], run: int, generation: int) -> None:
@@ -427,21 +448,6 @@ def check_failures(outcomes: Sequence[TrialOutcome], run: int, generation: int) 
         message = next(outcome.message for outcome in outcomes if outcome.failed)
         raise ExperimentError(f'run {run} generation {generation}: {failed} of {len(outcomes)} '
                               f'trials failed ({message}); fix the cause and --resume')
-
-
-def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
-                     seed: int, generation: int, executor: Executor,
-                     progress: Progress) -> list[TrialOutcome]:
-    """Each genome's mean fitness over the generation's perturbed worlds of ``trial``, as one
-    outcome."""
-    perturbations = load_perturbation_set(config.perturbation_set)
-    worlds = on_engines(perturbed_trials(trial, perturbations,
-                                         generation_world_seeds(seed, generation
-                                                                if config.robust_fresh else 0,
-                                                                config.robust_worlds)),
-                        config.robust_engines)
-    return score_over_worlds(executor, genomes, worlds, statistic=config.robust_statistic,
-                             on_done=lambda _, outcome: progress.trial_done(outcome))
 
 
 def write_run_config(directory: Path, config: EvolutionConfig, run: int) -> None:
@@ -587,7 +593,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
     for name in OPTION_NAMES:
         given = options.get(name)
         if given is not None and given != stored[name]:
-            flag = '--' + name.replace('_', '-')
+            flag = OPTION_FLAGS.get(name, '--' + name.replace('_', '-'))
             raise ConfigError(f"--resume: {flag} {given} differs from the experiment's "
                               f'{stored[name]}; leave it out to continue the experiment')
     try:
