@@ -49,7 +49,8 @@ class Row:
     folder: str
     command: str
     kind: str
-    """'evolution' (an evolver experiment) or 'baseline' (a cmaes_baseline.py folder)."""
+    """'evolution' (an evolver experiment) or 'baseline' (a CMA-ES folder of the script that
+    preceded ``evolver --method cmaes``: ``summary.json`` with one entry per seed)."""
 
 
 ROWS = (
@@ -65,13 +66,12 @@ ROWS = (
         '`evolver --preset improved --workers 2 --out results/evolution/improved`', 'evolution'),
     Row("CMA-ES over the 9-number open-loop sidewinding family, the `paper` preset's budget "
         '(7844 trials a run)', 'results/baselines/corridor_7844',
-        '`scripts/cmaes_baseline.py --scene corridor --seeds 0 1 2 --trials 1000 --out DIR`, '
-        'then `--resume --trials 2500`, then `--resume --trials 7844`', 'baseline'),
+        '`evolver --method cmaes --runs 3 --budget 7844 --out DIR`', 'baseline'),
     Row("CMA-ES, the same family at the `improved` preset's settings (60 °/s, each candidate "
         "the mean of 4 fresh `model` worlds) and budget (16,000 trials a run)",
         'results/baselines/corridor_rate60_model4_4000',
-        '`scripts/cmaes_baseline.py --seeds 0 1 --trials 1000 --max-rate 60 --robust 4 '
-        '--perturb-set model --out DIR`, then `--resume --trials 4000`', 'baseline'),
+        '`evolver --method cmaes --runs 2 --budget 4000 --max-rate 60 --robust 4 '
+        '--perturb-set model --out DIR`', 'baseline'),
 )
 
 
@@ -112,8 +112,8 @@ def _evolution(folder: Path) -> tuple[list[str], bool]:
 def _baseline(folder: Path) -> list[str]:
     summary = read_json_object(folder / 'summary.json')
     if not summary or not summary.get('runs'):
-        raise TableError(f'{folder}: no summary.json with runs (a scripts/cmaes_baseline.py '
-                         'output folder)')
+        raise TableError(f'{folder}: no summary.json with runs (a CMA-ES baseline folder, '
+                         'results/baselines/README.md)')
     runs = summary['runs']
     options = summary.get('options', {})
     worlds = max(1, int(options.get('robust_worlds') or 0))
