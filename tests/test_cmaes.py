@@ -24,8 +24,8 @@ from snakebot_ros.evolution import cmaes
 from snakebot_ros.evolution.config import ConfigError, EvolutionConfig
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.families import FAMILY_NAMES, family_of, gait_family
-from snakebot_ros.evolution.run import (generation_world_seeds, plan_experiment, run_evolution,
-                                        trials_per_run)
+from snakebot_ros.evolution.run import (continue_run, generation_world_seeds, plan_experiment,
+                                        run_evolution, trials_per_run)
 from snakebot_ros.genome import load_genome
 from snakebot_ros.gp.tree import to_sexpr, uses
 from snakebot_ros.perturb import load_perturbation_set
@@ -118,7 +118,7 @@ def test_an_interrupted_run_resumes_to_the_same_candidates(tiny: Path, tmp_path:
     out = tmp_path / 'cut'
     config = planned(*TINY, out=out)
     with ProcessExecutor(2) as executor:
-        state = run_evolution(config, 0, out / 'run_00', executor, stop_after=1)
+        state = continue_run(config, 0, out / 'run_00', executor, stop_after=1)
     assert not state.stop and len(state.rows) == 1
     # The rest of the experiment's files, as the evolver writes them before its first run.
     (out / 'experiment.json').write_text(json.dumps(json.loads(
@@ -165,9 +165,9 @@ def test_restarts_follow_cma_s_own_stops_and_replay(tmp_path: Path) -> None:
     assert config.cmaes is not None
     config = dataclasses.replace(config, cmaes=dataclasses.replace(config.cmaes, tolx=0.24))
     with ProcessExecutor(2) as executor:
-        first = run_evolution(config, 0, out / 'run_00', executor, stop_after=6)
+        first = continue_run(config, 0, out / 'run_00', executor, stop_after=6)
         assert isinstance(first, cmaes.CmaesState)
-        final = run_evolution(config, 0, out / 'run_00', executor)
+        final = continue_run(config, 0, out / 'run_00', executor)
     assert isinstance(final, cmaes.CmaesState)
     restarts = [generation.restart for generation in final.history]
     assert restarts[-1] >= 2 and restarts == sorted(restarts)
@@ -366,7 +366,7 @@ def test_the_method_repeats_a_committed_baseline_candidate_for_candidate(
     out = tmp_path / folder
     config = planned(*words, '--seed', str(seed), '--budget', str(budget), out=out)
     with ProcessExecutor(2) as executor:
-        state = run_evolution(config, 0, out / 'run_00', executor)
+        state = continue_run(config, 0, out / 'run_00', executor)
     ours = rows(out / 'run_00' / 'trials.csv')
     theirs = rows(BASELINES / folder / f'seed_{seed}' / 'trials.csv.gz')[:budget]
     for mine, recorded in zip(ours, theirs, strict=True):
@@ -543,7 +543,10 @@ def test_the_wave_seeds_of_a_gp_population_are_the_wave_family() -> None:
 
 
 def test_analyze_reads_a_cmaes_experiment_like_a_gp_one(tiny: Path, tmp_path: Path) -> None:
+    import shutil
+
     from snakebot_ros.analysis.runs import load_experiment, replay_as_scored
+    from snakebot_ros.cli.analyze import main as analyze
     experiment = load_experiment(tiny)
     assert [run.name for run in experiment.runs] == ['run_00'] and experiment.runs[0].finished
     run = experiment.runs[0]
@@ -551,3 +554,12 @@ def test_analyze_reads_a_cmaes_experiment_like_a_gp_one(tiny: Path, tmp_path: Pa
     generation = (genome.provenance or {})['generation']
     assert replay_as_scored(run, genome, generation) == genome.fitness
     assert re.search(r'within 2 generations', experiment.summary['success_rule'])
+    copy = tmp_path / 'copy'
+    shutil.copytree(tiny, copy)
+    assert analyze([str(copy), '--out', str(tmp_path / 'analysis'), '--no-render',
+                    '--no-ablation']) == 0
+    summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    assert summary['per_run'][0]['replayed_fitness'] == genome.fitness
+    assert analyze(['--table', str(copy)]) == 0
+    table = (copy / 'table.md').read_text()
+    assert '| 00 | 3 | 2 (budget) |' in table and f'{genome.fitness:.2f}' in table

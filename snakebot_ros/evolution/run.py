@@ -428,14 +428,21 @@ def score_genomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: Tri
     it (both methods score their genomes here): one trial of ``trial``, or in robust mode its
     fitness over the generation's worlds (:func:`generation_trials`) summed up by the robust
     statistic."""
-    def done(_: int, outcome: TrialOutcome) -> None:
-        progress.trial_done(outcome)
-
     if not config.robust_worlds:
-        return executor.map(list(genomes), trial, on_done=done)
+        return executor.map(list(genomes), trial,
+                            on_done=lambda _, outcome: progress.trial_done(outcome))
+    return _robust_outcomes(genomes, config, trial, seed, generation, executor, progress)
+
+
+def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
+                     seed: int, generation: int, executor: Executor,
+                     progress: Progress) -> list[TrialOutcome]:
+    """Each genome's fitness over the generation's perturbed worlds of ``trial``, summed up by
+    the robust statistic, as one outcome."""
     return score_over_worlds(executor, genomes, generation_trials(config, trial, seed,
                                                                   generation),
-                             statistic=config.robust_statistic, on_done=done)
+                             statistic=config.robust_statistic,
+                             on_done=lambda _, outcome: progress.trial_done(outcome))
 
 
 def check_failures(outcomes: Sequence[TrialOutcome], run: int, generation: int) -> None:
@@ -456,20 +463,31 @@ def write_run_config(directory: Path, config: EvolutionConfig, run: int) -> None
                                            'code': code_version(), 'config': config.to_dict()})
 
 
+def continue_run(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
+                 progress: Progress | None = None, trials_after: int = 0,
+                 stop_after: int | None = None) -> RunState | CmaesState:
+    """Run (or continue, from its checkpoint) run ``run`` of an experiment in ``directory`` by
+    the configuration's method: :func:`run_evolution` for the GP,
+    :func:`snakebot_ros.evolution.cmaes.run_cmaes` for CMA-ES (same arguments)."""
+    if config.method == 'cmaes':
+        from snakebot_ros.evolution.cmaes import run_cmaes
+        return run_cmaes(config, run, directory, executor, progress=progress,
+                         trials_after=trials_after, stop_after=stop_after)
+    return run_evolution(config, run, directory, executor, progress=progress,
+                         trials_after=trials_after, stop_after=stop_after)
+
+
 def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
                   progress: Progress | None = None, trials_after: int = 0,
-                  stop_after: int | None = None) -> RunState | CmaesState:
-    """Run (or continue, from its checkpoint) run ``run`` of an experiment in ``directory``,
-    by the configuration's method.
+                  stop_after: int | None = None) -> RunState:
+    """Run (or continue, from its checkpoint) run ``run`` of a GP experiment in ``directory``.
 
     Returns the final state. ``trials_after`` (trials of later runs) only feeds the estimate of
     time left; ``stop_after`` ends the call after that many new generations, leaving the run
     resumable (for tests and benchmarks).
     """
-    if config.method == 'cmaes':
-        from snakebot_ros.evolution.cmaes import run_cmaes
-        return run_cmaes(config, run, directory, executor, progress=progress,
-                         trials_after=trials_after, stop_after=stop_after)
+    if config.method != 'gp':
+        raise ConfigError(f'--method {config.method}: not a GP run (continue_run runs it)')
     progress = progress or NoProgress()
     directory.mkdir(parents=True, exist_ok=True)
     state = _gp_state(load_checkpoint(directory, config, run))
@@ -659,8 +677,8 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
         state = load_checkpoint(directory, config, run)
         if state is None or not state.stop:
             later = trials_per_run(config) * (config.runs - run - 1)
-            state = run_evolution(config, run, directory, executor, progress=progress,
-                                  trials_after=later)
+            state = continue_run(config, run, directory, executor, progress=progress,
+                                 trials_after=later)
         summaries.append(state.summary(config))
         transfers.append(rescore_in_other_engines(directory, state, config, executor))
         robust.append(check_robustness(directory, state, config, executor, transfers[-1]))
@@ -828,5 +846,6 @@ __all__ = [
     'CHECKPOINT_FILE', 'EXPERIMENT_FILE', 'Experiment', 'NoProgress',
     'OPTION_NAMES', 'Progress', 'RUN_FILE', 'RunState', 'generation_rng', 'load_checkpoint',
     'read_run_record', 'run_record',
-    'plan_experiment', 'run_directory', 'run_evolution', 'run_experiment', 'trials_per_run',
+    'continue_run', 'plan_experiment', 'run_directory', 'run_evolution', 'run_experiment',
+    'trials_per_run',
 ]
