@@ -204,10 +204,16 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def next_step_hint(config: Any, best_path: Path) -> str:
     """What to look at or try after an experiment in which no run reached the goal."""
-    small = config.population * config.generations < 200 * 40
+    paper = PRESETS['paper']
+    if config.cmaes is None:
+        small = config.population * config.generations < paper.population * paper.generations
+        size = f'{paper.population} x {paper.generations}'
+    else:
+        small = config.cmaes.budget < paper.genomes_per_run()
+        size = f'{paper.genomes_per_run()} candidates'
     return (f'{PROG}: next: watch the best bot with `analyze --genome {best_path} --out DIR`'
-            + ("; this experiment is far smaller than the paper's (--preset paper: 20 runs of "
-               '200 x 40, hours on 2 cores)' if small else '')
+            + (f"; this experiment is far smaller than the paper's (--preset paper: "
+               f'{paper.runs} runs of {size}, hours on 2 cores)' if small else '')
             + "; what the presets and the paper's open readings give: "
               'docs/evolution-and-presets.md')
 
