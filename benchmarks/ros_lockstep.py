@@ -1,12 +1,16 @@
 """Wall time of one 20 s trial through ``sim_node`` + ``controller`` in lockstep against the
-offline trial of the same genome, measured in one run (goal: at most 1.5 times).
+offline trial of the same genome (goal: at most 1.5 times), and what the 3-D views cost the
+lockstep loop when on (goal: at most 10 %), measured in one run.
 
-Two ratios are printed, each from repeats that alternate the two paths (so that other load on
-the machine weighs on both alike):
+Ratios are printed from repeats that alternate the paths (so that other load on the machine
+weighs on all alike):
 - loop: the sim's own figure from its first step to its last (``wall_time_s`` of its summary)
   against ``run_trial`` timed in-process: what each control period costs through ROS;
 - process: from starting both nodes to the sim's exit, against an ``evaluate`` process from
-  start to exit: what a user waits for, start-up and discovery included.
+  start to exit: what a user waits for, start-up and discovery included;
+- views: the loop with the views off (``--markers-hz 0``) against the loop with the markers
+  at 5 Hz (the default) and at 25 Hz, each with a subscriber taking them, and with the
+  Foxglove stream at 5 Hz with a WebSocket client subscribed (and no ROS subscriber).
 
 Usage: python benchmarks/ros_lockstep.py [--genome G.json] [--engine pybullet|mujoco]
        [--repeats N]
@@ -15,8 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import random
+import socket
 import statistics
 import subprocess
 import sys
@@ -29,40 +32,100 @@ sys.path.insert(0, str(REPO))
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig  # noqa: E402
 from snakebot_ros.genome import load_genome  # noqa: E402
+from snakebot_ros.ros.launching import (NodePair, NodeProcess, PairLaunch,  # noqa: E402
+                                        isolated_env, private_domain_id)
 from snakebot_ros.sim.trial import run_trial  # noqa: E402
 
+MARKER_COUNTER = """
+import signal, sys, rclpy
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+from snakebot_ros.ros.messages import TOPIC_QOS
+rclpy.init()
+node, count = Node('marker_counter'), [0]
+node.create_subscription(MarkerArray, '/snakebot/markers',
+                         lambda msg: count.__setitem__(0, count[0] + 1), TOPIC_QOS)
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+while not stop:
+    rclpy.spin_once(node, timeout_sec=0.1)
+open(sys.argv[1], 'w').write(str(count[0]))
+"""
+"""A process that takes every MarkerArray and, on SIGINT, writes how many it got."""
+FOXGLOVE_COUNTER = """
+import asyncio, json, signal, sys, websockets
+count, stop = [0], asyncio.Event()
+async def main():
+    asyncio.get_running_loop().add_signal_handler(signal.SIGINT, stop.set)
+    while not stop.is_set():
+        try:
+            async with websockets.connect(sys.argv[2], subprotocols=['foxglove.sdk.v1'],
+                                          open_timeout=1) as ws:
+                while not stop.is_set():
+                    try:
+                        message = await asyncio.wait_for(ws.recv(), 0.2)
+                    except asyncio.TimeoutError:
+                        continue
+                    if isinstance(message, bytes):
+                        count[0] += 1
+                    elif json.loads(message)['op'] == 'advertise':
+                        channels = [c['id'] for c in json.loads(message)['channels']]
+                        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                            {'id': i, 'channelId': c} for i, c in enumerate(channels)]}))
+        except (OSError, websockets.exceptions.WebSocketException):
+            await asyncio.sleep(0.1)
+asyncio.run(main())
+open(sys.argv[1], 'w').write(str(count[0]))
+"""
+"""A Foxglove WebSocket client that subscribes to every channel, counting messages."""
+VIEWS = {
+    'off': ('--markers-hz', '0'),
+    'markers 5 Hz': ('--markers-hz', '5'),
+    'markers 25 Hz': ('--markers-hz', '25'),
+    'Foxglove 5 Hz': ('--markers-hz', '5'),
+}
 
-def _env(domain_id: int, log_dir: Path) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                'ROS_LOG_DIR': str(log_dir),
-                'PYTHONPATH': os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])})
-    return env
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return int(probe.getsockname()[1])
 
 
-def ros_trial(genome: Path, engine: str, work: Path,
-              domain_id: int) -> tuple[float, float, dict[str, object]]:
-    """(loop seconds, process seconds, summary) of one lockstep trial through the nodes."""
+def ros_trial(genome: Path, engine: str, work: Path, domain_id: int,
+              views: str) -> tuple[float, float, dict[str, object], int]:
+    """(loop seconds, process seconds, summary, views received) of one lockstep trial through
+    the nodes, with the views of ``views`` and their taker."""
     summary = work / f'summary_{time.monotonic_ns()}.json'
-    env = _env(domain_id, work)
-    started = time.perf_counter()
-    sim = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.sim_node', '--genome',
-                            str(genome), '--engine', engine, '--mode', 'lockstep',
-                            '--duration', '20', '--summary', str(summary), '--exit-when-done'],
-                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    controller = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.controller_node',
-                                   '--genome', str(genome), '--ros-args', '-p',
-                                   'use_sim_time:=true'], env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    counted = work / f'count_{time.monotonic_ns()}.txt'
+    env = isolated_env(domain_id, work)
+    extra = list(VIEWS[views])
+    taker: NodeProcess | None = None
+    if views.startswith('markers'):
+        taker = NodeProcess('', [], env, command=[sys.executable, '-c', MARKER_COUNTER,
+                                                  str(counted)])
+    elif views.startswith('Foxglove'):
+        port = _free_port()
+        extra += ['--foxglove', str(port)]
+        taker = NodeProcess('', [], env, command=[sys.executable, '-c', FOXGLOVE_COUNTER,
+                                                  str(counted), f'ws://127.0.0.1:{port}'])
+    launch = PairLaunch(genome=str(genome), engine=engine, mode='lockstep',
+                        sim_arguments=('--duration', '20', '--summary', str(summary),
+                                       '--exit-when-done', *extra))
     try:
-        if sim.wait(timeout=300) != 0:
-            raise SystemExit('sim_node failed')
-        process_s = time.perf_counter() - started
+        if taker is not None:
+            time.sleep(1.0)  # the taker subscribed (or connecting) before the trial starts
+        started = time.perf_counter()
+        with NodePair(launch, env=env) as pair:
+            if pair.wait_sim(300) != 0:
+                raise SystemExit('sim_node failed')
+            process_s = time.perf_counter() - started
     finally:
-        controller.terminate()
-        controller.wait(timeout=30)
+        if taker is not None:
+            taker.stop()
+    received = int(counted.read_text()) if counted.exists() else 0
     result = json.loads(summary.read_text())
-    return float(result['wall_time_s']), process_s, result
+    return float(result['wall_time_s']), process_s, result, received
 
 
 def offline_trial(genome: Path, engine: str) -> tuple[float, float, dict[str, object]]:
@@ -75,7 +138,8 @@ def offline_trial(genome: Path, engine: str) -> tuple[float, float, dict[str, ob
     started = time.perf_counter()
     done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome',
                            str(genome), '--engine', engine, '--json'], capture_output=True,
-                          text=True, check=True, env=_env(0, Path(tempfile.gettempdir())))
+                          text=True, check=True,
+                          env=isolated_env(0, Path(tempfile.gettempdir())))
     process_s = time.perf_counter() - started
     assert json.loads(done.stdout)['fitness'] == result.summary()['fitness']
     return loop_s, process_s, result.summary()
@@ -88,25 +152,33 @@ def main() -> None:
     parser.add_argument('--engine', choices=ENGINES, default='pybullet')
     parser.add_argument('--repeats', type=int, default=3)
     args = parser.parse_args()
-    domain_id = random.SystemRandom().randint(1, 100)
-    offline, ros = [], []
+    domain_id = private_domain_id()
+    offline: list[tuple[float, float, dict[str, object]]] = []
+    ros: dict[str, list[tuple[float, float, dict[str, object], int]]] = {v: [] for v in VIEWS}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeats):
             offline.append(offline_trial(args.genome, args.engine))
-            ros.append(ros_trial(args.genome, args.engine, Path(tmp), domain_id))
-    same = all(r[2]['fitness'] == offline[0][2]['fitness'] for r in ros)
+            for views in VIEWS:
+                ros[views].append(ros_trial(args.genome, args.engine, Path(tmp), domain_id,
+                                            views))
+    fitness = offline[0][2]['fitness']
+    same = all(r[2]['fitness'] == fitness for runs in ros.values() for r in runs)
     loop_off = statistics.median(o[0] for o in offline)
     proc_off = statistics.median(o[1] for o in offline)
-    loop_ros = statistics.median(r[0] for r in ros)
-    proc_ros = statistics.median(r[1] for r in ros)
+    loop = {views: statistics.median(r[0] for r in runs) for views, runs in ros.items()}
+    proc_ros = statistics.median(r[1] for r in ros['off'])
     print(f'genome {args.genome.name}, engine {args.engine}, 500 periods (20 s), median of '
-          f'{args.repeats}; fitness {offline[0][2]["fitness"]} offline, identical through ROS: '
+          f'{args.repeats}; fitness {fitness} offline, identical through ROS with every view: '
           f'{same}')
-    print(f'loop:    ROS lockstep {loop_ros:.3f} s  offline run_trial {loop_off:.3f} s  '
-          f'ratio {loop_ros / loop_off:.2f}  ({1000 * (loop_ros - loop_off) / 500:.2f} ms '
+    print(f'loop:    ROS lockstep {loop["off"]:.3f} s  offline run_trial {loop_off:.3f} s  '
+          f'ratio {loop["off"] / loop_off:.2f}  ({1000 * (loop["off"] - loop_off) / 500:.2f} ms '
           'of ROS per period)')
     print(f'process: ROS lockstep {proc_ros:.3f} s  evaluate {proc_off:.3f} s  '
           f'ratio {proc_ros / proc_off:.2f}')
+    for views in list(VIEWS)[1:]:
+        received = min(r[3] for r in ros[views])
+        print(f'views:   {views:<14} {loop[views]:.3f} s against off {loop["off"]:.3f} s  '
+              f'ratio {loop[views] / loop["off"]:.3f}  (at least {received} messages taken)')
 
 
 if __name__ == '__main__':

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,6 +21,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from snakebot_ros.ros.launching import (NodePair, PairLaunch, isolated_env,  # noqa: E402
+                                        private_domain_id)
+
 
 def main() -> None:
     """Measure and print the command period's statistics."""
@@ -30,9 +31,8 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--genome', type=Path, default=REPO / 'genomes' / 'sidewinder.json')
     args = parser.parse_args()
-    domain_id = random.SystemRandom().randint(1, 100)
-    os.environ.update({'ROS_DOMAIN_ID': str(domain_id),
-                       'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    # This process's probe joins the nodes' private graph.
+    os.environ.update(isolated_env(private_domain_id()))
     import rclpy
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
@@ -40,17 +40,10 @@ def main() -> None:
     from snakebot_ros.topics import COMMANDS_TOPIC
     from snakebot_ros.ros.messages import TOPIC_QOS
 
-    with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, ROS_LOG_DIR=tmp, PYTHONPATH=os.pathsep.join(
-            [str(REPO), os.environ.get('PYTHONPATH', '')]))
-        nodes = [
-            subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.sim_node', '--genome',
-                              str(args.genome), '--mode', 'realtime', '--duration', '0'],
-                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-            subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.controller_node',
-                              '--genome', str(args.genome)], env=env,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-        ]
+    launch = PairLaunch(genome=str(args.genome), mode='realtime',
+                        sim_arguments=('--duration', '0'))
+    with tempfile.TemporaryDirectory() as tmp, NodePair(
+            launch, env=dict(os.environ, ROS_LOG_DIR=tmp)):
         rclpy.init()
         node = Node('period_probe')
         arrivals: list[float] = []
@@ -67,9 +60,6 @@ def main() -> None:
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
-            for process in nodes:
-                process.terminate()
-                process.wait(timeout=30)
     periods_ms = 1000 * np.diff(arrivals[start:])
     if periods_ms.size < 2:
         raise SystemExit('no commands arrived')

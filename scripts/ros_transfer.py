@@ -14,29 +14,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 
-
-def _start(module: str, *args: str, env: dict[str, str]) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, '-m', module, *args], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
+from snakebot_ros.ros.launching import (NodePair, PairLaunch, isolated_env,  # noqa: E402
+                                        private_domain_id)
 
 
 def main() -> int:
@@ -54,8 +41,8 @@ def main() -> int:
     if not args.genome.is_file():
         print(f'ros_transfer: error: {args.genome}: no such genome file', file=sys.stderr)
         return 2
-    os.environ.update({'ROS_DOMAIN_ID': str(random.SystemRandom().randint(101, 200)),
-                       'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    # This process's probe joins the nodes' private graph.
+    os.environ.update(isolated_env(private_domain_id()))
     import rclpy
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
@@ -64,12 +51,9 @@ def main() -> int:
     from snakebot_ros.ros.messages import TOPIC_QOS
     from snakebot_ros.topics import COMMANDS_TOPIC, RESET_SERVICE
 
-    common = ['--genome', str(args.genome), '--engine', args.engine, '--scene', args.scene,
-              '--world', str(args.world), '--duration', str(args.seconds)]
     results: dict[str, dict[str, object]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, ROS_LOG_DIR=tmp, PYTHONPATH=os.pathsep.join(
-            [str(REPO), os.environ.get('PYTHONPATH', '')]))
+        env = dict(os.environ, ROS_LOG_DIR=tmp)
         rclpy.init()
         node = Node('ros_transfer_probe')
         commands: list[float] = []
@@ -81,14 +65,11 @@ def main() -> int:
                 extra = ([] if mode == 'lockstep' else
                          ['--latency-ms', str(args.latency_ms), '--drop-rate',
                           str(args.drop_rate)])
-                controller_args = (['--ros-args', '-p', 'use_sim_time:=true']
-                                   if mode == 'lockstep' else [])
-                processes = [
-                    _start('snakebot_ros.ros.sim_node', *common, '--mode', mode, '--summary',
-                           str(summary), *extra, env=env),
-                    _start('snakebot_ros.ros.controller_node', '--genome', str(args.genome),
-                           *controller_args, env=env)]
-                try:
+                launch = PairLaunch(genome=str(args.genome), engine=args.engine,
+                                    scene=args.scene, mode=mode, world=str(args.world),
+                                    sim_arguments=('--duration', str(args.seconds), '--summary',
+                                                   str(summary), '--markers-hz', '0', *extra))
+                with NodePair(launch, env=env):
                     commands.clear()
                     deadline = time.monotonic() + 120
                     while len(commands) < 10 and time.monotonic() < deadline:
@@ -108,8 +89,6 @@ def main() -> int:
                         raise SystemExit(f'{mode}: the trial did not end')
                     time.sleep(0.2)
                     results[mode] = json.loads(summary.read_text())
-                finally:
-                    _stop(processes)
         finally:
             node.destroy_node()
             rclpy.try_shutdown()

@@ -11,12 +11,16 @@ Both axes pass through the joint point halfway between the two sphere centres, s
 chain along its -Y axis. At rest every frame is aligned with the world's: body along Y, head at
 +Y, X across the body, Z up. With an LRF orientation, a fixed frame ``lrf_ii`` per segment marks
 its range finder (SPEC 2): on the sphere's surface, x along the ray (REP 103), y along the body.
-Pure Python: the node layer publishes the text, ``analyze --urdf`` writes it to a file.
+Pure Python: the node layer publishes the text, ``analyze --urdf`` writes it to a file, and
+:func:`segment_rotations` and :func:`link_origins` place the links from a recorded trace (the
+bags' ``/tf``).
 """
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+
+import numpy as np
 
 from snakebot_ros.config import RobotConfig
 from snakebot_ros.genome import ORIENTATION_LIMITS_DEG
@@ -175,3 +179,55 @@ def robot_urdf(robot: RobotConfig = RobotConfig(),
             _origin(joint, *lrf_pose(i, lrf_orientation_deg, robot))
     ET.indent(root, space='  ')
     return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding='unicode') + '\n'
+
+
+# -- the chain's pose from a trace ----------------------------------------------------------------
+def _relative_rotations(joint_angles: np.ndarray, robot: RobotConfig) -> np.ndarray:
+    """(n, 3, 3): each segment's frame in the head's, by the URDF's joints: segment i is
+    segment i - 1 turned by ``Rx(horizontal_i)`` then ``Rz(vertical_i)``."""
+    nj = robot.n_joints
+    angles = np.asarray(joint_angles, dtype=float)
+    ch, sh = np.cos(angles[:nj]), np.sin(angles[:nj])
+    cv, sv = np.cos(angles[nj:2 * nj]), np.sin(angles[nj:2 * nj])
+    relative = np.empty((robot.n_segments, 3, 3))
+    relative[0] = np.eye(3)
+    for i in range(1, robot.n_segments):
+        c, s, cz, sz = ch[i - 1], sh[i - 1], cv[i - 1], sv[i - 1]
+        turn = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]) @ np.array(
+            [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+        relative[i] = relative[i - 1] @ turn
+    return relative
+
+
+def segment_rotations(positions: np.ndarray, joint_angles: np.ndarray,
+                      robot: RobotConfig = RobotConfig()) -> np.ndarray:
+    """The segments' frames (n, 3, 3; columns X, Y, Z as ``BodyState.rotations``) from what a
+    trace records, the sphere centres (n, 3, metres) and the 28 joint angles (radians).
+
+    The joint angles give every frame relative to the head's; the head's own rotation is the
+    one that best turns the chain's sphere-to-sphere steps, so computed, onto the recorded ones
+    (Kabsch's least squares; exact for a rigid chain). A straight chain leaves the roll about
+    its axis open: a vanishing weight on "Z up" settles it there, as the robot starts.
+    """
+    relative = _relative_rotations(joint_angles, robot)
+    centres = np.asarray(positions, dtype=float)
+    down = np.array([0.0, -robot.spacing_m / 2, 0.0])
+    # Centre i - centre i-1 = R0 (Q[i-1] + Q[i]) down, for sphere centres half a spacing
+    # either side of each joint point.
+    model = (relative[:-1] + relative[1:]) @ down
+    seen = np.diff(centres, axis=0)
+    up = np.array([[0.0, 0.0, 1e-4 * robot.spacing_m]])
+    h = np.vstack([model, up]).T @ np.vstack([seen, up])
+    u, _, vt = np.linalg.svd(h)
+    flip = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(vt.T @ u.T))) or 1.0])
+    head = vt.T @ flip @ u.T
+    return np.asarray(head @ relative)
+
+
+def link_origins(positions: np.ndarray, rotations: np.ndarray,
+                 robot: RobotConfig = RobotConfig()) -> np.ndarray:
+    """(n, 3): where each ``segment_ii`` link frame of the URDF lies in the world, for sphere
+    centres ``positions`` and frames ``rotations``: the head's centre, and the joint point half
+    a spacing up the chain from each other sphere. Metres."""
+    offsets = np.array([sphere_offset_m(i, robot) for i in range(robot.n_segments)])
+    return np.asarray(positions, dtype=float) - np.einsum('nij,nj->ni', rotations, offsets)

@@ -24,11 +24,25 @@ CLOCK_TOPIC = '/clock'
 """rosgraph_msgs/Clock, published by the sim: the trial's time."""
 RESET_SERVICE = f'{NAMESPACE}/reset'
 """std_srvs/Trigger: the sim rebuilds the world and starts a new trial at time 0."""
+MARKERS_TOPIC = f'{NAMESPACE}/markers'
+"""visualization_msgs/MarkerArray in the ``world`` frame: the segments, the LRF rays with their
+hit points and firings, the walls and the centre-of-mass path (``sim_node``, bags)."""
+TF_TOPIC = '/tf'
+"""tf2_msgs/TFMessage: one transform per segment, ``world`` to the robot description's
+``segment_ii`` links (bags; Foxglove's stream)."""
+
+FOXGLOVE_SCENE_TOPIC = f'{NAMESPACE}/scene'
+"""Foxglove's stream (``--foxglove``): ``foxglove.SceneUpdate``, the markers' scene."""
+FOXGLOVE_PORT = 8765
+"""The Foxglove WebSocket protocol's usual port, ``--foxglove``'s default."""
 
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
 COMMAND_TYPE = 'std_msgs/msg/Float64MultiArray'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
+DESCRIPTION_TYPE = 'std_msgs/msg/String'
 
 LRF_FRAME = 'snakebot_lrf'
 """``frame_id`` of the LaserScan. Its 15 ranges come from 15 sensors on 15 segments, not from one

@@ -1,15 +1,12 @@
-"""What the ROS tests share: nodes in their own processes, and a probe node in the test's.
+"""What the ROS tests share: nodes in their own processes (the package's launcher,
+:mod:`snakebot_ros.ros.launching`), and a probe node in the test's.
 
-Every test module gets its own ROS domain (drawn at random in 1..100) and discovery limited to
-this host, so that modules, and other work on the machine, never hear each other.
+Every test module gets its own ROS domain (drawn at random) and discovery limited to this host,
+so that modules, and other work on the machine, never hear each other.
 """
 from __future__ import annotations
 
 import os
-import random
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -30,8 +27,8 @@ from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from snakebot_ros.ros import messages  # noqa: E402
+from snakebot_ros.ros.launching import NodeProcess, isolated_env, private_domain_id  # noqa: E402
 from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC  # noqa: E402
-from tests.conftest import REPO  # noqa: E402
 
 STARTUP_S = 30.0
 """Longest wait for a node to appear on the graph (imports and discovery, on a busy machine)."""
@@ -39,63 +36,9 @@ STARTUP_S = 30.0
 
 def ros_env(domain_id: int, log_dir: Path) -> dict[str, str]:
     """Environment of a node process: its domain, host-only discovery, logs in ``log_dir``."""
-    env = dict(os.environ)
-    env.update({
-        'ROS_DOMAIN_ID': str(domain_id),
-        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_LOG_DIR': str(log_dir),
-        'RCUTILS_COLORIZED_OUTPUT': '0',
-        'PYTHONUNBUFFERED': '1',
-        'PYTHONPATH': os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')]).rstrip(os.pathsep),
-    })
+    env = isolated_env(domain_id, log_dir)
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     return env
-
-
-@dataclass
-class NodeProcess:
-    """One node started as ``python -m MODULE ARGS``, its stderr kept in a file."""
-
-    module: str
-    args: list[str]
-    env: dict[str, str]
-    log_path: Path
-    process: subprocess.Popen[bytes] = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.log_path, 'ab') as log:
-            self.process = subprocess.Popen([sys.executable, '-m', self.module, *self.args],
-                                            env=self.env, stdout=subprocess.DEVNULL, stderr=log,
-                                            cwd=REPO)
-
-    def log(self) -> str:
-        """Everything the node wrote on stderr so far (its ROS log lines among them)."""
-        return self.log_path.read_text(encoding='utf-8', errors='replace')
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def kill(self) -> None:
-        """SIGKILL: the node dies without any clean-up, as in a crash."""
-        self.process.kill()
-        self.process.wait(timeout=10)
-
-    def interrupt(self, timeout_s: float = 15.0) -> int:
-        """SIGINT (Ctrl-C), then the exit status."""
-        self.process.send_signal(signal.SIGINT)
-        return self.process.wait(timeout=timeout_s)
-
-    def wait(self, timeout_s: float) -> int:
-        return self.process.wait(timeout=timeout_s)
-
-    def stop(self) -> None:
-        """End the process whatever its state (test teardown)."""
-        if self.alive():
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.kill()
 
 
 @dataclass
@@ -232,7 +175,7 @@ class RosGraph:
 
 def ros_graph(tmp_path_factory: pytest.TempPathFactory, name: str) -> Iterator[RosGraph]:
     """Body of a module-scoped fixture: a fresh domain, a probe, and clean-up of all nodes."""
-    domain_id = random.SystemRandom().randint(1, 100)
+    domain_id = private_domain_id()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     context = Context()
     # No signal handlers in the test process: Ctrl-C must still stop pytest.

@@ -7,10 +7,7 @@ sim writes, as a user would.
 from __future__ import annotations
 
 import json
-import os
-import random
 import subprocess
-import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,33 +28,26 @@ def realtime_trial(genome_path: Path, *, engine: str, scene: str, duration_s: fl
                    world_seed: int | None, perturbation_set: str,
                    conditions: RosConditions, timeout_s: float = 180.0) -> dict[str, Any]:
     """The sim's summary of one real-time trial of the genome file through the two nodes."""
+    # The node layer's launcher: plain Python, imported here so that the analysis layer loads
+    # nothing of the node layer until a ROS trial is asked for.
+    from snakebot_ros.ros.launching import (NodePair, PairLaunch, isolated_env,
+                                            private_domain_id)
+
     with tempfile.TemporaryDirectory() as tmp:
         summary = Path(tmp) / 'summary.json'
-        env = dict(os.environ, ROS_LOG_DIR=tmp, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                   ROS_DOMAIN_ID=str(random.SystemRandom().randint(120, 220)))
-        sim_args = ['--genome', str(genome_path), '--engine', engine, '--scene', scene,
-                    '--duration', str(duration_s), '--mode', 'realtime', '--start-on-command',
-                    '--exit-when-done', '--summary', str(summary),
-                    '--latency-ms', str(conditions.latency_ms),
-                    '--drop-rate', str(conditions.drop_rate), '--perturb-set', perturbation_set]
-        if world_seed is not None:
-            sim_args += ['--world', str(world_seed)]
-        quiet = {'env': env, 'stdout': subprocess.DEVNULL, 'stderr': subprocess.DEVNULL}
-        sim = subprocess.Popen([sys.executable, '-m', 'snakebot_ros.ros.sim_node', *sim_args],
-                               **quiet)  # type: ignore[call-overload]
-        controller = subprocess.Popen([sys.executable, '-m',
-                                       'snakebot_ros.ros.controller_node', '--genome',
-                                       str(genome_path)], **quiet)  # type: ignore[call-overload]
-        try:
-            sim.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-        finally:
-            controller.terminate()
+        launch = PairLaunch(
+            genome=str(genome_path), engine=engine, scene=scene, mode='realtime',
+            world='' if world_seed is None else str(world_seed),
+            sim_arguments=('--duration', str(duration_s), '--start-on-command',
+                           '--exit-when-done', '--summary', str(summary),
+                           '--latency-ms', str(conditions.latency_ms),
+                           '--drop-rate', str(conditions.drop_rate),
+                           '--perturb-set', perturbation_set, '--markers-hz', '0'))
+        with NodePair(launch, env=isolated_env(private_domain_id(), Path(tmp))) as pair:
             try:
-                controller.wait(timeout=30)
+                pair.wait_sim(timeout_s)
             except subprocess.TimeoutExpired:
-                controller.kill()
+                pass
         if not summary.exists():
             raise RuntimeError(f'the real-time ROS trial of {genome_path} did not finish '
                                f'within {timeout_s:g} s')

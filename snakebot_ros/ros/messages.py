@@ -15,10 +15,14 @@ from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
+from visualization_msgs.msg import Marker, MarkerArray
 
+from snakebot_ros.config import RobotConfig
 from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.topics import JOINT_NAMES, LRF_FRAME, N_COMMANDS, stamp_ns, stamp_parts
+from snakebot_ros import views
 
 TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
@@ -93,3 +97,43 @@ def command_msg(command: np.ndarray) -> Float64MultiArray:
     msg.data = array('d', np.asarray(command, dtype=np.float64).tobytes())
     return msg
 
+
+
+def _marker(spec: views.Marker, stamp: Time) -> Marker:
+    msg = Marker()
+    msg.header.stamp = stamp
+    msg.header.frame_id = views.WORLD_FRAME
+    msg.ns, msg.id, msg.type = spec.ns, spec.id, spec.type
+    msg.pose.orientation.w = 1.0
+    if spec.empty:
+        msg.action = Marker.DELETE
+        return msg
+    msg.action = Marker.ADD
+    msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in spec.scale)
+    r, g, b, a = spec.colors[0].tolist()
+    msg.color = ColorRGBA(r=r, g=g, b=b, a=a)
+    if spec.type == views.CUBE:
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+            float(v) for v in spec.position)
+        return msg
+    msg.points = [Point(x=x, y=y, z=z) for x, y, z in spec.points.tolist()]
+    if len(spec.colors) > 1:
+        msg.colors = [ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in spec.colors.tolist()]
+    return msg
+
+
+class MarkerArrays:
+    """The ``/snakebot/markers`` messages of a scene's views (``visualization_msgs``, the
+    ``world`` frame, stamped with the trial's time). The walls' markers are made once; a
+    marker with nothing to draw is a DELETE of its previous drawing."""
+
+    def __init__(self, walls: list[views.Marker]) -> None:
+        self._walls = [_marker(spec, Time()) for spec in walls]
+
+    def message(self, view: views.View, robot: RobotConfig) -> MarkerArray:
+        """The markers of ``view``, walls included."""
+        stamp = time_msg(view.time_ns)
+        for wall in self._walls:
+            wall.header.stamp = stamp
+        return MarkerArray(markers=[_marker(spec, stamp) for spec in views.markers(view, robot)]
+                           + self._walls)

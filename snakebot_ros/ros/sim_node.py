@@ -13,6 +13,12 @@ it publishes the robot's URDF, with the frames of the range finders it simulates
   that starts late, or restarts, picks the trial up where it is.
 
 ``/snakebot/reset`` (std_srvs/Trigger) rebuilds the world and starts a new trial at time 0.
+
+Every ``markers_hz`` of trial time, while anyone subscribes, it publishes the 3-D scene on
+``/snakebot/markers`` (visualization_msgs/MarkerArray in the ``world`` frame: the segments, the
+LRF rays with their hit points and firings, the walls, the centre-of-mass path;
+:mod:`snakebot_ros.views`), and with ``--foxglove`` streams the same scene to Foxglove
+(:mod:`snakebot_ros.foxglove_view`). Every option is also a ROS parameter (``PARAMETERS``).
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ import argparse
 import json
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +39,33 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from snakebot_ros.cli.common import UsageError, perturb_set_help, scene_help, with_engine
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
+from snakebot_ros import views
 from snakebot_ros.ros import messages, spinning
 from snakebot_ros.ros.core import SimWorld
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
-from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
-                                 RESET_SERVICE, MessageError, check_command)
+from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, FOXGLOVE_PORT, JOINT_STATES_TOPIC,
+                                 LRF_TOPIC, MARKERS_TOPIC, RESET_SERVICE, MessageError,
+                                 check_command)
 
 PROG = 'sim_node'
 MODES = ('realtime', 'lockstep')
 LATENCY_TICK_S = 0.002
 """How often delayed messages are looked at. Seconds."""
+MARKERS_HZ = 5.0
+"""Default rate of the 3-D views, in trial time. Hz."""
+OFF = -1
+"""``foxglove_port`` of no Foxglove stream."""
+NOMINAL = -1
+"""``world`` of the nominal world (no perturbation)."""
 RESEND_S = 0.5
 """Lockstep: publish the waiting state again after this long without a command. Seconds."""
 WARN_EVERY_S = 1.0
@@ -66,21 +81,23 @@ def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``sim_node``; each one is also the default of a ROS parameter."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings '
-        'and /clock, and applies joint commands; publishes the URDF on /robot_description. '
-        'ROS parameters (--ros-args -p NAME:=VALUE) '
-        'override the options: mode, scene, engine, duration_s, lrf_orientation_deg, '
-        'lrf_range_cm.')
-    parser.add_argument('--genome', help='genome JSON file whose LRF orientation and range '
-                        'the sensors use (otherwise the lrf_* parameters)')
+        'and /clock, and applies joint commands; publishes the URDF on /robot_description and '
+        f'the 3-D scene on {MARKERS_TOPIC}. Every option is also a ROS parameter that '
+        'overrides it unless it holds the default (--ros-args -p NAME:=VALUE or '
+        '--params-file FILE): '
+        + ', '.join(PARAMETERS) + '.')
+    parser.add_argument('--genome', default='', help='genome JSON file whose LRF orientation, '
+                        'range and threshold the sensors use (otherwise the lrf_* parameters)')
     parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
     parser.add_argument('--engine', default='pybullet', metavar='NAME',
                         help='physics engine: pybullet (default, the reference), mujoco or ode')
     parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
                         help=f'perturbation set that --world draws from: {perturb_set_help()}')
-    parser.add_argument('--world', type=int, default=None, metavar='SEED',
+    parser.add_argument('--world', type=int, default=NOMINAL, metavar='SEED',
                         help='simulate the world this seed draws from the perturbation set '
                              '(masses, friction, servos, sensor noise and dropouts, actuation '
-                             'delay, start pose, corridor width); default: the nominal world')
+                             f'delay, start pose, corridor width); default ({NOMINAL}): the '
+                             'nominal world')
     parser.add_argument('--latency-ms', type=float, default=0.0, metavar='MS',
                         help='publish each state and scan this long after it happens, as a '
                              'bus or a driver would (default 0)')
@@ -96,12 +113,204 @@ def build_parser() -> argparse.ArgumentParser:
                              'period per command received')
     parser.add_argument('--duration', type=float, default=20.0, metavar='SECONDS',
                         help="trial length (default 20, the paper's); 0 runs until stopped")
-    parser.add_argument('--summary', metavar='FILE',
+    parser.add_argument('--summary', default='', metavar='FILE',
                         help='write the JSON summary of every finished trial to FILE')
     parser.add_argument('--exit-when-done', action='store_true',
                         help='exit (status 0) when the trial is over instead of waiting for '
                              f'{RESET_SERVICE}')
+    parser.add_argument('--markers-hz', type=float, default=MARKERS_HZ, metavar='HZ',
+                        help=f'publish the 3-D scene on {MARKERS_TOPIC} (and to Foxglove) '
+                             f'this often in trial time (default {MARKERS_HZ:g}; 25: every '
+                             'period; 0: never)')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=FOXGLOVE_PORT, default=OFF,
+                        metavar='PORT', help='also stream the 3-D scene over the Foxglove '
+                        f'WebSocket protocol on 127.0.0.1:PORT (default port {FOXGLOVE_PORT}; '
+                        '0: any free port)')
     return parser
+
+
+PARAMETERS = ('genome', 'mode', 'scene', 'engine', 'duration_s', 'perturb_set', 'world',
+              'latency_ms', 'drop_rate', 'start_on_command', 'summary', 'exit_when_done',
+              'markers_hz', 'foxglove_port', 'lrf_orientation_deg', 'lrf_range_cm',
+              'lrf_threshold_deg')
+"""The node's ROS parameters, in the order of ``config/snakebot.yaml``."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the node runs with: its options, overridden by its ROS parameters, checked."""
+
+    config: TrialConfig
+    mode: str
+    orientation_deg: float
+    range_cm: float
+    threshold_deg: float
+    latency_s: float
+    drop_rate: float
+    start_on_command: bool
+    summary: str
+    exit_when_done: bool
+    markers_hz: float
+    foxglove_port: int
+
+
+def _settings(node: Node, options: argparse.Namespace) -> Settings:
+    """Declare every parameter with its option as the default, read and check them.
+
+    A parameter overrides its option, unless it holds the option's own default: so the shipped
+    parameter file, which lists every parameter at its default, changes nothing that the
+    options set. The ``lrf_*`` parameters override the genome's LRF likewise.
+    """
+    defaults = build_parser().parse_args([])
+
+    def declare(name: str, option: Any, default: Any) -> Any:
+        value = node.declare_parameter(name, option).value
+        return option if value == default else value
+
+    def declare_option(name: str, dest: str, kind: type) -> Any:
+        return kind(declare(name, kind(getattr(options, dest)), kind(getattr(defaults, dest))))
+
+    base = TrialConfig()
+    robot = base.robot
+    max_range_cm = robot.length_m * 100.0
+    genome_path = declare_option('genome', 'genome', str)
+    lrf = {'orientation': 0.0, 'range': max_range_cm, 'threshold': 0.0}
+    genes = dict(lrf)
+    if genome_path:
+        genome = load_genome(genome_path, max_range_cm=max_range_cm)
+        genes = {'orientation': genome.lrf.orientation_deg, 'range': genome.lrf.range_cm,
+                 'threshold': genome.lrf.threshold_deg}
+    mode = declare_option('mode', 'mode', str)
+    scene_name = declare_option('scene', 'scene', str)
+    engine = declare_option('engine', 'engine', str)
+    duration_s = declare_option('duration_s', 'duration', float)
+    perturb_set = declare_option('perturb_set', 'perturb_set', str)
+    world = declare_option('world', 'world', int)
+    latency_ms = declare_option('latency_ms', 'latency_ms', float)
+    drop_rate = declare_option('drop_rate', 'drop_rate', float)
+    start_on_command = declare_option('start_on_command', 'start_on_command', bool)
+    summary = declare_option('summary', 'summary', str)
+    exit_when_done = declare_option('exit_when_done', 'exit_when_done', bool)
+    markers_hz = declare_option('markers_hz', 'markers_hz', float)
+    foxglove_port = declare_option('foxglove_port', 'foxglove', int)
+    orientation_deg, range_cm, threshold_deg = (
+        float(declare(f'lrf_{name}_{unit}', float(genes[name]), float(lrf[name])))
+        for name, unit in (('orientation', 'deg'), ('range', 'cm'), ('threshold', 'deg')))
+    if mode not in MODES:
+        raise UsageError(f'mode: expected one of {", ".join(MODES)}, got {mode!r}')
+    if not 0.0 <= duration_s <= 86400.0 or not math.isfinite(duration_s):
+        raise UsageError(f'duration: expected 0 <= seconds <= 86400, got {duration_s}')
+    low, high = ORIENTATION_LIMITS_DEG
+    if not low <= orientation_deg <= high:
+        raise UsageError(f'lrf_orientation_deg: expected [{low:g}, {high:g}], got '
+                         f'{orientation_deg}')
+    if not MIN_RANGE_CM <= range_cm <= max_range_cm:
+        raise UsageError(f'lrf_range_cm: expected [{MIN_RANGE_CM:g}, {max_range_cm:g}], got '
+                         f'{range_cm}')
+    if not -180.0 <= threshold_deg <= 180.0:
+        raise UsageError(f'lrf_threshold_deg: expected [-180, 180], got {threshold_deg}')
+    if not 0.0 <= latency_ms <= 1000.0:
+        raise UsageError(f'latency_ms: expected 0 to 1000, got {latency_ms}')
+    if not 0.0 <= drop_rate < 1.0:
+        raise UsageError(f'drop_rate: expected a probability below 1, got {drop_rate}')
+    if not 0.0 <= markers_hz <= 1000.0:
+        raise UsageError(f'markers_hz: expected 0 to 1000, got {markers_hz}')
+    if not OFF <= foxglove_port <= 65535:
+        raise UsageError(f'foxglove_port: expected {OFF} (off), 0 (any free port) or a port '
+                         f'up to 65535, got {foxglove_port}')
+    if world < NOMINAL:
+        raise UsageError(f'world: expected a seed >= 0, or {NOMINAL} for the nominal world, '
+                         f'got {world}')
+    config = with_engine(replace(base, scene=scene_name,
+                                 periods=round(duration_s / base.period_s)), engine)
+    if world != NOMINAL:
+        perturbations = load_perturbation_set(perturb_set)
+        config = replace(config, world=perturbations.draw(world, robot))
+    return Settings(config=config, mode=mode, orientation_deg=orientation_deg,
+                    range_cm=range_cm, threshold_deg=threshold_deg,
+                    latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
+                    start_on_command=start_on_command, summary=summary,
+                    exit_when_done=exit_when_done, markers_hz=markers_hz,
+                    foxglove_port=foxglove_port)
+
+
+def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
+    """The Foxglove server of ``--foxglove``, or a :class:`UsageError` saying why not."""
+    try:
+        # Imported here: foxglove-sdk is needed only by those who stream.
+        from snakebot_ros.foxglove_view import FoxgloveView
+    except ImportError as error:
+        raise UsageError(f'--foxglove needs the foxglove-sdk package ({error})') from None
+    try:
+        return FoxgloveView(port, walls, robot)
+    except OSError as error:
+        raise UsageError(f'--foxglove: {error}') from None
+
+
+class _Views:
+    """The 3-D views of the running trial: ``visualization_msgs/MarkerArray`` on
+    :data:`MARKERS_TOPIC` every ``every`` periods while anyone subscribes, and the same scene
+    to Foxglove with ``--foxglove``. With ``markers_hz`` 0 there is nothing: no publisher, no
+    work in the period loop."""
+
+    def __init__(self, node: Node, settings: Settings, world: SimWorld) -> None:
+        config = settings.config
+        self.every = (0 if settings.markers_hz == 0.0 else
+                      max(1, round(1.0 / (settings.markers_hz * config.period_s))))
+        self._rate_hz = settings.markers_hz
+        self._last_k: int | None = None
+        self.foxglove: Any = None
+        if settings.foxglove_port != OFF and not self.every:
+            raise UsageError('--foxglove streams the views: markers_hz must be above 0')
+        if not self.every:
+            return
+        robot = config.robot
+        self._robot = robot
+        self._tracker = views.ViewTracker(robot, world.mounting,
+                                          math.radians(settings.threshold_deg))
+        walls = views.wall_markers(world.scene)
+        self._arrays = messages.MarkerArrays(walls)
+        self._publisher = node.create_publisher(MarkerArray, MARKERS_TOPIC, messages.TOPIC_QOS)
+        if settings.foxglove_port != OFF:
+            self.foxglove = _foxglove_view(settings.foxglove_port, walls, robot)
+
+    def describe(self) -> str:
+        """What the log's start line says of the views."""
+        if not self.every:
+            return '; no markers'
+        text = f'; markers every {self.every} periods on {MARKERS_TOPIC}'
+        if self.foxglove is not None:
+            text += f'; Foxglove on ws://127.0.0.1:{self.foxglove.port}'
+        return text
+
+    def reset(self) -> None:
+        """A new trial: sensing and the path start afresh."""
+        self._last_k = None
+        if self.every:
+            self._tracker.reset()
+
+    def on_state(self, world: SimWorld) -> None:
+        """Take the state about to be published; draw it on a view period."""
+        if not self.every or world.k == self._last_k:
+            return  # off, or the same state published again
+        self._last_k = world.k
+        state = world.state
+        self._tracker.update(state.joint_angles)
+        if world.k % self.every:
+            return
+        ros = self._publisher.get_subscription_count() > 0
+        fox = self.foxglove is not None and self.foxglove.wanted()
+        if ros or fox:
+            view = self._tracker.view(world.time_ns, state.positions, state.rotations,
+                                      world.readings())
+            if ros:
+                self._publisher.publish(self._arrays.message(view, self._robot))
+            if fox:
+                self.foxglove.publish(view)
+
+    def close(self) -> None:
+        if self.foxglove is not None:
+            self.foxglove.close()
 
 
 class SimNode(Node):
@@ -109,53 +318,23 @@ class SimNode(Node):
 
     def __init__(self, options: argparse.Namespace) -> None:
         super().__init__('sim_node')
-        base = TrialConfig()
-        robot = base.robot
-        orientation_deg, range_cm = 0.0, robot.length_m * 100.0
-        if options.genome:
-            genome = load_genome(options.genome, max_range_cm=robot.length_m * 100.0)
-            orientation_deg, range_cm = genome.lrf.orientation_deg, genome.lrf.range_cm
-        mode = self.declare_parameter('mode', options.mode).value
-        scene_name = self.declare_parameter('scene', options.scene).value
-        engine = str(self.declare_parameter('engine', options.engine).value)
-        duration_s = float(self.declare_parameter('duration_s', float(options.duration)).value)
-        orientation_deg = float(self.declare_parameter('lrf_orientation_deg',
-                                                       float(orientation_deg)).value)
-        range_cm = float(self.declare_parameter('lrf_range_cm', float(range_cm)).value)
-        if mode not in MODES:
-            raise UsageError(f'mode: expected one of {", ".join(MODES)}, got {mode!r}')
-        if not 0.0 <= duration_s <= 86400.0 or not math.isfinite(duration_s):
-            raise UsageError(f'duration: expected 0 <= seconds <= 86400, got {duration_s}')
-        low, high = ORIENTATION_LIMITS_DEG
-        if not low <= orientation_deg <= high:
-            raise UsageError(f'lrf_orientation_deg: expected [{low:g}, {high:g}], got '
-                             f'{orientation_deg}')
-        if not MIN_RANGE_CM <= range_cm <= robot.length_m * 100.0:
-            raise UsageError(f'lrf_range_cm: expected [{MIN_RANGE_CM:g}, '
-                             f'{robot.length_m * 100.0:g}], got {range_cm}')
-        config = with_engine(replace(base, scene=str(scene_name),
-                                     periods=round(duration_s / base.period_s)), engine)
-        if options.world is not None:
-            perturbations = load_perturbation_set(options.perturb_set)
-            config = replace(config, world=perturbations.draw(options.world, robot))
-        if not 0.0 <= options.latency_ms <= 1000.0:
-            raise UsageError(f'--latency-ms: expected 0 to 1000, got {options.latency_ms}')
-        if not 0.0 <= options.drop_rate < 1.0:
-            raise UsageError(f'--drop-rate: expected a probability below 1, got '
-                             f'{options.drop_rate}')
-        self._start_on_command = bool(options.start_on_command)
-        self._latency_s = options.latency_ms / 1000.0
-        self._drop_rate = float(options.drop_rate)
+        settings = _settings(self, options)
+        config = settings.config
+        robot = config.robot
+        self._start_on_command = settings.start_on_command
+        self._latency_s = settings.latency_s
+        self._drop_rate = settings.drop_rate
         self._drop_rng = np.random.default_rng([config.world.noise_seed, 0xD809])
         self._delayed: list[tuple[float, Any, Any]] = []
         self.config = config
-        self.lockstep = mode == 'lockstep'
-        self.summary_path = Path(options.summary) if options.summary else None
-        self.exit_when_done = bool(options.exit_when_done)
+        self.lockstep = settings.mode == 'lockstep'
+        self.summary_path = Path(settings.summary) if settings.summary else None
+        self.exit_when_done = settings.exit_when_done
         self.finished = Future()
         """Done when a trial is over and ``--exit-when-done`` was given."""
         scene = load_scene(config.scene, length_m=robot.length_m)
-        mounting = LrfMounting.from_genes(orientation_deg, range_cm, robot.radius_m)
+        mounting = LrfMounting.from_genes(settings.orientation_deg, settings.range_cm,
+                                          robot.radius_m)
         self.world = SimWorld(config, mounting, scene)
         self._command: np.ndarray | None = None
         self._last_publish = 0.0
@@ -173,7 +352,8 @@ class SimNode(Node):
         # Kept on the node: a latched message lives as long as its publisher.
         self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
                                                       DESCRIPTION_QOS)
-        self._description_pub.publish(String(data=robot_urdf(config.robot, orientation_deg)))
+        self._description_pub.publish(String(data=robot_urdf(robot, settings.orientation_deg)))
+        self._views = _Views(self, settings, self.world)
         if self.lockstep:
             self.create_timer(RESEND_S / 2, self._resend)
         else:
@@ -181,8 +361,9 @@ class SimNode(Node):
         if self._latency_s > 0.0:
             self.create_timer(LATENCY_TICK_S, self._release)
         self.get_logger().info(
-            f'{mode} trial of {duration_s:g} s in scene {scene.name!r}; LRF orientation '
-            f'{orientation_deg:g} deg, range {range_cm:g} cm')
+            f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r}; LRF '
+            f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm'
+            + self._views.describe())
         self._publish_state()
 
     # -- publishing -----------------------------------------------------------------------------
@@ -202,6 +383,7 @@ class SimNode(Node):
             else:
                 publisher.publish(message)
         self._clock_pub.publish(messages.clock_msg(now_ns))
+        self._views.on_state(world)
         self._last_publish = time.monotonic()
 
     def _release(self) -> None:
@@ -264,6 +446,7 @@ class SimNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         periods = self.world.k
         self.world.reset()
+        self._views.reset()
         self._command = None
         self._first_step_s = None
         self._publish_state()
@@ -272,7 +455,8 @@ class SimNode(Node):
         return response
 
     def destroy_node(self) -> None:
-        """Close the physics client with the node."""
+        """Close the physics client and the Foxglove server with the node."""
+        self._views.close()
         self.world.close()
         super().destroy_node()
 

@@ -1,0 +1,158 @@
+"""The 3-D view of a trial streamed to Foxglove, without ROS: ``sim_node --foxglove`` and
+``evaluate --foxglove``.
+
+A Foxglove WebSocket server (``foxglove-sdk``) on ``127.0.0.1:PORT`` offers two channels with
+Foxglove's own schemas: :data:`SCENE_TOPIC` (``foxglove.SceneUpdate``: the same segments, rays,
+hit points, walls and path as the ROS markers, :func:`snakebot_ros.views.markers`) and
+:data:`TF_TOPIC` (``foxglove.FrameTransforms``: ``world`` to every ``segment_ii``). Foxglove
+connects to ``ws://127.0.0.1:PORT`` (Open connection, Foxglove WebSocket) and draws them in a 3-D
+panel. Messages are stamped with the wall clock, Foxglove's time for a live source. Nothing is
+serialised while no client subscribes.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import foxglove
+import numpy as np
+from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+from foxglove.messages import (Color, CubePrimitive, FrameTransform, FrameTransforms,
+                               LinePrimitive, LinePrimitiveLineType, Point3, Pose, Quaternion,
+                               SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive,
+                               Timestamp, Vector3)
+
+from snakebot_ros import views
+from snakebot_ros.config import RobotConfig, TrialConfig
+from snakebot_ros.sensing.lrf import LrfMounting
+from snakebot_ros.sim.trial import Trace
+from snakebot_ros.topics import FOXGLOVE_SCENE_TOPIC, TF_TOPIC
+
+SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
+IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+
+
+def _color(rgba: np.ndarray) -> Color:
+    r, g, b, a = (float(v) for v in rgba)
+    return Color(r=r, g=g, b=b, a=a)
+
+
+def _pose(position: tuple[float, float, float] | np.ndarray) -> Pose:
+    x, y, z = (float(v) for v in position)
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=IDENTITY)
+
+
+def _entity(spec: views.Marker, stamp: Timestamp) -> SceneEntity:
+    """A marker as a scene entity of id ``NS/ID`` in the ``world`` frame."""
+    common: dict[str, Any] = {'timestamp': stamp, 'frame_id': views.WORLD_FRAME,
+                              'id': f'{spec.ns}/{spec.id}'}
+    sx, sy, sz = (float(v) for v in spec.scale)
+    if spec.type == views.CUBE:
+        return SceneEntity(**common, cubes=[CubePrimitive(
+            pose=_pose(spec.position), size=Vector3(x=sx, y=sy, z=sz),
+            color=_color(spec.colors[0]))])
+    if spec.type == views.SPHERE_LIST:
+        colors = np.broadcast_to(spec.colors, (len(spec.points), 4))
+        size = Vector3(x=sx, y=sy, z=sz)
+        return SceneEntity(**common, spheres=[
+            SpherePrimitive(pose=_pose(point), size=size, color=_color(color))
+            for point, color in zip(spec.points, colors, strict=True)])
+    kind = (LinePrimitiveLineType.LineList if spec.type == views.LINE_LIST
+            else LinePrimitiveLineType.LineStrip)
+    points = [Point3(x=x, y=y, z=z) for x, y, z in spec.points.tolist()]
+    per_point = len(spec.colors) > 1
+    return SceneEntity(**common, lines=[LinePrimitive(
+        type=kind, thickness=sx, points=points, color=_color(spec.colors[0]),
+        colors=[_color(c) for c in spec.colors] if per_point else None)])
+
+
+def scene_update(markers: list[views.Marker], stamp: Timestamp) -> SceneUpdate:
+    """Markers as one ``foxglove.SceneUpdate``; one with nothing to draw is deleted."""
+    return SceneUpdate(
+        deletions=[SceneEntityDeletion(timestamp=stamp, id=f'{m.ns}/{m.id}')
+                   for m in markers if m.empty],
+        entities=[_entity(m, stamp) for m in markers if not m.empty])
+
+
+def frame_transforms(view: views.View, stamp: Timestamp,
+                     robot: RobotConfig = RobotConfig()) -> FrameTransforms:
+    """``world`` to each ``segment_ii`` (:func:`snakebot_ros.views.segment_transforms`)."""
+    frames = views.segment_transforms(view, robot)
+    return FrameTransforms(transforms=[
+        FrameTransform(timestamp=stamp, parent_frame_id=views.WORLD_FRAME, child_frame_id=child,
+                       translation=Vector3(x=x, y=y, z=z),
+                       rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        for child, (x, y, z), (qx, qy, qz, qw) in zip(
+            frames.child_frames, frames.translations.tolist(), frames.rotations.tolist(),
+            strict=True)])
+
+
+class _Listener(foxglove.ServerListener):
+    def __init__(self) -> None:
+        self.subscribed = threading.Event()
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.subscribed.set()
+
+
+class FoxgloveView:
+    """A Foxglove WebSocket server that streams views (``port`` 0: any free port, then
+    :attr:`port`). Closed by :meth:`close`."""
+
+    def __init__(self, port: int, walls: list[views.Marker], robot: RobotConfig = RobotConfig(),
+                 *, host: str = '127.0.0.1') -> None:
+        self.robot = robot
+        self._walls = walls
+        self._context = foxglove.Context()
+        self._listener = _Listener()
+        try:
+            self._server = foxglove.start_server(name='snakebot', host=host, port=port,
+                                                 server_listener=self._listener,
+                                                 context=self._context)
+        except RuntimeError as error:
+            raise OSError(f'Foxglove server on {host}:{port}: {error}') from None
+        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
+
+    @property
+    def port(self) -> int:
+        """The port the server listens on."""
+        return int(self._server.port)
+
+    def wanted(self) -> bool:
+        """Whether any client subscribes to the scene or the transforms."""
+        return self._scene.has_sinks() or self._tf.has_sinks()
+
+    def wait_for_client(self, timeout_s: float | None = None) -> bool:
+        """Block until a client subscribes to a channel (or ``timeout_s`` passes); whether one
+        did."""
+        return self._listener.subscribed.wait(timeout_s)
+
+    def publish(self, view: views.View) -> None:
+        """The view's scene (walls included) and transforms, stamped now."""
+        stamp = Timestamp.from_epoch_secs(time.time())
+        if self._scene.has_sinks():
+            self._scene.log(scene_update(views.markers(view, self.robot) + self._walls, stamp))
+        if self._tf.has_sinks():
+            self._tf.log(frame_transforms(view, stamp, self.robot))
+
+    def close(self) -> None:
+        """Stop the server."""
+        self._server.stop()
+
+
+def play_trace(stream: FoxgloveView, trace: Trace, mounting: LrfMounting, *,
+               config: TrialConfig = TrialConfig(), speed: float = 1.0) -> int:
+    """Stream a recorded trial's views, one per control period, at ``speed`` times real time;
+    the number of views sent."""
+    period_s = config.period_s / speed
+    start = time.monotonic()
+    sent = 0
+    for k, view in enumerate(views.trace_views(trace, mounting, config.robot, every=1)):
+        delay = start + k * period_s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        stream.publish(view)
+        sent += 1
+    return sent

@@ -1,0 +1,351 @@
+"""Starting the nodes as processes: the plain-Python twin of ``launch/snakebot.launch.py``, and
+the one launcher that the tests, the benchmarks, ``scripts/ros_transfer.py`` and ``analyze
+--transfer --ros`` share.
+
+``launch/snakebot.launch.py`` and :func:`pair_lines` turn the same launch arguments (genome,
+engine, scene, mode, world, params_file) into the same two nodes: ``sim_node`` and
+``controller``, the controller on sim time in lockstep. Without a ROS installation (no
+``ros2 launch``), ``python -m snakebot_ros.ros.launching genome:=G.json mode:=lockstep`` starts
+the pair with the same arguments and stops both on Ctrl-C, or when the sim exits.
+
+Plain Python, no rclpy: a node is a ``python -m snakebot_ros.ros.MODULE`` process, and
+:func:`isolated_env` keeps it on a ROS domain of its own, discovering this host only.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import FrameType
+from typing import IO
+
+import numpy as np
+
+PACKAGE = 'snakebot_ros'
+SIM_MODULE = f'{PACKAGE}.ros.sim_node'
+CONTROLLER_MODULE = f'{PACKAGE}.ros.controller_node'
+MODES = ('realtime', 'lockstep')
+LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
+    'genome': ('', 'genome JSON file for the controller and the sensors'),
+    'engine': ('pybullet', 'physics engine: pybullet, mujoco or ode'),
+    'scene': ('corridor', 'shipped scene name or scene JSON file'),
+    'mode': ('realtime', 'realtime (25 Hz wall clock) or lockstep (sim time)'),
+    'world': ('', 'seed of a perturbed world (empty: the nominal world)'),
+    'params_file': ('', 'parameter file (empty: the installed config/snakebot.yaml)'),
+}
+"""The launch file's arguments: name -> (default, description)."""
+DOMAIN_IDS = (1, 101)
+"""ROS domains drawn for a private graph, inclusive: the range whose DDS ports stay below the
+ephemeral ones on Linux."""
+STOP_S = 10.0
+"""How long a node gets to end after SIGINT before it is killed. Seconds."""
+
+ParameterValue = str | bool | int | float
+
+
+def source_root() -> Path:
+    """The directory holding the ``snakebot_ros`` package that runs this code."""
+    return Path(__file__).resolve().parents[2]
+
+
+def default_params_file() -> Path:
+    """``config/snakebot.yaml``: next to the package in a checkout, else under the install
+    prefix's ``share/snakebot_ros`` (colcon, pip)."""
+    here = Path(__file__).resolve()
+    candidates = [here.parents[2] / 'config' / 'snakebot.yaml']
+    candidates += [parent / 'share' / PACKAGE / 'config' / 'snakebot.yaml'
+                   for parent in here.parents]
+    candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config' / 'snakebot.yaml')
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise FileNotFoundError(f'config/snakebot.yaml is in none of: '
+                            f'{", ".join(str(p) for p in candidates)}')
+
+
+def private_domain_id(rng: np.random.Generator | None = None) -> int:
+    """A ROS domain for a graph of its own, drawn from :data:`DOMAIN_IDS` (by ``rng``, or from
+    the operating system's entropy)."""
+    rng = np.random.default_rng() if rng is None else rng
+    low, high = DOMAIN_IDS
+    return int(rng.integers(low, high + 1))
+
+
+def isolated_env(domain_id: int, log_dir: Path | None = None,
+                 base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment of a node process: ``base`` (default: this process's) on ROS domain
+    ``domain_id`` with discovery limited to this host, ROS logs in ``log_dir`` if given, and
+    this package importable by ``python -m``."""
+    env = dict(os.environ if base is None else base)
+    env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'PYTHONUNBUFFERED': '1',
+                'PYTHONPATH': os.pathsep.join([str(source_root()), env.get('PYTHONPATH', '')]
+                                              ).rstrip(os.pathsep)})
+    if log_dir is not None:
+        env['ROS_LOG_DIR'] = str(log_dir)
+    return env
+
+
+def ros_value(value: ParameterValue) -> str:
+    """A parameter value as ``-p NAME:=VALUE`` takes it (YAML: ``true``, ``1.5``, ``text``)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)  # always with a point, so that it stays a double
+    return str(value)
+
+
+@dataclass(frozen=True)
+class NodeLine:
+    """How one node is started: its executable, its options, and its ROS parameters (after
+    those of the parameter file)."""
+
+    executable: str
+    """``sim_node`` or ``controller``: the node's name and its console script."""
+    module: str
+    arguments: tuple[str, ...] = ()
+    parameters: Mapping[str, ParameterValue] = field(default_factory=dict)
+
+    def command(self, params_file: Path | None = None) -> list[str]:
+        """``python -m MODULE ARGUMENTS --ros-args [--params-file F] -p NAME:=VALUE ...``."""
+        ros: list[str] = []
+        if params_file is not None:
+            ros += ['--params-file', str(params_file)]
+        for name, value in self.parameters.items():
+            ros += ['-p', f'{name}:={ros_value(value)}']
+        return [sys.executable, '-m', self.module, *self.arguments,
+                *(['--ros-args', *ros] if ros else [])]
+
+
+@dataclass(frozen=True)
+class PairLaunch:
+    """The launch arguments of the pair, and what a caller adds to each node."""
+
+    genome: str = ''
+    engine: str = ''
+    """Empty: the parameter file's, or the node's default."""
+    scene: str = ''
+    mode: str = 'realtime'
+    world: str = ''
+    """Seed of a perturbed world; empty: the nominal world."""
+    params_file: str = ''
+    sim_arguments: tuple[str, ...] = ()
+    """Further ``sim_node`` options, such as ``--summary F`` or ``--exit-when-done``."""
+    sim_parameters: Mapping[str, ParameterValue] = field(default_factory=dict)
+    controller_arguments: tuple[str, ...] = ()
+
+    @classmethod
+    def from_arguments(cls, values: Mapping[str, str]) -> PairLaunch:
+        """From launch argument values (``name`` -> text, as ``ros2 launch`` gives them)."""
+        unknown = sorted(set(values) - set(LAUNCH_ARGUMENTS))
+        if unknown:
+            raise ValueError(f'unknown launch argument {unknown[0]!r}; the arguments are '
+                             f'{", ".join(LAUNCH_ARGUMENTS)}')
+        mode = values.get('mode', 'realtime') or 'realtime'
+        if mode not in MODES:
+            raise ValueError(f'mode: expected one of {", ".join(MODES)}, got {mode!r}')
+        world = values.get('world', '')
+        if world and not world.lstrip('-').isdigit():
+            raise ValueError(f'world: expected an integer seed, got {world!r}')
+        return cls(genome=values.get('genome', ''), engine=values.get('engine', ''),
+                   scene=values.get('scene', ''), mode=mode, world=world,
+                   params_file=values.get('params_file', ''))
+
+
+def pair_lines(launch: PairLaunch) -> tuple[NodeLine, NodeLine]:
+    """The sim's and the controller's lines for ``launch``: what ``launch/snakebot.launch.py``
+    starts too. The launch arguments become ROS parameters, so they win over the parameter
+    file; in lockstep the controller runs on the sim's ``/clock``."""
+    sim: dict[str, ParameterValue] = {'use_sim_time': False, 'mode': launch.mode}
+    controller: dict[str, ParameterValue] = {'use_sim_time': launch.mode == 'lockstep'}
+    for name in ('engine', 'scene', 'genome'):
+        value = getattr(launch, name)
+        if value:  # an empty override would be no value at all for ROS
+            sim[name] = value
+    controller_arguments = tuple(launch.controller_arguments)
+    if launch.genome:
+        # The controller takes it as an option; as its parameter too, for --managed.
+        controller['genome'] = launch.genome
+        controller_arguments = ('--genome', launch.genome, *controller_arguments)
+    if launch.world:
+        sim['world'] = int(launch.world)
+    sim.update(launch.sim_parameters)
+    return (NodeLine('sim_node', SIM_MODULE, tuple(launch.sim_arguments), sim),
+            NodeLine('controller', CONTROLLER_MODULE, controller_arguments, controller))
+
+
+class NodeProcess:
+    """One node (or any ``python -m MODULE``) in a process of its own.
+
+    Its stderr, where ROS logs, goes to ``log_path`` (appended, so that a node restarted under
+    the same name keeps one log), to this process's own stderr with ``screen``, or nowhere.
+    """
+
+    def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str],
+                 log_path: Path | None = None, *, screen: bool = False,
+                 command: Sequence[str] | None = None) -> None:
+        self.module = module
+        self.args = list(args)
+        self.log_path = log_path
+        argv = list(command) if command is not None else [sys.executable, '-m', module,
+                                                          *self.args]
+        stderr: int | IO[bytes] | None = None if screen else subprocess.DEVNULL
+        log: IO[bytes] | None = None
+        if log_path is not None:
+            log_path.parent.mkdir(parents=True, exist_ok=True)
+            log = stderr = open(log_path, 'ab')
+        try:
+            self.process = subprocess.Popen(argv, env=dict(env), stderr=stderr,
+                                            stdout=None if screen else subprocess.DEVNULL,
+                                            cwd=source_root())
+        finally:
+            if log is not None:
+                log.close()  # the child holds its own descriptor
+
+    def log(self) -> str:
+        """Everything the node wrote on stderr so far (its ROS log lines among them)."""
+        if self.log_path is None:
+            return ''
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def wait(self, timeout_s: float | None = None) -> int:
+        """Wait for the exit; its status (``subprocess.TimeoutExpired`` after ``timeout_s``)."""
+        return self.process.wait(timeout=timeout_s)
+
+    def kill(self) -> None:
+        """SIGKILL: the node dies without any clean-up, as in a crash."""
+        self.process.kill()
+        self.process.wait(timeout=STOP_S)
+
+    def interrupt(self, timeout_s: float = 15.0) -> int:
+        """SIGINT (Ctrl-C), then the exit status."""
+        self.process.send_signal(signal.SIGINT)
+        return self.process.wait(timeout=timeout_s)
+
+    def stop(self, timeout_s: float = STOP_S) -> None:
+        """End the process whatever its state: SIGINT, then SIGKILL if it lingers."""
+        if self.alive():
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+class NodePair:
+    """``sim_node`` and ``controller`` of a :class:`PairLaunch`, started at once (a context
+    manager that stops both)."""
+
+    def __init__(self, launch: PairLaunch, *, env: Mapping[str, str],
+                 log_dir: Path | None = None, screen: bool = False) -> None:
+        params = Path(launch.params_file) if launch.params_file else None
+        self.lines = pair_lines(launch)
+        self.nodes: list[NodeProcess] = []
+        try:
+            for line in self.lines:
+                self.nodes.append(NodeProcess(
+                    line.module, line.arguments, env, screen=screen,
+                    log_path=None if log_dir is None else log_dir / f'{line.executable}.log',
+                    command=line.command(params)))
+        except BaseException:
+            self.stop()
+            raise
+
+    @property
+    def sim(self) -> NodeProcess:
+        return self.nodes[0]
+
+    @property
+    def controller(self) -> NodeProcess:
+        return self.nodes[1]
+
+    def __enter__(self) -> NodePair:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait_sim(self, timeout_s: float | None = None) -> int:
+        """Wait for the sim to exit (``--exit-when-done``); its status."""
+        return self.sim.wait(timeout_s)
+
+    def wait_any(self, poll_s: float = 0.2) -> NodeProcess:
+        """Wait until one of the two exits; that one."""
+        while True:
+            for node in self.nodes:
+                if not node.alive():
+                    return node
+            time.sleep(poll_s)
+
+    def stop(self) -> None:
+        """Stop the controller, then the sim."""
+        for node in reversed(self.nodes):
+            node.stop()
+
+
+def parse_launch_arguments(argv: Sequence[str]) -> dict[str, str]:
+    """``name:=value`` words, as ``ros2 launch`` takes them, into a dict."""
+    values: dict[str, str] = {}
+    for word in argv:
+        name, sep, value = word.partition(':=')
+        if not sep or not name:
+            raise ValueError(f'expected NAME:=VALUE, got {word!r}; the arguments are '
+                             f'{", ".join(LAUNCH_ARGUMENTS)}')
+        values[name] = value
+    return values
+
+
+def _usage() -> str:
+    lines = [f'usage: python -m {PACKAGE}.ros.launching [NAME:=VALUE ...]',
+             'Start sim_node and controller as launch/snakebot.launch.py does, without ROS '
+             "launch; Ctrl-C stops both. Arguments (ros2 launch's syntax):"]
+    lines += [f'  {name}:=  {text} (default {default!r})'
+              for name, (default, text) in LAUNCH_ARGUMENTS.items()]
+    return '\n'.join(lines)
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM, like Ctrl-C, stops the pair and ends this process cleanly."""
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m snakebot_ros.ros.launching``: the pair, on this shell's ROS graph; the exit
+    status of the node that ends first, 0 after Ctrl-C."""
+    words = sys.argv[1:] if argv is None else argv
+    if any(word in ('-h', '--help') for word in words):
+        print(_usage())
+        return 0
+    try:
+        launch = PairLaunch.from_arguments(parse_launch_arguments(words))
+        if not launch.params_file:
+            launch = replace(launch, params_file=str(default_params_file()))
+    except (ValueError, FileNotFoundError) as error:
+        print(f'launching: error: {error}', file=sys.stderr)
+        return 2
+    with _terminate_as_interrupt(), NodePair(launch, env=dict(os.environ), screen=True) as pair:
+        try:
+            ended = pair.wait_any()
+        except KeyboardInterrupt:
+            return 0
+        return int(ended.process.returncode)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
