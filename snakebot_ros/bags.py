@@ -10,6 +10,12 @@ messages, defined in ``msg_defs/*.msg`` and stored with their definitions in the
 - ``/snakebot/trial/summary`` (``snakebot_ros/msg/TrialSummary``): the outcome, once, at the end;
 - ``/snakebot/evolution/generation`` (``snakebot_ros/msg/GenerationStats``): one per generation.
 
+So that a viewer (Foxglove, RViz through ``ros2 bag play``) draws a recorded trial as the moving
+robot, the bag also holds its 3-D view (:mod:`snakebot_ros.views`): ``/robot_description``
+(std_msgs/String, the URDF at the genome's LRF orientation, once, latched), ``/tf``
+(tf2_msgs/TFMessage: per period one transform per segment, ``world`` to ``segment_ii``) and
+``/snakebot/markers`` (visualization_msgs/MarkerArray, every :data:`MARKERS_EVERY` periods).
+
 :func:`read_trial_bag` turns a recorded trial back into a :class:`TrialResult` with its trace.
 Pure Python: no ROS installation is needed, only rosbags.
 """
@@ -25,18 +31,24 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from snakebot_ros import views
 from snakebot_ros.config import TrialConfig
+from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_rotations
 from snakebot_ros.genome import Genome, genome_from_dict
-from snakebot_ros.scene import SIDES
+from snakebot_ros.scene import SIDES, Scene, SceneError, load_scene
+from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.sim.trial import Trace, TrialResult
 from snakebot_ros.topics import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS_TOPIC,
-                                 JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES_TOPIC,
-                                 LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC, N_COMMANDS, stamp_ns,
-                                 stamp_parts)
+                                 DESCRIPTION_TYPE, JOINT_NAMES, JOINT_STATE_TYPE,
+                                 JOINT_STATES_TOPIC, LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC,
+                                 MARKERS_TOPIC, MARKERS_TYPE, N_COMMANDS, TF_TOPIC, TF_TYPE,
+                                 stamp_ns, stamp_parts)
 
 PACKAGE = 'snakebot_ros'
 MESSAGES = ('TrialSummary', 'TrialStep', 'GenerationStats')
@@ -53,7 +65,18 @@ TRIAL_TOPICS: dict[str, str] = {
     CLOCK_TOPIC: CLOCK_TYPE, JOINT_STATES_TOPIC: JOINT_STATE_TYPE, LRF_TOPIC: LASER_SCAN_TYPE,
     COMMANDS_TOPIC: COMMAND_TYPE, STEPS_TOPIC: STEP_TYPE, SUMMARY_TOPIC: SUMMARY_TYPE,
 }
-"""Topics of a recorded trial and their message types."""
+"""Topics of a recorded trial and their message types: what reading one needs."""
+VIEW_TOPICS: dict[str, str] = {
+    ROBOT_DESCRIPTION_TOPIC: DESCRIPTION_TYPE, TF_TOPIC: TF_TYPE, MARKERS_TOPIC: MARKERS_TYPE,
+}
+"""The 3-D view of a recorded trial, for viewers (a bag without them still reads back)."""
+MARKERS_EVERY = 5
+"""A bag's markers come every this many periods (5 Hz), its transforms every period."""
+LATCHED = Qos(history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+              durability=QosDurability.TRANSIENT_LOCAL, deadline=QosTime(0, 0),
+              lifespan=QosTime(0, 0), liveliness=QosLiveliness.AUTOMATIC,
+              liveliness_lease_duration=QosTime(0, 0), avoid_ros_namespace_conventions=False)
+"""``/robot_description``'s QoS, so that ``ros2 bag play`` offers it as ``sim_node`` does."""
 
 
 class BagError(ValueError):
@@ -137,6 +160,15 @@ class GenerationRecord:
                    best_genome_json=genome_json)
 
 
+def _scene_of(config: TrialConfig) -> Scene | None:
+    """The trial's scene, for the markers' walls; None (no walls drawn) when it cannot be read
+    again: a bag never fails for its picture."""
+    try:
+        return load_scene(config.scene, length_m=config.robot.length_m)
+    except (SceneError, OSError):
+        return None
+
+
 class BagWriter:
     """A new rosbag2 bag in MCAP storage, written message by message (a context manager).
 
@@ -164,7 +196,9 @@ class BagWriter:
         """Serialize ``message`` (a typestore message of ``msgtype``) on ``topic``."""
         connection = self._connections.get(topic)
         if connection is None:
-            connection = self._writer.add_connection(topic, msgtype, typestore=self.store)
+            qos = (LATCHED,) if topic == ROBOT_DESCRIPTION_TOPIC else ()
+            connection = self._writer.add_connection(topic, msgtype, typestore=self.store,
+                                                     offered_qos_profiles=qos)
             self._connections[topic] = connection
         self._writer.write(connection, time_ns, self.store.serialize_cdr(message, msgtype))
 
@@ -177,14 +211,19 @@ class BagWriter:
                                                        frame_id=frame_id)
 
     def write_trial(self, result: TrialResult, *, genome: Genome,
-                    config: TrialConfig = TrialConfig(), start_ns: int = 0) -> None:
-        """All periods of ``result``'s trace, then its summary; period k at ``start_ns + k T``.
+                    config: TrialConfig = TrialConfig(), start_ns: int = 0,
+                    scene: Scene | None = None) -> None:
+        """All periods of ``result``'s trace, then its summary; period k at ``start_ns + k T``;
+        and the trial's 3-D view (:meth:`write_views`).
 
-        ``genome`` gives the LaserScan's ``range_max`` and is stored in the summary.
+        ``genome`` gives the LaserScan's ``range_max`` and the sensors' mounting, and is stored
+        in the summary; ``scene`` (default: ``config.scene``'s) gives the walls.
         """
         trace = result.trace
         if trace is None:
             raise ValueError('the trial result has no trace to record')
+        self.write_views(trace, genome=genome, config=config, start_ns=start_ns,
+                         scene=scene if scene is not None else _scene_of(config))
         types = self.store.types
         period_ns = config.period_ns
         range_m = genome.lrf.range_cm / 100.0
@@ -230,6 +269,72 @@ class BagWriter:
             com_end_m=np.array(trace.com[len(trace.time_s)], dtype=np.float64),
             genome_json=json.dumps(genome.to_dict())), end_ns)
 
+    def write_views(self, trace: Trace, *, genome: Genome, config: TrialConfig, start_ns: int,
+                    scene: Scene | None) -> None:
+        """The trial's 3-D view: the URDF once, a ``/tf`` of every segment each period, and
+        the markers (:func:`snakebot_ros.views.markers`) every :data:`MARKERS_EVERY`."""
+        types = self.store.types
+        robot = config.robot
+        self.write(ROBOT_DESCRIPTION_TOPIC, DESCRIPTION_TYPE, types[DESCRIPTION_TYPE](
+            data=robot_urdf(robot, genome.lrf.orientation_deg)), start_ns)
+        stamped = types['geometry_msgs/msg/TransformStamped']
+        transform = types['geometry_msgs/msg/Transform']
+        vector = types['geometry_msgs/msg/Vector3']
+        quaternion = types['geometry_msgs/msg/Quaternion']
+        for k in range(len(trace.time_s)):
+            time_ns = start_ns + k * config.period_ns
+            header = self._header(time_ns, views.WORLD_FRAME)
+            positions = trace.positions[k]
+            frames = views.segment_transforms(
+                positions, segment_rotations(positions, trace.joint_angles[k], robot), robot)
+            self.write(TF_TOPIC, TF_TYPE, types[TF_TYPE](transforms=[
+                stamped(header=header, child_frame_id=child, transform=transform(
+                    translation=vector(x=x, y=y, z=z),
+                    rotation=quaternion(x=qx, y=qy, z=qz, w=qw)))
+                for child, (x, y, z), (qx, qy, qz, qw) in zip(
+                    frames.child_frames, frames.translations.tolist(),
+                    frames.rotations.tolist(), strict=True)]), time_ns)
+        mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                          robot.radius_m)
+        walls = ([] if scene is None else
+                 [self._marker(spec, 0) for spec in views.wall_markers(scene)])
+        for view in views.trace_views(trace, mounting, robot, every=MARKERS_EVERY):
+            time_ns = start_ns + view.time_ns
+            for wall in walls:
+                wall.header.stamp = self._time(time_ns)
+            self.write(MARKERS_TOPIC, MARKERS_TYPE, types[MARKERS_TYPE](markers=[
+                self._marker(spec, time_ns) for spec in views.markers(view, robot)] + walls),
+                time_ns)
+
+    def _marker(self, spec: views.Marker, time_ns: int) -> Any:
+        """A view's marker as the typestore's ``visualization_msgs/msg/Marker``."""
+        types = self.store.types
+        point, color = types['geometry_msgs/msg/Point'], types['std_msgs/msg/ColorRGBA']
+        kind = types['visualization_msgs/msg/Marker']
+        empty = spec.empty
+        r, g, b, a = spec.colors[0].tolist()
+        x, y, z = (float(v) for v in spec.position)
+        sx, sy, sz = (float(v) for v in spec.scale)
+        points = [] if empty else [point(x=px, y=py, z=pz) for px, py, pz in spec.points.tolist()]
+        colors = ([] if empty or len(spec.colors) == 1 else
+                  [color(r=cr, g=cg, b=cb, a=ca) for cr, cg, cb, ca in spec.colors.tolist()])
+        no_bytes = np.zeros(0, dtype=np.uint8)
+        return kind(
+            header=self._header(time_ns, views.WORLD_FRAME), ns=spec.ns, id=spec.id,
+            type=spec.type, action=views.DELETE if empty else views.ADD,
+            pose=types['geometry_msgs/msg/Pose'](
+                position=point(x=x, y=y, z=z),
+                orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)),
+            scale=types['geometry_msgs/msg/Vector3'](x=sx, y=sy, z=sz),
+            color=color(r=r, g=g, b=b, a=a),
+            lifetime=types['builtin_interfaces/msg/Duration'](sec=0, nanosec=0),
+            frame_locked=False, points=points, colors=colors, texture_resource='',
+            texture=types['sensor_msgs/msg/CompressedImage'](
+                header=self._header(0), format='', data=no_bytes),
+            uv_coordinates=[], text='', mesh_resource='',
+            mesh_file=types['visualization_msgs/msg/MeshFile'](filename='', data=no_bytes),
+            mesh_use_embedded_materials=False)
+
     def write_generation(self, record: GenerationRecord, time_ns: int) -> None:
         """One generation's statistics on :data:`GENERATION_TOPIC`."""
         self.write(GENERATION_TOPIC, GENERATION_TYPE, self.store.types[GENERATION_TYPE](
@@ -242,13 +347,16 @@ class BagWriter:
 
 def write_trial_bag(path: str | os.PathLike[str], result: TrialResult, *, genome: Genome,
                     config: TrialConfig = TrialConfig(),
-                    generation: GenerationRecord | None = None) -> Path:
-    """Record one trial (with its trace) as a new bag at ``path``; return the path.
+                    generation: GenerationRecord | None = None,
+                    scene: Scene | None = None) -> Path:
+    """Record one trial (with its trace and its 3-D view) as a new bag at ``path``; return the
+    path.
 
     ``generation``, when given, is stored too: the evolver's bag of a generation's best trial.
+    ``scene`` gives the walls of the markers (default: ``config.scene``'s).
     """
     with BagWriter(path) as bag:
-        bag.write_trial(result, genome=genome, config=config)
+        bag.write_trial(result, genome=genome, config=config, scene=scene)
         if generation is not None:
             bag.write_generation(generation, result.periods * config.period_ns)
     return Path(path)
@@ -273,10 +381,12 @@ def bag_topics(path: str | os.PathLike[str]) -> dict[str, str]:
 
 
 def _messages(path: Path) -> dict[str, list[tuple[int, Any]]]:
+    """The messages of the trial's and the generations' topics (the views are for viewers)."""
     store = typestore()
     found: dict[str, list[tuple[int, Any]]] = {}
     with Reader(path) as reader:
-        for connection, time_ns, raw in reader.messages():
+        wanted = [c for c in reader.connections if c.topic not in VIEW_TOPICS]
+        for connection, time_ns, raw in reader.messages(connections=wanted):
             found.setdefault(connection.topic, []).append(
                 (time_ns, store.deserialize_cdr(raw, connection.msgtype)))
     return found

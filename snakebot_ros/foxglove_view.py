@@ -1,5 +1,5 @@
-"""The 3-D view of a trial streamed to Foxglove, without ROS: ``sim_node --foxglove`` and
-``evaluate --foxglove``.
+"""The 3-D view of a trial streamed to Foxglove, without ROS: ``sim_node --foxglove`` (live)
+and ``evaluate --foxglove`` (the finished trial, played in real time: :func:`stream_trial`).
 
 A Foxglove WebSocket server (``foxglove-sdk``) on ``127.0.0.1:PORT`` offers two channels with
 Foxglove's own schemas: :data:`SCENE_TOPIC` (``foxglove.SceneUpdate``: the same segments, rays,
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import foxglove
@@ -25,12 +26,16 @@ from foxglove.messages import (Color, CubePrimitive, FrameTransform, FrameTransf
 
 from snakebot_ros import views
 from snakebot_ros.config import RobotConfig, TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.scene import Scene
 from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.sim.trial import Trace
 from snakebot_ros.topics import FOXGLOVE_SCENE_TOPIC, TF_TOPIC
 
 SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
 IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+SETTLE_S = 0.3
+"""After a client's first subscription, how long the others of its request take. Seconds."""
 
 
 def _color(rgba: np.ndarray) -> Color:
@@ -78,7 +83,7 @@ def scene_update(markers: list[views.Marker], stamp: Timestamp) -> SceneUpdate:
 def frame_transforms(view: views.View, stamp: Timestamp,
                      robot: RobotConfig = RobotConfig()) -> FrameTransforms:
     """``world`` to each ``segment_ii`` (:func:`snakebot_ros.views.segment_transforms`)."""
-    frames = views.segment_transforms(view, robot)
+    frames = views.segment_transforms(view.positions, view.rotations, robot)
     return FrameTransforms(transforms=[
         FrameTransform(timestamp=stamp, parent_frame_id=views.WORLD_FRAME, child_frame_id=child,
                        translation=Vector3(x=x, y=y, z=z),
@@ -156,3 +161,24 @@ def play_trace(stream: FoxgloveView, trace: Trace, mounting: LrfMounting, *,
         stream.publish(view)
         sent += 1
     return sent
+
+
+def stream_trial(trace: Trace, *, genome: Genome, scene: Scene, config: TrialConfig,
+                 port: int, announce: Callable[[str], None],
+                 wait_s: float | None = None) -> int:
+    """``evaluate --foxglove``: serve a finished trial on ``port`` and play it in real time as
+    soon as a client subscribes (``announce`` tells the user where to connect); the number of
+    views sent, 0 if no client came within ``wait_s``. An ``OSError`` names a port in use."""
+    robot = config.robot
+    stream = FoxgloveView(port, views.wall_markers(scene), robot)
+    try:
+        announce(f'Foxglove: open ws://127.0.0.1:{stream.port} (Open connection, Foxglove '
+                 'WebSocket); the trial plays in real time when a client subscribes')
+        if not stream.wait_for_client(wait_s):
+            return 0
+        time.sleep(SETTLE_S)  # the client's other subscriptions of the same request
+        mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                          robot.radius_m)
+        return play_trace(stream, trace, mounting, config=config)
+    finally:
+        stream.close()

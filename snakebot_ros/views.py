@@ -46,6 +46,8 @@ MAX_PATH_POINTS = 3000
 
 SPHERE_LIST, LINE_LIST, LINE_STRIP, CUBE = 7, 5, 4, 1
 """``visualization_msgs/Marker`` types used here (the message's own constants)."""
+ADD, DELETE = 0, 2
+"""``visualization_msgs/Marker`` actions."""
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,7 @@ def markers(view: View, robot: RobotConfig = RobotConfig()) -> list[Marker]:
                spheres),
         Marker('rays', 0, LINE_LIST, (RAY_WIDTH_M, 0.0, 0.0), rays, np.repeat(colors, 2, 0)),
         Marker('hits', 0, SPHERE_LIST, (HIT_DIAMETER_M,) * 3, view.ray_ends[hits],
-               colors[hits]),
+               colors[hits] if hits.any() else np.array([HIT_RGBA])),
         Marker('path', 0, LINE_STRIP, (PATH_WIDTH_M, 0.0, 0.0), view.path,
                np.array([PATH_RGBA])),
     ]
@@ -178,12 +180,13 @@ class Transforms:
     """(n, 4) quaternions ``x, y, z, w``."""
 
 
-def segment_transforms(view: View, robot: RobotConfig = RobotConfig()) -> Transforms:
+def segment_transforms(positions: np.ndarray, rotations: np.ndarray,
+                       robot: RobotConfig = RobotConfig()) -> Transforms:
     """The transforms that put the URDF's segment links (``snakebot_ros.description``) where
-    the view's spheres are, so that a viewer draws the description as the moving robot."""
-    return Transforms(tuple(segment_link(i) for i in range(len(view.positions))),
-                      link_origins(view.positions, view.rotations, robot),
-                      quaternions(view.rotations))
+    spheres at ``positions`` with frames ``rotations`` are, so that a viewer draws the
+    description as the moving robot."""
+    return Transforms(tuple(segment_link(i) for i in range(len(positions))),
+                      link_origins(positions, rotations, robot), quaternions(rotations))
 
 
 class ViewTracker:

@@ -1,20 +1,24 @@
-"""Recorded trials: rosbag2 bags in MCAP storage that read back to the same trace, and that a
-plain MCAP reader with ROS 2 decoding understands, project messages included."""
+"""Recorded trials: rosbag2 bags in MCAP storage that read back to the same trace, that a
+plain MCAP reader with ROS 2 decoding understands, project messages included, and that carry
+the robot description, the segments' transforms and the markers a viewer draws."""
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from snakebot_ros import bags
 from snakebot_ros.config import TrialConfig
+from snakebot_ros.description import robot_urdf, segment_link, sphere_offset_m
 from snakebot_ros.genome import genome_from_dict, load_genome
+from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.trial import Trace, TrialResult, run_trial
-from tests.conftest import GENOMES, REPO
+from tests.conftest import GENOMES, REPO, ROBOT
 
 SENSING = genome_from_dict({
     'format': 'snakebot-genome/1',
@@ -84,7 +88,7 @@ def test_a_plain_mcap_reader_decodes_every_message(tmp_path: Path,
     for message in read_ros2_messages(str(mcap)):
         decoded.setdefault(message.channel.topic, []).append(message.ros_msg)
         schemas[message.channel.topic] = message.schema.name
-    assert schemas == bags.TRIAL_TOPICS
+    assert schemas == {**bags.TRIAL_TOPICS, **bags.VIEW_TOPICS}
     assert result.trace is not None
     assert [len(decoded[topic]) for topic in bags.TRIAL_TOPICS] == [PERIODS] * 5 + [1]
     summary = decoded[bags.SUMMARY_TOPIC][0]
@@ -98,6 +102,89 @@ def test_a_plain_mcap_reader_decodes_every_message(tmp_path: Path,
     np.testing.assert_array_equal(ranges, result.trace.raw_lrf.astype(np.float32))
     commands = np.array([msg.data for msg in decoded['/snakebot/joint_commands']])
     np.testing.assert_array_equal(commands, result.trace.commands)
+
+
+def _plain_mcap(bag: Path) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, str]]:
+    """Every message of the bag's MCAP file by topic, ``(log time, decoded)``, and each
+    topic's schema name, through the ``mcap`` reader and its ROS 2 decoder only."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    (path,) = bag.glob('*.mcap')
+    found: dict[str, list[tuple[int, Any]]] = {}
+    schemas: dict[str, str] = {}
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            found.setdefault(channel.topic, []).append((message.log_time, decoded))
+            schemas[channel.topic] = schema.name if schema is not None else ''
+    return found, schemas
+
+
+def test_a_recorded_trial_opens_in_a_viewer_as_the_moving_robot(tmp_path: Path,
+                                                                result: TrialResult) -> None:
+    bag = bags.write_trial_bag(tmp_path / 'trial', result, genome=SENSING)
+    found, schemas = _plain_mcap(bag)
+    trace = result.trace
+    assert trace is not None
+    assert {topic: schemas[topic] for topic in bags.VIEW_TOPICS} == {
+        '/robot_description': 'std_msgs/msg/String', '/tf': 'tf2_msgs/msg/TFMessage',
+        '/snakebot/markers': 'visualization_msgs/msg/MarkerArray'}
+    # The description once, latched, at the genome's LRF orientation; a transform per segment
+    # every period; the markers every fifth.
+    (description,) = found['/robot_description']
+    assert description[1].data == robot_urdf(lrf_orientation_deg=180.0)
+    assert len(found['/tf']) == PERIODS
+    assert len(found['/snakebot/markers']) == PERIODS // bags.MARKERS_EVERY
+    with bags.Reader(bag) as reader:
+        (latched,) = [c for c in reader.connections if c.topic == '/robot_description']
+        assert latched.ext.offered_qos_profiles[0].durability.name == 'TRANSIENT_LOCAL'
+    period_ns = TrialConfig().period_ns
+    for k, (time_ns, tf) in enumerate(found['/tf']):
+        assert time_ns == k * period_ns
+        transforms = tf.transforms
+        assert [t.child_frame_id for t in transforms] == [segment_link(i) for i in range(15)]
+        assert {t.header.frame_id for t in transforms} == {'world'}
+        frames = []
+        for i, t in enumerate(transforms):
+            q = t.transform.rotation
+            rotation = np.array(
+                [[1 - 2 * (q.y ** 2 + q.z ** 2), 2 * (q.x * q.y - q.z * q.w),
+                  2 * (q.x * q.z + q.y * q.w)],
+                 [2 * (q.x * q.y + q.z * q.w), 1 - 2 * (q.x ** 2 + q.z ** 2),
+                  2 * (q.y * q.z - q.x * q.w)],
+                 [2 * (q.x * q.z - q.y * q.w), 2 * (q.y * q.z + q.x * q.w),
+                  1 - 2 * (q.x ** 2 + q.y ** 2)]])
+            origin = np.array([t.transform.translation.x, t.transform.translation.y,
+                               t.transform.translation.z])
+            # The link frame carries its sphere where the trial recorded it.
+            np.testing.assert_allclose(origin + rotation @ np.array(sphere_offset_m(i)),
+                                       trace.positions[k, i], atol=1e-12)
+            frames.append((origin, rotation))
+        # The head's frame is its sphere's centre: the translation is the recorded position.
+        np.testing.assert_array_equal(frames[0][0], trace.positions[k, 0])
+        # Neighbours meet at their joint point, so the drawn chain is one body (to the 5 mm
+        # by which PyBullet's recorded spheres may trail its joint angles).
+        for i in range(1, 15):
+            joint = frames[i - 1][0] + frames[i - 1][1] @ np.array(
+                [0.0, -(ROBOT.spacing_m / 2 if i == 1 else ROBOT.spacing_m), 0.0])
+            np.testing.assert_allclose(frames[i][0], joint, atol=5e-3)
+    for index, (time_ns, array) in enumerate(found['/snakebot/markers']):
+        k = index * bags.MARKERS_EVERY
+        assert time_ns == k * period_ns
+        by_ns = {(m.ns, m.id): m for m in array.markers}
+        assert {m.header.frame_id for m in array.markers} == {'world'}
+        spheres = by_ns['segments', 0]
+        np.testing.assert_allclose([[p.x, p.y, p.z] for p in spheres.points],
+                                   trace.positions[k], atol=1e-12)
+        rays = by_ns['rays', 0]
+        assert len(rays.points) == 30
+        fired = [c.r == 1.0 and c.g < 0.2 for c in rays.colors[0::2]]
+        assert fired == trace.fired[k].tolist()
+        assert len([m for m in array.markers if m.ns == 'walls']) == len(
+            load_scene('corridor', length_m=ROBOT.length_m).boxes)
+    # Some sensor of this genome fires in some marked period, and is drawn so.
+    assert trace.fired[::bags.MARKERS_EVERY].any()
 
 
 def test_generation_statistics_round_trip(tmp_path: Path, result: TrialResult) -> None:

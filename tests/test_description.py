@@ -18,8 +18,9 @@ import yourdfpy
 from snakebot_ros.cli.analyze import main as analyze
 from snakebot_ros.config import PhysicsConfig, RobotConfig, TrialConfig
 from snakebot_ros.description import (CARDAN_INERTIA_KG_M2, CARDAN_MASS_KG,
-                                      ROBOT_DESCRIPTION_TOPIC, lrf_frame, robot_urdf,
-                                      segment_link, sphere_offset_m)
+                                      ROBOT_DESCRIPTION_TOPIC, link_origins, lrf_frame,
+                                      robot_urdf, segment_link, segment_rotations,
+                                      sphere_offset_m)
 from snakebot_ros.genome import load_genome
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, RayHits, make_engine
 from snakebot_ros.sensing.lrf import RAY_START_OFFSET_M, LrfMounting, sensor_rays
@@ -237,6 +238,28 @@ def test_lrf_frames_lie_on_the_rays_the_trial_casts(trials: dict[str, Recorded],
             np.testing.assert_allclose(frame[:3, 0], directions[i], atol=1e-9)
             np.testing.assert_allclose(frame[:3, 1], state.rotations[i][:, 1], atol=1e-9)
             assert np.linalg.det(frame[:3, :3]) == pytest.approx(1.0)
+
+
+def test_the_frames_come_back_from_the_recorded_centres_and_angles(
+        trials: dict[str, Recorded]) -> None:
+    # A trace records centres and angles, not frames: the bags' /tf recovers them. On MuJoCo,
+    # whose chain is rigid, they are the engine's own; the links sit where the URDF puts them.
+    recorded = _trial(trials, 'mujoco')
+    urdf = _parse(robot_urdf())
+    for k in range(0, PERIODS, 3):
+        state = recorded.states[k]
+        rotations = segment_rotations(state.positions, state.joint_angles)
+        np.testing.assert_allclose(rotations, state.rotations, atol=1e-6)
+        urdf.update_cfg(state.joint_angles)
+        base = _head_pose(state)
+        expected = np.array([(base @ urdf.get_transform(segment_link(i)))[:3, 3]
+                             for i in range(15)])
+        np.testing.assert_allclose(link_origins(state.positions, rotations), expected,
+                                   atol=1e-6)
+    # A straight chain leaves the roll open: it is taken upright, as the robot starts.
+    straight = np.array([[0.2, -i * ROBOT.spacing_m, 0.03] for i in range(15)])
+    np.testing.assert_allclose(segment_rotations(straight, np.zeros(28)),
+                               np.tile(np.eye(3), (15, 1, 1)), atol=1e-9)
 
 
 # -- analyze --urdf -----------------------------------------------------------------------------

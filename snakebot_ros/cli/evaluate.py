@@ -17,6 +17,7 @@ from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import TrialResult, run_trial
+from snakebot_ros.topics import FOXGLOVE_PORT
 
 PROG = 'evaluate'
 
@@ -50,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--record', metavar='BAG_DIR',
                         help='also write the trial as a rosbag2 bag (MCAP) in the new '
                              'directory BAG_DIR (refused if it exists)')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=FOXGLOVE_PORT, default=None,
+                        metavar='PORT', help='then play the trial in 3-D in real time over the '
+                        'Foxglove WebSocket protocol on 127.0.0.1:PORT (default '
+                        f'{FOXGLOVE_PORT}; 0: any free port), when a Foxglove client connects')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
 
@@ -136,6 +141,23 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
     return 0
 
 
+def _watch(result: TrialResult, genome: Genome, scene: Scene, config: TrialConfig,
+           port: int) -> None:
+    """``--foxglove``: the finished trial in 3-D, played to the first Foxglove client."""
+    try:
+        # Imported here: foxglove-sdk is needed only by those who watch.
+        from snakebot_ros.foxglove_view import stream_trial
+    except ImportError as error:
+        raise UsageError(f'--foxglove needs the foxglove-sdk package ({error})') from None
+    assert result.trace is not None  # run_trial keeps the whole trace
+    try:
+        stream_trial(result.trace, genome=genome, scene=scene, config=config, port=port,
+                     announce=lambda text: print(f'{PROG}: {text}', file=sys.stderr,
+                                                 flush=True))
+    except OSError as error:
+        raise UsageError(f'--foxglove: {error}') from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``evaluate`` executable."""
     args = build_parser().parse_args(argv)
@@ -159,8 +181,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.perturb is not None or args.world is not None:
             perturbations = load_perturbation_set(args.perturb_set)
         if args.perturb is not None:
-            if args.record is not None or args.ablate_lrf:
-                raise UsageError('--perturb: give --world SEED to record or ablate one world')
+            if args.record is not None or args.ablate_lrf or args.foxglove is not None:
+                raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
+                                 'world')
             return _perturbed(args, genome, config, perturbations)
         if args.world is not None:
             config = replace(config, world=perturbations.draw(args.world, config.robot))
@@ -171,14 +194,16 @@ def main(argv: list[str] | None = None) -> int:
 
             from snakebot_ros.bags import write_trial_bag
             try:
-                write_trial_bag(args.record, result, genome=genome, config=config)
+                write_trial_bag(args.record, result, genome=genome, config=config, scene=scene)
             except WriterError as error:
                 raise UsageError(f'--record: {error}') from None
         if args.json:
-            print(json.dumps(result.summary()))
+            print(json.dumps(result.summary()), flush=True)
         else:
             print(format_summary(result, args.genome, genome.max_rate_deg_s, scene=scene,
-                                 config=config))
+                                 config=config), flush=True)
+        if args.foxglove is not None:
+            _watch(result, genome, scene, config, args.foxglove)
         return 0
 
     return run_cli(PROG, body)

@@ -1,0 +1,330 @@
+"""The live 3-D views (SPEC 9): ``sim_node``'s markers on ``/snakebot/markers`` draw the trial
+that runs (in lockstep, the offline trial's spheres and firings period by period), nothing is
+published with the views off, and ``sim_node --foxglove`` and ``evaluate --foxglove`` stream
+the scene and the segments' transforms to a Foxglove WebSocket client."""
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import socket
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from snakebot_ros import views
+from snakebot_ros.config import RobotConfig, TrialConfig
+from snakebot_ros.description import segment_link
+from snakebot_ros.genome import genome_from_dict, load_genome
+from snakebot_ros.scene import load_scene
+from snakebot_ros.sim.trial import run_trial
+from snakebot_ros.topics import MARKERS_TOPIC
+from tests.conftest import GENOMES, REPO
+
+ROBOT = RobotConfig()
+SIDEWINDER = GENOMES / 'sidewinder.json'
+SENSING = {
+    'format': 'snakebot-genome/1',
+    'lrf': {'orientation_deg': 180.0, 'range_cm': 40.0, 'threshold_deg': 5.0},
+    'horizontal': '(* -0.3 (cos (+ (* 4.0 time) (* 0.6 segment_id))))',
+    'vertical': '(+ (* 0.5 (sin (+ (* 4.0 time) (* 0.6 segment_id)))) (* 0.4 lrf))',
+}
+
+
+# -- the views themselves -----------------------------------------------------------------------
+def test_quaternions_turn_as_their_matrices() -> None:
+    rng = np.random.default_rng(5)
+    matrices = np.linalg.qr(rng.normal(size=(50, 3, 3)))[0]
+    matrices *= np.sign(np.linalg.det(matrices))[:, None, None]  # proper rotations only
+    q = views.quaternions(matrices)
+    x, y, z, w = q.T
+    back = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
+    np.testing.assert_allclose(back, matrices, atol=1e-12)
+    assert (w >= 0).all()
+
+
+def test_a_view_draws_the_rays_to_their_hits_coloured_by_firing() -> None:
+    mounting = views.LrfMounting.from_genes(90.0, 40.0, ROBOT.radius_m)
+    positions = np.array([[0.0, -i * ROBOT.spacing_m, 0.03] for i in range(15)])
+    rotations = np.tile(np.eye(3), (15, 1, 1))
+    raw = np.full(15, np.inf)
+    raw[3], raw[7] = 0.1, 0.25
+    fired = np.zeros(15, dtype=bool)
+    fired[7] = True
+    view = views.view_of(0, positions, rotations, raw, mounting, fired, positions[:1])
+    by_ns = {m.ns: m for m in views.markers(view)}
+    # Pointing up (90 degrees towards the vertical axis): a hit 0.1 m above the surface.
+    np.testing.assert_allclose(by_ns['rays'].points[6], positions[3] + [0, 0, 0.03 + 1e-6],
+                               atol=1e-15)
+    np.testing.assert_allclose(by_ns['hits'].points,
+                               [positions[3] + [0, 0, 0.13], positions[7] + [0, 0, 0.28]],
+                               atol=1e-15)
+    np.testing.assert_array_equal(by_ns['hits'].colors, [views.HIT_RGBA, views.FIRED_RGBA])
+    np.testing.assert_allclose(by_ns['rays'].points[1], positions[0] + [0, 0, 0.43],
+                               atol=1e-15)
+    np.testing.assert_array_equal(by_ns['rays'].colors[0], views.MISS_RGBA)
+    assert by_ns['path'].empty and not by_ns['segments'].empty
+    walls = views.wall_markers(load_scene('corridor', length_m=ROBOT.length_m))
+    assert walls and all(w.type == views.CUBE and not w.empty for w in walls)
+
+
+# -- sim_node's markers -------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    ros_support = pytest.importorskip('tests.ros_support')
+    yield from ros_support.ros_graph(tmp_path_factory, 'views')
+
+
+@pytest.fixture(autouse=True)
+def _clean(request: pytest.FixtureRequest) -> Iterator[None]:
+    yield
+    if 'graph' in request.fixturenames:
+        request.getfixturevalue('graph').stop_all()
+
+
+def _markers(graph: Any) -> tuple[list[Any], Any]:
+    from visualization_msgs.msg import MarkerArray
+
+    from tests.ros_support import PROBE_QOS
+
+    received: list[Any] = []
+    subscription = graph.probe.node.create_subscription(MarkerArray, MARKERS_TOPIC,
+                                                        received.append, PROBE_QOS)
+    return received, subscription
+
+
+def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path) -> None:
+    from snakebot_ros.ros.messages import time_of
+
+    genome = tmp_path / 'sensing.json'
+    genome.write_text(json.dumps(SENSING), encoding='utf-8')
+    received, subscription = _markers(graph)
+    try:
+        sim = graph.sim('--genome', str(genome), '--mode', 'lockstep', '--duration', '2',
+                        '--markers-hz', '25', '--exit-when-done')
+        graph.probe.spin_until(lambda: graph.probe.node.count_publishers(MARKERS_TOPIC) > 0,
+                               60, 'the markers publisher')
+        graph.probe.spin(1.0)  # the sim sees this subscription before the controller comes
+        graph.controller(genome, sim_time=True)
+        graph.probe.spin_until(lambda: not sim.alive(), 120, 'the end of the trial')
+        graph.probe.spin(0.5)
+    finally:
+        graph.probe.node.destroy_subscription(subscription)
+    offline = run_trial(genome_from_dict(SENSING), TrialConfig(periods=50))
+    trace = offline.trace
+    assert trace is not None
+    by_period: dict[int, Any] = {}
+    for array in received:
+        markers = {(m.ns, m.id): m for m in array.markers}
+        k, rest = divmod(time_of(markers['segments', 0].header.stamp), 40_000_000)
+        assert rest == 0
+        by_period[k] = markers
+    assert len(by_period) >= 25, sorted(by_period)  # most periods, every one a right one
+    for k, markers in by_period.items():
+        assert {m.header.frame_id for m in markers.values()} == {'world'}
+        np.testing.assert_array_equal([[p.x, p.y, p.z] for p in markers['segments', 0].points],
+                                      trace.positions[k])
+        fired = [c.g < 0.2 and c.r == 1.0 for c in markers['rays', 0].colors[0::2]]
+        assert fired == trace.fired[k].tolist(), k
+    assert trace.fired.any()
+    walls = [key for key in by_period[max(by_period)] if key[0] == 'walls']
+    assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)
+    # The path gains a point a view (drawn from its second on: a strip needs two).
+    periods = [k for k in sorted(by_period) if by_period[k]['path', 0].points]
+    lengths = [len(by_period[k]['path', 0].points) for k in periods]
+    assert len(periods) >= 20
+    assert np.diff(lengths).tolist() == np.diff(periods).tolist(), (periods, lengths)
+
+
+def test_no_markers_when_the_views_are_off(graph: Any) -> None:
+    received, subscription = _markers(graph)
+    try:
+        sim = graph.sim('--genome', str(SIDEWINDER), '--mode', 'realtime', '--duration', '0',
+                        '--ros-args', '-p', 'markers_hz:=0.0')
+        graph.probe.spin_until(lambda: ' trial of ' in sim.log(), 60, 'sim_node to start')
+        graph.probe.spin(1.5)
+    finally:
+        graph.probe.node.destroy_subscription(subscription)
+    assert 'no markers' in sim.log()
+    assert graph.probe.node.count_publishers(MARKERS_TOPIC) == 0 and not received
+
+
+# -- Foxglove -----------------------------------------------------------------------------------
+def _varint(data: bytes, i: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        byte = data[i]
+        i += 1
+        value |= (byte & 0x7F) << shift
+        shift += 7
+        if not byte & 0x80:
+            return value, i
+
+
+def protobuf_fields(data: bytes) -> dict[int, list[Any]]:
+    """A protobuf message's fields by number (the wire format; nested messages as bytes)."""
+    fields: dict[int, list[Any]] = {}
+    i = 0
+    while i < len(data):
+        key, i = _varint(data, i)
+        number, wire = key >> 3, key & 7
+        value: Any
+        if wire == 0:
+            value, i = _varint(data, i)
+        elif wire == 1:
+            value, i = struct.unpack_from('<d', data, i)[0], i + 8
+        elif wire == 2:
+            size, i = _varint(data, i)
+            value, i = data[i:i + size], i + size
+        elif wire == 5:
+            value, i = struct.unpack_from('<f', data, i)[0], i + 4
+        else:
+            raise ValueError(f'wire type {wire}')
+        fields.setdefault(number, []).append(value)
+    return fields
+
+
+def _vector(data: bytes) -> list[float]:
+    fields = protobuf_fields(data)  # proto3 leaves zeros out
+    return [fields.get(n, [0.0])[0] for n in (1, 2, 3)]
+
+
+def decode_transforms(payload: bytes) -> list[tuple[str, str, list[float]]]:
+    """``foxglove.FrameTransforms``: (parent, child, translation) of each transform."""
+    out = []
+    for transform in protobuf_fields(payload).get(1, []):
+        fields = protobuf_fields(transform)
+        out.append((fields[2][0].decode(), fields[3][0].decode(), _vector(fields[4][0])))
+    return out
+
+
+def decode_scene(payload: bytes) -> dict[str, dict[int, int]]:
+    """``foxglove.SceneUpdate``: entity id -> {primitive field number: count}."""
+    entities = {}
+    for entity in protobuf_fields(payload).get(2, []):
+        fields = protobuf_fields(entity)
+        entities[fields[3][0].decode()] = {n: len(v) for n, v in fields.items() if n >= 7}
+    return entities
+
+
+async def _collect(url: str, until: float, enough: int) -> dict[str, list[tuple[int, bytes]]]:
+    """Subscribe to every channel of a Foxglove server; (log time, payload) by topic."""
+    import websockets
+
+    topics: dict[int, str] = {}
+    got: dict[str, list[tuple[int, bytes]]] = {}
+    while time.monotonic() < until:
+        try:
+            async with websockets.connect(url, subprotocols=['foxglove.sdk.v1'],
+                                          open_timeout=2) as ws:
+                while time.monotonic() < until:
+                    try:
+                        message = await asyncio.wait_for(ws.recv(), 0.5)
+                    except asyncio.TimeoutError:
+                        continue
+                    if isinstance(message, str):
+                        info = json.loads(message)
+                        if info['op'] == 'advertise':
+                            channels = {c['id']: c for c in info['channels']}
+                            assert {c['schemaName'] for c in channels.values()} == {
+                                'foxglove.SceneUpdate', 'foxglove.FrameTransforms'}
+                            subscriptions = [{'id': i, 'channelId': c}
+                                             for i, c in enumerate(channels)]
+                            topics.update({s['id']: channels[s['channelId']]['topic']
+                                           for s in subscriptions})
+                            await ws.send(json.dumps({'op': 'subscribe',
+                                                      'subscriptions': subscriptions}))
+                        continue
+                    opcode, subscription, log_time = struct.unpack_from('<BIQ', message)
+                    assert opcode == 1
+                    got.setdefault(topics[subscription], []).append((log_time, message[13:]))
+                    if min((len(got.get(t, [])) for t in ('/snakebot/scene', '/tf')),
+                           default=0) >= enough:
+                        return got
+        except (OSError, websockets.exceptions.WebSocketException):
+            await asyncio.sleep(0.2)  # the server is not up yet, or went away
+    return got
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return int(probe.getsockname()[1])
+
+
+def test_sim_node_streams_the_scene_to_foxglove(graph: Any) -> None:
+    port = _free_port()
+    sim = graph.sim('--genome', str(SIDEWINDER), '--mode', 'realtime', '--duration', '0',
+                    '--scene', 'corridor', '--markers-hz', '25', '--foxglove', str(port))
+    got = asyncio.run(_collect(f'ws://127.0.0.1:{port}', time.monotonic() + 90, 10))
+    assert f'Foxglove on ws://127.0.0.1:{port}' in sim.log()
+    assert len(got.get('/tf', [])) >= 10 and len(got.get('/snakebot/scene', [])) >= 10, (
+        sim.log())
+    transforms = decode_transforms(got['/tf'][-1][1])
+    assert [child for _, child, _ in transforms] == [segment_link(i) for i in range(15)]
+    assert {parent for parent, _, _ in transforms} == {'world'}
+    # A robot on the ground, one spacing between joint points (0.045 m), moving.
+    origins = np.array([t for _, _, t in transforms])
+    steps = np.linalg.norm(np.diff(origins[1:], axis=0), axis=1)
+    np.testing.assert_allclose(steps, ROBOT.spacing_m, atol=2e-3)
+    first = np.array(decode_transforms(got['/tf'][0][1])[0][2])
+    assert np.linalg.norm(origins[0] - first) > 0.0
+    entities = decode_scene(got['/snakebot/scene'][-1][1])
+    assert entities['segments/0'] == {9: 15}  # 15 sphere primitives
+    assert entities['rays/0'] == {11: 1} and entities['path/0'] == {11: 1}
+    walls = [name for name in entities if name.startswith('walls/')]
+    assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)
+
+
+def test_evaluate_plays_the_trial_to_a_foxglove_client(tmp_path: Path) -> None:
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'snakebot_ros.cli.evaluate', '--genome', str(SIDEWINDER),
+         '--scene', 'open', '--engine', 'mujoco', '--duration', '1', '--json',
+         '--foxglove', '0'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=REPO)
+    try:
+        assert process.stdout is not None and process.stderr is not None
+        line = process.stdout.readline()
+        while not line.startswith('{'):  # an engine's own banner may come first
+            line = process.stdout.readline()
+        printed = json.loads(line)
+        port = None
+        while port is None:
+            announced = process.stderr.readline()
+            assert announced, 'evaluate ended without announcing its Foxglove server'
+            port = re.search(r'ws://127\.0\.0\.1:(\d+)', announced)
+        got = asyncio.run(_collect(f'ws://127.0.0.1:{port.group(1)}',
+                                   time.monotonic() + 60, 25))
+        assert process.wait(timeout=60) == 0
+    finally:
+        process.kill()
+    config = TrialConfig(scene='open', periods=25)
+    offline = run_trial(load_genome(SIDEWINDER), replace_engine(config, 'mujoco'))
+    assert printed['fitness'] == offline.summary()['fitness']
+    trace = offline.trace
+    assert trace is not None
+    # The whole trial, one view a period, in real time (25 Hz), with the head's transform at
+    # the recorded head position.
+    assert len(got['/tf']) == len(got['/snakebot/scene']) == 25
+    heads = np.array([decode_transforms(payload)[0][2] for _, payload in got['/tf']])
+    np.testing.assert_allclose(heads, trace.positions[:, 0], atol=1e-12)
+    times = np.array([log_time for log_time, _ in got['/tf']]) / 1e9
+    assert 0.6 < times[-1] - times[0] < 3.0
+    assert not [name for name in decode_scene(got['/snakebot/scene'][0][1])
+                if name.startswith('walls/')]  # the open plane has none
+
+
+def replace_engine(config: TrialConfig, engine: str) -> TrialConfig:
+    from dataclasses import replace
+
+    return replace(config, physics=replace(config.physics, engine=engine))
