@@ -1,9 +1,11 @@
-"""Only the node layer needs ROS: everything else imports with rclpy absent, and without it."""
+"""Only the node layer needs ROS: everything else imports with rclpy absent, and without it;
+and one module outside the engines steps physics."""
 from __future__ import annotations
 
 import pkgutil
 import subprocess
 import sys
+from pathlib import Path
 
 import snakebot_ros
 
@@ -23,10 +25,20 @@ def test_core_imports_without_rclpy() -> None:
         '    importlib.import_module(name)\n'
         "loaded = [m for m in sys.modules if sys.modules[m] is not None]\n"
         "assert 'rclpy' not in loaded\n"
-        # The node layer's plain-Python modules (core) import without rclpy: name them too.
+        # No module of the node layer is loaded by the rest.
         f"assert not [m for m in loaded if m.split('.')[:2] == {NODE_LAYER.split('.')!r}]\n"
         "print('ok', len(sys.argv))\n")
     done = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith('ok')
+
+
+def test_one_module_outside_physics_steps_an_engine() -> None:
+    # The period loop has one home: the world's half, which the offline trial and the ROS
+    # simulation node both drive. Anything else that steps physics is a second loop.
+    package = snakebot_ros.__path__[0]
+    stepping = sorted(str(path.relative_to(package)) for path in Path(package).rglob('*.py')
+                      if 'step_period(' in path.read_text(encoding='utf-8')
+                      and path.parent.name != 'physics')
+    assert stepping == ['sim/world.py']

@@ -15,7 +15,7 @@ from snakebot_ros.evolution.config import resolve
 from snakebot_ros.evolution.operators import genome_key, initial_population
 from snakebot_ros.genome import Genome, LrfGenes, load_genome
 from snakebot_ros.gp.tree import parse
-from snakebot_ros.ros.core import ControllerCore
+from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.sim.trial import run_trial
 from tests.conftest import GENOMES
@@ -53,7 +53,7 @@ def test_a_rated_trial_sends_rate_limited_commands_and_the_controller_sends_the_
     assert moves.max() == pytest.approx(step)  # the limit binds on this gait
     assert np.abs(free.trace.commands - rated.trace.commands).max() > 0.05
     # The ROS controller's core, fed the trial's readings and angles, sends those commands.
-    core = ControllerCore(_rated(sidewinder, 30.0), config)
+    core = GenomeController(_rated(sidewinder, 30.0), config)
     for k in range(config.periods):
         command = core.command(k, rated.trace.raw_lrf[k], rated.trace.joint_angles[k])
         np.testing.assert_array_equal(command, rated.trace.commands[k])

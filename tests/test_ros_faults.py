@@ -15,7 +15,7 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
 from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
-from snakebot_ros.ros.core import ControllerCore
+from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES
 from tests.ros_support import RosGraph, command_array, ros_graph
@@ -108,7 +108,7 @@ def test_bad_sensor_messages_are_rejected(graph: RosGraph) -> None:
     assert 'LRF scan rejected: expected 15 LRF readings (one per segment), got 14' in log
     assert "joint state rejected: 1 joints missing, first 'joint_14_vertical'" in log
     # The two good periods are answered as the shared core answers them (float32 readings).
-    core = ControllerCore(load_genome(SIDEWINDER), TrialConfig())
+    core = GenomeController(load_genome(SIDEWINDER), TrialConfig())
     expected = [core.command(k, raw[k].astype(np.float32).astype(float), angles[k])
                 for k in (0, 3)]
     np.testing.assert_array_equal(command_array(probe.since(COMMANDS_TOPIC, 0.0)),

@@ -26,7 +26,7 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
-from snakebot_ros.ros.core import ControllerCore
+from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES, REPO
 from tests.ros_support import STARTUP_S, NodeProcess, RosGraph, command_array, ros_graph
@@ -137,7 +137,7 @@ class Inputs:
     def expected(self, periods: list[int]) -> np.ndarray:
         """The core's commands for ``periods`` in that order (readings float32, as on the
         wire)."""
-        core = ControllerCore(load_genome(self.genome), TrialConfig())
+        core = GenomeController(load_genome(self.genome), TrialConfig())
         return np.array([core.command(k, self.raw[k].astype(np.float32).astype(float),
                                       self.angles[k]) for k in periods])
 

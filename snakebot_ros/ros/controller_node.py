@@ -40,7 +40,7 @@ from snakebot_ros.cli.common import USER_ERRORS, UsageError
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.ros import messages, spinning
-from snakebot_ros.ros.core import ControllerCore
+from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC, MessageError,
                                  check_ranges, joint_positions, period_index)
 
@@ -107,7 +107,7 @@ class _Controller(Node):
                publisher: Publisher) -> None:
         """Fresh state for ``genome``; subscriptions and the timer of the clock in use."""
         self.config = config
-        self.core = ControllerCore(genome, config)
+        self.controller = GenomeController(genome, config)
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self._joints: _Reading | None = None
         self._ranges: _Reading | None = None
@@ -130,7 +130,7 @@ class _Controller(Node):
         self.get_logger().info(
             f'{"sim-time" if self.sim_time else "real-time"} controller; LRF orientation '
             f'{lrf.orientation_deg:g} deg, range {lrf.range_cm:g} cm, threshold '
-            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.core.program.uses_lrf}'
+            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.controller.program.uses_lrf}'
             + ('' if genome.max_rate_deg_s is None else
                f'; commands rate-limited to {genome.max_rate_deg_s:g} deg/s'))
 
@@ -160,7 +160,7 @@ class _Controller(Node):
     def _new_trial_if_rewound(self, stamp_ns: int) -> None:
         if self._last_stamp is not None and stamp_ns < self._last_stamp:
             self.get_logger().info('time went back: a new trial, sensing starts afresh')
-            self.core.reset()
+            self.controller.reset()
             self._start_ns = None
             self._last_stamp = None
 
@@ -187,7 +187,7 @@ class _Controller(Node):
                 self._publish(self._last_command)
         else:
             k = period_index(stamp, self.config.period_ns)
-            self._publish(self.core.command(k, ranges.values, joints.values))
+            self._publish(self.controller.command(k, ranges.values, joints.values))
         self._last_stamp = stamp
         self._answered_s = self._last_period_s = now
 
@@ -210,7 +210,7 @@ class _Controller(Node):
         if self._start_ns is None:
             self._start_ns = now_ns
         time_s = (now_ns - self._start_ns) / 1e9
-        self._publish(self.core.command_at(time_s, ranges.values, joints.values))
+        self._publish(self.controller.command_at(time_s, ranges.values, joints.values))
         self._last_stamp = joints.stamp_ns
 
     def _hold(self, now: float, joints: _Reading | None, ranges: _Reading | None) -> None:
@@ -342,7 +342,7 @@ class ManagedControllerNode(LifecycleNodeMixin, _Controller):
         self.destroy_timer(self._timer)
         self.destroy_lifecycle_publisher(self._commands)
         self._inputs = []
-        del self.core
+        del self.controller
         self._configured = False
 
     def destroy_node(self) -> None:

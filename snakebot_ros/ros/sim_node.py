@@ -49,7 +49,7 @@ from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genom
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
 from snakebot_ros import views
 from snakebot_ros.ros import messages, spinning
-from snakebot_ros.ros.core import SimWorld
+from snakebot_ros.sim.world import SimWorld
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, FOXGLOVE_PORT, JOINT_STATES_TOPIC,

@@ -1,28 +1,28 @@
 """One trial of a genome: the offline evaluator shared by evolution, ``evaluate`` and tests.
 
-The loop of a control period k (time t = k × 40 ms) is the same as through ROS: read the body's
-state, cast the 15 sensor rays, sample-and-hold by the evolved threshold, evaluate the two
-expressions, command the 28 servos, step the physics one period. The full trace is returned so
-that bags, plots and analyses can be made from it without re-simulating.
+The loop of a control period k (time t = k × 40 ms) is the same as through ROS, and made of the
+same two halves: the world (:class:`~snakebot_ros.sim.world.SimWorld`: the body's state, the
+sensor rays; the servos, one period's physics) and the controller
+(:class:`~snakebot_ros.sim.controller.GenomeController`: sample-and-hold by the evolved
+threshold, the two expressions). The full trace is returned so that bags, plots and analyses
+can be made from it without re-simulating.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from snakebot_ros.config import TrialConfig, WorldVariation
+from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
-from snakebot_ros.gp.evaluate import GaitProgram
-from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
-from snakebot_ros.sim.rate_limit import RateLimiter
-from snakebot_ros.scene import SIDES, Scene, load_scene, with_width_scale
-from snakebot_ros.sensing.lrf import (LrfMounting, ReadingNoise, SampleAndHold, proximity,
-                                      read_sensors)
-from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
-from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, WALL_REASON, Watchdog
+from snakebot_ros.scene import Scene, load_scene
+from snakebot_ros.sim.controller import GenomeController
+from snakebot_ros.sim.result import TrialResult, contact_events
+from snakebot_ros.sim.world import SimWorld
+
+__all__ = ['Trace', 'TrialResult', 'contact_events', 'run_trial']
+
 
 @dataclass
 class Trace:
@@ -56,60 +56,6 @@ class Trace:
                      self.contacts[:periods])
 
 
-@dataclass
-class TrialResult:
-    """Outcome of one trial."""
-
-    fitness: float
-    distance_cm: float
-    """Displacement of the centre of mass (along +X, or planar on the open plane). cm."""
-    reached_end: bool
-    wall_contacts: dict[str, int]
-    """Contact events per side: periods in which a side is touched after not being touched."""
-    periods: int
-    """Control periods simulated."""
-    duration_s: float = 0.0
-    """Simulated time. Seconds."""
-    blew_up: bool = False
-    blow_up_reason: str = ''
-    scene: str = ''
-    engine: str = ''
-    """Physics engine that ran the trial."""
-    world: WorldVariation = field(default_factory=WorldVariation)
-    """How the trial's world differed from the nominal one."""
-    trace: Trace | None = field(default=None, repr=False)
-
-    @property
-    def speed_cm_s(self) -> float:
-        """Mean speed over the periods run. cm/s."""
-        return self.distance_cm / max(self.duration_s, 1e-9)
-
-    def summary(self) -> dict[str, object]:
-        """JSON-ready summary (what ``evaluate --json`` prints)."""
-        return {
-            'fitness': round(self.fitness, 6),
-            'distance_cm': round(self.distance_cm, 4),
-            'reached_end': self.reached_end,
-            'wall_contacts': sum(self.wall_contacts.get(s, 0) for s in ('left', 'right')),
-            'wall_contacts_by_side': dict(self.wall_contacts),
-            'speed_cm_s': round(self.speed_cm_s, 4),
-            'periods': self.periods,
-            'blew_up': self.blew_up,
-            'blow_up_reason': self.blow_up_reason,
-            'scene': self.scene,
-            'engine': self.engine,
-            **({} if self.world.nominal else {'world': world_to_dict(self.world)}),
-        }
-
-
-def contact_events(contacts: np.ndarray) -> dict[str, int]:
-    """Count, per side, the periods in which that side's walls get touched anew."""
-    touched = np.asarray(contacts.any(axis=1))  # (K, sides)
-    before = np.vstack([np.zeros((1, touched.shape[1]), dtype=bool), touched[:-1]])
-    onsets = (touched & ~before).sum(axis=0)
-    return {side: int(onsets[j]) for j, side in enumerate(SIDES)}
-
-
 def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
               engine: PhysicsEngine | None = None, scene: Scene | None = None,
               ablate_lrf: bool = False, full_trace: bool = True) -> TrialResult:
@@ -124,128 +70,65 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
     all False and ``wall_contacts`` is empty; the motion and the fitness are those of the full
     trace, bit for bit.
     """
-    robot = config.robot
     if scene is None:
-        scene = load_scene(config.scene, length_m=robot.length_m)
+        scene = load_scene(config.scene, length_m=config.robot.length_m)
     own_engine = engine is None
     if engine is None:
         engine = make_engine(config.physics.engine)
-    scene = with_width_scale(scene, config.world.corridor_width_scale)
     try:
-        engine.build(robot, config.physics, scene, config.period_s, config.world)
-        return _simulate(genome, config, engine, scene, ablate_lrf, full_trace)
+        controller = GenomeController(genome, config, ablate_lrf=ablate_lrf)
+        world = SimWorld(config, controller.mounting, scene, engine, record=True,
+                         contacts=full_trace)
+        return _simulate(world, controller, full_trace)
     finally:
         if own_engine:
             engine.close()
 
 
-def _simulate(genome: Genome, config: TrialConfig, engine: PhysicsEngine, scene: Scene,
-              ablate_lrf: bool, full_trace: bool) -> TrialResult:
-    robot = config.robot
-    n, nj, periods = robot.n_segments, robot.n_joints, config.periods
-    mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
-                                      robot.radius_m)
-    sampler = SampleAndHold(n, math.radians(genome.lrf.threshold_deg))
-    program = GaitProgram(genome.horizontal, genome.vertical, n_joints=nj,
-                          period_ns=config.period_ns, periods=periods,
-                          limit_rad=robot.joint_limit_rad, time_unit=genome.time_unit)
+def _simulate(world: SimWorld, controller: GenomeController, full_trace: bool) -> TrialResult:
+    """The period loop: the controller's commands from the world's state, one period each."""
+    config = world.config
+    n, periods = config.robot.n_segments, config.periods
     trace = Trace(
         time_s=np.arange(periods) * config.period_ns / 1e9, com=np.zeros((periods + 1, 3)),
-        positions=np.zeros((periods, n, 3)), joint_angles=np.zeros((periods, 2 * nj)),
-        commands=np.zeros((periods, 2 * nj)), raw_lrf=np.zeros((periods, n)),
+        positions=world.positions[:periods],
+        joint_angles=np.zeros((periods, 2 * config.robot.n_joints)),
+        commands=np.zeros((periods, 2 * config.robot.n_joints)), raw_lrf=np.zeros((periods, n)),
         held_lrf=np.zeros((periods, n)), fired=np.zeros((periods, n), dtype=bool),
-        contacts=np.zeros((periods, n, len(SIDES)), dtype=bool))
-    zeros = np.zeros(nj)
-    state = engine.read_state()
-    watchdog = Watchdog(scene, config.period_s, state.positions)
-    reason = ''
-    k = 0
-    # The fast loop skips sensing altogether for a genome whose commands ignore it.
-    sensing = full_trace or program.uses_lrf
+        contacts=world.contacts)
+    # The fast loop skips sensing altogether for a genome whose expressions ignore it (an
+    # ablated one still senses: only its ``lrf`` terminal is held at 0).
+    sensing = full_trace or controller.program.uses_lrf
     no_fire = np.zeros(n, dtype=bool)
     if not full_trace:
         trace.raw_lrf[:] = np.nan
-    world = config.world
-    # An imperfect range finder: noise and dropouts drawn for all sensors every period in
-    # both loops, so that the fast loop senses exactly what the full one does.
-    noise = ReadingNoise(n, world)
-    # Commands reach the servos ``delay_periods`` later; stuck servos hold 0 rad.
-    pending = [np.zeros(2 * nj)] * world.delay_periods
-    stuck = np.array(world.stuck_actuators, dtype=int)
-    limiter = None if genome.max_rate_deg_s is None else RateLimiter(2 * nj,
-                                                                     genome.max_rate_deg_s)
     for k in range(periods):
-        noise.draw()
+        angles = world.state.joint_angles
         if full_trace:
-            raw, _ = read_sensors(engine, state.positions, state.rotations, mounting, noise)
-            fired = sampler.update(raw, state.joint_angles[:nj])
+            raw = world.readings()
+            fired = controller.update(raw, angles)
             trace.raw_lrf[k] = raw
-            trace.contacts[k] = engine.wall_contacts()
         elif not sensing:
             fired = no_fire
         else:
-            fired = sampler.fire(state.joint_angles[:nj])
+            fired = controller.fire(angles)
             if fired.any():
-                raw, _ = read_sensors(engine, state.positions, state.rotations, mounting,
-                                      noise, fired)
-                sampler.hold(fired, raw)
+                raw = world.readings(fired)
+                controller.hold(fired, raw)
                 trace.raw_lrf[k, fired] = raw
-        lrf = zeros if ablate_lrf or not sensing else proximity(sampler.held_m,
-                                                                 mounting.range_m)[1:]
-        command = trace.commands[k]
-        command[:nj], command[nj:] = program.commands(k, lrf)
-        if limiter is not None:
-            command[:] = limiter.limit(command, config.period_s)
-        applied = command
-        if pending:
-            pending.append(command.copy())
-            applied = pending.pop(0)
-        if stuck.size:
-            applied = applied.copy()
-            applied[stuck] = 0.0
-        engine.apply_commands(applied)
-        trace.positions[k] = state.positions
-        trace.joint_angles[k] = state.joint_angles
-        trace.held_lrf[k] = sampler.held_m
+        command = controller.commands(k, out=trace.commands[k])
+        trace.joint_angles[k] = angles
+        trace.held_lrf[k] = controller.held_m
         trace.fired[k] = fired
-        engine.step_period()
-        state = engine.read_state()
-        # Only a runaway or non-finite state stops the loop at once (one reduction); the
-        # watchdog's other tests run over the whole trace afterwards, with the same outcome.
-        if not np.abs(state.positions).max() <= MAX_EXCURSION_M:
+        world.step(command)
+        if world.done:
             break
-    done = k + 1
-    # States after each period are trace.positions[1:done] and, last, the final state.
-    after = np.concatenate([trace.positions[1:done], state.positions[None]])
-    failed, reason = watchdog.first_failure(after)
-    if failed >= 0:
-        done = failed + 1
-    escaped = watchdog.first_beyond_walls(after)
-    if escaped >= 0 and (not reason or escaped + 1 < done):
-        reason, done = WALL_REASON, escaped + 1
-    if done < len(after):  # the state after the blow-up's period is the last one kept
-        state = replace(state, positions=after[done - 1])
-    # Centre of mass of the (equal) spheres, after the loop: one vectorised mean.
+    result = world.result()
+    # Centre of mass of the (equal) spheres, after the loop: one vectorised mean; the two
+    # ends, which the fitness uses, are the world's.
     trace.com[:periods] = trace.positions.mean(axis=1)
-    # The two ends, which the fitness uses, exactly as the ROS simulation node computes them.
     trace.com[0] = trace.positions[0].mean(axis=0)
-    trace.com[done] = state.positions.mean(axis=0)
-    if reason:
-        # Keep what happened before the blow-up; the score is 0 and says why.
-        trace = trace.truncated(done - 1)
-        return TrialResult(fitness=0.0, distance_cm=0.0, reached_end=False,
-                           wall_contacts=contact_events(trace.contacts) if full_trace else {},
-                           periods=done,
-                           duration_s=done * config.period_s, blew_up=True,
-                           blow_up_reason=f'{reason} at t = {done * config.period_s:.2f} s',
-                           scene=scene.name, engine=config.physics.engine, world=config.world,
-                       trace=trace)
-    score = fitness(trace.com[0], trace.com[-1], goal_distance_m=scene.goal_distance_m,
-                    planar=scene.planar_fitness)
-    dist = displacement_m(trace.com[0], trace.com[-1], planar=scene.planar_fitness)
-    return TrialResult(fitness=score, distance_cm=100.0 * dist,
-                       reached_end=score >= REACHED_FITNESS,
-                       wall_contacts=contact_events(trace.contacts) if full_trace else {},
-                       periods=done, duration_s=done * config.period_s,
-                       scene=scene.name, engine=config.physics.engine, world=config.world,
-                       trace=trace)
+    trace.com[result.periods] = world.positions[result.periods].mean(axis=0)
+    # A blow-up keeps what happened before it.
+    result.trace = trace.truncated(result.periods - 1) if result.blew_up else trace
+    return result
