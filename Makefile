@@ -51,7 +51,7 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m 'not slow and not ros'
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks
+	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks studies
 	$(PY) -m mypy snakebot_ros
 
 bench: $(STAMP)

@@ -16,7 +16,8 @@ def _tool(name: str) -> str:
 
 def test_ruff() -> None:
     done = subprocess.run([_tool('ruff'), 'check', 'snakebot_ros', 'tests', 'scripts',
-                           'benchmarks'], cwd=REPO, capture_output=True, text=True, timeout=300)
+                           'benchmarks', 'studies'], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
 
 

@@ -14,7 +14,7 @@ displacement, degrees from +X), then, measured in this one run:
 
 Writes ``heading.md`` in ``--out``. Run:
 
-    .venv/bin/python benchmarks/engine_heading.py --out results/engine_heading \\
+    .venv/bin/python studies/engine_heading.py --out results/engine_heading \\
         results/baselines/open_x_from_open_engine_min_300/seed_*/best.json ...
 """
 from __future__ import annotations

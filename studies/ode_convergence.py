@@ -14,7 +14,7 @@ onto itself, so every setting also scores 40 of them in the corridor, counting b
 largest joint angle reached (the stops are at 55 degrees), with rigid stops and, for three steps,
 ODE's default soft ones. Run:
 
-    .venv/bin/python benchmarks/ode_convergence.py [--out results/ode_convergence]
+    .venv/bin/python studies/ode_convergence.py [--out results/ode_convergence]
 
 It writes ``convergence.csv``, ``stability.csv``, ``summary.txt`` and ``convergence.png`` there.
 """

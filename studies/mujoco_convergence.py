@@ -9,7 +9,7 @@ reference better than that. Contact softness (``contact_timeconst_s``) is a prop
 modelled material, not a numerical setting, so it is held at its default; MuJoCo keeps a contact's
 time constant at least two steps long, which changes the physics at the coarsest steps. Run:
 
-    .venv/bin/python benchmarks/mujoco_convergence.py [--out results/mujoco_convergence]
+    .venv/bin/python studies/mujoco_convergence.py [--out results/mujoco_convergence]
 
 It writes ``convergence.csv``, ``summary.txt`` and ``convergence.png`` there.
 """

@@ -7,10 +7,10 @@ Prints the MuJoCo / PyBullet ratio of the planar distance against the peak comma
 writes ``sweep.csv`` and ``sweep.png``. ``--max-rate 60`` rate-limits the waves' commands to
 60 deg/s (``Genome.max_rate_deg_s``). Run:
 
-    .venv/bin/python benchmarks/engine_speed_sweep.py [--out results/engine_speed_sweep]
-    .venv/bin/python benchmarks/engine_speed_sweep.py --max-rate 60 \
+    .venv/bin/python studies/engine_speed_sweep.py [--out results/engine_speed_sweep]
+    .venv/bin/python studies/engine_speed_sweep.py --max-rate 60 \
         --out results/engine_speed_sweep/rate_60
-    .venv/bin/python benchmarks/engine_speed_sweep.py --max-rate 60 --amplitudes 0.5 \
+    .venv/bin/python studies/engine_speed_sweep.py --max-rate 60 --amplitudes 0.5 \
         --omegas 4 6 8 --phases 0.2 0.4 0.6 --out results/engine_speed_sweep/rate_60_phases
 """
 from __future__ import annotations

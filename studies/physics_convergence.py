@@ -11,7 +11,7 @@ joint speed. It also measures the chaos floor: the same reference run with every
 changed by one part in a billion. No setting can be expected to agree with the reference better
 than that floor. Run:
 
-    .venv/bin/python benchmarks/physics_convergence.py [--out results/physics_convergence]
+    .venv/bin/python studies/physics_convergence.py [--out results/physics_convergence]
 
 It writes ``convergence.csv`` and ``convergence.png`` there.
 """

@@ -7,7 +7,7 @@ MuJoCo / PyBullet and ODE / PyBullet ratios. Strong gaits (PyBullet fitness >= 9
 ones the calibration is judged on: a freely sidewinding body, where chaos barely matters; the
 others are marginal and flip on a change of one part in a billion in any engine. Run:
 
-    .venv/bin/python benchmarks/engine_calibration.py [--out results/engine_calibration]
+    .venv/bin/python studies/engine_calibration.py [--out results/engine_calibration]
 
 It writes ``calibration.csv`` and ``summary.txt`` there.
 """

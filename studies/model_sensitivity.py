@@ -6,7 +6,7 @@ A gait that transfers between the engines should not care much which of these it
 table shows whether the ones that do not transfer are the ones that care. Writes
 ``sensitivity.csv`` and ``sensitivity.md`` in ``--out``. Run:
 
-    .venv/bin/python benchmarks/model_sensitivity.py --scene open \\
+    .venv/bin/python studies/model_sensitivity.py --scene open \\
         --out results/model_sensitivity genomes/sidewinder.json \\
         results/baselines/open_300/seed_*/best.json ...
 """
@@ -63,7 +63,7 @@ def main() -> None:
         writer.writerow(['genome', *VARIANTS])
         for path in args.genomes:
             writer.writerow([path, *(round(fitness[(path, v)], 4) for v in VARIANTS)])
-    lines = [f'Fitness on the {args.scene} scene (`benchmarks/model_sensitivity.py`).', '',
+    lines = [f'Fitness on the {args.scene} scene (`studies/model_sensitivity.py`).', '',
              '| genome | ' + ' | '.join(VARIANTS) + ' |',
              '| --- |' + ' --- |' * len(VARIANTS)]
     for path in args.genomes:

@@ -18,7 +18,7 @@ Per gait and variant it records the heading of the centre of mass's displacement
 of the headings over the worlds, the corridor's median and the share of worlds reaching 150,
 per variant over the gaits) and one figure. Run:
 
-    .venv/bin/python benchmarks/heading_study.py --out results/heading_study
+    .venv/bin/python studies/heading_study.py --out results/heading_study
 
 It writes ``headings.csv``, ``heading.md`` and ``heading.png`` there.
 """
