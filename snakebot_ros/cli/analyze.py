@@ -12,7 +12,8 @@ The other modes each replace the analysis: ``--transfer G.json`` (a genome on ev
 and, for the evidence of evolution experiments, ``--diagnose DIR...`` and ``--ablation DIR...``
 (run folders, or an experiment folder: its finished runs and a table of them in it), ``--table
 EXPERIMENT_DIR`` (the results table, against ``--baseline`` folders), ``--transfer-table
-DIR...``, ``--sensor-firing G.json...`` and ``--paths G.json``. What they write is described in
+DIR...``, ``--sensor-firing G.json...``, ``--paths G.json`` and ``--screen SCREEN_DIR`` (the
+readings screen of ``make screen``). What they write is described in
 the option's help and its module under :mod:`snakebot_ros.analysis`.
 """
 from __future__ import annotations
@@ -125,6 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
                                'engine, seen from above: a PNG at --out (a new file, default '
                                'paths_G.png) and the fitness and heading of each trial in the '
                                'JSON file of the same name')
+    evidence.add_argument('--screen', metavar='SCREEN_DIR',
+                          help="the screen of the paper's open readings (make screen): one "
+                               'experiment folder per arm, faithful/ among them; counts, median '
+                               'best with its 95 %% interval and the seed-for-seed comparison '
+                               'with faithful: printed, and screen.md, screen.json and '
+                               'screen.png written into SCREEN_DIR')
     evidence.add_argument('--engines', metavar='A,B',
                           help='--paths: the engines, one panel each (default: every engine '
                                'that runs here)')
@@ -133,12 +140,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 MODES = {'urdf': '--urdf', 'transfer': '--transfer', 'diagnose': '--diagnose',
          'ablation': '--ablation', 'table': '--table', 'transfer_table': '--transfer-table',
-         'sensor_firing': '--sensor-firing', 'paths': '--paths'}
+         'sensor_firing': '--sensor-firing', 'paths': '--paths', 'screen': '--screen'}
 """The options that replace the analysis of a bag, a run or a genome, one at a time."""
-EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths')
+EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths',
+                  'screen')
 NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'engines': 'paths'}
 """Options that belong to one mode."""
-WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table')
+WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table', 'screen')
 """Modes that write beside what they read, or only print: no --out."""
 
 
@@ -369,6 +377,24 @@ def _table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _screen(args: argparse.Namespace, command: str) -> int:
+    """``analyze --screen SCREEN_DIR``."""
+    from snakebot_ros.analysis import screen
+    from snakebot_ros.files import write_report
+
+    directory = _folders([args.screen])[0]
+    arms = screen.read_screen(directory)
+    rows = screen.summarise(arms)
+    lines = screen.table_lines(rows, command)
+    write_report(directory, screen.TABLE_FILE, lines, screen.JSON_FILE,
+                 {'command': command, 'arms': rows})
+    screen.plot(rows, directory / screen.FIGURE_FILE, screen.screen_title(arms))
+    print('\n'.join(lines[2:]))
+    print(f'screen: {directory / screen.TABLE_FILE}, {directory / screen.JSON_FILE}, '
+          f'{directory / screen.FIGURE_FILE}')
+    return 0
+
+
 def _transfer_table(args: argparse.Namespace) -> int:
     """``analyze --transfer-table DIR... [--selected]``."""
     from snakebot_ros.analysis.transfer_table import table_lines
@@ -488,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _sensor_firing(args, command)
             if mode == 'paths':
                 return _paths(args)
+            if mode == 'screen':
+                return _screen(args, command)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         if args.gif_every < 1:

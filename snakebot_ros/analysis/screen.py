@@ -1,0 +1,253 @@
+"""The screen of the paper's open readings (``analyze --screen DIR``).
+
+``make screen`` runs one evolver experiment per *arm* into ``DIR/ARM``: the paper preset as it
+is (``faithful``) and the same preset with one reading changed. Every arm runs the same seeds,
+so each of its runs has a twin in the faithful arm. For each arm this counts the finished runs,
+the runs whose best reached the end of the corridor in its single trial (the paper's measure),
+the robust successes (median of at least 150 over 8 perturbed worlds and at least 150 on every
+other engine), and gives the median best fitness with a distribution-free 95 % interval (order
+statistics) and, against the faithful arm, seed for seed, how many runs did better and worse
+and the exact two-sided sign-test p-value. Only finished runs count (``robust.json`` written).
+
+It writes ``screen.md``, ``screen.json`` and ``screen.png`` (each run's best per arm, the
+medians and their intervals, the line at 150) into ``DIR``.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from snakebot_ros.analysis.runs import (AnalysisInputError, read_json, robustness_checked,
+                                        run_folders)
+from snakebot_ros.evolution.run import EXPERIMENT_FILE, ROBUST_FILE, RUN_FILE
+
+REACHED = 150.0
+REFERENCE_ARM = 'faithful'
+TABLE_FILE = 'screen.md'
+JSON_FILE = 'screen.json'
+FIGURE_FILE = 'screen.png'
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What one finished run of an arm gave."""
+
+    seed: int
+    best: float
+    evaluations: int
+    reached: bool
+    robust_success: bool
+    perturbed_median: float
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm of the screen: its experiment folder, options and finished runs."""
+
+    name: str
+    options: dict[str, Any]
+    runs: tuple[RunOutcome, ...]
+    under_way: int
+    """Runs started or planned that have not finished."""
+
+
+def _number(record: dict[str, Any], key: str, path: Path) -> float:
+    value = record.get(key)
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(
+            value):
+        raise AnalysisInputError(f'{path}: {key} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def _object(path: Path) -> dict[str, Any]:
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise AnalysisInputError(f'{path}: expected a JSON object')
+    return data
+
+
+def read_arm(folder: Path) -> Arm:
+    """One arm's experiment folder; a damaged file is an error naming it and its field."""
+    record = _object(folder / EXPERIMENT_FILE)
+    options = record.get('options')
+    if not isinstance(options, dict):
+        raise AnalysisInputError(f'{folder / EXPERIMENT_FILE}: no "options" object')
+    runs = []
+    started = run_folders(folder)
+    for directory in started:
+        if not robustness_checked(directory):
+            continue
+        status = _object(directory / RUN_FILE)
+        robust = _object(directory / ROBUST_FILE)
+        seed = status.get('seed')
+        if not isinstance(seed, int) or isinstance(seed, bool):
+            raise AnalysisInputError(f'{directory / RUN_FILE}: seed must be an integer, got '
+                                     f'{seed!r}')
+        best = _number(status, 'best_fitness', directory / RUN_FILE)
+        success = robust.get('robust_success')
+        if not isinstance(success, bool):
+            raise AnalysisInputError(f'{directory / ROBUST_FILE}: robust_success must be true '
+                                     f'or false, got {success!r}')
+        runs.append(RunOutcome(seed=seed, best=best,
+                               evaluations=int(_number(status, 'evaluations',
+                                                       directory / RUN_FILE)),
+                               reached=best >= REACHED, robust_success=success,
+                               perturbed_median=_number(robust, 'median',
+                                                        directory / ROBUST_FILE)))
+    planned = options.get('runs')
+    total = planned if isinstance(planned, int) and not isinstance(planned, bool) else len(
+        started)
+    return Arm(folder.name, options, tuple(runs), max(0, total - len(runs)))
+
+
+def read_screen(directory: Path) -> list[Arm]:
+    """The arms in ``directory`` (every sub-folder holding an experiment), the faithful arm
+    first; the faithful arm must be there."""
+    if not directory.is_dir():
+        raise AnalysisInputError(f'{directory}: no such directory')
+    arms = [read_arm(path) for path in sorted(directory.iterdir())
+            if (path / EXPERIMENT_FILE).is_file()]
+    names = [arm.name for arm in arms]
+    if REFERENCE_ARM not in names:
+        raise AnalysisInputError(f'{directory}: no {REFERENCE_ARM}/ arm (an experiment of the '
+                                 'paper preset as it is) to compare the others with; found '
+                                 + (', '.join(names) or 'no experiment folder'))
+    return sorted(arms, key=lambda arm: (arm.name != REFERENCE_ARM, arm.name))
+
+
+def median_interval(values: list[float], confidence: float = CONFIDENCE
+                    ) -> tuple[float, float] | None:
+    """A distribution-free interval for the median: the order statistics x(k) and x(n+1-k)
+    with the largest k whose coverage, 1 - 2 P(Binomial(n, 1/2) < k), is at least
+    ``confidence``; None when even the range covers less (n < 6 at 95 %)."""
+    ordered = sorted(values)
+    n = len(ordered)
+    best = None
+    for k in range(1, n // 2 + 1):
+        below = sum(math.comb(n, i) for i in range(k)) / 2 ** n
+        if 1.0 - 2.0 * below >= confidence:
+            best = k
+        else:
+            break
+    if best is None:
+        return None
+    return ordered[best - 1], ordered[n - best]
+
+
+def sign_test(better: int, worse: int) -> float:
+    """The exact two-sided sign-test p-value of ``better`` against ``worse`` (ties left out)."""
+    n = better + worse
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(better, worse) + 1)) / 2 ** n
+    return min(1.0, 2.0 * tail)
+
+
+def reading(options: dict[str, Any]) -> str:
+    """The options that set an arm apart from the paper preset as it is."""
+    defaults = {'time_unit': 'second', 'mutation_per': 'offspring', 'selection': 'copy',
+                'open_stage': 0}
+    changed = [f'--{key.replace("_", "-")} {options[key]}' for key, value in defaults.items()
+               if key in options and options[key] != value]
+    return ' '.join(changed) or 'the paper preset'
+
+
+def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
+    """One record per arm: counts, median best and its interval, and the paired comparison."""
+    reference = {run.seed: run.best for run in arms[0].runs}
+    rows = []
+    for arm in arms:
+        bests = [run.best for run in arm.runs]
+        interval = median_interval(bests)
+        paired = [(run.best, reference[run.seed]) for run in arm.runs if run.seed in reference]
+        better = sum(mine > theirs for mine, theirs in paired)
+        worse = sum(mine < theirs for mine, theirs in paired)
+        rows.append({
+            'arm': arm.name, 'reading': reading(arm.options), 'finished': len(arm.runs),
+            'under_way': arm.under_way,
+            'reached_150': sum(run.reached for run in arm.runs),
+            'robust_successes': sum(run.robust_success for run in arm.runs),
+            'median_best': statistics.median(bests) if bests else None,
+            'median_best_interval': list(interval) if interval else None,
+            'bests': bests, 'seeds': [run.seed for run in arm.runs],
+            'median_perturbed': (statistics.median(run.perturbed_median for run in arm.runs)
+                                 if arm.runs else None),
+            'mean_trials': (statistics.fmean(run.evaluations for run in arm.runs)
+                            if arm.runs else None),
+            'paired_with_faithful': len(paired), 'better': better, 'worse': worse,
+            'sign_test_p': sign_test(better, worse),
+        })
+    return rows
+
+
+def _cell(value: float | None, digits: int = 1) -> str:
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
+def table_lines(rows: list[dict[str, Any]], command: str) -> list[str]:
+    """The screen as a Markdown table, with what it counts."""
+    lines = [f'Made by `{command}`. Each arm: the finished runs (of those planned), how many '
+             'reached 150 in their single trial (the paper counts these), how many are robust '
+             'successes, the median best with its 95 % order-statistic interval, the median '
+             'over 8 perturbed worlds, the mean number of trials a run scored, and, seed for '
+             'seed against the faithful arm, runs better / worse and the sign-test p-value.',
+             '',
+             '| arm | reading | runs | reached 150 | robust | median best (95 % interval) '
+             '| perturbed median | trials a run | better / worse than faithful | p |',
+             '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+    for row in rows:
+        interval = row['median_best_interval']
+        span = f' ({interval[0]:.1f}-{interval[1]:.1f})' if interval else ' (too few runs)'
+        planned = row['finished'] + row['under_way']
+        versus = ('-' if row['arm'] == REFERENCE_ARM else
+                  f'{row["better"]} / {row["worse"]} of {row["paired_with_faithful"]}')
+        p_value = '-' if row['arm'] == REFERENCE_ARM else f'{row["sign_test_p"]:.2g}'
+        lines.append(f'| {row["arm"]} | {row["reading"]} | {row["finished"]} of {planned} | '
+                     f'{row["reached_150"]} | {row["robust_successes"]} | '
+                     f'{_cell(row["median_best"])}{span if row["finished"] else ""} | '
+                     f'{_cell(row["median_perturbed"])} | {_cell(row["mean_trials"], 0)} | '
+                     f'{versus} | {p_value} |')
+    return lines
+
+
+def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    """Each run's best fitness per arm, its median and interval, and the line at 150."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(8, 4.2))
+    for i, row in enumerate(rows):
+        bests = row['bests']
+        offsets = [(j - (len(bests) - 1) / 2) * 0.04 for j in range(len(bests))]
+        axes.scatter([i + o for o in offsets], bests, s=18, color='tab:blue', alpha=0.7,
+                     zorder=3)
+        if row['median_best'] is not None:
+            axes.hlines(row['median_best'], i - 0.3, i + 0.3, color='black', zorder=4)
+        if row['median_best_interval']:
+            low, high = row['median_best_interval']
+            axes.vlines(i + 0.34, low, high, color='black', linewidth=2, zorder=4)
+    axes.axhline(REACHED, color='tab:red', linestyle='--', linewidth=1)
+    axes.text(len(rows) - 0.5, REACHED, 'end of corridor', color='tab:red', ha='right',
+              va='bottom', fontsize=8)
+    axes.set_xticks(range(len(rows)))
+    axes.set_xticklabels([f'{row["arm"]}\n({row["finished"]} runs)' for row in rows],
+                         fontsize=8)
+    axes.set_ylabel('best fitness of a run')
+    axes.set_ylim(0, max(REACHED * 1.08, *(b * 1.05 for row in rows for b in row['bests'])))
+    axes.set_title(title, fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def screen_title(arms: list[Arm]) -> str:
+    """What the screen ran, from the faithful arm's options."""
+    options = arms[0].options
+    return (f'The readings screen: {options.get("population")} x {options.get("generations")}, '
+            f'{options.get("engine")}, seeds from {options.get("seed")}; bar: median, '
+            'line: its 95 % interval')

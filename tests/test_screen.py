@@ -1,0 +1,101 @@
+"""``analyze --screen``: the readings screen's counts, intervals and paired comparison."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from snakebot_ros.analysis.screen import median_interval, sign_test
+from snakebot_ros.cli.analyze import main
+
+ARMS = {'faithful': {}, 'time_steps': {'time_unit': 'step'},
+        'incremental': {'open_stage': 6}}
+
+
+def _arm(root: Path, name: str, options: dict[str, object], bests: list[float],
+         *, success: list[bool] | None = None, unfinished: int = 0) -> None:
+    folder = root / name
+    folder.mkdir(parents=True)
+    record = {'time_unit': 'second', 'mutation_per': 'offspring', 'selection': 'copy',
+              'open_stage': 0, 'population': 100, 'generations': 20, 'engine': 'mujoco',
+              'seed': 0, 'runs': len(bests) + unfinished, **options}
+    (folder / 'experiment.json').write_text(json.dumps({'options': record}))
+    for seed, best in enumerate(bests):
+        run = folder / f'run_{seed:02d}'
+        run.mkdir()
+        (run / 'run.json').write_text(json.dumps({'seed': seed, 'best_fitness': best,
+                                                  'evaluations': 1000 + seed}))
+        (run / 'robust.json').write_text(json.dumps({
+            'median': best / 2, 'robust_success': bool(success and success[seed])}))
+    for extra in range(unfinished):  # started, not finished: no robust.json
+        run = folder / f'run_{len(bests) + extra:02d}'
+        run.mkdir()
+        (run / 'run.json').write_text(json.dumps({'seed': len(bests) + extra,
+                                                  'best_fitness': 1.0, 'evaluations': 5}))
+
+
+def test_the_median_interval_is_the_order_statistics_that_cover_95_percent() -> None:
+    values = [float(v) for v in range(10, 0, -1)]
+    assert median_interval(values) == (2.0, 9.0)  # coverage 1 - 2 * 11 / 1024 = 0.979
+    assert median_interval(values[:5]) is None  # five runs cannot give 95 %
+    assert median_interval([float(v) for v in range(6)]) == (0.0, 5.0)  # 1 - 2 / 64
+
+
+def test_the_sign_test_is_exact_and_two_sided() -> None:
+    assert sign_test(10, 0) == pytest.approx(2 / 1024)
+    assert sign_test(5, 5) == 1.0
+    assert sign_test(0, 0) == 1.0
+    assert sign_test(8, 2) == pytest.approx(2 * (1 + 10 + 45) / 1024)
+
+
+def test_the_screen_counts_each_arm_against_the_faithful_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    faithful = [60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0, 140.0, 150.0]
+    _arm(tmp_path, 'faithful', {}, faithful)
+    steps = [b + 10 for b in faithful[:8]] + [200.0, 160.0]
+    _arm(tmp_path, 'time_steps', {'time_unit': 'step'}, steps,
+         success=[False] * 9 + [True])
+    _arm(tmp_path, 'incremental', {'open_stage': 6}, [10.0, 20.0], unfinished=8)
+    assert main(['--screen', str(tmp_path)]) == 0
+    data = json.loads((tmp_path / 'screen.json').read_text())
+    rows = {row['arm']: row for row in data['arms']}
+    assert [row['arm'] for row in data['arms']] == ['faithful', 'incremental', 'time_steps']
+    assert rows['faithful']['reached_150'] == 1 and rows['faithful']['median_best'] == 105.0
+    assert rows['faithful']['median_best_interval'] == [70.0, 140.0]
+    steps_row = rows['time_steps']
+    assert steps_row['reading'] == '--time-unit step'
+    assert (steps_row['reached_150'], steps_row['robust_successes']) == (2, 1)
+    assert (steps_row['better'], steps_row['worse']) == (10, 0)
+    assert steps_row['sign_test_p'] == pytest.approx(2 / 1024)
+    incremental = rows['incremental']
+    assert (incremental['finished'], incremental['under_way']) == (2, 8)
+    assert incremental['median_best_interval'] is None
+    assert (incremental['better'], incremental['worse']) == (0, 2)
+    table = (tmp_path / 'screen.md').read_text()
+    assert '| time_steps | --time-unit step | 10 of 10 | 2 | 1 |' in table
+    assert '| incremental | --open-stage 6 | 2 of 10 |' in table
+    assert '| 10 / 0 of 10 | 0.002 |' in table
+    assert (tmp_path / 'screen.png').stat().st_size > 10_000
+    assert 'time_steps' in capsys.readouterr().out
+
+
+def test_a_screen_without_its_faithful_arm_or_with_a_damaged_file_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _arm(tmp_path, 'time_steps', {'time_unit': 'step'}, [1.0])
+    with pytest.raises(SystemExit) as stop:
+        main(['--screen', str(tmp_path)])
+    assert stop.value.code == 2
+    assert 'no faithful/ arm' in capsys.readouterr().err
+    _arm(tmp_path, 'faithful', {}, [1.0])
+    (tmp_path / 'faithful' / 'run_00' / 'run.json').write_text('{"seed": 0, "best_fitness": '
+                                                               '"high", "evaluations": 3}')
+    with pytest.raises(SystemExit) as stop:
+        main(['--screen', str(tmp_path)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert 'faithful/run_00/run.json' in err and 'best_fitness' in err
+    assert not (tmp_path / 'screen.md').exists()
+    with pytest.raises(SystemExit) as stop:
+        main(['--screen', str(tmp_path), '--out', str(tmp_path / 'x')])
+    assert stop.value.code == 2
