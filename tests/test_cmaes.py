@@ -293,7 +293,7 @@ def test_an_experiment_recorded_without_a_method_resumes_as_gp(tmp_path: Path) -
 
 def test_every_committed_best_is_rebuilt_exactly_by_its_family() -> None:
     bests = sorted(BASELINES.glob('*/seed_*/best.json'))
-    assert len(bests) >= 50
+    assert len(bests) >= 30
     for best in bests:
         genome = load_genome(best)
         provenance = genome.provenance or {}

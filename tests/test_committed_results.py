@@ -122,7 +122,7 @@ def test_the_readme_commands_are_found() -> None:
     # The headline's commands are in the README, the other experiments' in docs/.
     folders = {folder for folder, _ in README_COMMANDS}
     assert {'results/evolution/paper', 'results/evolution/improved',
-            'results/evolution/improved_small', 'results/robust_mode/fixed'} <= folders
+            'results/evolution/improved_small', 'results/robust_mode/open_fixed'} <= folders
     assert REPO / 'docs' / 'evolution-and-presets.md' in DOCUMENTS
 
 
