@@ -40,6 +40,7 @@ def _committed(pattern: str) -> list[Path]:
 
 EVOLVED = [d for d in _committed('**/run_*/best.json') if (d / 'config.json').is_file()]
 BASELINES = _committed('baselines/*/seed_*/best.json')
+EXPERIMENTS = sorted({*_committed('**/experiment.json'), *_committed('**/baseline.json')})
 
 
 def _name(directory: Path) -> str:
@@ -52,6 +53,15 @@ def test_the_committed_results_are_found() -> None:
     assert {'evolution/paper/run_00', 'evolution/paper/run_19',
             'evolution/improved/run_00'} <= names
     assert 'baselines/corridor_1000/seed_1' in {_name(d) for d in BASELINES}
+
+
+@pytest.mark.parametrize('folder', EXPERIMENTS, ids=_name)
+def test_every_committed_experiment_has_its_readme(folder: Path) -> None:
+    # Its own README.md, or its group's that names it: where its command, commit and wall time
+    # are written down.
+    own, group = folder / 'README.md', folder.parent / 'README.md'
+    assert own.is_file() or (group.is_file() and f'`{folder.name}' in group.read_text(
+        encoding='utf-8')), f'{_name(folder)}: no README.md says how it was made'
 
 
 @pytest.mark.parametrize('run_dir', EVOLVED, ids=_name)
