@@ -19,17 +19,15 @@ Writes ``heading.md`` in ``--out``. Run:
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import os
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from snakebot_ros.analysis.validation import Job, Row, run_jobs, study_parser
 from snakebot_ros.config import MujocoSettings, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import load_genome
-from snakebot_ros.sim.trial import run_trial
 
 BASE = MujocoSettings()
 VARIANTS: dict[str, PhysicsConfig] = {
@@ -41,49 +39,52 @@ VARIANTS: dict[str, PhysicsConfig] = {
         BASE, contact_timeconst_s=0.005, timestep_s=0.002)),
 }
 """PyBullet's nominal world, MuJoCo's, and MuJoCo with harder friction or stiffer contacts."""
+MEASURE = ('fitness', 'heading_deg', 'joint_angles')
 
 
-def one(job: tuple[str, str, str]) -> tuple[str, str, float, float, np.ndarray]:
-    """Fitness, heading and joint-angle trace of one genome in one variant."""
-    path, variant, scene = job
-    result = run_trial(load_genome(path), TrialConfig(scene=scene, physics=VARIANTS[variant]))
-    trace = result.trace
-    assert trace is not None
-    shift = trace.com[-1, :2] - trace.com[0, :2]
-    return (path, variant, float(result.fitness),
-            float(np.degrees(np.arctan2(shift[1], shift[0]))), trace.joint_angles)
+def jobs(genomes: Sequence[Path], scene: str) -> list[Job]:
+    """Each genome file in every variant, a nominal trial in ``scene``."""
+    return [Job(load_genome(path), TrialConfig(scene=scene, physics=VARIANTS[variant]),
+                labels={'genome': str(path), 'variant': variant}, measure=MEASURE)
+            for path in genomes for variant in VARIANTS]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('genomes', nargs='+', type=Path)
-    parser.add_argument('--scene', default='open_x')
-    parser.add_argument('--out', type=Path, required=True)
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
-    jobs = [(str(g), v, args.scene) for g in args.genomes for v in VARIANTS]
-    with ProcessPoolExecutor(args.workers) as pool:
-        found = {(p, v): (f, h, j) for p, v, f, h, j in pool.map(one, jobs)}
+def report(rows: list[Row], genomes: Sequence[Path], scene: str, out: Path) -> None:
+    """Write ``heading.md`` in ``out``, printing a line per genome."""
+    found = {(r['genome'], r['variant']): r for r in rows}
     names = list(VARIANTS)
-    lines = [f'Nominal trials in `{args.scene}`; fitness (heading, degrees from +X).', '',
+    lines = [f'Nominal trials in `{scene}`; fitness (heading, degrees from +X).', '',
              '| genome | ' + ' | '.join(names) + ' | heading difference, PyBullet - MuJoCo '
              '| joint angles, largest RMS difference / amplitude |',
              '| --- | ' + ' | '.join('---' for _ in names) + ' | --- | --- |']
-    for genome in args.genomes:
+    for genome in genomes:
         key = str(genome)
-        cells = [f'{found[key, v][0]:.1f} ({found[key, v][1]:.1f})' for v in names]
+        cells = [f'{found[key, v]["fitness"]:.1f} ({found[key, v]["heading_deg"]:.1f})'
+                 for v in names]
         pb, mj = found[key, 'pybullet'], found[key, 'mujoco']
-        difference = (pb[1] - mj[1] + 180.0) % 360.0 - 180.0
-        amplitude = (np.percentile(mj[2], 95, axis=0) - np.percentile(mj[2], 5, axis=0)) / 2
-        rms = np.sqrt(((pb[2] - mj[2]) ** 2).mean(axis=0))
+        difference = (pb['heading_deg'] - mj['heading_deg'] + 180.0) % 360.0 - 180.0
+        joints_pb, joints_mj = pb['joint_angles'], mj['joint_angles']
+        amplitude = (np.percentile(joints_mj, 95, axis=0)
+                     - np.percentile(joints_mj, 5, axis=0)) / 2
+        rms = np.sqrt(((joints_pb - joints_mj) ** 2).mean(axis=0))
         share = float(np.max(rms / np.maximum(amplitude, 1e-6)))
         lines.append(f'| `{key}` | ' + ' | '.join(cells) + f' | {difference:.1f} | {share:.2f} |')
         print(f'{key}: ' + ', '.join(f'{v} {c}' for v, c in zip(names, cells, strict=True))
               + f'; heading difference {difference:.1f} deg; joints: largest RMS difference '
               f'{share:.2f} of the amplitude', flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'heading.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    print(f'wrote {args.out / "heading.md"}')
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'heading.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    print(f'wrote {out / "heading.md"}')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run every genome in every variant and write the table."""
+    parser = study_parser(__doc__.split('\n\n')[0], out=None)
+    parser.add_argument('genomes', nargs='+', type=Path)
+    parser.add_argument('--scene', default='open_x')
+    args = parser.parse_args(argv)
+    rows = run_jobs(jobs(args.genomes, args.scene), workers=args.workers)
+    report(rows, args.genomes, args.scene, args.out)
 
 
 if __name__ == '__main__':

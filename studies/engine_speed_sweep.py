@@ -5,7 +5,8 @@ for amplitudes ``a`` and frequencies ``w`` whose peak commanded speed ``a w`` ru
 below the servos' 100 deg/s (1.75 rad/s) to three times it, on the open plane in both engines.
 Prints the MuJoCo / PyBullet ratio of the planar distance against the peak commanded speed, and
 writes ``sweep.csv`` and ``sweep.png``. ``--max-rate 60`` rate-limits the waves' commands to
-60 deg/s (``Genome.max_rate_deg_s``). Run:
+60 deg/s (``Genome.max_rate_deg_s``). The waves are points of the ``wave`` gait family
+(``snakebot_ros.evolution.families``). Run:
 
     .venv/bin/python studies/engine_speed_sweep.py [--out results/engine_speed_sweep]
     .venv/bin/python studies/engine_speed_sweep.py --max-rate 60 \
@@ -15,73 +16,44 @@ writes ``sweep.csv`` and ``sweep.png``. ``--max-rate 60`` rate-limits the waves'
 """
 from __future__ import annotations
 
-import argparse
-import csv
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 
+from snakebot_ros.analysis.validation import Job, Row, run_jobs, study_parser, wave, write_csv
 from snakebot_ros.config import ENGINES, PhysicsConfig, RobotConfig, TrialConfig
-from snakebot_ros.genome import Genome, LrfGenes
-from snakebot_ros.gp.tree import parse
-from snakebot_ros.sim.trial import run_trial
 
 AMPLITUDES = (0.2, 0.4, 0.6, 0.8)
 OMEGAS = (2.0, 4.0, 6.0)
+MEASURE = ('distance_cm', 'blew_up')
 
 
-def wave(a: float, w: float, max_rate_deg_s: float | None = None, k: float = 0.6) -> Genome:
-    """The sidewinder of amplitude ``a`` (rad), frequency ``w`` (rad/s) and phase ``k`` (rad)
-    per joint."""
-    phase = f'(+ (* {w} time) (* {k} segment_id))'
-    return Genome(LrfGenes(0.0, 30.0, 0.0),
-                  parse(f'(* {-a} (cos {phase}))', field='horizontal', allow_adf=False),
-                  parse(f'(* {a} (sin {phase}))', field='vertical', allow_adf=True),
-                  max_rate_deg_s=max_rate_deg_s)
+def jobs(waves: Sequence[tuple[float, float, float]],
+         max_rate_deg_s: float | None = None) -> list[Job]:
+    """Each wave (amplitude ``a``, rad; frequency ``w``, rad/s; phase ``k`` per joint, rad),
+    lifting ``-a cos(w t + k i)`` and bending ``a sin(w t + k i)``, on the open plane on every
+    engine."""
+    return [Job(wave(-a, a, w, k, max_rate_deg_s=max_rate_deg_s),
+                TrialConfig(scene='open', physics=PhysicsConfig(engine=engine)),
+                labels={'amplitude_rad': a, 'omega_rad_s': w, 'phase_rad': k,
+                        'peak_speed_deg_s': math.degrees(a * w), 'engine': engine},
+                measure=MEASURE, full_trace=False)
+            for a, w, k in waves for engine in ENGINES]
 
 
-def one(job: tuple[float, float, float, str, float | None]) -> dict[str, object]:
-    """Distance of one wave on one engine."""
-    a, w, k, engine, rate = job
-    result = run_trial(wave(a, w, rate, k), TrialConfig(scene='open',
-                                                        physics=PhysicsConfig(engine=engine)),
-                       full_trace=False)
-    return {'amplitude_rad': a, 'omega_rad_s': w, 'phase_rad': k,
-            'peak_speed_deg_s': math.degrees(a * w), 'engine': engine,
-            'distance_cm': result.distance_cm, 'blew_up': result.blew_up}
-
-
-def main() -> None:
-    """Run the sweep and print it."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--out', default='results/engine_speed_sweep')
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
-                        help='rate-limit the commands to DEG_S deg/s (default: no limit)')
-    parser.add_argument('--amplitudes', type=float, nargs='+', default=list(AMPLITUDES))
-    parser.add_argument('--omegas', type=float, nargs='+', default=list(OMEGAS))
-    parser.add_argument('--phases', type=float, nargs='+', default=[0.6],
-                        help='phase per joint k (rad), default 0.6')
-    args = parser.parse_args()
-    out = Path(args.out)
+def report(rows: list[Row], waves: Sequence[tuple[float, float, float]], out: Path,
+           max_rate_deg_s: float | None = None) -> None:
+    """Write ``sweep.csv`` and ``sweep.png`` in ``out`` and print the ratios."""
     out.mkdir(parents=True, exist_ok=True)
-    waves = [(a, w, k) for a in args.amplitudes for w in args.omegas for k in args.phases]
-    jobs = [(a, w, k, e, args.max_rate) for a, w, k in waves for e in ENGINES]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs))
-    with open(out / 'sweep.csv', 'w', newline='') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(rows, out / 'sweep.csv')
     by = {(r['amplitude_rad'], r['omega_rad_s'], r['phase_rad'], r['engine']): r for r in rows}
     top = math.degrees(RobotConfig().max_speed_rad_s)
     points = []
     print(f'{"a rad":>6}{"w rad/s":>9}{"k rad":>7}{"peak deg/s":>12}{"PyBullet cm":>13}'
           f'{"MuJoCo cm":>11}{"ratio":>8}')
     for a, w, k in waves:
-        pb = float(by[(a, w, k, 'pybullet')]['distance_cm'])  # type: ignore[arg-type]
-        mj = float(by[(a, w, k, 'mujoco')]['distance_cm'])  # type: ignore[arg-type]
+        pb = float(by[(a, w, k, 'pybullet')]['distance_cm'])
+        mj = float(by[(a, w, k, 'mujoco')]['distance_cm'])
         ratio = mj / pb if pb > 1.0 else float('nan')
         peak = math.degrees(a * w)
         points.append((peak, ratio))
@@ -99,10 +71,26 @@ def main() -> None:
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title('Sidewinders on the open plane in both engines' + (
-        f',\ncommands rate-limited to {args.max_rate:g} deg/s' if args.max_rate else ''))
+        f',\ncommands rate-limited to {max_rate_deg_s:g} deg/s' if max_rate_deg_s else ''))
     fig.tight_layout()
     fig.savefig(out / 'sweep.png', dpi=110)
+    plt.close(fig)
     print(f'wrote {out}/sweep.csv and sweep.png')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the sweep and print it."""
+    parser = study_parser(__doc__.split('\n')[0], out='results/engine_speed_sweep')
+    parser.add_argument('--max-rate', type=float, default=None, metavar='DEG_S',
+                        help='rate-limit the commands to DEG_S deg/s (default: no limit)')
+    parser.add_argument('--amplitudes', type=float, nargs='+', default=list(AMPLITUDES))
+    parser.add_argument('--omegas', type=float, nargs='+', default=list(OMEGAS))
+    parser.add_argument('--phases', type=float, nargs='+', default=[0.6],
+                        help='phase per joint k (rad), default 0.6')
+    args = parser.parse_args(argv)
+    waves = [(a, w, k) for a in args.amplitudes for w in args.omegas for k in args.phases]
+    report(run_jobs(jobs(waves, args.max_rate), workers=args.workers), waves, args.out,
+           args.max_rate)
 
 
 if __name__ == '__main__':

@@ -9,7 +9,7 @@ box's axes. If the box is what keeps a sidewinder on its heading, turning the bo
 body by -45 degrees in an unturned box, ``tests/test_ode_engine.py``) should spread the
 headings and cost corridor fitness.
 
-For every gait (the shipped sidewinder, the reference waves of ``physics_convergence.py`` and
+For every gait (the shipped sidewinder, the reference waves of the convergence studies and
 the committed CMA-ES corridor bests) and every engine variant (PyBullet, MuJoCo, ODE, ODE with
 the box turned by 45 degrees), one trial in the nominal world and one in each of ``--worlds``
 worlds of the default perturbation set, in ``open_x`` (the open plane) and in the corridor.
@@ -24,23 +24,17 @@ It writes ``headings.csv``, ``heading.md`` and ``heading.png`` there.
 """
 from __future__ import annotations
 
-import argparse
-import csv
 import dataclasses
-import os
-import sys
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_convergence import reference_genomes  # noqa: E402
-
-from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.genome import Genome, load_genome  # noqa: E402
-from snakebot_ros.perturb import load_perturbation_set, world_seeds  # noqa: E402
-from snakebot_ros.sim.trial import run_trial  # noqa: E402
+from snakebot_ros.analysis.validation import (Job, Row, reference_genomes, run_jobs,
+                                              study_parser, write_csv, write_text)
+from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig
+from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.perturb import load_perturbation_set, world_seeds
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANTS: dict[str, PhysicsConfig] = {
@@ -55,6 +49,8 @@ COMMITTED = ['genomes/sidewinder.json',
              'results/baselines/corridor_rate60_model4_4000/best.json']
 SEED = 0
 """World seeds ``SEED * 1000 + i``."""
+SCENES = ('open_x', 'corridor')
+MEASURE = ('fitness', 'blew_up', 'heading_deg', ('distance_cm', 'displacement_cm'))
 
 
 def gaits() -> dict[str, Genome]:
@@ -67,25 +63,30 @@ def gaits() -> dict[str, Genome]:
     return found
 
 
-def one(job: tuple[str, str, str, int]) -> dict[str, object]:
-    """One trial: the heading and the fitness."""
-    gait, variant, scene, world_index = job
+def trial_config(variant: str, scene: str, world_index: int) -> tuple[int, TrialConfig]:
+    """The world seed (-1: the nominal world) and the trial of one variant in ``scene``
+    in world ``world_index`` of the default perturbation set (-1: the nominal world)."""
     config = TrialConfig(scene=scene, physics=VARIANTS[variant])
-    seed = -1
-    if world_index >= 0:
-        seed = world_seeds(SEED, world_index + 1)[world_index]
-        config = dataclasses.replace(config, world=load_perturbation_set().draw(seed,
+    if world_index < 0:
+        return -1, config
+    seed = world_seeds(SEED, world_index + 1)[world_index]
+    return seed, dataclasses.replace(config, world=load_perturbation_set().draw(seed,
                                                                                 config.robot))
-    result = run_trial(gaits()[gait], config, full_trace=False)
-    assert result.trace is not None
-    com = result.trace.com
-    shift = com[min(result.periods, len(com) - 1), :2] - com[0, :2]
-    # A blown-up trial has no heading: it is scored 0 and left out of the spreads.
-    heading = (float('nan') if result.blew_up else
-               float(np.degrees(np.arctan2(shift[1], shift[0]))))
-    return {'gait': gait, 'variant': variant, 'scene': scene, 'world_seed': seed,
-            'fitness': result.fitness, 'blew_up': result.blew_up, 'heading_deg': heading,
-            'distance_cm': float(100 * np.hypot(*shift))}
+
+
+def jobs(worlds: int) -> list[Job]:
+    """Every gait in every variant and scene, in the nominal world and ``worlds`` perturbed
+    ones: the heading and the fitness."""
+    found = []
+    for gait, genome in gaits().items():
+        for variant in VARIANTS:
+            for scene in SCENES:
+                for world_index in range(-1, worlds):
+                    seed, config = trial_config(variant, scene, world_index)
+                    found.append(Job(genome, config, labels={
+                        'gait': gait, 'variant': variant, 'scene': scene, 'world_seed': seed},
+                        measure=MEASURE, full_trace=False))
+    return found
 
 
 def circular_spread_deg(angles_deg: np.ndarray) -> float:
@@ -94,29 +95,19 @@ def circular_spread_deg(angles_deg: np.ndarray) -> float:
     return float(np.degrees(np.sqrt(-2 * np.log(max(abs(vector), 1e-12)))))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--out', type=Path, default=Path('results/heading_study'))
-    parser.add_argument('--worlds', type=int, default=8)
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
-    names = list(gaits())
-    jobs = [(g, v, s, w) for g in names for v in VARIANTS for s in ('open_x', 'corridor')
-            for w in range(-1, args.worlds)]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs, chunksize=4))
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / 'headings.csv', 'w', newline='') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+def report(rows: list[Row], worlds: int, out: Path) -> None:
+    """Write ``headings.csv``, ``heading.md`` and ``heading.png`` in ``out`` and print the
+    table."""
+    names = list(dict.fromkeys(r['gait'] for r in rows))
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(rows, out / 'headings.csv')
 
     def pick(gait: str, variant: str, scene: str, key: str) -> np.ndarray:
-        return np.array([float(r[key]) for r in rows  # type: ignore[arg-type]
+        return np.array([float(r[key]) for r in rows
                          if r['gait'] == gait and r['variant'] == variant
-                         and r['scene'] == scene and int(r['world_seed']) >= 0])  # type: ignore
+                         and r['scene'] == scene and int(r['world_seed']) >= 0])
 
-    lines = [f'{len(names)} open-loop gaits, each in the nominal world and {args.worlds} worlds '
+    lines = [f'{len(names)} open-loop gaits, each in the nominal world and {worlds} worlds '
              f'of the default perturbation set (seeds {SEED * 1000}...), per engine variant.',
              '',
              '| variant | heading spread over worlds, open plane (median over gaits, deg) '
@@ -130,16 +121,14 @@ def main() -> None:
                             for g in names]
         medians = [float(np.median(pick(g, variant, 'corridor', 'fitness'))) for g in names]
         reached = np.concatenate([pick(g, variant, 'corridor', 'fitness') for g in names])
-        nominal = max(float(r['fitness']) for r in rows  # type: ignore[arg-type]
+        nominal = max(float(r['fitness']) for r in rows
                       if r['variant'] == variant and r['scene'] == 'corridor'
-                      and int(r['world_seed']) < 0)  # type: ignore[call-overload]
+                      and int(r['world_seed']) < 0)
         lines.append(f'| {variant} | {np.median(spreads[variant]):.1f} | '
                      f'{sum(s < 15 for s in spreads[variant])} of {len(names)} | '
                      f'{np.median(medians):.1f} | {int((reached >= 150).sum())} of '
                      f'{len(reached)} | {nominal:.1f} |')
-    text = '\n'.join(lines) + '\n'
-    print(text)
-    (args.out / 'heading.md').write_text(text, encoding='utf-8')
+    write_text(lines, out / 'heading.md')
 
     import matplotlib
     matplotlib.use('Agg')
@@ -164,8 +153,17 @@ def main() -> None:
     ax2.set_ylabel('corridor fitness')
     ax2.set_title('Corridor fitness over the same worlds (line: median)', fontsize=9)
     fig.tight_layout()
-    fig.savefig(args.out / 'heading.png', dpi=110)
-    print(f'wrote {args.out}/headings.csv, heading.md and heading.png')
+    fig.savefig(out / 'heading.png', dpi=110)
+    plt.close(fig)
+    print(f'wrote {out}/headings.csv, heading.md and heading.png')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the study and write its table and figure."""
+    parser = study_parser(__doc__.split('\n\n')[0], out='results/heading_study')
+    parser.add_argument('--worlds', type=int, default=8)
+    args = parser.parse_args(argv)
+    report(run_jobs(jobs(args.worlds), workers=args.workers), args.worlds, args.out)
 
 
 if __name__ == '__main__':

@@ -12,16 +12,13 @@ table shows whether the ones that do not transfer are the ones that care. Writes
 """
 from __future__ import annotations
 
-import argparse
 import csv
-import os
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from collections.abc import Sequence
 from pathlib import Path
 
+from snakebot_ros.analysis.validation import Job, Row, run_jobs, study_parser, write_text
 from snakebot_ros.config import PhysicsConfig, TrialConfig, WorldVariation
 from snakebot_ros.genome import load_genome
-from snakebot_ros.sim.trial import run_trial
 
 VARIANTS: dict[str, WorldVariation | None] = {
     'pybullet': None,
@@ -35,43 +32,47 @@ VARIANTS: dict[str, WorldVariation | None] = {
 """Each column: PyBullet's nominal world, MuJoCo's, and MuJoCo with one parameter moved."""
 
 
-def one(job: tuple[str, str, str]) -> tuple[str, str, float]:
-    """Fitness of one genome in one variant."""
-    path, variant, scene = job
+def trial_config(variant: str, scene: str) -> TrialConfig:
+    """The trial of one variant in ``scene``."""
     world = VARIANTS[variant]
-    engine = 'pybullet' if world is None else 'mujoco'
-    config = TrialConfig(scene=scene, physics=PhysicsConfig(engine=engine))
-    if world is not None:
-        config = replace(config, world=world)
-    return path, variant, run_trial(load_genome(path), config, full_trace=False).fitness
+    return TrialConfig(scene=scene,
+                       physics=PhysicsConfig(engine='pybullet' if world is None else 'mujoco'),
+                       world=world if world is not None else WorldVariation())
 
 
-def main() -> None:
-    """Score every genome in every variant and print the table."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('genomes', nargs='+')
-    parser.add_argument('--scene', default='open')
-    parser.add_argument('--out', type=Path, default=Path('results/model_sensitivity'))
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
-    jobs = [(path, variant, args.scene) for path in args.genomes for variant in VARIANTS]
-    with ProcessPoolExecutor(args.workers) as pool:
-        fitness = {(path, variant): value for path, variant, value in pool.map(one, jobs)}
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / 'sensitivity.csv', 'w', newline='', encoding='utf-8') as stream:
+def jobs(genomes: Sequence[str], scene: str) -> list[Job]:
+    """Each genome file in every variant."""
+    return [Job(load_genome(path), trial_config(variant, scene),
+                labels={'genome': path, 'variant': variant}, full_trace=False)
+            for path in genomes for variant in VARIANTS]
+
+
+def report(rows: list[Row], genomes: Sequence[str], scene: str, out: Path) -> None:
+    """Write ``sensitivity.csv`` and ``sensitivity.md`` in ``out`` and print the table."""
+    fitness = {(r['genome'], r['variant']): r['fitness'] for r in rows}
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / 'sensitivity.csv', 'w', newline='', encoding='utf-8') as stream:
         writer = csv.writer(stream)
         writer.writerow(['genome', *VARIANTS])
-        for path in args.genomes:
+        for path in genomes:
             writer.writerow([path, *(round(fitness[(path, v)], 4) for v in VARIANTS)])
-    lines = [f'Fitness on the {args.scene} scene (`studies/model_sensitivity.py`).', '',
+    lines = [f'Fitness on the {scene} scene (`studies/model_sensitivity.py`).', '',
              '| genome | ' + ' | '.join(VARIANTS) + ' |',
              '| --- |' + ' --- |' * len(VARIANTS)]
-    for path in args.genomes:
+    for path in genomes:
         lines.append(f'| `{path}` | ' + ' | '.join(f'{fitness[(path, v)]:.1f}'
                                                    for v in VARIANTS) + ' |')
-    text = '\n'.join(lines) + '\n'
-    (args.out / 'sensitivity.md').write_text(text, encoding='utf-8')
-    print(text)
+    write_text(lines, out / 'sensitivity.md')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Score every genome in every variant and print the table."""
+    parser = study_parser(__doc__.split('\n')[0], out='results/model_sensitivity')
+    parser.add_argument('genomes', nargs='+')
+    parser.add_argument('--scene', default='open')
+    args = parser.parse_args(argv)
+    rows = run_jobs(jobs(args.genomes, args.scene), workers=args.workers)
+    report(rows, args.genomes, args.scene, args.out)
 
 
 if __name__ == '__main__':

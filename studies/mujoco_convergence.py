@@ -15,55 +15,43 @@ It writes ``convergence.csv``, ``summary.txt`` and ``convergence.png`` there.
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import math
-import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_convergence import STRONG, plot_convergence, reference_genomes  # noqa: E402
-
-from snakebot_ros.config import MujocoSettings, PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.sim.trial import run_trial  # noqa: E402
+from snakebot_ros.analysis.validation import (STRONG, Job, Row, add_abs_error, chaos_floor,
+                                              grid_jobs, plot_convergence, reference_fitness,
+                                              reference_genomes, run_jobs, setting_errors,
+                                              strong_gaits, study_parser, write_csv, write_text)
+from snakebot_ros.config import MujocoSettings, PhysicsConfig, TrialConfig
 
 Setting = tuple[str, float, int]
 """(integrator, time step in ms, solver iterations)."""
-SETTINGS: list[Setting] = ([('implicitfast', dt, 20) for dt in (1, 2, 4, 5, 8, 10, 20)]
-                           + [('implicitfast', 8, it) for it in (5, 50)]
-                           + [('implicit', 8, 20), ('euler', 2, 20), ('euler', 4, 20),
-                              ('euler', 8, 20)])
+SETTINGS: Sequence[Setting] = (
+    [('implicitfast', dt, 20) for dt in (1, 2, 4, 5, 8, 10, 20)]
+    + [('implicitfast', 8, it) for it in (5, 50)]
+    + [('implicit', 8, 20), ('euler', 2, 20), ('euler', 4, 20), ('euler', 8, 20)])
 REFERENCE: Setting = ('implicitfast', 0.5, 50)
 CHAOS: Setting = ('chaos', 0.5, 50)
+SCENES = ('corridor', 'open')
+MEASURE = ('fitness', 'seconds', 'max_period_speed_deg_s', 'blew_up')
 
 
-def one(job: tuple[str, str, Setting]) -> dict[str, object]:
-    """Score one gait in one scene with one setting."""
-    gait, scene, (integrator, dt_ms, iterations) = job
-    config = TrialConfig(scene=scene)
-    if integrator == 'chaos':
-        integrator = REFERENCE[0]
-        config = replace(config, robot=replace(config.robot,
-                                               mass_kg=config.robot.mass_kg * (1 + 1e-9)))
-    settings = replace(MujocoSettings(), integrator=integrator, timestep_s=dt_ms / 1000,
-                       iterations=iterations)
-    config = replace(config, physics=replace(PhysicsConfig(), engine='mujoco',
-                                             mujoco=settings))
-    start = time.perf_counter()
-    result = run_trial(reference_genomes()[gait], config)
-    seconds = time.perf_counter() - start
-    assert result.trace is not None
-    angles = result.trace.joint_angles
-    speed = np.abs(np.diff(angles, axis=0)).max() / config.period_s if len(angles) > 1 else 0.0
-    return {'gait': gait, 'scene': scene, 'integrator': job[2][0], 'timestep_ms': dt_ms,
-            'iterations': iterations, 'fitness': result.fitness, 'seconds': seconds,
-            'max_period_speed_deg_s': math.degrees(speed), 'blew_up': result.blew_up}
+def trial_config(scene: str, setting: Setting) -> TrialConfig:
+    """The trial of one setting in ``scene`` (MuJoCo)."""
+    integrator, dt_ms, iterations = setting
+    settings = replace(MujocoSettings(),
+                       integrator=REFERENCE[0] if integrator == 'chaos' else integrator,
+                       timestep_s=dt_ms / 1000, iterations=iterations)
+    config = TrialConfig(scene=scene, physics=PhysicsConfig(engine='mujoco', mujoco=settings))
+    return chaos_floor(config) if integrator == 'chaos' else config
+
+
+def jobs(settings: Sequence[Setting] = (REFERENCE, CHAOS, *SETTINGS)) -> list[Job]:
+    """Every reference gait in every scene at every setting."""
+    return grid_jobs(reference_genomes(), SCENES, settings, trial_config,
+                     lambda s: {'integrator': s[0], 'timestep_ms': s[1], 'iterations': s[2]},
+                     MEASURE)
 
 
 def label(setting: Setting) -> str:
@@ -71,59 +59,45 @@ def label(setting: Setting) -> str:
     return f'{setting[0]}/{setting[1]:g}ms/{setting[2]}it'
 
 
-def main() -> None:
-    """Run the study and print its table."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--out', default='results/mujoco_convergence')
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
-    out = Path(args.out)
+def _setting(row: Row) -> Setting:
+    return str(row['integrator']), float(row['timestep_ms']), int(row['iterations'])
+
+
+def report(rows: list[Row], out: Path,
+           settings: Sequence[Setting] = (REFERENCE, CHAOS, *SETTINGS)) -> None:
+    """Write ``convergence.csv``, ``summary.txt`` and ``convergence.png`` in ``out`` and print
+    the table; ``settings`` starts with the reference and the chaos floor."""
+    ref = reference_fitness(rows, lambda r: _setting(r) == REFERENCE)
+    add_abs_error(rows, ref)
     out.mkdir(parents=True, exist_ok=True)
-    settings = [REFERENCE, CHAOS, *SETTINGS]
-    jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
-            for setting in settings]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs))
-    key = {id(r): (str(r['integrator']), float(r['timestep_ms']),  # type: ignore[arg-type]
-                   int(r['iterations'])) for r in rows}  # type: ignore[call-overload]
-    ref = {(r['gait'], r['scene']): float(r['fitness']) for r in rows  # type: ignore[arg-type]
-           if key[id(r)] == REFERENCE}
-    for r in rows:
-        r['abs_error'] = abs(float(r['fitness']) - ref[(r['gait'], r['scene'])])  # type: ignore
-    with open(out / 'convergence.csv', 'w', newline='') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    strong = {k for k, v in ref.items() if v >= STRONG}
+    write_csv(rows, out / 'convergence.csv')
+    strong = strong_gaits(ref)
     lines = [f'{"setting":<26}{"mean |err|":>11}{"max |err|":>10}{"bias":>8}{"strong %":>10}'
              f'{"s/trial":>9}{"max speed":>11}{"blow-ups":>9}']
     summary = []
     for setting in settings:
-        sel = [r for r in rows if key[id(r)] == setting]
-        errs = [float(r['abs_error']) for r in sel]  # type: ignore[arg-type]
-        bias = float(np.mean([float(r['fitness']) - ref[(r['gait'], r['scene'])]  # type: ignore
-                              for r in sel]))
-        strong_errs = [100 * abs(float(r['fitness']) / ref[(r['gait'], r['scene'])] - 1)  # type: ignore
-                       for r in sel if (r['gait'], r['scene']) in strong]
-        secs = float(np.mean([r['seconds'] for r in sel]))  # type: ignore[misc]
-        speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore[arg-type]
-        blown = sum(bool(r['blew_up']) for r in sel)
-        summary.append((setting, float(np.mean(errs)), secs))
-        lines.append(f'{label(setting):<26}{np.mean(errs):>11.2f}{max(errs):>10.2f}{bias:>8.2f}'
-                     f'{max(strong_errs, default=float("nan")):>10.2f}{secs:>9.3f}'
-                     f'{speed:>11.0f}{blown:>9d}')
+        errors = setting_errors([r for r in rows if _setting(r) == setting], ref, strong)
+        summary.append((setting, errors.mean_abs, errors.seconds))
+        lines.append(f'{label(setting):<26}{errors.mean_abs:>11.2f}{errors.max_abs:>10.2f}'
+                     f'{errors.bias:>8.2f}{errors.strong_pct:>10.2f}{errors.seconds:>9.3f}'
+                     f'{errors.max_speed_deg_s:>11.0f}{errors.blow_ups:>9d}')
     lines.append(f'strong gaits (reference fitness >= {STRONG:.0f}): '
                  + ', '.join(f'{g} {sc} ({ref[(g, sc)]:.1f})' for g, sc in sorted(strong)))
-    text = '\n'.join(lines)
-    print(text)
-    (out / 'summary.txt').write_text(text + '\n', encoding='utf-8')
+    write_text(lines, out / 'summary.txt')
     series = {integrator: [(st[1], e, t) for st, e, t in summary[2:]
                            if st[0] == integrator and st[2] == 20]
               for integrator in ('implicitfast', 'euler')}
+    gaits = len({r['gait'] for r in rows})
     plot_convergence(series, summary[1][1], 'MuJoCo: fitness error against a 0.5 ms '
-                     f'implicitfast reference ({len(reference_genomes())} gaits x 2 scenes)',
+                     f'implicitfast reference ({gaits} gaits x 2 scenes)',
                      out / 'convergence.png')
     print(f'wrote {out}/convergence.csv, summary.txt and convergence.png')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the study and print its table."""
+    args = study_parser(__doc__.split('\n')[0], out='results/mujoco_convergence').parse_args(argv)
+    report(run_jobs(jobs(), workers=args.workers), args.out)
 
 
 if __name__ == '__main__':

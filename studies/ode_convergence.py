@@ -20,26 +20,21 @@ It writes ``convergence.csv``, ``stability.csv``, ``summary.txt`` and ``converge
 """
 from __future__ import annotations
 
-import argparse
-import csv
-import math
-import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_convergence import STRONG, plot_convergence, reference_genomes  # noqa: E402
-
-from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig  # noqa: E402
-from snakebot_ros.evolution.config import PAPER  # noqa: E402
-from snakebot_ros.evolution.operators import initial_population  # noqa: E402
-from snakebot_ros.genome import Genome  # noqa: E402
-from snakebot_ros.sim.trial import run_trial  # noqa: E402
+from snakebot_ros.analysis.validation import (STRONG, Job, Row, SettingErrors, add_abs_error,
+                                              chaos_floor, grid_jobs, plot_convergence,
+                                              reference_fitness, reference_genomes, run_jobs,
+                                              setting_errors, strong_gaits, study_parser,
+                                              write_csv, write_text)
+from snakebot_ros.config import OdeSettings, PhysicsConfig, TrialConfig
+from snakebot_ros.evolution.config import PAPER
+from snakebot_ros.evolution.operators import initial_population
+from snakebot_ros.genome import Genome
 
 Setting = tuple[str, str, float, int, bool]
 """(solver, actuator, time step in ms, quickstep iterations, soft stops: ODE's default stop
@@ -55,6 +50,8 @@ CHAOS: Setting = ('chaos', 'universal', 0.5, 20, False)
 RANDOM_GENOMES = 40
 """Generation 0 of a paper run (seed 0): random trees, scored in the corridor at every setting
 for blow-ups and for how far their joints are forced past the stops."""
+SCENES = ('corridor', 'open')
+MEASURE = ('fitness', 'cpu_seconds', 'max_period_speed_deg_s', 'max_angle_deg', 'blew_up')
 
 
 def random_genomes() -> list[Genome]:
@@ -63,34 +60,34 @@ def random_genomes() -> list[Genome]:
     return initial_population(np.random.default_rng(PAPER.run_seed(0)), config)
 
 
-def one(job: tuple[str, str, Setting]) -> dict[str, object]:
-    """Score one gait in one scene with one setting (a gait named ``random N`` is the N-th
-    random genome)."""
-    gait, scene, (solver, actuator, dt_ms, iterations, soft) = job
-    config = TrialConfig(scene=scene)
-    if solver == 'chaos':
-        solver = REFERENCE[0]
-        config = replace(config, robot=replace(config.robot,
-                                               mass_kg=config.robot.mass_kg * (1 + 1e-9)))
-    settings = replace(OdeSettings(), solver=solver, actuator=actuator,
-                       timestep_s=dt_ms / 1000, iterations=iterations)
+def trial_config(scene: str, setting: Setting) -> TrialConfig:
+    """The trial of one setting in ``scene`` (ODE)."""
+    solver, actuator, dt_ms, iterations, soft = setting
+    settings = replace(OdeSettings(), solver=REFERENCE[0] if solver == 'chaos' else solver,
+                       actuator=actuator, timestep_s=dt_ms / 1000, iterations=iterations)
     if soft:
         settings = replace(settings, stop_erp=0.2, stop_cfm=1e-5)
-    config = replace(config, physics=replace(PhysicsConfig(), engine='ode', ode=settings))
-    genome = (random_genomes()[int(gait.split()[1])] if gait.startswith('random ')
-              else reference_genomes()[gait])
-    start = time.process_time()
-    result = run_trial(genome, config)
-    seconds = time.process_time() - start
-    assert result.trace is not None
-    angles = result.trace.joint_angles
-    speed = np.abs(np.diff(angles, axis=0)).max() / config.period_s if len(angles) > 1 else 0.0
-    return {'gait': gait, 'scene': scene, 'solver': job[2][0], 'actuator': actuator,
-            'timestep_ms': dt_ms, 'iterations': iterations, 'soft_stops': soft,
-            'fitness': result.fitness, 'cpu_seconds': seconds,
-            'max_period_speed_deg_s': math.degrees(speed),
-            'max_angle_deg': math.degrees(float(np.abs(angles).max())) if len(angles) else 0.0,
-            'blew_up': result.blew_up}
+    config = TrialConfig(scene=scene, physics=PhysicsConfig(engine='ode', ode=settings))
+    return chaos_floor(config) if solver == 'chaos' else config
+
+
+def _labels(setting: Setting) -> dict[str, object]:
+    solver, actuator, dt_ms, iterations, soft = setting
+    return {'solver': solver, 'actuator': actuator, 'timestep_ms': dt_ms,
+            'iterations': iterations, 'soft_stops': soft}
+
+
+def jobs(settings: Sequence[Setting] = (REFERENCE, CHAOS, *SETTINGS)) -> list[Job]:
+    """Every reference gait in every scene at every setting."""
+    return grid_jobs(reference_genomes(), SCENES, settings, trial_config, _labels, MEASURE)
+
+
+def random_jobs(settings: Sequence[Setting] = SETTINGS,
+                count: int = RANDOM_GENOMES) -> list[Job]:
+    """The first ``count`` random genomes (gaits ``random N``) in the corridor at every
+    setting."""
+    genomes = {f'random {i}': genome for i, genome in enumerate(random_genomes()[:count])}
+    return grid_jobs(genomes, ('corridor',), settings, trial_config, _labels, MEASURE)
 
 
 def label(setting: Setting) -> str:
@@ -101,77 +98,65 @@ def label(setting: Setting) -> str:
             + ('/soft stops' if soft else ''))
 
 
-def main() -> None:
-    """Run the study and print its table."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--out', default='results/ode_convergence')
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
-    out = Path(args.out)
+def _label_rows(rows: list[Row]) -> None:
+    for row in rows:
+        row['setting'] = label((row['solver'], row['actuator'], row['timestep_ms'],
+                                row['iterations'], row['soft_stops']))
+
+
+def report(rows: list[Row], stability: list[Row], out: Path,
+           settings: Sequence[Setting] = (REFERENCE, CHAOS, *SETTINGS),
+           random_count: int = RANDOM_GENOMES) -> None:
+    """Write ``convergence.csv``, ``stability.csv``, ``summary.txt`` and ``convergence.png``
+    in ``out`` and print the table: ``rows`` are the reference gaits' (``settings`` starts
+    with the reference and the chaos floor), ``stability`` the random genomes'."""
+    _label_rows(rows)
+    _label_rows(stability)
     out.mkdir(parents=True, exist_ok=True)
-    settings = [REFERENCE, CHAOS, *SETTINGS]
-    jobs = [(g, s, setting) for g in reference_genomes() for s in ('corridor', 'open')
-            for setting in settings]
-    randoms = [(f'random {i}', 'corridor', setting) for i in range(RANDOM_GENOMES)
-               for setting in SETTINGS]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(one, jobs, chunksize=2))
-        stability = list(pool.map(one, randoms, chunksize=4))
-    for row, (_, _, setting) in zip(rows + stability, jobs + randoms, strict=True):
-        row['setting'] = label(setting)
-    with open(out / 'stability.csv', 'w', newline='') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(stability[0]))
-        writer.writeheader()
-        writer.writerows(stability)
-    ref = {(r['gait'], r['scene']): float(r['fitness']) for r in rows  # type: ignore[arg-type]
-           if r['setting'] == label(REFERENCE)}
-    for r in rows:
-        r['abs_error'] = abs(float(r['fitness']) - ref[(r['gait'], r['scene'])])  # type: ignore
-    with open(out / 'convergence.csv', 'w', newline='') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    strong = {k for k, v in ref.items() if v >= STRONG}
+    write_csv(stability, out / 'stability.csv')
+    ref = reference_fitness(rows, lambda r: r['setting'] == label(REFERENCE))
+    add_abs_error(rows, ref)
+    write_csv(rows, out / 'convergence.csv')
+    strong = strong_gaits(ref)
     lines = [f'{"setting":<30}{"mean |err|":>11}{"max |err|":>10}{"bias":>8}{"strong %":>10}'
              f'{"CPU s/trial":>12}{"max speed":>11}{"blow-ups":>9}   random genomes: '
              f'{"blow-ups":>8}{"angle p90":>10}{"max":>7}{"CPU s":>7}']
-    summary: dict[Setting, tuple[float, float]] = {}
+    summary: dict[Setting, SettingErrors] = {}
     for setting in settings:
-        sel = [r for r in rows if r['setting'] == label(setting)]
-        signed = [float(r['fitness']) - ref[(r['gait'], r['scene'])]  # type: ignore[arg-type]
-                  for r in sel]
-        errs = np.abs(signed)
-        strong_errs = [100 * abs(float(r['fitness']) / ref[(r['gait'], r['scene'])] - 1)  # type: ignore
-                       for r in sel if (r['gait'], r['scene']) in strong]
-        secs = float(np.mean([float(r['cpu_seconds']) for r in sel]))  # type: ignore[arg-type]
-        speed = max(float(r['max_period_speed_deg_s']) for r in sel)  # type: ignore[arg-type]
-        blown = sum(bool(r['blew_up']) for r in sel)
-        summary[setting] = (float(errs.mean()), secs)
-        line = (f'{label(setting):<30}{errs.mean():>11.2f}{errs.max():>10.2f}'
-                f'{np.mean(signed):>8.2f}{max(strong_errs, default=float("nan")):>10.2f}'
-                f'{secs:>12.3f}{speed:>11.0f}{blown:>9d}')
+        errors = setting_errors([r for r in rows if r['setting'] == label(setting)], ref,
+                                strong, seconds_key='cpu_seconds')
+        summary[setting] = errors
+        line = (f'{label(setting):<30}{errors.mean_abs:>11.2f}{errors.max_abs:>10.2f}'
+                f'{errors.bias:>8.2f}{errors.strong_pct:>10.2f}{errors.seconds:>12.3f}'
+                f'{errors.max_speed_deg_s:>11.0f}{errors.blow_ups:>9d}')
         wild = [r for r in stability if r['setting'] == label(setting)]
         if wild:
-            angles = [float(r['max_angle_deg']) for r in wild]  # type: ignore[arg-type]
+            angles = [float(r['max_angle_deg']) for r in wild]
             line += (f'   {"":16}{sum(bool(r["blew_up"]) for r in wild):>8d}'
                      f'{np.percentile(angles, 90):>10.1f}{max(angles):>7.1f}'
-                     f'{np.mean([float(r["cpu_seconds"]) for r in wild]):>7.3f}')  # type: ignore
+                     f'{np.mean([float(r["cpu_seconds"]) for r in wild]):>7.3f}')
         lines.append(line)
     lines.append(f'strong gaits (reference fitness >= {STRONG:.0f}): '
                  + ', '.join(f'{g} {sc} ({ref[(g, sc)]:.1f})' for g, sc in sorted(strong)))
-    lines.append(f"random genomes: {RANDOM_GENOMES} of a paper run's generation 0 in the "
+    lines.append(f"random genomes: {random_count} of a paper run's generation 0 in the "
                  'corridor; angle: the largest |joint angle| of a trial (stops at 55 deg)')
-    text = '\n'.join(lines)
-    print(text)
-    (out / 'summary.txt').write_text(text + '\n', encoding='utf-8')
-    series = {name: [(st[2], *summary[st]) for st in SETTINGS
-                     if st[0] == solver and st[1] == 'universal' and st[3] == 20 and not st[4]]
+    write_text(lines, out / 'summary.txt')
+    series = {name: [(st[2], summary[st].mean_abs, summary[st].seconds) for st in settings
+                     if st in SETTINGS and st[0] == solver and st[1] == 'universal'
+                     and st[3] == 20 and not st[4]]
               for name, solver in (('step (Dantzig LCP)', 'step'),
                                    ('quickstep, 20 iterations', 'quickstep'))}
-    plot_convergence(series, summary[CHAOS][0], 'ODE: fitness error against a 0.5 ms step '
-                     f'reference ({len(reference_genomes())} gaits x 2 scenes)',
-                     out / 'convergence.png')
+    gaits = len({r['gait'] for r in rows})
+    plot_convergence(series, summary[CHAOS].mean_abs, 'ODE: fitness error against a 0.5 ms '
+                     f'step reference ({gaits} gaits x 2 scenes)', out / 'convergence.png')
     print(f'wrote {out}/convergence.csv, summary.txt and convergence.png')
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the study and print its table."""
+    args = study_parser(__doc__.split('\n')[0], out='results/ode_convergence').parse_args(argv)
+    report(run_jobs(jobs(), workers=args.workers),
+           run_jobs(random_jobs(), workers=args.workers), args.out)
 
 
 if __name__ == '__main__':
