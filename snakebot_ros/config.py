@@ -53,8 +53,8 @@ Open Dynamics Engine the paper used)."""
 @dataclass(frozen=True)
 class MujocoSettings:
     """MuJoCo's integration, contact and servo settings, chosen by
-    ``benchmarks/mujoco_convergence.py`` and calibrated against PyBullet
-    (``benchmarks/engine_calibration.py``; see README)."""
+    ``studies/mujoco_convergence.py`` and calibrated against PyBullet
+    (``studies/engine_calibration.py``; see README)."""
 
     timestep_s: float = 0.008
     """Physics step; a whole number of them makes one control period. Seconds."""
@@ -92,7 +92,7 @@ ODE_ACTUATORS = ('universal', 'amotor_euler')
 @dataclass(frozen=True)
 class OdeSettings:
     """The Open Dynamics Engine's stepping, contact and actuator settings, chosen by
-    ``benchmarks/ode_convergence.py`` (see ``docs/ode.md``)."""
+    ``studies/ode_convergence.py`` (see ``docs/ode.md``)."""
 
     timestep_s: float = 0.01
     """Physics step; a whole number of them makes one control period (here 4). Seconds. From 1
@@ -100,7 +100,7 @@ class OdeSettings:
     floor's band (at 40 ms it is not); what rules out coarser steps is generation 0 of a run,
     whose random trees slam joints against their stops and fold the body onto itself: at
     13.3 ms their joints are forced far past the stops (to 178 degrees), at 10 ms with rigid
-    stops by at most 14 degrees (``benchmarks/ode_convergence.py``)."""
+    stops by at most 14 degrees (``studies/ode_convergence.py``)."""
     solver: str = 'step'
     """One of :data:`ODE_SOLVERS`. Quickstep's 20 iterations do not hold the servos' motor
     constraints along the chain (joints run at up to 3 x their top speed) and its fitness error
@@ -140,12 +140,12 @@ class OdeSettings:
     """One of :data:`ODE_ACTUATORS`. The universal joint's own two motors act about exactly
     the two axes whose angles the servos read; ``amotor_euler`` adds a separate angular motor
     per joint for the same two Euler axes and gives the same fitness within the chaos floor
-    (``benchmarks/ode_convergence.py``) at no gain."""
+    (``studies/ode_convergence.py``) at no gain."""
 
 
 @dataclass(frozen=True)
 class PhysicsConfig:
-    """Integration settings, chosen by ``benchmarks/physics_convergence.py`` (see README)."""
+    """Integration settings, chosen by ``studies/physics_convergence.py`` (see README)."""
 
     engine: str = 'pybullet'
     """Which physics engine runs the trial: one of :data:`ENGINES`."""

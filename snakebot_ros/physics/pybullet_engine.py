@@ -26,7 +26,7 @@ segment keeps the chain's dynamics those of the spheres."""
 CARDAN_INERTIA_KG_M2 = 1e-7
 SOLVERS = {'dantzig': pb.CONSTRAINT_SOLVER_LCP_DANTZIG, 'pgs': pb.CONSTRAINT_SOLVER_LCP_SI}
 """The direct solver keeps the servos' speed limit and is faster on this chain than 50 PGS
-iterations (``benchmarks/physics_convergence.py``)."""
+iterations (``studies/physics_convergence.py``)."""
 GLOBAL_CFM = 1e-6
 """A little constraint-force mixing keeps the direct solver's matrices well conditioned."""
 
