@@ -76,7 +76,7 @@ def _fast_wave(rate: float | None) -> Genome:
 
 
 def test_rate_limited_below_the_top_speed_the_two_engines_agree() -> None:
-    # Measured over a sweep in benchmarks/engine_speed_sweep.py --max-rate 60: within 0.87 to
+    # Measured over a sweep in studies/engine_speed_sweep.py --max-rate 60: within 0.87 to
     # 1.10 for every wave, where without the limit this one differs by a factor of four.
     def distances(rate: float | None) -> tuple[float, float]:
         return tuple(run_trial(_fast_wave(rate), TrialConfig(

@@ -4,7 +4,7 @@ Each control period the command of every actuator moves towards the expressions'
 most ``rate * dt``, from the previous command (0 rad, the rest pose, before the first). The
 servos are then never asked to move faster than the rate. Past the servos' top speed (100 deg/s)
 MuJoCo's DC motor and PyBullet's speed-clamped servo are two different robots, and every
-optimiser finds that regime; the limit keeps gaits out of it (``benchmarks/engine_speed_sweep.py
+optimiser finds that regime; the limit keeps gaits out of it (``studies/engine_speed_sweep.py
 --max-rate``), which narrows the engines' disagreement but does not end it: waves the limit
 turns into fast triangles can still part (docs/transfer-and-steering.md, "Gaits that
 transfer"). The offline trial, the lockstep controller and the real-time controller share this
