@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,8 +50,9 @@ class Row:
     folder: str
     command: str
     kind: str
-    """'evolution' (an evolver experiment) or 'baseline' (a CMA-ES folder of the script that
-    preceded ``evolver --method cmaes``: ``summary.json`` with one entry per seed)."""
+    """'evolution' (an evolver experiment), 'screen' (``make screen``: one experiment per arm)
+    or 'baseline' (a CMA-ES folder of the script that preceded ``evolver --method cmaes``:
+    ``summary.json`` with one entry per seed)."""
 
 
 ROWS = (
@@ -60,6 +62,9 @@ ROWS = (
     Row("`paper` preset on ODE, the paper's own simulator (`docs/ode.md`); other engine: the "
         'lower of PyBullet and MuJoCo', 'results/evolution/paper_ode',
         '`evolver --preset paper --engine ode --out results/evolution/paper_ode`', 'evolution'),
+    Row('readings screen: `paper` and 5 arms with one reading changed, 10 runs of 100 × 20 '
+        'each, MuJoCo (per arm: `screen.md`)',
+        'results/evolution/screen_mujoco', '`make -j6 screen SCREEN_WORKERS=1`', 'screen'),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
         'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
         'results/evolution/improved',
@@ -91,12 +96,26 @@ def _evolution(folder: Path) -> tuple[list[str], bool]:
     runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
     if not runs:
         raise TableError(f'{folder} holds no run_* folder')
-    planned = _planned(folder, len(runs))
+    return _run_cells(runs, _planned(folder, len(runs)), lambda run: 'run ' + run.name[4:])
+
+
+def _screen(folder: Path) -> tuple[list[str], bool]:
+    """The readings screen (``make screen``): every run of every arm, each arm an experiment."""
+    arms = sorted(p for p in folder.iterdir() if (p / 'experiment.json').is_file())
+    runs = [run for arm in arms for run in sorted(arm.glob('run_*')) if run.is_dir()]
+    if not runs:
+        raise TableError(f'{folder} holds no arm with a run_* folder')
+    planned = sum(_planned(arm, len(list(arm.glob('run_*')))) for arm in arms)
+    return _run_cells(runs, planned, lambda run: f'{run.parent.name} {run.name}')
+
+
+def _run_cells(runs: list[Path], planned: int, name_of: Callable[[Path], str]
+               ) -> tuple[list[str], bool]:
     facts = []
     for run in runs:
         _, fact = run_row(run)
         if fact['done'] and fact['median'] is not None and fact['other'] is not None:
-            facts.append((run.name.removeprefix('run_'), fact, float(fact['other'])))
+            facts.append((name_of(run), fact, float(fact['other'])))
     finished = len(facts) == planned
     if not facts:
         return [f'0 of {planned} finished', '-', '-', '-', '-', '-'], finished
@@ -104,7 +123,7 @@ def _evolution(folder: Path) -> tuple[list[str], bool]:
     return [f'{len(facts)} of {planned}' + ('' if finished else ' finished (under way)'),
             f'{sum(f["reached"] for _, f, _ in facts)} of {len(facts)}',
             f'{sum(f["robust_success"] for _, f, _ in facts)} of {len(facts)}',
-            f'{best["best"]:.1f} (run {name}; {best["median"]:.1f}, {other:.1f})',
+            f'{best["best"]:.1f} ({name}; {best["median"]:.1f}, {other:.1f})',
             _spread([f['median'] for _, f, _ in facts]),
             _spread([o for _, _, o in facts])], finished
 
@@ -139,6 +158,8 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
         folder = repo / row.folder
         if row.kind == 'evolution':
             cells, final = _evolution(folder)
+        elif row.kind == 'screen':
+            cells, final = _screen(folder)
         else:
             cells, final = _baseline(folder), True
         lines.append((f'| {row.label} (`{row.folder}/`) | {row.command} | '
