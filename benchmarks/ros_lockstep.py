@@ -4,8 +4,9 @@ lockstep loop when on (goal: at most 10 %), measured in one run.
 
 Ratios are printed from repeats that alternate the paths (so that other load on the machine
 weighs on all alike):
-- loop: the sim's own figure from its first step to its last (``wall_time_s`` of its summary)
-  against ``run_trial`` timed in-process: what each control period costs through ROS;
+- loop: the sim's own figure from its first step to its last (``wall_time_s`` of its summary),
+  the controller started once the sim is up, against ``run_trial`` timed in-process: what each
+  control period costs through ROS;
 - process: from starting both nodes to the sim's exit, against an ``evaluate`` process from
   start to exit: what a user waits for, start-up and discovery included;
 - views: the loop with the views off (``--markers-hz 0``) against the loop with the markers
@@ -33,25 +34,35 @@ sys.path.insert(0, str(REPO))
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig  # noqa: E402
 from snakebot_ros.genome import load_genome  # noqa: E402
 from snakebot_ros.ros.launching import (NodePair, NodeProcess, PairLaunch,  # noqa: E402
-                                        isolated_env, private_domain_id)
+                                        isolated_env, pair_lines, private_domain_id)
 from snakebot_ros.sim.trial import run_trial  # noqa: E402
 
 MARKER_COUNTER = """
-import signal, sys, rclpy
+import sys, rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import MarkerArray
 from snakebot_ros.ros.messages import TOPIC_QOS
-rclpy.init()
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 node, count = Node('marker_counter'), [0]
+# Raw: the bytes are not deserialised, so that the taker costs the machine little.
 node.create_subscription(MarkerArray, '/snakebot/markers',
-                         lambda msg: count.__setitem__(0, count[0] + 1), TOPIC_QOS)
-stop = []
-signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-while not stop:
-    rclpy.spin_once(node, timeout_sec=0.1)
-open(sys.argv[1], 'w').write(str(count[0]))
+                         lambda msg: count.__setitem__(0, count[0] + 1), TOPIC_QOS, raw=True)
+written, seen = -1, False
+try:
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.01)
+        if not seen and node.count_publishers('/snakebot/markers'):
+            seen = True
+            open(sys.argv[1] + '.ready', 'w').close()  # the sim is there, and sees us
+        if count[0] != written:
+            written = count[0]
+            open(sys.argv[1], 'w').write(str(written))
+except KeyboardInterrupt:
+    pass
 """
-"""A process that takes every MarkerArray and, on SIGINT, writes how many it got."""
+"""A process that takes every MarkerArray, keeps writing how many it got, and says when it
+sees the sim."""
 FOXGLOVE_COUNTER = """
 import asyncio, json, signal, sys, websockets
 count, stop = [0], asyncio.Event()
@@ -64,7 +75,7 @@ async def main():
                 while not stop.is_set():
                     try:
                         message = await asyncio.wait_for(ws.recv(), 0.2)
-                    except asyncio.TimeoutError:
+                    except TimeoutError:
                         continue
                     if isinstance(message, bytes):
                         count[0] += 1
@@ -72,13 +83,16 @@ async def main():
                         channels = [c['id'] for c in json.loads(message)['channels']]
                         await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
                             {'id': i, 'channelId': c} for i, c in enumerate(channels)]}))
+                        open(sys.argv[1] + '.ready', 'w').close()
         except (OSError, websockets.exceptions.WebSocketException):
             await asyncio.sleep(0.1)
 asyncio.run(main())
 open(sys.argv[1], 'w').write(str(count[0]))
 """
-"""A Foxglove WebSocket client that subscribes to every channel, counting messages."""
+"""A Foxglove WebSocket client that subscribes to every channel, counting messages, and says
+when it has subscribed."""
 VIEWS = {
+    'as started': ('--markers-hz', '0'),
     'off': ('--markers-hz', '0'),
     'markers 5 Hz': ('--markers-hz', '5'),
     'markers 25 Hz': ('--markers-hz', '25'),
@@ -95,7 +109,10 @@ def _free_port() -> int:
 def ros_trial(genome: Path, engine: str, work: Path, domain_id: int,
               views: str) -> tuple[float, float, dict[str, object], int]:
     """(loop seconds, process seconds, summary, views received) of one lockstep trial through
-    the nodes, with the views of ``views`` and their taker."""
+    the nodes, with the views of ``views`` and their taker. ``as started``: both nodes at once,
+    as a user starts them (the process time is what the user waits for); otherwise the sim
+    first, the controller once the sim (and the taker) are ready, and the process time
+    includes that wait."""
     summary = work / f'summary_{time.monotonic_ns()}.json'
     counted = work / f'count_{time.monotonic_ns()}.txt'
     env = isolated_env(domain_id, work)
@@ -109,18 +126,39 @@ def ros_trial(genome: Path, engine: str, work: Path, domain_id: int,
         extra += ['--foxglove', str(port)]
         taker = NodeProcess('', [], env, command=[sys.executable, '-c', FOXGLOVE_COUNTER,
                                                   str(counted), f'ws://127.0.0.1:{port}'])
-    launch = PairLaunch(genome=str(genome), engine=engine, mode='lockstep',
-                        sim_arguments=('--duration', '20', '--summary', str(summary),
-                                       '--exit-when-done', *extra))
-    try:
-        if taker is not None:
-            time.sleep(1.0)  # the taker subscribed (or connecting) before the trial starts
-        started = time.perf_counter()
-        with NodePair(launch, env=env) as pair:
+    sim_line, controller_line = pair_lines(PairLaunch(
+        genome=str(genome), engine=engine, mode='lockstep',
+        sim_arguments=('--duration', '20', '--summary', str(summary), '--exit-when-done',
+                       *extra)))
+    started = time.perf_counter()
+    if views == 'as started':
+        with NodePair(PairLaunch(genome=str(genome), engine=engine, mode='lockstep',
+                                 sim_arguments=sim_line.arguments), env=env) as pair:
             if pair.wait_sim(300) != 0:
                 raise SystemExit('sim_node failed')
             process_s = time.perf_counter() - started
+        result = json.loads(summary.read_text())
+        return float(result['wall_time_s']), process_s, result, 0
+    sim_log = work / f'sim_{time.monotonic_ns()}.log'
+    nodes = [NodeProcess(sim_line.module, [], env, sim_log, command=sim_line.command())]
+    try:
+        # Every trial starts the same way: the controller (and with it the trial) only once
+        # the sim is up and, with a taker, the two know of each other, so that every view is
+        # drawn and no start-up work of the sim overlaps the loop.
+        ready = [sim_log] + ([Path(f'{counted}.ready')] if taker is not None else [])
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (
+                ' trial of ' in nodes[0].log() and all(path.exists() for path in ready)):
+            time.sleep(0.05)
+        time.sleep(0.5)
+        nodes.append(NodeProcess(controller_line.module, [], env,
+                                 command=controller_line.command()))
+        if nodes[0].wait(300) != 0:
+            raise SystemExit('sim_node failed')
+        process_s = time.perf_counter() - started
     finally:
+        for node in reversed(nodes):
+            node.stop()
         if taker is not None:
             taker.stop()
     received = int(counted.read_text()) if counted.exists() else 0
@@ -155,10 +193,13 @@ def main() -> None:
     domain_id = private_domain_id()
     offline: list[tuple[float, float, dict[str, object]]] = []
     ros: dict[str, list[tuple[float, float, dict[str, object], int]]] = {v: [] for v in VIEWS}
+    order = list(VIEWS)
     with tempfile.TemporaryDirectory() as tmp:
-        for _ in range(args.repeats):
+        for repeat in range(args.repeats):
             offline.append(offline_trial(args.genome, args.engine))
-            for views in VIEWS:
+            # Each repeat starts with another view, so that none always follows the offline
+            # trial.
+            for views in order[repeat % len(order):] + order[:repeat % len(order)]:
                 ros[views].append(ros_trial(args.genome, args.engine, Path(tmp), domain_id,
                                             views))
     fitness = offline[0][2]['fitness']
@@ -166,19 +207,21 @@ def main() -> None:
     loop_off = statistics.median(o[0] for o in offline)
     proc_off = statistics.median(o[1] for o in offline)
     loop = {views: statistics.median(r[0] for r in runs) for views, runs in ros.items()}
-    proc_ros = statistics.median(r[1] for r in ros['off'])
+    proc_ros = statistics.median(r[1] for r in ros['as started'])
     print(f'genome {args.genome.name}, engine {args.engine}, 500 periods (20 s), median of '
           f'{args.repeats}; fitness {fitness} offline, identical through ROS with every view: '
           f'{same}')
+    print('views drawn (taken) per trial: ' + '; '.join(
+        f'{views} ' + ', '.join(f'{r[2]["views_drawn"]} ({r[3]})' for r in runs)
+        for views, runs in ros.items() if views not in ('off', 'as started')))
     print(f'loop:    ROS lockstep {loop["off"]:.3f} s  offline run_trial {loop_off:.3f} s  '
           f'ratio {loop["off"] / loop_off:.2f}  ({1000 * (loop["off"] - loop_off) / 500:.2f} ms '
           'of ROS per period)')
     print(f'process: ROS lockstep {proc_ros:.3f} s  evaluate {proc_off:.3f} s  '
           f'ratio {proc_ros / proc_off:.2f}')
-    for views in list(VIEWS)[1:]:
-        received = min(r[3] for r in ros[views])
+    for views in list(VIEWS)[2:]:
         print(f'views:   {views:<14} {loop[views]:.3f} s against off {loop["off"]:.3f} s  '
-              f'ratio {loop[views] / loop["off"]:.3f}  (at least {received} messages taken)')
+              f'ratio {loop[views] / loop["off"]:.3f}')
 
 
 if __name__ == '__main__':

@@ -34,6 +34,8 @@ from snakebot_ros.topics import FOXGLOVE_SCENE_TOPIC, TF_TOPIC
 
 SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
 IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+WALLS_EVERY = 25
+"""The scene carries the walls at least every this many views."""
 SETTLE_S = 0.3
 """After a client's first subscription, how long the others of its request take. Seconds."""
 
@@ -96,8 +98,10 @@ def frame_transforms(view: views.View, stamp: Timestamp,
 class _Listener(foxglove.ServerListener):
     def __init__(self) -> None:
         self.subscribed = threading.Event()
+        self.walls_due = True
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.walls_due = True  # a new subscriber has none yet
         self.subscribed.set()
 
 
@@ -118,6 +122,7 @@ class FoxgloveView:
         except RuntimeError as error:
             raise OSError(f'Foxglove server on {host}:{port}: {error}') from None
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._since_walls = 0
         self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
 
     @property
@@ -135,10 +140,18 @@ class FoxgloveView:
         return self._listener.subscribed.wait(timeout_s)
 
     def publish(self, view: views.View) -> None:
-        """The view's scene (walls included) and transforms, stamped now."""
+        """The view's scene and transforms, stamped now; the walls, which never move, with a
+        new subscriber's first scene and every :data:`WALLS_EVERY` scenes."""
         stamp = Timestamp.from_epoch_secs(time.time())
         if self._scene.has_sinks():
-            self._scene.log(scene_update(views.markers(view, self.robot) + self._walls, stamp))
+            markers = views.markers(view, self.robot)
+            listener = self._listener
+            if listener.walls_due or self._since_walls >= WALLS_EVERY:
+                listener.walls_due, self._since_walls = False, 0
+                markers += self._walls
+            else:
+                self._since_walls += 1
+            self._scene.log(scene_update(markers, stamp))
         if self._tf.has_sinks():
             self._tf.log(frame_transforms(view, stamp, self.robot))
 

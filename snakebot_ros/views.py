@@ -41,8 +41,9 @@ PATH_RGBA = (0.1, 0.7, 0.3, 1.0)
 RAY_WIDTH_M = 0.003
 HIT_DIAMETER_M = 0.012
 PATH_WIDTH_M = 0.006
-MAX_PATH_POINTS = 3000
-"""The centre-of-mass path keeps its newest points only (10 minutes at 5 Hz)."""
+MAX_PATH_POINTS = 200
+"""The centre-of-mass path is drawn through at most this many points: past them, every other
+one is dropped (:func:`thinned`), so a long trial's path costs its views no more."""
 
 SPHERE_LIST, LINE_LIST, LINE_STRIP, CUBE = 7, 5, 4, 1
 """``visualization_msgs/Marker`` types used here (the message's own constants)."""
@@ -69,7 +70,8 @@ class View:
     fired: np.ndarray
     """(n,) bool: the sensor fired in this period (the genome's threshold)."""
     path: np.ndarray
-    """(m, 3) the centre of mass at the views so far, oldest first. Metres."""
+    """(m, 3) the centre of mass at the views so far, oldest first (thinned past
+    :data:`MAX_PATH_POINTS`). Metres."""
 
 
 @dataclass(frozen=True)
@@ -219,9 +221,17 @@ class ViewTracker:
         """The view of the latest state (its raw readings in metres)."""
         self._path.append(np.asarray(positions, dtype=float).mean(axis=0))
         if len(self._path) > MAX_PATH_POINTS:
-            del self._path[0]
+            self._path = self._path[len(self._path) % 2::2]  # the newest point stays
         return view_of(time_ns, positions, rotations, raw_m, self.mounting, self.fired,
                        np.array(self._path))
+
+
+def thinned(path: np.ndarray) -> np.ndarray:
+    """``path`` with every other point dropped, from the oldest, until at most
+    :data:`MAX_PATH_POINTS` are left; the newest point always stays."""
+    while len(path) > MAX_PATH_POINTS:
+        path = path[len(path) % 2::2]
+    return path
 
 
 def trace_views(trace: Trace, mounting: LrfMounting, robot: RobotConfig = RobotConfig(), *,
@@ -234,4 +244,5 @@ def trace_views(trace: Trace, mounting: LrfMounting, robot: RobotConfig = RobotC
         positions = trace.positions[k]
         rotations = segment_rotations(positions, trace.joint_angles[k], robot)
         yield view_of(round(float(trace.time_s[k]) * 1e9), positions, rotations,
-                      trace.raw_lrf[k], mounting, trace.fired[k], trace.com[:k + 1:every])
+                      trace.raw_lrf[k], mounting, trace.fired[k],
+                      thinned(trace.com[:k + 1:every]))

@@ -137,8 +137,11 @@ def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path) -> 
         fired = [c.g < 0.2 and c.r == 1.0 for c in markers['rays', 0].colors[0::2]]
         assert fired == trace.fired[k].tolist(), k
     assert trace.fired.any()
-    walls = [key for key in by_period[max(by_period)] if key[0] == 'walls']
+    # The walls come with the first view a subscriber gets, not with every one.
+    first = by_period[min(by_period)]
+    walls = [key for key in first if key[0] == 'walls']
     assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)
+    assert sum(any(key[0] == 'walls' for key in m) for m in by_period.values()) < len(by_period)
     # The path gains a point a view (drawn from its second on: a strip needs two).
     periods = [k for k in sorted(by_period) if by_period[k]['path', 0].points]
     lengths = [len(by_period[k]['path', 0].points) for k in periods]
@@ -230,7 +233,7 @@ async def _collect(url: str, until: float, enough: int) -> dict[str, list[tuple[
                 while time.monotonic() < until:
                     try:
                         message = await asyncio.wait_for(ws.recv(), 0.5)
-                    except asyncio.TimeoutError:
+                    except TimeoutError:
                         continue
                     if isinstance(message, str):
                         info = json.loads(message)
@@ -279,11 +282,14 @@ def test_sim_node_streams_the_scene_to_foxglove(graph: Any) -> None:
     np.testing.assert_allclose(steps, ROBOT.spacing_m, atol=2e-3)
     first = np.array(decode_transforms(got['/tf'][0][1])[0][2])
     assert np.linalg.norm(origins[0] - first) > 0.0
-    entities = decode_scene(got['/snakebot/scene'][-1][1])
+    scenes = [decode_scene(payload) for _, payload in got['/snakebot/scene']]
+    entities = scenes[-1]
     assert entities['segments/0'] == {9: 15}  # 15 sphere primitives
     assert entities['rays/0'] == {11: 1} and entities['path/0'] == {11: 1}
-    walls = [name for name in entities if name.startswith('walls/')]
+    # The walls, which never move, come with the client's first scene, and not with each.
+    walls = [name for name in scenes[0] if name.startswith('walls/')]
     assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)
+    assert not [name for name in scenes[1] if name.startswith('walls/')]
 
 
 def test_evaluate_plays_the_trial_to_a_foxglove_client(tmp_path: Path) -> None:

@@ -99,41 +99,52 @@ def command_msg(command: np.ndarray) -> Float64MultiArray:
 
 
 
-def _marker(spec: views.Marker, stamp: Time) -> Marker:
-    msg = Marker()
+def _marker(spec: views.Marker, stamp: Time, msg: Marker | None = None) -> Marker:
+    """``spec`` as a Marker: ``msg`` (the same marker's message of an earlier view) updated,
+    or a new one; a Marker's construction costs more than filling it."""
+    if msg is None:
+        msg = Marker()
+        msg.header.frame_id = views.WORLD_FRAME
+        msg.ns, msg.id, msg.type = spec.ns, spec.id, spec.type
+        msg.pose.orientation.w = 1.0
+        msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in spec.scale)
+        if spec.type == views.CUBE:
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
+                float(v) for v in spec.position)
     msg.header.stamp = stamp
-    msg.header.frame_id = views.WORLD_FRAME
-    msg.ns, msg.id, msg.type = spec.ns, spec.id, spec.type
-    msg.pose.orientation.w = 1.0
     if spec.empty:
         msg.action = Marker.DELETE
+        msg.points, msg.colors = [], []
         return msg
     msg.action = Marker.ADD
-    msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in spec.scale)
     r, g, b, a = spec.colors[0].tolist()
     msg.color = ColorRGBA(r=r, g=g, b=b, a=a)
-    if spec.type == views.CUBE:
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (
-            float(v) for v in spec.position)
-        return msg
-    msg.points = [Point(x=x, y=y, z=z) for x, y, z in spec.points.tolist()]
-    if len(spec.colors) > 1:
-        msg.colors = [ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in spec.colors.tolist()]
+    if spec.type != views.CUBE:
+        msg.points = [Point(x=x, y=y, z=z) for x, y, z in spec.points.tolist()]
+        msg.colors = ([ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in spec.colors.tolist()]
+                      if len(spec.colors) > 1 else [])
     return msg
 
 
 class MarkerArrays:
     """The ``/snakebot/markers`` messages of a scene's views (``visualization_msgs``, the
-    ``world`` frame, stamped with the trial's time). The walls' markers are made once; a
-    marker with nothing to draw is a DELETE of its previous drawing."""
+    ``world`` frame, stamped with the trial's time). Each marker's message is made once and
+    updated view by view; one with nothing to draw is a DELETE of its previous drawing."""
 
     def __init__(self, walls: list[views.Marker]) -> None:
         self._walls = [_marker(spec, Time()) for spec in walls]
+        self._drawn: dict[tuple[str, int], Marker] = {}
 
-    def message(self, view: views.View, robot: RobotConfig) -> MarkerArray:
-        """The markers of ``view``, walls included."""
+    def message(self, view: views.View, robot: RobotConfig, *, walls: bool) -> MarkerArray:
+        """The markers of ``view``, and the walls' if ``walls``."""
         stamp = time_msg(view.time_ns)
-        for wall in self._walls:
-            wall.header.stamp = stamp
-        return MarkerArray(markers=[_marker(spec, stamp) for spec in views.markers(view, robot)]
-                           + self._walls)
+        drawn = []
+        for spec in views.markers(view, robot):
+            key = (spec.ns, spec.id)
+            self._drawn[key] = msg = _marker(spec, stamp, self._drawn.get(key))
+            drawn.append(msg)
+        if walls:
+            for wall in self._walls:
+                wall.header.stamp = stamp
+            drawn += self._walls
+        return MarkerArray(markers=drawn)

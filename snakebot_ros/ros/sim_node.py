@@ -62,6 +62,8 @@ LATENCY_TICK_S = 0.002
 """How often delayed messages are looked at. Seconds."""
 MARKERS_HZ = 5.0
 """Default rate of the 3-D views, in trial time. Hz."""
+WALLS_EVERY_S = 5.0
+"""The markers carry the walls at least this often, in trial time. Seconds."""
 OFF = -1
 """``foxglove_port`` of no Foxglove stream."""
 NOMINAL = -1
@@ -251,14 +253,20 @@ class _Views:
     """The 3-D views of the running trial: ``visualization_msgs/MarkerArray`` on
     :data:`MARKERS_TOPIC` every ``every`` periods while anyone subscribes, and the same scene
     to Foxglove with ``--foxglove``. With ``markers_hz`` 0 there is nothing: no publisher, no
-    work in the period loop."""
+    work in the period loop.
+
+    The walls never move, and a viewer keeps a marker until told otherwise: they go with the
+    first view, to every new subscriber's next one, and every :data:`WALLS_EVERY_S` of trial
+    time (a viewer that was reset), not with every view.
+    """
 
     def __init__(self, node: Node, settings: Settings, world: SimWorld) -> None:
         config = settings.config
         self.every = (0 if settings.markers_hz == 0.0 else
                       max(1, round(1.0 / (settings.markers_hz * config.period_s))))
-        self._rate_hz = settings.markers_hz
         self._last_k: int | None = None
+        self.drawn = 0
+        """Views drawn in this trial (published as markers, streamed to Foxglove, or both)."""
         self.foxglove: Any = None
         if settings.foxglove_port != OFF and not self.every:
             raise UsageError('--foxglove streams the views: markers_hz must be above 0')
@@ -270,7 +278,12 @@ class _Views:
                                           math.radians(settings.threshold_deg))
         walls = views.wall_markers(world.scene)
         self._arrays = messages.MarkerArrays(walls)
-        self._publisher = node.create_publisher(MarkerArray, MARKERS_TOPIC, messages.TOPIC_QOS)
+        self._walls_every = max(1, round(WALLS_EVERY_S / (self.every * config.period_s)))
+        self._walls_due = True
+        self._views_since_walls = 0
+        self._publisher = node.create_publisher(
+            MarkerArray, MARKERS_TOPIC, messages.TOPIC_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         if settings.foxglove_port != OFF:
             self.foxglove = _foxglove_view(settings.foxglove_port, walls, robot)
 
@@ -286,8 +299,10 @@ class _Views:
     def reset(self) -> None:
         """A new trial: sensing and the path start afresh."""
         self._last_k = None
+        self.drawn = 0
         if self.every:
             self._tracker.reset()
+            self._walls_due = True
 
     def on_state(self, world: SimWorld) -> None:
         """Take the state about to be published; draw it on a view period."""
@@ -304,9 +319,17 @@ class _Views:
             view = self._tracker.view(world.time_ns, state.positions, state.rotations,
                                       world.readings())
             if ros:
-                self._publisher.publish(self._arrays.message(view, self._robot))
+                walls = self._walls_due or self._views_since_walls >= self._walls_every
+                self._publisher.publish(self._arrays.message(view, self._robot, walls=walls))
+                self._walls_due = False
+                self._views_since_walls = 0 if walls else self._views_since_walls + 1
             if fox:
                 self.foxglove.publish(view)
+            self.drawn += 1
+
+    def _on_matched(self, info: QoSPublisherMatchedInfo) -> None:
+        if info.current_count_change > 0:
+            self._walls_due = True  # a new subscriber has none yet
 
     def close(self) -> None:
         if self.foxglove is not None:
@@ -436,6 +459,7 @@ class SimNode(Node):
         # Wall time from the first step to the last: the lockstep benchmark's figure.
         start = self._first_step_s if self._first_step_s is not None else time.monotonic()
         summary['wall_time_s'] = round(time.monotonic() - start, 6)
+        summary['views_drawn'] = self._views.drawn
         text = json.dumps(summary)
         self.get_logger().info(f'trial over: {text}')
         if self.summary_path is not None:
