@@ -61,7 +61,7 @@ def _run(folder: Path, stop: str, best: float, median: float | None, other: floa
 def _results(repo: Path, script: ModuleType) -> None:
     """A checkout whose experiments and baselines the table names: `paper` finished, with one
     run of 1; `improved` under way, one run of 2 finished; `paper_ode` under way, none finished
-    yet."""
+    yet; the screen with two arms of two runs, three finished."""
     for name, planned in (('paper', 1), ('improved', 2), ('paper_ode', 20)):
         folder = repo / 'results' / 'evolution' / name
         folder.mkdir(parents=True)
@@ -70,6 +70,14 @@ def _results(repo: Path, script: ModuleType) -> None:
     _run(repo / 'results/evolution/improved/run_00', 'stagnation', 90.0, 80.0, 50.0)
     _run(repo / 'results/evolution/improved/run_01', '', 40.0, None, None)
     _run(repo / 'results/evolution/paper_ode/run_00', '', 30.0, None, None)
+    screen = repo / 'results/evolution/screen_mujoco'
+    for arm in ('faithful', 'time_steps'):
+        (screen / arm).mkdir(parents=True)
+        (screen / arm / 'experiment.json').write_text(json.dumps({'options': {'runs': 2}}))
+    _run(screen / 'faithful/run_00', 'generations', 70.0, 20.0, 10.0)
+    _run(screen / 'faithful/run_01', 'stagnation', 160.0, 40.0, 30.0)
+    _run(screen / 'time_steps/run_00', 'generations', 100.0, 60.0, 5.0)
+    _run(screen / 'time_steps/run_01', '', 20.0, None, None)
     diagnosed = {'speed_cm_s': 20.0, 'max_rate_deg_s': 0.0, 'rate_limit_binding_share': None,
                  'travelling_wave': {'horizontal': False, 'vertical': False},
                  'uses_lrf': True, 'sensors_fired': 0, 'blind_fitness': 70.0,
@@ -99,6 +107,9 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
     ode = next(line for line in lines if line.startswith('| `paper` preset on ODE'))
     assert '| 0 of 20 finished | - |' in ode
+    screen = next(line for line in lines if line.startswith('| readings screen'))
+    assert ('| 3 of 4 finished (under way) | 1 of 3 | 0 of 3 | 160.0 (faithful run_01; 40.0, '
+            '30.0) | 20.0-60.0 (40.0) | 5.0-30.0 (10.0) |') in screen
     improved = next(line for line in lines if line.startswith('| `improved`'))
     assert '| 1 of 2 finished (under way) | 0 of 1 | 0 of 1 | 90.0 (run 00; 80.0, 50.0) |' \
         in improved
