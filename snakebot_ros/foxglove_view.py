@@ -36,8 +36,10 @@ SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
 IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 WALLS_EVERY = 25
 """The scene carries the walls at least every this many views."""
-SETTLE_S = 0.3
-"""After a client's first subscription, how long the others of its request take. Seconds."""
+FLUSH_S = 0.5
+"""What the server's last messages get to reach the clients before it stops. Seconds."""
+SETTLE_S = 2.0
+"""After a client's first subscription, the longest wait for its others. Seconds."""
 
 
 def _color(rgba: np.ndarray) -> Color:
@@ -60,11 +62,15 @@ def _entity(spec: views.Marker, stamp: Timestamp) -> SceneEntity:
             pose=_pose(spec.position), size=Vector3(x=sx, y=sy, z=sz),
             color=_color(spec.colors[0]))])
     if spec.type == views.SPHERE_LIST:
-        colors = np.broadcast_to(spec.colors, (len(spec.points), 4))
         size = Vector3(x=sx, y=sy, z=sz)
+        if len(spec.colors) == 1:
+            color = _color(spec.colors[0])
+            return SceneEntity(**common, spheres=[
+                SpherePrimitive(pose=_pose(point), size=size, color=color)
+                for point in spec.points])
         return SceneEntity(**common, spheres=[
             SpherePrimitive(pose=_pose(point), size=size, color=_color(color))
-            for point, color in zip(spec.points, colors, strict=True)])
+            for point, color in zip(spec.points, spec.colors, strict=True)])
     kind = (LinePrimitiveLineType.LineList if spec.type == views.LINE_LIST
             else LinePrimitiveLineType.LineStrip)
     points = [Point3(x=x, y=y, z=z) for x, y, z in spec.points.tolist()]
@@ -135,16 +141,24 @@ class FoxgloveView:
         return self._scene.has_sinks() or self._tf.has_sinks()
 
     def wait_for_client(self, timeout_s: float | None = None) -> bool:
-        """Block until a client subscribes to a channel (or ``timeout_s`` passes); whether one
-        did."""
-        return self._listener.subscribed.wait(timeout_s)
+        """Block until a client subscribes (or ``timeout_s`` passes), then give it up to
+        :data:`SETTLE_S` to subscribe to both channels; whether one came."""
+        if not self._listener.subscribed.wait(timeout_s):
+            return False
+        settled = time.monotonic() + SETTLE_S
+        while not (self._scene.has_sinks() and self._tf.has_sinks()):
+            if time.monotonic() > settled:
+                break
+            time.sleep(0.01)
+        return True
 
-    def publish(self, view: views.View) -> None:
-        """The view's scene and transforms, stamped now; the walls, which never move, with a
-        new subscriber's first scene and every :data:`WALLS_EVERY` scenes."""
+    def publish(self, view: views.View, *, path: bool = True) -> None:
+        """The view's scene (its path if ``path``) and transforms, stamped now; the walls,
+        which never move, with a new subscriber's first scene and every :data:`WALLS_EVERY`
+        scenes."""
         stamp = Timestamp.from_epoch_secs(time.time())
         if self._scene.has_sinks():
-            markers = views.markers(view, self.robot)
+            markers = views.markers(view, self.robot, path=path)
             listener = self._listener
             if listener.walls_due or self._since_walls >= WALLS_EVERY:
                 listener.walls_due, self._since_walls = False, 0
@@ -156,7 +170,8 @@ class FoxgloveView:
             self._tf.log(frame_transforms(view, stamp, self.robot))
 
     def close(self) -> None:
-        """Stop the server."""
+        """Stop the server, once the messages logged have had time to go out."""
+        time.sleep(FLUSH_S)
         self._server.stop()
 
 
@@ -189,9 +204,60 @@ def stream_trial(trace: Trace, *, genome: Genome, scene: Scene, config: TrialCon
                  'WebSocket); the trial plays in real time when a client subscribes')
         if not stream.wait_for_client(wait_s):
             return 0
-        time.sleep(SETTLE_S)  # the client's other subscriptions of the same request
         mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
                                           robot.radius_m)
         return play_trace(stream, trace, mounting, config=config)
     finally:
         stream.close()
+
+
+class TrialReplays:
+    """Trials played to Foxglove in real time, one after the other, beside the work that makes
+    them (``evolver_node --foxglove``: each generation's best). A thread of its own plays the
+    newest trial submitted while a client subscribes; one that a newer trial replaces before
+    its turn is not played. :meth:`close` lets the trial that is playing, or waiting while a
+    client subscribes, finish."""
+
+    def __init__(self, port: int, scene: Scene, config: TrialConfig) -> None:
+        self.stream = FoxgloveView(port, views.wall_markers(scene), config.robot)
+        self.config = config
+        self.played = 0
+        """Trials played to the end."""
+        self._next: tuple[Trace, LrfMounting] | None = None
+        self._closed = False
+        self._lock = threading.Condition()
+        self._thread = threading.Thread(target=self._run, name='foxglove-replays', daemon=True)
+        self._thread.start()
+
+    def submit(self, trace: Trace, genome: Genome) -> None:
+        """Play ``trace`` next (in place of any trial still waiting)."""
+        mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                          self.config.robot.radius_m)
+        with self._lock:
+            self._next = (trace, mounting)
+            self._lock.notify()
+
+    def _take(self) -> tuple[Trace, LrfMounting] | None:
+        """The next trial to play once a client subscribes; None when closed."""
+        with self._lock:
+            while True:
+                if self._next is not None and self.stream.wanted():
+                    taken, self._next = self._next, None
+                    return taken
+                if self._closed:
+                    return None
+                self._lock.wait(0.2)
+
+    def _run(self) -> None:
+        while (taken := self._take()) is not None:
+            self.stream.wait_for_client(0.0)  # the client's other channel too
+            play_trace(self.stream, taken[0], taken[1], config=self.config)
+            self.played += 1
+
+    def close(self, timeout_s: float | None = None) -> None:
+        """Finish the trial under way (at most ``timeout_s``), then stop the server."""
+        with self._lock:
+            self._closed = True
+            self._lock.notify()
+        self._thread.join(timeout_s)
+        self.stream.close()

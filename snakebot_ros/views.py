@@ -112,14 +112,16 @@ def view_of(time_ns: int, positions: np.ndarray, rotations: np.ndarray, raw_m: n
                 hit=hit, fired=np.asarray(fired, dtype=bool), path=np.asarray(path, float))
 
 
-def _repeat(rgba: tuple[float, ...], n: int) -> np.ndarray:
-    return np.tile(np.array(rgba, dtype=float), (n, 1))
+RAY_KINDS = ('fired', 'seen', 'none')
+"""The rays' markers, ids 0, 1, 2 of ``rays``: the sensor fired in the period, sees something
+without firing, or neither; ``hits`` 0 and 1 are the hit points of the first two."""
+RAY_RGBA = {'fired': FIRED_RGBA, 'seen': HIT_RGBA, 'none': MISS_RGBA}
 
 
-def ray_colors(view: View) -> np.ndarray:
-    """(n, 4): fired, seeing something, or seeing nothing."""
-    return np.where(view.fired[:, None], np.array(FIRED_RGBA),
-                    np.where(view.hit[:, None], np.array(HIT_RGBA), np.array(MISS_RGBA)))
+def ray_kinds(view: View) -> dict[str, np.ndarray]:
+    """Each ray's kind (:data:`RAY_KINDS`) as a mask over the segments."""
+    return {'fired': view.fired, 'seen': view.hit & ~view.fired,
+            'none': ~view.hit & ~view.fired}
 
 
 def wall_markers(scene: Scene) -> list[Marker]:
@@ -129,28 +131,32 @@ def wall_markers(scene: Scene) -> list[Marker]:
             for i, box in enumerate(scene.boxes) for hx, hy, hz in [box.half_extents_m]]
 
 
-def markers(view: View, robot: RobotConfig = RobotConfig()) -> list[Marker]:
-    """The markers of ``view``: the segments as spheres (the head orange), the rays and their
-    hit points coloured by :func:`ray_colors`, and the centre-of-mass path; the walls, which
-    never move, are :func:`wall_markers`. A list of no points stays in the list, empty: the
-    drawing of the previous view is replaced by nothing."""
-    n = len(view.positions)
-    spheres = _repeat(SEGMENT_RGBA, n)
-    spheres[0] = HEAD_RGBA
+def markers(view: View, robot: RobotConfig = RobotConfig(), *,
+            path: bool = True) -> list[Marker]:
+    """The markers of ``view``: the segments as spheres (``segments`` 0, the head ``segments``
+    1, orange), the rays and their hit points by kind (:func:`ray_kinds`), and the
+    centre-of-mass path (unless not ``path``: a viewer keeps the one it has); the walls, which
+    never move, are :func:`wall_markers`. One colour a marker, so that a view is few objects
+    to make and send. A marker of no points stays in the list, empty: the drawing of the
+    previous view is replaced by nothing."""
     diameter = 2.0 * robot.radius_m
-    colors = ray_colors(view)
-    rays = np.empty((2 * n, 3))
-    rays[0::2], rays[1::2] = view.ray_starts, view.ray_ends
-    hits = view.hit
-    return [
-        Marker('segments', 0, SPHERE_LIST, (diameter, diameter, diameter), view.positions,
-               spheres),
-        Marker('rays', 0, LINE_LIST, (RAY_WIDTH_M, 0.0, 0.0), rays, np.repeat(colors, 2, 0)),
-        Marker('hits', 0, SPHERE_LIST, (HIT_DIAMETER_M,) * 3, view.ray_ends[hits],
-               colors[hits] if hits.any() else np.array([HIT_RGBA])),
-        Marker('path', 0, LINE_STRIP, (PATH_WIDTH_M, 0.0, 0.0), view.path,
-               np.array([PATH_RGBA])),
-    ]
+    sphere = (diameter, diameter, diameter)
+    drawn = [Marker('segments', 0, SPHERE_LIST, sphere, view.positions[1:],
+                    np.array([SEGMENT_RGBA])),
+             Marker('segments', 1, SPHERE_LIST, sphere, view.positions[:1],
+                    np.array([HEAD_RGBA]))]
+    for i, (kind, mask) in enumerate(ray_kinds(view).items()):
+        rays = np.empty((2 * int(mask.sum()), 3))
+        rays[0::2], rays[1::2] = view.ray_starts[mask], view.ray_ends[mask]
+        color = np.array([RAY_RGBA[kind]])
+        drawn.append(Marker('rays', i, LINE_LIST, (RAY_WIDTH_M, 0.0, 0.0), rays, color))
+        if kind != 'none':
+            drawn.append(Marker('hits', i, SPHERE_LIST, (HIT_DIAMETER_M,) * 3,
+                                view.ray_ends[mask & view.hit], color))
+    if path:
+        drawn.append(Marker('path', 0, LINE_STRIP, (PATH_WIDTH_M, 0.0, 0.0), view.path,
+                            np.array([PATH_RGBA])))
+    return drawn
 
 
 def quaternions(rotations: np.ndarray) -> np.ndarray:

@@ -174,13 +174,17 @@ def test_a_recorded_trial_opens_in_a_viewer_as_the_moving_robot(tmp_path: Path,
         assert time_ns == k * period_ns
         by_ns = {(m.ns, m.id): m for m in array.markers}
         assert {m.header.frame_id for m in array.markers} == {'world'}
-        spheres = by_ns['segments', 0]
-        np.testing.assert_allclose([[p.x, p.y, p.z] for p in spheres.points],
-                                   trace.positions[k], atol=1e-12)
-        rays = by_ns['rays', 0]
-        assert len(rays.points) == 30
-        fired = [c.r == 1.0 and c.g < 0.2 for c in rays.colors[0::2]]
-        assert fired == trace.fired[k].tolist()
+        spheres = by_ns['segments', 1].points + by_ns['segments', 0].points
+        np.testing.assert_allclose([[p.x, p.y, p.z] for p in spheres], trace.positions[k],
+                                   atol=1e-12)
+        assert sum(len(by_ns['rays', i].points) for i in range(3)) == 30
+        # The rays of the sensors that fired in the period, in red.
+        starts = np.array([[p.x, p.y, p.z] for p in by_ns['rays', 0].points[0::2]])
+        fired = sorted(int(np.argmin(np.linalg.norm(trace.positions[k] - start, axis=1)))
+                       for start in starts.reshape(-1, 3))
+        assert fired == np.flatnonzero(trace.fired[k]).tolist()
+        color = by_ns['rays', 0].color
+        assert (color.r, color.g) == pytest.approx((1.0, 0.1))  # float32 on the wire
         assert len([m for m in array.markers if m.ns == 'walls']) == len(
             load_scene('corridor', length_m=ROBOT.length_m).boxes)
     # Some sensor of this genome fires in some marked period, and is drawn so.

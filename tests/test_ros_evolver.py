@@ -1,5 +1,5 @@
-"""The evolver node: the evolution of ``evolver``, its statistics on the graph as it runs, and a
-bag of every generation's best trial."""
+"""The evolver node: the evolution of ``evolver``, its statistics on the graph as it runs, a
+bag of every generation's best trial, and that trial played to Foxglove."""
 from __future__ import annotations
 
 import csv
@@ -60,3 +60,44 @@ def test_statistics_are_published_and_each_best_trial_is_recorded(graph: RosGrap
         assert recorded.result.periods == 100
         (record,) = recorded.generations
         assert record.generation == generation and record.seed == 5
+
+
+def test_each_generations_best_plays_to_foxglove(graph: RosGraph, tmp_path: Path) -> None:
+    import asyncio
+    import re
+    import time
+
+    import numpy as np
+
+    from snakebot_ros.cli.evolver import build_parser, experiment_options
+    from snakebot_ros.evolution.run import plan_experiment
+    from snakebot_ros.genome import load_genome
+    from snakebot_ros.sim.trial import run_trial
+    from tests.test_ros_views import _collect, decode_transforms
+
+    out = tmp_path / 'watched'
+    options = ['--preset', 'quick', '--population', '6', '--generations', '2',
+               '--trial-periods', '25', '--workers', '1', '--seed', '5']
+    evolver = graph.start('snakebot_ros.ros.evolver_node', *options, '--no-bags', '--foxglove',
+                          '0', '--out', str(out), name='evolver_foxglove')
+    deadline = time.monotonic() + 120
+    port = None
+    while port is None and time.monotonic() < deadline and evolver.alive():
+        port = re.search(r'ws://127\.0\.0\.1:(\d+)', evolver.log())
+        time.sleep(0.1)
+    assert port is not None, evolver.log()
+    got = asyncio.run(_collect(f'ws://127.0.0.1:{port.group(1)}', time.monotonic() + 120,
+                               10_000))  # everything until the node ends
+    assert evolver.wait(60) == 0, evolver.log()
+    assert not (out / 'run_00' / 'bags').exists()
+    # At least the last generation's best, whole, at the end: its head where its trial has it.
+    heads = np.array([decode_transforms(payload)[0][2] for _, payload in got['/tf']])
+    assert len(heads) >= 25 and len(got['/snakebot/scene']) == len(heads)
+    # The trial as the node ran it: the experiment's own trial configuration.
+    planned = build_parser().parse_args([*options, '--out', str(tmp_path / 'plan')])
+    config = plan_experiment(planned.out, experiment_options(planned), resume=False).config
+    best = load_genome(out / 'run_00' / 'best_gen_001.json', max_range_cm=config.max_range_cm)
+    trial = run_trial(best, config.trial)
+    assert trial.trace is not None
+    np.testing.assert_allclose(heads[-25:], trial.trace.positions[:, 0], atol=1e-12)
+

@@ -53,29 +53,46 @@ def test_quaternions_turn_as_their_matrices() -> None:
     assert (w >= 0).all()
 
 
-def test_a_view_draws_the_rays_to_their_hits_coloured_by_firing() -> None:
+def test_a_view_draws_the_rays_to_their_hits_by_firing() -> None:
     mounting = views.LrfMounting.from_genes(90.0, 40.0, ROBOT.radius_m)
     positions = np.array([[0.0, -i * ROBOT.spacing_m, 0.03] for i in range(15)])
     rotations = np.tile(np.eye(3), (15, 1, 1))
     raw = np.full(15, np.inf)
     raw[3], raw[7] = 0.1, 0.25
     fired = np.zeros(15, dtype=bool)
-    fired[7] = True
+    fired[[7, 9]] = True
     view = views.view_of(0, positions, rotations, raw, mounting, fired, positions[:1])
-    by_ns = {m.ns: m for m in views.markers(view)}
-    # Pointing up (90 degrees towards the vertical axis): a hit 0.1 m above the surface.
-    np.testing.assert_allclose(by_ns['rays'].points[6], positions[3] + [0, 0, 0.03 + 1e-6],
-                               atol=1e-15)
-    np.testing.assert_allclose(by_ns['hits'].points,
-                               [positions[3] + [0, 0, 0.13], positions[7] + [0, 0, 0.28]],
-                               atol=1e-15)
-    np.testing.assert_array_equal(by_ns['hits'].colors, [views.HIT_RGBA, views.FIRED_RGBA])
-    np.testing.assert_allclose(by_ns['rays'].points[1], positions[0] + [0, 0, 0.43],
-                               atol=1e-15)
-    np.testing.assert_array_equal(by_ns['rays'].colors[0], views.MISS_RGBA)
-    assert by_ns['path'].empty and not by_ns['segments'].empty
+    drawn = {(m.ns, m.id): m for m in views.markers(view)}
+    np.testing.assert_array_equal(drawn['segments', 1].points, positions[:1])  # the head
+    np.testing.assert_array_equal(drawn['segments', 0].points, positions[1:])
+    np.testing.assert_array_equal(drawn['segments', 1].colors, [views.HEAD_RGBA])
+    # Pointing up (90 degrees towards the vertical axis): ray 3 sees 0.1 m above the surface,
+    # ray 7 fires on 0.25 m, ray 9 fires on nothing, the others see nothing.
+    up = np.array([0.0, 0.0, 1.0])
+    fired_rays, seen, empty = (drawn['rays', i].points for i in range(3))
+    np.testing.assert_allclose(seen, [positions[3] + (0.03 + 1e-6) * up,
+                                      positions[3] + 0.13 * up], atol=1e-15)
+    np.testing.assert_allclose(fired_rays, [positions[7] + (0.03 + 1e-6) * up,
+                                            positions[7] + 0.28 * up,
+                                            positions[9] + (0.03 + 1e-6) * up,
+                                            positions[9] + 0.43 * up], atol=1e-15)
+    assert len(empty) == 2 * 12
+    np.testing.assert_allclose(empty[1], positions[0] + 0.43 * up, atol=1e-15)
+    np.testing.assert_allclose(drawn['hits', 0].points, [positions[7] + 0.28 * up], atol=1e-15)
+    np.testing.assert_allclose(drawn['hits', 1].points, [positions[3] + 0.13 * up], atol=1e-15)
+    assert [tuple(drawn['rays', i].colors[0]) for i in range(3)] == [
+        views.FIRED_RGBA, views.HIT_RGBA, views.MISS_RGBA]
+    assert drawn['path', 0].empty and not drawn['segments', 0].empty
+    assert ('path', 0) not in {(m.ns, m.id) for m in views.markers(view, path=False)}
     walls = views.wall_markers(load_scene('corridor', length_m=ROBOT.length_m))
     assert walls and all(w.type == views.CUBE and not w.empty for w in walls)
+
+
+def fired_segments(ray_points: Any, positions: np.ndarray) -> list[int]:
+    """Which segments the rays of a LINE_LIST start from (the nearest sphere to each start)."""
+    starts = np.array([[p.x, p.y, p.z] for p in ray_points[0::2]]).reshape(-1, 3)
+    return sorted(int(np.argmin(np.linalg.norm(positions - start, axis=1)))
+                  for start in starts)
 
 
 # -- sim_node's markers -------------------------------------------------------------------------
@@ -132,20 +149,24 @@ def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path) -> 
     assert len(by_period) >= 25, sorted(by_period)  # most periods, every one a right one
     for k, markers in by_period.items():
         assert {m.header.frame_id for m in markers.values()} == {'world'}
-        np.testing.assert_array_equal([[p.x, p.y, p.z] for p in markers['segments', 0].points],
-                                      trace.positions[k])
-        fired = [c.g < 0.2 and c.r == 1.0 for c in markers['rays', 0].colors[0::2]]
-        assert fired == trace.fired[k].tolist(), k
+        spheres = markers['segments', 1].points + markers['segments', 0].points
+        np.testing.assert_array_equal([[p.x, p.y, p.z] for p in spheres], trace.positions[k])
+        fired = [] if markers['rays', 0].action else fired_segments(markers['rays', 0].points,
+                                                                     trace.positions[k])
+        assert fired == np.flatnonzero(trace.fired[k]).tolist(), k
     assert trace.fired.any()
     # The walls come with the first view a subscriber gets, not with every one.
     first = by_period[min(by_period)]
     walls = [key for key in first if key[0] == 'walls']
     assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)
     assert sum(any(key[0] == 'walls' for key in m) for m in by_period.values()) < len(by_period)
-    # The path gains a point a view (drawn from its second on: a strip needs two).
-    periods = [k for k in sorted(by_period) if by_period[k]['path', 0].points]
+    # The path gains a point a view (drawn from its second on: a strip needs two), and comes
+    # at 5 Hz at most.
+    with_path = [k for k in sorted(by_period) if ('path', 0) in by_period[k]]
+    assert len(with_path) <= len(by_period) // 4
+    periods = [k for k in with_path if by_period[k]['path', 0].points]
     lengths = [len(by_period[k]['path', 0].points) for k in periods]
-    assert len(periods) >= 20
+    assert len(periods) >= 5
     assert np.diff(lengths).tolist() == np.diff(periods).tolist(), (periods, lengths)
 
 
@@ -221,7 +242,8 @@ def decode_scene(payload: bytes) -> dict[str, dict[int, int]]:
 
 
 async def _collect(url: str, until: float, enough: int) -> dict[str, list[tuple[int, bytes]]]:
-    """Subscribe to every channel of a Foxglove server; (log time, payload) by topic."""
+    """Subscribe to every channel of a Foxglove server; (log time, payload) by topic, until
+    ``enough`` of each, the server goes away, or ``until`` (monotonic seconds)."""
     import websockets
 
     topics: dict[int, str] = {}
@@ -255,7 +277,9 @@ async def _collect(url: str, until: float, enough: int) -> dict[str, list[tuple[
                            default=0) >= enough:
                         return got
         except (OSError, websockets.exceptions.WebSocketException):
-            await asyncio.sleep(0.2)  # the server is not up yet, or went away
+            if got:
+                return got  # the server went away: its stream is over
+            await asyncio.sleep(0.2)  # the server is not up yet
     return got
 
 
@@ -284,8 +308,9 @@ def test_sim_node_streams_the_scene_to_foxglove(graph: Any) -> None:
     assert np.linalg.norm(origins[0] - first) > 0.0
     scenes = [decode_scene(payload) for _, payload in got['/snakebot/scene']]
     entities = scenes[-1]
-    assert entities['segments/0'] == {9: 15}  # 15 sphere primitives
-    assert entities['rays/0'] == {11: 1} and entities['path/0'] == {11: 1}
+    assert entities['segments/0'] == {9: 14} and entities['segments/1'] == {9: 1}  # spheres
+    assert any(entities.get(f'rays/{i}') == {11: 1} for i in range(3))  # line lists
+    assert {11: 1} in [scene.get('path/0') for scene in scenes]
     # The walls, which never move, come with the client's first scene, and not with each.
     walls = [name for name in scenes[0] if name.startswith('walls/')]
     assert len(walls) == len(load_scene('corridor', length_m=ROBOT.length_m).boxes)

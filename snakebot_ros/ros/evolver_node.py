@@ -6,7 +6,9 @@ After every generation it publishes the generation's statistics on
 runtime monitor and any ROS tool can show: one status per run, its values named like the columns
 of ``generations.csv``), and records the generation's best trial as a rosbag2 bag in
 ``OUT/run_XX/bags/gen_XXX`` (the four live topics, the trial's steps and summary, and the
-generation's statistics as ``snakebot_ros/msg/GenerationStats``).
+generation's statistics as ``snakebot_ros/msg/GenerationStats``). With ``--foxglove [PORT]``
+it also plays each generation's best trial in 3-D to a Foxglove client, in real time beside the
+evolution (:class:`snakebot_ros.foxglove_view.TrialReplays`).
 
 Run it as ``python -m snakebot_ros.ros.evolver_node --out DIR [evolver options]``.
 """
@@ -30,15 +32,16 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from snakebot_ros.bags import GenerationRecord, write_trial_bag
-from snakebot_ros.cli.common import run_cli
+from snakebot_ros.cli.common import UsageError, run_cli
 from snakebot_ros.cli.evolver import build_parser, plan_from_args
 from snakebot_ros.evolution.config import EvolutionConfig
 from snakebot_ros.evolution.progress import PlainProgress
 from snakebot_ros.evolution.run import Progress, run_directory, run_experiment
 from snakebot_ros.genome import load_genome
 from snakebot_ros.ros import messages
+from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.trial import run_trial
-from snakebot_ros.topics import NAMESPACE
+from snakebot_ros.topics import FOXGLOVE_PORT, NAMESPACE
 
 PROG = 'evolver_node'
 STATS_TOPIC = f'{NAMESPACE}/evolution/stats'
@@ -71,12 +74,14 @@ class GenerationReporter:
     """Progress that also publishes each generation and records its best trial in a bag."""
 
     def __init__(self, node: Node, out: Path, config: EvolutionConfig, inner: Progress, *,
-                 bags: bool) -> None:
+                 bags: bool, replays: Any = None) -> None:
         self._node = node
         self._out = out
         self._config = config
         self._inner = inner
         self._bags = bags
+        self._replays = replays
+        """``--foxglove``: a :class:`snakebot_ros.foxglove_view.TrialReplays`, or None."""
         self._pub = node.create_publisher(DiagnosticArray, STATS_TOPIC, STATS_QOS)
 
     def generation_started(self, run: int, generation: int, trials: int,
@@ -93,20 +98,25 @@ class GenerationReporter:
         self._inner.generation_done(run, stats, stop)
         seed = self._config.run_seed(run)
         self._pub.publish(stats_message(run, seed, stats, stop, time.time_ns()))
-        if self._bags:
+        if self._bags or self._replays is not None:
             self._record(run, seed, stats, stop)
 
     def _record(self, run: int, seed: int, stats: Any, stop: str) -> None:
         directory = run_directory(self._out, run)
         bag = directory / 'bags' / f'gen_{stats.generation:03d}'
-        if bag.exists():
-            # A resumed run redoes a generation a kill interrupted: trials are deterministic,
-            # so the bag there already holds this trial.
+        # A resumed run redoes a generation a kill interrupted: trials are deterministic, so a
+        # bag there already holds this trial.
+        to_bag = self._bags and not bag.exists()
+        if not to_bag and self._replays is None:
             return
         best = load_genome(directory / f'best_gen_{stats.generation:03d}.json',
                            max_range_cm=self._config.max_range_cm)
         # The best trial again (one more trial per generation), this time with its trace.
         result = run_trial(best, self._config.trial)
+        if self._replays is not None and result.trace is not None:
+            self._replays.submit(result.trace, best)
+        if not to_bag:
+            return
         if best.fitness is not None and result.fitness != best.fitness:
             self._node.get_logger().warning(
                 f'run {run} generation {stats.generation}: the recorded trial scored '
@@ -123,7 +133,29 @@ def build_node_parser() -> argparse.ArgumentParser:
     parser.prog = PROG
     parser.add_argument('--no-bags', action='store_true',
                         help="do not record each generation's best trial as a bag")
+    parser.add_argument('--foxglove', type=int, nargs='?', const=FOXGLOVE_PORT, default=None,
+                        metavar='PORT', help="play each generation's best trial in 3-D, in "
+                        'real time, to a Foxglove client of 127.0.0.1:PORT (default '
+                        f'{FOXGLOVE_PORT}; 0: any free port); the newest waits while one plays')
     return parser
+
+
+def _replays(port: int, config: EvolutionConfig) -> Any:
+    """``--foxglove``: the replays' server, announced on stderr, or a :class:`UsageError`."""
+    try:
+        # Imported here: foxglove-sdk is needed only by those who watch.
+        from snakebot_ros.foxglove_view import TrialReplays
+    except ImportError as error:
+        raise UsageError(f'--foxglove needs the foxglove-sdk package ({error})') from None
+    trial = config.trial
+    try:
+        replays = TrialReplays(port, load_scene(trial.scene, length_m=trial.robot.length_m),
+                               trial)
+    except OSError as error:
+        raise UsageError(f'--foxglove: {error}') from None
+    print(f'{PROG}: Foxglove: open ws://127.0.0.1:{replays.stream.port}; the best trial of '
+          'each generation plays there', file=sys.stderr, flush=True)
+    return replays
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,13 +174,18 @@ def main(argv: list[str] | None = None) -> int:
         spinner.add_node(node)
         thread = threading.Thread(target=spinner.spin, daemon=True)
         thread.start()
+        replays = (None if args.foxglove is None else
+                   _replays(args.foxglove, experiment.config))
         reporter = GenerationReporter(node, args.out, experiment.config, PlainProgress(),
-                                      bags=not args.no_bags)
+                                      bags=not args.no_bags, replays=replays)
         try:
             summary = run_experiment(experiment, executor, progress=reporter,
                                      holdout_worlds=args.holdout,
                                      holdout_set=args.holdout_set)
         finally:
+            if replays is not None:
+                # The last best plays to the end, to a client that is there.
+                replays.close(timeout_s=experiment.config.trial.duration_s + 10.0)
             executor.close()
             spinner.shutdown()
             thread.join(timeout=10)

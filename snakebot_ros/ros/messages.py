@@ -135,11 +135,12 @@ class MarkerArrays:
         self._walls = [_marker(spec, Time()) for spec in walls]
         self._drawn: dict[tuple[str, int], Marker] = {}
 
-    def message(self, view: views.View, robot: RobotConfig, *, walls: bool) -> MarkerArray:
-        """The markers of ``view``, and the walls' if ``walls``."""
+    def message(self, view: views.View, robot: RobotConfig, *, walls: bool,
+                path: bool = True) -> MarkerArray:
+        """The markers of ``view`` (the path's if ``path``), and the walls' if ``walls``."""
         stamp = time_msg(view.time_ns)
         drawn = []
-        for spec in views.markers(view, robot):
+        for spec in views.markers(view, robot, path=path):
             key = (spec.ns, spec.id)
             self._drawn[key] = msg = _marker(spec, stamp, self._drawn.get(key))
             drawn.append(msg)

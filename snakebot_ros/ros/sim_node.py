@@ -64,6 +64,9 @@ MARKERS_HZ = 5.0
 """Default rate of the 3-D views, in trial time. Hz."""
 WALLS_EVERY_S = 5.0
 """The markers carry the walls at least this often, in trial time. Seconds."""
+PATH_EVERY_S = 0.2
+"""The markers carry the centre-of-mass path at most this often, in trial time (at 5 Hz with
+every view; the path, up to 200 points, is most of a view's cost). Seconds."""
 OFF = -1
 """``foxglove_port`` of no Foxglove stream."""
 NOMINAL = -1
@@ -257,7 +260,8 @@ class _Views:
 
     The walls never move, and a viewer keeps a marker until told otherwise: they go with the
     first view, to every new subscriber's next one, and every :data:`WALLS_EVERY_S` of trial
-    time (a viewer that was reset), not with every view.
+    time (a viewer that was reset), not with every view; the path goes every
+    :data:`PATH_EVERY_S` at most.
     """
 
     def __init__(self, node: Node, settings: Settings, world: SimWorld) -> None:
@@ -279,6 +283,7 @@ class _Views:
         walls = views.wall_markers(world.scene)
         self._arrays = messages.MarkerArrays(walls)
         self._walls_every = max(1, round(WALLS_EVERY_S / (self.every * config.period_s)))
+        self._path_every = max(1, round(PATH_EVERY_S / (self.every * config.period_s)))
         self._walls_due = True
         self._views_since_walls = 0
         self._publisher = node.create_publisher(
@@ -318,13 +323,15 @@ class _Views:
         if ros or fox:
             view = self._tracker.view(world.time_ns, state.positions, state.rotations,
                                       world.readings())
+            path = self.drawn % self._path_every == 0
             if ros:
                 walls = self._walls_due or self._views_since_walls >= self._walls_every
-                self._publisher.publish(self._arrays.message(view, self._robot, walls=walls))
+                self._publisher.publish(self._arrays.message(view, self._robot, walls=walls,
+                                                             path=path))
                 self._walls_due = False
                 self._views_since_walls = 0 if walls else self._views_since_walls + 1
             if fox:
-                self.foxglove.publish(view)
+                self.foxglove.publish(view, path=path)
             self.drawn += 1
 
     def _on_matched(self, info: QoSPublisherMatchedInfo) -> None:
