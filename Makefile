@@ -42,13 +42,15 @@ run: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/evaluate --genome $(GENOME) --scene $(SCENE)
 
-# The whole test suite (lint and type checks included).
+# The whole test suite (lint and type checks included), one worker per CPU (pytest-xdist), a
+# test module's tests on one worker (its fixtures, such as a ROS domain, made once).
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # The edit loop: everything but the slow and the ROS tests (a few minutes); make test runs all.
 test-fast: $(STAMP)
-	$(PY) -m pytest -m 'not slow and not ros'
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m 'not slow and not ros'
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks studies

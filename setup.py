@@ -26,7 +26,7 @@ setup(
     ],
     install_requires=['setuptools', 'numpy', 'pybullet', 'mujoco', 'cma', 'rosbags', 'matplotlib',
                       'rich'],
-    extras_require={'ray': ['ray[default]'], 'test': ['pytest', 'ruff', 'mypy']},
+    extras_require={'ray': ['ray[default]'], 'test': ['pytest', 'pytest-xdist', 'ruff', 'mypy']},
     python_requires='>=3.11',
     ext_modules=[ODE_STEPPER],
     zip_safe=False,
