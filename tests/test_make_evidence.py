@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -19,9 +20,12 @@ VENV = Path(sys.executable).parent.parent
 
 
 def _make(*args: str) -> subprocess.CompletedProcess[str]:
-    # The virtual environment running the tests, taken as installed (-o: never remade here).
+    # The virtual environment running the tests, taken as installed (-o: never remade here);
+    # a make of its own, not a sub-make of `make test` (which would print its directories).
+    env = {key: value for key, value in os.environ.items()
+           if key not in ('MAKELEVEL', 'MAKEFLAGS', 'MFLAGS', 'MAKEOVERRIDES')}
     return subprocess.run(['make', '-o', str(VENV / '.installed-stamp'), f'VENV={VENV}', *args],
-                          capture_output=True, text=True, cwd=REPO, timeout=600)
+                          capture_output=True, text=True, cwd=REPO, timeout=600, env=env)
 
 
 @pytest.fixture(scope='module')
