@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -203,8 +204,18 @@ def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
     probe.spin_until(lambda: probe.count(COMMANDS_TOPIC) > 50
                      and probe.count(JOINT_STATES_TOPIC) > 0, 60, 'lockstep periods')
     first.kill()
-    probe.spin(1.0)
-    waiting = max(stamps(probe.since(JOINT_STATES_TOPIC, 0.0)))
+    # On a loaded machine the probe can be a second or more behind the sim: wait until what
+    # it has received stops advancing. A sim that stepped alone would never get there.
+    latest = {'stamp': -1, 'since': time.monotonic()}
+
+    def unchanged_for_a_second() -> bool:
+        stamp = max(stamps(probe.since(JOINT_STATES_TOPIC, 0.0)))
+        if stamp != latest['stamp']:
+            latest.update(stamp=stamp, since=time.monotonic())
+        return time.monotonic() - latest['since'] > 1.0
+
+    probe.spin_until(unchanged_for_a_second, 60, 'the sim to stop stepping')
+    waiting = latest['stamp']
     mark = probe.received[JOINT_STATES_TOPIC][-1].at_s
     probe.spin(1.0)
     # The sim waits for an answer: it sends the same state again, and does not step alone.
