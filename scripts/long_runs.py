@@ -1,0 +1,263 @@
+#!/usr/bin/env python3
+"""Keep the long experiments of ``results/evolution/`` going across sessions on this machine.
+
+Two committed experiments take more CPU than one session has: the paper preset on ODE
+(``paper_ode``, 20 runs of 200 x 40) and the readings screen on MuJoCo (``screen_mujoco``,
+6 arms of 10 runs of 100 x 20). Each runs in a frozen worktree of the commit that made its
+first runs, so that every run of an experiment comes from the same code. A run is a pure
+function of its configuration and seed, so run K of an experiment is made as a one-run
+experiment of seed K (``evolver --runs 1 --seed K ...``) in ``WORK/EXPERIMENT/[ARM/]seed_KK``;
+that is what lets a session start the unfinished runs without the checkpoints of the finished
+ones.
+
+    scripts/long_runs.py status              # what is finished, under way, not started
+    scripts/long_runs.py restore             # worktrees, and the committed resume bundles
+    nohup scripts/long_runs.py start &       # every unfinished run, SLOTS at a time
+    scripts/long_runs.py sync                # small files (and resume bundles) into results/
+
+``sync`` copies a run's small files into ``results/evolution/EXPERIMENT/[ARM/]run_KK`` after
+checking that the generations already committed there are the first generations of the new
+run, column for column (the wall time aside): a one-run experiment that did not repeat what
+was committed is refused (exit 2) and nothing is copied. A run still under way also leaves
+``resume.tar.gz`` there (its experiment record, checkpoint and best-of-generation files, tens
+of kB), because nothing outside the checkout survives from one session to the next here;
+``restore`` unpacks it into the working folder and ``start`` resumes from it. A finished run's
+bundle is removed.
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import time
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / 'results' / 'evolution'
+WORK = Path('/work/runs')
+PYTHON = REPO / '.venv' / 'bin' / 'python'
+SMALL_FILES = ('best.json', 'config.json', 'generations.csv', 'run.json', 'other_engine.json',
+               'robust.json', 'diagnostics.json', 'diagnostics.png', 'ablation_ode.json',
+               'ablation_mujoco.json', 'ablation_pybullet.json')
+BUNDLE = 'resume.tar.gz'
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    commit: str
+    worktree: Path
+    args: tuple[str, ...]
+    runs: int
+    arms: dict[str, tuple[str, ...]] | None = None
+    nice: int = 0
+
+
+EXPERIMENTS = (
+    Experiment('screen_mujoco', 'ed17845', Path('/work/wt-screen'),
+               ('--preset', 'paper', '--engine', 'mujoco', '--population', '100',
+                '--generations', '20', '--workers', '1'), 10,
+               arms={'faithful': (), 'time_steps': ('--time-unit', 'step'),
+                     'mutation_per_node': ('--mutation-per', 'node'),
+                     'mating_pool': ('--selection', 'mating_pool'),
+                     'generation_gap': ('--selection', 'generation_gap'),
+                     'incremental': ('--open-stage', '6')}),
+    Experiment('paper_ode', '58d1ff5', Path('/work/wt-ode-paper'),
+               ('--preset', 'paper', '--engine', 'ode', '--workers', '1'), 20, nice=5),
+)
+
+
+@dataclass(frozen=True)
+class Run:
+    experiment: Experiment
+    arm: str | None
+    seed: int
+
+    @property
+    def label(self) -> str:
+        return '/'.join(p for p in (self.experiment.name, self.arm, f'run_{self.seed:02d}') if p)
+
+    @property
+    def committed(self) -> Path:
+        base = RESULTS / self.experiment.name
+        return (base / self.arm if self.arm else base) / f'run_{self.seed:02d}'
+
+    def work(self, root: Path) -> Path:
+        base = root / self.experiment.name
+        return (base / self.arm if self.arm else base) / f'seed_{self.seed:02d}'
+
+    def command(self, root: Path) -> list[str]:
+        extra = self.experiment.arms[self.arm] if self.arm and self.experiment.arms else ()
+        out = self.work(root)
+        resume = ['--resume'] if (out / 'experiment.json').is_file() else []
+        return [str(PYTHON), '-m', 'snakebot_ros.cli.evolver', '--runs', '1', '--seed',
+                str(self.seed), *self.experiment.args, *extra, '--out', str(out), *resume]
+
+
+def all_runs() -> Iterator[Run]:
+    """Every run, the arms of an experiment interleaved seed by seed (so that they stay level)."""
+    for experiment in EXPERIMENTS:
+        for seed in range(experiment.runs):
+            for arm in (experiment.arms or {None: ()}):
+                yield Run(experiment, arm, seed)
+
+
+def finished(folder: Path) -> bool:
+    """Whether ``folder`` holds a run record that says the run stopped."""
+    path = folder / 'run.json'
+    return path.is_file() and bool(json.loads(path.read_text(encoding='utf-8')).get('stop'))
+
+
+class SyncError(Exception):
+    pass
+
+
+def _rows(path: Path) -> list[list[str]]:
+    lines = path.read_text(encoding='utf-8').splitlines()
+    header = lines[0].split(',')
+    keep = [i for i, name in enumerate(header) if name != 'seconds']
+    return [[cells[i] for i in keep] for cells in (line.split(',') for line in lines)]
+
+
+def check_prefix(committed: Path, new: Path) -> None:
+    """The committed generations must be the first generations of the new run."""
+    if not committed.is_file():
+        return
+    old, fresh = _rows(committed), _rows(new)
+    if len(fresh) < len(old):
+        return  # the new run has not caught up yet: checked at a later sync
+    for number, (a, b) in enumerate(zip(old, fresh, strict=False)):
+        if a != b:
+            raise SyncError(f'{new}: line {number + 1} is {",".join(b)}, but the committed '
+                            f'{committed} has {",".join(a)}: not the same run')
+
+
+def bundle(folder: Path) -> bytes:
+    """The resume state of a one-run experiment folder, as a gzipped tar."""
+    buffer = io.BytesIO()
+    with tarfile.open(fileobj=buffer, mode='w:gz') as tar:
+        for path in sorted([folder / 'experiment.json', *sorted((folder / 'run_00').iterdir())]):
+            if path.is_file():
+                info = tar.gettarinfo(str(path), arcname=str(path.relative_to(folder)))
+                info.mtime, info.uid, info.gid, info.uname, info.gname = 0, 0, 0, '', ''
+                with path.open('rb') as handle:
+                    tar.addfile(info, handle)
+    return buffer.getvalue()
+
+
+def sync_run(run: Run, root: Path) -> str | None:
+    """Copy one run's small files into results/; what was done, or None if nothing to do."""
+    source = run.work(root) / 'run_00'
+    if not (source / 'generations.csv').is_file():
+        return None
+    target = run.committed
+    check_prefix(target / 'generations.csv', source / 'generations.csv')
+    target.mkdir(parents=True, exist_ok=True)
+    for name in SMALL_FILES:
+        if (source / name).is_file():
+            shutil.copyfile(source / name, target / name)
+    done = finished(source)
+    if done:
+        (target / BUNDLE).unlink(missing_ok=True)
+    else:
+        (target / BUNDLE).write_bytes(bundle(run.work(root)))
+    return 'finished' if done else 'under way'
+
+
+def sync(root: Path) -> int:
+    try:
+        for run in all_runs():
+            state = sync_run(run, root)
+            if state:
+                print(f'{run.label}: {state}')
+    except SyncError as error:
+        print(f'long_runs sync: {error}', file=sys.stderr)
+        return 2
+    analyses = [['--table', str(RESULTS / 'paper_ode')],
+                ['--screen', str(RESULTS / 'screen_mujoco')]]
+    for args in analyses:
+        subprocess.run([str(REPO / '.venv' / 'bin' / 'analyze'), *args], check=True,
+                       stdout=subprocess.DEVNULL)
+    return 0
+
+
+def restore(root: Path) -> int:
+    for experiment in EXPERIMENTS:
+        if not experiment.worktree.exists():
+            subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '--detach',
+                            str(experiment.worktree), experiment.commit], check=True)
+        if not list((experiment.worktree / 'snakebot_ros' / 'physics').glob('_odesim*.so')):
+            subprocess.run([str(PYTHON), 'setup.py', 'build_ext', '--inplace'],
+                           cwd=experiment.worktree, check=True, stdout=subprocess.DEVNULL)
+    for run in all_runs():
+        packed = run.committed / BUNDLE
+        out = run.work(root)
+        if packed.is_file() and not (out / 'experiment.json').is_file():
+            out.mkdir(parents=True, exist_ok=True)
+            with tarfile.open(packed, 'r:gz') as tar:
+                tar.extractall(out, filter='data')
+            print(f'{run.label}: restored into {out}')
+    return 0
+
+
+def pending(root: Path) -> list[Run]:
+    return [run for run in all_runs()
+            if not finished(run.committed) and not finished(run.work(root) / 'run_00')]
+
+
+def start(root: Path, slots: int) -> int:
+    """Every unfinished run, ``slots`` at a time, the screen's first; a log per run."""
+    runs = pending(root)
+    print(f'{len(runs)} run(s) to go', flush=True)
+
+    def go(run: Run) -> None:
+        out = run.work(root)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
+        env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
+        with open(f'{out}.log', 'a', encoding='utf-8') as log:
+            code = subprocess.run(['nice', '-n', str(run.experiment.nice), *run.command(root)],
+                                  stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+        print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
+
+    with ThreadPoolExecutor(slots) as pool:
+        list(pool.map(go, runs))
+    return 0
+
+
+def status(root: Path) -> int:
+    for run in all_runs():
+        if finished(run.committed):
+            state = 'finished'
+        elif (run.work(root) / 'run_00' / 'generations.csv').is_file():
+            rows = len(_rows(run.work(root) / 'run_00' / 'generations.csv')) - 1
+            state = f'under way ({rows} generations)'
+        elif (run.committed / BUNDLE).is_file():
+            state = 'to restore'
+        else:
+            state = 'not started'
+        print(f'{run.label}: {state}')
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('action', choices=('status', 'restore', 'start', 'sync'))
+    parser.add_argument('--work', type=Path, default=WORK, help='working folder (checkpoints)')
+    parser.add_argument('--slots', type=int, default=4, help='runs at a time (start)')
+    options = parser.parse_args(argv)
+    if options.action == 'start':
+        return start(options.work, options.slots)
+    return {'status': status, 'restore': restore, 'sync': sync}[options.action](options.work)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""scripts/long_runs.py: one-run experiments mapped onto the committed runs, checked, bundled."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import load_script
+
+long_runs = load_script('long_runs')
+HEADER = 'generation,best,mean,median,best_size,evaluations,seconds,blew_up,failed\n'
+
+
+def _csv(path: Path, rows: list[str]) -> None:
+    path.write_text(HEADER + ''.join(f'{row}\n' for row in rows), encoding='utf-8')
+
+
+def test_every_committed_run_is_one_of_the_planned_runs() -> None:
+    planned = {run.committed for run in long_runs.all_runs()}
+    for experiment in long_runs.EXPERIMENTS:
+        committed = set((long_runs.RESULTS / experiment.name).glob('**/run_*'))
+        assert committed and committed <= planned
+
+
+def test_the_committed_generations_must_begin_the_new_run(tmp_path: Path) -> None:
+    committed, new = tmp_path / 'old.csv', tmp_path / 'new.csv'
+    _csv(committed, ['0,23.1,2.8,1.6,52,100,72.7,0,0', '1,32.0,4.5,3.3,35,84,73.8,0,0'])
+    # The wall time differs, and the new run has gone further: the same run.
+    _csv(new, ['0,23.1,2.8,1.6,52,100,33.5,0,0', '1,32.0,4.5,3.3,35,84,32.0,0,0',
+               '2,32.0,7.3,5.2,35,78,28.1,0,0'])
+    long_runs.check_prefix(committed, new)
+    _csv(new, ['0,23.1,2.8,1.6,52,100,33.5,0,0', '1,33.0,4.5,3.3,35,84,32.0,0,0'])
+    with pytest.raises(long_runs.SyncError, match='line 3 is 1,33.0.*not the same run'):
+        long_runs.check_prefix(committed, new)
+
+
+def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(long_runs, 'RESULTS', tmp_path / 'results')
+    work = tmp_path / 'work'
+    run = long_runs.Run(long_runs.EXPERIMENTS[1], None, 6)
+    folder = run.work(work)
+    (folder / 'run_00').mkdir(parents=True)
+    (folder / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
+    (folder / 'run_00' / 'checkpoint.json').write_text('{"generation": 1}', encoding='utf-8')
+    _csv(folder / 'run_00' / 'generations.csv', ['0,35.2,4.4,3.0,19,200,602.8,1,0'])
+    assert long_runs.sync_run(run, work) == 'under way'
+    assert (run.committed / 'generations.csv').is_file()
+    assert not (run.committed / 'checkpoint.json').exists()  # only in the bundle
+    elsewhere = tmp_path / 'next_session'
+    monkeypatch.setattr(long_runs, 'EXPERIMENTS', ())  # no worktrees to make here
+    monkeypatch.setattr(long_runs, 'all_runs', lambda: iter([run]))
+    long_runs.restore(elsewhere)
+    restored = run.work(elsewhere)
+    assert json.loads((restored / 'run_00' / 'checkpoint.json').read_text()) == {'generation': 1}
+    assert '--resume' in run.command(elsewhere)
+    # Once the run has stopped, its bundle goes.
+    (folder / 'run_00' / 'run.json').write_text('{"stop": "generations"}', encoding='utf-8')
+    assert long_runs.sync_run(run, work) == 'finished'
+    assert not (run.committed / long_runs.BUNDLE).exists()
+    assert long_runs.finished(run.committed)
