@@ -44,6 +44,7 @@ REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / 'results' / 'evolution'
 WORK = Path('/work/runs')
 PYTHON = REPO / '.venv' / 'bin' / 'python'
+ANALYZE = REPO / '.venv' / 'bin' / 'analyze'
 SMALL_FILES = ('best.json', 'config.json', 'generations.csv', 'run.json', 'other_engine.json',
                'robust.json', 'diagnostics.json', 'diagnostics.png', 'ablation_ode.json',
                'ablation_mujoco.json', 'ablation_pybullet.json')
@@ -59,6 +60,9 @@ class Experiment:
     runs: int
     arms: dict[str, tuple[str, ...]] | None = None
     nice: int = 0
+    diagnose: bool = False
+    """Whether a finished run is diagnosed (``analyze --diagnose``, which reads its checkpoint
+    and best-of-generation files) in its working folder before it is copied."""
 
 
 EXPERIMENTS = (
@@ -71,7 +75,8 @@ EXPERIMENTS = (
                      'generation_gap': ('--selection', 'generation_gap'),
                      'incremental': ('--open-stage', '6')}),
     Experiment('paper_ode', '58d1ff5', Path('/work/wt-ode-paper'),
-               ('--preset', 'paper', '--engine', 'ode', '--workers', '1'), 20, nice=5),
+               ('--preset', 'paper', '--engine', 'ode', '--workers', '1'), 20, nice=5,
+               diagnose=True),
 )
 
 
@@ -160,11 +165,14 @@ def sync_run(run: Run, root: Path) -> str | None:
         return None
     target = run.committed
     check_prefix(target / 'generations.csv', source / 'generations.csv')
+    done = finished(source)
+    if done and run.experiment.diagnose and not (source / 'diagnostics.json').is_file():
+        subprocess.run([str(ANALYZE), '--diagnose', str(source)], check=True,
+                       stdout=subprocess.DEVNULL)
     target.mkdir(parents=True, exist_ok=True)
     for name in SMALL_FILES:
         if (source / name).is_file():
             shutil.copyfile(source / name, target / name)
-    done = finished(source)
     if done:
         (target / BUNDLE).unlink(missing_ok=True)
     else:
@@ -181,12 +189,26 @@ def sync(root: Path) -> int:
     except SyncError as error:
         print(f'long_runs sync: {error}', file=sys.stderr)
         return 2
+    for experiment in EXPERIMENTS:
+        if experiment.diagnose:
+            diagnostics_table(RESULTS / experiment.name)
     analyses = [['--table', str(RESULTS / 'paper_ode')],
                 ['--screen', str(RESULTS / 'screen_mujoco')]]
     for args in analyses:
-        subprocess.run([str(REPO / '.venv' / 'bin' / 'analyze'), *args], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([str(ANALYZE), *args], check=True, stdout=subprocess.DEVNULL)
     return 0
+
+
+def diagnostics_table(experiment: Path) -> None:
+    """The experiment's ``diagnostics.md``/``.json`` from its runs' ``diagnostics.json``."""
+    from snakebot_ros.analysis import diagnostics
+    from snakebot_ros.files import write_report
+    rows = [json.loads(path.read_text(encoding='utf-8'))
+            for path in sorted(experiment.glob(f'run_*/{diagnostics.JSON_FILE}'))]
+    if rows:
+        command = 'analyze --diagnose WORKING_FOLDER/run_00 of each run, scripts/long_runs.py sync'
+        write_report(experiment, diagnostics.TABLE_FILE, diagnostics.table_lines(rows, command),
+                     diagnostics.JSON_FILE, {'command': command, 'runs': rows})
 
 
 def restore(root: Path) -> int:
