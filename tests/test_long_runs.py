@@ -1,6 +1,7 @@
 """scripts/long_runs.py: one-run experiments mapped onto the committed runs, checked, bundled."""
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -39,7 +40,8 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(long_runs, 'RESULTS', tmp_path / 'results')
     work = tmp_path / 'work'
-    run = long_runs.Run(long_runs.EXPERIMENTS[1], None, 6)
+    # The ODE experiment, without the diagnosis of a finished run (these files are not a run).
+    run = long_runs.Run(dataclasses.replace(long_runs.EXPERIMENTS[1], diagnose=False), None, 6)
     folder = run.work(work)
     (folder / 'run_00').mkdir(parents=True)
     (folder / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
