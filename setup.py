@@ -26,7 +26,9 @@ setup(
     ],
     install_requires=['setuptools', 'numpy', 'pybullet', 'mujoco', 'cma', 'rosbags', 'matplotlib',
                       'rich'],
-    extras_require={'ray': ['ray[default]'], 'test': ['pytest', 'pytest-xdist', 'ruff', 'mypy']},
+    # foxglove: --foxglove of sim_node, evaluate and evolver_node (imported only there).
+    extras_require={'ray': ['ray[default]'], 'foxglove': ['foxglove-sdk'],
+                    'test': ['pytest', 'pytest-xdist', 'ruff', 'mypy']},
     python_requires='>=3.11',
     ext_modules=[ODE_STEPPER],
     zip_safe=False,

@@ -289,6 +289,162 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
+def _sdk_parser(message_type: Any) -> Any:
+    """A protobuf class for one of the SDK's messages, made from the schema its channels
+    advertise (what Foxglove decodes the stream with)."""
+    pytest.importorskip('google.protobuf')
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    schema = message_type.get_schema()
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
+def _sdk_scene(markers: list[views.Marker], time_ns: int) -> bytes:
+    """The scene of ``markers`` made of the SDK's own message classes, encoded by the SDK."""
+    from foxglove.messages import (Color, CubePrimitive, LinePrimitive, LinePrimitiveLineType,
+                                   Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion,
+                                   SceneUpdate, SpherePrimitive, Timestamp, Vector3)
+
+    stamp = Timestamp(sec=time_ns // 10**9, nsec=time_ns % 10**9)
+
+    def color(rgba: Any) -> Color:
+        return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+    def pose(xyz: Any) -> Pose:
+        return Pose(position=Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
+                    orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+
+    entities = []
+    for m in markers:
+        if m.empty:
+            continue
+        size = Vector3(x=m.scale[0], y=m.scale[1], z=m.scale[2])
+        colors = list(m.colors) if len(m.colors) > 1 else [m.colors[0]] * len(m.points)
+        primitives: dict[str, Any]
+        if m.type == views.CUBE:
+            primitives = {'cubes': [CubePrimitive(pose=pose(m.position), size=size,
+                                                  color=color(m.colors[0]))]}
+        elif m.type == views.SPHERE_LIST:
+            primitives = {'spheres': [SpherePrimitive(pose=pose(p), size=size, color=color(c))
+                                      for p, c in zip(m.points, colors, strict=True)]}
+        else:
+            primitives = {'lines': [LinePrimitive(
+                type=(LinePrimitiveLineType.LineList if m.type == views.LINE_LIST
+                      else LinePrimitiveLineType.LineStrip),
+                pose=pose((0.0, 0.0, 0.0)), thickness=m.scale[0],
+                points=[Point3(x=x, y=y, z=z) for x, y, z in m.points],
+                color=color(m.colors[0]),
+                colors=[color(c) for c in m.colors] if len(m.colors) > 1 else None)]}
+        entities.append(SceneEntity(timestamp=stamp, frame_id='world', id=f'{m.ns}/{m.id}',
+                                    **primitives))
+    return SceneUpdate(deletions=[SceneEntityDeletion(timestamp=stamp, id=f'{m.ns}/{m.id}')
+                                  for m in markers if m.empty], entities=entities).encode()
+
+
+def _sdk_transforms(view: views.View, time_ns: int) -> bytes:
+    from foxglove.messages import (FrameTransform, FrameTransforms, Quaternion, Timestamp,
+                                   Vector3)
+
+    stamp = Timestamp(sec=time_ns // 10**9, nsec=time_ns % 10**9)
+    frames = views.segment_transforms(view.positions, view.rotations, ROBOT)
+    return FrameTransforms(transforms=[
+        FrameTransform(timestamp=stamp, parent_frame_id='world', child_frame_id=child,
+                       translation=Vector3(x=t[0], y=t[1], z=t[2]),
+                       rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+        for child, t, q in zip(frames.child_frames, frames.translations, frames.rotations,
+                               strict=True)]).encode()
+
+
+def _trial_views(every: int = 5) -> list[views.View]:
+    """The views of a short corridor trial of a genome whose sensors see and fire."""
+    genome = genome_from_dict(SENSING)
+    trace = run_trial(genome, TrialConfig(periods=50)).trace
+    assert trace is not None
+    mounting = views.LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                            ROBOT.radius_m)
+    return list(views.trace_views(trace, mounting, ROBOT, every=every))
+
+
+def test_the_stream_is_what_the_sdk_would_encode() -> None:
+    # The stream's messages are written here, not by the SDK: parsed with the schema the
+    # channels advertise, every view's scene and transforms are the SDK's own encoding of
+    # the same markers and frames, field for field (deletions, walls, per-point colours too).
+    pytest.importorskip('foxglove')
+    from foxglove.messages import FrameTransforms, SceneUpdate
+
+    from snakebot_ros.foxglove_view import SceneEncoder, TransformsEncoder
+
+    scene_type, tf_type = _sdk_parser(SceneUpdate), _sdk_parser(FrameTransforms)
+    walls = views.wall_markers(load_scene('corridor', length_m=ROBOT.length_m))
+    rng = np.random.default_rng(3)
+    painted = [views.Marker('painted', 0, views.SPHERE_LIST, (0.01, 0.02, 0.03),
+                            rng.normal(size=(4, 3)), rng.uniform(size=(4, 4))),
+               views.Marker('painted', 1, views.LINE_STRIP, (0.004, 0.0, 0.0),
+                            rng.normal(size=(5, 3)), rng.uniform(size=(5, 4)))]
+    scenes, transforms = SceneEncoder(), TransformsEncoder(ROBOT)
+    seen: set[str] = set()
+    for k, view in enumerate(_trial_views()):
+        time_ns = 1_700_000_000_123_456_789 + k * 40_000_000
+        markers = views.markers(view, ROBOT, path=k % 2 == 0) + (walls if k % 4 == 0 else [])
+        markers += painted if k % 3 == 0 else []
+        ours = scene_type.FromString(scenes.encode(markers, time_ns))
+        assert ours == scene_type.FromString(_sdk_scene(markers, time_ns)), k
+        seen |= {e.id.split('/')[0] for e in ours.entities}
+        seen |= {'deleted'} if ours.deletions else set()
+        ours_tf = tf_type.FromString(transforms.encode(view, time_ns))
+        assert ours_tf == tf_type.FromString(_sdk_transforms(view, time_ns)), k
+        assert len(ours_tf.transforms) == 15
+    assert seen == {'segments', 'rays', 'hits', 'path', 'walls', 'painted', 'deleted'}
+
+
+def test_only_what_a_client_subscribes_to_is_encoded(monkeypatch: pytest.MonkeyPatch) -> None:
+    # No client: nothing is made or sent. A client of the transforms only: only they are
+    # encoded, and only they arrive.
+    pytest.importorskip('foxglove')
+    from websockets.sync.client import connect
+
+    from snakebot_ros import foxglove_view
+
+    encoded: list[str] = []
+    for encoder, name in ((foxglove_view.SceneEncoder, 'scene'),
+                          (foxglove_view.TransformsEncoder, 'tf')):
+        original = encoder.encode
+        monkeypatch.setattr(encoder, 'encode', lambda self, *args, _f=original, _n=name: (
+            encoded.append(_n), _f(self, *args))[1])
+    stream = foxglove_view.FoxgloveView(0, [], ROBOT)
+    try:
+        trial = _trial_views()
+        for view in trial:
+            stream.publish(view)
+        assert encoded == [] and not stream.wanted()
+        with connect(f'ws://127.0.0.1:{stream.port}', subprotocols=['foxglove.sdk.v1'],
+                     open_timeout=10) as ws:
+            channels: dict[str, int] = {}
+            while len(channels) < 2:
+                info = json.loads(ws.recv(timeout=10))
+                if info['op'] == 'advertise':
+                    channels.update({c['topic']: c['id'] for c in info['channels']})
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': 7, 'channelId': channels['/tf']}]}))
+            deadline = time.monotonic() + 10
+            while not stream.wanted() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            for view in trial:
+                stream.publish(view)
+            got = []
+            while len(got) < len(trial):
+                message = ws.recv(timeout=10)
+                if isinstance(message, bytes):
+                    got.append(struct.unpack_from('<BI', message))
+    finally:
+        stream.close()
+    assert encoded == ['tf'] * len(trial)
+    assert got == [(1, 7)] * len(trial)  # message data of subscription 7, the transforms
+
+
 def test_sim_node_streams_the_scene_to_foxglove(graph: Any) -> None:
     port = _free_port()
     sim = graph.sim('--genome', str(SIDEWINDER), '--mode', 'realtime', '--duration', '0',
