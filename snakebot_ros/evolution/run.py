@@ -172,16 +172,10 @@ class RunState:
 
     def summary(self, config: EvolutionConfig) -> RunSummary:
         """The run's row of the experiment summary."""
-        reached = [row.generation for row in self.rows
-                   if row.best >= config.success_fitness
-                   and row.generation < config.success_generations]
-        return RunSummary(
-            run=self.run, seed=self.seed, generations=len(self.rows), stop=self.stop,
-            best=float(self.best.fitness or 0.0), best_generation=self.best_generation,
-            best_size=self.best.size, success=bool(reached),
-            success_generation=reached[0] if reached else None,
-            evaluations=sum(row.evaluations for row in self.rows),
-            seconds=sum(row.seconds for row in self.rows))
+        return RunSummary.of(run=self.run, seed=self.seed, stop=self.stop, best=self.best,
+                             best_generation=self.best_generation, rows=self.rows,
+                             success_fitness=config.success_fitness,
+                             success_generations=config.success_generations)
 
 
 def load_checkpoint(directory: Path, config: EvolutionConfig,

@@ -11,11 +11,14 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from snakebot_ros.files import write_json, write_text
+
+if TYPE_CHECKING:
+    from snakebot_ros.genome import Genome
 
 GENERATION_COLUMNS = ('generation', 'best', 'mean', 'median', 'best_size', 'evaluations',
                       'seconds', 'blew_up', 'failed')
@@ -105,6 +108,21 @@ class RunSummary:
     """First generation whose best reached the success fitness, if any."""
     evaluations: int
     seconds: float
+
+    @classmethod
+    def of(cls, *, run: int, seed: int, stop: str, best: Genome, best_generation: int,
+           rows: Sequence[GenerationStats], success_fitness: float,
+           success_generations: int | None = None) -> RunSummary:
+        """A run's row from its generations: a success is a generation whose best reached
+        ``success_fitness`` (before ``success_generations``, when given)."""
+        reached = [row.generation for row in rows if row.best >= success_fitness
+                   and (success_generations is None or row.generation < success_generations)]
+        return cls(run=run, seed=seed, generations=len(rows), stop=stop,
+                   best=float(best.fitness or 0.0), best_generation=best_generation,
+                   best_size=best.size, success=bool(reached),
+                   success_generation=reached[0] if reached else None,
+                   evaluations=sum(row.evaluations for row in rows),
+                   seconds=sum(row.seconds for row in rows))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form."""
