@@ -76,6 +76,12 @@ def test_the_screen_counts_each_arm_against_the_faithful_one(
     assert '| time_steps | --time-unit step | 10 of 10 | 2 | 1 |' in table
     assert '| incremental | --open-stage 6 | 2 of 10 |' in table
     assert '| 10 / 0 of 10 | 0.002 |' in table
+    # The perturbed medians (here half the bests) are compared seed for seed too.
+    assert steps_row['median_perturbed'] == 57.5 and rows['faithful']['median_perturbed'] == 52.5
+    assert (steps_row['perturbed_better'], steps_row['perturbed_worse']) == (10, 0)
+    assert rows['faithful']['median_perturbed_interval'] == [35.0, 70.0]
+    assert '| 52.5 (35.0-70.0) | - | - |' in table
+    assert '| 57.5 (40.0-80.0) | 10 / 0 of 10 | 0.002 |' in table
     assert (tmp_path / 'screen.png').stat().st_size > 10_000
     assert 'time_steps' in capsys.readouterr().out
 

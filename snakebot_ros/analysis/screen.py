@@ -7,10 +7,13 @@ the runs whose best reached the end of the corridor in its single trial (the pap
 the robust successes (median of at least 150 over 8 perturbed worlds and at least 150 on every
 other engine), and gives the median best fitness with a distribution-free 95 % interval (order
 statistics) and, against the faithful arm, seed for seed, how many runs did better and worse
-and the exact two-sided sign-test p-value. Only finished runs count (``robust.json`` written).
+and the exact two-sided sign-test p-value. The same for each run's median over its 8 perturbed
+worlds (``robust.json``), the measure of a gait that holds off its one world. Only finished
+runs count (``robust.json`` written).
 
-It writes ``screen.md``, ``screen.json`` and ``screen.png`` (each run's best per arm, the
-medians and their intervals, the line at 150) into ``DIR``.
+It writes ``screen.md``, ``screen.json`` and ``screen.png`` (two panels: each run's best and
+each run's perturbed median per arm, the medians and their intervals, the line at 150) into
+``DIR``.
 """
 from __future__ import annotations
 
@@ -156,16 +159,28 @@ def reading(options: dict[str, Any]) -> str:
     return ' '.join(changed) or 'the paper preset'
 
 
+def _paired(arm: Arm, reference: dict[int, float], measure: str) -> dict[str, Any]:
+    """``measure`` of the arm's runs against the faithful run of the same seed."""
+    paired = [(getattr(run, measure), reference[run.seed]) for run in arm.runs
+              if run.seed in reference]
+    better = sum(mine > theirs for mine, theirs in paired)
+    worse = sum(mine < theirs for mine, theirs in paired)
+    return {'paired': len(paired), 'better': better, 'worse': worse,
+            'p': sign_test(better, worse)}
+
+
 def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
-    """One record per arm: counts, median best and its interval, and the paired comparison."""
-    reference = {run.seed: run.best for run in arms[0].runs}
+    """One record per arm: counts, median best and median perturbed median with their
+    intervals, and the paired comparisons of both with the faithful arm."""
+    bests_of = {run.seed: run.best for run in arms[0].runs}
+    perturbed_of = {run.seed: run.perturbed_median for run in arms[0].runs}
     rows = []
     for arm in arms:
         bests = [run.best for run in arm.runs]
-        interval = median_interval(bests)
-        paired = [(run.best, reference[run.seed]) for run in arm.runs if run.seed in reference]
-        better = sum(mine > theirs for mine, theirs in paired)
-        worse = sum(mine < theirs for mine, theirs in paired)
+        perturbed = [run.perturbed_median for run in arm.runs]
+        interval, perturbed_interval = median_interval(bests), median_interval(perturbed)
+        versus, robust_versus = _paired(arm, bests_of, 'best'), _paired(arm, perturbed_of,
+                                                                        'perturbed_median')
         rows.append({
             'arm': arm.name, 'reading': reading(arm.options), 'finished': len(arm.runs),
             'under_way': arm.under_way,
@@ -174,12 +189,17 @@ def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
             'median_best': statistics.median(bests) if bests else None,
             'median_best_interval': list(interval) if interval else None,
             'bests': bests, 'seeds': [run.seed for run in arm.runs],
-            'median_perturbed': (statistics.median(run.perturbed_median for run in arm.runs)
-                                 if arm.runs else None),
+            'perturbed_medians': perturbed,
+            'median_perturbed': statistics.median(perturbed) if perturbed else None,
+            'median_perturbed_interval': list(perturbed_interval) if perturbed_interval
+            else None,
             'mean_trials': (statistics.fmean(run.evaluations for run in arm.runs)
                             if arm.runs else None),
-            'paired_with_faithful': len(paired), 'better': better, 'worse': worse,
-            'sign_test_p': sign_test(better, worse),
+            'paired_with_faithful': versus['paired'], 'better': versus['better'],
+            'worse': versus['worse'], 'sign_test_p': versus['p'],
+            'perturbed_better': robust_versus['better'],
+            'perturbed_worse': robust_versus['worse'],
+            'perturbed_sign_test_p': robust_versus['p'],
         })
     return rows
 
@@ -188,58 +208,76 @@ def _cell(value: float | None, digits: int = 1) -> str:
     return '-' if value is None else f'{value:.{digits}f}'
 
 
+def _median_cell(row: dict[str, Any], key: str) -> str:
+    interval = row[f'{key}_interval']
+    span = f' ({interval[0]:.1f}-{interval[1]:.1f})' if interval else ' (too few runs)'
+    return _cell(row[key]) + (span if row['finished'] else '')
+
+
+def _versus_cell(row: dict[str, Any], prefix: str) -> str:
+    if row['arm'] == REFERENCE_ARM:
+        return '- | -'
+    better, worse = row[f'{prefix}better'], row[f'{prefix}worse']
+    p_value = row['perturbed_sign_test_p' if prefix else 'sign_test_p']
+    return f'{better} / {worse} of {row["paired_with_faithful"]} | {p_value:.2g}'
+
+
 def table_lines(rows: list[dict[str, Any]], command: str) -> list[str]:
     """The screen as a Markdown table, with what it counts."""
     lines = [f'Made by `{command}`. Each arm: the finished runs (of those planned), how many '
              'reached 150 in their single trial (the paper counts these), how many are robust '
-             'successes, the median best with its 95 % order-statistic interval, the median '
-             'over 8 perturbed worlds, the mean number of trials a run scored, and, seed for '
-             'seed against the faithful arm, runs better / worse and the sign-test p-value.',
+             'successes, the mean number of trials a run scored; the median best with its 95 % '
+             'order-statistic interval and, seed for seed against the faithful arm, runs '
+             "better / worse and the sign-test p-value; the same for the runs' medians over 8 "
+             'perturbed worlds.',
              '',
-             '| arm | reading | runs | reached 150 | robust | median best (95 % interval) '
-             '| perturbed median | trials a run | better / worse than faithful | p |',
-             '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+             '| arm | reading | runs | reached 150 | robust | trials a run '
+             '| median best (95 % interval) | best: better / worse than faithful | p '
+             '| median perturbed median (95 % interval) | perturbed: better / worse | p |',
+             '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
     for row in rows:
-        interval = row['median_best_interval']
-        span = f' ({interval[0]:.1f}-{interval[1]:.1f})' if interval else ' (too few runs)'
         planned = row['finished'] + row['under_way']
-        versus = ('-' if row['arm'] == REFERENCE_ARM else
-                  f'{row["better"]} / {row["worse"]} of {row["paired_with_faithful"]}')
-        p_value = '-' if row['arm'] == REFERENCE_ARM else f'{row["sign_test_p"]:.2g}'
         lines.append(f'| {row["arm"]} | {row["reading"]} | {row["finished"]} of {planned} | '
                      f'{row["reached_150"]} | {row["robust_successes"]} | '
-                     f'{_cell(row["median_best"])}{span if row["finished"] else ""} | '
-                     f'{_cell(row["median_perturbed"])} | {_cell(row["mean_trials"], 0)} | '
-                     f'{versus} | {p_value} |')
+                     f'{_cell(row["mean_trials"], 0)} | {_median_cell(row, "median_best")} | '
+                     f'{_versus_cell(row, "")} | {_median_cell(row, "median_perturbed")} | '
+                     f'{_versus_cell(row, "perturbed_")} |')
     return lines
 
 
 def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
-    """Each run's best fitness per arm, its median and interval, and the line at 150."""
+    """Per arm, each run's best fitness (left) and its median over the perturbed worlds
+    (right), the medians and their intervals, and the line at 150."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(figsize=(8, 4.2))
-    for i, row in enumerate(rows):
-        bests = row['bests']
-        offsets = [(j - (len(bests) - 1) / 2) * 0.04 for j in range(len(bests))]
-        axes.scatter([i + o for o in offsets], bests, s=18, color='tab:blue', alpha=0.7,
-                     zorder=3)
-        if row['median_best'] is not None:
-            axes.hlines(row['median_best'], i - 0.3, i + 0.3, color='black', zorder=4)
-        if row['median_best_interval']:
-            low, high = row['median_best_interval']
-            axes.vlines(i + 0.34, low, high, color='black', linewidth=2, zorder=4)
-    axes.axhline(REACHED, color='tab:red', linestyle='--', linewidth=1)
-    axes.text(len(rows) - 0.5, REACHED, 'end of corridor', color='tab:red', ha='right',
-              va='bottom', fontsize=8)
-    axes.set_xticks(range(len(rows)))
-    axes.set_xticklabels([f'{row["arm"]}\n({row["finished"]} runs)' for row in rows],
-                         fontsize=8)
-    axes.set_ylabel('best fitness of a run')
-    axes.set_ylim(0, max(REACHED * 1.08, *(b * 1.05 for row in rows for b in row['bests'])))
-    axes.set_title(title, fontsize=9)
+    figure, panels = plt.subplots(1, 2, figsize=(11, 4.4), sharey=True)
+    top = max(REACHED * 1.08, *(b * 1.05 for row in rows for b in row['bests']))
+    for axes, key, median, label in (
+            (panels[0], 'bests', 'median_best', 'best fitness of a run (its one world)'),
+            (panels[1], 'perturbed_medians', 'median_perturbed',
+             'its median over 8 perturbed worlds')):
+        for i, row in enumerate(rows):
+            values = row[key]
+            offsets = [(j - (len(values) - 1) / 2) * 0.04 for j in range(len(values))]
+            axes.scatter([i + o for o in offsets], values, s=18, color='tab:blue', alpha=0.7,
+                         zorder=3)
+            if row[median] is not None:
+                axes.hlines(row[median], i - 0.3, i + 0.3, color='black', zorder=4)
+            if row[f'{median}_interval']:
+                low, high = row[f'{median}_interval']
+                axes.vlines(i + 0.34, low, high, color='black', linewidth=2, zorder=4)
+        axes.axhline(REACHED, color='tab:red', linestyle='--', linewidth=1)
+        axes.text(len(rows) - 0.5, REACHED, 'end of corridor', color='tab:red', ha='right',
+                  va='bottom', fontsize=8)
+        axes.set_xticks(range(len(rows)))
+        axes.set_xticklabels([f'{row["arm"]}\n({row["finished"]} runs)' for row in rows],
+                             fontsize=7)
+        axes.set_title(label, fontsize=9)
+    panels[0].set_ylabel('fitness')
+    panels[0].set_ylim(0, top)
+    figure.suptitle(title, fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
