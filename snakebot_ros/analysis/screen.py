@@ -272,8 +272,8 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
         axes.text(len(rows) - 0.5, REACHED, 'end of corridor', color='tab:red', ha='right',
                   va='bottom', fontsize=8)
         axes.set_xticks(range(len(rows)))
-        axes.set_xticklabels([f'{row["arm"]}\n({row["finished"]} runs)' for row in rows],
-                             fontsize=7)
+        axes.set_xticklabels([f'{row["arm"].replace("_", " ")}\n({row["finished"]} runs)'
+                              for row in rows], fontsize=7, rotation=25, ha='right')
         axes.set_title(label, fontsize=9)
     panels[0].set_ylabel('fitness')
     panels[0].set_ylim(0, top)
