@@ -230,6 +230,10 @@ def test_presets_and_bad_configurations() -> None:
     assert PAPER.operators.mutation_rate == 0.01
     assert PAPER.trial.periods == 500
     assert set(FUNCTIONS) == {'+', '-', '*', '/', 'sin', 'cos'}
+    # The screen's most robust reading at full scale: the paper preset but for its time unit.
+    steps = resolve('paper_steps')
+    assert steps.time_unit == 'step' and PAPER.time_unit == 'second'
+    assert dataclasses.replace(steps, time_unit='second') == PAPER
     with pytest.raises(ConfigError, match='elite'):
         resolve('quick', population=4)
     with pytest.raises(ConfigError, match='--generations'):

@@ -54,8 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         'parametric gait family with CMA-ES (--method cmaes).')
     parser.add_argument('--preset', default=None, metavar='NAME',
                         help=f'starting configuration: {", ".join(PRESETS)} (default quick: '
-                             'about a minute on 2 cores; paper: Table 1, 20 runs; improved: '
-                             'the same budget with a better search, see README)')
+                             'about a minute on 2 cores; paper: Table 1, 20 runs; paper_steps: '
+                             'the same with time in 40 ms steps; improved: the same budget with '
+                             'a better search, see README)')
     parser.add_argument('--method', default=None, metavar='NAME',
                         help=f'optimiser: {" or ".join(METHODS)} (default gp: the co-evolution '
                              'of the LRF and the two trees; cmaes: CMA-ES over the numbers of '

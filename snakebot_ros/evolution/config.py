@@ -376,7 +376,14 @@ travelling waves, commands rate-limited to 60 deg/s, and every genome scored in 
 ``model`` perturbation set (the default set's differences and the MuJoCo model's own
 uncertainty) drawn fresh each generation (elites re-scored), so that a lucky trajectory in one
 exact world, or one exact servo model, does not survive (see README)."""
-PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'improved': IMPROVED}
+PAPER_STEPS = dataclasses.replace(PAPER, time_unit='step')
+"""Table 1 as ``paper`` has it, with the ``time`` terminal counting 40 ms control periods instead
+of seconds: the reading of the paper's open points whose runs held up best off their one world
+in the readings screen (``results/evolution/screen_mujoco/``: every run's median over 8
+perturbed worlds above its faithful twin's). Constants in [0, 2] times ``time`` then reach the
+5-7 rad/s of the fast gaits, which they cannot in seconds."""
+PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'paper_steps': PAPER_STEPS,
+                                       'improved': IMPROVED}
 """Named configurations of ``evolver --preset``."""
 
 
