@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Keep the long experiments of ``results/evolution/`` going across sessions on this machine.
 
-Two committed experiments take more CPU than one session has: the paper preset on ODE
-(``paper_ode``, 20 runs of 200 x 40) and the readings screen on MuJoCo (``screen_mujoco``,
-6 arms of 10 runs of 100 x 20). Each runs in a frozen worktree of the commit that made its
+Three committed experiments take more CPU than one session has: the paper preset on ODE
+(``paper_ode``, 20 runs of 200 x 40), the readings screen on MuJoCo (``screen_mujoco``,
+6 arms of 10 runs of 100 x 20) and the screen's best reading at full scale (``paper_steps``,
+20 runs of 200 x 40 on MuJoCo). Each runs in a frozen worktree of the commit that made its
 first runs, so that every run of an experiment comes from the same code. A run is a pure
 function of its configuration and seed, so run K of an experiment is made as a one-run
 experiment of seed K (``evolver --runs 1 --seed K ...``) in ``WORK/EXPERIMENT/[ARM/]seed_KK``;
@@ -60,9 +61,11 @@ class Experiment:
     runs: int
     arms: dict[str, tuple[str, ...]] | None = None
     nice: int = 0
-    diagnose: bool = False
+    evidence: bool = False
     """Whether a finished run is diagnosed (``analyze --diagnose``, which reads its checkpoint
-    and best-of-generation files) in its working folder before it is copied."""
+    and best-of-generation files) in its working folder before it is copied, and its sensors
+    ablated (``analyze --ablation``) once copied; the experiment's two tables are then made
+    from the runs' records."""
 
 
 EXPERIMENTS = (
@@ -76,7 +79,10 @@ EXPERIMENTS = (
                      'incremental': ('--open-stage', '6')}),
     Experiment('paper_ode', '58d1ff5', Path('/work/wt-ode-paper'),
                ('--preset', 'paper', '--engine', 'ode', '--workers', '1'), 20, nice=5,
-               diagnose=True),
+               evidence=True),
+    Experiment('paper_steps', '9d93ada', Path('/work/wt-paper-steps'),
+               ('--preset', 'paper_steps', '--engine', 'mujoco', '--workers', '1'), 20,
+               evidence=True),
 )
 
 
@@ -166,7 +172,7 @@ def sync_run(run: Run, root: Path) -> str | None:
     target = run.committed
     check_prefix(target / 'generations.csv', source / 'generations.csv')
     done = finished(source)
-    if done and run.experiment.diagnose and not (source / 'diagnostics.json').is_file():
+    if done and run.experiment.evidence and not (source / 'diagnostics.json').is_file():
         subprocess.run([str(ANALYZE), '--diagnose', str(source)], check=True,
                        stdout=subprocess.DEVNULL)
     target.mkdir(parents=True, exist_ok=True)
@@ -177,6 +183,9 @@ def sync_run(run: Run, root: Path) -> str | None:
         (target / BUNDLE).unlink(missing_ok=True)
     else:
         (target / BUNDLE).write_bytes(bundle(run.work(root)))
+    if done and run.experiment.evidence and not list(target.glob('ablation_*.json')):
+        subprocess.run([str(ANALYZE), '--ablation', str(target)], check=True,
+                       stdout=subprocess.DEVNULL)
     return 'finished' if done else 'under way'
 
 
@@ -190,25 +199,33 @@ def sync(root: Path) -> int:
         print(f'long_runs sync: {error}', file=sys.stderr)
         return 2
     for experiment in EXPERIMENTS:
-        if experiment.diagnose:
-            diagnostics_table(RESULTS / experiment.name)
-    analyses = [['--table', str(RESULTS / 'paper_ode')],
-                ['--screen', str(RESULTS / 'screen_mujoco')]]
-    for args in analyses:
-        subprocess.run([str(ANALYZE), *args], check=True, stdout=subprocess.DEVNULL)
+        if experiment.evidence:
+            evidence_tables(RESULTS / experiment.name)
+        if experiment.arms:
+            subprocess.run([str(ANALYZE), '--screen', str(RESULTS / experiment.name)],
+                           check=True, stdout=subprocess.DEVNULL)
+        elif list((RESULTS / experiment.name).glob('run_*')):
+            subprocess.run([str(ANALYZE), '--table', str(RESULTS / experiment.name)],
+                           check=True, stdout=subprocess.DEVNULL)
     return 0
 
 
-def diagnostics_table(experiment: Path) -> None:
-    """The experiment's ``diagnostics.md``/``.json`` from its runs' ``diagnostics.json``."""
-    from snakebot_ros.analysis import diagnostics
+def evidence_tables(experiment: Path) -> None:
+    """The experiment's ``diagnostics.md``/``.json`` and ``ablation.md``/``.json`` from its
+    runs' records (``diagnostics.json``, ``ablation_ENGINE.json``)."""
+    from snakebot_ros.analysis import ablation, diagnostics
     from snakebot_ros.files import write_report
-    rows = [json.loads(path.read_text(encoding='utf-8'))
-            for path in sorted(experiment.glob(f'run_*/{diagnostics.JSON_FILE}'))]
-    if rows:
-        command = 'analyze --diagnose WORKING_FOLDER/run_00 of each run, scripts/long_runs.py sync'
-        write_report(experiment, diagnostics.TABLE_FILE, diagnostics.table_lines(rows, command),
-                     diagnostics.JSON_FILE, {'command': command, 'runs': rows})
+    for module, pattern, command in (
+            (diagnostics, f'run_*/{diagnostics.JSON_FILE}',
+             'analyze --diagnose WORKING_FOLDER/run_00 of each run, scripts/long_runs.py sync'),
+            (ablation, 'run_*/ablation_*.json',
+             f'analyze --ablation {experiment.relative_to(REPO)}/run_XX of each run, '
+             'scripts/long_runs.py sync')):
+        rows = [json.loads(path.read_text(encoding='utf-8'))
+                for path in sorted(experiment.glob(pattern))]
+        if rows:
+            write_report(experiment, module.TABLE_FILE, module.table_lines(rows, command),
+                         module.JSON_FILE, {'command': command, 'runs': rows})
 
 
 def restore(root: Path) -> int:

@@ -19,9 +19,9 @@ def _csv(path: Path, rows: list[str]) -> None:
 
 def test_every_committed_run_is_one_of_the_planned_runs() -> None:
     planned = {run.committed for run in long_runs.all_runs()}
-    for experiment in long_runs.EXPERIMENTS:
-        committed = set((long_runs.RESULTS / experiment.name).glob('**/run_*'))
-        assert committed and committed <= planned
+    committed = {run for experiment in long_runs.EXPERIMENTS
+                 for run in (long_runs.RESULTS / experiment.name).glob('**/run_*')}
+    assert len(committed) > 50 and committed <= planned
 
 
 def test_the_committed_generations_must_begin_the_new_run(tmp_path: Path) -> None:
@@ -41,7 +41,7 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
     monkeypatch.setattr(long_runs, 'RESULTS', tmp_path / 'results')
     work = tmp_path / 'work'
     # The ODE experiment, without the diagnosis of a finished run (these files are not a run).
-    run = long_runs.Run(dataclasses.replace(long_runs.EXPERIMENTS[1], diagnose=False), None, 6)
+    run = long_runs.Run(dataclasses.replace(long_runs.EXPERIMENTS[1], evidence=False), None, 6)
     folder = run.work(work)
     (folder / 'run_00').mkdir(parents=True)
     (folder / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
