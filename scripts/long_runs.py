@@ -14,6 +14,7 @@ ones.
     scripts/long_runs.py status              # what is finished, under way, not started
     scripts/long_runs.py restore             # worktrees, and the committed resume bundles
     nohup scripts/long_runs.py start &       # every unfinished run, SLOTS at a time
+    nohup scripts/long_runs.py start --only paper_steps --slots 1 &   # one experiment's
     scripts/long_runs.py sync                # small files (and resume bundles) into results/
 
 ``sync`` copies a run's small files into ``results/evolution/EXPERIMENT/[ARM/]run_KK`` after
@@ -247,25 +248,38 @@ def restore(root: Path) -> int:
     return 0
 
 
-def pending(root: Path) -> list[Run]:
+def pending(root: Path, only: str | None = None) -> list[Run]:
     return [run for run in all_runs()
-            if not finished(run.committed) and not finished(run.work(root) / 'run_00')]
+            if (only is None or run.experiment.name == only)
+            and not finished(run.committed) and not finished(run.work(root) / 'run_00')]
 
 
-def start(root: Path, slots: int) -> int:
-    """Every unfinished run, ``slots`` at a time, the screen's first; a log per run."""
-    runs = pending(root)
+def start(root: Path, slots: int, only: str | None = None) -> int:
+    """Every unfinished run (of ``only``, if given), ``slots`` at a time, in the order of
+    :data:`EXPERIMENTS`; a log per run. A run another process holds (its ``.lock`` folder
+    exists) is left to it."""
+    runs = pending(root, only)
     print(f'{len(runs)} run(s) to go', flush=True)
 
     def go(run: Run) -> None:
         out = run.work(root)
         out.parent.mkdir(parents=True, exist_ok=True)
-        print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
-        env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
-        with open(f'{out}.log', 'a', encoding='utf-8') as log:
-            code = subprocess.run(['nice', '-n', str(run.experiment.nice), *run.command(root)],
-                                  stdout=log, stderr=subprocess.STDOUT, env=env).returncode
-        print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
+        lock = Path(f'{out}.lock')
+        try:
+            lock.mkdir()
+        except FileExistsError:
+            print(f'{run.label}: held by another process ({lock})', flush=True)
+            return
+        try:
+            print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
+            env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
+            with open(f'{out}.log', 'a', encoding='utf-8') as log:
+                code = subprocess.run(['nice', '-n', str(run.experiment.nice),
+                                       *run.command(root)], stdout=log,
+                                      stderr=subprocess.STDOUT, env=env).returncode
+            print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
+        finally:
+            lock.rmdir()
 
     with ThreadPoolExecutor(slots) as pool:
         list(pool.map(go, runs))
@@ -292,9 +306,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('action', choices=('status', 'restore', 'start', 'sync'))
     parser.add_argument('--work', type=Path, default=WORK, help='working folder (checkpoints)')
     parser.add_argument('--slots', type=int, default=4, help='runs at a time (start)')
+    parser.add_argument('--only', choices=[e.name for e in EXPERIMENTS], default=None,
+                        help='start the runs of this experiment only')
     options = parser.parse_args(argv)
     if options.action == 'start':
-        return start(options.work, options.slots)
+        return start(options.work, options.slots, options.only)
     return {'status': status, 'restore': restore, 'sync': sync}[options.action](options.work)
 
 
