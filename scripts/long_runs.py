@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import itertools
 import json
 import os
 import shutil
@@ -249,14 +250,16 @@ def restore(root: Path) -> int:
 
 
 def pending(root: Path, only: str | None = None) -> list[Run]:
-    return [run for run in all_runs()
-            if (only is None or run.experiment.name == only)
-            and not finished(run.committed) and not finished(run.work(root) / 'run_00')]
+    """The unfinished runs, the experiments taking turns (so that each one goes on)."""
+    queues = [[run for run in all_runs() if run.experiment == experiment
+               and not finished(run.committed) and not finished(run.work(root) / 'run_00')]
+              for experiment in EXPERIMENTS if only is None or experiment.name == only]
+    return [run for turn in itertools.zip_longest(*queues) for run in turn if run is not None]
 
 
 def start(root: Path, slots: int, only: str | None = None) -> int:
-    """Every unfinished run (of ``only``, if given), ``slots`` at a time, in the order of
-    :data:`EXPERIMENTS`; a log per run. A run another process holds (its ``.lock`` folder
+    """Every unfinished run (of ``only``, if given), ``slots`` at a time, the experiments
+    taking turns; a log per run. A run another process holds (its ``.lock`` folder
     exists) is left to it."""
     runs = pending(root, only)
     print(f'{len(runs)} run(s) to go', flush=True)

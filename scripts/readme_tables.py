@@ -65,6 +65,9 @@ ROWS = (
     Row('readings screen: `paper` and 5 arms with one reading changed, 10 runs of 100 × 20 '
         'each, MuJoCo (per arm: `screen.md`)',
         'results/evolution/screen_mujoco', '`make -j6 screen SCREEN_WORKERS=1`', 'screen'),
+    Row("`paper_steps` preset: `paper` with `time` in 40 ms steps, the screen's most robust "
+        'reading, MuJoCo', 'results/evolution/paper_steps',
+        '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
         'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
         'results/evolution/improved',
@@ -94,8 +97,8 @@ def _planned(folder: Path, found: int) -> int:
 
 def _evolution(folder: Path) -> tuple[list[str], bool]:
     runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
-    if not runs:
-        raise TableError(f'{folder} holds no run_* folder')
+    if not runs and not (folder / 'experiment.json').is_file():
+        raise TableError(f'{folder} holds no run_* folder and no experiment.json')
     return _run_cells(runs, _planned(folder, len(runs)), lambda run: 'run ' + run.name[4:])
 
 

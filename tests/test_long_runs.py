@@ -62,3 +62,13 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
     assert long_runs.sync_run(run, work) == 'finished'
     assert not (run.committed / long_runs.BUNDLE).exists()
     assert long_runs.finished(run.committed)
+
+
+def test_the_experiments_take_turns(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(long_runs, 'finished', lambda folder: False)  # nothing run yet
+    runs = long_runs.pending(tmp_path)
+    assert len(runs) == 60 + 20 + 20
+    assert [run.experiment.name for run in runs[:4]] == ['screen_mujoco', 'paper_ode',
+                                                         'paper_steps', 'screen_mujoco']
+    only = long_runs.pending(tmp_path, 'paper_steps')
+    assert [run.seed for run in only] == list(range(20))
