@@ -6,27 +6,25 @@ Foxglove's own schemas: :data:`SCENE_TOPIC` (``foxglove.SceneUpdate``: the same 
 hit points, walls and path as the ROS markers, :func:`snakebot_ros.views.markers`) and
 :data:`TF_TOPIC` (``foxglove.FrameTransforms``: ``world`` to every ``segment_ii``). Foxglove
 connects to ``ws://127.0.0.1:PORT`` (Open connection, Foxglove WebSocket) and draws them in a 3-D
-panel. Messages are stamped with the wall clock, Foxglove's time for a live source. Nothing is
-encoded while no client subscribes, and a channel no client subscribes to costs nothing.
-
-The messages are written in protobuf's wire format here (:class:`SceneEncoder`,
-:class:`TransformsEncoder`), under the SDK's own schemas, rather than built of the SDK's message
-classes: a view is up to a few hundred points, spheres and transforms, and an SDK object for
-each (a ``Vector3`` for every point) made a view's scene and transforms cost 0.47 ms to make
-and encode, 0.29 ms here, where a batch of them is one template repeated with numpy and the
-doubles written in place, and what never changes (names, sizes, colours, the walls) is written
-once.
+panel. Messages are stamped with the wall clock, Foxglove's time for a live source. They are
+the SDK's own message objects on its typed channels; a channel's message is made only while a
+client subscribes to that channel, so nothing is made without a client.
 """
 from __future__ import annotations
 
-import struct
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections import deque
+from collections.abc import Callable
+from typing import Any
 
 import foxglove
 import numpy as np
-from foxglove.messages import FrameTransforms, SceneUpdate
+from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+from foxglove.messages import (Color, CubePrimitive, FrameTransform, FrameTransforms,
+                               LinePrimitive, LinePrimitiveLineType, Point3, Pose, Quaternion,
+                               SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive,
+                               Timestamp, Vector3)
 
 from snakebot_ros import views
 from snakebot_ros.config import RobotConfig, TrialConfig
@@ -37,222 +35,126 @@ from snakebot_ros.sim.trial import Trace
 from snakebot_ros.topics import FOXGLOVE_SCENE_TOPIC, TF_TOPIC
 
 SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
+IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+ORIGIN = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=IDENTITY)
+"""A line's pose: its points are in the entity's frame. Explicit, since proto3's default
+quaternion is all zeros, not a rotation."""
 WALLS_EVERY = 25
 """The scene carries the walls at least every this many views."""
 FLUSH_S = 0.5
 """What the server's last messages get to reach the clients before it stops. Seconds."""
 SETTLE_S = 2.0
 """After a client's first subscription, the longest wait for its others. Seconds."""
+LINES_KEPT = 8
+"""Each line's last views whose point objects are kept for reuse."""
+_LINE_TYPES = {views.LINE_LIST: LinePrimitiveLineType.LineList,
+               views.LINE_STRIP: LinePrimitiveLineType.LineStrip}
 
 
-# -- protobuf's wire format, for the fields of Foxglove's schemas used here -----------------------
-_I64, _LEN = 1, 2
-"""Wire types: a 64-bit value (double), a length-delimited one (string, message)."""
+def _color(rgba: np.ndarray) -> Color:
+    r, g, b, a = (float(v) for v in rgba)
+    return Color(r=r, g=g, b=b, a=a)
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value > 0x7F:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
+def _pose(x: float, y: float, z: float) -> Pose:
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=IDENTITY)
 
 
-def _nested(number: int, payload: bytes) -> bytes:
-    """Field ``number`` holding a message (or a string) of these bytes."""
-    return _varint(number << 3 | _LEN) + _varint(len(payload)) + payload
+def stamp_of(time_ns: int) -> Timestamp:
+    """``time_ns`` (nanoseconds since the epoch) as a message's timestamp."""
+    sec, nsec = divmod(time_ns, 1_000_000_000)
+    return Timestamp(sec=sec, nsec=nsec)
 
 
-def _doubles(values: Sequence[float], *, zeros: bool = False) -> bytes:
-    """A message of doubles numbered from 1 (``Vector3``, ``Point3``, ``Quaternion``,
-    ``Color``); proto3 leaves zeros out, and so does this unless ``zeros``."""
-    return b''.join(_double(number, value)
-                    for number, value in enumerate(values, 1) if zeros or value != 0.0)
-
-
-def _double(number: int, value: float) -> bytes:
-    return _varint(number << 3 | _I64) + struct.pack('<d', value)
-
-
-def _text(number: int, text: str) -> bytes:
-    return _nested(number, text.encode())
-
-
-def _stamp(time_ns: int) -> bytes:
-    """``timestamp`` (field 1) of a ``google.protobuf.Timestamp``."""
-    seconds, nanos = divmod(time_ns, 1_000_000_000)
-    return _nested(1, (b'\x08' + _varint(seconds) if seconds else b'')
-                   + (b'\x10' + _varint(nanos) if nanos else b''))
-
-
-_SLOTS = tuple(-1.234567890123e-299 * (k + 1) for k in range(8))
-"""Placeholder doubles, marking where a template's doubles go (no length, angle or colour is
-one of them)."""
-IDENTITY = (0.0, 0.0, 0.0, 1.0)
-"""The quaternion ``x, y, z, w`` of no rotation."""
-
-
-def _pose(position: Sequence[float], *, zeros: bool = False) -> bytes:
-    """A ``Pose`` message at ``position``, not rotated."""
-    return _nested(1, _doubles(position, zeros=zeros)) + _nested(2, _doubles(IDENTITY))
-
-
-class _Rows:
-    """Repeated field ``number`` of messages that differ only in some doubles. Each row's
-    message is made once with :data:`_SLOTS` in place of its doubles; a batch is those bytes
-    repeated, with the doubles (and a suffix of fields common to the batch) written in.
-
-    ``build(slots)`` gives a row's message with ``slots`` for its doubles (in their order);
-    with several ``rows``, ``build(slots, row)`` a message per row (the same length each).
-    """
-
-    def __init__(self, number: int, n_doubles: int,
-                 build: Callable[..., bytes], rows: Sequence[object] = ()) -> None:
-        slots = _SLOTS[:n_doubles]
-        templates = [build(slots, row) for row in rows] if rows else [build(slots)]
-        if len({len(t) for t in templates}) != 1:
-            raise ValueError('the rows of one batch must have messages of one length')
-        self._key = _varint(number << 3 | _LEN)
-        self._templates = templates
-        self._headed: dict[int, np.ndarray] = {}
-        """Per suffix length: the rows' bytes with their field key and length in front."""
-        # Runs of doubles that follow one another, each after its one-byte field key (a
-        # Vector3's x, y, z): one numpy assignment a run.
-        offsets = [templates[0].index(struct.pack('<d', slot)) for slot in slots]
-        self._runs: list[tuple[int, int, int]] = []
-        """(first double, doubles, offset of the first in the message)."""
-        for j, offset in enumerate(offsets):
-            first, count, at = self._runs[-1] if self._runs else (0, 0, -99)
-            if offset == at + 9 * count:
-                self._runs[-1] = (first, count + 1, at)
-            else:
-                self._runs.append((j, 1, offset))
-
-    def encode(self, values: np.ndarray, suffix: bytes = b'') -> bytes:
-        """The field's bytes for one row per row of ``values`` (n, doubles), each message
-        followed by ``suffix``."""
-        headed = self._headed.get(len(suffix))
-        if headed is None:
-            width = len(self._templates[0]) + len(suffix)
-            head = self._key + _varint(width)
-            headed = self._headed[len(suffix)] = np.array(
-                [np.frombuffer(head + t, np.uint8) for t in self._templates])
-        n, skip = len(values), headed.shape[1] - len(self._templates[0])
-        rows = np.empty((n, headed.shape[1] + len(suffix)), np.uint8)
-        rows[:, :headed.shape[1]] = headed
-        if suffix:
-            rows[:, headed.shape[1]:] = np.frombuffer(suffix, np.uint8)
-        columns = np.ascontiguousarray(values, dtype='<f8').view(np.uint8).reshape(n, -1, 8)
-        for first, count, offset in self._runs:
-            start = skip + offset - 1  # each double's key, then its 8 bytes
-            rows[:, start:start + 9 * count].reshape(n, count, 9)[:, :, 1:] = (
-                columns[:, first:first + count])
-        return rows.tobytes()
-
-
-_LINE_TYPES = {views.LINE_STRIP: 0, views.LINE_LIST: 2}
-"""``LinePrimitive.Type`` of the markers' line types."""
-
-
-class SceneEncoder:
-    """Markers as the bytes of one ``foxglove.SceneUpdate`` (:meth:`encode`): each marker an
-    entity ``NS/ID`` in the ``world`` frame, one with nothing to draw a deletion. What does
-    not change from view to view (names, sizes, colours, a box) is written once."""
+class SceneBuilder:
+    """Markers as one ``foxglove.SceneUpdate`` (:meth:`update`): each marker an entity
+    ``NS/ID`` in the ``world`` frame, one with nothing to draw a deletion. The objects of what
+    does not change from view to view (colours, sizes, a box) are made once, and so are the
+    points of a line that its last views began with: the path, which grows by a point a view
+    (and, played from a recording, alternates between thinned subsets of the trial's)."""
 
     def __init__(self) -> None:
-        self._names: dict[tuple[str, int], tuple[bytes, bytes]] = {}
-        self._kinds: dict[tuple[object, ...], tuple[bytes, _Rows | None, bytes,
-                                                    _Rows | None]] = {}
+        self._colors: dict[bytes, Color] = {}
+        self._sizes: dict[tuple[float, float, float], Vector3] = {}
+        self._cubes: dict[tuple[object, ...], CubePrimitive] = {}
+        self._lines: dict[tuple[str, int], deque[tuple[bytes, list[Point3]]]] = {}
+        """Per line: its last views' points and their objects."""
 
-    def encode(self, markers: Sequence[views.Marker], time_ns: int) -> bytes:
-        """The update drawing ``markers``, every entity and deletion stamped ``time_ns``."""
-        stamp = _stamp(time_ns)
-        out = []
-        for spec in markers:
-            names = self._names.get((spec.ns, spec.id))
-            if names is None:
-                name = _text(3, f'{spec.ns}/{spec.id}')
-                names = self._names[spec.ns, spec.id] = (_text(2, views.WORLD_FRAME) + name,
-                                                         name)
-            if spec.empty:
-                out.append(_nested(1, names[1] + stamp))
-            else:
-                out.append(_nested(2, names[0] + self._primitives(spec) + stamp))
-        return b''.join(out)
+    def update(self, markers: list[views.Marker], stamp: Timestamp) -> SceneUpdate:
+        """The update drawing ``markers``, every entity and deletion stamped ``stamp``."""
+        return SceneUpdate(
+            deletions=[SceneEntityDeletion(timestamp=stamp, id=f'{m.ns}/{m.id}')
+                       for m in markers if m.empty],
+            entities=[self._entity(m, stamp) for m in markers if not m.empty])
 
-    def _primitives(self, spec: views.Marker) -> bytes:
-        """The entity's primitives field: a box, a sphere per point, or one line."""
+    def _entity(self, spec: views.Marker, stamp: Timestamp) -> SceneEntity:
+        common: dict[str, Any] = {'timestamp': stamp, 'frame_id': views.WORLD_FRAME,
+                                  'id': f'{spec.ns}/{spec.id}'}
         per_point = len(spec.colors) > 1
-        key = (spec.type, spec.scale, spec.position,
-               None if per_point else spec.colors.tobytes())
-        kind = self._kinds.get(key)
-        if kind is None:
-            kind = self._kinds[key] = self._kind(spec, per_point)
-        before, rows, after, colors = kind
-        if rows is None:
-            return before  # a box
-        if spec.type == views.SPHERE_LIST:
-            return rows.encode(np.hstack([spec.points, spec.colors]) if per_point
-                               else spec.points)
-        line = before + rows.encode(spec.points) + after
-        return _nested(11, line + colors.encode(spec.colors) if colors else line)
-
-    @staticmethod
-    def _kind(spec: views.Marker, per_point: bool) -> tuple[bytes, _Rows | None, bytes,
-                                                               _Rows | None]:
-        """How a marker of this type, size and colour is written: the bytes before its rows,
-        its rows (of spheres or of a line's points; None for a box), the bytes after them, and
-        a line's per-point colours."""
-        size = _nested(2, _doubles(spec.scale))
-        color = _nested(3, _doubles(tuple(float(c) for c in spec.colors[0])))
+        color = self._color(spec.colors[0])
         if spec.type == views.CUBE:
-            return _nested(8, _nested(1, _pose(spec.position)) + size + color), None, b'', None
+            key = (spec.position, spec.scale, spec.colors[0].tobytes())
+            cube = self._cubes.get(key)
+            if cube is None:
+                cube = self._cubes[key] = CubePrimitive(
+                    pose=_pose(*(float(v) for v in spec.position)), size=self._size(spec.scale),
+                    color=color)
+            return SceneEntity(**common, cubes=[cube])
         if spec.type == views.SPHERE_LIST:
+            size = self._size(spec.scale)
+            points = spec.points.tolist()
             if per_point:
-                return b'', _Rows(9, 7, lambda s: (_nested(1, _pose(s[:3], zeros=True)) + size
-                                                   + _nested(3, _doubles(s[3:], zeros=True)))
-                                  ), b'', None
-            return b'', _Rows(9, 3, lambda s: _nested(1, _pose(s, zeros=True)) + size + color
-                              ), b'', None
-        before = (b'\x08' + _varint(_LINE_TYPES[spec.type])  # type, field 1
-                  + _nested(2, _pose((0.0, 0.0, 0.0))) + _double(3, spec.scale[0]))
-        points = _Rows(5, 3, lambda s: _doubles(s, zeros=True))
-        colors = _Rows(7, 4, lambda s: _doubles(s, zeros=True)) if per_point else None
-        return before, points, b'\x32' + color[1:], colors  # color, field 6
+                return SceneEntity(**common, spheres=[
+                    SpherePrimitive(pose=_pose(*point), size=size, color=_color(rgba))
+                    for point, rgba in zip(points, spec.colors, strict=True)])
+            return SceneEntity(**common, spheres=[
+                SpherePrimitive(pose=_pose(*point), size=size, color=color)
+                for point in points])
+        return SceneEntity(**common, lines=[LinePrimitive(
+            type=_LINE_TYPES[spec.type], pose=ORIGIN, thickness=float(spec.scale[0]),
+            points=self._line_points(spec), color=color,
+            colors=[_color(c) for c in spec.colors] if per_point else None)])
+
+    def _color(self, rgba: np.ndarray) -> Color:
+        key = rgba.tobytes()
+        color = self._colors.get(key)
+        if color is None:
+            color = self._colors[key] = _color(rgba)
+        return color
+
+    def _size(self, scale: tuple[float, float, float]) -> Vector3:
+        size = self._sizes.get(scale)
+        if size is None:
+            x, y, z = (float(v) for v in scale)
+            size = self._sizes[scale] = Vector3(x=x, y=y, z=z)
+        return size
+
+    def _line_points(self, spec: views.Marker) -> list[Point3]:
+        """The line's points, reusing the objects of the longest of its last
+        :data:`LINES_KEPT` views' points that this one starts with."""
+        points = np.ascontiguousarray(spec.points, dtype=float)
+        data = points.tobytes()  # a prefix of points is a prefix of these bytes
+        recent = self._lines.setdefault((spec.ns, spec.id), deque(maxlen=LINES_KEPT))
+        reused: list[Point3] = []
+        for before, objects in recent:
+            if len(objects) > len(reused) and data.startswith(before):
+                reused = objects
+        made = reused + [Point3(x=x, y=y, z=z) for x, y, z in points[len(reused):].tolist()]
+        recent.append((data, made))
+        return made
 
 
-class TransformsEncoder:
-    """A view's segment frames as the bytes of one ``foxglove.FrameTransforms``
-    (:meth:`encode`): ``world`` to each ``segment_ii``
-    (:func:`snakebot_ros.views.segment_transforms`)."""
-
-    def __init__(self, robot: RobotConfig = RobotConfig()) -> None:
-        self.robot = robot
-        children = views.segment_transforms(np.zeros((robot.n_segments, 3)),
-                                            np.tile(np.eye(3), (robot.n_segments, 1, 1)),
-                                            robot).child_frames
-        parent = _text(2, views.WORLD_FRAME)
-
-        def transform(slots: Sequence[float], child: object) -> bytes:
-            return (parent + _text(3, str(child)) + _nested(4, _doubles(slots[:3], zeros=True))
-                    + _nested(5, _doubles(slots[3:], zeros=True)))
-
-        # One batch per run of child names of one length (segment_00 to segment_99: one).
-        self._batches: list[tuple[slice, _Rows]] = []
-        start = 0
-        for end in range(1, len(children) + 1):
-            if end == len(children) or len(children[end]) != len(children[start]):
-                self._batches.append((slice(start, end),
-                                      _Rows(1, 7, transform, children[start:end])))
-                start = end
-
-    def encode(self, view: views.View, time_ns: int) -> bytes:
-        """The transforms of ``view``, stamped ``time_ns``."""
-        frames = views.segment_transforms(view.positions, view.rotations, self.robot)
-        values = np.hstack([frames.translations, frames.rotations])
-        stamp = _stamp(time_ns)
-        return b''.join(rows.encode(values[span], stamp) for span, rows in self._batches)
+def frame_transforms(view: views.View, stamp: Timestamp,
+                     robot: RobotConfig = RobotConfig()) -> FrameTransforms:
+    """``world`` to each ``segment_ii`` (:func:`snakebot_ros.views.segment_transforms`)."""
+    frames = views.segment_transforms(view.positions, view.rotations, robot)
+    return FrameTransforms(transforms=[
+        FrameTransform(timestamp=stamp, parent_frame_id=views.WORLD_FRAME, child_frame_id=child,
+                       translation=Vector3(x=x, y=y, z=z),
+                       rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        for child, (x, y, z), (qx, qy, qz, qw) in zip(
+            frames.child_frames, frames.translations.tolist(), frames.rotations.tolist(),
+            strict=True)])
 
 
 class _Listener(foxglove.ServerListener):
@@ -260,7 +162,7 @@ class _Listener(foxglove.ServerListener):
         self.subscribed = threading.Event()
         self.walls_due = True
 
-    def on_subscribe(self, client: object, channel: object) -> None:
+    def on_subscribe(self, client: Any, channel: Any) -> None:
         self.walls_due = True  # a new subscriber has none yet
         self.subscribed.set()
 
@@ -281,13 +183,9 @@ class FoxgloveView:
                                                  context=self._context)
         except RuntimeError as error:
             raise OSError(f'Foxglove server on {host}:{port}: {error}') from None
-        # Channels of bytes under the SDK's own schemas: the encoders write the messages.
-        self._scene = foxglove.Channel(SCENE_TOPIC, schema=SceneUpdate.get_schema(),
-                                       message_encoding='protobuf', context=self._context)
-        self._tf = foxglove.Channel(TF_TOPIC, schema=FrameTransforms.get_schema(),
-                                    message_encoding='protobuf', context=self._context)
-        self._scene_encoder = SceneEncoder()
-        self._tf_encoder = TransformsEncoder(robot)
+        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
+        self._builder = SceneBuilder()
         self._since_walls = 0
 
     @property
@@ -319,7 +217,9 @@ class FoxgloveView:
         if not (scene or tf):
             return
         stamp_ns = time.time_ns()
-        messages = []
+        stamp = stamp_of(stamp_ns)
+        update: SceneUpdate | None = None
+        transforms: FrameTransforms | None = None
         if scene:
             markers = views.markers(view, self.robot, path=path)
             listener = self._listener
@@ -328,11 +228,14 @@ class FoxgloveView:
                 markers += self._walls
             else:
                 self._since_walls += 1
-            messages.append((self._scene, self._scene_encoder.encode(markers, stamp_ns)))
+            update = self._builder.update(markers, stamp)
         if tf:
-            messages.append((self._tf, self._tf_encoder.encode(view, stamp_ns)))
-        for channel, data in messages:
-            channel.log(data, log_time=stamp_ns)
+            transforms = frame_transforms(view, stamp, self.robot)
+        # Both made first, then handed over together: a client gets a view's two at once.
+        if update is not None:
+            self._scene.log(update, log_time=stamp_ns)
+        if transforms is not None:
+            self._tf.log(transforms, log_time=stamp_ns)
 
     def close(self) -> None:
         """Stop the server, once the messages logged have had time to go out."""

@@ -5,6 +5,7 @@ the scene and the segments' transforms to a Foxglove WebSocket client."""
 from __future__ import annotations
 
 import asyncio
+import base64
 import json
 import re
 import socket
@@ -289,146 +290,207 @@ def _free_port() -> int:
         return int(probe.getsockname()[1])
 
 
-def _sdk_parser(message_type: Any) -> Any:
-    """A protobuf class for one of the SDK's messages, made from the schema its channels
-    advertise (what Foxglove decodes the stream with)."""
+def _parsers(schemas: dict[str, tuple[str, bytes]]) -> dict[str, Any]:
+    """Per topic, a protobuf class made from its schema (name, ``FileDescriptorSet``): what
+    Foxglove decodes the stream with."""
     pytest.importorskip('google.protobuf')
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-    schema = message_type.get_schema()
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    parsers = {}
+    for topic, (name, data) in schemas.items():
+        pool = descriptor_pool.DescriptorPool()
+        for file in descriptor_pb2.FileDescriptorSet.FromString(data).file:
+            pool.Add(file)
+        parsers[topic] = message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+    return parsers
 
 
-def _sdk_scene(markers: list[views.Marker], time_ns: int) -> bytes:
-    """The scene of ``markers`` made of the SDK's own message classes, encoded by the SDK."""
-    from foxglove.messages import (Color, CubePrimitive, LinePrimitive, LinePrimitiveLineType,
-                                   Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion,
-                                   SceneUpdate, SpherePrimitive, Timestamp, Vector3)
-
-    stamp = Timestamp(sec=time_ns // 10**9, nsec=time_ns % 10**9)
-
-    def color(rgba: Any) -> Color:
-        return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-
-    def pose(xyz: Any) -> Pose:
-        return Pose(position=Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
-                    orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
-
-    entities = []
-    for m in markers:
-        if m.empty:
-            continue
-        size = Vector3(x=m.scale[0], y=m.scale[1], z=m.scale[2])
-        colors = list(m.colors) if len(m.colors) > 1 else [m.colors[0]] * len(m.points)
-        primitives: dict[str, Any]
-        if m.type == views.CUBE:
-            primitives = {'cubes': [CubePrimitive(pose=pose(m.position), size=size,
-                                                  color=color(m.colors[0]))]}
-        elif m.type == views.SPHERE_LIST:
-            primitives = {'spheres': [SpherePrimitive(pose=pose(p), size=size, color=color(c))
-                                      for p, c in zip(m.points, colors, strict=True)]}
-        else:
-            primitives = {'lines': [LinePrimitive(
-                type=(LinePrimitiveLineType.LineList if m.type == views.LINE_LIST
-                      else LinePrimitiveLineType.LineStrip),
-                pose=pose((0.0, 0.0, 0.0)), thickness=m.scale[0],
-                points=[Point3(x=x, y=y, z=z) for x, y, z in m.points],
-                color=color(m.colors[0]),
-                colors=[color(c) for c in m.colors] if len(m.colors) > 1 else None)]}
-        entities.append(SceneEntity(timestamp=stamp, frame_id='world', id=f'{m.ns}/{m.id}',
-                                    **primitives))
-    return SceneUpdate(deletions=[SceneEntityDeletion(timestamp=stamp, id=f'{m.ns}/{m.id}')
-                                  for m in markers if m.empty], entities=entities).encode()
+def _advertised(ws: Any) -> dict[str, dict[str, Any]]:
+    """The channels a Foxglove server advertises to a new client, by topic."""
+    channels: dict[str, dict[str, Any]] = {}
+    while len(channels) < 2:
+        info = json.loads(ws.recv(timeout=10))
+        if info['op'] == 'advertise':
+            channels.update({c['topic']: c for c in info['channels']})
+    return channels
 
 
-def _sdk_transforms(view: views.View, time_ns: int) -> bytes:
-    from foxglove.messages import (FrameTransform, FrameTransforms, Quaternion, Timestamp,
-                                   Vector3)
-
-    stamp = Timestamp(sec=time_ns // 10**9, nsec=time_ns % 10**9)
-    frames = views.segment_transforms(view.positions, view.rotations, ROBOT)
-    return FrameTransforms(transforms=[
-        FrameTransform(timestamp=stamp, parent_frame_id='world', child_frame_id=child,
-                       translation=Vector3(x=t[0], y=t[1], z=t[2]),
-                       rotation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
-        for child, t, q in zip(frames.child_frames, frames.translations, frames.rotations,
-                               strict=True)]).encode()
-
-
-def _trial_views(every: int = 5) -> list[views.View]:
-    """The views of a short corridor trial of a genome whose sensors see and fire."""
+def _trial(every: int = 5) -> tuple[Any, list[views.View]]:
+    """A short corridor trial of a genome whose sensors see and fire: its trace and its
+    views of every ``every``-th period."""
     genome = genome_from_dict(SENSING)
     trace = run_trial(genome, TrialConfig(periods=50)).trace
     assert trace is not None
     mounting = views.LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
                                             ROBOT.radius_m)
-    return list(views.trace_views(trace, mounting, ROBOT, every=every))
+    return trace, list(views.trace_views(trace, mounting, ROBOT, every=every))
 
 
-def test_the_stream_is_what_the_sdk_would_encode() -> None:
-    # The stream's messages are written here, not by the SDK: parsed with the schema the
-    # channels advertise, every view's scene and transforms are the SDK's own encoding of
-    # the same markers and frames, field for field (deletions, walls, per-point colours too).
+def _nanoseconds(stamp: Any) -> int:
+    return int(stamp.seconds) * 10**9 + int(stamp.nanos)
+
+
+def _drawn(entity: Any) -> tuple[np.ndarray, list[tuple[float, ...]]]:
+    """A decoded entity's points (sphere centres, a line's points or a box's centre) and the
+    colours it gives them, checking that every pose is unrotated."""
+    poses = [s.pose for s in entity.spheres] + [c.pose for c in entity.cubes]
+    poses += [line.pose for line in entity.lines]
+    assert poses and all((p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
+                         == (0.0, 0.0, 0.0, 1.0) for p in poses), entity.id
+    if entity.lines:
+        (line,) = entity.lines
+        assert (line.pose.position.x, line.pose.position.y, line.pose.position.z) == (0, 0, 0)
+        points = [(p.x, p.y, p.z) for p in line.points]
+        colors = [line.color] if not line.colors else list(line.colors)
+    else:
+        primitives = list(entity.spheres) + list(entity.cubes)
+        points = [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in primitives]
+        colors = [p.color for p in primitives]
+    return np.array(points), [(c.r, c.g, c.b, c.a) for c in colors]
+
+
+def _check_scene(scene: Any, markers: list[views.Marker], time_ns: int) -> None:
+    """A decoded ``foxglove.SceneUpdate`` draws ``markers`` exactly (an empty one deleted),
+    every entity and deletion stamped ``time_ns``, in the ``world`` frame."""
+    entities = {e.id: e for e in scene.entities}
+    assert sorted(entities) == sorted(f'{m.ns}/{m.id}' for m in markers if not m.empty)
+    assert sorted(d.id for d in scene.deletions) == sorted(
+        f'{m.ns}/{m.id}' for m in markers if m.empty)
+    assert {_nanoseconds(d.timestamp) for d in scene.deletions} <= {time_ns}
+    for m in markers:
+        if m.empty:
+            continue
+        entity = entities[f'{m.ns}/{m.id}']
+        assert entity.frame_id == 'world' and _nanoseconds(entity.timestamp) == time_ns
+        points, colors = _drawn(entity)
+        np.testing.assert_array_equal(points, [m.position] if m.type == views.CUBE
+                                      else m.points)
+        expected = [tuple(c) for c in m.colors]
+        assert colors == (expected * len(points) if len(expected) == 1 and entity.spheres
+                          else expected), entity.id
+
+
+def test_a_client_decodes_the_trial_it_is_streamed() -> None:
+    # Decoded with the schemas the server advertises, as Foxglove decodes them: each view's
+    # scene has the trial's sphere centres, its rays, hits and path (when sent), the walls with
+    # the client's first scene only, and its transforms put the segment links where the view
+    # has them, the head's at the head's centre; a view's two are stamped alike.
     pytest.importorskip('foxglove')
-    from foxglove.messages import FrameTransforms, SceneUpdate
+    from websockets.sync.client import connect
 
-    from snakebot_ros.foxglove_view import SceneEncoder, TransformsEncoder
+    from snakebot_ros.foxglove_view import FoxgloveView
 
-    scene_type, tf_type = _sdk_parser(SceneUpdate), _sdk_parser(FrameTransforms)
     walls = views.wall_markers(load_scene('corridor', length_m=ROBOT.length_m))
+    trace, trial = _trial()
+    stream = FoxgloveView(0, walls, ROBOT)
+    try:
+        with connect(f'ws://127.0.0.1:{stream.port}', subprotocols=['foxglove.sdk.v1'],
+                     open_timeout=10) as ws:
+            channels = _advertised(ws)
+            assert {c['encoding'] for c in channels.values()} == {'protobuf'}
+            parsers = _parsers({topic: (c['schemaName'], base64.b64decode(c['schema']))
+                                for topic, c in channels.items()})
+            topics = ['/snakebot/scene', '/tf']
+            ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                {'id': i, 'channelId': channels[topic]['id']} for i, topic in enumerate(topics)]}))
+            assert stream.wait_for_client(10)
+            for k, view in enumerate(trial):
+                stream.publish(view, path=k % 2 == 0)
+            got: dict[str, list[tuple[int, Any]]] = {topic: [] for topic in topics}
+            while sum(len(v) for v in got.values()) < 2 * len(trial):
+                message = ws.recv(timeout=10)
+                if isinstance(message, bytes):
+                    opcode, subscription, log_time = struct.unpack_from('<BIQ', message)
+                    assert opcode == 1
+                    topic = topics[subscription]
+                    got[topic].append((log_time, parsers[topic].FromString(message[13:])))
+    finally:
+        stream.close()
+    assert len(got['/snakebot/scene']) == len(got['/tf']) == len(trial) == 10
+    fired = False
+    for k, (view, (time_ns, scene), (tf_ns, tf)) in enumerate(zip(
+            trial, got['/snakebot/scene'], got['/tf'], strict=True)):
+        assert time_ns == tf_ns
+        markers = views.markers(view, ROBOT, path=k % 2 == 0) + (walls if k == 0 else [])
+        _check_scene(scene, markers, time_ns)
+        entities = {e.id: e for e in scene.entities}
+        centres = np.vstack([_drawn(entities['segments/1'])[0], _drawn(entities['segments/0'])[0]])
+        np.testing.assert_array_equal(centres, trace.positions[5 * k])  # the head first
+        assert ('path/0' in entities) == (k % 2 == 0 and k > 0)  # a strip needs 2 points
+        assert len([i for i in entities if i.startswith('walls/')]) == (len(walls) if k == 0
+                                                                         else 0)
+        fired |= 'rays/0' in entities
+        frames = views.segment_transforms(view.positions, view.rotations, ROBOT)
+        assert [(t.parent_frame_id, t.child_frame_id) for t in tf.transforms] == [
+            ('world', segment_link(i)) for i in range(15)]
+        assert {_nanoseconds(t.timestamp) for t in tf.transforms} == {time_ns}
+        np.testing.assert_array_equal(
+            [(t.translation.x, t.translation.y, t.translation.z) for t in tf.transforms],
+            frames.translations)
+        np.testing.assert_array_equal(
+            [(t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w) for t in tf.transforms],
+            frames.rotations)
+        head = tf.transforms[0].translation
+        np.testing.assert_allclose((head.x, head.y, head.z), trace.positions[5 * k, 0],
+                                   atol=1e-12)
+    assert fired  # the rays of sensors that fired were drawn too
+
+
+def test_the_scene_draws_every_kind_of_marker_and_reused_points_right() -> None:
+    # Per-point colours, boxes and deletions, and the path's points, whose objects are reused
+    # from the views before: over a long trial's thinned paths (which alternate between
+    # subsets once thinned), each view's path is exactly its own.
+    pytest.importorskip('foxglove')
+    from foxglove.messages import SceneUpdate
+
+    from snakebot_ros.foxglove_view import SceneBuilder, stamp_of
+
+    schema = SceneUpdate.get_schema()
+    parser = _parsers({'scene': (schema.name, schema.data)})['scene']
     rng = np.random.default_rng(3)
     painted = [views.Marker('painted', 0, views.SPHERE_LIST, (0.01, 0.02, 0.03),
                             rng.normal(size=(4, 3)), rng.uniform(size=(4, 4))),
                views.Marker('painted', 1, views.LINE_STRIP, (0.004, 0.0, 0.0),
-                            rng.normal(size=(5, 3)), rng.uniform(size=(5, 4)))]
-    scenes, transforms = SceneEncoder(), TransformsEncoder(ROBOT)
-    seen: set[str] = set()
-    for k, view in enumerate(_trial_views()):
+                            rng.normal(size=(5, 3)), rng.uniform(size=(5, 4))),
+               views.Marker('painted', 2, views.LINE_LIST, (0.004, 0.0, 0.0),
+                            np.empty((0, 3)), np.array([views.HIT_RGBA]))]
+    walls = views.wall_markers(load_scene('corridor', length_m=ROBOT.length_m))
+    history = rng.normal(size=(700, 3))
+    builder = SceneBuilder()
+    for k in range(0, 700, 3):
         time_ns = 1_700_000_000_123_456_789 + k * 40_000_000
-        markers = views.markers(view, ROBOT, path=k % 2 == 0) + (walls if k % 4 == 0 else [])
-        markers += painted if k % 3 == 0 else []
-        ours = scene_type.FromString(scenes.encode(markers, time_ns))
-        assert ours == scene_type.FromString(_sdk_scene(markers, time_ns)), k
-        seen |= {e.id.split('/')[0] for e in ours.entities}
-        seen |= {'deleted'} if ours.deletions else set()
-        ours_tf = tf_type.FromString(transforms.encode(view, time_ns))
-        assert ours_tf == tf_type.FromString(_sdk_transforms(view, time_ns)), k
-        assert len(ours_tf.transforms) == 15
-    assert seen == {'segments', 'rays', 'hits', 'path', 'walls', 'painted', 'deleted'}
+        path = views.Marker('path', 0, views.LINE_STRIP, (views.PATH_WIDTH_M, 0.0, 0.0),
+                            views.thinned(history[:k + 1]), np.array([views.PATH_RGBA]))
+        markers = [path] + (painted + walls if k % 30 == 0 else [])
+        scene = parser.FromString(builder.update(markers, stamp_of(time_ns)).encode())
+        _check_scene(scene, markers, time_ns)
 
 
-def test_only_what_a_client_subscribes_to_is_encoded(monkeypatch: pytest.MonkeyPatch) -> None:
-    # No client: nothing is made or sent. A client of the transforms only: only they are
-    # encoded, and only they arrive.
+def test_only_what_a_client_subscribes_to_is_made(monkeypatch: pytest.MonkeyPatch) -> None:
+    # No client: no message is made or sent. A client of the transforms only: only they are
+    # made, and only they arrive.
     pytest.importorskip('foxglove')
     from websockets.sync.client import connect
 
     from snakebot_ros import foxglove_view
 
-    encoded: list[str] = []
-    for encoder, name in ((foxglove_view.SceneEncoder, 'scene'),
-                          (foxglove_view.TransformsEncoder, 'tf')):
-        original = encoder.encode
-        monkeypatch.setattr(encoder, 'encode', lambda self, *args, _f=original, _n=name: (
-            encoded.append(_n), _f(self, *args))[1])
+    made: list[str] = []
+    update, transforms = foxglove_view.SceneBuilder.update, foxglove_view.frame_transforms
+    monkeypatch.setattr(foxglove_view.SceneBuilder, 'update', lambda self, *args: (
+        made.append('scene'), update(self, *args))[1])
+    monkeypatch.setattr(foxglove_view, 'frame_transforms', lambda *args: (
+        made.append('tf'), transforms(*args))[1])
     stream = foxglove_view.FoxgloveView(0, [], ROBOT)
     try:
-        trial = _trial_views()
+        _, trial = _trial()
         for view in trial:
             stream.publish(view)
-        assert encoded == [] and not stream.wanted()
+        assert made == [] and not stream.wanted()
         with connect(f'ws://127.0.0.1:{stream.port}', subprotocols=['foxglove.sdk.v1'],
                      open_timeout=10) as ws:
-            channels: dict[str, int] = {}
-            while len(channels) < 2:
-                info = json.loads(ws.recv(timeout=10))
-                if info['op'] == 'advertise':
-                    channels.update({c['topic']: c['id'] for c in info['channels']})
+            channels = _advertised(ws)
             ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                {'id': 7, 'channelId': channels['/tf']}]}))
+                {'id': 7, 'channelId': channels['/tf']['id']}]}))
             deadline = time.monotonic() + 10
             while not stream.wanted() and time.monotonic() < deadline:
                 time.sleep(0.01)
@@ -441,7 +503,7 @@ def test_only_what_a_client_subscribes_to_is_encoded(monkeypatch: pytest.MonkeyP
                     got.append(struct.unpack_from('<BI', message))
     finally:
         stream.close()
-    assert encoded == ['tf'] * len(trial)
+    assert made == ['tf'] * len(trial)
     assert got == [(1, 7)] * len(trial)  # message data of subscription 7, the transforms
 
 
