@@ -59,14 +59,13 @@ ROWS = (
     Row("`paper` preset: Table 1's operators, population 200 × 40 generations, MuJoCo",
         'results/evolution/paper', '`evolver --preset paper --out results/evolution/paper`',
         'evolution'),
-    Row("`paper` preset on ODE, the paper's own simulator (`docs/ode.md`); other engine: the "
-        'lower of PyBullet and MuJoCo', 'results/evolution/paper_ode',
+    Row("`paper` preset on ODE, the paper's engine; other engine: the lower of PyBullet and "
+        'MuJoCo', 'results/evolution/paper_ode',
         '`evolver --preset paper --engine ode --out results/evolution/paper_ode`', 'evolution'),
     Row('readings screen: `paper` and 5 arms with one reading changed, 10 runs of 100 × 20 '
         'each, MuJoCo (per arm: `screen.md`)',
         'results/evolution/screen_mujoco', '`make -j6 screen SCREEN_WORKERS=1`', 'screen'),
-    Row("`paper_steps` preset: `paper` with `time` in 40 ms steps, the screen's most robust "
-        'reading, MuJoCo', 'results/evolution/paper_steps',
+    Row("`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo", 'results/evolution/paper_steps',
         '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
         'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
@@ -75,8 +74,8 @@ ROWS = (
     Row("CMA-ES over the 9-number open-loop sidewinding family, the `paper` preset's budget "
         '(7844 trials a run)', 'results/baselines/corridor_7844',
         '`evolver --method cmaes --runs 3 --budget 7844 --out DIR`', 'baseline'),
-    Row("CMA-ES, the same family at the `improved` preset's settings (60 °/s, each candidate "
-        "the mean of 4 fresh `model` worlds) and budget (16,000 trials a run)",
+    Row("CMA-ES, the same family at the `improved` preset's settings and budget (16,000 trials "
+        "a run)",
         'results/baselines/corridor_rate60_model4_4000',
         '`evolver --method cmaes --runs 2 --budget 4000 --max-rate 60 --robust 4 '
         '--perturb-set model --out DIR`', 'baseline'),

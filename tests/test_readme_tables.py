@@ -61,8 +61,9 @@ def _run(folder: Path, stop: str, best: float, median: float | None, other: floa
 def _results(repo: Path, script: ModuleType) -> None:
     """A checkout whose experiments and baselines the table names: `paper` finished, with one
     run of 1; `improved` under way, one run of 2 finished; `paper_ode` under way, none finished
-    yet; the screen with two arms of two runs, three finished."""
-    for name, planned in (('paper', 1), ('improved', 2), ('paper_ode', 20)):
+    yet; `paper_steps` started, no run folder yet; the screen with two arms of two runs, three
+    finished."""
+    for name, planned in (('paper', 1), ('improved', 2), ('paper_ode', 20), ('paper_steps', 20)):
         folder = repo / 'results' / 'evolution' / name
         folder.mkdir(parents=True)
         (folder / 'experiment.json').write_text(json.dumps({'options': {'runs': planned}}))
@@ -107,6 +108,8 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
     ode = next(line for line in lines if line.startswith('| `paper` preset on ODE'))
     assert '| 0 of 20 finished | - |' in ode
+    steps = next(line for line in lines if line.startswith('| `paper_steps` preset'))
+    assert '| 0 of 20 finished | - |' in steps
     screen = next(line for line in lines if line.startswith('| readings screen'))
     assert ('| 3 of 4 finished (under way) | 1 of 3 | 0 of 3 | 160.0 (faithful run_01; 40.0, '
             '30.0) | 20.0-60.0 (40.0) | 5.0-30.0 (10.0) |') in screen
