@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -204,23 +203,22 @@ def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
     probe.spin_until(lambda: probe.count(COMMANDS_TOPIC) > 50
                      and probe.count(JOINT_STATES_TOPIC) > 0, 60, 'lockstep periods')
     first.kill()
-    # On a loaded machine the probe can be a second or more behind the sim: wait until what
-    # it has received stops advancing. A sim that stepped alone would never get there.
-    latest = {'stamp': -1, 'since': time.monotonic()}
+    # Left without an answer, the sim sends its last state again every RESEND_S. The first
+    # stamp the probe hears twice in a row is the state the sim waits in, however far behind
+    # the sim the probe is on a loaded machine (one writer, reliable: messages come in order).
+    def repeated() -> int | None:
+        heard = stamps(probe.since(JOINT_STATES_TOPIC, 0.0))
+        return heard[-1] if len(heard) > 1 and heard[-1] == heard[-2] > 0 else None
 
-    def unchanged_for_a_second() -> bool:
-        stamp = max(stamps(probe.since(JOINT_STATES_TOPIC, 0.0)))
-        if stamp != latest['stamp']:
-            latest.update(stamp=stamp, since=time.monotonic())
-        return time.monotonic() - latest['since'] > 1.0
-
-    probe.spin_until(unchanged_for_a_second, 60, 'the sim to stop stepping')
-    waiting = latest['stamp']
+    probe.spin_until(lambda: repeated() is not None, 60, 'the sim to send its state again')
+    waiting = repeated()
+    assert waiting is not None
     mark = probe.received[JOINT_STATES_TOPIC][-1].at_s
-    probe.spin(1.0)
+    probe.spin_until(lambda: len(probe.since(JOINT_STATES_TOPIC, mark)) >= 2, 60,
+                     'two more resent states')
     # The sim waits for an answer: it sends the same state again, and does not step alone.
     assert sim.alive()
-    assert max(stamps(probe.since(JOINT_STATES_TOPIC, mark)), default=waiting) == waiting
+    assert set(stamps(probe.since(JOINT_STATES_TOPIC, mark))) == {waiting}
     graph.controller(SIDEWINDER, sim_time=True, name='controller2')
     probe.spin_until(lambda: max(stamps(probe.since(JOINT_STATES_TOPIC, mark)), default=0)
                      > waiting + 50 * 40_000_000, 60, 'the trial to go on')
