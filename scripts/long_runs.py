@@ -186,8 +186,8 @@ def sync_run(run: Run, root: Path) -> str | None:
     else:
         (target / BUNDLE).write_bytes(bundle(run.work(root)))
     if done and run.experiment.evidence and not list(target.glob('ablation_*.json')):
-        subprocess.run([str(ANALYZE), '--ablation', str(target)], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([str(ANALYZE), '--ablation', str(target.relative_to(REPO))],
+                       check=True, stdout=subprocess.DEVNULL, cwd=REPO)
     return 'finished' if done else 'under way'
 
 
@@ -204,12 +204,17 @@ def sync(root: Path) -> int:
         if experiment.evidence:
             evidence_tables(RESULTS / experiment.name)
         if experiment.arms:
-            subprocess.run([str(ANALYZE), '--screen', str(RESULTS / experiment.name)],
-                           check=True, stdout=subprocess.DEVNULL)
+            subprocess.run([str(ANALYZE), '--screen', committed(experiment.name)],
+                           check=True, stdout=subprocess.DEVNULL, cwd=REPO)
         elif list((RESULTS / experiment.name).glob('run_*')):
-            subprocess.run([str(ANALYZE), '--table', str(RESULTS / experiment.name)],
-                           check=True, stdout=subprocess.DEVNULL)
+            subprocess.run([str(ANALYZE), '--table', committed(experiment.name)],
+                           check=True, stdout=subprocess.DEVNULL, cwd=REPO)
     return 0
+
+
+def committed(name: str) -> str:
+    """An experiment's folder as the tables it makes name it: relative to the checkout."""
+    return str((RESULTS / name).relative_to(REPO))
 
 
 def evidence_tables(experiment: Path) -> None:
