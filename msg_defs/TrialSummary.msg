@@ -14,7 +14,8 @@ float64 duration_s
 bool blew_up                    # physics blew up: fitness 0, reason below
 string blow_up_reason
 string scene
-string engine                   # physics engine of the trial: pybullet or mujoco
+string engine                   # physics engine of the trial: pybullet, mujoco or ode
 float64[3] com_start_m          # centre of mass before the first period, metres
 float64[3] com_end_m            # centre of mass after the last period, metres
 string genome_json              # the genome, as its snakebot-genome/1 file
+string world_json               # the perturbed world it ran in, as results store it; empty: nominal

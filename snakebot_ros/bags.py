@@ -38,9 +38,10 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from snakebot_ros import views
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import NOMINAL_WORLD, TrialConfig, WorldVariation
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_rotations
 from snakebot_ros.genome import Genome, genome_from_dict
+from snakebot_ros.perturb import PerturbationError, world_from_dict, world_to_dict
 from snakebot_ros.scene import SIDES, Scene, SceneError, load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.sim.trial import Trace, TrialResult
@@ -267,7 +268,9 @@ class BagWriter:
             blow_up_reason=result.blow_up_reason, scene=result.scene,
             engine=result.engine, com_start_m=np.array(trace.com[0], dtype=np.float64),
             com_end_m=np.array(trace.com[len(trace.time_s)], dtype=np.float64),
-            genome_json=json.dumps(genome.to_dict())), end_ns)
+            genome_json=json.dumps(genome.to_dict()),
+            world_json='' if result.world.nominal else json.dumps(world_to_dict(result.world))),
+            end_ns)
 
     def write_views(self, trace: Trace, *, genome: Genome, config: TrialConfig, start_ns: int,
                     scene: Scene | None) -> None:
@@ -411,6 +414,16 @@ def _joint_angles(msg: Any) -> np.ndarray:
     return np.asarray(msg.position, dtype=np.float64)[[index[name] for name in JOINT_NAMES]]
 
 
+def _world(text: str, source: str) -> WorldVariation:
+    """The world a summary's ``world_json`` names (nominal when empty)."""
+    if not text:
+        return NOMINAL_WORLD
+    try:
+        return world_from_dict(json.loads(text), source=source)
+    except (json.JSONDecodeError, PerturbationError) as error:
+        raise BagError(f'{source}: world_json: {error}') from None
+
+
 def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
     """Read a bag written by :func:`write_trial_bag` back into a result with its trace.
 
@@ -457,7 +470,8 @@ def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
         reached_end=bool(summary.reached_end), wall_contacts=contacts,
         periods=int(summary.periods), duration_s=float(summary.duration_s),
         blew_up=bool(summary.blew_up), blow_up_reason=str(summary.blow_up_reason),
-        scene=str(summary.scene), engine=str(getattr(summary, 'engine', '')), trace=trace)
+        scene=str(summary.scene), engine=str(getattr(summary, 'engine', '')), trace=trace,
+        world=_world(str(getattr(summary, 'world_json', '')), f'{bag} (summary)'))
     genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
                               max_range_cm=float('inf'))
     generations = tuple(_generation(msg) for _, msg in found.get(GENERATION_TOPIC, []))

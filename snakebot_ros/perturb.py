@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.config import RobotConfig, WorldVariation
+from snakebot_ros.config import N_JOINTS, RobotConfig, WorldVariation
 from snakebot_ros.files import read_data_file, shipped_names
 
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
@@ -153,6 +153,43 @@ def world_to_dict(world: WorldVariation) -> dict[str, Any]:
     """Plain JSON form of a world, for results, bags and provenance (units in the names)."""
     return {name: (list(value) if isinstance(value, tuple) else value)
             for name, value in world.__dict__.items()}
+
+
+def world_from_dict(data: Any, *, source: str) -> WorldVariation:
+    """A world from its :func:`world_to_dict` form, checked field by field (``source`` names
+    the file in errors, as a genome's do)."""
+    if not isinstance(data, dict):
+        raise PerturbationError(f'{source}: world: expected an object, got {data!r}')
+    defaults = WorldVariation()
+    values: dict[str, Any] = {}
+    for name, value in data.items():
+        where = f'{source}: world.{name}'
+        if name not in WorldVariation.__dataclass_fields__:
+            raise PerturbationError(f'{where}: not a field of a world')
+        default = getattr(defaults, name)
+        if isinstance(default, tuple):
+            if not isinstance(value, list):
+                raise PerturbationError(f'{where}: expected a list, got {value!r}')
+            if name.endswith('_actuators'):
+                values[name] = tuple(_integer(v, f'{where}[{i}]', high=2 * N_JOINTS - 1)
+                                     for i, v in enumerate(value))
+            else:
+                values[name] = tuple(_number(v, f'{where}[{i}]') for i, v in enumerate(value))
+        elif isinstance(default, int):
+            values[name] = _integer(value, where)
+        elif default is None and value is None:
+            values[name] = None
+        else:
+            values[name] = _number(value, where)
+    return WorldVariation(**values)
+
+
+def _integer(value: Any, where: str, *, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0 \
+            or (high is not None and value > high):
+        span = f'0..{high}' if high is not None else 'at least 0'
+        raise PerturbationError(f'{where}: expected a whole number {span}, got {value!r}')
+    return value
 
 
 def _number(value: Any, where: str) -> float:

@@ -18,8 +18,9 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from snakebot_ros import bags
 from snakebot_ros.cli.analyze import main
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import TrialConfig, WorldVariation
 from snakebot_ros.genome import load_genome, save_genome
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.trial import TrialResult, run_trial
 from tests.conftest import GENOMES, REPO, ROBOT
 
@@ -110,6 +111,31 @@ def test_bag_gives_every_figure_and_the_trace_numbers(
     report = (out / 'report.md').read_text()
     for name in TRIAL_FILES[:5]:
         assert f']({name})' in report
+
+
+def test_a_perturbed_open_plane_bag_is_replayed_in_its_world_and_says_what_150_is(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = load_genome(GENOMES / 'sidewinder.json')
+    world = load_perturbation_set().draw(5)
+    config = TrialConfig(periods=PERIODS, scene='open', world=world)
+    result = run_trial(genome, config)
+    nominal = run_trial(genome, dataclasses.replace(config, world=WorldVariation()))
+    assert result.fitness != nominal.fitness  # the world matters to this trial
+    bag = bags.write_trial_bag(tmp_path / 'trial', result, genome=genome, config=config)
+    out = tmp_path / 'out'
+    code, printed, _ = _analyze([str(bag), '--out', str(out), '--no-render'], capsys)
+    assert code == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    # Replayed, and ablated, in the world the bag recorded, not the nominal one.
+    assert summary['replay_matches'] is True
+    assert summary['replayed_fitness'] == pytest.approx(result.fitness, abs=1e-9)
+    assert summary['recorded']['world'] == result.summary()['world']
+    duration = f'{PERIODS * CONFIG.period_s:g} s'
+    assert f'reached 7 L {"yes" if result.reached_end else "no"}' in printed
+    assert 'reached end' not in printed
+    report = (out / 'report.md').read_text()
+    assert f'fitness (150 = 7 L of planar displacement in {duration})' in report
+    assert 'end of the corridor' not in report
 
 
 def test_cut_off_bag_is_analysed_as_far_as_it_goes(

@@ -16,6 +16,7 @@ from snakebot_ros import bags
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.description import robot_urdf, segment_link, sphere_offset_m
 from snakebot_ros.genome import genome_from_dict, load_genome
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.trial import Trace, TrialResult, run_trial
 from tests.conftest import GENOMES, REPO, ROBOT
@@ -54,6 +55,20 @@ def test_a_recorded_trial_reads_back_to_the_same_trace(tmp_path: Path,
     assert recorded.result.summary() == result.summary()
     assert recorded.genome == SENSING
     assert recorded.generations == ()
+
+
+def test_a_perturbed_trial_records_its_world(tmp_path: Path) -> None:
+    world = load_perturbation_set().draw(1003)
+    config = TrialConfig(periods=PERIODS, world=world)
+    perturbed = run_trial(SENSING, config)
+    bag = bags.write_trial_bag(tmp_path / 'trial', perturbed, genome=SENSING, config=config)
+    recorded = bags.read_trial_bag(bag)
+    assert not world.nominal and recorded.result.world == world
+    assert recorded.result.summary() == perturbed.summary()
+    # A nominal trial's bag says nominal.
+    nominal = run_trial(SENSING, TrialConfig(periods=PERIODS))
+    bag = bags.write_trial_bag(tmp_path / 'nominal', nominal, genome=SENSING)
+    assert bags.read_trial_bag(bag).result.world.nominal
 
 
 def test_a_blown_up_trial_keeps_what_happened_before(tmp_path: Path) -> None:

@@ -16,7 +16,7 @@ from snakebot_ros.config import PhysicsConfig, TrialConfig, WorldVariation
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.gp.tree import parse
 from snakebot_ros.perturb import (PerturbationError, load_perturbation_set, set_from_dict,
-                                  world_seeds)
+                                  world_from_dict, world_seeds, world_to_dict)
 from snakebot_ros.physics.engine import make_engine
 from snakebot_ros.scene import load_scene, with_width_scale
 from snakebot_ros.sim.trial import run_trial
@@ -66,6 +66,24 @@ def test_a_bad_set_is_refused_naming_the_field(change: dict[str, object], words:
     data.update(change)
     with pytest.raises(PerturbationError, match=words.replace('[', r'\[').replace(']', r'\]')):
         set_from_dict(data, source='mine.json')
+
+
+def test_a_world_reads_back_from_its_stored_form_and_damage_names_the_field() -> None:
+    for world in (load_perturbation_set(name).draw(seed)
+                  for name in ('default', 'model') for seed in (1001, 1003, 7)):
+        stored = json.loads(json.dumps(world_to_dict(world)))
+        assert world_from_dict(stored, source='bag') == world
+    damage = (({'torque_scale': 'x'}, 'world.torque_scale'),
+              ({'limp_actuators': [3, 28]}, r'world.limp_actuators\[1\]'),
+              ({'delay_periods': 1.5}, 'world.delay_periods'),
+              ({'noise_seed': True}, 'world.noise_seed'),
+              ({'segment_mass_scale': 1.0}, 'world.segment_mass_scale'),
+              ({'gravity': 9.8}, 'world.gravity: not a field'))
+    for data, words in damage:
+        with pytest.raises(PerturbationError, match=f'^bag: {words}'):
+            world_from_dict(data, source='bag')
+    with pytest.raises(PerturbationError, match='expected an object'):
+        world_from_dict([], source='bag')
 
 
 def test_evaluate_refuses_a_bad_set_with_one_line_and_status_2(tmp_path: Path) -> None:

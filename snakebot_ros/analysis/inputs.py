@@ -170,7 +170,7 @@ def load_bag(path: Path, *, scene_arg: str | None = None,
         trace = result.trace
         config = replace(defaults, periods=len(trace.time_s),
                          period_s=_period_s(trace, defaults.period_s),
-                         scene=scene_arg or result.scene,
+                         scene=scene_arg or result.scene, world=result.world,
                          physics=replace(defaults.physics,
                                          engine=result.engine or defaults.physics.engine))
         if result.blew_up:

@@ -74,9 +74,10 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
         lines.append('')
     by_side = summary.get('wall_contacts_by_side', {})
     rows: list[list[Any]] = [
-        ['fitness (150 = end of the corridor in 20 s)', summary.get('fitness')],
+        [f'fitness (150 = {summary.get("goal", "end of the corridor in 20 s")})',
+         summary.get('fitness')],
         ['distance (cm)', summary.get('distance_cm')],
-        ['reached the end', summary.get('reached_end')],
+        [summary.get('reached_label', 'reached end'), summary.get('reached_end')],
         ['periods (40 ms)', summary.get('periods')],
         ['complete trial', summary.get('complete')],
         ['wall contact events left / right / back',

@@ -161,7 +161,8 @@ def _periods(duration: float | None, period_s: float) -> int | None:
 def _print_trial(summary: dict[str, Any], out: Path) -> None:
     by_side = summary['wall_contacts_by_side']
     line = (f'fitness {summary["fitness"]:.2f}, distance {summary["distance_cm"]:.1f} cm, '
-            f'reached end {"yes" if summary["reached_end"] else "no"}, wall contacts left '
+            f'{summary.get("reached_label", "reached end")} '
+            f'{"yes" if summary["reached_end"] else "no"}, wall contacts left '
             f'{by_side["left"]} right {by_side["right"]}')
     use = summary.get('sensor_use')
     if use:

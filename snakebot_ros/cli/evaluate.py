@@ -74,23 +74,13 @@ def provenance_engine(path: str) -> tuple[str, str]:
     return 'pybullet', ''
 
 
-def fitness_goal(scene: Scene | None, length_m: float) -> tuple[str, str]:
-    """What fitness 150 stands for in ``scene`` (a robot ``length_m`` long), and the label of
-    the line that says whether the trial got there: the end of a corridor, or a displacement
-    in units of L on a scene without walls or scored in the plane."""
-    if scene is None or (scene.corridor and not scene.planar_fitness):
-        return 'end of the corridor', 'reached end'
-    goal = f'{scene.goal_distance_m / length_m:.3g} L'
-    return (f'{goal} of {"planar displacement" if scene.planar_fitness else "travel along +X"}',
-            f'reached {goal}')
-
-
 def format_summary(result: TrialResult, genome_path: str,
                    max_rate_deg_s: float | None = None, *, scene: Scene | None = None,
                    config: TrialConfig = TrialConfig()) -> str:
     """A short human-readable report of one trial in ``scene`` (the corridor when None) with
     the trial settings ``config``."""
-    goal, reached = fitness_goal(scene, config.robot.length_m)
+    goal, reached = (scene.goal_words(config.robot.length_m) if scene is not None
+                     else ('end of the corridor', 'reached end'))
     lines = [
         f'genome        {genome_path}' + (f' (commands rate-limited to {max_rate_deg_s:g} deg/s)'
                                           if max_rate_deg_s is not None else ''),
