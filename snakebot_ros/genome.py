@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from snakebot_ros.config import RobotConfig
 from snakebot_ros.files import write_text
 from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
 
@@ -36,8 +37,9 @@ __all__ = [
 
 FORMAT = 'snakebot-genome/1'
 """Value of the ``format`` field this module reads and writes."""
-DEFAULT_MAX_RANGE_CM = 14 * 4.5 + 2 * 3.0
-"""Tip-to-tip length L of the straight Snakebot, the largest LRF range. Centimetres (69)."""
+DEFAULT_MAX_RANGE_CM = RobotConfig().length_m * 100.0
+"""Tip-to-tip length L of the straight Snakebot of the default :class:`RobotConfig`, the largest
+LRF range. Centimetres (69)."""
 MIN_RANGE_CM = 5.0
 """Shortest LRF range. Centimetres."""
 ORIENTATION_LIMITS_DEG = (-180.0, 180.0)

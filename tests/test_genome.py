@@ -11,7 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from snakebot_ros.config import RobotConfig
 from snakebot_ros.genome import (
+    DEFAULT_MAX_RANGE_CM,
     FORMAT,
     Genome,
     GenomeError,
@@ -96,6 +98,9 @@ def test_optional_fields_may_be_absent_or_null() -> None:
 
 
 def test_range_limit_follows_the_body_length() -> None:
+    # The default limit is the default robot's length, of one source: RobotConfig (69 cm, 14
+    # spacings of 4.5 cm and two radii of 3 cm).
+    assert DEFAULT_MAX_RANGE_CM == RobotConfig().length_m * 100.0 == 69.0
     data = copy.deepcopy(SPEC_EXAMPLE)
     data['lrf']['range_cm'] = 69.0
     assert genome_from_dict(data).lrf.range_cm == 69.0
