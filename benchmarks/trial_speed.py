@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snakebot_ros.analysis.validation import SENSING
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.gp.tree import parse
@@ -31,13 +32,13 @@ from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import run_trial
 
 REPO = Path(__file__).resolve().parents[1]
-SENSING = '(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))'
 
 
 def genomes() -> dict[str, Genome]:
-    """The open-loop sidewinder and the same gait with the lifting wave scaled by the sensor."""
+    """The open-loop sidewinder and the same gait with the lifting wave scaled by the sensor
+    (the horizontal tree of the validation studies' reference ``sensing`` gait)."""
     sidewinder = load_genome(REPO / 'genomes' / 'sidewinder.json')
-    sensing = replace(sidewinder, horizontal=parse(SENSING, field='horizontal',
+    sensing = replace(sidewinder, horizontal=parse(SENSING[0], field='horizontal',
                                                    allow_adf=False))
     return {'sidewinder (open loop)': sidewinder, 'sensing': sensing}
 
