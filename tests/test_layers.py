@@ -2,6 +2,7 @@
 and one module outside the engines steps physics."""
 from __future__ import annotations
 
+import ast
 import pkgutil
 import subprocess
 import sys
@@ -42,3 +43,27 @@ def test_one_module_outside_physics_steps_an_engine() -> None:
                       if 'step_period(' in path.read_text(encoding='utf-8')
                       and path.parent.name != 'physics')
     assert stepping == ['sim/world.py']
+
+
+def _imported(path: Path) -> set[str]:
+    """The modules ``path`` imports, at its top or inside a function."""
+    tree = ast.parse(path.read_text(encoding='utf-8'))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found.add(node.module)
+    return found
+
+
+def test_evolution_imports_neither_the_analysis_nor_the_command_line() -> None:
+    # The evolver writes run folders and the analysis reads them: analysis may import
+    # evolution (the run-folder format's home, evolution.stats), never the reverse.
+    package = Path(snakebot_ros.__path__[0])
+    upward = {str(path.relative_to(package)): sorted(
+        name for name in _imported(path)
+        if name.split('.')[:2] in (['snakebot_ros', 'analysis'], ['snakebot_ros', 'cli'],
+                                   NODE_LAYER.split('.')))
+        for path in sorted((package / 'evolution').glob('*.py'))}
+    assert {name: found for name, found in upward.items() if found} == {}

@@ -22,11 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.analysis.runs import (RUN_CONFIG_FILE, AnalysisInputError, load_run,
-                                        read_json, trial_config)
+from snakebot_ros.analysis.runs import AnalysisInputError, load_run, read_json, trial_config
 from snakebot_ros.analysis.strategies import CONTACTLESS_MAX_EVENTS, uses_sensors
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.evolution.run import ROBUST_FILE
+from snakebot_ros.evolution.stats import BEST_FILE, GENERATIONS_FILE, ROBUST_FILE, RUN_CONFIG_FILE
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.gp.tree import uses
@@ -72,20 +71,20 @@ def finished_run(directory: Path) -> FinishedRun:
     problem = engine_problem(engine)
     if problem:
         raise AnalysisInputError(f'{path}: engine: {problem}')
-    if not (directory / 'best.json').is_file():
-        raise AnalysisInputError(f'{directory}: no best.json')
+    if not (directory / BEST_FILE).is_file():
+        raise AnalysisInputError(f'{directory}: no {BEST_FILE}')
     base = trial_config(load_run(directory))
     base = dataclasses.replace(base, physics=dataclasses.replace(base.physics, engine=engine))
     perturbations = load_perturbation_set(name)
     worlds = tuple((seed, dataclasses.replace(base, world=perturbations.draw(seed, base.robot)))
                    for seed in seeds)
-    return FinishedRun(directory=directory, genome=load_genome(directory / 'best.json'),
+    return FinishedRun(directory=directory, genome=load_genome(directory / BEST_FILE),
                        engine=engine, perturbation_set=name, worlds=worlds)
 
 
 def is_run_folder(directory: Path) -> bool:
     """Whether ``directory`` holds a run, finished or not."""
-    return any((directory / name).is_file() for name in ('generations.csv', RUN_CONFIG_FILE,
+    return any((directory / name).is_file() for name in (GENERATIONS_FILE, RUN_CONFIG_FILE,
                                                           ROBUST_FILE))
 
 

@@ -18,10 +18,12 @@ from typing import Any
 
 from snakebot_ros.analysis.runs import AnalysisInputError, run_folders
 from snakebot_ros.evolution.config import ConfigError
-from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, ROBUST_FILE, read_run_record
+from snakebot_ros.evolution.run import read_run_record
+from snakebot_ros.evolution.stats import OTHER_ENGINE_FILE, ROBUST_FILE, RUN_CONFIG_FILE
 from snakebot_ros.files import read_json_object, write_text
+from snakebot_ros.sim.fitness import REACHED_FITNESS
 
-REACHED = 150.0
+REACHED = REACHED_FITNESS
 TABLE_FILE = 'table.md'
 README_FILE = 'README.md'
 README_BLOCK = 'table'
@@ -45,7 +47,7 @@ def run_row(directory: Path) -> tuple[str, dict[str, Any]]:
         status = read_run_record(directory) or {}
     except ConfigError as error:
         raise TableError(str(error)) from None
-    config = read_json_object(directory / 'config.json') or {}
+    config = read_json_object(directory / RUN_CONFIG_FILE) or {}
     other = read_json_object(directory / OTHER_ENGINE_FILE)
     robust = read_json_object(directory / ROBUST_FILE)
     if other is not None:

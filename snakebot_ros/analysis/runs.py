@@ -4,7 +4,8 @@ A run folder ``run_XX/`` holds ``generations.csv`` (one row per generation, the 
 :data:`snakebot_ros.evolution.stats.GENERATION_COLUMNS`), ``best.json`` (the run's best genome with
 provenance) and ``config.json`` (the run's configuration, trial settings included); an
 experiment folder holds the run folders and ``experiment.json``, ``summary.csv`` and
-``summary.json``. Everything read is checked; a file that is missing or malformed is an
+``summary.json``, by the names of the format's home, :mod:`snakebot_ros.evolution.stats`.
+Everything read is checked; a file that is missing or malformed is an
 :class:`AnalysisInputError` naming it, and a ``generations.csv`` that lost its end is read up to
 its last whole row, with a warning naming it.
 """
@@ -23,19 +24,12 @@ import numpy as np
 from snakebot_ros.config import (MujocoSettings, OdeSettings, PhysicsConfig, RobotConfig,
                                  TrialConfig, WorldVariation)
 from snakebot_ros.evolution.config import ConfigError
-from snakebot_ros.evolution.run import OTHER_ENGINE_FILE, ROBUST_FILE, read_run_record
+from snakebot_ros.evolution.run import read_run_record
+from snakebot_ros.evolution.stats import (BEST_FILE, BEST_OF_GENERATION_GLOB, EXPERIMENT_FILE,
+                                          GENERATIONS_FILE, OPTIONAL_COLUMNS, OTHER_ENGINE_FILE,
+                                          REQUIRED_COLUMNS, ROBUST_FILE, RUN_CONFIG_FILE,
+                                          RUN_FOLDER_GLOB, SUMMARY_FILE)
 from snakebot_ros.sim.fitness import REACHED_FITNESS
-
-GENERATIONS_FILE = 'generations.csv'
-BEST_FILE = 'best.json'
-RUN_CONFIG_FILE = 'config.json'
-EXPERIMENT_SUMMARY_FILE = 'summary.json'
-"""What the evolver writes into an experiment folder once all its runs have ended."""
-REQUIRED_COLUMNS = ('generation', 'best')
-"""Columns without which a ``generations.csv`` cannot be drawn."""
-OPTIONAL_COLUMNS = ('mean', 'median', 'evaluations')
-"""Columns read when present (NaN otherwise); ``evaluations`` counts the trials a generation
-needed."""
 
 
 class AnalysisInputError(ValueError):
@@ -151,12 +145,12 @@ def is_run_directory(path: Path) -> bool:
     """Whether ``path`` looks like a run folder (has any of the files a run writes)."""
     return any((path / name).exists() for name in (GENERATIONS_FILE, BEST_FILE,
                                                    RUN_CONFIG_FILE)) or any(
-        path.glob('best_gen_*.json'))
+        path.glob(BEST_OF_GENERATION_GLOB))
 
 
 def run_folders(path: Path) -> list[Path]:
     """The ``run_*`` folders of an experiment folder, in order."""
-    return sorted(p for p in path.glob('run_*') if p.is_dir())
+    return sorted(p for p in path.glob(RUN_FOLDER_GLOB) if p.is_dir())
 
 
 def run_finished(directory: Path) -> bool:
@@ -166,7 +160,7 @@ def run_finished(directory: Path) -> bool:
     an experiment's ``summary.json`` is written when all its runs have (older experiments
     wrote no ``other_engine.json``)."""
     if any(path.is_file() for path in (directory / OTHER_ENGINE_FILE,
-                                       directory.parent / EXPERIMENT_SUMMARY_FILE)):
+                                       directory.parent / SUMMARY_FILE)):
         return True
     try:
         record = read_run_record(directory)
@@ -257,10 +251,10 @@ def load_experiment(directory: Path) -> Experiment:
     if not runs:
         raise AnalysisInputError(f'{directory}: no run folder has statistics yet '
                                  f'({"; ".join(skipped)})')
-    record_path = directory / 'experiment.json'
+    record_path = directory / EXPERIMENT_FILE
     record = read_json(record_path) if record_path.is_file() else runs[0].config
     fitness_value, generations = _success_rule(record if isinstance(record, dict) else {})
-    summary_path = directory / EXPERIMENT_SUMMARY_FILE
+    summary_path = directory / SUMMARY_FILE
     summary = read_json(summary_path) if summary_path.is_file() else {}
     return Experiment(directory, tuple(runs), tuple(skipped), fitness_value, generations,
                       summary if isinstance(summary, dict) else {})

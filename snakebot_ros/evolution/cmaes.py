@@ -38,16 +38,15 @@ from snakebot_ros.evolution.config import CmaesConfig, ConfigError, EvolutionCon
 from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.evolution.families import (FAMILY_NAMES, GaitFamily, extends, family_of,
                                              gait_family)
-from snakebot_ros.evolution.run import (CHECKPOINT_FILE, RUN_FILE, NoProgress, Progress,
-                                        check_failures, run_record, score_genomes,
-                                        write_run_config)
-from snakebot_ros.evolution.stats import GenerationStats, RunSummary, write_generations
+from snakebot_ros.evolution.run import (NoProgress, Progress, check_failures, run_record,
+                                        score_genomes, write_run_config)
+from snakebot_ros.evolution.stats import (BEST_FILE, CHECKPOINT_FILE, GENERATIONS_FILE, RUN_FILE,
+                                          TRIALS_FILE, GenerationStats, RunSummary,
+                                          best_of_generation_file, write_generations)
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome, save_genome
 
 CHECKPOINT_FORMAT = 'snakebot-cmaes-run-checkpoint/1'
-TRIALS_FILE = 'trials.csv'
-"""One row per candidate of a CMA-ES run: its fitness and its family's numbers."""
 STOP = 'budget'
 """Why a CMA-ES run ends: it has scored its budget of candidates."""
 START_FLAG = '--resume-from'
@@ -331,10 +330,10 @@ def write_outputs(directory: Path, state: CmaesState, config: EvolutionConfig) -
     index = int(np.argmax(last.fitness))  # the first of the generation's best fitness
     trial = state.trials - len(last.x) + index + 1
     save_genome(_genome_at(config, state.run, state.history, last.generation, index, trial),
-                directory / f'best_gen_{last.generation:03d}.json',
+                directory / best_of_generation_file(last.generation),
                 max_range_cm=config.max_range_cm)
-    save_genome(state.best, directory / 'best.json', max_range_cm=config.max_range_cm)
-    write_generations(directory / 'generations.csv', state.rows)
+    save_genome(state.best, directory / BEST_FILE, max_range_cm=config.max_range_cm)
+    write_generations(directory / GENERATIONS_FILE, state.rows)
     write_text(directory / TRIALS_FILE, _trials_csv(state, family))
     write_json(directory / RUN_FILE, run_record(state))
     write_json(directory / CHECKPOINT_FILE, state.to_dict(family.name))
@@ -407,7 +406,7 @@ def start_point(source: Path, config: EvolutionConfig) -> tuple[float, ...]:
     that family's at that point, the family is the configuration's or the open-loop one it
     extends (the added numbers then start at the middle of their ranges, a gain of 0), and its
     rate limit is the configuration's (a gait started without its limit would be another)."""
-    path = source / 'best.json' if source.is_dir() else source
+    path = source / BEST_FILE if source.is_dir() else source
     try:
         genome = load_genome(path, max_range_cm=config.max_range_cm)
     except (OSError, GenomeError) as error:

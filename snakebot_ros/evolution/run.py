@@ -6,20 +6,9 @@ and trials are deterministic, so neither the number of workers nor the executor 
 interruption changes the result. After every generation the run's files are rewritten and the
 checkpoint is replaced last, atomically: it is the commit point that ``--resume`` starts from.
 
-Layout under the experiment directory::
-
-    experiment.json         options and resolved configuration (what --resume checks)
-    summary.csv, summary.json
-    run_00/config.json      configuration, run index and seed
-    run_00/generations.csv  one row per generation (see stats.GENERATION_COLUMNS)
-    run_00/best_gen_000.json best genome of each generation, with provenance
-    run_00/best.json        best genome of the run, with provenance {run, generation, seed}
-    run_00/checkpoint.json  population and bookkeeping after the last completed generation
-    run_00/run.json         the run's status: generations, why it stopped, its best
-    run_00/other_engine.json, run_00/robust.json   the finished run's best re-scored
-
-A CMA-ES experiment (``method`` ``cmaes``, :mod:`snakebot_ros.evolution.cmaes`) writes the same
-files (its checkpoint holds every candidate instead of a population) and ``trials.csv``.
+The files of an experiment and its run folders, and their names, are those of
+:mod:`snakebot_ros.evolution.stats`, the format's one home (the names are re-exported here
+for the modules that have always imported them from this one).
 """
 from __future__ import annotations
 
@@ -41,8 +30,21 @@ from snakebot_ros.evolution.holdout import SELECTED_FILE, select_on_holdout
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
                                               initial_population, with_rate_limit)
 from snakebot_ros.evolution.stats import (
+    ADAPTATION_FILE,
+    ADAPTATION_PLOT_FILE,
+    BEST_FILE,
+    CHECKPOINT_FILE,
+    EXPERIMENT_FILE,
+    GENERATIONS_FILE,
+    OTHER_ENGINE_FILE,
+    ROBUST_FILE,
+    RUN_CONFIG_FILE,
+    RUN_FILE,
+    RUN_FOLDER_GLOB,
     GenerationStats,
     RunSummary,
+    best_of_generation_file,
+    run_folder_name,
     write_generations,
     write_summary,
 )
@@ -57,16 +59,6 @@ if TYPE_CHECKING:
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
-EXPERIMENT_FILE = 'experiment.json'
-ROBUST_FILE = 'robust.json'
-"""A finished run's best genome scored in perturbed worlds."""
-OTHER_ENGINE_FILE = 'other_engine.json'
-"""A finished run's best genome scored in the other engine."""
-CHECKPOINT_FILE = 'checkpoint.json'
-"""The whole state of a run after its last generation, for ``--resume`` (kept out of git)."""
-RUN_FILE = 'run.json'
-"""A run's status in a few lines (seed, generations, why it stopped, its best): what a
-curated result keeps of the checkpoint."""
 RUN_FORMAT = 'snakebot-run/1'
 OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_periods',
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
@@ -88,7 +80,7 @@ def generation_rng(seed: int, generation: int) -> np.random.Generator:
 
 def run_directory(out: Path, run: int) -> Path:
     """Directory of run ``run`` (0-based) of the experiment in ``out``."""
-    return out / f'run_{run:02d}'
+    return out / run_folder_name(run)
 
 
 class Progress(Protocol):
@@ -229,12 +221,12 @@ def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) ->
         [float(genome.fitness or 0.0) for genome in state.population], 1)[0]]
     engine = config.trial.physics.engine
     save_genome(_with_provenance(best_now, state.run, state.generation, state.seed, engine),
-                directory / f'best_gen_{state.generation:03d}.json',
+                directory / best_of_generation_file(state.generation),
                 max_range_cm=config.max_range_cm)
     save_genome(_with_provenance(state.best, state.run, state.best_generation, state.seed,
                                  engine),
-                directory / 'best.json', max_range_cm=config.max_range_cm)
-    write_generations(directory / 'generations.csv', state.rows)
+                directory / BEST_FILE, max_range_cm=config.max_range_cm)
+    write_generations(directory / GENERATIONS_FILE, state.rows)
     write_json(directory / RUN_FILE, run_record(state))
     write_json(directory / CHECKPOINT_FILE, state.to_dict())
 
@@ -453,8 +445,9 @@ def check_failures(outcomes: Sequence[TrialOutcome], run: int, generation: int) 
 
 def write_run_config(directory: Path, config: EvolutionConfig, run: int) -> None:
     """A new run's ``config.json``: its configuration, index, seed and code."""
-    write_json(directory / 'config.json', {'run': run, 'seed': config.run_seed(run),
-                                           'code': code_version(), 'config': config.to_dict()})
+    write_json(directory / RUN_CONFIG_FILE, {'run': run, 'seed': config.run_seed(run),
+                                             'code': code_version(),
+                                             'config': config.to_dict()})
 
 
 def continue_run(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
@@ -599,7 +592,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                                     str: 'a string', list: 'a list'}[kind])
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume: {record_path} is unreadable ({error})') from None
-    if not any(path.is_file() for path in out.glob(f'run_*/{CHECKPOINT_FILE}')):
+    if not any(path.is_file() for path in out.glob(f'{RUN_FOLDER_GLOB}/{CHECKPOINT_FILE}')):
         raise ConfigError(f'--resume: {out} holds no checkpoint yet; remove it and start '
                           'again, or choose another --out')
     for name in OPTION_NAMES:
@@ -711,7 +704,7 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
     """How an adaptation run recovered: the source run's best fitness (in its own world), the
     best of generation 0 in the new scene or damage, the best at the end, and the share of the
     lost fitness won back (``adaptation.json`` and ``adaptation.png``)."""
-    source = json.loads((Path(config.start_from) / 'best.json').read_text(encoding='utf-8'))
+    source = json.loads((Path(config.start_from) / BEST_FILE).read_text(encoding='utf-8'))
     before = float(source.get('fitness') or 0.0)
     bests = [row.best for row in state.rows]
     damaged, final = bests[0], float(state.best.fitness or 0.0)
@@ -723,7 +716,7 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
               'scene': config.trial.scene,
               'limp': list(config.trial.world.limp_actuators),
               'stuck': list(config.trial.world.stuck_actuators)}
-    write_json(directory / 'adaptation.json', record)
+    write_json(directory / ADAPTATION_FILE, record)
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -738,7 +731,7 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(directory / 'adaptation.png', dpi=110)
+    fig.savefig(directory / ADAPTATION_PLOT_FILE, dpi=110)
     plt.close(fig)
 
 
@@ -776,7 +769,7 @@ def check_robustness(directory: Path, state: RunState | CmaesState, config: Evol
             state.best, trial, perturbations, seeds, executor).to_dict().items()
             if key not in ('perturbation_set', 'seeds')}
     worse = str(other.get('engine') or others[0])
-    record = {'run': state.run, 'genome': 'best.json', 'genome_fitness': state.best.fitness,
+    record = {'run': state.run, 'genome': BEST_FILE, 'genome_fitness': state.best.fitness,
               **score.to_dict(), 'other_engine': worse,
               'other_engine_fitness': other.get('fitness'),
               'other_engine_perturbed': elsewhere.get(worse, {}),
@@ -828,7 +821,7 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
               for engine, outcome in zip(others, outcomes, strict=True)}
     fitness = {engine: outcome.fitness for engine, outcome in zip(others, outcomes, strict=True)}
     worst = min(others, key=fitness.__getitem__)
-    record = {'run': state.run, 'genome': 'best.json', 'evolved_engine': evolved,
+    record = {'run': state.run, 'genome': BEST_FILE, 'evolved_engine': evolved,
               'genome_fitness': state.best.fitness, 'engine': worst, **scores[worst],
               'failed': any(score['failed'] for score in scores.values()),
               'engines': scores}
@@ -837,7 +830,8 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
 
 
 __all__ = [
-    'CHECKPOINT_FILE', 'EXPERIMENT_FILE', 'Experiment', 'NoProgress',
+    'CHECKPOINT_FILE', 'EXPERIMENT_FILE', 'Experiment', 'NoProgress', 'OTHER_ENGINE_FILE',
+    'ROBUST_FILE',
     'OPTION_NAMES', 'Progress', 'RUN_FILE', 'RunState', 'generation_rng', 'load_checkpoint',
     'read_run_record', 'run_record',
     'continue_run', 'plan_experiment', 'run_directory', 'run_evolution', 'run_experiment',

@@ -1,4 +1,27 @@
-"""What a run and an experiment write: per-generation statistics and the summary across runs.
+"""The run-folder format: the names of the files a run and an experiment write, the
+per-generation statistics (written, and read back checked) and the summary across runs.
+
+This module is the one home of that format: the evolver (:mod:`snakebot_ros.evolution.run`,
+:mod:`snakebot_ros.evolution.cmaes`) writes with its names and writers, and whoever reads a run
+folder (``analyze``, :mod:`snakebot_ros.evolution.plot`) reads ``generations.csv`` with
+:func:`read_generations`, which checks it as a genome file is checked: damage is a
+:class:`RunFileError` naming the file and the line or column, never a number made up.
+
+Layout under an experiment directory (``run_00`` is run 0)::
+
+    experiment.json          options and resolved configuration (what --resume checks)
+    summary.csv, summary.json  one row per run, written once all runs have ended
+    run_00/config.json       configuration, run index and seed
+    run_00/generations.csv   one row per generation (GENERATION_COLUMNS)
+    run_00/best_gen_000.json best genome of each generation, with provenance
+    run_00/best.json         best genome of the run, with provenance {run, generation, seed}
+    run_00/checkpoint.json   population and bookkeeping after the last completed generation
+    run_00/run.json          the run's status: generations, why it stopped, its best
+    run_00/other_engine.json, run_00/robust.json   the finished run's best re-scored
+    run_00/trials.csv        a CMA-ES run's candidates, one a row
+    run_00/adaptation.json, run_00/adaptation.png   how a run started from another recovered
+
+(``--holdout`` adds ``selected.json`` and ``holdout.json``: :mod:`snakebot_ros.evolution.holdout`.)
 
 Every file is written atomically (a temporary file in the same directory, flushed, then
 ``os.replace``), so a reader, or a run resumed after a kill, sees an old file or a whole new one.
@@ -8,6 +31,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +43,47 @@ from snakebot_ros.files import write_json, write_text
 
 if TYPE_CHECKING:
     from snakebot_ros.genome import Genome
+
+EXPERIMENT_FILE = 'experiment.json'
+"""An experiment's options and resolved configuration."""
+SUMMARY_CSV_FILE = 'summary.csv'
+SUMMARY_FILE = 'summary.json'
+"""What the evolver writes into an experiment folder once all its runs have ended."""
+RUN_FOLDER_GLOB = 'run_*'
+"""The run folders of an experiment folder (:func:`run_folder_name`)."""
+RUN_CONFIG_FILE = 'config.json'
+"""A run's configuration, index, seed and code."""
+GENERATIONS_FILE = 'generations.csv'
+"""One row per generation: :data:`GENERATION_COLUMNS`."""
+BEST_FILE = 'best.json'
+"""The best genome of a run."""
+BEST_OF_GENERATION_GLOB = 'best_gen_*.json'
+"""The best genome of each generation (:func:`best_of_generation_file`)."""
+CHECKPOINT_FILE = 'checkpoint.json'
+"""The whole state of a run after its last generation, for ``--resume`` (kept out of git)."""
+RUN_FILE = 'run.json'
+"""A run's status in a few lines (seed, generations, why it stopped, its best): what a
+curated result keeps of the checkpoint."""
+OTHER_ENGINE_FILE = 'other_engine.json'
+"""A finished run's best genome scored in the other engine."""
+ROBUST_FILE = 'robust.json'
+"""A finished run's best genome scored in perturbed worlds."""
+TRIALS_FILE = 'trials.csv'
+"""One row per candidate of a CMA-ES run: its fitness and its family's numbers."""
+ADAPTATION_FILE = 'adaptation.json'
+ADAPTATION_PLOT_FILE = 'adaptation.png'
+"""How a run started from another's best (``--resume-from``) recovered from a change."""
+
+
+def run_folder_name(run: int) -> str:
+    """The folder of run ``run`` (0-based) in an experiment folder: ``run_00``."""
+    return f'run_{run:02d}'
+
+
+def best_of_generation_file(generation: int) -> str:
+    """The file of a generation's best genome in a run folder: ``best_gen_000.json``."""
+    return f'best_gen_{generation:03d}.json'
+
 
 GENERATION_COLUMNS = ('generation', 'best', 'mean', 'median', 'best_size', 'evaluations',
                       'seconds', 'blew_up', 'failed')
@@ -88,6 +153,90 @@ def write_generations(path: Path, rows: Sequence[GenerationStats]) -> None:
     write_text(path, _csv(GENERATION_COLUMNS, [row.csv_row() for row in rows]))
 
 
+class RunFileError(ValueError):
+    """A run-folder file that cannot be read back as written; the message starts with the
+    path and names the line and the column at fault."""
+
+
+REQUIRED_COLUMNS = ('generation', 'best')
+"""Columns without which a ``generations.csv`` is not one (a CMA-ES baseline's table, of
+other columns, has them too)."""
+OPTIONAL_COLUMNS = ('mean', 'median', 'evaluations')
+"""Columns :func:`read_generations` returns as NaN when a table has none; ``evaluations``
+counts the trials a generation needed."""
+_INTEGER_COLUMNS = frozenset(('generation', 'best_size', 'evaluations', 'blew_up', 'failed'))
+
+
+def _cell(text: str, path: Path, line: int, column: str) -> float:
+    """A checked cell of one of :data:`GENERATION_COLUMNS`."""
+    if column in _INTEGER_COLUMNS:
+        try:
+            value = int(text)
+        except ValueError:
+            raise RunFileError(f'{path} line {line}: column {column}: {text!r} is not an '
+                               'integer') from None
+        if value < 0:
+            raise RunFileError(f'{path} line {line}: column {column}: {value} is negative')
+        return float(value)
+    try:
+        number = float(text)
+    except ValueError:
+        raise RunFileError(f'{path} line {line}: column {column}: {text!r} is not a '
+                           'number') from None
+    if not math.isfinite(number):
+        raise RunFileError(f'{path} line {line}: column {column}: {text!r} is not finite')
+    return number
+
+
+def read_generations(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a run's ``generations.csv`` as arrays: :data:`REQUIRED_COLUMNS` and
+    :data:`OPTIONAL_COLUMNS` (NaN where the table has none), all checked.
+
+    The evolver rewrites the file whole, atomically, one row a generation from 0 on, every row
+    ending in a newline; so a file that does not end in one lost its end afterwards (its last
+    number may be cut: ``9.`` of ``9.5``), and a row of other fields than the header, a
+    generation out of order or a cell of one of :data:`GENERATION_COLUMNS` that is not of its
+    kind was changed. Each is a :class:`RunFileError` naming the file and the line (and the
+    column), as is a file that cannot be read, has no such columns or no row.
+    """
+    try:
+        with open(path, encoding='utf-8', newline='') as stream:
+            text = stream.read()
+        table = list(csv.reader(io.StringIO(text, newline='')))
+    except OSError as exc:
+        raise RunFileError(f'{path}: cannot read ({exc.strerror or exc})') from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise RunFileError(f'{path}: not a CSV table ({exc})') from None
+    if not table:
+        raise RunFileError(f'{path}: empty (no header)')
+    if not text.endswith(('\n', '\r')):
+        raise RunFileError(f'{path}: cut off in line {len(table)} (the file lost its end: '
+                           'the evolver ends every line with a newline)')
+    header, rows = table[0], table[1:]
+    missing = [name for name in REQUIRED_COLUMNS if name not in header]
+    if missing:
+        raise RunFileError(f'{path}: not a generations table: column {missing[0]!r} missing')
+    if len(set(header)) != len(header):
+        raise RunFileError(f'{path} line 1: a column named twice')
+    if not rows:
+        raise RunFileError(f'{path}: no generations recorded')
+    checked = [(index, name) for index, name in enumerate(header) if name in GENERATION_COLUMNS]
+    columns: dict[str, list[float]] = {name: [] for name in header if name in GENERATION_COLUMNS}
+    for line, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise RunFileError(f'{path} line {line}: {len(row)} fields, the header has '
+                               f'{len(header)}')
+        for index, name in checked:
+            columns[name].append(_cell(row[index], path, line, name))
+        generation = int(columns['generation'][-1])
+        if generation != line - 2:
+            raise RunFileError(f'{path} line {line}: column generation: {generation}, expected '
+                               f'{line - 2} (the rows are generations 0, 1, 2, ... in order)')
+    nothing = [math.nan] * len(rows)
+    return {name: np.asarray(columns.get(name, nothing), dtype=float)
+            for name in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS)}
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """One run's outcome: a row of ``summary.csv``."""
@@ -142,7 +291,7 @@ def write_summary(directory: Path, summaries: Sequence[RunSummary], *,
                   extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write ``summary.csv`` and ``summary.json`` of an experiment; return the JSON object."""
     ordered = sorted(summaries, key=lambda summary: summary.run)
-    write_text(directory / 'summary.csv',
+    write_text(directory / SUMMARY_CSV_FILE,
                _csv(SUMMARY_COLUMNS, [summary.csv_row() for summary in ordered]))
     best = max(ordered, key=lambda summary: (summary.best, -summary.run))
     # A run has at most ``generations``: a longer window (the quick preset keeps the paper's
@@ -155,12 +304,13 @@ def write_summary(directory: Path, summaries: Sequence[RunSummary], *,
         'successes': sum(summary.success for summary in ordered),
         'success_rule': f'best fitness >= {success_fitness:g} within {within} generations',
         'best': {'run': best.run, 'seed': best.seed, 'fitness': best.best,
-                 'generation': best.best_generation, 'genome': f'run_{best.run:02d}/best.json'},
+                 'generation': best.best_generation,
+                 'genome': f'{run_folder_name(best.run)}/{BEST_FILE}'},
         'mean_best': float(np.mean([summary.best for summary in ordered])),
         'evaluations': sum(summary.evaluations for summary in ordered),
         'per_run': [summary.to_dict() for summary in ordered],
         'config': config,
         **(extra or {}),
     }
-    write_json(directory / 'summary.json', data)
+    write_json(directory / SUMMARY_FILE, data)
     return data
