@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>
     Co-evolution of active sensing (one laser range finder per segment) and sidewinding gaits of a
-    simulated 15-segment snake robot, with PyBullet, and ROS 2 nodes that run the evolved
+    simulated 15-segment snake robot on PyBullet, MuJoCo or ODE, and ROS 2 nodes that run the evolved
     controller against the simulation or a real robot speaking the same topics.
   </description>
   <maintainer email="maintainers@snakebot-ros.invalid">snakebot_ros maintainers</maintainer>
@@ -22,8 +22,12 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- Not in rosdep's base keys: install with pip (see README). -->
+  <!-- Not in rosdep's base keys: install with pip (see README). The ODE engine builds against
+       libode-dev from the system's packages (apt-get install libode-dev). -->
   <exec_depend>python3-pybullet-pip</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-cma-pip</exec_depend>
+  <exec_depend>python3-rich-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 

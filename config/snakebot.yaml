@@ -2,7 +2,8 @@
 # defaults). A value overrides the node's option (or genome) unless it is the default.
 # Use: ros2 launch snakebot_ros snakebot.launch.py params_file:=THIS_FILE,
 # python -m snakebot_ros.ros.launching params_file:=THIS_FILE, or
-# NODE --ros-args --params-file THIS_FILE.
+# NODE --ros-args --params-file THIS_FILE. Both launchers set mode from their own argument,
+# and use_sim_time (true for the controller in lockstep); ROS declares use_sim_time itself.
 sim_node:
   ros__parameters:
     genome: ''                # genome JSON file for the sensors (or --genome); '': lrf_*
@@ -24,6 +25,6 @@ sim_node:
     lrf_threshold_deg: 0.0    # firing threshold when no genome is given (markers), degrees
 controller:
   ros__parameters:
-    genome: ''                # genome JSON file (or --genome)
+    genome: ''                # genome JSON file, read with --managed (else give --genome)
     sensor_qos: reliable      # reliable or best_effort
     readings_timeout_s: 0.2   # hold the last command after this long without readings, s

@@ -159,6 +159,10 @@ def test_the_launch_file_and_its_twin_start_the_same_pair() -> None:
         source)
     assert list(launching.LAUNCH_ARGUMENTS) == ['genome', 'engine', 'scene', 'mode', 'world',
                                                 'params_file']
+    # Under ros2 launch a declared default counts as given: only 'mode' has one, so that the
+    # parameter file's engine, scene, genome and world hold.
+    assert {name: default for name, (default, _) in launching.LAUNCH_ARGUMENTS.items()
+            if default} == {'mode': 'realtime'}
     sim, controller = launching.pair_lines(launching.PairLaunch.from_arguments(
         {'genome': 'G.json', 'engine': 'ode', 'scene': 'open', 'mode': 'lockstep',
          'world': '12', 'params_file': ''}))
@@ -197,14 +201,15 @@ def test_the_launch_file_and_its_twin_start_the_same_pair() -> None:
 def test_the_twin_runs_the_pair_in_lockstep_to_the_fitness_of_evaluate(tmp_path: Path) -> None:
     params = _params()
     summary = tmp_path / 'summary.json'
+    # The engine comes from the file, the genome and the file by paths from where the user is.
     params['sim_node']['ros__parameters'].update(duration_s=0.4, summary=str(summary),
-                                                 exit_when_done=True)
-    custom = tmp_path / 'params.yaml'
-    custom.write_text(yaml.safe_dump(params), encoding='utf-8')
+                                                 exit_when_done=True, engine='mujoco')
+    (tmp_path / 'params.yaml').write_text(yaml.safe_dump(params), encoding='utf-8')
+    (tmp_path / 'g.json').write_text(SIDEWINDER.read_text(encoding='utf-8'), encoding='utf-8')
     env = ros_env(launching.private_domain_id(), tmp_path)
     done = subprocess.run(
-        [sys.executable, '-m', 'snakebot_ros.ros.launching', f'genome:={SIDEWINDER}',
-         'engine:=mujoco', 'mode:=lockstep', f'params_file:={custom}'],
+        [sys.executable, '-m', 'snakebot_ros.ros.launching', 'genome:=g.json',
+         'mode:=lockstep', 'params_file:=params.yaml'],
         env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     offline = run_trial(load_genome(SIDEWINDER),

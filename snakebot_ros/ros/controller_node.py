@@ -116,6 +116,7 @@ class _Controller(Node):
         self._start_ns: int | None = None
         self._last_command: np.ndarray | None = None
         self._last_period_s = time.monotonic()
+        self._warn_after_s = 2 * WARN_EVERY_S
         self._pub = publisher
         self._inputs = [
             self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos),
@@ -193,9 +194,14 @@ class _Controller(Node):
 
     def _watchdog(self) -> None:
         quiet_s = time.monotonic() - self._last_period_s
-        if quiet_s > 2 * WARN_EVERY_S:
+        if quiet_s < 2 * WARN_EVERY_S:
+            self._warn_after_s = 2 * WARN_EVERY_S
+        elif quiet_s >= self._warn_after_s:
+            # Each warning waits twice as long as the one before: a sim whose trial is over
+            # (waiting for a reset) is quiet for good.
+            self._warn_after_s = 2 * quiet_s
             self.get_logger().warning(f'no readings for {quiet_s:.1f} s on sim time; the last '
-                                      'command stays', throttle_duration_sec=WARN_EVERY_S)
+                                      'command stays')
 
     # -- wall clock: 25 Hz ------------------------------------------------------------------
     def _tick(self) -> None:

@@ -33,13 +33,15 @@ CONTROLLER_MODULE = f'{PACKAGE}.ros.controller_node'
 MODES = ('realtime', 'lockstep')
 LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
     'genome': ('', 'genome JSON file for the controller and the sensors'),
-    'engine': ('pybullet', 'physics engine: pybullet, mujoco or ode'),
-    'scene': ('corridor', 'shipped scene name or scene JSON file'),
+    'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's)"),
+    'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's)"),
     'mode': ('realtime', 'realtime (25 Hz wall clock) or lockstep (sim time)'),
     'world': ('', 'seed of a perturbed world (empty: the nominal world)'),
     'params_file': ('', 'parameter file (empty: the installed config/snakebot.yaml)'),
 }
-"""The launch file's arguments: name -> (default, description)."""
+"""The launch file's arguments: name -> (default, description). An empty default adds no
+parameter, so that the parameter file's value holds (``ros2 launch`` passes a declared
+default as if given)."""
 DOMAIN_IDS = (1, 101)
 """ROS domains drawn for a private graph, inclusive: the range whose DDS ports stay below the
 ephemeral ones on Linux."""
@@ -325,6 +327,14 @@ def _terminate_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _from_here(launch: PairLaunch) -> PairLaunch:
+    """``launch`` with its genome and parameter file taken from this shell's directory, as
+    ``ros2 launch`` takes them (the nodes run in the checkout)."""
+    paths = {name: str(Path(value).resolve()) for name in ('genome', 'params_file')
+             if (value := getattr(launch, name))}
+    return replace(launch, **paths)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m snakebot_ros.ros.launching``: the pair, on this shell's ROS graph; the exit
     status of the node that ends first, 0 after Ctrl-C."""
@@ -333,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0
     try:
-        launch = PairLaunch.from_arguments(parse_launch_arguments(words))
+        launch = _from_here(PairLaunch.from_arguments(parse_launch_arguments(words)))
         if not launch.params_file:
             launch = replace(launch, params_file=str(default_params_file()))
     except (ValueError, FileNotFoundError) as error:

@@ -1,0 +1,77 @@
+"""The shape of the product a new user meets: a README that is a manual of at most 15 kB, a
+licence that is the one the package declares, package metadata naming what the code imports,
+a scripts/ folder of at most five files, and results/ as small curated evidence."""
+from __future__ import annotations
+
+import re
+import subprocess
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _tracked(*paths: str) -> list[str]:
+    done = subprocess.run(['git', 'ls-files', '-z', *paths], cwd=REPO, capture_output=True,
+                          timeout=60)
+    if done.returncode != 0:
+        pytest.skip('not a git checkout')  # a source archive: nothing tracked to judge
+    return [name for name in done.stdout.decode().split('\0') if name]
+
+
+def test_the_readme_is_a_manual_of_at_most_15_kb() -> None:
+    text = (REPO / 'README.md').read_text(encoding='utf-8')
+    assert len(text.encode('utf-8')) <= 15_000
+    # Its first screen says what the project is, cites the paper, and how to install it.
+    head = text[:3000]
+    assert 'Tanev' in head and 'Shimohara' in head and 'GECCO 2008' in head
+    assert '## Install' in head and 'make run' in head
+    for section in ('## Quick start', '## Executables', '## File formats', '## ROS interface',
+                    '## Run it with ROS', '## Watch it', '## Architecture', '## Results',
+                    '## Development'):
+        assert section in text, section
+
+
+def test_no_file_of_the_product_speaks_of_sessions() -> None:
+    pattern = re.compile(r'\bsession \d+', re.IGNORECASE)
+    found = [name for name in _tracked() if not name.endswith(('.png', '.gz', '.mcap'))
+             and (REPO / name).is_file()
+             and pattern.search((REPO / name).read_text(encoding='utf-8', errors='replace'))]
+    assert found == []
+
+
+def test_the_licence_is_the_one_the_package_declares() -> None:
+    declared = ElementTree.parse(REPO / 'package.xml').getroot().findtext('license')
+    assert declared == 'Apache-2.0'
+    assert "license='Apache-2.0'" in (REPO / 'setup.py').read_text(encoding='utf-8')
+    licence = (REPO / 'LICENSE').read_text(encoding='utf-8')
+    assert 'Apache License' in licence and 'Version 2.0' in licence
+
+
+def test_package_xml_names_every_runtime_requirement_of_setup_py() -> None:
+    setup = (REPO / 'setup.py').read_text(encoding='utf-8')
+    block = re.search(r'install_requires=\[(.*?)\]', setup, re.DOTALL)
+    assert block is not None
+    required = set(re.findall(r"'([\w-]+)'", block.group(1))) - {'setuptools'}
+    assert {'mujoco', 'cma', 'pybullet', 'rosbags'} <= required
+    keys = {element.text for element in
+            ElementTree.parse(REPO / 'package.xml').getroot().iter('exec_depend')}
+    missing = [name for name in sorted(required)
+               if f'python3-{name}' not in keys and f'python3-{name}-pip' not in keys]
+    assert missing == []
+
+
+def test_scripts_holds_at_most_five_files() -> None:
+    assert len(_tracked('scripts')) <= 5
+
+
+def test_results_are_small_curated_evidence() -> None:
+    names = _tracked('results')
+    assert sum((REPO / name).stat().st_size for name in names) <= 10_000_000
+    # No checkpoints, logs or code: the evolver writes those beside a run, outside git. A run
+    # still under way keeps its resume bundle (resume.tar.gz) until it finishes.
+    kept = [name for name in names
+            if re.search(r'(checkpoint[^/]*\.json|\.log|\.py|\.pyc)$', name)]
+    assert kept == []
