@@ -67,3 +67,32 @@ def test_evolution_imports_neither_the_analysis_nor_the_command_line() -> None:
                                    NODE_LAYER.split('.')))
         for path in sorted((package / 'evolution').glob('*.py'))}
     assert {name: found for name, found in upward.items() if found} == {}
+
+
+RUN_FOLDER_READERS_AND_WRITERS = ('evolution/run.py', 'evolution/cmaes.py', 'evolution/plot.py',
+                                  'evolution/holdout.py', 'analysis/runs.py',
+                                  'analysis/ablation.py', 'analysis/experiment_table.py',
+                                  'analysis/diagnostics.py', 'analysis/screen.py')
+BASELINE_SUMMARY = ('analysis/experiment_table.py', 'summary.json')
+"""A CMA-ES baseline folder's summary.json: not the evolver's, a file of another format."""
+
+
+def test_the_run_folder_format_has_one_home() -> None:
+    # Every file name of a run folder is a name of evolution.stats; the modules that write and
+    # read run folders use those names, and none spells one out (a second home of the format).
+    from snakebot_ros.evolution import stats
+    names = {value for key, value in vars(stats).items()
+             if key.endswith('_FILE') and isinstance(value, str)}
+    assert {'generations.csv', 'best.json', 'config.json', 'experiment.json', 'run.json',
+            'checkpoint.json', 'summary.json', 'summary.csv', 'other_engine.json',
+            'robust.json', 'trials.csv'} <= names
+    package = Path(snakebot_ros.__path__[0])
+    spelled = []
+    for module in RUN_FOLDER_READERS_AND_WRITERS:
+        tree = ast.parse((package / module).read_text(encoding='utf-8'))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and (
+                    node.value in names or node.value.rsplit('/', 1)[-1] in names) and (
+                    (module, node.value) != BASELINE_SUMMARY):
+                spelled.append(f'{module}:{node.lineno}: {node.value!r}')
+    assert spelled == []

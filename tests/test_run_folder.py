@@ -1,15 +1,20 @@
 """The run-folder format's reader (evolution.stats.read_generations): what the evolver writes
-reads back as written, and every kind of damage is refused naming the file and the line."""
+reads back as written, and every kind of damage is refused naming the file and the line; the
+plot of an experiment reads its tables through it."""
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from snakebot_ros.evolution import plot
 from snakebot_ros.evolution.stats import (GENERATIONS_FILE, GenerationStats, RunFileError,
                                           read_generations, write_generations)
+from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 ROWS = [GenerationStats(0, 12.5, 4.0, 3.5, 21, 20, 1.25),
         GenerationStats(1, 30.25, 9.0, 8.0, 25, 14, 0.75, blew_up=1),
@@ -75,3 +80,47 @@ def test_damage_is_refused_naming_the_file_and_the_line(
     assert message.startswith(str(path)) and '\n' not in message
     for word in words:
         assert word in message, message
+
+
+def _experiment(directory: Path, success_fitness: float | None = 120.0) -> Path:
+    for run in range(2):
+        _table(directory / f'run_{run:02d}' / GENERATIONS_FILE)
+    config = {} if success_fitness is None else {'success_fitness': success_fitness}
+    (directory / 'experiment.json').write_text(json.dumps({'config': config}))
+    return directory
+
+
+def test_the_plot_refuses_a_cut_off_table_and_writes_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = _experiment(tmp_path / 'exp')
+    png = tmp_path / 'out' / 'best.png'
+    assert plot.main([str(experiment), str(png)]) == 0
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    png.unlink()
+    table = experiment / 'run_01' / GENERATIONS_FILE
+    text = table.read_text()
+    table.write_text(text[:text.rindex('151.5') + 4])  # its last best reads '151.'
+    assert plot.main([str(experiment), str(png)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f'plot: {table}: cut off in line 4'), lines
+    assert not png.exists()
+    with pytest.raises(RunFileError, match='cut off'):
+        plot.read_best(table)
+
+
+def test_the_plot_draws_the_experiments_own_success_fitness(tmp_path: Path) -> None:
+    assert plot.success_fitness(_experiment(tmp_path / 'own')) == 120.0
+    # Without one recorded: the fitness of a bot that reached the scene's goal (150).
+    assert plot.success_fitness(_experiment(tmp_path / 'none', None)) == REACHED_FITNESS
+    assert plot.success_fitness(tmp_path / 'none' / 'run_00') == REACHED_FITNESS
+    # A finished experiment of an earlier version: its summary.json's configuration.
+    older = _experiment(tmp_path / 'older', None)
+    (older / 'experiment.json').unlink()
+    (older / 'summary.json').write_text(json.dumps({'config': {'success_fitness': 90}}))
+    assert plot.success_fitness(older) == 90.0
+    bad = _experiment(tmp_path / 'bad', math.inf)
+    with pytest.raises(RunFileError, match='success_fitness'):
+        plot.success_fitness(bad)
+    (bad / 'experiment.json').write_text('{"config": ')
+    with pytest.raises(RunFileError, match='experiment.json: unreadable'):
+        plot.success_fitness(bad)

@@ -1,41 +1,77 @@
 """Best fitness per generation of every run of an experiment, as one PNG (matplotlib Agg).
 
 ``python -m snakebot_ros.evolution.plot EXPERIMENT_DIR OUT.png`` draws one line per run from its
-``generations.csv`` and the dashed line of the success fitness (150: the corridor's end in 20 s).
+``generations.csv``, read checked (:func:`snakebot_ros.evolution.stats.read_generations`), and
+the dashed line of the experiment's success fitness (its configuration's ``success_fitness``,
+:data:`snakebot_ros.sim.fitness.REACHED_FITNESS` when it records none). A damaged file is one
+line on stderr naming it and the line or field, exit status 2, and no PNG is written.
 """
 from __future__ import annotations
 
-import csv
 import json
+import math
 import sys
 from pathlib import Path
 
+from snakebot_ros.evolution.stats import (EXPERIMENT_FILE, GENERATIONS_FILE, RUN_FOLDER_GLOB,
+                                          SUMMARY_FILE, RunFileError, read_generations)
+from snakebot_ros.sim.fitness import REACHED_FITNESS
+
+PROG = 'plot'
+
 
 def read_best(path: Path) -> tuple[list[int], list[float]]:
-    """Generations and best fitness from a run's ``generations.csv``."""
-    with open(path, encoding='utf-8', newline='') as stream:
-        rows = list(csv.DictReader(stream))
-    return [int(row['generation']) for row in rows], [float(row['best']) for row in rows]
+    """Generations and best fitness from a run's ``generations.csv``, checked: damage is a
+    :class:`RunFileError` naming the file and the line."""
+    columns = read_generations(path)
+    return ([int(value) for value in columns['generation']],
+            [float(value) for value in columns['best']])
+
+
+def success_fitness(experiment: Path) -> float:
+    """The success fitness the experiment's configuration records (``experiment.json``, or
+    ``summary.json`` of an experiment without one), else
+    :data:`~snakebot_ros.sim.fitness.REACHED_FITNESS`; a record that cannot be read, or whose
+    ``config.success_fitness`` is not a positive finite number, is a :class:`RunFileError`."""
+    for name in (EXPERIMENT_FILE, SUMMARY_FILE):
+        path = experiment / name
+        if not path.is_file():
+            continue
+        try:
+            record = json.loads(path.read_text(encoding='utf-8'))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise RunFileError(f'{path}: unreadable ({error})') from None
+        config = record.get('config') if isinstance(record, dict) else None
+        if not isinstance(config, dict):
+            raise RunFileError(f'{path}: no "config" object')
+        if 'success_fitness' not in config:
+            continue
+        value = config['success_fitness']
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value) or value <= 0:
+            raise RunFileError(f'{path}: config.success_fitness must be a positive number, got '
+                               f'{value!r}')
+        return float(value)
+    return REACHED_FITNESS
 
 
 def plot_best_fitness(experiment: Path, png: Path) -> None:
-    """Write the plot of best fitness per generation for all runs of ``experiment``."""
+    """Write the plot of best fitness per generation for all runs of ``experiment``; every
+    table is read, and checked, before anything is drawn or written."""
+    success = success_fitness(experiment)
+    tables = sorted(experiment.glob(f'{RUN_FOLDER_GLOB}/{GENERATIONS_FILE}'))
+    curves = [(path.parent.name, *read_best(path)) for path in tables]
+
     import matplotlib
     matplotlib.use('Agg')  # files only: no display on a build machine or in CI
     import matplotlib.pyplot as plt
 
-    success = 150.0
-    summary_path = experiment / 'summary.json'
-    if summary_path.exists():
-        summary = json.loads(summary_path.read_text(encoding='utf-8'))
-        success = float(summary['config']['success_fitness'])
     figure, axes = plt.subplots(figsize=(7.0, 4.2), dpi=110)
-    for path in sorted(experiment.glob('run_*/generations.csv')):
-        generations, best = read_best(path)
+    for name, generations, best in curves:
         axes.plot(generations, best, marker='o', markersize=3, linewidth=1.4,
-                  label=path.parent.name.replace('_', ' '))
+                  label=name.replace('_', ' '))
     axes.axhline(success, color='black', linestyle='--', linewidth=1.0,
-                 label=f'{success:g}: end of the corridor in 20 s')
+                 label=f'{success:g}: the success fitness')
     axes.set_xlabel('generation')
     axes.set_ylabel('best fitness')
     axes.set_title(f'Best fitness per generation: {experiment.name}')
@@ -54,7 +90,11 @@ def main(argv: list[str] | None = None) -> int:
         print('usage: python -m snakebot_ros.evolution.plot EXPERIMENT_DIR OUT.png',
               file=sys.stderr)
         return 2
-    plot_best_fitness(Path(args[0]), Path(args[1]))
+    try:
+        plot_best_fitness(Path(args[0]), Path(args[1]))
+    except RunFileError as error:
+        print(f'{PROG}: {error}', file=sys.stderr)
+        return 2
     return 0
 
 
