@@ -460,31 +460,32 @@ def test_the_success_rule_reads_as_the_runs_own_configuration(
         assert f'(rule: {rule})' in (out / 'report.md').read_text()
 
 
-def test_a_generations_table_that_lost_its_end_is_analysed_with_a_warning(
+def test_a_generations_table_that_lost_its_end_is_refused_and_nothing_is_written(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     experiment = tmp_path / 'exp'
     _run_folder(experiment / 'run_00', [10.0, 20.0, 151.0], periods=10, seed=0, genome=False)
     _run_folder(experiment / 'run_01', [5.0, 6.0], periods=10, seed=1, genome=False)
+    out = tmp_path / 'out'
+    code, _, err = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
+    assert code == 0, err
+    before = {path: path.read_bytes() for path in out.rglob('*') if path.is_file()}
     table = experiment / 'run_00' / 'generations.csv'
-    # The last row loses its end: 151.000000 became 15, which would have read as a number.
+    # The last row loses its end: 151.000000 became 15, which would read as a number.
     text = table.read_text()
     table.write_text(text[:text.rindex('151.0') + 2])
-    out = tmp_path / 'out'
-    code, printed, err = _analyze([str(experiment), '--out', str(out), '--no-render'], capsys)
-    assert code == 0, err
-    warnings = [line for line in err.splitlines() if line.startswith('analyze:')]
-    assert warnings == [f'analyze: warning: {table}: cut off in line 4 (the file lost its end): '
-                        'that generation is left out, the analysis ends at line 3']
-    summary = json.loads((out / 'summary.json').read_text())
-    rows = {row['run']: row for row in summary['per_run']}
-    assert rows['run_00']['generations'] == 2 and rows['run_00']['best_fitness'] == 20.0
-    assert summary['notes'][0] == warnings[0].removeprefix('analyze: warning: ')
-    assert str(table) in (out / 'report.md').read_text()
-    assert str(table) not in printed  # said once, on stderr
-    # A table whose only generation is cut off leaves nothing to analyse: refused.
+    # One line naming the file and the line, exit 2, the earlier analysis left as it was:
+    # a run of the experiment is not left out for it, nor analysed up to its last whole row.
+    _fails([str(experiment), '--out', str(out), '--no-render'], capsys, str(table),
+           'cut off in line 4', 'lost its end')
+    assert {path: path.read_bytes() for path in out.rglob('*') if path.is_file()} == before
+    # So is a table whose only generation is cut off, or whose cell was changed.
     single = tmp_path / 'run_single'
     _run_folder(single, [10.0], periods=10, seed=0, genome=False)
     (single / 'generations.csv').write_text((single / 'generations.csv').read_text()[:-3])
     _fails([str(single), '--out', str(tmp_path / 'single_out')], capsys,
            str(single / 'generations.csv'), 'cut off in line 2')
     assert not (tmp_path / 'single_out').exists()
+    table.write_text(text.replace('20.000000', '2O.000000'))
+    _fails([str(experiment), '--out', str(tmp_path / 'garbled_out'), '--no-render'], capsys,
+           str(table), 'line 3', 'column best')
+    assert not (tmp_path / 'garbled_out').exists()

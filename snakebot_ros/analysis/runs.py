@@ -4,16 +4,15 @@ A run folder ``run_XX/`` holds ``generations.csv`` (one row per generation, the 
 :data:`snakebot_ros.evolution.stats.GENERATION_COLUMNS`), ``best.json`` (the run's best genome with
 provenance) and ``config.json`` (the run's configuration, trial settings included); an
 experiment folder holds the run folders and ``experiment.json``, ``summary.csv`` and
-``summary.json``, by the names of the format's home, :mod:`snakebot_ros.evolution.stats`.
-Everything read is checked; a file that is missing or malformed is an
-:class:`AnalysisInputError` naming it, and a ``generations.csv`` that lost its end is read up to
-its last whole row, with a warning naming it.
+``summary.json``. The names and ``generations.csv``'s reader are those of the format's one home,
+:mod:`snakebot_ros.evolution.stats`. Everything read is checked; a file that is missing or
+damaged (a ``generations.csv`` that lost its end included) is an :class:`AnalysisInputError`
+naming it and the line or field, and the analysis stops; the only run folder an experiment's
+analysis leaves out is one that has not written ``generations.csv`` yet.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,9 +25,10 @@ from snakebot_ros.config import (MujocoSettings, OdeSettings, PhysicsConfig, Rob
 from snakebot_ros.evolution.config import ConfigError
 from snakebot_ros.evolution.run import read_run_record
 from snakebot_ros.evolution.stats import (BEST_FILE, BEST_OF_GENERATION_GLOB, EXPERIMENT_FILE,
-                                          GENERATIONS_FILE, OPTIONAL_COLUMNS, OTHER_ENGINE_FILE,
-                                          REQUIRED_COLUMNS, ROBUST_FILE, RUN_CONFIG_FILE,
-                                          RUN_FOLDER_GLOB, SUMMARY_FILE)
+                                          GENERATIONS_FILE, OTHER_ENGINE_FILE, ROBUST_FILE,
+                                          RUN_CONFIG_FILE, RUN_FOLDER_GLOB, SUMMARY_FILE,
+                                          RunFileError)
+from snakebot_ros.evolution.stats import read_generations as read_generations_table
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 
@@ -57,8 +57,8 @@ class RunStatistics:
     """Whether the run has ended (see :func:`run_finished`); an unfinished run's best is its
     best so far."""
     warnings: tuple[str, ...] = ()
-    """What is wrong with the run's files without stopping the analysis, each naming its file
-    (a ``generations.csv`` that lost its end)."""
+    """What the analysis should say about the run's files without stopping, each naming its
+    file (none today: a damaged file stops the analysis)."""
 
     @property
     def best_fitness(self) -> float:
@@ -85,60 +85,15 @@ def read_json(path: Path) -> Any:
         raise AnalysisInputError(f'{path}: not valid JSON ({exc})') from None
 
 
-def _number(text: str | None, path: Path, line: int, column: str) -> float:
-    try:
-        value = float(text if text is not None else '')
-    except ValueError:
-        raise AnalysisInputError(f'{path} line {line}: column {column}: {text!r} is not a '
-                                 'number') from None
-    if not np.isfinite(value):
-        raise AnalysisInputError(f'{path} line {line}: column {column}: {text!r} is not finite')
-    return value
-
-
 def read_generations(path: Path) -> tuple[dict[str, np.ndarray], str]:
-    """The columns of a ``generations.csv`` as arrays, checked, and a warning ('' if none).
-
-    The evolver replaces the file atomically, each row ending in a newline, so a file that
-    does not end in one lost its end afterwards: its last row may hold a cut number. That row
-    is left out, and the warning names the file and the line.
-    """
+    """The checked columns of a ``generations.csv``
+    (:func:`snakebot_ros.evolution.stats.read_generations`), and '' (the place of a warning,
+    for the callers that unpack one: damage, a file that lost its end included, is an
+    :class:`AnalysisInputError` naming the file and the line)."""
     try:
-        with open(path, encoding='utf-8', newline='') as stream:
-            text = stream.read()
-        reader = csv.DictReader(io.StringIO(text, newline=''))
-        header = reader.fieldnames or []
-        rows = list(reader)
-    except OSError as exc:
-        raise AnalysisInputError(f'{path}: cannot read ({exc.strerror or exc})') from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise AnalysisInputError(f'{path}: not a CSV table ({exc})') from None
-    warning = ''
-    if text and not text.endswith(('\n', '\r')):
-        if not rows:
-            raise AnalysisInputError(f'{path}: cut off in its header (the file lost its end)')
-        line = len(text.splitlines())
-        rows.pop()
-        if not rows:
-            raise AnalysisInputError(f'{path}: cut off in line {line}, its only generation (the '
-                                     'file lost its end)')
-        warning = (f'{path}: cut off in line {line} (the file lost its end): that generation '
-                   f'is left out, the analysis ends at line {line - 1}')
-    missing = [name for name in REQUIRED_COLUMNS if name not in header]
-    if missing:
-        raise AnalysisInputError(f'{path}: not a generations table: column {missing[0]!r} '
-                                 'missing')
-    if not rows:
-        raise AnalysisInputError(f'{path}: no generations recorded yet')
-    columns: dict[str, list[float]] = {name: [] for name in (*REQUIRED_COLUMNS,
-                                                            *OPTIONAL_COLUMNS)}
-    for line, row in enumerate(rows, start=2):
-        for name in columns:
-            if name in header:
-                columns[name].append(_number(row.get(name), path, line, name))
-            else:
-                columns[name].append(float('nan'))
-    return {name: np.asarray(values) for name, values in columns.items()}, warning
+        return read_generations_table(path), ''
+    except RunFileError as error:
+        raise AnalysisInputError(str(error)) from None
 
 
 def is_run_directory(path: Path) -> bool:
@@ -176,12 +131,13 @@ def robustness_checked(directory: Path) -> bool:
 
 
 def load_run(directory: Path) -> RunStatistics:
-    """Read one run folder; without ``generations.csv`` it has no statistics: an error."""
+    """Read one run folder, every file checked; without ``generations.csv`` it has no
+    statistics: an error too."""
     table = directory / GENERATIONS_FILE
     if not table.is_file():
         raise AnalysisInputError(f'{directory}: run folder without statistics '
                                  f'({GENERATIONS_FILE} missing)')
-    columns, warning = read_generations(table)
+    columns, _ = read_generations(table)
     config_path = directory / RUN_CONFIG_FILE
     config = read_json(config_path) if config_path.is_file() else {}
     if not isinstance(config, dict):
@@ -190,8 +146,7 @@ def load_run(directory: Path) -> RunStatistics:
     return RunStatistics(name=directory.name, directory=directory,
                          generations=columns['generation'].astype(int), best=columns['best'],
                          mean=columns['mean'], best_genome=best if best.is_file() else None,
-                         config=config, finished=run_finished(directory),
-                         warnings=(warning,) if warning else ())
+                         config=config, finished=run_finished(directory))
 
 
 @dataclass(frozen=True)
@@ -201,7 +156,8 @@ class Experiment:
     directory: Path
     runs: tuple[RunStatistics, ...]
     skipped: tuple[str, ...]
-    """Run folders left out, each with the reason (a run that has not written statistics)."""
+    """Run folders left out, each with the reason (a run that has not written
+    ``generations.csv`` yet)."""
     success_fitness: float
     success_generations: int | None
     summary: dict[str, Any]
@@ -233,8 +189,10 @@ def _success_rule(config: dict[str, Any]) -> tuple[float, int | None]:
 def load_experiment(directory: Path) -> Experiment:
     """Read a run folder (one run) or an experiment folder (its ``run_*`` folders).
 
-    In an experiment still running, a run folder without statistics yet is skipped and listed
-    in :attr:`Experiment.skipped`; an experiment none of whose runs has statistics is an error.
+    In an experiment still running, a run folder without statistics yet (no
+    ``generations.csv``) is skipped and listed in :attr:`Experiment.skipped`; an experiment
+    none of whose runs has statistics is an error, and so is any file of a run that is
+    damaged (:func:`load_run`): it is not left out, the analysis stops.
     """
     folders = run_folders(directory)
     if not folders:
@@ -244,10 +202,11 @@ def load_experiment(directory: Path) -> Experiment:
     runs: list[RunStatistics] = []
     skipped: list[str] = []
     for folder in folders:
-        try:
-            runs.append(load_run(folder))
-        except AnalysisInputError as error:
-            skipped.append(f'{folder.name}: {str(error).removeprefix(str(folder) + ": ")}')
+        if not (folder / GENERATIONS_FILE).is_file():
+            skipped.append(f'{folder.name}: run folder without statistics ({GENERATIONS_FILE} '
+                           'missing)')
+            continue
+        runs.append(load_run(folder))
     if not runs:
         raise AnalysisInputError(f'{directory}: no run folder has statistics yet '
                                  f'({"; ".join(skipped)})')
