@@ -330,9 +330,9 @@ def _terminate_as_interrupt() -> Iterator[None]:
 def _from_here(launch: PairLaunch) -> PairLaunch:
     """``launch`` with its genome and parameter file taken from this shell's directory, as
     ``ros2 launch`` takes them (the nodes run in the checkout)."""
-    paths = {name: str(Path(value).resolve()) for name in ('genome', 'params_file')
-             if (value := getattr(launch, name))}
-    return replace(launch, **paths)
+    def here(path: str) -> str:
+        return str(Path(path).resolve()) if path else ''
+    return replace(launch, genome=here(launch.genome), params_file=here(launch.params_file))
 
 
 def main(argv: list[str] | None = None) -> int:
