@@ -69,7 +69,8 @@ def test_scripts_holds_at_most_five_files() -> None:
 
 def test_results_are_small_curated_evidence() -> None:
     names = _tracked('results')
-    assert sum((REPO / name).stat().st_size for name in names) <= 10_000_000
+    assert sum((REPO / name).stat().st_size for name in names
+               if (REPO / name).is_file()) <= 10_000_000
     # No checkpoints, logs or code: the evolver writes those beside a run, outside git. A run
     # still under way keeps its resume bundle (resume.tar.gz) until it finishes.
     kept = [name for name in names
