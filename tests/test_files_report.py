@@ -18,7 +18,7 @@ def test_a_report_is_its_table_and_its_data(tmp_path: Path) -> None:
 
 
 def test_the_command_names_the_script_and_its_arguments(monkeypatch: pytest.MonkeyPatch) -> None:
-    assert script_command('ros_transfer', ['--out', 'd']) == 'scripts/ros_transfer.py --out d'
+    assert script_command('long_runs', ['sync']) == 'scripts/long_runs.py sync'
     monkeypatch.setattr(sys, 'argv', ['whatever.py', '--seed', '3'])
     assert script_command('readme_tables', None) == 'scripts/readme_tables.py --seed 3'
     assert script_command('readme_tables', []) == 'scripts/readme_tables.py'

@@ -1,6 +1,5 @@
 """Starting the nodes as processes: the plain-Python twin of ``launch/snakebot.launch.py``, and
-the one launcher that the tests, the benchmarks, ``scripts/ros_transfer.py`` and ``analyze
---transfer --ros`` share.
+the one launcher that the tests, the benchmarks and ``analyze --transfer --ros`` share.
 
 ``launch/snakebot.launch.py`` and :func:`pair_lines` turn the same launch arguments (genome,
 engine, scene, mode, world, params_file) into the same two nodes: ``sim_node`` and
