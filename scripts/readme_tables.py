@@ -59,13 +59,13 @@ ROWS = (
     Row("`paper` preset: Table 1's operators, population 200 × 40 generations, MuJoCo",
         'results/evolution/paper', '`evolver --preset paper --out results/evolution/paper`',
         'evolution'),
-    Row("`paper` preset on ODE (other engine: the lower of PyBullet and MuJoCo)",
+    Row('`paper` preset on ODE (other engine: the lower of PyBullet and MuJoCo)',
         'results/evolution/paper_ode',
         '`evolver --preset paper --engine ode --out results/evolution/paper_ode`', 'evolution'),
     Row('readings screen: `paper` and 5 arms of one reading changed, 10 runs of 100 × 20 '
         'each, MuJoCo',
         'results/evolution/screen_mujoco', '`make -j6 screen SCREEN_WORKERS=1`', 'screen'),
-    Row("`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo",
+    Row('`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo',
         'results/evolution/paper_steps',
         '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
