@@ -72,7 +72,8 @@ def test_evolution_imports_neither_the_analysis_nor_the_command_line() -> None:
 RUN_FOLDER_READERS_AND_WRITERS = ('evolution/run.py', 'evolution/cmaes.py', 'evolution/plot.py',
                                   'evolution/holdout.py', 'analysis/runs.py',
                                   'analysis/ablation.py', 'analysis/experiment_table.py',
-                                  'analysis/diagnostics.py', 'analysis/screen.py')
+                                  'analysis/diagnostics.py', 'analysis/screen.py',
+                                  'analysis/transfer_table.py')
 BASELINE_SUMMARY = ('analysis/experiment_table.py', 'summary.json')
 """A CMA-ES baseline folder's summary.json: not the evolver's, a file of another format."""
 
@@ -85,7 +86,7 @@ def test_the_run_folder_format_has_one_home() -> None:
              if key.endswith('_FILE') and isinstance(value, str)}
     assert {'generations.csv', 'best.json', 'config.json', 'experiment.json', 'run.json',
             'checkpoint.json', 'summary.json', 'summary.csv', 'other_engine.json',
-            'robust.json', 'trials.csv'} <= names
+            'robust.json', 'trials.csv', 'holdout.json', 'selected.json'} <= names
     package = Path(snakebot_ros.__path__[0])
     spelled = []
     for module in RUN_FOLDER_READERS_AND_WRITERS:

@@ -32,6 +32,7 @@ from snakebot_ros.analysis.runs import (BEST_FILE, GENERATIONS_FILE, RUN_CONFIG_
                                         AnalysisInputError, RunStatistics, read_json,
                                         load_run, read_generations, trial_config)
 from snakebot_ros.evolution.run import CHECKPOINT_FILE, ROBUST_FILE
+from snakebot_ros.evolution.stats import best_of_generation_file
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, genome_from_dict, load_genome
 from snakebot_ros.gp.tree import uses
@@ -93,7 +94,7 @@ def _history(run: RunStatistics) -> tuple[list[tuple[int, int]], list[dict[str, 
     improvements = []
     previous = -math.inf
     for generation, best in zip(run.generations, run.best, strict=True):
-        path = run.directory / f'best_gen_{int(generation):03d}.json'
+        path = run.directory / best_of_generation_file(int(generation))
         if path.is_file():
             genome = load_genome(path)
             sizes.append((len(genome.horizontal), len(genome.vertical)))

@@ -24,6 +24,9 @@ import numpy as np
 
 from snakebot_ros.analysis.runs import AnalysisInputError
 from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.evolution.stats import (BEST_FILE, EXPERIMENT_FILE, HOLDOUT_FILE,
+                                          OTHER_ENGINE_FILE, ROBUST_FILE, RUN_CONFIG_FILE,
+                                          SELECTED_FILE)
 from snakebot_ros.files import read_json_object
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import load_perturbation_set
@@ -45,9 +48,9 @@ def _field(record: dict[str, Any], path: Path, *keys: str) -> Any:
 
 def selected_checks(run: Path) -> dict[str, Any] | None:
     """The checks of the run's holdout choice, or None if it has none."""
-    path = run / 'holdout.json'
+    path = run / HOLDOUT_FILE
     record = read_json_object(path)
-    if record is None or not (run / 'selected.json').is_file():
+    if record is None or not (run / SELECTED_FILE).is_file():
         return None
     selected = _field(record, path, 'selected')
     rows = _field(record, path, 'rows')
@@ -55,7 +58,7 @@ def selected_checks(run: Path) -> dict[str, Any] | None:
             not 0 <= selected < len(rows) or not isinstance(rows[selected], dict):
         raise AnalysisInputError(f'{path}: selected must index rows, got {selected!r}')
     other_engine = _field(record, path, 'checks', 'other_engine')
-    return {'genome': 'selected.json', 'median': _field(record, path, 'checks',
+    return {'genome': SELECTED_FILE, 'median': _field(record, path, 'checks',
                                                         'perturbed_median'),
             'engine': _field(record, path, 'checks', 'engine'),
             'seeds': _field(record, path, 'checks', 'seeds'),
@@ -68,9 +71,9 @@ def selected_checks(run: Path) -> dict[str, Any] | None:
 
 def checks(run: Path) -> dict[str, Any] | None:
     """The run's own checks (perturbed median, other engine), or None if it has none yet."""
-    path = run / 'robust.json'
+    path = run / ROBUST_FILE
     robust = read_json_object(path)
-    if robust is None or not (run / 'best.json').is_file():
+    if robust is None or not (run / BEST_FILE).is_file():
         return None
     if 'perturbed' in robust:  # a baseline seed: both checks in robust.json
         options = (read_json_object(run.parent / 'baseline.json') or {}).get('options', {})
@@ -82,12 +85,12 @@ def checks(run: Path) -> dict[str, Any] | None:
                 'other_engine': other_engine,
                 'seen': other_engine in options.get('robust_engines', []),
                 'other_median': None}
-    other_path = run / 'other_engine.json'
+    other_path = run / OTHER_ENGINE_FILE
     other = read_json_object(other_path)
     if other is None:
         return None
     # Runs made before other_engine.json said so: the experiment's options tell.
-    options = (read_json_object(run.parent / 'experiment.json') or {}).get('options', {})
+    options = (read_json_object(run.parent / EXPERIMENT_FILE) or {}).get('options', {})
     engine = _field(other, other_path, 'engine')
     seen = other.get('scored_in_evolution', engine in options.get('robust_engines', []))
     perturbed = robust.get('other_engine_perturbed') or {}
@@ -108,7 +111,7 @@ def median_elsewhere(genome: Genome, trial: TrialConfig, seeds: list[int]) -> fl
 
 def scene_of(run: Path) -> str:
     """The scene the run's trials were in (its config, or the baseline's record)."""
-    path = run / 'config.json'
+    path = run / RUN_CONFIG_FILE
     config = read_json_object(path)
     if config is not None:
         return str(_field(config, path, 'config', 'trial', 'scene'))
@@ -122,7 +125,7 @@ def row(run: Path, selected: bool = False) -> tuple[str, bool, bool] | None:
     found = selected_checks(run) if selected else checks(run)
     if found is None:
         return None
-    genome = load_genome(run / found.get('genome', 'best.json'))
+    genome = load_genome(run / found.get('genome', BEST_FILE))
     trial = TrialConfig(scene=scene_of(run), physics=PhysicsConfig(engine=found['engine']))
     nominal = run_trial(genome, trial, full_trace=False).fitness
     other_median = found['other_median']

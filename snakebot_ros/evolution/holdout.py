@@ -28,15 +28,12 @@ import numpy as np
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.executors import Executor, by_engine
 from snakebot_ros.evolution.operators import genome_key
+from snakebot_ros.evolution.stats import HOLDOUT_FILE, SELECTED_FILE, best_of_generation_file
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, load_genome, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials
 
-HOLDOUT_FILE = 'holdout.json'
-"""Every candidate's holdout scores, the choice, and the selected genome's checks."""
-SELECTED_FILE = 'selected.json'
-"""The run's genome chosen on the holdout worlds."""
 HOLDOUT_SEED_BASE = 10 ** 12
 """Holdout world seeds are ``HOLDOUT_SEED_BASE + run seed * 1000 + i``: far above evolution's
 ``(seed * 1000 + generation) * 1000 + i`` and the checks' ``seed * 1000 + i``."""
@@ -52,7 +49,7 @@ def candidates(directory: Path, generations: int, *, max_range_cm: float) -> lis
     (``best_gen_XXX.json``), first appearance first; fitness and provenance as recorded."""
     found: dict[Any, Genome] = {}
     for generation in range(generations):
-        genome = load_genome(directory / f'best_gen_{generation:03d}.json',
+        genome = load_genome(directory / best_of_generation_file(generation),
                              max_range_cm=max_range_cm)
         found.setdefault(genome_key(genome), genome)
     return list(found.values())

@@ -26,7 +26,7 @@ from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.evolution.config import (OPEN_STAGE_SCENE, ConfigError, EvolutionConfig,
                                            method_problem, resolve)
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
-from snakebot_ros.evolution.holdout import SELECTED_FILE, select_on_holdout
+from snakebot_ros.evolution.holdout import select_on_holdout
 from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
                                               initial_population, with_rate_limit)
 from snakebot_ros.evolution.stats import (
@@ -41,6 +41,7 @@ from snakebot_ros.evolution.stats import (
     RUN_CONFIG_FILE,
     RUN_FILE,
     RUN_FOLDER_GLOB,
+    SELECTED_FILE,
     GenerationStats,
     RunSummary,
     best_of_generation_file,

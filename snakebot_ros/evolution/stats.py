@@ -70,6 +70,10 @@ ROBUST_FILE = 'robust.json'
 """A finished run's best genome scored in perturbed worlds."""
 TRIALS_FILE = 'trials.csv'
 """One row per candidate of a CMA-ES run: its fitness and its family's numbers."""
+HOLDOUT_FILE = 'holdout.json'
+"""Every candidate's holdout scores, the choice, and the selected genome's checks."""
+SELECTED_FILE = 'selected.json'
+"""The run's genome chosen on the holdout worlds (``--holdout``)."""
 ADAPTATION_FILE = 'adaptation.json'
 ADAPTATION_PLOT_FILE = 'adaptation.png'
 """How a run started from another's best (``--resume-from``) recovered from a change."""
