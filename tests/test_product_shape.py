@@ -76,3 +76,22 @@ def test_results_are_small_curated_evidence() -> None:
     kept = [name for name in names
             if re.search(r'(checkpoint[^/]*\.json|\.log|\.py|\.pyc)$', name)]
     assert kept == []
+
+
+def test_every_readme_trial_of_the_shipped_sidewinder_runs_on_the_open_plane() -> None:
+    # The shipped sidewinder is an open-plane gait: in the corridor it ends 15 cm on in 20 s,
+    # against 3.3 m in the open, so a README command that ran it there would show a new user
+    # nothing working.
+    from snakebot_ros.config import TrialConfig
+    from snakebot_ros.genome import load_genome
+    from snakebot_ros.sim.trial import run_trial
+    text = (REPO / 'README.md').read_text(encoding='utf-8').replace('\\\n', ' ')
+    commands = [line for line in text.splitlines() if 'sidewinder.json' in line
+                and re.search(r'\b(evaluate|analyze|sim_node|launching)\b', line)]
+    assert len(commands) >= 6
+    for line in commands:
+        assert '--scene open' in line or 'scene:=open' in line, line
+    genome = load_genome(REPO / 'genomes' / 'sidewinder.json')
+    corridor, open_plane = (run_trial(genome, TrialConfig(scene=scene))
+                            for scene in ('corridor', 'open'))
+    assert open_plane.distance_cm > 10 * max(corridor.distance_cm, 1.0)
