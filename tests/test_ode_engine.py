@@ -131,6 +131,26 @@ def test_wall_contacts_name_the_side_and_segment(engine: OdeEngine) -> None:
     assert contacts[0, 0] and contacts.sum() == 1
 
 
+def test_rays_of_any_count_hit_alike_and_their_results_are_the_caller_s(
+        engine: OdeEngine) -> None:
+    # The chain lies along Y at x = 0; a wall 30 cm along +X. Rays from beside each sphere
+    # towards it, one a segment (the LRF's count, cast through the engine's own buffers) or any
+    # other number.
+    build(engine, Box((0.3, 0.0, 0.1), (0.01, 1.0, 0.1), 'left'))
+    starts = engine.read_state().positions + np.array([0.04, 0.0, 0.0])
+    first = engine.cast_rays(starts, starts + np.array([0.6, 0.0, 0.0]))
+    np.testing.assert_allclose(first.fractions, (0.29 - 0.04) / 0.6, atol=1e-9)
+    assert first.hit.all()
+    few = engine.cast_rays(starts[:3], starts[:3] + np.array([0.6, 0.0, 0.0]))
+    np.testing.assert_array_equal(few.fractions, first.fractions[:3])
+    # A later cast into the same buffers leaves what an earlier one returned as it was.
+    kept = first.fractions.copy()
+    up = engine.cast_rays(starts, starts + np.array([0.0, 0.0, 0.1]))
+    assert not up.hit.any() and np.all(up.fractions == 1.0)
+    np.testing.assert_array_equal(first.fractions, kept)
+    assert first.hit.all()
+
+
 def test_same_genome_same_trace_fresh_reused_or_interleaved(sidewinder: Genome) -> None:
     # Quickstep draws from ODE's one global generator: each world keeps its own stream, so
     # a trial is the same whatever another world in the process did meanwhile.

@@ -177,13 +177,23 @@ class OdeEngine:
         self._rates = np.zeros(2 * nj)
         self._targets = np.zeros(2 * nj)
         self._contacts = np.zeros((n, len(SIDES)), dtype=np.uint8)
+        # The rays' buffers, one ray a segment; other counts get buffers of their own.
+        self._ray_starts, self._ray_ends = np.zeros((n, 3)), np.zeros((n, 3))
+        self._fractions, self._hits = np.ones(n), np.zeros(n, dtype=np.uint8)
+        # ctypes pointers made once: casting every buffer anew each period cost about 6 % of
+        # a 20 s trial.
+        self._pointers = {name: _f64(getattr(self, f'_{name}')) for name in (
+            'positions', 'rotations', 'angles', 'rates', 'targets', 'ray_starts', 'ray_ends',
+            'fractions')}
+        self._hits_pointer = self._hits.ctypes.data_as(_U8)
+        self._contacts_pointer = self._contacts.ctypes.data_as(_U8)
         self.apply_commands(np.zeros(2 * nj))
 
     # -- the control loop -----------------------------------------------------------------------
     def apply_commands(self, targets_rad: np.ndarray) -> None:
         """The 28 servo targets; the stepper turns them into capped motor speeds."""
         self._targets[:] = targets_rad
-        self._lib.ode_sim_servo(self._sim, _f64(self._targets))
+        self._lib.ode_sim_servo(self._sim, self._pointers['targets'])
 
     def step_period(self) -> None:
         """Run the physics sub-steps of one control period (a non-finite state stops the
@@ -192,25 +202,32 @@ class OdeEngine:
 
     def read_state(self) -> BodyState:
         """Sphere centres and frames, and the 28 actuators' angles and speeds."""
-        self._lib.ode_sim_state(self._sim, _f64(self._positions), _f64(self._rotations),
-                                _f64(self._angles), _f64(self._rates))
+        pointers = self._pointers
+        self._lib.ode_sim_state(self._sim, pointers['positions'], pointers['rotations'],
+                                pointers['angles'], pointers['rates'])
         return BodyState(positions=self._positions.copy(), rotations=self._rotations.copy(),
                          joint_angles=self._angles.copy(), joint_velocities=self._rates.copy())
 
     def cast_rays(self, starts: np.ndarray, ends: np.ndarray) -> RayHits:
         """Ray tests against everything in the world (ground, walls, every segment)."""
-        a = np.ascontiguousarray(starts, dtype=float)
-        b = np.ascontiguousarray(ends, dtype=float)
-        n = len(a)
-        fractions = np.ones(n)
-        hit = np.zeros(n, dtype=np.uint8)
-        self._lib.ode_sim_rays(self._sim, n, _f64(a), _f64(b), _f64(fractions),
-                               hit.ctypes.data_as(_U8))
-        return RayHits(fractions=fractions, hit=hit.astype(bool))
+        n = len(starts)
+        if n != len(self._fractions):
+            a = np.ascontiguousarray(starts, dtype=float)
+            b = np.ascontiguousarray(ends, dtype=float)
+            fractions, hit = np.ones(n), np.zeros(n, dtype=np.uint8)
+            self._lib.ode_sim_rays(self._sim, n, _f64(a), _f64(b), _f64(fractions),
+                                   hit.ctypes.data_as(_U8))
+            return RayHits(fractions=fractions, hit=hit.astype(bool))
+        self._ray_starts[:] = starts
+        self._ray_ends[:] = ends
+        pointers = self._pointers
+        self._lib.ode_sim_rays(self._sim, n, pointers['ray_starts'], pointers['ray_ends'],
+                               pointers['fractions'], self._hits_pointer)
+        return RayHits(fractions=self._fractions.copy(), hit=self._hits.astype(bool))
 
     def wall_contacts(self) -> np.ndarray:
         """Which segment touches which wall side, from the contacts of the last step."""
-        self._lib.ode_sim_wall_contacts(self._sim, self._contacts.ctypes.data_as(_U8))
+        self._lib.ode_sim_wall_contacts(self._sim, self._contacts_pointer)
         return self._contacts.astype(bool)
 
     def _free(self) -> None:
