@@ -237,3 +237,24 @@ def test_calibration_and_heading_study_tables_from_short_trials(tmp_path: Path) 
     assert table[0].startswith('1 open-loop gaits, each in the nominal world and 1 worlds')
     assert [line.split(' | ')[0] for line in table[4:]] == [f'| {v}' for v in heading.VARIANTS]
     assert (tmp_path / 'h' / 'heading.png').stat().st_size > 0
+
+
+def test_progress_is_a_bar_on_a_terminal_and_a_line_a_tenth_in_a_log() -> None:
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    for stream in (io.StringIO(), Terminal()):
+        meter = validation._Progress(20, stream)
+        for _ in range(20):
+            meter.step()
+        meter.close()
+        text = stream.getvalue()
+        if isinstance(stream, Terminal):
+            assert '100%' in text and '\x1b[' in text  # rich's bar, drawn in place
+        else:
+            lines = text.splitlines()
+            assert len(lines) == 10 and lines[-1].startswith('20/20 trials')
+            assert '\x1b[' not in text

@@ -221,27 +221,38 @@ def run_job(job: Job) -> Row:
 
 
 class _Progress:
-    """Trials done, time spent and time left, on one rewritten line of a terminal, else a line
-    every tenth of the work."""
+    """Trials done, time spent and time left: rich's bar on a terminal, else a line every tenth
+    of the work (for logs and pipes)."""
 
     def __init__(self, total: int, stream: TextIO) -> None:
         self.total, self.stream, self.done = total, stream, 0
         self.start = time.perf_counter()
-        self.live = stream.isatty()
         self._shown = 0
+        self._bar: Any = None
+        if stream.isatty():
+            from rich.console import Console
+            from rich.progress import Progress
+            self._bar = Progress(console=Console(file=stream))
+            self._task = self._bar.add_task('trials', total=total)
+            self._bar.start()
 
     def step(self) -> None:
         self.done += 1
+        if self._bar is not None:
+            self._bar.update(self._task, advance=1)
+            return
         tenth = self.done * 10 // max(self.total, 1)
-        if not self.live and tenth == self._shown and self.done < self.total:
+        if tenth == self._shown and self.done < self.total:
             return
         self._shown = tenth
         elapsed = time.perf_counter() - self.start
         left = elapsed / self.done * (self.total - self.done)
-        line = (f'{self.done}/{self.total} trials, {format_duration(elapsed)} elapsed, '
-                f'{format_duration(left)} left')
-        end = '\n' if not self.live or self.done == self.total else ''
-        print(f'\r{line}' if self.live else line, end=end, file=self.stream, flush=True)
+        print(f'{self.done}/{self.total} trials, {format_duration(elapsed)} elapsed, '
+              f'{format_duration(left)} left', file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
 
 
 def run_jobs(jobs: Sequence[Job], *, workers: int,
@@ -249,21 +260,25 @@ def run_jobs(jobs: Sequence[Job], *, workers: int,
     """The rows of ``jobs``, in their order, from ``workers`` processes (1: this one), with
     the progress written to ``progress`` (None: nothing)."""
     meter = _Progress(len(jobs), progress) if progress is not None and jobs else None
-    if workers <= 1:
-        rows = []
-        for job in jobs:
-            rows.append(run_job(job))
-            if meter:
-                meter.step()
-        return rows
-    found: list[Row | None] = [None] * len(jobs)
-    with ProcessPoolExecutor(workers) as pool:
-        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-        for future in as_completed(futures):
-            found[futures[future]] = future.result()
-            if meter:
-                meter.step()
-    return [row for row in found if row is not None]
+    try:
+        if workers <= 1:
+            rows = []
+            for job in jobs:
+                rows.append(run_job(job))
+                if meter:
+                    meter.step()
+            return rows
+        found: list[Row | None] = [None] * len(jobs)
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+            for future in as_completed(futures):
+                found[futures[future]] = future.result()
+                if meter:
+                    meter.step()
+        return [row for row in found if row is not None]
+    finally:
+        if meter:
+            meter.close()
 
 
 def study_parser(description: str, *, out: str | None) -> argparse.ArgumentParser:
