@@ -153,7 +153,8 @@ class RosGraph:
         return ros_env(self.domain_id, self.log_dir)
 
     def start(self, module: str, *args: str, name: str) -> NodeProcess:
-        """Start a node; its stderr goes to ``LOG_DIR/NAME.log`` (appended across restarts)."""
+        """Start a node; its stderr goes to ``LOG_DIR/NAME.log`` (appended across restarts;
+        the node's ``log()`` is its own process's lines)."""
         node = NodeProcess(module, list(args), self.env, self.log_dir / f'{name}.log')
         self.started.append(node)
         return node

@@ -222,3 +222,15 @@ def test_the_twin_runs_the_pair_in_lockstep_to_the_fitness_of_evaluate(tmp_path:
                           env=env, capture_output=True, text=True, timeout=60, cwd=REPO)
     assert done.returncode == 2 and done.stderr.count('\n') == 1, done.stderr
     assert 'expected NAME:=VALUE' in done.stderr
+
+
+def test_a_node_s_log_is_what_its_own_process_wrote(tmp_path: Path) -> None:
+    # Two processes of one name share a log file (appended); each one's log() is its own, so
+    # a test waiting for a line never takes an earlier process's line for it.
+    path = tmp_path / 'sim.log'
+    for word in ('first', 'second'):
+        node = launching.NodeProcess('x', [], dict(), path, command=[
+            sys.executable, '-c', f'import sys; sys.stderr.write("{word} trial of\\n")'])
+        assert node.wait(30) == 0
+        assert node.log() == f'{word} trial of\n'
+    assert path.read_text() == 'first trial of\nsecond trial of\n'

@@ -185,7 +185,8 @@ class NodeProcess:
     """One node (or any ``python -m MODULE``) in a process of its own.
 
     Its stderr, where ROS logs, goes to ``log_path`` (appended, so that a node restarted under
-    the same name keeps one log), to this process's own stderr with ``screen``, or nowhere.
+    the same name keeps one log; :meth:`log` reads this process's part), to this process's own
+    stderr with ``screen``, or nowhere.
     """
 
     def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str],
@@ -198,9 +199,11 @@ class NodeProcess:
                                                           *self.args]
         stderr: int | IO[bytes] | None = None if screen else subprocess.DEVNULL
         log: IO[bytes] | None = None
+        self._log_start = 0
         if log_path is not None:
             log_path.parent.mkdir(parents=True, exist_ok=True)
             log = stderr = open(log_path, 'ab')
+            self._log_start = log.tell()  # where this process's lines begin
         try:
             self.process = subprocess.Popen(argv, env=dict(env), stderr=stderr,
                                             stdout=None if screen else subprocess.DEVNULL,
@@ -210,10 +213,13 @@ class NodeProcess:
                 log.close()  # the child holds its own descriptor
 
     def log(self) -> str:
-        """Everything the node wrote on stderr so far (its ROS log lines among them)."""
+        """Everything this process of the node wrote on stderr so far (its ROS log lines
+        among them), not what an earlier process of the same name left in the file."""
         if self.log_path is None:
             return ''
-        return self.log_path.read_text(encoding='utf-8', errors='replace')
+        with open(self.log_path, 'rb') as file:
+            file.seek(self._log_start)
+            return file.read().decode('utf-8', errors='replace')
 
     def alive(self) -> bool:
         return self.process.poll() is None
