@@ -279,6 +279,9 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
             print(f'{run.label}: held by another process ({lock})', flush=True)
             return
         try:
+            if finished(out / 'run_00'):  # finished by another starter since the list was made
+                print(f'{run.label}: finished already', flush=True)
+                return
             print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
             env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
             with open(f'{out}.log', 'a', encoding='utf-8') as log:

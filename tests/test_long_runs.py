@@ -72,3 +72,21 @@ def test_the_experiments_take_turns(tmp_path: Path, monkeypatch: pytest.MonkeyPa
                                                          'paper_steps', 'screen_mujoco']
     only = long_runs.pending(tmp_path, 'paper_steps')
     assert [run.seed for run in only] == list(range(20))
+
+
+def test_a_run_finished_by_another_starter_is_not_started_again(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    run = long_runs.pending(tmp_path, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    done = run.work(tmp_path) / 'run_00'
+    done.mkdir(parents=True)
+    (done / 'run.json').write_text(json.dumps({'stop': 'stagnation'}), encoding='utf-8')
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError('a finished run was started again')
+
+    monkeypatch.setattr(long_runs.subprocess, 'run', never)
+    assert long_runs.start(tmp_path, 1) == 0
+    assert f'{run.label}: finished already' in capsys.readouterr().out
+    assert not Path(f'{run.work(tmp_path)}.lock').exists()
