@@ -95,3 +95,13 @@ def test_every_readme_trial_of_the_shipped_sidewinder_runs_on_the_open_plane() -
     corridor, open_plane = (run_trial(genome, TrialConfig(scene=scene))
                             for scene in ('corridor', 'open'))
     assert open_plane.distance_cm > 10 * max(corridor.distance_cm, 1.0)
+
+
+def test_the_readme_s_colcon_recipe_pins_what_requirements_txt_pins() -> None:
+    pinned = dict(re.findall(r'^([\w.-]+)==([\w.]+)', (REPO / 'requirements.txt').read_text(
+        encoding='utf-8'), re.MULTILINE))
+    line = next(line for line in (REPO / 'README.md').read_text(encoding='utf-8').splitlines()
+                if 'pip install' in line)
+    named = dict(re.findall(r'([\w.-]+)==([\w.]+)', line))
+    assert {'pybullet', 'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
+    assert {name: pinned.get(name) for name in named} == named
