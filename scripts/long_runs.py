@@ -279,7 +279,7 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
             print(f'{run.label}: held by another process ({lock})', flush=True)
             return
         try:
-            if finished(out / 'run_00'):  # finished by another starter since the list was made
+            if finished(out / 'run_00') or finished(run.committed):  # by another starter
                 print(f'{run.label}: finished already', flush=True)
                 return
             print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)

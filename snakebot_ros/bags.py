@@ -23,16 +23,17 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                QosTime)
+from rosbags.interfaces import (MessageDefinitionFormat, Qos, QosDurability, QosHistory,
+                                QosLiveliness, QosReliability, QosTime)
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -114,17 +115,33 @@ def msg_defs_dir() -> Path:
                             f'in none of: {", ".join(dict.fromkeys(tried))}')
 
 
-@lru_cache(maxsize=1)
-def typestore() -> Typestore:
-    """Jazzy's message types plus the project's, read from :func:`msg_defs_dir`."""
+@lru_cache(maxsize=8)
+def typestore(stored: tuple[tuple[str, str], ...] = ()) -> Typestore:
+    """Jazzy's message types plus the project's, read from :func:`msg_defs_dir`, or as a bag
+    stored them (``stored``: (type name, its definition) pairs, so that a bag written by an
+    earlier version, with fewer fields, reads as it was written)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     directory = msg_defs_dir()
     types: dict[str, Any] = {}
     for name in MESSAGES:
-        text = (directory / f'{name}.msg').read_text(encoding='utf-8')
-        types.update(get_types_from_msg(text, f'{PACKAGE}/msg/{name}'))
+        kind = f'{PACKAGE}/msg/{name}'
+        text = dict(stored).get(kind) or (directory / f'{name}.msg').read_text(encoding='utf-8')
+        types.update(get_types_from_msg(text, kind))
     store.register(types)
     return store
+
+
+def _stored_definitions(connections: Iterable[Any]) -> tuple[tuple[str, str], ...]:
+    """The project's message definitions as a bag's connections carry them (the message's
+    own part, before its dependencies)."""
+    found: dict[str, str] = {}
+    for connection in connections:
+        msgdef = getattr(connection, 'msgdef', None)
+        if (connection.msgtype.startswith(f'{PACKAGE}/msg/') and msgdef is not None
+                and msgdef.data and msgdef.format == MessageDefinitionFormat.MSG):
+            found[connection.msgtype] = re.split(r'^=+$', msgdef.data, maxsplit=1,
+                                                 flags=re.MULTILINE)[0]
+    return tuple(sorted(found.items()))
 
 
 # -- writing ------------------------------------------------------------------------------------
@@ -385,10 +402,10 @@ def bag_topics(path: str | os.PathLike[str]) -> dict[str, str]:
 
 def _messages(path: Path) -> dict[str, list[tuple[int, Any]]]:
     """The messages of the trial's and the generations' topics (the views are for viewers)."""
-    store = typestore()
     found: dict[str, list[tuple[int, Any]]] = {}
     with Reader(path) as reader:
         wanted = [c for c in reader.connections if c.topic not in VIEW_TOPICS]
+        store = typestore(_stored_definitions(wanted))
         for connection, time_ns, raw in reader.messages(connections=wanted):
             found.setdefault(connection.topic, []).append(
                 (time_ns, store.deserialize_cdr(raw, connection.msgtype)))
@@ -419,9 +436,11 @@ def _world(text: str, source: str) -> WorldVariation:
     if not text:
         return NOMINAL_WORLD
     try:
-        return world_from_dict(json.loads(text), source=source)
-    except (json.JSONDecodeError, PerturbationError) as error:
-        raise BagError(f'{source}: world_json: {error}') from None
+        return world_from_dict(json.loads(text), source=f'{source}: world_json')
+    except PerturbationError as error:
+        raise BagError(str(error)) from None
+    except json.JSONDecodeError as error:
+        raise BagError(f'{source}: world_json: not JSON ({error})') from None
 
 
 def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from snakebot_ros.config import N_JOINTS, RobotConfig, WorldVariation
+from snakebot_ros.config import N_JOINTS, N_SEGMENTS, RobotConfig, WorldVariation
 from snakebot_ros.files import read_data_file, shipped_names
 
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
@@ -173,15 +173,34 @@ def world_from_dict(data: Any, *, source: str) -> WorldVariation:
             if name.endswith('_actuators'):
                 values[name] = tuple(_integer(v, f'{where}[{i}]', high=2 * N_JOINTS - 1)
                                      for i, v in enumerate(value))
-            else:
-                values[name] = tuple(_number(v, f'{where}[{i}]') for i, v in enumerate(value))
+            else:  # segment_mass_scale: none, or one factor a segment
+                if value and len(value) != N_SEGMENTS:
+                    raise PerturbationError(f'{where}: expected {N_SEGMENTS} factors, one a '
+                                            f'segment, got {len(value)}')
+                values[name] = tuple(_at_least(v, 0.05, f'{where}[{i}]')
+                                     for i, v in enumerate(value))
         elif isinstance(default, int):
             values[name] = _integer(value, where)
         elif default is None and value is None:
             values[name] = None
         else:
-            values[name] = _number(value, where)
+            values[name] = _at_least(value, _LOWEST.get(name, 0.05), where)
+        if name == 'lrf_dropout' and values[name] > 1.0:
+            raise PerturbationError(f'{where}: a probability must not exceed 1, got {value!r}')
     return WorldVariation(**values)
+
+
+_LOWEST = {'ground_friction': 0.0, 'wall_friction': 0.0, 'lrf_noise_m': 0.0, 'lrf_dropout': 0.0,
+           'start_x_m': -math.inf, 'start_y_m': -math.inf, 'start_heading_rad': -math.inf}
+"""The least value of a world's quantity that :func:`to_world` can make (the scales' least
+is 0.05 of nominal)."""
+
+
+def _at_least(value: Any, lowest: float, where: str) -> float:
+    number = _number(value, where)
+    if number < lowest:
+        raise PerturbationError(f'{where}: must be at least {lowest:g}, got {value!r}')
+    return number
 
 
 def _integer(value: Any, where: str, *, high: int | None = None) -> int:

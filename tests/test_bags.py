@@ -71,6 +71,58 @@ def test_a_perturbed_trial_records_its_world(tmp_path: Path) -> None:
     assert bags.read_trial_bag(bag).result.world.nominal
 
 
+def _rewrite_summary(source: Path, target: Path, definition: str,
+                     change: Any) -> None:
+    """A copy of the bag at ``source`` whose summary is written with ``definition`` (its
+    fields filled from the original by ``change``), as an earlier version would have."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    new = bags.typestore()
+    old = get_typestore(Stores.ROS2_JAZZY)
+    old.register(get_types_from_msg(definition, bags.SUMMARY_TYPE))
+    with Reader(source) as reader, Writer(target, version=bags.BAG_VERSION,
+                                          storage_plugin=StoragePlugin.MCAP) as writer:
+        made = {c.id: writer.add_connection(
+            c.topic, c.msgtype, typestore=old if c.topic == bags.SUMMARY_TOPIC else new)
+            for c in reader.connections}
+        for connection, time_ns, raw in reader.messages():
+            if connection.topic == bags.SUMMARY_TOPIC:
+                message = new.deserialize_cdr(raw, connection.msgtype)
+                fields = change({name: getattr(message, name)
+                                 for name in old.types[bags.SUMMARY_TYPE].__dataclass_fields__
+                                 if hasattr(message, name)})
+                raw = old.serialize_cdr(old.types[bags.SUMMARY_TYPE](**fields),
+                                        connection.msgtype)
+            writer.write(made[connection.id], time_ns, raw)
+
+
+def test_a_bag_of_an_earlier_summary_reads_with_the_definition_it_stored(
+        tmp_path: Path, result: TrialResult) -> None:
+    # Written before the summary had world_json: decoded with the bag's own definition.
+    bag = bags.write_trial_bag(tmp_path / 'now', result, genome=SENSING)
+    text = (REPO / 'msg_defs' / 'TrialSummary.msg').read_text(encoding='utf-8')
+    earlier = '\n'.join(line for line in text.splitlines()
+                        if not line.startswith('string world_json'))
+    _rewrite_summary(bag, tmp_path / 'earlier', earlier, lambda fields: fields)
+    recorded = bags.read_trial_bag(tmp_path / 'earlier')
+    assert recorded.result.world.nominal
+    assert recorded.result.summary() == result.summary()
+
+
+def test_a_damaged_world_in_a_bag_is_named_once(tmp_path: Path, result: TrialResult) -> None:
+    bag = bags.write_trial_bag(tmp_path / 'now', result, genome=SENSING)
+    text = (REPO / 'msg_defs' / 'TrialSummary.msg').read_text(encoding='utf-8')
+    for world, words in (('{"torque_scale": "x"}', 'world_json: world.torque_scale'),
+                         ('{not json', 'world_json: not JSON')):
+        target = tmp_path / f'damaged_{len(world)}'
+        _rewrite_summary(bag, target, text,
+                         lambda fields, world=world: {**fields, 'world_json': world})
+        with pytest.raises(bags.BagError) as raised:
+            bags.read_trial_bag(target)
+        message = str(raised.value)
+        assert words in message and message.count(str(target)) == 1, message
+
+
 def test_a_blown_up_trial_keeps_what_happened_before(tmp_path: Path) -> None:
     # A trial that ends early: truncated trace, zero score, reason kept.
     fake = run_trial(SENSING, TrialConfig(periods=10))

@@ -78,7 +78,14 @@ def test_a_world_reads_back_from_its_stored_form_and_damage_names_the_field() ->
               ({'delay_periods': 1.5}, 'world.delay_periods'),
               ({'noise_seed': True}, 'world.noise_seed'),
               ({'segment_mass_scale': 1.0}, 'world.segment_mass_scale'),
-              ({'gravity': 9.8}, 'world.gravity: not a field'))
+              ({'gravity': 9.8}, 'world.gravity: not a field'),
+              ({'segment_mass_scale': [1.0, 1.0]}, 'world.segment_mass_scale: expected 15'),
+              ({'segment_mass_scale': [1.0] * 14 + [0.0]},
+               r'world.segment_mass_scale\[14\]: must be at least 0.05'),
+              ({'torque_scale': -1.0}, 'world.torque_scale: must be at least 0.05'),
+              ({'ground_friction': -0.1}, 'world.ground_friction: must be at least 0'),
+              ({'lrf_noise_m': -0.01}, 'world.lrf_noise_m: must be at least 0'),
+              ({'lrf_dropout': 1.5}, 'world.lrf_dropout: a probability'))
     for data, words in damage:
         with pytest.raises(PerturbationError, match=f'^bag: {words}'):
             world_from_dict(data, source='bag')

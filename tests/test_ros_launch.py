@@ -224,6 +224,19 @@ def test_the_twin_runs_the_pair_in_lockstep_to_the_fitness_of_evaluate(tmp_path:
     assert 'expected NAME:=VALUE' in done.stderr
 
 
+def test_the_twin_takes_files_from_the_user_s_directory(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / 'g.json').write_text('{}')
+    (tmp_path / 'room.json').write_text('{}')
+    monkeypatch.chdir(tmp_path)
+    launch = launching._from_here(launching.PairLaunch.from_arguments(
+        {'genome': 'g.json', 'scene': 'room.json', 'params_file': 'p.yaml'}))
+    assert (launch.genome, launch.scene, launch.params_file) == (
+        str(tmp_path / 'g.json'), str(tmp_path / 'room.json'), str(tmp_path / 'p.yaml'))
+    # A shipped scene's name stays a name.
+    assert launching._from_here(launching.PairLaunch(scene='open')).scene == 'open'
+
+
 def test_a_node_s_log_is_what_its_own_process_wrote(tmp_path: Path) -> None:
     # Two processes of one name share a log file (appended); each one's log() is its own, so
     # a test waiting for a line never takes an earlier process's line for it.

@@ -253,7 +253,7 @@ def test_progress_is_a_bar_on_a_terminal_and_a_line_a_tenth_in_a_log() -> None:
         meter.close()
         text = stream.getvalue()
         if isinstance(stream, Terminal):
-            assert '100%' in text and '\x1b[' in text  # rich's bar, drawn in place
+            assert '20/20' in text and '\x1b[' in text  # rich's bar, drawn in place
         else:
             lines = text.splitlines()
             assert len(lines) == 10 and lines[-1].startswith('20/20 trials')

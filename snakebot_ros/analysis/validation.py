@@ -231,8 +231,13 @@ class _Progress:
         self._bar: Any = None
         if stream.isatty():
             from rich.console import Console
-            from rich.progress import Progress
-            self._bar = Progress(console=Console(file=stream))
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+            # No redirection of stdout and stderr: the pool's workers fork while it runs.
+            self._bar = Progress(
+                TextColumn('{task.description}'), BarColumn(), MofNCompleteColumn(),
+                TimeElapsedColumn(), TextColumn('left'), TimeRemainingColumn(),
+                console=Console(file=stream), redirect_stdout=False, redirect_stderr=False)
             self._task = self._bar.add_task('trials', total=total)
             self._bar.start()
 

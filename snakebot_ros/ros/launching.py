@@ -333,11 +333,16 @@ def _terminate_as_interrupt() -> Iterator[None]:
 
 
 def _from_here(launch: PairLaunch) -> PairLaunch:
-    """``launch`` with its genome and parameter file taken from this shell's directory, as
-    ``ros2 launch`` takes them (the nodes run in the checkout)."""
+    """``launch`` with its genome, parameter file and scene file taken from this shell's
+    directory, as ``ros2 launch`` takes them (the nodes run in the checkout); a shipped scene's
+    name stays a name."""
     def here(path: str) -> str:
         return str(Path(path).resolve()) if path else ''
-    return replace(launch, genome=here(launch.genome), params_file=here(launch.params_file))
+    scene = launch.scene
+    if scene.endswith('.json') and Path(scene).is_file():
+        scene = here(scene)
+    return replace(launch, genome=here(launch.genome), params_file=here(launch.params_file),
+                   scene=scene)
 
 
 def main(argv: list[str] | None = None) -> int:
