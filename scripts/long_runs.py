@@ -124,9 +124,12 @@ def all_runs() -> Iterator[Run]:
 
 
 def finished(folder: Path) -> bool:
-    """Whether ``folder`` holds a run record that says the run stopped."""
+    """Whether ``folder`` holds a run record that says the run stopped, and the last file the
+    evolver writes for an ended run (``robust.json``, after ``run.json`` and
+    ``other_engine.json``): a sync between the two must not take the run for finished."""
     path = folder / 'run.json'
-    return path.is_file() and bool(json.loads(path.read_text(encoding='utf-8')).get('stop'))
+    return (path.is_file() and bool(json.loads(path.read_text(encoding='utf-8')).get('stop'))
+            and (folder / 'robust.json').is_file())
 
 
 class SyncError(Exception):

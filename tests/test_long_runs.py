@@ -57,8 +57,12 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
     restored = run.work(elsewhere)
     assert json.loads((restored / 'run_00' / 'checkpoint.json').read_text()) == {'generation': 1}
     assert '--resume' in run.command(elsewhere)
-    # Once the run has stopped, its bundle goes.
+    # A run that has written its stop but not yet its re-scoring in perturbed worlds is still
+    # under way: its bundle stays. Once robust.json is there, the bundle goes.
     (folder / 'run_00' / 'run.json').write_text('{"stop": "generations"}', encoding='utf-8')
+    assert long_runs.sync_run(run, work) == 'under way'
+    assert (run.committed / long_runs.BUNDLE).exists()
+    (folder / 'run_00' / 'robust.json').write_text('{}', encoding='utf-8')
     assert long_runs.sync_run(run, work) == 'finished'
     assert not (run.committed / long_runs.BUNDLE).exists()
     assert long_runs.finished(run.committed)
@@ -82,6 +86,7 @@ def test_a_run_finished_by_another_starter_is_not_started_again(
     done = run.work(tmp_path) / 'run_00'
     done.mkdir(parents=True)
     (done / 'run.json').write_text(json.dumps({'stop': 'stagnation'}), encoding='utf-8')
+    (done / 'robust.json').write_text('{}', encoding='utf-8')
 
     def never(*args: object, **kwargs: object) -> None:
         raise AssertionError('a finished run was started again')
