@@ -29,6 +29,7 @@ bundle is removed.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import io
 import itertools
 import json
@@ -267,21 +268,22 @@ def pending(root: Path, only: str | None = None) -> list[Run]:
 
 def start(root: Path, slots: int, only: str | None = None) -> int:
     """Every unfinished run (of ``only``, if given), ``slots`` at a time, the experiments
-    taking turns; a log per run. A run another process holds (its ``.lock`` folder
-    exists) is left to it."""
+    taking turns; a log per run. A run another live process holds (an ``flock`` on its
+    ``.lock`` file) is left to it; a lock left by a process that died holds nothing."""
     runs = pending(root, only)
     print(f'{len(runs)} run(s) to go', flush=True)
 
     def go(run: Run) -> None:
         out = run.work(root)
         out.parent.mkdir(parents=True, exist_ok=True)
-        lock = Path(f'{out}.lock')
-        try:
-            lock.mkdir()
-        except FileExistsError:
-            print(f'{run.label}: held by another process ({lock})', flush=True)
-            return
-        try:
+        # flock, not a marker file: the kernel lets go when the holder dies, so a session
+        # cut off mid-run leaves no stale lock behind.
+        with open(f'{out}.lock', 'a', encoding='utf-8') as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                print(f'{run.label}: held by another process ({lock.name})', flush=True)
+                return
             if finished(out / 'run_00') or finished(run.committed):  # by another starter
                 print(f'{run.label}: finished already', flush=True)
                 return
@@ -292,8 +294,6 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
                                        *run.command(root)], stdout=log,
                                       stderr=subprocess.STDOUT, env=env).returncode
             print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
-        finally:
-            lock.rmdir()
 
     with ThreadPoolExecutor(slots) as pool:
         list(pool.map(go, runs))

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -94,4 +96,42 @@ def test_a_run_finished_by_another_starter_is_not_started_again(
     monkeypatch.setattr(long_runs.subprocess, 'run', never)
     assert long_runs.start(tmp_path, 1) == 0
     assert f'{run.label}: finished already' in capsys.readouterr().out
-    assert not Path(f'{run.work(tmp_path)}.lock').exists()
+
+
+def test_a_lock_left_by_a_dead_starter_does_not_hold_its_run(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    run = long_runs.pending(tmp_path, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run.work(tmp_path).parent.mkdir(parents=True)
+    Path(f'{run.work(tmp_path)}.lock').write_text('', encoding='utf-8')  # its holder died
+    started: list[object] = []
+    monkeypatch.setattr(long_runs.subprocess, 'run',
+                        lambda *a, **k: started.append(a) or subprocess.CompletedProcess(a, 0))
+    assert long_runs.start(tmp_path, 1) == 0
+    assert len(started) == 1
+    assert 'held by another process' not in capsys.readouterr().out
+
+
+def test_a_run_a_live_process_holds_is_left_to_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    run = long_runs.pending(tmp_path, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run.work(tmp_path).parent.mkdir(parents=True)
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import fcntl, sys, time; f = open(sys.argv[1], "a"); '
+         'fcntl.flock(f, fcntl.LOCK_EX); print("held", flush=True); time.sleep(60)',
+         f'{run.work(tmp_path)}.lock'], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == 'held'
+
+        def never(*args: object, **kwargs: object) -> None:
+            raise AssertionError('a run another process holds was started')
+
+        monkeypatch.setattr(long_runs.subprocess, 'run', never)
+        assert long_runs.start(tmp_path, 1) == 0
+        assert f'{run.label}: held by another process' in capsys.readouterr().out
+    finally:
+        holder.kill()
+        holder.wait()
