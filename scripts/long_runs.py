@@ -108,10 +108,14 @@ class Run:
         base = root / self.experiment.name
         return (base / self.arm if self.arm else base) / f'seed_{self.seed:02d}'
 
+    def started(self, root: Path) -> bool:
+        """Whether the run has a checkpoint to resume from (its first generation is done)."""
+        return (self.work(root) / 'run_00' / 'checkpoint.json').is_file()
+
     def command(self, root: Path) -> list[str]:
         extra = self.experiment.arms[self.arm] if self.arm and self.experiment.arms else ()
         out = self.work(root)
-        resume = ['--resume'] if (out / 'experiment.json').is_file() else []
+        resume = ['--resume'] if self.started(root) else []
         return [str(PYTHON), '-m', 'snakebot_ros.cli.evolver', '--runs', '1', '--seed',
                 str(self.seed), *self.experiment.args, *extra, '--out', str(out), *resume]
 
@@ -287,6 +291,8 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
             if finished(out / 'run_00') or finished(run.committed):  # by another starter
                 print(f'{run.label}: finished already', flush=True)
                 return
+            if out.exists() and not run.started(root):
+                shutil.rmtree(out)  # cut off before its first generation: nothing to keep
             print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
             env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
             with open(f'{out}.log', 'a', encoding='utf-8') as log:

@@ -135,3 +135,23 @@ def test_a_run_a_live_process_holds_is_left_to_it(
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_a_run_cut_off_before_its_first_generation_starts_afresh(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = long_runs.pending(tmp_path, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    out = run.work(tmp_path)
+    (out / 'run_00').mkdir(parents=True)
+    (out / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
+    (out / 'run_00' / 'config.json').write_text('{}', encoding='utf-8')
+    commands: list[list[str]] = []
+
+    def record(command: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+        assert not out.exists()  # the evolver would refuse a used folder without --resume
+        commands.append(command)
+        return subprocess.CompletedProcess(command, 0)
+
+    monkeypatch.setattr(long_runs.subprocess, 'run', record)
+    assert long_runs.start(tmp_path, 1) == 0
+    assert len(commands) == 1 and '--resume' not in commands[0]
