@@ -281,7 +281,8 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
         out = run.work(root)
         out.parent.mkdir(parents=True, exist_ok=True)
         # flock, not a marker file: the kernel lets go when the holder dies, so a session
-        # cut off mid-run leaves no stale lock behind.
+        # cut off mid-run leaves no stale lock behind. The evolver inherits the lock, so a
+        # starter killed while its runs go on does not free them for a second starter.
         with open(f'{out}.lock', 'a', encoding='utf-8') as lock:
             try:
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -298,7 +299,8 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
             with open(f'{out}.log', 'a', encoding='utf-8') as log:
                 code = subprocess.run(['nice', '-n', str(run.experiment.nice),
                                        *run.command(root)], stdout=log,
-                                      stderr=subprocess.STDOUT, env=env).returncode
+                                      stderr=subprocess.STDOUT, env=env,
+                                      pass_fds=(lock.fileno(),)).returncode
             print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
 
     with ThreadPoolExecutor(slots) as pool:

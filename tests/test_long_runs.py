@@ -155,3 +155,27 @@ def test_a_run_cut_off_before_its_first_generation_starts_afresh(
     monkeypatch.setattr(long_runs.subprocess, 'run', record)
     assert long_runs.start(tmp_path, 1) == 0
     assert len(commands) == 1 and '--resume' not in commands[0]
+
+
+def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = long_runs.pending(tmp_path, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    lock = Path(f'{run.work(tmp_path)}.lock')
+    real_run = subprocess.run
+    seen: list[str] = []
+
+    def evolver(command: list[str], **kwargs: object) -> object:
+        # The evolver's process must have the locked file open: a flock lasts as long as any
+        # process holds the open file, so then the lock outlives a killed starter.
+        fds = kwargs.get('pass_fds', ())
+        assert isinstance(fds, tuple)
+        probe = ('import os, sys\nlock = os.stat(sys.argv[1]).st_ino\n'
+                 'print(any(os.fstat(int(fd)).st_ino == lock for fd in sys.argv[2:]))')
+        seen.append(real_run([sys.executable, '-c', probe, str(lock), *map(str, fds)],
+                             capture_output=True, text=True, pass_fds=fds).stdout.strip())
+        return subprocess.CompletedProcess(command, 0)
+
+    monkeypatch.setattr(long_runs.subprocess, 'run', evolver)
+    assert long_runs.start(tmp_path, 1) == 0
+    assert seen == ['True']
