@@ -24,7 +24,8 @@ was committed is refused (exit 2) and nothing is copied. A run still under way a
 ``resume.tar.gz`` there (its experiment record, checkpoint and best-of-generation files, tens
 of kB), because nothing outside the checkout survives from one session to the next here;
 ``restore`` unpacks it into the working folder and ``start`` resumes from it. A finished run's
-bundle is removed.
+bundle is removed. Then ``sync`` remakes each experiment's tables and the seed-for-seed
+comparison of the full-scale experiments (``results/evolution/full_scale``).
 """
 from __future__ import annotations
 
@@ -53,6 +54,10 @@ SMALL_FILES = ('best.json', 'config.json', 'generations.csv', 'run.json', 'other
                'robust.json', 'diagnostics.json', 'diagnostics.png', 'ablation_ode.json',
                'ablation_mujoco.json', 'ablation_pybullet.json')
 BUNDLE = 'resume.tar.gz'
+FULL_SCALE = ('paper', 'paper_ode', 'paper_steps')
+"""The full-scale experiments (20 runs of 200 x 40, seeds 0 to 19), compared seed for seed with
+the first by ``analyze --compare`` into ``results/evolution/FULL_SCALE_OUT`` at every sync."""
+FULL_SCALE_OUT = 'full_scale'
 
 
 @dataclass(frozen=True)
@@ -217,6 +222,8 @@ def sync(root: Path) -> int:
         elif list((RESULTS / experiment.name).glob('run_*')):
             subprocess.run([str(ANALYZE), '--table', committed(experiment.name)],
                            check=True, stdout=subprocess.DEVNULL, cwd=REPO)
+    subprocess.run([str(ANALYZE), '--compare', *map(committed, FULL_SCALE), '--out',
+                    committed(FULL_SCALE_OUT)], check=True, stdout=subprocess.DEVNULL, cwd=REPO)
     return 0
 
 

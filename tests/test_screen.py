@@ -105,3 +105,57 @@ def test_a_screen_without_its_faithful_arm_or_with_a_damaged_file_is_refused(
     with pytest.raises(SystemExit) as stop:
         main(['--screen', str(tmp_path), '--out', str(tmp_path / 'x')])
     assert stop.value.code == 2
+
+
+def test_whole_experiments_are_compared_seed_for_seed_with_the_first(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    paper = [60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0, 140.0, 150.0]
+    _arm(tmp_path, 'paper', {'preset': 'paper'}, paper)
+    _arm(tmp_path, 'paper_ode', {'preset': 'paper', 'engine': 'ode'},
+         [b - 20 for b in paper[:7]] + [200.0], unfinished=2)
+    out = tmp_path / 'out'
+    assert main(['--compare', str(tmp_path / 'paper'), str(tmp_path / 'paper_ode'),
+                 '--out', str(out)]) == 0
+    rows = json.loads((out / 'comparison.json').read_text())['experiments']
+    assert [(row['arm'], row['reference']) for row in rows] == [('paper', True),
+                                                                ('paper_ode', False)]
+    ode = rows[1]
+    assert ode['reading'] == 'paper preset, ode, 100 x 20'
+    assert (ode['finished'], ode['under_way'], ode['reached_150']) == (8, 2, 1)
+    assert (ode['paired_with_reference'], ode['better'], ode['worse']) == (8, 1, 7)
+    assert ode['sign_test_p'] == pytest.approx(2 * 9 / 256)
+    table = (out / 'comparison.md').read_text()
+    assert '| experiment | setup |' in table and 'better / worse than paper' in table
+    assert '| paper_ode | paper preset, ode, 100 x 20 | 8 of 10 | 1 | 0 |' in table
+    assert '| 1 / 7 of 8 | 0.07 |' in table
+    assert (out / 'comparison.png').stat().st_size > 10_000
+    assert 'paper_ode' in capsys.readouterr().out
+    # Once more into the same folder: it is an earlier comparison, so it is replaced.
+    assert main(['--compare', str(tmp_path / 'paper'), str(tmp_path / 'paper_ode'),
+                 '--out', str(out)]) == 0
+
+
+@pytest.mark.parametrize('case', ['one experiment', 'same names', 'foreign out', 'no folder'])
+def test_a_comparison_that_cannot_be_made_is_refused_before_writing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    _arm(tmp_path / 'a', 'paper', {}, [1.0])
+    _arm(tmp_path / 'b', 'paper', {}, [2.0])
+    out = tmp_path / 'out'
+    folders = {'one experiment': [tmp_path / 'a' / 'paper'],
+               'same names': [tmp_path / 'a' / 'paper', tmp_path / 'b' / 'paper'],
+               'foreign out': [tmp_path / 'a' / 'paper', tmp_path / 'b' / 'paper'],
+               'no folder': [tmp_path / 'a' / 'paper', tmp_path / 'missing']}[case]
+    if case == 'foreign out':
+        (tmp_path / 'b' / 'paper').rename(tmp_path / 'b' / 'paper_ode')
+        folders[1] = tmp_path / 'b' / 'paper_ode'
+        out.mkdir()
+        (out / 'notes.txt').write_text('mine')
+    with pytest.raises(SystemExit) as stop:
+        main(['--compare', *map(str, folders), '--out', str(out)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert {'one experiment': 'at least one other', 'same names': 'also named paper',
+            'foreign out': 'did not write', 'no folder': 'missing'}[case] in err
+    assert not (out / 'comparison.md').exists()
+    if case == 'foreign out':
+        assert (out / 'notes.txt').read_text() == 'mine'

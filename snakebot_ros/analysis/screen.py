@@ -14,11 +14,16 @@ runs count (``robust.json`` written).
 It writes ``screen.md``, ``screen.json`` and ``screen.png`` (two panels: each run's best and
 each run's perturbed median per arm, the medians and their intervals, the line at 150) into
 ``DIR``.
+
+``analyze --compare REFERENCE DIR...`` makes the same table and figure for whole experiments
+run with the same seeds, the first one the reference: the full-scale presets against each
+other, or one preset on two engines (``comparison.md``, ``.json`` and ``.png`` in ``--out``).
 """
 from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +37,7 @@ REFERENCE_ARM = 'faithful'
 TABLE_FILE = 'screen.md'
 JSON_FILE = 'screen.json'
 FIGURE_FILE = 'screen.png'
+COMPARISON_FILES = ('comparison.md', 'comparison.json', 'comparison.png')
 CONFIDENCE = 0.95
 
 
@@ -159,8 +165,28 @@ def reading(options: dict[str, Any]) -> str:
     return ' '.join(changed) or 'the paper preset'
 
 
+def setup(options: dict[str, Any]) -> str:
+    """What an experiment ran: its preset, engine and budget, and any reading it changed."""
+    changed = reading(options)
+    return (f'{options.get("preset")} preset, {options.get("engine")}, '
+            f'{options.get("population")} x {options.get("generations")}'
+            + ('' if changed == 'the paper preset' else f', {changed}'))
+
+
+def read_experiments(folders: list[Path]) -> list[Arm]:
+    """Whole experiments to compare, the first one the reference, each named by its folder
+    (two of one name are refused)."""
+    arms = [read_arm(folder) for folder in folders]
+    names = [arm.name for arm in arms]
+    for folder, arm in zip(folders, arms, strict=True):
+        if names.count(arm.name) > 1:
+            raise AnalysisInputError(f'{folder}: another experiment folder is also named '
+                                     f'{arm.name}; compare folders of different names')
+    return arms
+
+
 def _paired(arm: Arm, reference: dict[int, float], measure: str) -> dict[str, Any]:
-    """``measure`` of the arm's runs against the faithful run of the same seed."""
+    """``measure`` of the arm's runs against the reference run of the same seed."""
     paired = [(getattr(run, measure), reference[run.seed]) for run in arm.runs
               if run.seed in reference]
     better = sum(mine > theirs for mine, theirs in paired)
@@ -169,9 +195,10 @@ def _paired(arm: Arm, reference: dict[int, float], measure: str) -> dict[str, An
             'p': sign_test(better, worse)}
 
 
-def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
+def summarise(arms: list[Arm], describe: Callable[[dict[str, Any]], str] = reading
+               ) -> list[dict[str, Any]]:
     """One record per arm: counts, median best and median perturbed median with their
-    intervals, and the paired comparisons of both with the faithful arm."""
+    intervals, and the paired comparisons of both with the first arm (the reference)."""
     bests_of = {run.seed: run.best for run in arms[0].runs}
     perturbed_of = {run.seed: run.perturbed_median for run in arms[0].runs}
     rows = []
@@ -182,7 +209,8 @@ def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
         versus, robust_versus = _paired(arm, bests_of, 'best'), _paired(arm, perturbed_of,
                                                                         'perturbed_median')
         rows.append({
-            'arm': arm.name, 'reading': reading(arm.options), 'finished': len(arm.runs),
+            'arm': arm.name, 'reference': arm is arms[0], 'reading': describe(arm.options),
+            'finished': len(arm.runs),
             'under_way': arm.under_way,
             'reached_150': sum(run.reached for run in arm.runs),
             'robust_successes': sum(run.robust_success for run in arm.runs),
@@ -195,7 +223,7 @@ def summarise(arms: list[Arm]) -> list[dict[str, Any]]:
             else None,
             'mean_trials': (statistics.fmean(run.evaluations for run in arm.runs)
                             if arm.runs else None),
-            'paired_with_faithful': versus['paired'], 'better': versus['better'],
+            'paired_with_reference': versus['paired'], 'better': versus['better'],
             'worse': versus['worse'], 'sign_test_p': versus['p'],
             'perturbed_better': robust_versus['better'],
             'perturbed_worse': robust_versus['worse'],
@@ -215,24 +243,27 @@ def _median_cell(row: dict[str, Any], key: str) -> str:
 
 
 def _versus_cell(row: dict[str, Any], prefix: str) -> str:
-    if row['arm'] == REFERENCE_ARM:
+    if row['reference']:
         return '- | -'
     better, worse = row[f'{prefix}better'], row[f'{prefix}worse']
     p_value = row['perturbed_sign_test_p' if prefix else 'sign_test_p']
-    return f'{better} / {worse} of {row["paired_with_faithful"]} | {p_value:.2g}'
+    return f'{better} / {worse} of {row["paired_with_reference"]} | {p_value:.2g}'
 
 
-def table_lines(rows: list[dict[str, Any]], command: str) -> list[str]:
-    """The screen as a Markdown table, with what it counts."""
-    lines = [f'Made by `{command}`. Each arm: the finished runs (of those planned), how many '
+def table_lines(rows: list[dict[str, Any]], command: str, noun: str = 'arm') -> list[str]:
+    """The screen (or a comparison of experiments, ``noun`` 'experiment') as a Markdown table,
+    with what it counts."""
+    reference = rows[0]['arm']
+    lines = [f'Made by `{command}`. Each {noun}: the finished runs (of those planned), how many '
              'reached 150 in their single trial (the paper counts these), how many are robust '
              'successes, the mean number of trials a run scored; the median best with its 95 % '
-             'order-statistic interval and, seed for seed against the faithful arm, runs '
+             f'order-statistic interval and, seed for seed against {reference}, runs '
              "better / worse and the sign-test p-value; the same for the runs' medians over 8 "
              'perturbed worlds.',
              '',
-             '| arm | reading | runs | reached 150 | robust | trials a run '
-             '| median best (95 % interval) | best: better / worse than faithful | p '
+             f'| {noun} | {"setup" if noun != "arm" else "reading"} | runs | reached 150 '
+             '| robust | trials a run '
+             f'| median best (95 % interval) | best: better / worse than {reference} | p '
              '| median perturbed median (95 % interval) | perturbed: better / worse | p |',
              '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
     for row in rows:
@@ -281,6 +312,12 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def comparison_title(arms: list[Arm]) -> str:
+    """What a comparison of experiments compares."""
+    return (f'{", ".join(arm.name for arm in arms[1:])} against {arms[0].name}, seed for seed; '
+            'bar: median, line: its 95 % interval')
 
 
 def screen_title(arms: list[Arm]) -> str:

@@ -12,8 +12,9 @@ The other modes each replace the analysis: ``--transfer G.json`` (a genome on ev
 and, for the evidence of evolution experiments, ``--diagnose DIR...`` and ``--ablation DIR...``
 (run folders, or an experiment folder: its finished runs and a table of them in it), ``--table
 EXPERIMENT_DIR`` (the results table, against ``--baseline`` folders), ``--transfer-table
-DIR...``, ``--sensor-firing G.json...``, ``--paths G.json`` and ``--screen SCREEN_DIR`` (the
-readings screen of ``make screen``). What they write is described in
+DIR...``, ``--sensor-firing G.json...``, ``--paths G.json``, ``--screen SCREEN_DIR`` (the
+readings screen of ``make screen``) and ``--compare DIR...`` (whole experiments of the same
+seeds, seed for seed). What they write is described in
 the option's help and its module under :mod:`snakebot_ros.analysis`.
 """
 from __future__ import annotations
@@ -132,6 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
                                'best with its 95 %% interval and the seed-for-seed comparison '
                                'with faithful: printed, and screen.md, screen.json and '
                                'screen.png written into SCREEN_DIR')
+    evidence.add_argument('--compare', nargs='+', metavar='DIR',
+                          help='whole experiments of the same seeds, the first one the '
+                               'reference (for example results/evolution/paper and '
+                               'results/evolution/paper_ode): the --screen table and figure, '
+                               'printed, and comparison.md, .json and .png in --out (default '
+                               'comparison)')
     evidence.add_argument('--engines', metavar='A,B',
                           help='--paths: the engines, one panel each (default: every engine '
                                'that runs here)')
@@ -140,10 +147,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 MODES = {'urdf': '--urdf', 'transfer': '--transfer', 'diagnose': '--diagnose',
          'ablation': '--ablation', 'table': '--table', 'transfer_table': '--transfer-table',
-         'sensor_firing': '--sensor-firing', 'paths': '--paths', 'screen': '--screen'}
+         'sensor_firing': '--sensor-firing', 'paths': '--paths', 'screen': '--screen',
+         'compare': '--compare'}
 """The options that replace the analysis of a bag, a run or a genome, one at a time."""
 EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths',
-                  'screen')
+                  'screen', 'compare')
 NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'engines': 'paths'}
 """Options that belong to one mode."""
 WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table', 'screen')
@@ -396,6 +404,27 @@ def _screen(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace, command: str) -> int:
+    """``analyze --compare REFERENCE DIR... [--out DIR]``."""
+    from snakebot_ros.analysis import screen
+    from snakebot_ros.files import write_report
+
+    folders = _folders(args.compare)
+    if len(folders) < 2:
+        raise UsageError('--compare: give the reference experiment and at least one other')
+    arms = screen.read_experiments(folders)
+    out = _output(args.out or 'comparison')
+    rows = screen.summarise(arms, describe=screen.setup)
+    lines = screen.table_lines(rows, command, noun='experiment')
+    claim_output(out, kind='comparison', source=', '.join(map(str, folders)))
+    table, data, figure = (out / name for name in screen.COMPARISON_FILES)
+    write_report(out, table.name, lines, data.name, {'command': command, 'experiments': rows})
+    screen.plot(rows, figure, screen.comparison_title(arms))
+    print('\n'.join(lines[2:]))
+    print(f'comparison: {table}, {data}, {figure}')
+    return 0
+
+
 def _transfer_table(args: argparse.Namespace) -> int:
     """``analyze --transfer-table DIR... [--selected]``."""
     from snakebot_ros.analysis.transfer_table import table_lines
@@ -517,6 +546,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _paths(args)
             if mode == 'screen':
                 return _screen(args, command)
+            if mode == 'compare':
+                return _compare(args, command)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         if args.gif_every < 1:
