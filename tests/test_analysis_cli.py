@@ -194,7 +194,8 @@ def test_a_separate_process_prints_no_pybullet_banner_and_the_report_once(
 
 def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
                 genome: bool = True, robust_worlds: int = 0,
-                recorded: float | None = None, generation: int | None = None) -> None:
+                recorded: float | None = None, generation: int | None = None,
+                scale: tuple[int, int] | None = None) -> None:
     directory.mkdir(parents=True)
     with open(directory / 'generations.csv', 'w', newline='') as stream:
         writer = csv.writer(stream)
@@ -207,7 +208,9 @@ def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
     (directory / 'config.json').write_text(json.dumps(
         {'run': seed, 'seed': seed, 'config': {'success_fitness': 150.0,
                                                'success_generations': 40, 'trial': trial,
-                                               'robust_worlds': robust_worlds}}))
+                                               'robust_worlds': robust_worlds,
+                                               **({'population': scale[0],
+                                                   'generations': scale[1]} if scale else {})}}))
     if genome:
         best_genome = load_genome(GENOMES / 'sidewinder.json')
         if recorded is not None:
@@ -220,8 +223,9 @@ def _run_folder(directory: Path, best: list[float], *, periods: int, seed: int,
 def test_experiment_convergence_successes_and_strategies(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     experiment = tmp_path / 'exp'
-    _run_folder(experiment / 'run_00', [10.0, 80.0, 151.0], periods=30, seed=0)
-    _run_folder(experiment / 'run_01', [5.0, 20.0, 30.0, 40.0], periods=30, seed=1)
+    _run_folder(experiment / 'run_00', [10.0, 80.0, 151.0], periods=30, seed=0, scale=(40, 20))
+    _run_folder(experiment / 'run_01', [5.0, 20.0, 30.0, 40.0], periods=30, seed=1,
+                scale=(40, 20))
     (experiment / 'run_02').mkdir()
     (experiment / 'run_02' / 'config.json').write_text('{}')  # started, no statistics yet
     # run_00 has ended (the evolver rescored its best on the other engine); run_01 goes on.
@@ -248,13 +252,27 @@ def test_experiment_convergence_successes_and_strategies(
     assert '](convergence.png)' in report and '1 of 2 runs' in report
     assert '1 of these runs has not finished (run_01)' in report
     assert '](best/trajectory.png)' in report
+    # Not every run reached the end, at a fifth of the paper's scale: what to try next.
+    steps = summary['next_steps']
+    assert len(steps) == 3
+    assert 'evolved 40 bots for up to 20 generations' in steps[0]
+    assert '`evolver --preset paper' in steps[0]
+    best = rows['run_00']['genome']
+    assert best.endswith('run_00/best.json')
+    assert f'`analyze --transfer {best} --out DIR`' in steps[1]
+    assert f'`evaluate --genome {best} --scene open`' in steps[2]
+    assert '## What to try next' in report and f'- {steps[1]}' in report
+    assert [line[len('next: '):] for line in printed.splitlines()
+            if line.startswith('next: ')] == steps
 
     # A single run folder is analysed the same way.
     single = tmp_path / 'single'
     code, _, _ = _analyze([str(experiment / 'run_01'), '--out', str(single), '--no-render'],
                           capsys)
     assert code == 0
-    assert json.loads((single / 'summary.json').read_text())['successes'] == 0
+    single_summary = json.loads((single / 'summary.json').read_text())
+    assert single_summary['successes'] == 0
+    assert len(single_summary['next_steps']) == 3
 
 
 def test_a_run_has_finished_by_the_files_the_evolver_writes_at_its_end(tmp_path: Path) -> None:

@@ -161,6 +161,41 @@ def strategies_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
+PAPER_SCALE = (200, 40)
+"""The paper's population and generations (its Table 1), the ``paper`` preset's."""
+
+
+def next_steps(experiment: Experiment, best_genome: str | None, walled: bool,
+               reached: int) -> list[str]:
+    """What a user could run next, from what this experiment did: the paper's scale if it was
+    smaller, the best genome off its one world, and on the open plane if it stopped short of
+    the corridor's end."""
+    steps = []
+    scales = set()
+    for run in experiment.runs:
+        config = run.config.get('config', {})
+        population, generations = (config.get(key) if isinstance(config, dict) else None
+                                   for key in ('population', 'generations'))
+        if isinstance(population, int) and isinstance(generations, int):
+            scales.add((population, generations))
+    smaller = sorted(scale for scale in scales
+                     if scale[0] * scale[1] < PAPER_SCALE[0] * PAPER_SCALE[1])
+    if smaller and reached < len(experiment.runs):
+        population, generations = smaller[0]
+        steps.append(f'These runs evolved {population} bots for up to {generations} '
+                     f"generations; the paper's scale is {PAPER_SCALE[0]} for "
+                     f'{PAPER_SCALE[1]}: `evolver --preset paper --runs 1 --out DIR` (hours '
+                     "on a few cores; the README's Results say how the full-scale presets "
+                     'came out).')
+    if best_genome is not None:
+        steps.append(f'Whether the best bot holds off its one exact world, on every engine: '
+                     f'`analyze --transfer {best_genome} --out DIR`.')
+        if reached < len(experiment.runs) and walled:
+            steps.append(f'Its gait where no wall stops it: `evaluate --genome {best_genome} '
+                         '--scene open`.')
+    return steps
+
+
 def analyze_experiment(experiment: Experiment, out: Path, options: Options = Options(), *,
                        periods: int | None = None) -> dict[str, Any]:
     """Convergence, success count and strategy table of an experiment (or one run).
@@ -178,6 +213,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
     best_source: TrialSource | None = None
     best_strategy: Strategy | None = None
     best_key, best_run = float('-inf'), ''
+    best_genome: str | None = None
+    best_walled = False
     robust_runs: list[str] = []
     for run in runs:
         reached = run.reached(experiment.success_fitness, experiment.success_generations)
@@ -221,6 +258,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         if intact.fitness > best_key:
             assert intact.trace is not None  # run_trial always records the trace
             best_key, best_run = intact.fitness, run.name
+            best_genome, best_walled = str(run.best_genome), bool(scene.corridor)
             best_strategy = strategy
             best_source = TrialSource(
                 origin=f'genome {run.best_genome}', trace=intact.trace, scene=scene,
@@ -254,6 +292,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'per_run': rows,
         'notes': notes,
         'figures': {'convergence': figure.name},
+        'next_steps': next_steps(experiment, best_genome, best_walled, counted),
     }
     write_text(out / 'strategies.csv', strategies_csv(rows))
     if best_source is not None:

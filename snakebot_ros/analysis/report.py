@@ -131,6 +131,11 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
     return '\n'.join(lines)
 
 
+def next_steps_section(steps: Sequence[str]) -> list[str]:
+    """The experiment's ``next_steps``, as a section (none without steps)."""
+    return ['## What to try next', '', *(f'- {step}' for step in steps), ''] if steps else []
+
+
 def experiment_report(summary: dict[str, Any], *,
                       best_summary: dict[str, Any] | None = None) -> str:
     """The page of an experiment (or a single run)."""
@@ -173,5 +178,6 @@ def experiment_report(summary: dict[str, Any], *,
         lines += _figure(best_summary, 'angles', 'Horizontal angles and peaks (paper Fig. '
                          '7d/e)', 'best/')
         lines += _figure(best_summary, 'gif', 'The whole trial, animated', 'best/')
+    lines += next_steps_section(summary.get('next_steps', []))
     lines += ['Numbers: `summary.json` in this folder.', '']
     return '\n'.join(lines)

@@ -602,6 +602,8 @@ def main(argv: list[str] | None = None) -> int:
         for note in summary['notes']:
             if note not in experiment.warnings:
                 print(f'note: {note}')
+        for step in summary['next_steps']:
+            print(f'next: {step}')
         print(f'report: {out / "report.md"}')
         return 0
 
