@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -80,11 +81,19 @@ def test_the_experiments_take_turns(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert [run.seed for run in only] == list(range(20))
 
 
+def _the_only_run(root: Path, monkeypatch: pytest.MonkeyPatch) -> Any:
+    """The first paper_steps run, made the only one ``start`` has to go (its folder's parent
+    made)."""
+    run = long_runs.pending(root, 'paper_steps')[0]
+    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run.work(root).parent.mkdir(parents=True, exist_ok=True)
+    return run
+
+
 def test_a_run_finished_by_another_starter_is_not_started_again(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    run = long_runs.pending(tmp_path, 'paper_steps')[0]
-    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run = _the_only_run(tmp_path, monkeypatch)
     done = run.work(tmp_path) / 'run_00'
     done.mkdir(parents=True)
     (done / 'run.json').write_text(json.dumps({'stop': 'stagnation'}), encoding='utf-8')
@@ -101,9 +110,7 @@ def test_a_run_finished_by_another_starter_is_not_started_again(
 def test_a_lock_left_by_a_dead_starter_does_not_hold_its_run(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    run = long_runs.pending(tmp_path, 'paper_steps')[0]
-    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
-    run.work(tmp_path).parent.mkdir(parents=True)
+    run = _the_only_run(tmp_path, monkeypatch)
     Path(f'{run.work(tmp_path)}.lock').write_text('', encoding='utf-8')  # its holder died
     started: list[object] = []
     monkeypatch.setattr(long_runs.subprocess, 'run',
@@ -116,9 +123,7 @@ def test_a_lock_left_by_a_dead_starter_does_not_hold_its_run(
 def test_a_run_a_live_process_holds_is_left_to_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    run = long_runs.pending(tmp_path, 'paper_steps')[0]
-    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
-    run.work(tmp_path).parent.mkdir(parents=True)
+    run = _the_only_run(tmp_path, monkeypatch)
     holder = subprocess.Popen(
         [sys.executable, '-c', 'import fcntl, sys, time; f = open(sys.argv[1], "a"); '
          'fcntl.flock(f, fcntl.LOCK_EX); print("held", flush=True); time.sleep(60)',
@@ -139,8 +144,7 @@ def test_a_run_a_live_process_holds_is_left_to_it(
 
 def test_a_run_cut_off_before_its_first_generation_starts_afresh(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    run = long_runs.pending(tmp_path, 'paper_steps')[0]
-    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run = _the_only_run(tmp_path, monkeypatch)
     out = run.work(tmp_path)
     (out / 'run_00').mkdir(parents=True)
     (out / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
@@ -159,8 +163,7 @@ def test_a_run_cut_off_before_its_first_generation_starts_afresh(
 
 def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    run = long_runs.pending(tmp_path, 'paper_steps')[0]
-    monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
+    run = _the_only_run(tmp_path, monkeypatch)
     lock = Path(f'{run.work(tmp_path)}.lock')
     real_run = subprocess.run
     seen: list[str] = []
