@@ -1,6 +1,7 @@
 """The shape of the product a new user meets: a README that is a manual of at most 15 kB, a
 licence that is the one the package declares, package metadata naming what the code imports,
-a scripts/ folder of at most five files, and results/ as small curated evidence."""
+a scripts/ folder of at most five files, results/ as small curated evidence, and documentation
+whose links lead somewhere."""
 from __future__ import annotations
 
 import re
@@ -40,6 +41,16 @@ def test_no_file_of_the_product_speaks_of_sessions() -> None:
              and (REPO / name).is_file()
              and pattern.search((REPO / name).read_text(encoding='utf-8', errors='replace'))]
     assert found == []
+
+
+def test_every_relative_link_of_the_documentation_leads_to_a_file() -> None:
+    # Markdown links a reader clicks on GitHub: a file that left main leaves a dead link.
+    link = re.compile(r'\]\(([^)\s]+)\)')
+    dead = [f'{name}: {target}' for name in _tracked('*.md')
+            for target in link.findall((REPO / name).read_text(encoding='utf-8'))
+            if not re.match(r'[a-z]+:', target) and target.split('#')[0]
+            and not (REPO / name).parent.joinpath(target.split('#')[0]).exists()]
+    assert dead == []
 
 
 def test_the_licence_is_the_one_the_package_declares() -> None:
