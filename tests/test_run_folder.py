@@ -82,6 +82,27 @@ def test_damage_is_refused_naming_the_file_and_the_line(
         assert word in message, message
 
 
+@pytest.mark.parametrize(('record', 'refused'), [
+    ({'stop': 'stagnation', 'generations': 4}, 'the table lost its end'),
+    ({'stop': 'generations', 'generations': 2}, 'one of them was changed'),
+    ({'stop': 'stagnation', 'generations': 3}, ''),
+    ({'stop': '', 'generations': 4}, ''),  # under way: run.json is written after the table
+    ({'generations': 'four'}, ''),  # a damaged record is its own readers' to report
+])
+def test_a_table_cut_at_a_line_end_is_caught_by_the_run_s_record(
+        tmp_path: Path, record: dict[str, object], refused: str) -> None:
+    path = _table(tmp_path / GENERATIONS_FILE)  # three generations, every line whole
+    (tmp_path / 'run.json').write_text(json.dumps(record))
+    if not refused:
+        assert read_generations(path)['generation'].tolist() == [0, 1, 2]
+        return
+    with pytest.raises(RunFileError) as error:
+        read_generations(path)
+    message = str(error.value)
+    assert message.startswith(str(path)) and 'run.json' in message and refused in message
+    assert f'ended after {record["generations"]}' in message
+
+
 def _experiment(directory: Path, success_fitness: float | None = 120.0) -> Path:
     for run in range(2):
         _table(directory / f'run_{run:02d}' / GENERATIONS_FILE)

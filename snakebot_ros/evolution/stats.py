@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -236,9 +237,29 @@ def read_generations(path: Path) -> dict[str, np.ndarray]:
         if generation != line - 2:
             raise RunFileError(f'{path} line {line}: column generation: {generation}, expected '
                                f'{line - 2} (the rows are generations 0, 1, 2, ... in order)')
+    ended = _ended_after(path.parent / RUN_FILE)
+    if ended is not None and ended != len(rows):
+        why = 'the table lost its end' if ended > len(rows) else 'one of them was changed'
+        raise RunFileError(f'{path}: {len(rows)} generations, but {RUN_FILE} beside it says the '
+                           f'run ended after {ended} ({why})')
     nothing = [math.nan] * len(rows)
     return {name: np.asarray(columns.get(name, nothing), dtype=float)
             for name in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS)}
+
+
+def _ended_after(path: Path) -> int | None:
+    """The generations of a run that has ended, as its ``run.json`` beside the table counts
+    them; None while the run goes on (the evolver writes the table first, then ``run.json``)
+    or without a readable record (whose damage the readers of the record report)."""
+    try:
+        record = json.loads(path.read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or not record.get('stop'):
+        return None
+    generations = record.get('generations')
+    return generations if isinstance(generations, int) and not isinstance(generations,
+                                                                              bool) else None
 
 
 @dataclass(frozen=True)
