@@ -98,7 +98,7 @@ def test_bad_runs_exit_2_and_write_nothing(experiment: Path, tmp_path: Path,
     config['config']['population'] = 'eight'
     (copy / 'run_01' / 'config.json').write_text(json.dumps(config))
     refused(['--diagnose', str(copy)], capsys, 'run_01/config.json', 'population')
-    (copy / 'run_01' / 'generations.csv').write_text('generation,best\n0,1.0\n')
+    (copy / 'run_01' / 'generations.csv').write_text('generation,best\n0,1.0\n1,1.5\n2,2.0\n')
     (copy / 'run_01' / 'config.json').write_text(
         (experiment / 'run_01' / 'config.json').read_text())
     refused(['--diagnose', str(copy)], capsys, 'run_01/generations.csv', 'evaluations')
