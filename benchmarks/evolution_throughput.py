@@ -12,12 +12,19 @@ default, and PyBullet), and printed as ratios:
   bookkeeping, transfer, file writing and workers idle at the generation's tail all count;
 - the projected wall time of the ``paper`` preset on 2 workers, for each engine: an upper bound
   (every offspring simulated) and the likely figure, with the share of offspring that needed a
-  trial in the overhead run (copies and genomes already scored are not simulated again).
+  trial in the overhead run (copies and genomes already scored are not simulated again);
+- with ``--trials-of EXPERIMENT_DIR``, the same projection at the trial counts that experiment's
+  finished runs recorded (``run.json``: runs that stopped on stagnation scored fewer trials
+  than the 40-generation figure assumes), for the engine it ran on.
+
+The rates are measured on random genomes (a generation 0), whose folded bodies make more
+contacts than evolved gaits, so the projections lean high.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import tempfile
 import time
@@ -30,7 +37,7 @@ sys.path.insert(0, str(REPO))
 from snakebot_ros.evolution.config import EvolutionConfig  # noqa: E402
 from snakebot_ros.evolution.executors import ProcessExecutor, TrialOutcome  # noqa: E402
 from snakebot_ros.evolution.operators import initial_population  # noqa: E402
-from snakebot_ros.evolution.run import generation_rng, run_evolution  # noqa: E402
+from snakebot_ros.evolution.run import generation_rng, read_run_record, run_evolution  # noqa: E402
 from snakebot_ros.evolution.stats import GenerationStats  # noqa: E402
 from snakebot_ros.genome import Genome  # noqa: E402
 
@@ -83,6 +90,17 @@ def overhead(config: EvolutionConfig, workers: int) -> tuple[float, int, float]:
     return 1.0 - busy / (workers * wall), len(bred), simulated
 
 
+def recorded_trials(experiment: Path) -> tuple[str, list[int]]:
+    """The engine of an experiment folder and the trials each of its finished runs scored."""
+    options = json.loads((experiment / 'experiment.json').read_text(encoding='utf-8'))['options']
+    counts = []
+    for run in sorted(experiment.glob('run_*')):
+        record = read_run_record(run)
+        if record is not None and record.get('stop'):
+            counts.append(int(record['evaluations']))
+    return str(options['engine']), counts
+
+
 def main() -> int:
     """Measure and print."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -91,7 +109,10 @@ def main() -> int:
     parser.add_argument('--generations', type=int, default=3,
                         help='generations of the overhead run (the first is not measured)')
     parser.add_argument('--engines', nargs='+', default=['mujoco', 'pybullet'])
+    parser.add_argument('--trials-of', nargs='+', type=Path, default=[], metavar='DIR',
+                        help='experiment folders whose recorded trial counts to project too')
     args = parser.parse_args()
+    recorded = [(folder, *recorded_trials(folder)) for folder in args.trials_of]
     paper_trials = 20 * (200 + 39 * (200 - 4))
     for engine in args.engines:
         base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)
@@ -126,6 +147,14 @@ def main() -> int:
               f'{paper_trials / two / 3600:.1f} h, likely {likely / two / 3600:.1f} h; on two '
               f'idle cores ({idle:.2f} trials/s) <= {paper_trials / idle / 3600:.1f} h, likely '
               f'{likely / idle / 3600:.1f} h')
+        for folder, used, counts in recorded:
+            if used != engine or not counts:
+                continue
+            twenty = 20 * sum(counts) / len(counts)
+            print(f'at the trial counts of {folder} ({len(counts)} finished runs, '
+                  f'{sum(counts) / len(counts):.0f} trials a run, {twenty:.0f} for 20 runs): '
+                  f'{twenty / two / 3600:.1f} h at the measured rate, '
+                  f'{twenty / idle / 3600:.1f} h on two idle cores')
     return 0
 
 
