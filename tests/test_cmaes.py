@@ -560,6 +560,9 @@ def test_analyze_reads_a_cmaes_experiment_like_a_gp_one(tiny: Path, tmp_path: Pa
                     '--no-ablation']) == 0
     summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
     assert summary['per_run'][0]['replayed_fitness'] == genome.fitness
+    # Its small budget is in candidates: no advice on the GP's population and generations.
+    assert summary['next_steps'] and not any('generations' in step
+                                             for step in summary['next_steps'])
     assert analyze(['--table', str(copy)]) == 0
     table = (copy / 'table.md').read_text()
     assert '| 00 | 3 | 2 (budget) |' in table and f'{genome.fitness:.2f}' in table

@@ -174,8 +174,9 @@ def next_steps(experiment: Experiment, best_genome: str | None, walled: bool,
     scales = set()
     for run in experiment.runs:
         config = run.config.get('config', {})
-        population, generations = (config.get(key) if isinstance(config, dict) else None
-                                   for key in ('population', 'generations'))
+        if not isinstance(config, dict) or config.get('method', 'gp') != 'gp':
+            continue  # CMA-ES counts its budget in candidates, not in the paper's generations
+        population, generations = config.get('population'), config.get('generations')
         if isinstance(population, int) and isinstance(generations, int):
             scales.add((population, generations))
     smaller = sorted(scale for scale in scales
