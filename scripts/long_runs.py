@@ -188,8 +188,7 @@ def sync_run(run: Run, root: Path) -> str | None:
     check_prefix(target / 'generations.csv', source / 'generations.csv')
     done = finished(source)
     if done and run.experiment.evidence and not (source / 'diagnostics.json').is_file():
-        subprocess.run([str(ANALYZE), '--diagnose', str(source)], check=True,
-                       stdout=subprocess.DEVNULL)
+        diagnose(source, target)
     target.mkdir(parents=True, exist_ok=True)
     for name in SMALL_FILES:
         if (source / name).is_file():
@@ -230,6 +229,17 @@ def sync(root: Path) -> int:
 def committed(name: str) -> str:
     """An experiment's folder as the tables it makes name it: relative to the checkout."""
     return str((RESULTS / name).relative_to(REPO))
+
+
+def diagnose(source: Path, target: Path) -> None:
+    """``analyze --diagnose`` of a finished run in its working folder (which holds the
+    checkpoint and best-of-generation files it reads), the run named by its folder in results/
+    rather than by the working folder of this machine."""
+    from snakebot_ros.analysis import diagnostics
+
+    diagnosis = diagnostics.diagnose(source)
+    diagnosis.report['run'] = str(target.relative_to(REPO))
+    diagnostics.write_run(diagnosis, source)
 
 
 def evidence_tables(experiment: Path) -> None:

@@ -182,3 +182,17 @@ def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
     monkeypatch.setattr(long_runs.subprocess, 'run', evolver)
     assert long_runs.start(tmp_path, 1) == 0
     assert seen == ['True']
+
+
+def test_a_finished_run_is_diagnosed_under_its_name_in_results(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tests.analyze_support import evolve_tiny
+
+    source = evolve_tiny(tmp_path / 'work' / 'experiment') / 'run_00'
+    monkeypatch.setattr(long_runs, 'REPO', tmp_path)
+    target = tmp_path / 'results' / 'evolution' / 'paper_ode' / 'run_07'
+    long_runs.diagnose(source, target)
+    report = json.loads((source / 'diagnostics.json').read_text())
+    assert report['run'] == 'results/evolution/paper_ode/run_07'  # not the working folder
+    assert report['best_fitness'] == report['recorded_fitness']
+    assert (source / 'diagnostics.png').stat().st_size > 10_000
