@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from snakebot_ros.analysis.screen import median_interval, sign_test
+from snakebot_ros.analysis.screen import fisher_exact, median_interval, sign_test
 from snakebot_ros.cli.analyze import main
 
 ARMS = {'faithful': {}, 'time_steps': {'time_unit': 'step'},
@@ -49,6 +49,15 @@ def test_the_sign_test_is_exact_and_two_sided() -> None:
     assert sign_test(8, 2) == pytest.approx(2 * (1 + 10 + 45) / 1024)
 
 
+def test_fisher_s_test_is_exact_and_two_sided() -> None:
+    # 2 of 8 against 0 of 20: with two hits in all, the table seen has C(8, 2) / C(28, 2) = 2 / 27
+    # and the other two are likelier.
+    assert fisher_exact(2, 8, 0, 20) == pytest.approx(2 / 27)
+    assert fisher_exact(0, 20, 14, 20) == pytest.approx(3.3403815e-6)  # the paper's 14 of 20
+    assert fisher_exact(3, 10, 3, 10) == 1.0 and fisher_exact(0, 0, 0, 0) == 1.0
+    assert fisher_exact(5, 5, 0, 5) == pytest.approx(2 / 252)
+
+
 def test_the_screen_counts_each_arm_against_the_faithful_one(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     faithful = [60.0, 70.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0, 140.0, 150.0]
@@ -73,7 +82,8 @@ def test_the_screen_counts_each_arm_against_the_faithful_one(
     assert incremental['median_best_interval'] is None
     assert (incremental['better'], incremental['worse']) == (0, 2)
     table = (tmp_path / 'screen.md').read_text()
-    assert '| time_steps | --time-unit step | 10 of 10 | 2 | 1 |' in table
+    assert '| time_steps | --time-unit step | 10 of 10 | 2 | 1 | 1 |' in table
+    assert steps_row['reached_fisher_p'] == 1.0  # 2 of 10 against faithful's 1 of 10
     assert '| incremental | --open-stage 6 | 2 of 10 |' in table
     assert '| 10 / 0 of 10 | 0.002 |' in table
     # The perturbed medians (here half the bests) are compared seed for seed too.
@@ -126,7 +136,7 @@ def test_whole_experiments_are_compared_seed_for_seed_with_the_first(
     assert ode['sign_test_p'] == pytest.approx(2 * 9 / 256)
     table = (out / 'comparison.md').read_text()
     assert '| experiment | setup |' in table and 'better / worse than paper' in table
-    assert '| paper_ode | paper preset, ode, 100 x 20 | 8 of 10 | 1 | 0 |' in table
+    assert '| paper_ode | paper preset, ode, 100 x 20 | 8 of 10 | 1 | 1 | 0 |' in table
     assert '| 1 / 7 of 8 | 0.07 |' in table
     assert (out / 'comparison.png').stat().st_size > 10_000
     assert 'paper_ode' in capsys.readouterr().out

@@ -156,6 +156,22 @@ def sign_test(better: int, worse: int) -> float:
     return min(1.0, 2.0 * tail)
 
 
+def fisher_exact(hits: int, runs: int, reference_hits: int, reference_runs: int) -> float:
+    """The exact two-sided p-value of Fisher's test that ``hits`` of ``runs`` and
+    ``reference_hits`` of ``reference_runs`` come from one success rate: the probability, with
+    the margins fixed, of every table no likelier than the one seen."""
+    total, hit = runs + reference_runs, hits + reference_hits
+    if total == 0:
+        return 1.0
+
+    def chance(k: int) -> float:
+        return math.comb(runs, k) * math.comb(reference_runs, hit - k) / math.comb(total, hit)
+
+    seen = chance(hits)
+    tables = range(max(0, hit - reference_runs), min(runs, hit) + 1)
+    return min(1.0, sum(chance(k) for k in tables if chance(k) <= seen * (1 + 1e-9)))
+
+
 def reading(options: dict[str, Any]) -> str:
     """The options that set an arm apart from the paper preset as it is."""
     defaults = {'time_unit': 'second', 'mutation_per': 'offspring', 'selection': 'copy',
@@ -200,6 +216,7 @@ def summarise(arms: list[Arm], describe: Callable[[dict[str, Any]], str] = readi
     """One record per arm: counts, median best and median perturbed median with their
     intervals, and the paired comparisons of both with the first arm (the reference)."""
     bests_of = {run.seed: run.best for run in arms[0].runs}
+    reference_reached = sum(run.reached for run in arms[0].runs)
     perturbed_of = {run.seed: run.perturbed_median for run in arms[0].runs}
     rows = []
     for arm in arms:
@@ -213,6 +230,9 @@ def summarise(arms: list[Arm], describe: Callable[[dict[str, Any]], str] = readi
             'finished': len(arm.runs),
             'under_way': arm.under_way,
             'reached_150': sum(run.reached for run in arm.runs),
+            'reached_fisher_p': fisher_exact(sum(run.reached for run in arm.runs),
+                                             len(arm.runs), reference_reached,
+                                             len(arms[0].runs)),
             'robust_successes': sum(run.robust_success for run in arm.runs),
             'median_best': statistics.median(bests) if bests else None,
             'median_best_interval': list(interval) if interval else None,
@@ -255,21 +275,25 @@ def table_lines(rows: list[dict[str, Any]], command: str, noun: str = 'arm') -> 
     with what it counts."""
     reference = rows[0]['arm']
     lines = [f'Made by `{command}`. Each {noun}: the finished runs (of those planned), how many '
-             'reached 150 in their single trial (the paper counts these), how many are robust '
-             'successes, the mean number of trials a run scored; the median best with its 95 % '
+             'reached 150 in their single trial (the paper counts these; against '
+             f"{reference}'s count, the exact two-sided p-value of Fisher's test), how many are "
+             'robust successes, the mean number of trials a run scored; the median best with '
+             'its 95 % '
              f'order-statistic interval and, seed for seed against {reference}, runs '
              "better / worse and the sign-test p-value; the same for the runs' medians over 8 "
              'perturbed worlds.',
              '',
              f'| {noun} | {"setup" if noun != "arm" else "reading"} | runs | reached 150 '
-             '| robust | trials a run '
+             '| p | robust | trials a run '
              f'| median best (95 % interval) | best: better / worse than {reference} | p '
              '| median perturbed median (95 % interval) | perturbed: better / worse | p |',
-             '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+             '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |']
     for row in rows:
         planned = row['finished'] + row['under_way']
         lines.append(f'| {row["arm"]} | {row["reading"]} | {row["finished"]} of {planned} | '
-                     f'{row["reached_150"]} | {row["robust_successes"]} | '
+                     f'{row["reached_150"]} | '
+                     f'{"-" if row["reference"] else format(row["reached_fisher_p"], ".2g")} | '
+                     f'{row["robust_successes"]} | '
                      f'{_cell(row["mean_trials"], 0)} | {_median_cell(row, "median_best")} | '
                      f'{_versus_cell(row, "")} | {_median_cell(row, "median_perturbed")} | '
                      f'{_versus_cell(row, "perturbed_")} |')
