@@ -140,9 +140,32 @@ def test_whole_experiments_are_compared_seed_for_seed_with_the_first(
     assert '| 1 / 7 of 8 | 0.07 |' in table
     assert (out / 'comparison.png').stat().st_size > 10_000
     assert 'paper_ode' in capsys.readouterr().out
+    # These are 100 x 20: not the paper's scale, so no test against its 14 of 20.
+    assert json.loads((out / 'comparison.json').read_text())['against_the_paper_fisher_p'] == {}
+    assert "Against the paper's" not in table
     # Once more into the same folder: it is an earlier comparison, so it is replaced.
     assert main(['--compare', str(tmp_path / 'paper'), str(tmp_path / 'paper_ode'),
                  '--out', str(out)]) == 0
+
+
+def test_experiments_at_the_paper_s_scale_are_tested_against_its_14_of_20(
+        tmp_path: Path) -> None:
+    scale = {'population': 200, 'generations': 40}
+    _arm(tmp_path, 'paper', {'preset': 'paper', **scale}, [100.0] * 20)
+    _arm(tmp_path, 'paper_steps', {'preset': 'paper_steps', **scale},
+         [200.0, 180.0] + [90.0] * 6, unfinished=12)
+    _arm(tmp_path, 'open', {**scale, 'scene': 'open'}, [200.0] * 3)  # another measure of 150
+    out = tmp_path / 'out'
+    assert main(['--compare', *(str(tmp_path / name) for name in ('paper', 'paper_steps',
+                                                                  'open')),
+                 '--out', str(out)]) == 0
+    found = json.loads((out / 'comparison.json').read_text())['against_the_paper_fisher_p']
+    assert set(found) == {'paper', 'paper_steps'}
+    assert found['paper'] == pytest.approx(fisher_exact(0, 20, 14, 20))
+    assert found['paper_steps'] == pytest.approx(fisher_exact(2, 8, 14, 20))
+    assert ("Against the paper's 14 of 20 (its Table 1; Fisher's exact test): paper 0 of 20, "
+            f"p = {found['paper']:.2g}; paper_steps 2 of 8, p = {found['paper_steps']:.2g}."
+            ) in (out / 'comparison.md').read_text()
 
 
 @pytest.mark.parametrize('case', ['one experiment', 'same names', 'foreign out', 'no folder'])

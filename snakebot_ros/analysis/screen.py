@@ -39,6 +39,8 @@ JSON_FILE = 'screen.json'
 FIGURE_FILE = 'screen.png'
 COMPARISON_FILES = ('comparison.md', 'comparison.json', 'comparison.png')
 CONFIDENCE = 0.95
+PAPER_REACHED = (14, 20)
+"""The paper's count (its Table 1): 14 of 20 runs of 200 x 40 reached the corridor's end."""
 
 
 @dataclass(frozen=True)
@@ -336,6 +338,30 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def against_the_paper(rows: list[dict[str, Any]], arms: list[Arm]) -> dict[str, float]:
+    """For each experiment of the paper's scale and scene with finished runs, the exact
+    two-sided p-value of Fisher's test of its count of runs that reached 150 against the
+    paper's 14 of 20."""
+    hits, runs = PAPER_REACHED
+    return {row['arm']: fisher_exact(row['reached_150'], row['finished'], hits, runs)
+            for row, arm in zip(rows, arms, strict=True)
+            if (arm.options.get('population'), arm.options.get('generations'),
+                arm.options.get('scene', 'corridor')) == (200, 40, 'corridor')
+            and row['finished']}
+
+
+def against_the_paper_lines(rows: list[dict[str, Any]], p_values: dict[str, float]
+                            ) -> list[str]:
+    """:func:`against_the_paper` as a sentence under the table (nothing without a value)."""
+    if not p_values:
+        return []
+    hits, runs = PAPER_REACHED
+    return ['', f"Against the paper's {hits} of {runs} (its Table 1; Fisher's exact test): "
+            + '; '.join(f'{row["arm"]} {row["reached_150"]} of {row["finished"]}, '
+                        f'p = {p_values[row["arm"]]:.2g}' for row in rows
+                        if row['arm'] in p_values) + '.']
 
 
 def comparison_title(arms: list[Arm]) -> str:

@@ -415,10 +415,14 @@ def _compare(args: argparse.Namespace, command: str) -> int:
     arms = screen.read_experiments(folders)
     out = _output(args.out or 'comparison')
     rows = screen.summarise(arms, describe=screen.setup)
-    lines = screen.table_lines(rows, command, noun='experiment')
+    paper = screen.against_the_paper(rows, arms)
+    lines = [*screen.table_lines(rows, command, noun='experiment'),
+             *screen.against_the_paper_lines(rows, paper)]
     claim_output(out, kind='comparison', source=', '.join(map(str, folders)))
     table, data, figure = (out / name for name in screen.COMPARISON_FILES)
-    write_report(out, table.name, lines, data.name, {'command': command, 'experiments': rows})
+    write_report(out, table.name, lines, data.name, {
+        'command': command, 'experiments': rows,
+        'paper_reached': list(screen.PAPER_REACHED), 'against_the_paper_fisher_p': paper})
     screen.plot(rows, figure, screen.comparison_title(arms))
     print('\n'.join(lines[2:]))
     print(f'comparison: {table}, {data}, {figure}')
