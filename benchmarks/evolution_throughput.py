@@ -92,13 +92,18 @@ def overhead(config: EvolutionConfig, workers: int) -> tuple[float, int, float]:
 
 def recorded_trials(experiment: Path) -> tuple[str, list[int]]:
     """The engine of an experiment folder and the trials each of its finished runs scored."""
-    options = json.loads((experiment / 'experiment.json').read_text(encoding='utf-8'))['options']
+    described = experiment / 'experiment.json'
+    try:
+        engine = json.loads(described.read_text(encoding='utf-8'))['options']['engine']
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise SystemExit(f'evolution_throughput: {described}: no options.engine ({error!r})'
+                         ) from None
     counts = []
     for run in sorted(experiment.glob('run_*')):
         record = read_run_record(run)
         if record is not None and record.get('stop'):
             counts.append(int(record['evaluations']))
-    return str(options['engine']), counts
+    return str(engine), counts
 
 
 def main() -> int:
@@ -113,6 +118,9 @@ def main() -> int:
                         help='experiment folders whose recorded trial counts to project too')
     args = parser.parse_args()
     recorded = [(folder, *recorded_trials(folder)) for folder in args.trials_of]
+    for folder, engine, _ in recorded:
+        if engine not in args.engines:
+            parser.error(f'--trials-of {folder}: it ran on {engine}; add it to --engines')
     paper_trials = 20 * (200 + 39 * (200 - 4))
     for engine in args.engines:
         base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)

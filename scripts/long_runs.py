@@ -30,6 +30,7 @@ comparison of the full-scale experiments (``results/evolution/full_scale``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import fcntl
 import io
 import itertools
@@ -50,9 +51,12 @@ RESULTS = REPO / 'results' / 'evolution'
 WORK = Path('/work/runs')
 PYTHON = REPO / '.venv' / 'bin' / 'python'
 ANALYZE = REPO / '.venv' / 'bin' / 'analyze'
-SMALL_FILES = ('best.json', 'config.json', 'generations.csv', 'run.json', 'other_engine.json',
+SMALL_FILES = ('run.json', 'best.json', 'config.json', 'generations.csv', 'other_engine.json',
                'robust.json', 'diagnostics.json', 'diagnostics.png', 'ablation_ode.json',
                'ablation_mujoco.json', 'ablation_pybullet.json')
+"""In the order they are copied: ``run.json`` before ``generations.csv``, the reverse of the
+order the evolver writes them, so that a run copied as it ends never pairs a short table with a
+record that says it has ended."""
 BUNDLE = 'resume.tar.gz'
 FULL_SCALE = ('paper', 'paper_ode', 'paper_steps')
 """The full-scale experiments (20 runs of 200 x 40, seeds 0 to 19), compared seed for seed with
@@ -300,7 +304,11 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
         # flock, not a marker file: the kernel lets go when the holder dies, so a session
         # cut off mid-run leaves no stale lock behind. The evolver inherits the lock, so a
         # starter killed while its runs go on does not free them for a second starter.
-        with open(f'{out}.lock', 'a', encoding='utf-8') as lock:
+        lock_path = Path(f'{out}.lock')
+        if lock_path.is_dir():  # the marker folder of an earlier version of this script
+            with contextlib.suppress(FileNotFoundError):  # or another starter's doing
+                lock_path.rmdir()
+        with open(lock_path, 'a', encoding='utf-8') as lock:
             try:
                 fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:

@@ -252,18 +252,16 @@ def test_experiment_convergence_successes_and_strategies(
     assert '](convergence.png)' in report and '1 of 2 runs' in report
     assert '1 of these runs has not finished (run_01)' in report
     assert '](best/trajectory.png)' in report
-    # Not every run reached the end, at a fifth of the paper's scale: what to try next.
-    steps = summary['next_steps']
-    assert len(steps) == 3
-    assert 'evolved 40 bots for up to 20 generations' in steps[0]
-    assert '`evolver --preset paper' in steps[0]
+    # What to try next: its one finished run reached the end, and so did the best bot, so
+    # neither the paper's scale nor the open plane; the best bot off its one world.
     best = rows['run_00']['genome']
     assert best.endswith('run_00/best.json')
-    assert f'`analyze --transfer {best} --out DIR`' in steps[1]
-    assert f'`evaluate --genome {best} --scene open`' in steps[2]
-    assert '## What to try next' in report and f'- {steps[1]}' in report
+    assert summary['next_steps'] == [
+        'Whether the best bot holds off its one exact world, on every engine: '
+        f'`analyze --transfer {best} --out DIR`.']
+    assert '## What to try next' in report and f'- {summary["next_steps"][0]}' in report
     assert [line[len('next: '):] for line in printed.splitlines()
-            if line.startswith('next: ')] == steps
+            if line.startswith('next: ')] == summary['next_steps']
 
     # A single run folder is analysed the same way.
     single = tmp_path / 'single'
@@ -272,7 +270,28 @@ def test_experiment_convergence_successes_and_strategies(
     assert code == 0
     single_summary = json.loads((single / 'summary.json').read_text())
     assert single_summary['successes'] == 0
-    assert len(single_summary['next_steps']) == 3
+    # It has not finished: no advice on the scale yet; its best stopped short of the end.
+    steps = single_summary['next_steps']
+    assert len(steps) == 2 and '`analyze --transfer' in steps[0]
+    assert steps[1].endswith('run_01/best.json --scene open`.')
+
+
+def test_finished_runs_short_of_the_end_at_a_small_scale_are_pointed_to_the_paper_s(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    experiment = tmp_path / 'exp'
+    for seed, scale in ((0, (40, 20)), (1, (100, 20))):
+        _run_folder(experiment / f'run_{seed:02d}', [5.0, 20.0, 30.0 + seed], periods=30,
+                    seed=seed, scale=scale)
+        (experiment / f'run_{seed:02d}' / 'other_engine.json').write_text('{}')  # ended
+    code, printed, _ = _analyze([str(experiment), '--out', str(tmp_path / 'out'), '--no-render',
+                                 '--no-ablation'], capsys)
+    assert code == 0, printed
+    steps = json.loads((tmp_path / 'out' / 'summary.json').read_text())['next_steps']
+    assert len(steps) == 3
+    assert steps[0].startswith('2 of 2 finished runs stopped short, evolving 40 bots for up to '
+                               '20 generations')  # the smaller budget of the two
+    assert '`evolver --preset paper --runs 1 --out DIR`' in steps[0]
+    assert '--scene open' in steps[2]
 
 
 def test_a_run_has_finished_by_the_files_the_evolver_writes_at_its_end(tmp_path: Path) -> None:

@@ -170,11 +170,17 @@ def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
 
     def evolver(command: list[str], **kwargs: object) -> object:
         # The evolver's process must have the locked file open: a flock lasts as long as any
-        # process holds the open file, so then the lock outlives a killed starter.
+        # process holds the open file, so then the lock outlives a killed starter. The probe
+        # is that process: it has the lock's file among its descriptors, and once it has
+        # closed the rest, a fresh open of the file still cannot be locked.
         fds = kwargs.get('pass_fds', ())
         assert isinstance(fds, tuple)
-        probe = ('import os, sys\nlock = os.stat(sys.argv[1]).st_ino\n'
-                 'print(any(os.fstat(int(fd)).st_ino == lock for fd in sys.argv[2:]))')
+        probe = ('import fcntl, os, sys\nlock = os.stat(sys.argv[1]).st_ino\n'
+                 'mine = [int(fd) for fd in sys.argv[2:] if os.fstat(int(fd)).st_ino == lock]\n'
+                 'fresh = open(sys.argv[1], "a")\n'
+                 'try:\n    fcntl.flock(fresh, fcntl.LOCK_EX | fcntl.LOCK_NB)\n'
+                 '    held = False\nexcept BlockingIOError:\n    held = True\n'
+                 'print(bool(mine) and held)')
         seen.append(real_run([sys.executable, '-c', probe, str(lock), *map(str, fds)],
                              capture_output=True, text=True, pass_fds=fds).stdout.strip())
         return subprocess.CompletedProcess(command, 0)
@@ -196,3 +202,40 @@ def test_a_finished_run_is_diagnosed_under_its_name_in_results(
     assert report['run'] == 'results/evolution/paper_ode/run_07'  # not the working folder
     assert report['best_fitness'] == report['recorded_fitness']
     assert (source / 'diagnostics.png').stat().st_size > 10_000
+
+
+def test_a_run_with_a_checkpoint_is_resumed_not_started_again(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = _the_only_run(tmp_path, monkeypatch)
+    out = run.work(tmp_path)
+    (out / 'run_00').mkdir(parents=True)
+    (out / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
+    (out / 'run_00' / 'checkpoint.json').write_text('{"generation": 3}', encoding='utf-8')
+    commands: list[list[str]] = []
+
+    def record(command: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+        commands.append(command)
+        return subprocess.CompletedProcess(command, 0)
+
+    monkeypatch.setattr(long_runs.subprocess, 'run', record)
+    assert long_runs.start(tmp_path, 1) == 0
+    assert len(commands) == 1 and commands[0][-1] == '--resume'
+    assert json.loads((out / 'run_00' / 'checkpoint.json').read_text()) == {'generation': 3}
+
+
+def test_the_lock_folder_of_an_earlier_starter_does_not_stop_a_run(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = _the_only_run(tmp_path, monkeypatch)
+    Path(f'{run.work(tmp_path)}.lock').mkdir()  # what the script made before it used flock
+    started: list[object] = []
+    monkeypatch.setattr(long_runs.subprocess, 'run',
+                        lambda *a, **k: started.append(a) or subprocess.CompletedProcess(a, 0))
+    assert long_runs.start(tmp_path, 1) == 0
+    assert len(started) == 1 and Path(f'{run.work(tmp_path)}.lock').is_file()
+
+
+def test_the_record_is_copied_before_the_table() -> None:
+    # The evolver writes the table, then run.json: copied the other way round, a run that ends
+    # during a sync never pairs a short table with a record that says it has ended.
+    files = list(long_runs.SMALL_FILES)
+    assert files.index('run.json') < files.index('generations.csv')

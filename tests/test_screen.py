@@ -155,10 +155,18 @@ def test_experiments_at_the_paper_s_scale_are_tested_against_its_14_of_20(
     _arm(tmp_path, 'paper_steps', {'preset': 'paper_steps', **scale},
          [200.0, 180.0] + [90.0] * 6, unfinished=12)
     _arm(tmp_path, 'open', {**scale, 'scene': 'open'}, [200.0] * 3)  # another measure of 150
+    _arm(tmp_path, 'robust', {**scale, 'robust_worlds': 3}, [200.0] * 3)  # a mean of 3 worlds
+    _arm(tmp_path, 'limp', {**scale, 'limp': [4]}, [200.0] * 3)  # a damaged robot
+    _arm(tmp_path, 'none_yet', scale, [], unfinished=20)
     out = tmp_path / 'out'
-    assert main(['--compare', *(str(tmp_path / name) for name in ('paper', 'paper_steps',
-                                                                  'open')),
-                 '--out', str(out)]) == 0
+    assert main(['--compare', *(str(tmp_path / name) for name in (
+        'paper', 'paper_steps', 'open', 'robust', 'limp', 'none_yet')), '--out', str(out)]) == 0
+    rows = {row['arm']: row for row in
+            json.loads((out / 'comparison.json').read_text())['experiments']}
+    assert rows['none_yet']['reached_fisher_p'] is None  # no finished run: nothing to test
+    line = next(line for line in (out / 'comparison.md').read_text().splitlines()
+                if line.startswith('| none_yet |'))
+    assert '| 0 of 20 | 0 | - |' in line
     found = json.loads((out / 'comparison.json').read_text())['against_the_paper_fisher_p']
     assert set(found) == {'paper', 'paper_steps'}
     assert found['paper'] == pytest.approx(fisher_exact(0, 20, 14, 20))

@@ -165,33 +165,40 @@ PAPER_SCALE = (200, 40)
 """The paper's population and generations (its Table 1), the ``paper`` preset's."""
 
 
-def next_steps(experiment: Experiment, best_genome: str | None, walled: bool,
-               reached: int) -> list[str]:
-    """What a user could run next, from what this experiment did: the paper's scale if it was
-    smaller, the best genome off its one world, and on the open plane if it stopped short of
-    the corridor's end."""
+def next_steps(experiment: Experiment, best_genome: str | None, best_reached: bool,
+               walled: bool) -> list[str]:
+    """What a user could run next, from what this experiment did: the paper's scale if its
+    finished runs did not all reach the end at a smaller one, the best genome off its one
+    world, and on the open plane if it stopped short of the corridor's end."""
     steps = []
-    scales = set()
-    for run in experiment.runs:
+    finished = [run for run in experiment.runs if run.finished]
+    short = [run for run in finished
+             if not run.reached(experiment.success_fitness, experiment.success_generations)]
+    budgets = []
+    for run in short:
         config = run.config.get('config', {})
         if not isinstance(config, dict) or config.get('method', 'gp') != 'gp':
             continue  # CMA-ES counts its budget in candidates, not in the paper's generations
         population, generations = config.get('population'), config.get('generations')
-        if isinstance(population, int) and isinstance(generations, int):
-            scales.add((population, generations))
-    smaller = sorted(scale for scale in scales
-                     if scale[0] * scale[1] < PAPER_SCALE[0] * PAPER_SCALE[1])
-    if smaller and reached < len(experiment.runs):
-        population, generations = smaller[0]
-        steps.append(f'These runs evolved {population} bots for up to {generations} '
-                     f"generations; the paper's scale is {PAPER_SCALE[0]} for "
-                     f'{PAPER_SCALE[1]}: `evolver --preset paper --runs 1 --out DIR` (hours '
-                     "on a few cores; the README's Results say how the full-scale presets "
-                     'came out).')
+        if isinstance(population, int) and isinstance(generations, int) and \
+                population * generations < PAPER_SCALE[0] * PAPER_SCALE[1]:
+            trial = config.get('trial')
+            physics = trial.get('physics') if isinstance(trial, dict) else None
+            engine = physics.get('engine') if isinstance(physics, dict) else None
+            budgets.append((population * generations, population, generations, engine))
+    if budgets:
+        _, population, generations, engine = min(budgets)
+        on = f' --engine {engine}' if isinstance(engine, str) else ''
+        steps.append(f'{len(short)} of {len(finished)} finished runs stopped short, evolving '
+                     f"{population} bots for up to {generations} generations; the paper's "
+                     f'scale is {PAPER_SCALE[0]} for {PAPER_SCALE[1]}: '
+                     f'`evolver --preset paper{on} --runs 1 --out DIR` is one such run (the paper '
+                     "ran 20; hours on a few cores; the README's Results say how the "
+                     'full-scale presets came out).')
     if best_genome is not None:
         steps.append(f'Whether the best bot holds off its one exact world, on every engine: '
                      f'`analyze --transfer {best_genome} --out DIR`.')
-        if reached < len(experiment.runs) and walled:
+        if walled and not best_reached:
             steps.append(f'Its gait where no wall stops it: `evaluate --genome {best_genome} '
                          '--scene open`.')
     return steps
@@ -215,7 +222,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
     best_strategy: Strategy | None = None
     best_key, best_run = float('-inf'), ''
     best_genome: str | None = None
-    best_walled = False
+    best_walled = best_reached = False
     robust_runs: list[str] = []
     for run in runs:
         reached = run.reached(experiment.success_fitness, experiment.success_generations)
@@ -260,6 +267,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
             assert intact.trace is not None  # run_trial always records the trace
             best_key, best_run = intact.fitness, run.name
             best_genome, best_walled = str(run.best_genome), bool(scene.corridor)
+            best_reached = bool(reached)
             best_strategy = strategy
             best_source = TrialSource(
                 origin=f'genome {run.best_genome}', trace=intact.trace, scene=scene,
@@ -293,7 +301,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'per_run': rows,
         'notes': notes,
         'figures': {'convergence': figure.name},
-        'next_steps': next_steps(experiment, best_genome, best_walled, counted),
+        'next_steps': next_steps(experiment, best_genome, best_reached, best_walled),
     }
     write_text(out / 'strategies.csv', strategies_csv(rows))
     if best_source is not None:

@@ -232,9 +232,10 @@ def summarise(arms: list[Arm], describe: Callable[[dict[str, Any]], str] = readi
             'finished': len(arm.runs),
             'under_way': arm.under_way,
             'reached_150': sum(run.reached for run in arm.runs),
-            'reached_fisher_p': fisher_exact(sum(run.reached for run in arm.runs),
-                                             len(arm.runs), reference_reached,
-                                             len(arms[0].runs)),
+            'reached_fisher_p': (fisher_exact(sum(run.reached for run in arm.runs),
+                                              len(arm.runs), reference_reached,
+                                              len(arms[0].runs))
+                                 if arm.runs and arms[0].runs else None),
             'robust_successes': sum(run.robust_success for run in arm.runs),
             'median_best': statistics.median(bests) if bests else None,
             'median_best_interval': list(interval) if interval else None,
@@ -262,6 +263,11 @@ def _median_cell(row: dict[str, Any], key: str) -> str:
     interval = row[f'{key}_interval']
     span = f' ({interval[0]:.1f}-{interval[1]:.1f})' if interval else ' (too few runs)'
     return _cell(row[key]) + (span if row['finished'] else '')
+
+
+def _p_cell(row: dict[str, Any]) -> str:
+    p_value = row['reached_fisher_p']
+    return '-' if row['reference'] or p_value is None else f'{p_value:.2g}'
 
 
 def _versus_cell(row: dict[str, Any], prefix: str) -> str:
@@ -294,7 +300,7 @@ def table_lines(rows: list[dict[str, Any]], command: str, noun: str = 'arm') -> 
         planned = row['finished'] + row['under_way']
         lines.append(f'| {row["arm"]} | {row["reading"]} | {row["finished"]} of {planned} | '
                      f'{row["reached_150"]} | '
-                     f'{"-" if row["reference"] else format(row["reached_fisher_p"], ".2g")} | '
+                     f'{_p_cell(row)} | '
                      f'{row["robust_successes"]} | '
                      f'{_cell(row["mean_trials"], 0)} | {_median_cell(row, "median_best")} | '
                      f'{_versus_cell(row, "")} | {_median_cell(row, "median_perturbed")} | '
@@ -347,9 +353,16 @@ def against_the_paper(rows: list[dict[str, Any]], arms: list[Arm]) -> dict[str, 
     hits, runs = PAPER_REACHED
     return {row['arm']: fisher_exact(row['reached_150'], row['finished'], hits, runs)
             for row, arm in zip(rows, arms, strict=True)
-            if (arm.options.get('population'), arm.options.get('generations'),
-                arm.options.get('scene', 'corridor')) == (200, 40, 'corridor')
-            and row['finished']}
+            if row['finished'] and _the_paper_s_measure(arm.options)}
+
+
+def _the_paper_s_measure(options: dict[str, Any]) -> bool:
+    """Whether an experiment's bests mean what the paper's do: 200 x 40 in the corridor,
+    each best one nominal 20 s trial of an intact robot."""
+    return ((options.get('population'), options.get('generations'),
+             options.get('scene', 'corridor'), options.get('trial_periods', 500),
+             options.get('robust_worlds', 0)) == (200, 40, 'corridor', 500, 0)
+            and not options.get('limp') and not options.get('stuck'))
 
 
 def against_the_paper_lines(rows: list[dict[str, Any]], p_values: dict[str, float]

@@ -202,8 +202,13 @@ def read_generations(path: Path) -> dict[str, np.ndarray]:
     number may be cut: ``9.`` of ``9.5``), and a row of other fields than the header, a
     generation out of order or a cell of one of :data:`GENERATION_COLUMNS` that is not of its
     kind was changed. Each is a :class:`RunFileError` naming the file and the line (and the
-    column), as is a file that cannot be read, has no such columns or no row.
+    column), as is a file that cannot be read, has no such columns or no row; and so is a table
+    of another number of rows than the ``run.json`` beside it counts, once that says the run
+    has ended (a table cut at a line's end).
     """
+    # run.json first: the evolver writes it after the table, so a record read before the table
+    # that says the run has ended was written after the table's last change.
+    ended = _ended_after(path.parent / RUN_FILE)
     try:
         with open(path, encoding='utf-8', newline='') as stream:
             text = stream.read()
@@ -237,7 +242,6 @@ def read_generations(path: Path) -> dict[str, np.ndarray]:
         if generation != line - 2:
             raise RunFileError(f'{path} line {line}: column generation: {generation}, expected '
                                f'{line - 2} (the rows are generations 0, 1, 2, ... in order)')
-    ended = _ended_after(path.parent / RUN_FILE)
     if ended is not None and ended != len(rows):
         why = 'the table lost its end' if ended > len(rows) else 'one of them was changed'
         raise RunFileError(f'{path}: {len(rows)} generations, but {RUN_FILE} beside it says the '
