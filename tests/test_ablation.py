@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from snakebot_ros.analysis.ablation import verdict
+from snakebot_ros.analysis.ablation import loses_a_third, verdict
 from snakebot_ros.genome import genome_from_dict, save_genome
 from tests.analyze_support import analyze, refused
 from tests.conftest import REPO
@@ -48,6 +48,17 @@ def test_verdicts_follow_the_analysis_rules() -> None:
         'sensors change it, no gain'
 
 
+def test_a_third_of_the_median_lost_without_the_sensors_is_counted() -> None:
+    def worlds(*pairs: tuple[float, float]) -> list[dict[str, float]]:
+        return [{'fitness': f, 'fitness_lrf_held_at_0': b} for f, b in pairs]
+    assert loses_a_third(worlds((60, 40), (60, 40), (60, 40)))  # exactly a third
+    assert not loses_a_third(worlds((60, 41), (60, 41), (60, 41)))
+    # The medians are compared, not the worlds one by one: one lucky world does not count.
+    assert not loses_a_third(worlds((90, 0), (50, 50), (50, 50)))
+    assert loses_a_third(worlds((9.3, 0.0), (9.3, 0.0), (1, 5)))  # small, but a third
+    assert not loses_a_third(worlds((0, -5), (0, -5), (0, -5)))  # nothing to lose
+
+
 def test_an_experiment_gets_a_record_per_finished_run_and_a_table(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     experiment = tmp_path / 'experiment'
@@ -72,6 +83,10 @@ def test_an_experiment_gets_a_record_per_finished_run_and_a_table(
     assert len(json.loads((experiment / 'ablation.json').read_text())['runs']) == 2
     assert not (experiment / 'run_02' / 'ablation_mujoco.json').exists()
     assert '2 run(s): ' in out
+    table = (experiment / 'ablation.md').read_text()
+    lose = sum(loses_a_third(json.loads((run / 'ablation_mujoco.json').read_text())['worlds'])
+               for run in (blind, sensing))
+    assert f'{lose} of 2 lose at least a third of their median fitness' in table
 
 
 def test_a_run_folder_alone_gets_its_record_and_no_table(

@@ -36,6 +36,10 @@ from snakebot_ros.sim.trial import run_trial
 TABLE_FILE = 'ablation.md'
 JSON_FILE = 'ablation.json'
 VERDICTS = ('contactless sensor user', 'sensor user', 'sensors change it, no gain', 'blind')
+LOSS_SHARE = 1 / 3
+"""The share of its median fitness over the worlds that a best must lose without its sensors to
+count towards the goal of bots that rely on them (a relative measure, beside the verdict's
+absolute one)."""
 
 
 @dataclass(frozen=True)
@@ -138,6 +142,14 @@ def ablate(runs: Sequence[FinishedRun], *, workers: int, command: str) -> list[d
     return records
 
 
+def loses_a_third(worlds: Sequence[dict[str, Any]]) -> bool:
+    """Whether a run's median fitness over its worlds falls by at least a third with ``lrf``
+    held at 0 (a median of 0 or less has nothing to lose)."""
+    intact = float(np.median([w['fitness'] for w in worlds]))
+    blind = float(np.median([w['fitness_lrf_held_at_0'] for w in worlds]))
+    return intact > 0 and blind <= intact * (1 - LOSS_SHARE)
+
+
 def table_lines(records: Sequence[dict[str, Any]], command: str) -> list[str]:
     """One Markdown row per run."""
     lines = ['| run | trees use `lrf` | worlds | sensors fire (median of the worlds) | median '
@@ -157,8 +169,12 @@ def table_lines(records: Sequence[dict[str, Any]], command: str) -> list[str]:
             f'| {np.median([w["wall_contacts"] for w in worlds]):g} '
             f'| {r["verdict"]} |')
     counts = {v: sum(r['verdict'] == v for r in records) for v in VERDICTS}
+    losing = [r['run'].rstrip('/').split('/')[-1] for r in records if loses_a_third(r['worlds'])]
     lines += ['', f'{len(records)} run(s): ' + ', '.join(f'{n} {v}' for v, n in counts.items())
-              + '.', '', f'Made by `{command}`. Each run is scored in the worlds of its '
+              + '.', '', f'{len(losing)} of {len(records)} lose at least a third of their median '
+              'fitness over the worlds without their sensors (the median with `lrf` at 0 at most '
+              'two thirds of the median)' + (f': {", ".join(losing)}.' if losing else '.'),
+              '', f'Made by `{command}`. Each run is scored in the worlds of its '
               '`robust.json` on its engine; "sensors fire" counts the segments whose sensor '
               'fired at least once; a wall contact is a period in which a side wall is touched '
               'after not being touched.']
