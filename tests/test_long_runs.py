@@ -142,25 +142,6 @@ def test_a_run_a_live_process_holds_is_left_to_it(
         holder.wait()
 
 
-def test_a_run_cut_off_before_its_first_generation_starts_afresh(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    run = _the_only_run(tmp_path, monkeypatch)
-    out = run.work(tmp_path)
-    (out / 'run_00').mkdir(parents=True)
-    (out / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
-    (out / 'run_00' / 'config.json').write_text('{}', encoding='utf-8')
-    commands: list[list[str]] = []
-
-    def record(command: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
-        assert not out.exists()  # the evolver would refuse a used folder without --resume
-        commands.append(command)
-        return subprocess.CompletedProcess(command, 0)
-
-    monkeypatch.setattr(long_runs.subprocess, 'run', record)
-    assert long_runs.start(tmp_path, 1) == 0
-    assert len(commands) == 1 and '--resume' not in commands[0]
-
-
 def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     run = _the_only_run(tmp_path, monkeypatch)
@@ -204,23 +185,30 @@ def test_a_finished_run_is_diagnosed_under_its_name_in_results(
     assert (source / 'diagnostics.png').stat().st_size > 10_000
 
 
-def test_a_run_with_a_checkpoint_is_resumed_not_started_again(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize('checkpointed', [False, True])
+def test_a_run_resumes_from_its_checkpoint_and_starts_afresh_without_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, checkpointed: bool) -> None:
     run = _the_only_run(tmp_path, monkeypatch)
     out = run.work(tmp_path)
     (out / 'run_00').mkdir(parents=True)
     (out / 'experiment.json').write_text('{"runs": 1}', encoding='utf-8')
-    (out / 'run_00' / 'checkpoint.json').write_text('{"generation": 3}', encoding='utf-8')
+    (out / 'run_00' / 'config.json').write_text('{}', encoding='utf-8')
+    if checkpointed:
+        (out / 'run_00' / 'checkpoint.json').write_text('{"generation": 3}', encoding='utf-8')
     commands: list[list[str]] = []
 
     def record(command: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+        # Cut off before its first generation, the folder goes: the evolver would refuse a
+        # used folder without --resume. A checkpoint is never thrown away.
+        assert out.exists() == checkpointed
         commands.append(command)
         return subprocess.CompletedProcess(command, 0)
 
     monkeypatch.setattr(long_runs.subprocess, 'run', record)
     assert long_runs.start(tmp_path, 1) == 0
-    assert len(commands) == 1 and commands[0][-1] == '--resume'
-    assert json.loads((out / 'run_00' / 'checkpoint.json').read_text()) == {'generation': 3}
+    assert len(commands) == 1 and (commands[0][-1] == '--resume') == checkpointed
+    if checkpointed:
+        assert json.loads((out / 'run_00' / 'checkpoint.json').read_text()) == {'generation': 3}
 
 
 def test_the_lock_folder_of_an_earlier_starter_does_not_stop_a_run(
