@@ -83,8 +83,11 @@ def test_the_experiments_take_turns(tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 def _the_only_run(root: Path, monkeypatch: pytest.MonkeyPatch) -> Any:
     """The first paper_steps run, made the only one ``start`` has to go (its folder's parent
-    made)."""
-    run = long_runs.pending(root, 'paper_steps')[0]
+    made), with nothing committed for it: whatever the checkout's results/ holds, the run is
+    as new."""
+    monkeypatch.setattr(long_runs, 'RESULTS', root / 'results')
+    steps = next(e for e in long_runs.EXPERIMENTS if e.name == 'paper_steps')
+    run = long_runs.Run(steps, None, 0)
     monkeypatch.setattr(long_runs, 'pending', lambda root, only=None: [run])
     run.work(root).parent.mkdir(parents=True, exist_ok=True)
     return run
