@@ -26,6 +26,7 @@ from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVEN
                                               LEFT_SHARE_MIN, SENSOR_USE_MIN_DROP, Strategy,
                                               assess)
 from snakebot_ros.config import TrialConfig
+from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome
 from snakebot_ros.gp.tree import to_sexpr
@@ -161,7 +162,7 @@ def strategies_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-PAPER_SCALE = (200, 40)
+PAPER_SCALE = (PAPER.population, PAPER.generations)
 """The paper's population and generations (its Table 1), the ``paper`` preset's."""
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 from snakebot_ros.analysis.runs import (AnalysisInputError, read_json, robustness_checked,
                                         run_folders)
+from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.evolution.run import EXPERIMENT_FILE, ROBUST_FILE, RUN_FILE
 
 REACHED = 150.0
@@ -359,9 +360,10 @@ def against_the_paper(rows: list[dict[str, Any]], arms: list[Arm]) -> dict[str, 
 def _the_paper_s_measure(options: dict[str, Any]) -> bool:
     """Whether an experiment's bests mean what the paper's do: 200 x 40 in the corridor,
     each best one nominal 20 s trial of an intact robot."""
+    paper = (PAPER.population, PAPER.generations, PAPER.trial.scene, PAPER.trial.periods, 0)
     return ((options.get('population'), options.get('generations'),
-             options.get('scene', 'corridor'), options.get('trial_periods', 500),
-             options.get('robust_worlds', 0)) == (200, 40, 'corridor', 500, 0)
+             options.get('scene', paper[2]), options.get('trial_periods', paper[3]),
+             options.get('robust_worlds', 0)) == paper
             and not options.get('limp') and not options.get('stuck'))
 
 
