@@ -248,7 +248,9 @@ def diagnose(source: Path, target: Path) -> None:
 
 def evidence_tables(experiment: Path) -> None:
     """The experiment's ``diagnostics.md``/``.json`` and ``ablation.md``/``.json`` from its
-    runs' records (``diagnostics.json``, ``ablation_ENGINE.json``)."""
+    runs' records (``diagnostics.json``, ``ablation_ENGINE.json``), each row named by the
+    committed folder its record sits in: records made before runs were diagnosed under their
+    results/ name still carry the working folder of the machine that made them."""
     from snakebot_ros.analysis import ablation, diagnostics
     from snakebot_ros.files import write_report
     for module, pattern, command in (
@@ -257,7 +259,8 @@ def evidence_tables(experiment: Path) -> None:
             (ablation, 'run_*/ablation_*.json',
              f'analyze --ablation {experiment.relative_to(REPO)}/run_XX of each run, '
              'scripts/long_runs.py sync')):
-        rows = [json.loads(path.read_text(encoding='utf-8'))
+        rows = [{**json.loads(path.read_text(encoding='utf-8')),
+                 'run': str(path.parent.relative_to(REPO))}
                 for path in sorted(experiment.glob(pattern))]
         if rows:
             write_report(experiment, module.TABLE_FILE, module.table_lines(rows, command),

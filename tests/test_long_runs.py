@@ -188,6 +188,25 @@ def test_a_finished_run_is_diagnosed_under_its_name_in_results(
     assert (source / 'diagnostics.png').stat().st_size > 10_000
 
 
+def test_the_experiments_table_names_each_run_by_its_committed_folder(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tests.analyze_support import evolve_tiny
+
+    source = evolve_tiny(tmp_path / 'work' / 'experiment') / 'run_00'
+    monkeypatch.setattr(long_runs, 'REPO', tmp_path)
+    experiment = tmp_path / 'results' / 'evolution' / 'paper_ode'
+    long_runs.diagnose(source, experiment / 'run_03')
+    record = json.loads((source / 'diagnostics.json').read_text())
+    record['run'] = str(source)  # as records made before the renaming say
+    (experiment / 'run_03').mkdir(parents=True)
+    (experiment / 'run_03' / 'diagnostics.json').write_text(json.dumps(record))
+    long_runs.evidence_tables(experiment)
+    rows = json.loads((experiment / 'diagnostics.json').read_text())['runs']
+    assert [row['run'] for row in rows] == ['results/evolution/paper_ode/run_03']
+    table = (experiment / 'diagnostics.md').read_text()
+    assert '`results/evolution/paper_ode/run_03`' in table and str(source) not in table
+
+
 @pytest.mark.parametrize('checkpointed', [False, True])
 def test_a_run_resumes_from_its_checkpoint_and_starts_afresh_without_one(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, checkpointed: bool) -> None:
