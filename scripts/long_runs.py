@@ -323,11 +323,14 @@ def start(root: Path, slots: int, only: str | None = None) -> int:
             if out.exists() and not run.started(root):
                 shutil.rmtree(out)  # cut off before its first generation: nothing to keep
             print(f'{time.strftime("%H:%M:%S")} start {run.label}', flush=True)
+            # The worktree's code, whatever folder the starter runs in: `python -m` puts its
+            # working folder first on the import path, ahead of PYTHONPATH.
             env = {**os.environ, 'PYTHONPATH': str(run.experiment.worktree)}
             with open(f'{out}.log', 'a', encoding='utf-8') as log:
                 code = subprocess.run(['nice', '-n', str(run.experiment.nice),
                                        *run.command(root)], stdout=log,
                                       stderr=subprocess.STDOUT, env=env,
+                                      cwd=run.experiment.worktree,
                                       pass_fds=(lock.fileno(),)).returncode
             print(f'{time.strftime("%H:%M:%S")} end {run.label} (exit {code})', flush=True)
 

@@ -126,8 +126,12 @@ def test_an_interrupted_run_resumes_to_the_same_candidates(tiny: Path, tmp_path:
     assert evolver('--resume', '--out', str(out)) == 0
     for name in SAME_BYTES:
         assert (tiny / name).read_bytes() == (out / name).read_bytes(), name
-    # Resuming again changes nothing; another option is refused in one line.
+    record = json.loads((out / 'run_00' / 'config.json').read_text())
+    assert record['resumed'] == [{'generation': 1, 'code': record['code']}]
+    # Resuming again changes nothing (a finished run goes on nowhere); another option is
+    # refused in one line.
     assert evolver('--resume', '--out', str(out)) == 0
+    assert json.loads((out / 'run_00' / 'config.json').read_text()) == record
     capsys.readouterr()
     assert evolver('--resume', '--budget', '12', '--out', str(out)) == 2
     assert '--budget 12 differs' in capsys.readouterr().err

@@ -3,6 +3,7 @@ function of the configuration and seed (worker count, resume)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,10 @@ def test_robust_runs_are_worker_invariant_and_resume_exactly(tmp_path: Path) -> 
     _run(2, tmp_path / 'resumed', stop_after=1)
     resumed = _run(1, tmp_path / 'resumed')
     assert resumed[:2] == one[:2]
+    # The record says where the run went on, and with which code.
+    record = json.loads((tmp_path / 'resumed' / 'config.json').read_text())
+    assert record['resumed'] == [{'generation': 1, 'code': record['code']}]
+    assert 'resumed' not in json.loads((tmp_path / 'one' / 'config.json').read_text())
 
 
 def test_robust_fitness_is_the_mean_over_the_generations_worlds(tmp_path: Path) -> None:

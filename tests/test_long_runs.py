@@ -174,6 +174,28 @@ def test_the_evolver_holds_its_runs_lock_after_its_starter_is_gone(
     assert seen == ['True']
 
 
+def test_the_evolver_a_run_gets_is_its_worktrees_not_the_checkouts(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A stand-in worktree whose evolver says where it is; the starter runs from the checkout
+    # (the tests' working folder), which has an evolver of its own.
+    run = _the_only_run(tmp_path, monkeypatch)
+    worktree = tmp_path / 'worktree'
+    cli = worktree / 'snakebot_ros' / 'cli'
+    cli.mkdir(parents=True)
+    for package in (cli.parent, cli):
+        (package / '__init__.py').write_text('', encoding='utf-8')
+    (cli / 'evolver.py').write_text('print("worktree evolver", __file__)\n', encoding='utf-8')
+    experiment = dataclasses.replace(run.experiment, worktree=worktree)
+    monkeypatch.setattr(long_runs, 'pending',
+                        lambda root, only=None: [long_runs.Run(experiment, None, 0)])
+    monkeypatch.setattr(long_runs.Run, 'command', lambda self, root: [
+        sys.executable, '-m', 'snakebot_ros.cli.evolver', '--help'])
+    assert Path.cwd().resolve() != worktree.resolve()
+    assert long_runs.start(tmp_path, 1) == 0
+    log = Path(f'{run.work(tmp_path)}.log').read_text(encoding='utf-8')
+    assert f'worktree evolver {cli / "evolver.py"}' in log, log
+
+
 def test_a_finished_run_is_diagnosed_under_its_name_in_results(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from tests.analyze_support import evolve_tiny

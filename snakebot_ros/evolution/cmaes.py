@@ -38,8 +38,8 @@ from snakebot_ros.evolution.config import CmaesConfig, ConfigError, EvolutionCon
 from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.evolution.families import (FAMILY_NAMES, GaitFamily, extends, family_of,
                                              gait_family)
-from snakebot_ros.evolution.run import (NoProgress, Progress, check_failures, run_record,
-                                        score_genomes, write_run_config)
+from snakebot_ros.evolution.run import (NoProgress, Progress, check_failures, record_resume,
+                                        run_record, score_genomes, write_run_config)
 from snakebot_ros.evolution.stats import (BEST_FILE, CHECKPOINT_FILE, GENERATIONS_FILE, RUN_FILE,
                                           TRIALS_FILE, GenerationStats, RunSummary,
                                           best_of_generation_file, write_generations)
@@ -354,6 +354,8 @@ def run_cmaes(config: EvolutionConfig, run: int, directory: Path, executor: Exec
         write_run_config(directory, config, run)
     else:
         write_outputs(directory, state, config)  # put back what a kill left newer than it
+        if not state.stop:
+            record_resume(directory, len(state.rows))
     history = list(state.history) if state is not None else []
     rows = list(state.rows) if state is not None else []
     seed = config.run_seed(run)

@@ -49,7 +49,7 @@ from snakebot_ros.evolution.stats import (
     write_generations,
     write_summary,
 )
-from snakebot_ros.files import code_version, write_json
+from snakebot_ros.files import code_version, read_json_object, write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
 from snakebot_ros.sim.robust import (ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials,
@@ -451,6 +451,19 @@ def write_run_config(directory: Path, config: EvolutionConfig, run: int) -> None
                                              'config': config.to_dict()})
 
 
+def record_resume(directory: Path, generation: int) -> None:
+    """Add the code that goes on from ``generation`` to the run's ``config.json`` (whose
+    ``code`` is the code it started with): trials are deterministic within one code, so a run
+    resumed on another must say so."""
+    path = directory / RUN_CONFIG_FILE
+    record = read_json_object(path)
+    if record is None:
+        return
+    record['resumed'] = [*record.get('resumed', []),
+                         {'generation': generation, 'code': code_version()}]
+    write_json(path, record)
+
+
 def continue_run(config: EvolutionConfig, run: int, directory: Path, executor: Executor, *,
                  progress: Progress | None = None, trials_after: int = 0,
                  stop_after: int | None = None) -> RunState | CmaesState:
@@ -485,6 +498,8 @@ def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: 
         # A kill after some files of the next generation were written leaves them newer than
         # the checkpoint: put back those derived from it (later best_gen files get rewritten).
         _write_outputs(directory, state, config)
+        if not state.stop:
+            record_resume(directory, state.generation + 1)
     done = 0
     while state is None or not state.stop:
         if stop_after is not None and done >= stop_after:
