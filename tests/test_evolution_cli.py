@@ -318,3 +318,18 @@ def test_the_plot_of_best_fitness_is_a_png(finished: Path, tmp_path: Path) -> No
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     generations, best = read_best(finished / 'run_00' / 'generations.csv')
     assert generations == [0, 1, 2] and best == sorted(best)
+
+
+def test_a_copy_other_than_the_one_pythonpath_names_is_refused(tmp_path: Path) -> None:
+    # PYTHONPATH names a frozen copy, but `python -m` from the checkout imports the checkout:
+    # a long run would follow every edit of the working tree. Nothing is written.
+    frozen = tmp_path / 'frozen' / 'snakebot_ros'
+    frozen.mkdir(parents=True)
+    (frozen / '__init__.py').write_text('', encoding='utf-8')
+    out = tmp_path / 'out'
+    done = subprocess.run(command(*SMALL, '--out', str(out)), capture_output=True, text=True,
+                          timeout=120, env={**os.environ, 'PYTHONPATH': str(frozen.parent)},
+                          cwd=REPO, stdin=subprocess.DEVNULL)
+    assert done.returncode == 2, done.stderr
+    assert f'PYTHONPATH names {frozen}' in done.stderr and 'python -P' in done.stderr
+    assert not out.exists()

@@ -6,6 +6,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import NoReturn
 
 from snakebot_ros.config import ENGINES, TrialConfig
@@ -26,6 +27,22 @@ def fail(prog: str, message: str) -> NoReturn:
     """Print ``prog: error: message`` on stderr and exit with status 2."""
     print(f'{prog}: error: {message}', file=sys.stderr)
     raise SystemExit(2)
+
+
+def check_imported_copy() -> None:
+    """Refuse (:class:`UsageError`) to go on with another copy of the package than the one
+    ``PYTHONPATH`` names: ``python -m`` puts the working folder first on the import path, so
+    ``PYTHONPATH=FROZEN python -m ...`` run from a checkout imports the checkout, and a long run
+    meant for a frozen copy would follow every edit of the working tree."""
+    here = Path(__file__).resolve().parents[1]
+    for entry in filter(None, os.environ.get('PYTHONPATH', '').split(os.pathsep)):
+        named = Path(entry).resolve() / here.name
+        if (named / '__init__.py').is_file():
+            if named != here:
+                raise UsageError(
+                    f'PYTHONPATH names {named}, but {here} was imported (python -m puts the '
+                    'working folder first): run with python -P, or from that folder')
+            return
 
 
 def run_cli(prog: str, body: Callable[[], int]) -> int:

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from snakebot_ros.cli.common import UsageError, fail, perturb_set_help, run_cli, scene_help
+from snakebot_ros.cli.common import (UsageError, check_imported_copy, fail, perturb_set_help,
+                                     run_cli, scene_help)
 from snakebot_ros.evolution.config import METHODS, PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.families import DEFAULT_FAMILY, families
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
 def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     """The experiment and the executor that parsed options ask for (shared with the evolver
     node); bad or contradictory options raise :class:`UsageError` before anything is written."""
+    check_imported_copy()
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
     if args.holdout < 0:
