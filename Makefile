@@ -62,8 +62,8 @@ bench: $(STAMP)
 	$(PY) benchmarks/ros_lockstep.py
 
 # The screen of the paper's open readings: each reading one factor against the paper preset, on
-# SCREEN_ENGINE (MuJoCo, where the paper preset does best: mean best 70.7 against about 52 on
-# ODE), SCREEN_RUNS runs of 100 x 20 with seeds 0...; every arm resumes where it stopped. Hours
+# SCREEN_ENGINE (MuJoCo, where the paper preset does best: mean best 74.6 against 52.2 on ODE
+# over seeds 0-4), SCREEN_RUNS runs of 100 x 20 with seeds 0...; every arm resumes where it stopped. Hours
 # of CPU: run it in a frozen worktree, outputs under SCREEN_OUT. `make -j6 screen
 # SCREEN_WORKERS=1` runs the arms side by side, so that they stay level when it is stopped.
 SCREEN_ENGINE ?= mujoco
