@@ -45,6 +45,7 @@ from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / 'results' / 'evolution'
@@ -137,13 +138,19 @@ def all_runs() -> Iterator[Run]:
                 yield Run(experiment, arm, seed)
 
 
+def run_record(folder: Path) -> dict[str, Any] | None:
+    """The run's status: its ``run.json``, or, from code older than ``run.json`` (the frozen
+    commit of ``paper_ode``), the same fields from its checkpoint."""
+    from snakebot_ros.evolution.run import read_run_record
+    return read_run_record(folder)
+
+
 def finished(folder: Path) -> bool:
     """Whether ``folder`` holds a run record that says the run stopped, and the last file the
     evolver writes for an ended run (``robust.json``, after ``run.json`` and
     ``other_engine.json``): a sync between the two must not take the run for finished."""
-    path = folder / 'run.json'
-    return (path.is_file() and bool(json.loads(path.read_text(encoding='utf-8')).get('stop'))
-            and (folder / 'robust.json').is_file())
+    record = run_record(folder)
+    return bool(record and record.get('stop')) and (folder / 'robust.json').is_file()
 
 
 class SyncError(Exception):
@@ -194,6 +201,11 @@ def sync_run(run: Run, root: Path) -> str | None:
     if done and run.experiment.evidence and not (source / 'diagnostics.json').is_file():
         diagnose(source, target)
     target.mkdir(parents=True, exist_ok=True)
+    if not (source / 'run.json').is_file():  # code that writes none: from the checkpoint
+        from snakebot_ros.files import write_json
+        record = run_record(source)
+        if record is not None:
+            write_json(target / 'run.json', record)
     for name in SMALL_FILES:
         if (source / name).is_file():
             shutil.copyfile(source / name, target / name)

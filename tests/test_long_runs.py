@@ -210,6 +210,25 @@ def test_a_finished_run_is_diagnosed_under_its_name_in_results(
     assert (source / 'diagnostics.png').stat().st_size > 10_000
 
 
+def test_a_run_of_code_without_run_json_gets_its_record_from_the_checkpoint(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The frozen commit of paper_ode writes no run.json: the run must still count as finished,
+    # and results/ get the record its checkpoint holds.
+    from tests.analyze_support import evolve_tiny
+
+    steps = next(e for e in long_runs.EXPERIMENTS if e.name == 'paper_steps')
+    run = long_runs.Run(dataclasses.replace(steps, evidence=False), None, 0)
+    monkeypatch.setattr(long_runs, 'RESULTS', tmp_path / 'results')
+    source = evolve_tiny(run.work(tmp_path)) / 'run_00'
+    written = json.loads((source / 'run.json').read_text())
+    (source / 'run.json').unlink()
+    assert long_runs.finished(source)
+    assert long_runs.sync_run(run, tmp_path) == 'finished'
+    record = json.loads((run.committed / 'run.json').read_text())
+    assert record == written
+    assert not (run.committed / long_runs.BUNDLE).exists()
+
+
 def test_the_experiments_table_names_each_run_by_its_committed_folder(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from tests.analyze_support import evolve_tiny
