@@ -141,16 +141,12 @@ def all_runs() -> Iterator[Run]:
 def run_record(folder: Path) -> dict[str, Any] | None:
     """The run's status: its ``run.json``, or, from code older than ``run.json`` (the frozen
     commit of ``paper_ode``), the same fields from its checkpoint; None without either, or
-    with a checkpoint that holds no status."""
+    with one that is damaged."""
     from snakebot_ros.evolution.config import ConfigError
     from snakebot_ros.evolution.run import read_run_record
-    path = folder / 'run.json'
-    if path.is_file():
-        record = json.loads(path.read_text(encoding='utf-8'))
-        return record if isinstance(record, dict) else None
     try:
         return read_run_record(folder)
-    except ConfigError:
+    except ConfigError:  # a damaged record is no evidence that the run ended
         return None
 
 

@@ -10,10 +10,18 @@ from typing import Any
 
 import pytest
 
+from snakebot_ros.evolution.run import RUN_FORMAT
 from tests.conftest import load_script
 
 long_runs = load_script('long_runs')
 HEADER = 'generation,best,mean,median,best_size,evaluations,seconds,blew_up,failed\n'
+
+
+def _record(stop: str) -> str:
+    """A ``run.json`` of a run that ended with ``stop`` (``''``: under way)."""
+    return json.dumps({'format': RUN_FORMAT, 'run': 0, 'seed': 0, 'generations': 12,
+                       'stop': stop, 'best_fitness': 35.2, 'best_generation': 3,
+                       'evaluations': 2000})
 
 
 def _csv(path: Path, rows: list[str]) -> None:
@@ -62,7 +70,7 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
     assert '--resume' in run.command(elsewhere)
     # A run that has written its stop but not yet its re-scoring in perturbed worlds is still
     # under way: its bundle stays. Once robust.json is there, the bundle goes.
-    (folder / 'run_00' / 'run.json').write_text('{"stop": "generations"}', encoding='utf-8')
+    (folder / 'run_00' / 'run.json').write_text(_record('generations'), encoding='utf-8')
     assert long_runs.sync_run(run, work) == 'under way'
     assert (run.committed / long_runs.BUNDLE).exists()
     (folder / 'run_00' / 'robust.json').write_text('{}', encoding='utf-8')
@@ -99,7 +107,7 @@ def test_a_run_finished_by_another_starter_is_not_started_again(
     run = _the_only_run(tmp_path, monkeypatch)
     done = run.work(tmp_path) / 'run_00'
     done.mkdir(parents=True)
-    (done / 'run.json').write_text(json.dumps({'stop': 'stagnation'}), encoding='utf-8')
+    (done / 'run.json').write_text(_record('stagnation'), encoding='utf-8')
     (done / 'robust.json').write_text('{}', encoding='utf-8')
 
     def never(*args: object, **kwargs: object) -> None:
