@@ -61,7 +61,7 @@ def load_script(name: str) -> ModuleType:
 SLOW_MODULES = frozenset({
     'test_committed_results', 'test_evolution_cli', 'test_evolution_parallel', 'test_transfer',
     'test_adaptation', 'test_holdout', 'test_colcon', 'test_readings',
-    'test_evolution_robust'})
+    'test_evolution_robust', 'test_unchanged'})
 """Modules whose tests take minutes in all (evolutions, replays of every committed result, a
 package build): marked ``slow``, which ``make test-fast`` leaves out."""
 
