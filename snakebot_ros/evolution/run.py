@@ -23,12 +23,13 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.evolution.cache import FitnessCache, TrialKey
 from snakebot_ros.evolution.config import (OPEN_STAGE_SCENE, ConfigError, EvolutionConfig,
                                            method_problem, resolve)
 from snakebot_ros.evolution.executors import Executor, TrialOutcome, score_over_worlds
 from snakebot_ros.evolution.holdout import select_on_holdout
-from snakebot_ros.evolution.operators import (breed, elite_indices, genome_key,
-                                              initial_population, with_rate_limit)
+from snakebot_ros.evolution.operators import (breed, elite_indices, initial_population,
+                                              with_rate_limit)
 from snakebot_ros.evolution.stats import (
     ADAPTATION_FILE,
     ADAPTATION_PLOT_FILE,
@@ -303,8 +304,15 @@ def stage_trial(config: EvolutionConfig, generation: int) -> TrialConfig:
 
 
 def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
-                      executor: Executor, progress: Progress, trials_after: int) -> RunState:
-    """Make, evaluate and account for the next generation of a run (the first if no state)."""
+                      executor: Executor, progress: Progress, trials_after: int,
+                      cache: FitnessCache | None = None) -> RunState:
+    """Make, evaluate and account for the next generation of a run (the first if no state).
+
+    ``cache`` is the run's :class:`~snakebot_ros.evolution.cache.FitnessCache`, kept from one
+    generation to the next by the caller: a genome whose trial was scored before (in this run,
+    in the same trial configuration) is not simulated again. Without one, only the previous
+    generation's scores are known.
+    """
     started = time.perf_counter()
     seed = config.run_seed(run)
     generation = 0 if state is None else state.generation + 1
@@ -313,8 +321,10 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
     # The first generation of incremental evolution's second stage: the last open-plane
     # population as it is, to be scored anew in the scene.
     switch = state is not None and generation == config.open_stage
-    # Fitness already known for a genome identity: the previous generation's, elites included.
-    known: dict[tuple[str, str, str], float] = {}
+    # Fresh worlds every generation: nothing is known from another generation, elites included.
+    fresh = bool(config.robust_worlds and config.robust_fresh)
+    cache = FitnessCache() if cache is None or fresh else cache
+    known = cache.table(trial)
     if state is None:
         candidates = (initial_population(rng, config) if not config.start_from
                       else adapted_population(config))
@@ -325,28 +335,28 @@ def evolve_generation(state: RunState | None, config: EvolutionConfig, run: int,
         parents = list(state.population)
         fitness = [float(genome.fitness or 0.0) for genome in parents]
         candidates = breed(parents, fitness, rng, config)
-        known = {genome_key(genome): float(genome.fitness or 0.0) for genome in parents}
-    keys = [genome_key(genome) for genome in candidates]
-    dispatch: dict[tuple[str, str, str], int] = {}
+        if not fresh:
+            # The parents' own scores (a resumed run's cache starts with them).
+            for key, value in zip(cache.keys(parents, trial), fitness, strict=True):
+                known.setdefault(key, value)
+    keys = cache.keys(candidates, trial)
+    dispatch: dict[TrialKey, int] = {}
     for index, key in enumerate(keys):
         if key not in known and key not in dispatch:
             dispatch[key] = index
-    if config.robust_worlds and config.robust_fresh:
-        # Fresh worlds every generation: nothing is known from the last one, elites included.
-        known = {}
-        dispatch = {}
-        for index, key in enumerate(keys):
-            dispatch.setdefault(key, index)
     progress.generation_started(run, generation, len(dispatch) * max(1, config.robust_worlds),
                                 [known[key] for key in keys if key in known], trials_after)
     unique = [candidates[index] for index in dispatch.values()]
     outcomes = score_genomes(unique, config, trial, seed, generation, executor, progress)
     check_failures(outcomes, run, generation)
-    results: dict[tuple[str, str, str], TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
+    results: dict[TrialKey, TrialOutcome] = dict(zip(dispatch, outcomes, strict=True))
     population = tuple(
         dataclasses.replace(genome, fitness=known[key] if key in known else
                             results[key].fitness)
         for genome, key in zip(candidates, keys, strict=True))
+    for key, outcome in results.items():
+        if not outcome.failed:
+            known[key] = outcome.fitness
     values = [float(genome.fitness or 0.0) for genome in population]
     best_now = population[elite_indices(values, 1)[0]]
     best, best_generation, improved = best_now, generation, generation
@@ -501,12 +511,13 @@ def run_evolution(config: EvolutionConfig, run: int, directory: Path, executor: 
         if not state.stop:
             record_resume(directory, state.generation + 1)
     done = 0
+    cache = FitnessCache()
     while state is None or not state.stop:
         if stop_after is not None and done >= stop_after:
             break
         generation = 0 if state is None else state.generation + 1
         later = trials_per_run(config) - trials_per_run(config, generation + 1) + trials_after
-        state = evolve_generation(state, config, run, executor, progress, later)
+        state = evolve_generation(state, config, run, executor, progress, later, cache)
         _write_outputs(directory, state, config)
         progress.generation_done(run, state.rows[-1], state.stop)
         done += 1

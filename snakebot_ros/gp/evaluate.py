@@ -304,6 +304,14 @@ class GaitProgram:
         """Whether either command depends on the sensor (directly, or through ``adf``)."""
         return self._h_table is None or self._v_table is None
 
+    def command_tables(self) -> tuple[FloatArray, FloatArray] | None:
+        """The clipped (horizontal, vertical) commands of every period, (periods, joints) each
+        and read-only, exactly as :meth:`commands` returns them row by row; None for a program
+        that depends on ``lrf``, whose commands are not known before the trial."""
+        if self._h_table is None or self._v_table is None:
+            return None
+        return self._h_table, self._v_table
+
     def _table(self, value: Any) -> FloatArray:
         return np.array(np.broadcast_to(value, (self.periods, self.n_joints)), dtype=np.float64)
 

@@ -164,8 +164,13 @@ class MujocoEngine:
         mujoco.mj_kinematics(self.model, self.data)
         self._period_s = period_s
         self._substeps = round(period_s / self.model.opt.timestep)
-        self._max_speed = robot.max_speed_rad_s * world.speed_scale
-        self._limit = robot.joint_limit_rad
+        top, limit = robot.max_speed_rad_s * world.speed_scale, robot.joint_limit_rad
+        # The bounds as arrays and one buffer: a ufunc is cheaper on arrays than on Python
+        # floats, twice per period (the values are the same, so are the results).
+        count = 2 * robot.n_joints
+        self._stops = (np.full(count, -limit), np.full(count, limit))
+        self._top = (np.full(count, -top), np.full(count, top))
+        self._speed = np.empty(count)
 
     def _index(self, robot: RobotConfig, scene: Scene) -> None:
         model = self.model
@@ -173,6 +178,12 @@ class MujocoEngine:
         n, nj = robot.n_segments, robot.n_joints
         self._n_segments = n
         self._bodies = np.array([model.body(f'segment_{i:02d}').id for i in range(n)])
+        # The segments are bodies 1...n in order (each the child of the one before): a slice
+        # reads them, cheaper than an index array (which is kept as the check of it).
+        first = int(self._bodies[0])
+        if not np.array_equal(self._bodies, np.arange(first, first + n)):
+            raise RuntimeError('the MuJoCo model does not number its segments in order')
+        self._body_slice = slice(first, first + n)
         self._qpos = np.concatenate([_FREE_QPOS + 2 * np.arange(nj),
                                      _FREE_QPOS + 2 * np.arange(nj) + 1])
         self._qvel = np.concatenate([_FREE_QVEL + 2 * np.arange(nj),
@@ -194,12 +205,13 @@ class MujocoEngine:
         data = self.data
         assert data is not None
         # The servo's firmware never asks for more than its stops (ufuncs: np.clip's checks
-        # cost more than the arithmetic here, twice per period).
-        limit, top = self._limit, self._max_speed
-        speed = np.minimum(np.maximum(targets_rad, -limit), limit)
+        # cost more than the arithmetic here).
+        speed, (low, high), (slowest, fastest) = self._speed, self._stops, self._top
+        np.maximum(targets_rad, low, out=speed)
+        np.minimum(speed, high, out=speed)
         speed -= data.qpos[self._qpos]
         speed /= self._period_s
-        np.minimum(np.maximum(speed, -top, out=speed), top, out=data.ctrl)
+        np.minimum(np.maximum(speed, slowest, out=speed), fastest, out=data.ctrl)
 
     def step_period(self) -> None:
         """Run the physics sub-steps of one control period."""
@@ -212,9 +224,9 @@ class MujocoEngine:
         # mj_step leaves the frames of the state before its last integration: bring them to
         # the current state (kinematics only; nothing the next step depends on).
         mujoco.mj_kinematics(model, data)
-        bodies = self._bodies
+        bodies = self._body_slice
         return BodyState(positions=data.xpos[bodies].copy(),
-                         rotations=data.xmat[bodies].reshape(-1, 3, 3),
+                         rotations=data.xmat[bodies].reshape(-1, 3, 3).copy(),
                          joint_angles=data.qpos[self._qpos],
                          joint_velocities=data.qvel[self._qvel])
 

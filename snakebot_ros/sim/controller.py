@@ -49,6 +49,8 @@ class GenomeController:
         self.ablate_lrf = ablate_lrf
         self._zeros = np.zeros(robot.n_joints)
         self._last_time_s: float | None = None
+        # The lrf terminal's values change only when a reading is held: kept until then.
+        self._proximity: np.ndarray | None = None
 
     @property
     def uses_lrf(self) -> bool:
@@ -67,12 +69,16 @@ class GenomeController:
         if self.limiter is not None:
             self.limiter.reset()
         self._last_time_s = None
+        self._proximity = None
 
     # The offline trial's steps.
 
     def update(self, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
         """Sample and hold the raw readings of all sensors; which fired."""
-        return self.sampler.update(raw_m, joint_angles_rad[:self.n_joints])
+        fired = self.sampler.update(raw_m, joint_angles_rad[:self.n_joints])
+        if fired.any():
+            self._proximity = None
+        return fired
 
     def fire(self, joint_angles_rad: np.ndarray) -> np.ndarray:
         """Which sensors fire in this period, from the angles alone (then :meth:`hold`)."""
@@ -81,12 +87,15 @@ class GenomeController:
     def hold(self, fired: np.ndarray, raw_fired_m: np.ndarray) -> None:
         """Hold the readings of the sensors that fired."""
         self.sampler.hold(fired, raw_fired_m)
+        self._proximity = None
 
     def lrf(self) -> np.ndarray:
         """The ``lrf`` terminal's values for joints 1..14 from the held readings."""
         if not self.uses_lrf:
             return self._zeros
-        return proximity(self.sampler.held_m, self.mounting.range_m)[1:]
+        if self._proximity is None:
+            self._proximity = proximity(self.sampler.held_m, self.mounting.range_m)[1:]
+        return self._proximity
 
     def commands(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
         """The 28 commands of period ``k`` from the held readings (horizontal 1..14, then

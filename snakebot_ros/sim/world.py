@@ -126,7 +126,8 @@ class SimWorld:
         self._noise.draw()
         if self.record:
             self.positions[self.k] = self.state.positions
-            # Only a runaway or non-finite state stops the loop at once (one reduction).
+            # Only a runaway or non-finite state stops the loop at once (one reduction), and
+            # at once it must: MuJoCo aborts the process a few steps into a non-finite state.
             self.done = (self.k >= self.config.periods
                          or not np.abs(self.state.positions).max() <= MAX_EXCURSION_M)
             return

@@ -1,0 +1,87 @@
+"""The fitness cache of a run: a trial's score kept under what the trial depends on (SPEC 10).
+
+Trials are deterministic, so two genomes whose trials are the same trial have the same fitness,
+and only one of them needs simulating. What a trial depends on:
+
+- a genome whose trees read ``lrf`` (directly, or through ``adf``) senses: its commands depend
+  on the readings, hence on its LRF alleles and on its trees as functions of the readings. It
+  is keyed exactly, by :func:`~snakebot_ros.evolution.operators.genome_key` (the alleles as hex
+  floats and the trees' texts);
+- a genome that cannot sense is a fixed command table: ``time`` and ``segment_id`` give its 28
+  clipped commands of every period before the trial, and the fast loop never casts a ray for
+  it. It is keyed by a digest of that table (bit for bit, as :class:`~snakebot_ros.gp.evaluate.
+  GaitProgram` gives it to the controller) and of the rest of what the controller does with it
+  (the rate limit) and how the trial is scored (the genome's recorded options): its sensor
+  alleles and the texts of its trees do not enter. ``(* 1 time)`` and ``time``, or two genomes
+  that differ only in an LRF allele, share one trial.
+
+A key is only valid for one trial configuration: the cache holds one table per configuration
+(the open plane of incremental evolution's first stage, the corridor after it), and none
+between generations in robust mode with fresh worlds, whose trials change every generation.
+"""
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Hashable, Sequence
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.evolution.operators import genome_key
+from snakebot_ros.genome import Genome
+from snakebot_ros.gp.evaluate import GaitProgram
+
+TrialKey = Hashable
+"""What one trial of a genome depends on, within one trial configuration."""
+
+
+def behaviour_key(genome: Genome, trial: TrialConfig) -> TrialKey:
+    """The cache key of ``genome`` in trials of ``trial``: its command table's digest when it
+    cannot sense, its exact identity when it can (see the module's docstring)."""
+    robot = trial.robot
+    program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
+                          period_ns=trial.period_ns, periods=trial.periods,
+                          limit_rad=robot.joint_limit_rad, time_unit=genome.time_unit)
+    tables = program.command_tables()
+    if tables is None:
+        return ('exact', genome_key(genome), _options(genome))
+    digest = hashlib.sha256()
+    for table in tables:
+        digest.update(table.tobytes())
+    return ('table', digest.hexdigest(), _options(genome))
+
+
+def _options(genome: Genome) -> str:
+    """Everything a genome records besides its alleles and trees that changes its trial: its
+    command rate limit and the controller options of its file (``time`` is in the table)."""
+    rate = '' if genome.max_rate_deg_s is None else float(genome.max_rate_deg_s).hex()
+    return repr((rate, genome.time_unit, getattr(genome, 'fitness_reading', 'displacement')))
+
+
+class FitnessCache:
+    """The fitness of every trial a run has scored, per trial configuration.
+
+    :meth:`keys` gives the genomes' keys (each genome's key is worked out once: a genome seen
+    again, as a parent or a copy, is looked up by its exact identity); :meth:`table` is the
+    fitness known per key, which the run fills as its trials come back.
+    """
+
+    def __init__(self) -> None:
+        self._tables: dict[TrialConfig, dict[TrialKey, float]] = {}
+        self._keys: dict[tuple[TrialConfig, object, str], TrialKey] = {}
+
+    def keys(self, genomes: Sequence[Genome], trial: TrialConfig) -> list[TrialKey]:
+        """The keys of ``genomes`` in trials of ``trial``."""
+        keys = []
+        for genome in genomes:
+            exact = (trial, genome_key(genome), _options(genome))
+            key = self._keys.get(exact)
+            if key is None:
+                key = self._keys[exact] = behaviour_key(genome, trial)
+            keys.append(key)
+        return keys
+
+    def table(self, trial: TrialConfig) -> dict[TrialKey, float]:
+        """The fitness known per key for trials of ``trial`` (a live view, to be filled)."""
+        return self._tables.setdefault(trial, {})
+
+    def __len__(self) -> int:
+        return sum(len(table) for table in self._tables.values())
