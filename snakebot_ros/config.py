@@ -82,6 +82,11 @@ class MujocoSettings:
     spheres are driven far past the top speed by the rest of the body. kg·m²."""
 
 
+FITNESS_READINGS = ('displacement', 'path')
+"""Readings of a trial's fitness (SPEC 5 and 10): 150 x the centre of mass's displacement / the
+goal distance (the paper's), or 150 x the planar length of its path / the goal distance."""
+
+
 ODE_SOLVERS = ('quickstep', 'step')
 """ODE's steppers: ``quickstep`` (iterative, SOR-LCP) and ``step`` (the direct Dantzig LCP)."""
 ODE_ACTUATORS = ('universal', 'amotor_euler')
@@ -237,6 +242,15 @@ class TrialConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     world: WorldVariation = field(default_factory=WorldVariation)
     """How this trial's world differs from the nominal one (nothing, by default)."""
+    fitness_reading: str = 'displacement'
+    """What the trial's ``fitness`` scores, one of :data:`FITNESS_READINGS`: the displacement
+    of the centre of mass (SPEC 5), or the planar length of its path sampled once a control
+    period (SPEC 10). A result carries both readings whichever this is."""
+
+    def __post_init__(self) -> None:
+        if self.fitness_reading not in FITNESS_READINGS:
+            raise ValueError(f'fitness_reading: expected one of {", ".join(FITNESS_READINGS)}, '
+                             f'got {self.fitness_reading!r}')
 
     @property
     def period_ns(self) -> int:

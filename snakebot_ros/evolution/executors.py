@@ -55,6 +55,11 @@ class TrialOutcome:
     Seconds."""
     cpu_seconds: float = 0.0
     """CPU time of the worker process for the trial, unaffected by other load. Seconds."""
+    fitness_displacement: float = 0.0
+    """The trial's displacement reading (SPEC 5), whichever reading ``fitness`` is; 0 for a
+    blow-up or a failure, and for a summary over worlds."""
+    fitness_path: float = 0.0
+    """The trial's path reading (SPEC 10), likewise."""
 
 
 TrialFunction = Callable[[PhysicsEngine, Genome, TrialConfig], TrialOutcome]
@@ -86,7 +91,9 @@ def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> Trial
         return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason)
     if not math.isfinite(result.fitness):
         return TrialOutcome(0.0, blew_up=True, message='non-finite fitness')
-    return TrialOutcome(float(result.fitness))
+    return TrialOutcome(float(result.fitness),
+                        fitness_displacement=float(result.fitness_displacement),
+                        fitness_path=float(result.fitness_path))
 
 
 def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: Genome,

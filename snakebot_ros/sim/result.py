@@ -16,12 +16,15 @@ if TYPE_CHECKING:
 
 @dataclass
 class TrialResult:
-    """Outcome of one trial."""
+    """Outcome of one trial, scored by both fitness readings (SPEC 5 and 10)."""
 
     fitness: float
+    """The score by the trial's ``fitness_reading``: one of the two below."""
     distance_cm: float
     """Displacement of the centre of mass (along +X, or planar on the open plane). cm."""
     reached_end: bool
+    """The displacement reached the goal (150 by the displacement reading), whatever the
+    trial's reading."""
     wall_contacts: dict[str, int]
     """Contact events per side: periods in which a side is touched after not being touched."""
     periods: int
@@ -35,6 +38,16 @@ class TrialResult:
     """Physics engine that ran the trial."""
     world: WorldVariation = field(default_factory=WorldVariation)
     """How the trial's world differed from the nominal one."""
+    fitness_displacement: float = 0.0
+    """150 × displacement / goal distance (SPEC 5); 0 for a blow-up."""
+    fitness_path: float = 0.0
+    """150 × planar length of the centre of mass's path / goal distance (SPEC 10); 0 for a
+    blow-up."""
+    path_cm: float = 0.0
+    """Planar length of the centre of mass's path, sampled once a control period; 0 for a
+    blow-up. cm."""
+    fitness_reading: str = 'displacement'
+    """Which reading ``fitness`` is: ``displacement`` or ``path``."""
     trace: Trace | None = field(default=None, repr=False)
 
     @property
@@ -46,7 +59,11 @@ class TrialResult:
         """JSON-ready summary (what ``evaluate --json`` prints)."""
         return {
             'fitness': round(self.fitness, 6),
+            'fitness_reading': self.fitness_reading,
+            'fitness_displacement': round(self.fitness_displacement, 6),
+            'fitness_path': round(self.fitness_path, 6),
             'distance_cm': round(self.distance_cm, 4),
+            'path_cm': round(self.path_cm, 4),
             'reached_end': self.reached_end,
             'wall_contacts': sum(self.wall_contacts.get(s, 0) for s in ('left', 'right')),
             'wall_contacts_by_side': dict(self.wall_contacts),
@@ -58,6 +75,16 @@ class TrialResult:
             'engine': self.engine,
             **({} if self.world.nominal else {'world': world_to_dict(self.world)}),
         }
+
+
+def readings_text(fitness_reading: str, fitness_displacement: float, fitness_path: float,
+                  digits: int = 2) -> str:
+    """Both readings for a person, the scoring one first: ``123.40 (path; displacement
+    45.60)``."""
+    own, other_name, other = ((fitness_path, 'displacement', fitness_displacement)
+                              if fitness_reading == 'path'
+                              else (fitness_displacement, 'path', fitness_path))
+    return f'{own:.{digits}f} ({fitness_reading}; {other_name} {other:.{digits}f})'
 
 
 def contact_events(contacts: np.ndarray) -> dict[str, int]:

@@ -39,6 +39,12 @@ class RobustScore:
     """Worlds whose trial blew up (scored 0)."""
     set_name: str
     engine: str
+    fitness_reading: str = 'displacement'
+    """Which reading ``fitness`` is (the trials' ``fitness_reading``)."""
+    fitness_displacement: tuple[float, ...] = ()
+    """Each world's displacement reading (SPEC 5), in the order of ``seeds``."""
+    fitness_path: tuple[float, ...] = ()
+    """Each world's path reading (SPEC 10), likewise."""
 
     @property
     def median(self) -> float:
@@ -63,7 +69,19 @@ class RobustScore:
                 'mean': round(float(np.mean(self.fitness)), 6),
                 'min': round(min(self.fitness), 6), 'max': round(max(self.fitness), 6),
                 'blew_up': self.blew_up, 'seeds': list(self.seeds),
-                'fitness': [round(f, 6) for f in self.fitness]}
+                'fitness': [round(f, 6) for f in self.fitness],
+                # Only a non-default reading adds its fields: records of displacement-scored
+                # genomes stay as they were.
+                **(self.readings() if self.fitness_reading != 'displacement' else {})}
+
+    def readings(self) -> dict[str, Any]:
+        """Both readings' medians and per-world values, and which one ``fitness`` is."""
+        data: dict[str, Any] = {'fitness_reading': self.fitness_reading}
+        for name, values in (('displacement', self.fitness_displacement),
+                             ('path', self.fitness_path)):
+            data[f'median_{name}'] = round(float(np.median(values)), 6) if values else None
+            data[f'fitness_{name}'] = [round(f, 6) for f in values]
+        return data
 
 
 def perturbed_trials(config: TrialConfig, perturbations: PerturbationSet,
@@ -89,7 +107,10 @@ def robust_score(genome: Genome, config: TrialConfig, perturbations: Perturbatio
     outcomes = executor.map([genome] * len(trials), trials)
     return RobustScore(fitness=tuple(o.fitness for o in outcomes), seeds=tuple(seeds),
                        blew_up=sum(o.blew_up or o.failed for o in outcomes),
-                       set_name=perturbations.name, engine=config.physics.engine)
+                       set_name=perturbations.name, engine=config.physics.engine,
+                       fitness_reading=config.fitness_reading,
+                       fitness_displacement=tuple(o.fitness_displacement for o in outcomes),
+                       fitness_path=tuple(o.fitness_path for o in outcomes))
 
 
 def describe_world(config: TrialConfig) -> dict[str, Any]:

@@ -9,11 +9,12 @@ can be made from it without re-simulating.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import Scene, load_scene
@@ -21,7 +22,7 @@ from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.sim.result import TrialResult, contact_events
 from snakebot_ros.sim.world import SimWorld
 
-__all__ = ['Trace', 'TrialResult', 'contact_events', 'run_trial']
+__all__ = ['Trace', 'TrialResult', 'contact_events', 'run_trial', 'scored_by']
 
 
 @dataclass
@@ -83,6 +84,20 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
     finally:
         if own_engine:
             engine.close()
+
+
+def scored_by(config: TrialConfig, genome: Genome,
+              fitness_reading: str | None = None) -> TrialConfig:
+    """``config`` scoring by ``fitness_reading`` when given (a reader's ``--fitness``), else by
+    the reading ``genome`` records: how every reader replays a genome to its own fitness.
+    An unknown reading is a ``ValueError`` naming ``--fitness``."""
+    reading = fitness_reading if fitness_reading is not None else genome.fitness_reading
+    if reading not in FITNESS_READINGS:
+        raise ValueError(f'--fitness: expected one of {", ".join(FITNESS_READINGS)}, got '
+                         f'{reading!r}')
+    if reading == config.fitness_reading:
+        return config
+    return dataclasses.replace(config, fitness_reading=reading)
 
 
 def _simulate(world: SimWorld, controller: GenomeController, full_trace: bool) -> TrialResult:

@@ -15,7 +15,8 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene, with_width_scale
 from snakebot_ros.sensing.lrf import LrfMounting, ReadingNoise, read_sensors
-from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
+from snakebot_ros.sim.fitness import (REACHED_FITNESS, centres_of_mass, displacement_m, fitness,
+                                      path_fitness, path_length_m)
 from snakebot_ros.sim.result import TrialResult, contact_events
 from snakebot_ros.sim.watchdog import MAX_EXCURSION_M, WALL_REASON, Watchdog
 
@@ -62,6 +63,8 @@ class SimWorld:
         self._watchdog = Watchdog(self.scene, config.period_s, self.state.positions)
         self._com_start = self.state.positions.mean(axis=0)
         self._com = self._com_start
+        # A live world's centre-of-mass samples, one per state (the path reading's input).
+        self._com_path: list[np.ndarray] = [centres_of_mass(self.state.positions)]
         self._touched: np.ndarray = np.zeros(len(SIDES), dtype=bool)
         self._onsets = np.zeros(len(SIDES), dtype=int)
         n = robot.n_segments
@@ -141,6 +144,7 @@ class SimWorld:
             self._onsets += side_touched & ~self._touched
             self._touched = side_touched
         self._com = self._watchdog.com
+        self._com_path.append(self._com)
         if self.config.periods and self.k >= self.config.periods:
             self.done = True
 
@@ -173,15 +177,24 @@ class SimWorld:
                                duration_s=periods * period_s, blew_up=True,
                                blow_up_reason=f'{reason} at t = {periods * period_s:.2f} s',
                                scene=scene.name, engine=config.physics.engine,
-                               world=config.world)
+                               world=config.world, fitness_displacement=0.0, fitness_path=0.0,
+                               fitness_reading=config.fitness_reading)
         planar = scene.planar_fitness
         score = fitness(self._com_start, com, goal_distance_m=scene.goal_distance_m,
                         planar=planar)
         distance = displacement_m(self._com_start, com, planar=planar)
-        return TrialResult(fitness=score, distance_cm=100.0 * distance,
+        # The path reading: the same samples, and the same function, live or recorded.
+        samples = (centres_of_mass(self.positions[:periods + 1]) if self.record
+                   else np.array(self._com_path))
+        along = path_fitness(samples, goal_distance_m=scene.goal_distance_m)
+        return TrialResult(fitness=along if config.fitness_reading == 'path' else score,
+                           distance_cm=100.0 * distance,
                            reached_end=score >= REACHED_FITNESS, wall_contacts=contacts,
                            periods=periods, duration_s=periods * period_s, scene=scene.name,
-                           engine=config.physics.engine, world=config.world)
+                           engine=config.physics.engine, world=config.world,
+                           fitness_displacement=score, fitness_path=along,
+                           path_cm=100.0 * path_length_m(samples),
+                           fitness_reading=config.fitness_reading)
 
     def close(self) -> None:
         """Release the physics engine."""
