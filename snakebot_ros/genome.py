@@ -12,7 +12,10 @@ A genome file is data, read against the format ``snakebot-genome/1``:
 which holds what changes what the genome does and so is kept with it:
 ``{"max_rate_deg_s": 60.0}`` rate-limits the commands the controller sends (``sim.rate_limit``),
 and ``{"time_unit": "step"}`` makes the ``time`` terminal count 40 ms control periods instead of
-seconds (one of the paper's open readings). Everything else is checked, and a refusal
+seconds (one of the paper's open readings). ``"fitness_reading": "path"`` says that
+``fitness`` (and every reader's score) is the path reading of SPEC 10 instead of the
+displacement; written only then, so a displacement-scored genome's file is as it always was.
+Everything else is checked, and a refusal
 is a ``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
 """
 from __future__ import annotations
@@ -26,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from snakebot_ros.config import RobotConfig
+from snakebot_ros.config import FITNESS_READINGS, RobotConfig
 from snakebot_ros.files import write_text
 from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
 
@@ -49,7 +52,7 @@ THRESHOLD_LIMITS_DEG = (-55.0, 55.0)
 
 _LRF_FIELDS = ('orientation_deg', 'range_cm', 'threshold_deg')
 _REQUIRED = ('format', 'lrf', 'horizontal', 'vertical')
-_OPTIONAL = ('fitness', 'provenance', 'controller')
+_OPTIONAL = ('fitness', 'provenance', 'controller', 'fitness_reading')
 MAX_RATE_LIMITS_DEG_S = (1.0, 1000.0)
 """Inclusive range of a genome's command rate limit. Degrees per second."""
 TIME_UNITS = ('second', 'step')
@@ -104,6 +107,10 @@ class Genome:
     time_unit: str = 'second'
     """What the ``time`` terminal counts: ``second`` (SPEC 3) or ``step``, control periods
     since the trial's start (one of :data:`TIME_UNITS`)."""
+    fitness_reading: str = 'displacement'
+    """What ``fitness`` scores, and what a reader scores the genome by unless told otherwise:
+    ``displacement`` (SPEC 5) or ``path`` (SPEC 10), one of ``config.FITNESS_READINGS``. A
+    scoring choice, not a controller property: it leaves what the genome does unchanged."""
 
     @property
     def size(self) -> int:
@@ -120,6 +127,8 @@ class Genome:
         }
         if self.fitness is not None:
             data['fitness'] = float(self.fitness)
+        if self.fitness_reading != 'displacement':
+            data['fitness_reading'] = self.fitness_reading
         if self.provenance is not None:
             data['provenance'] = copy.deepcopy(dict(self.provenance))
         controller: dict[str, Any] = {}
@@ -262,8 +271,13 @@ def genome_from_dict(data: object, *, source: str = '<genome>',
                               source)
         provenance = _plain_json(provenance, 'provenance', source)
     rate, unit = _controller(data.get('controller'), source)
+    reading = data.get('fitness_reading', 'displacement')
+    if reading not in FITNESS_READINGS:
+        raise GenomeError('fitness_reading', f'expected one of {", ".join(FITNESS_READINGS)}, '
+                          f'got {reading!r}', source)
     return Genome(lrf=lrf, horizontal=horizontal, vertical=vertical, fitness=fitness,
-                  provenance=provenance, max_rate_deg_s=rate, time_unit=unit)
+                  provenance=provenance, max_rate_deg_s=rate, time_unit=unit,
+                  fitness_reading=str(reading))
 
 
 def _controller(data: object, source: str) -> tuple[float | None, str]:
