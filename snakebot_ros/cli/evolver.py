@@ -56,8 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--preset', default=None, metavar='NAME',
                         help=f'starting configuration: {", ".join(PRESETS)} (default quick: '
                              'about a minute on 2 cores; paper: Table 1, 20 runs; paper_steps: '
-                             'the same with time in 40 ms steps; improved: the same budget with '
-                             'a better search, see README)')
+                             'the same with time in 40 ms steps; paper_path: the same scored by '
+                             'the path reading; improved: the same budget with a better '
+                             'search, see README)')
     parser.add_argument('--method', default=None, metavar='NAME',
                         help=f'optimiser: {" or ".join(METHODS)} (default gp: the co-evolution '
                              'of the LRF and the two trees; cmaes: CMA-ES over the numbers of '
@@ -124,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     readings.add_argument('--time-unit', default=None, metavar='UNIT',
                           help='what the time terminal counts: second (default) or step (40 ms '
                                'control periods; written in every genome file)')
+    readings.add_argument('--fitness', default=None, metavar='READING',
+                          help="what a trial scores: displacement (default, SPEC 5: 150 x the "
+                               "centre of mass's displacement / 7 L) or path (150 x the planar "
+                               'length of its path / 7 L; written in every genome file)')
     readings.add_argument('--mutation-per', default=None, metavar='UNIT',
                           help='the mutation ratio is per offspring (default) or per node')
     readings.add_argument('--selection', default=None, metavar='READING',
@@ -202,7 +207,7 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'robust_statistic': args.robust_statistic, 'time_unit': args.time_unit,
             'mutation_per': args.mutation_per, 'selection': args.selection,
             'open_stage': args.open_stage, 'method': args.method, 'family': args.family,
-            'sigma0': args.sigma0, 'budget': args.budget}
+            'sigma0': args.sigma0, 'budget': args.budget, 'fitness_reading': args.fitness}
 
 
 def next_step_hint(config: Any, best_path: Path) -> str:

@@ -150,7 +150,10 @@ def new_strategy(config: EvolutionConfig, seed: int, restart: int) -> Any:
 
 
 def candidate_genome(config: EvolutionConfig, x: Sequence[float], **metadata: Any) -> Genome:
-    """The genome a candidate point stands for, with the run's command rate limit."""
+    """The genome a candidate point stands for, with the run's command rate limit and fitness
+    reading."""
+    if config.fitness_reading != 'displacement':
+        metadata['fitness_reading'] = config.fitness_reading
     return family_of_config(config).genome(x, max_rate_deg_s=config.max_rate_deg_s, **metadata)
 
 
@@ -429,7 +432,9 @@ def start_point(source: Path, config: EvolutionConfig) -> tuple[float, ...]:
                           f'in [0, 1] (the {name} family)')
     rate = genome.max_rate_deg_s or 0.0
     rebuilt = origin.genome(point, max_rate_deg_s=rate)
-    if rebuilt != dataclasses.replace(genome, fitness=None, provenance=None):
+    # Only the point matters here: a start point evolved by another reading is one too.
+    if rebuilt != dataclasses.replace(genome, fitness=None, provenance=None,
+                                      fitness_reading='displacement'):
         raise ConfigError(f'{START_FLAG} {source}: its trees are not the {name} family at its '
                           'unit_box')
     if not extends(origin, target):

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from collections.abc import Sequence
 from typing import Any
 
-from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.config import ENGINES, FITNESS_READINGS, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
 from snakebot_ros.evolution.executors import ROBUST_STATISTICS
 from snakebot_ros.evolution.families import DEFAULT_FAMILY, FAMILY_NAMES, gait_family
@@ -192,7 +192,14 @@ class EvolutionConfig:
     operators: OperatorConfig = field(default_factory=OperatorConfig)
     trial: TrialConfig = field(default_factory=lambda: EVOLUTION_TRIAL)
     """The trial every genome gets: the corridor, 20 s, on the fast engine (MuJoCo) so that
-    the paper's whole experiment fits in hours; each run's best is re-scored on the other."""
+    the paper's whole experiment fits in hours; each run's best is re-scored on the other.
+    Its ``fitness_reading`` is the run's (``evolver --fitness``), stamped on every genome."""
+
+    @property
+    def fitness_reading(self) -> str:
+        """What a genome's fitness is in this experiment: ``displacement`` (SPEC 5) or
+        ``path`` (SPEC 10), the trial's reading."""
+        return self.trial.fitness_reading
 
     @property
     def max_range_cm(self) -> float:
@@ -382,8 +389,13 @@ of seconds: the reading of the paper's open points whose runs held up best off t
 in the readings screen (``results/evolution/screen_mujoco/``: every run's median over 8
 perturbed worlds above its faithful twin's). Constants in [0, 2] times ``time`` then reach the
 5-7 rad/s of the fast gaits, which they cannot in seconds."""
+PAPER_PATH = dataclasses.replace(
+    PAPER, trial=dataclasses.replace(PAPER.trial, fitness_reading='path'))
+"""Table 1 as ``paper`` has it, every genome scored by the path reading (SPEC 10): 150 x the
+planar length of the centre of mass's path / 7 L, which rewards moving at all, in any
+direction, instead of progress along the corridor."""
 PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'paper_steps': PAPER_STEPS,
-                                       'improved': IMPROVED}
+                                       'paper_path': PAPER_PATH, 'improved': IMPROVED}
 """Named configurations of ``evolver --preset``."""
 
 
@@ -400,7 +412,8 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             robust_engines: tuple[str, ...] | None = None,
             robust_statistic: str | None = None, time_unit: str | None = None,
             mutation_per: str | None = None, selection: str | None = None,
-            open_stage: int | None = None, method: str | None = None,
+            open_stage: int | None = None, fitness_reading: str | None = None,
+            method: str | None = None,
             family: str | None = None, sigma0: float | None = None,
             budget: int | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``).
@@ -438,6 +451,11 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
                                                                        engine=engine))
     if scene is not None:
         trial = dataclasses.replace(trial, scene=scene)
+    if fitness_reading is not None:
+        if fitness_reading not in FITNESS_READINGS:
+            raise ConfigError(f'--fitness: expected one of {", ".join(FITNESS_READINGS)}, got '
+                              f'{fitness_reading!r}')
+        trial = dataclasses.replace(trial, fitness_reading=fitness_reading)
     count = 2 * trial.robot.n_joints
     for flag, actuators in (('--limp', limp), ('--stuck', stuck)):
         if actuators and any(not 0 <= a < count for a in actuators):

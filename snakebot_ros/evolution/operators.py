@@ -129,13 +129,16 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
 
 
 def with_rate_limit(population: list[Genome], config: EvolutionConfig) -> list[Genome]:
-    """Generation 0 with the configuration's command rate limit and time unit stamped on every
-    genome (all offspring inherit them); unchanged when the configuration sets neither."""
+    """Generation 0 with the configuration's command rate limit, time unit and fitness
+    reading stamped on every genome (all offspring inherit them); unchanged when the
+    configuration sets none of them."""
     changes: dict[str, Any] = {}
     if config.max_rate_deg_s:
         changes['max_rate_deg_s'] = config.max_rate_deg_s
     if config.time_unit != 'second':
         changes['time_unit'] = config.time_unit
+    if config.fitness_reading != 'displacement':
+        changes['fitness_reading'] = config.fitness_reading
     if not changes:
         return population
     return [dataclasses.replace(genome, **changes) for genome in population]

@@ -65,10 +65,11 @@ OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_pe
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
                 'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
-                'method', 'family', 'sigma0', 'budget')
+                'method', 'family', 'sigma0', 'budget', 'fitness_reading')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 OPTION_FLAGS = {'robust_worlds': '--robust', 'perturbation_set': '--perturb-set',
-                'start_from': '--resume-from', 'robust_fresh': '--robust-fixed'}
+                'start_from': '--resume-from', 'robust_fresh': '--robust-fixed',
+                'fitness_reading': '--fitness'}
 """The command-line flags of the options whose name is not the flag's."""
 UNSET_CMAES_OPTIONS = {'family': '', 'sigma0': 0.0, 'budget': 0}
 """What a GP experiment records for the options only CMA-ES reads."""
@@ -382,7 +383,9 @@ def adapted_population(config: EvolutionConfig) -> list[Genome]:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume-from {config.start_from}: no usable checkpoint '
                           f'({error})') from None
-    population = with_rate_limit([dataclasses.replace(genome, fitness=None)
+    # Re-scored by this experiment's reading, whichever the population was evolved by.
+    population = with_rate_limit([dataclasses.replace(genome, fitness=None,
+                                                      fitness_reading=config.fitness_reading)
                                   for genome in state.population], config)
     if len(population) != config.population:
         raise ConfigError(f'--resume-from {config.start_from}: its population is '
@@ -592,6 +595,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                               ('robust_statistic', 'mean'), ('time_unit', 'second'),
                               ('mutation_per', 'offspring'), ('selection', 'copy'),
                               ('open_stage', 0), ('method', 'gp'),
+                              ('fitness_reading', 'displacement'),
                               *UNSET_CMAES_OPTIONS.items()):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
@@ -644,7 +648,7 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'robust_statistic': config.robust_statistic, 'time_unit': config.time_unit,
             'mutation_per': config.operators.mutation_per,
             'selection': config.operators.selection, 'open_stage': config.open_stage,
-            'method': config.method,
+            'method': config.method, 'fitness_reading': config.fitness_reading,
             **({'family': config.cmaes.family, 'sigma0': config.cmaes.sigma0,
                 'budget': config.cmaes.budget} if config.cmaes is not None
                else UNSET_CMAES_OPTIONS)}
@@ -797,6 +801,15 @@ def check_robustness(directory: Path, state: RunState | CmaesState, config: Evol
     return record
 
 
+def _readings(config: EvolutionConfig, outcome: TrialOutcome) -> dict[str, float]:
+    """Both readings of a re-scoring trial, recorded when the experiment's is not the default
+    one (a displacement experiment's records stay as they were)."""
+    if config.fitness_reading == 'displacement':
+        return {}
+    return {'fitness_displacement': outcome.fitness_displacement,
+            'fitness_path': outcome.fitness_path}
+
+
 def other_engines(name: str) -> tuple[str, ...]:
     """The engines a result is checked on: all but the one it was made with, in
     :data:`ENGINES` order."""
@@ -833,12 +846,16 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
                        'reached_end': outcome.fitness >= config.success_fitness,
                        # Robust mode across engines scored the gait in this engine's perturbed
                        # worlds during evolution: its nominal world is unseen, the engine is not.
-                       'scored_in_evolution': engine in config.robust_engines}
+                       'scored_in_evolution': engine in config.robust_engines,
+                       **_readings(config, outcome)}
               for engine, outcome in zip(others, outcomes, strict=True)}
     fitness = {engine: outcome.fitness for engine, outcome in zip(others, outcomes, strict=True)}
     worst = min(others, key=fitness.__getitem__)
     record = {'run': state.run, 'genome': BEST_FILE, 'evolved_engine': evolved,
-              'genome_fitness': state.best.fitness, 'engine': worst, **scores[worst],
+              'genome_fitness': state.best.fitness,
+              **({} if config.fitness_reading == 'displacement'
+                 else {'fitness_reading': config.fitness_reading}),
+              'engine': worst, **scores[worst],
               'failed': any(score['failed'] for score in scores.values()),
               'engines': scores}
     write_json(path, record)
