@@ -12,11 +12,12 @@ import numpy as np
 
 from snakebot_ros.cli.common import (UsageError, add_engine_option, perturb_set_help, run_cli,
                                      scene_help, with_engine)
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import Scene, load_scene
-from snakebot_ros.sim.trial import TrialResult, run_trial
+from snakebot_ros.sim.result import readings_text
+from snakebot_ros.sim.trial import TrialResult, run_trial, scored_by
 from snakebot_ros.topics import FOXGLOVE_PORT
 
 PROG = 'evaluate'
@@ -30,6 +31,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
     add_engine_option(parser, None, "the engine the genome's provenance records, else "
                       'pybullet')
+    parser.add_argument('--fitness', default=None, metavar='READING',
+                        help=f'score by this reading: {" or ".join(FITNESS_READINGS)} (default: '
+                             'the reading the genome records, else displacement); both are '
+                             'printed')
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help="trial length in seconds (default 20, the paper's)")
     parser.add_argument('--ablate-lrf', action='store_true',
@@ -81,13 +86,18 @@ def format_summary(result: TrialResult, genome_path: str,
     the trial settings ``config``."""
     goal, reached = (scene.goal_words(config.robot.length_m) if scene is not None
                      else ('end of the corridor', 'reached end'))
+    if result.fitness_reading == 'path':
+        goal_m = scene.goal_distance_m if scene is not None else 7.0 * config.robot.length_m
+        goal = f'a path of {goal_m / config.robot.length_m:.3g} L'
+    scored = readings_text(result.fitness_reading, result.fitness_displacement,
+                           result.fitness_path)
     lines = [
         f'genome        {genome_path}' + (f' (commands rate-limited to {max_rate_deg_s:g} deg/s)'
                                           if max_rate_deg_s is not None else ''),
         f'scene         {result.scene} ({result.engine})',
-        f'fitness       {result.fitness:.2f}  (150 = {goal} in {config.duration_s:g} s)',
+        f'fitness       {scored}  (150 = {goal} in {config.duration_s:g} s)',
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
-        f'({result.speed_cm_s:.1f} cm/s)',
+        f'({result.speed_cm_s:.1f} cm/s); path {result.path_cm:.1f} cm',
         f'{reached:<13} {"yes" if result.reached_end else "no"}',
         'wall contacts ' + ', '.join(f'{side} {count}'
                                      for side, count in result.wall_contacts.items()),
@@ -115,15 +125,23 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
         score = robust_score(genome, config, perturbations,
                              world_seeds(args.seed, args.perturb), executor)
     summary = {'genome': args.genome, 'scene': config.scene, 'nominal_fitness': nominal.fitness,
-               **score.to_dict()}
+               'nominal_fitness_displacement': nominal.fitness_displacement,
+               'nominal_fitness_path': nominal.fitness_path, **score.to_dict(),
+               **score.readings()}
     if args.json:
         print(json.dumps(summary))
         return 0
     share = 100 * score.reached_share
+    other = 'path' if config.fitness_reading == 'displacement' else 'displacement'
+    other_median = float(np.median(score.fitness_path if other == 'path'
+                                   else score.fitness_displacement))
+    nominal_text = readings_text(config.fitness_reading, nominal.fitness_displacement,
+                                 nominal.fitness_path)
     print(f'genome        {args.genome}\n'
           f'scene         {config.scene} ({config.physics.engine})\n'
-          f'nominal       {nominal.fitness:.2f}\n'
-          f'perturbed     {score.median:.2f} median, {float(np.mean(score.fitness)):.2f} mean, '
+          f'nominal       {nominal_text}\n'
+          f'perturbed     {score.median:.2f} median ({config.fitness_reading}; {other} median '
+          f'{other_median:.2f}), {float(np.mean(score.fitness)):.2f} mean, '
           f'{score.p10:.2f} 10th percentile over '
           f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {args.seed}); '
           f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
@@ -167,6 +185,10 @@ def main(argv: list[str] | None = None) -> int:
             # A bag is a record: never overwrite one, and fail before the trial, not after.
             raise UsageError(f'--record: {args.record} exists; give a new directory')
         genome = load_genome(args.genome, max_range_cm=config.robot.length_m * 100)
+        try:
+            config = scored_by(config, genome, args.fitness)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
         scene = load_scene(args.scene, length_m=config.robot.length_m)
         if args.perturb is not None or args.world is not None:
             perturbations = load_perturbation_set(args.perturb_set)
