@@ -45,6 +45,7 @@ from snakebot_ros.genome import Genome, genome_from_dict
 from snakebot_ros.perturb import PerturbationError, world_from_dict, world_to_dict
 from snakebot_ros.scene import SIDES, Scene, SceneError, load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
+from snakebot_ros.sim.fitness import path_length_m
 from snakebot_ros.sim.trial import Trace, TrialResult
 from snakebot_ros.topics import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS_TOPIC,
                                  DESCRIPTION_TYPE, JOINT_NAMES, JOINT_STATE_TYPE,
@@ -443,6 +444,23 @@ def _world(text: str, source: str) -> WorldVariation:
         raise BagError(f'{source}: world_json: not JSON ({error})') from None
 
 
+def _readings(recorded: float, distance_cm: float, trace: Trace, genome: Genome,
+              blew_up: bool) -> dict[str, Any]:
+    """Both fitness readings of a recorded trial: the summary holds the one it was scored by
+    (the genome's); the other follows from the two lengths, since both readings are 150 x a
+    length / the same goal distance. A blow-up scores 0 by both."""
+    reading = genome.fitness_reading
+    if blew_up:
+        return {'fitness_reading': reading}
+    path_cm = 100.0 * path_length_m(trace.com)
+    own, other = (path_cm, distance_cm) if reading == 'path' else (distance_cm, path_cm)
+    derived = recorded * other / own if own else 0.0
+    by_path = reading == 'path'
+    return {'fitness_reading': reading, 'path_cm': path_cm,
+            'fitness_path': recorded if by_path else derived,
+            'fitness_displacement': derived if by_path else recorded}
+
+
 def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
     """Read a bag written by :func:`write_trial_bag` back into a result with its trace.
 
@@ -484,15 +502,17 @@ def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
         contacts=np.array([np.asarray(s.contacts, dtype=bool).reshape(-1, n_sides)
                            for s in steps]).reshape(len(steps), n_segments, n_sides))
     contacts = {side: int(getattr(summary, f'wall_contacts_{side}')) for side in SIDES}
+    genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
+                              max_range_cm=float('inf'))
     result = TrialResult(
         fitness=float(summary.fitness), distance_cm=float(summary.distance_cm),
         reached_end=bool(summary.reached_end), wall_contacts=contacts,
         periods=int(summary.periods), duration_s=float(summary.duration_s),
         blew_up=bool(summary.blew_up), blow_up_reason=str(summary.blow_up_reason),
         scene=str(summary.scene), engine=str(getattr(summary, 'engine', '')), trace=trace,
-        world=_world(str(getattr(summary, 'world_json', '')), f'{bag} (summary)'))
-    genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
-                              max_range_cm=float('inf'))
+        world=_world(str(getattr(summary, 'world_json', '')), f'{bag} (summary)'),
+        **_readings(float(summary.fitness), float(summary.distance_cm), trace, genome,
+                    bool(summary.blew_up)))
     generations = tuple(_generation(msg) for _, msg in found.get(GENERATION_TOPIC, []))
     return RecordedTrial(result=result, genome=genome, generations=generations)
 

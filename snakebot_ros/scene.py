@@ -96,13 +96,18 @@ class Scene:
     terrain: Terrain | None = None
     """Rough ground on top of the flat one; None: flat ground only."""
 
-    def goal_words(self, length_m: float) -> tuple[str, str]:
-        """What fitness 150 stands for here (a robot ``length_m`` long), and the label of the
-        line that says whether a trial got there: the end of a corridor, or a displacement in
-        units of L in a scene without walls or scored in the plane."""
+    def goal_words(self, length_m: float,
+                   fitness_reading: str = 'displacement') -> tuple[str, str]:
+        """What fitness 150 stands for here (a robot ``length_m`` long) by ``fitness_reading``,
+        and the label of the line that says whether a trial got there (by its displacement,
+        whatever the reading): the end of a corridor, or a displacement in units of L in a
+        scene without walls or scored in the plane; by the path reading, a path that long."""
+        goal = f'{self.goal_distance_m / length_m:.3g} L'
+        if fitness_reading == 'path':
+            return (f'a path of {goal}', 'reached end' if self.corridor and
+                    not self.planar_fitness else f'reached {goal}')
         if self.corridor and not self.planar_fitness:
             return 'end of the corridor', 'reached end'
-        goal = f'{self.goal_distance_m / length_m:.3g} L'
         return (f'{goal} of {"planar displacement" if self.planar_fitness else "travel along +X"}',
                 f'reached {goal}')
 

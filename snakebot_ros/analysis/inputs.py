@@ -172,7 +172,8 @@ def load_bag(path: Path, *, scene_arg: str | None = None,
                          period_s=_period_s(trace, defaults.period_s),
                          scene=scene_arg or result.scene, world=result.world,
                          physics=replace(defaults.physics,
-                                         engine=result.engine or defaults.physics.engine))
+                                         engine=result.engine or defaults.physics.engine),
+                         fitness_reading=result.fitness_reading)
         if result.blew_up:
             notes.append(f'the physics blew up ({result.blow_up_reason}): the trial scored 0')
         return TrialSource(origin=f'bag {path}', trace=trace, scene=scene, config=config,

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.scene import SIDES, Scene
-from snakebot_ros.sim.fitness import REACHED_FITNESS, displacement_m, fitness
+from snakebot_ros.sim.fitness import (REACHED_FITNESS, displacement_m, fitness, path_fitness,
+                                      path_length_m)
 from snakebot_ros.sim.trial import Trace, contact_events
 from snakebot_ros.sim.watchdog import MAX_COM_HEIGHT_M, MAX_COM_SPEED_M_S, WallFaces
 
@@ -172,23 +173,32 @@ def peaks_summary(trace: Trace, segment: int) -> dict[str, Any]:
 
 
 def trial_summary(trace: Trace, scene: Scene, *, period_s: float,
-                  complete: bool = True) -> dict[str, Any]:
-    """Summary of a trace: fitness, distance, reached end, wall contacts, sensing, peaks.
+                  complete: bool = True, fitness_reading: str = 'displacement') -> dict[str, Any]:
+    """Summary of a trace: fitness (by ``fitness_reading``, both readings beside it),
+    distance, path length, reached end, wall contacts, sensing, peaks.
 
     ``complete`` is False for a trial cut off before its end (a partial bag): its fitness is
     then what the bot had achieved when the recording stopped.
     """
     periods = len(trace.time_s)
-    start, end = trace.com[0], trace.com[min(periods, len(trace.com) - 1)]
+    last = min(periods, len(trace.com) - 1)
+    start, end = trace.com[0], trace.com[last]
     score = fitness(start, end, goal_distance_m=scene.goal_distance_m,
                     planar=scene.planar_fitness)
+    # The trace's centre of mass is sampled as the trial's is: the same path reading.
+    samples = trace.com[:last + 1]
+    along = path_fitness(samples, goal_distance_m=scene.goal_distance_m)
     distance = displacement_m(start, end, planar=scene.planar_fitness)
     events = contact_events(trace.contacts) if periods else {side: 0 for side in SIDES}
     touching = np.asarray(trace.contacts.any(axis=1), dtype=bool)
     duration = periods * period_s
     return {
-        'fitness': float(score),
+        'fitness': float(along if fitness_reading == 'path' else score),
+        'fitness_reading': fitness_reading,
+        'fitness_displacement': float(score),
+        'fitness_path': float(along),
         'distance_cm': 100.0 * distance,
+        'path_cm': 100.0 * path_length_m(samples),
         'reached_end': bool(score >= REACHED_FITNESS),
         'wall_contacts': int(events['left'] + events['right']),
         'wall_contacts_by_side': {side: int(events[side]) for side in SIDES},

@@ -75,14 +75,17 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
     if len(trace.time_s) == 0:
         raise AnalysisInputError(f'{source.origin}: the trial has no periods to analyse')
     instants = principal_instants(trace, period_s)
-    summary = trial_summary(trace, source.scene, period_s=period_s, complete=source.complete)
-    goal, reached = source.scene.goal_words(source.config.robot.length_m)
+    summary = trial_summary(trace, source.scene, period_s=period_s, complete=source.complete,
+                            fitness_reading=source.config.fitness_reading)
+    goal, reached = source.scene.goal_words(source.config.robot.length_m,
+                                            source.config.fitness_reading)
     summary['goal'] = f'{goal} in {source.config.duration_s:g} s'
     summary['reached_label'] = reached
     if source.result is not None and source.result.blew_up:
         # The trial's score is 0 when its physics blew up; the path's own figure is kept apart.
         summary['fitness_of_path'] = summary['fitness']
         summary['fitness'] = 0.0
+        summary['fitness_displacement'] = summary['fitness_path'] = 0.0
         summary['reached_end'] = False
     summary['blew_up'] = bool(source.result is not None and source.result.blew_up)
     notes = list(source.notes)

@@ -76,7 +76,11 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
     rows: list[list[Any]] = [
         [f'fitness (150 = {summary.get("goal", "end of the corridor in 20 s")})',
          summary.get('fitness')],
+        *([['fitness reading', summary['fitness_reading']],
+           ['fitness by displacement / by path', f'{summary.get("fitness_displacement"):.2f} / '
+            f'{summary.get("fitness_path"):.2f}']] if 'fitness_path' in summary else []),
         ['distance (cm)', summary.get('distance_cm')],
+        *([['path length (cm)', summary['path_cm']]] if 'path_cm' in summary else []),
         [summary.get('reached_label', 'reached end'), summary.get('reached_end')],
         ['periods (40 ms)', summary.get('periods')],
         ['complete trial', summary.get('complete')],

@@ -26,7 +26,7 @@ from snakebot_ros.files import write_report
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.tree import uses
 from snakebot_ros.sensing.lrf import trigger_joint_index
-from snakebot_ros.sim.trial import run_trial
+from snakebot_ros.sim.trial import run_trial, scored_by
 
 TABLE_FILE = 'sensor_firing.md'
 JSON_FILE = 'sensor_firing.json'
@@ -42,6 +42,8 @@ def firing(path: str, genome: Genome, trial: TrialConfig) -> dict[str, Any]:
     held = trace.held_lrf
     return {
         'genome': path, 'fitness': result.fitness,
+        **({} if trial.fitness_reading == 'displacement'
+           else {'fitness_reading': trial.fitness_reading}),
         'uses_lrf': bool(uses(genome.horizontal, 'lrf') or uses(genome.vertical, 'lrf')),
         'threshold_deg': genome.lrf.threshold_deg, 'range_cm': genome.lrf.range_cm,
         'lifting_deg': [math.degrees(float(lifting.min())), math.degrees(float(lifting.max()))],
@@ -52,13 +54,16 @@ def firing(path: str, genome: Genome, trial: TrialConfig) -> dict[str, Any]:
 
 def sensor_firing(genomes: Sequence[tuple[str, Genome]], trial: TrialConfig, *,
                   duration_s: float, workers: int | None, out: Path,
-                  command: str) -> list[str]:
+                  command: str, fitness_reading: str | None = None) -> list[str]:
     """Each genome's sensor activity in ``trial`` (``genomes``: where each was read, and the
-    genome), on ``workers`` processes; the table and its data written into ``out``. Returns
-    the table's lines."""
+    genome), on ``workers`` processes, its fitness by ``fitness_reading`` or else by its own
+    recorded reading; the table and its data written into ``out``. Returns the table's
+    lines."""
     with ProcessPoolExecutor(workers or os.cpu_count() or 1) as pool:
         rows = list(pool.map(firing, [path for path, _ in genomes],
-                             [genome for _, genome in genomes], [trial] * len(genomes)))
+                             [genome for _, genome in genomes],
+                             [scored_by(trial, genome, fitness_reading)
+                              for _, genome in genomes]))
     engine = trial.physics.engine
     silent = [r for r in rows if r['sensors_fired'] == 0]
     lines = [f'Sensor activity in the nominal {trial.scene} ({engine}, {duration_s:g} s): '

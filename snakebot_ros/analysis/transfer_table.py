@@ -30,7 +30,7 @@ from snakebot_ros.evolution.stats import (BEST_FILE, EXPERIMENT_FILE, HOLDOUT_FI
 from snakebot_ros.files import read_json_object
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import load_perturbation_set
-from snakebot_ros.sim.trial import run_trial
+from snakebot_ros.sim.trial import run_trial, scored_by
 
 GOAL = 0.8
 """Share of the nominal fitness a transferring gait keeps."""
@@ -126,7 +126,9 @@ def row(run: Path, selected: bool = False) -> tuple[str, bool, bool] | None:
     if found is None:
         return None
     genome = load_genome(run / found.get('genome', BEST_FILE))
-    trial = TrialConfig(scene=scene_of(run), physics=PhysicsConfig(engine=found['engine']))
+    # Scored by the reading the genome records, as the run scored it.
+    trial = scored_by(TrialConfig(scene=scene_of(run),
+                                  physics=PhysicsConfig(engine=found['engine'])), genome)
     nominal = run_trial(genome, trial, full_trace=False).fitness
     other_median = found['other_median']
     if other_median is None:

@@ -29,9 +29,10 @@ from typing import Any
 from snakebot_ros.analysis.output import claim_output, output_problem
 from snakebot_ros.cli.common import (UsageError, perturb_set_help, run_cli, scene_help,
                                      with_engine)
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET
+from snakebot_ros.sim.result import readings_text
 
 PROG = 'analyze'
 
@@ -59,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help='physics engine of a simulated trial: pybullet (default), mujoco or '
                              "ode (--sensor-firing: default mujoco, the evolver's); a bag or a "
                              'run is replayed on the engine it recorded')
+    parser.add_argument('--fitness', default=None, metavar='READING',
+                        help=f'score a simulated genome (--genome, --transfer, --paths, '
+                             f'--sensor-firing) by {" or ".join(FITNESS_READINGS)} (default: '
+                             'the reading the genome records); a bag or a run keeps its own; '
+                             'both are shown')
     parser.add_argument('--transfer', metavar='G.json',
                         help='transfer report of a genome: nominal, perturbed (--worlds) and '
                              'blind, on every engine, with a verdict per row')
@@ -168,7 +174,10 @@ def _periods(duration: float | None, period_s: float) -> int | None:
 
 def _print_trial(summary: dict[str, Any], out: Path) -> None:
     by_side = summary['wall_contacts_by_side']
-    line = (f'fitness {summary["fitness"]:.2f}, distance {summary["distance_cm"]:.1f} cm, '
+    scored = (readings_text(summary['fitness_reading'], summary['fitness_displacement'],
+                            summary['fitness_path']) if 'fitness_path' in summary
+              else f'{summary["fitness"]:.2f}')
+    line = (f'fitness {scored}, distance {summary["distance_cm"]:.1f} cm, '
             f'{summary.get("reached_label", "reached end")} '
             f'{"yes" if summary["reached_end"] else "no"}, wall contacts left '
             f'{by_side["left"]} right {by_side["right"]}')
@@ -179,6 +188,16 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
     for note in summary.get('notes', []):
         print(f'note: {note}')
     print(f'report: {out / "report.md"}')
+
+
+def _scored(config: TrialConfig, genome: Genome, args: argparse.Namespace) -> TrialConfig:
+    """``config`` scoring ``genome`` by ``--fitness``, else by the genome's own reading."""
+    from snakebot_ros.sim.trial import scored_by
+
+    try:
+        return scored_by(config, genome, args.fitness)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
 def _output(name: str) -> Path:
@@ -204,8 +223,9 @@ def _transfer(args: argparse.Namespace) -> int:
         raise UsageError(f'--worlds: expected 1 to 1000, got {args.worlds}')
     defaults = TrialConfig()
     genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
-    config = replace(defaults, scene=args.scene or defaults.scene,
-                     periods=_periods(args.duration, defaults.period_s) or defaults.periods)
+    config = _scored(replace(defaults, scene=args.scene or defaults.scene,
+                             periods=_periods(args.duration, defaults.period_s)
+                             or defaults.periods), genome, args)
     perturbations = load_perturbation_set(args.perturb_set)
     out = _output(args.out or f'transfer_{Path(args.transfer).stem}')
     claim_output(out, kind='transfer', source=f'genome {args.transfer}')
@@ -217,6 +237,9 @@ def _transfer(args: argparse.Namespace) -> int:
         values = row['fitness']
         print(f'{row["engine"]:<9} {row["row"]:<34} {row.get("median", values[0]):8.2f}  '
               f'{row["verdict"]}')
+    if config.fitness_reading != 'displacement':
+        print(f'fitness by the {config.fitness_reading} reading'
+              + (' (the one the genome records)' if args.fitness is None else ''))
     print(f'robust success: {"yes" if summary["robust_success"] else "no"} '
           f'({summary["robust_success_rule"]})')
     print(f'report: {out / "transfer.md"}')
@@ -455,10 +478,12 @@ def _sensor_firing(args: argparse.Namespace, command: str) -> int:
                          args.engine or 'mujoco')
     load_scene(config.scene, length_m=config.robot.length_m)
     genomes = [(name, load_genome(name)) for name in args.sensor_firing]
+    for _, genome in genomes:
+        _scored(config, genome, args)  # a bad --fitness is refused before any work
     out = _output(args.out or 'sensor_firing')
     claim_output(out, kind='sensor-firing', source=', '.join(args.sensor_firing))
     lines = sensor_firing(genomes, config, duration_s=duration, workers=args.workers, out=out,
-                          command=command)
+                          command=command, fitness_reading=args.fitness)
     print('\n'.join(lines))
     print(f'report: {out / TABLE_FILE}')
     return 0
@@ -498,6 +523,7 @@ def _paths(args: argparse.Namespace) -> int:
     base = replace(TrialConfig(), scene=args.scene or 'corridor', periods=periods)
     scene = load_scene(base.scene, length_m=base.robot.length_m)
     genome = load_genome(args.paths)
+    base = _scored(base, genome, args)
     perturbations = load_perturbation_set(args.perturb_set)
     png = Path(args.out or f'paths_{Path(args.paths).stem}.png')
     if png.suffix != '.png':
@@ -513,7 +539,9 @@ def _paths(args: argparse.Namespace) -> int:
     for engine, trials in found.items():
         values = [t['fitness'] for t in trials]
         headings = [t['heading_deg'] for t in trials]
-        print(f'{engine}: nominal {values[0]:.1f}; perturbed '
+        print(f'{engine}: nominal {values[0]:.1f}'
+              + ('' if base.fitness_reading == 'displacement' else ' (by path)')
+              + '; perturbed '
               + ', '.join(f'{v:.1f}' for v in values[1:])
               + f'; heading {min(headings):.0f} to {max(headings):.0f} deg')
     print(f'figure: {png} (numbers: {record})')
@@ -568,9 +596,10 @@ def main(argv: list[str] | None = None) -> int:
                 if genome is None:
                     raise UsageError('give a BAG_DIR, RUN_DIR or EXPERIMENT_DIR, or --genome '
                                      'G.json')
-                config = with_engine(replace(defaults, scene=args.scene or defaults.scene,
-                                             periods=periods or defaults.periods),
-                                     args.engine or defaults.physics.engine)
+                config = _scored(with_engine(
+                    replace(defaults, scene=args.scene or defaults.scene,
+                            periods=periods or defaults.periods),
+                    args.engine or defaults.physics.engine), genome, args)
                 out = _output(args.out or f'analysis_{Path(args.genome).stem}')
                 source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
                 claim_output(out, kind='trial', source=source.origin)
@@ -579,6 +608,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.engine is not None:
                 raise UsageError('--engine applies to a simulated trial (--genome); a bag or '
                                  'a run is replayed on the engine it recorded')
+            if args.fitness is not None:
+                raise UsageError('--fitness applies to a simulated trial (--genome); a bag or '
+                                 'a run is scored by the reading it recorded')
             path = Path(args.path)
             kind = inputs.detect(path)
             if kind == 'bag':

@@ -84,11 +84,10 @@ def format_summary(result: TrialResult, genome_path: str,
                    config: TrialConfig = TrialConfig()) -> str:
     """A short human-readable report of one trial in ``scene`` (the corridor when None) with
     the trial settings ``config``."""
-    goal, reached = (scene.goal_words(config.robot.length_m) if scene is not None
-                     else ('end of the corridor', 'reached end'))
-    if result.fitness_reading == 'path':
-        goal_m = scene.goal_distance_m if scene is not None else 7.0 * config.robot.length_m
-        goal = f'a path of {goal_m / config.robot.length_m:.3g} L'
+    goal, reached = (scene.goal_words(config.robot.length_m, result.fitness_reading)
+                     if scene is not None else ('end of the corridor', 'reached end'))
+    if scene is None and result.fitness_reading == 'path':
+        goal = 'a path of 7 L'
     scored = readings_text(result.fitness_reading, result.fitness_displacement,
                            result.fitness_path)
     lines = [

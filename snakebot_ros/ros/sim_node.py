@@ -181,8 +181,10 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     genome_path = declare_option('genome', 'genome', str)
     lrf = {'orientation': 0.0, 'range': max_range_cm, 'threshold': 0.0}
     genes = dict(lrf)
+    reading = base.fitness_reading
     if genome_path:
         genome = load_genome(genome_path, max_range_cm=max_range_cm)
+        reading = genome.fitness_reading  # the trial's summary scores by the genome's reading
         genes = {'orientation': genome.lrf.orientation_deg, 'range': genome.lrf.range_cm,
                  'threshold': genome.lrf.threshold_deg}
     mode = declare_option('mode', 'mode', str)
@@ -226,7 +228,7 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     if world < NOMINAL:
         raise UsageError(f'world: expected a seed >= 0, or {NOMINAL} for the nominal world, '
                          f'got {world}')
-    config = with_engine(replace(base, scene=scene_name,
+    config = with_engine(replace(base, scene=scene_name, fitness_reading=reading,
                                  periods=round(duration_s / base.period_s)), engine)
     if world != NOMINAL:
         perturbations = load_perturbation_set(perturb_set)
