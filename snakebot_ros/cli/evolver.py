@@ -259,7 +259,10 @@ def main(argv: list[str] | None = None) -> int:
             executor.close()
         best = summary['best']
         print(f'{PROG}: {summary["successes"]} of {summary["runs"]} run(s) reached '
-              f'{config.success_fitness:g}; best fitness {best["fitness"]:.2f} (run '
+              f'{config.success_fitness:g}; best fitness {best["fitness"]:.2f} '
+              + ('' if config.fitness_reading == 'displacement'
+                 else f'by the {config.fitness_reading} reading ')
+              + f'(run '
               f'{best["run"]}, generation {best["generation"]}): {args.out / best["genome"]}',
               flush=True)
         if not summary['successes']:
