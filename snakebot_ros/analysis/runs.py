@@ -249,7 +249,7 @@ def trial_config(run: RunStatistics) -> TrialConfig:
         plain = {key: value for key, value in _known(TrialConfig, trial).items()
                  if key not in ('robot', 'physics', 'world')}
         return TrialConfig(robot=robot, physics=physics, world=world, **plain)
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:  # ValueError: an unknown fitness_reading
         raise AnalysisInputError(f'{run.directory / RUN_CONFIG_FILE}: trial settings unusable '
                                  f'({exc})') from None
 
