@@ -24,7 +24,7 @@ from std_srvs.srv import Trigger
 from snakebot_ros import bags
 from snakebot_ros.config import PhysicsConfig, TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
-from snakebot_ros.sim.trial import TrialResult, run_trial
+from snakebot_ros.sim.trial import TrialResult, run_trial, scored_by
 from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
                                  RESET_SERVICE)
 from tests.conftest import GENOMES, REPO
@@ -109,7 +109,8 @@ def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
 def _assert_same_trial(graph: RosGraph, summary: dict[str, object],
                        reference: TrialResult) -> None:
     expected = reference.summary()
-    for key in ('fitness', 'distance_cm', 'wall_contacts_by_side', 'periods', 'blew_up'):
+    for key in ('fitness', 'fitness_reading', 'fitness_displacement', 'fitness_path',
+                'distance_cm', 'path_cm', 'wall_contacts_by_side', 'periods', 'blew_up'):
         assert summary[key] == expected[key], key
     assert reference.trace is not None
     # Every period's 28 commands, exactly, one per period: none lost, none twice.
@@ -128,6 +129,17 @@ def test_open_loop_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
                                                         tmp_path: Path) -> None:
     summary = _lockstep(graph, SIDEWINDER, tmp_path)
     reference = run_trial(load_genome(SIDEWINDER), TrialConfig(periods=PERIODS))
+    _assert_same_trial(graph, summary, reference)
+
+
+def test_a_genome_scored_by_its_path_gives_the_path_reading_of_evaluate(
+        graph: RosGraph, tmp_path: Path) -> None:
+    path = tmp_path / 'by_path.json'
+    path.write_text(json.dumps({**json.loads(SIDEWINDER.read_text()), 'fitness_reading': 'path'}))
+    genome = load_genome(path)
+    summary = _lockstep(graph, path, tmp_path)
+    reference = run_trial(genome, scored_by(TrialConfig(periods=PERIODS), genome))
+    assert reference.fitness_reading == 'path' and reference.fitness == reference.fitness_path
     _assert_same_trial(graph, summary, reference)
 
 
