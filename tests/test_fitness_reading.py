@@ -240,3 +240,32 @@ def test_a_paper_path_run_replays_with_plain_evaluate(tmp_path: Path) -> None:
          '--out', str(out), '--resume'],
         capture_output=True, text=True, timeout=120, cwd=REPO, stdin=subprocess.DEVNULL)
     assert again.returncode == 2 and '--fitness displacement differs' in again.stderr
+
+
+@pytest.mark.parametrize('reading', ['displacement', 'path'])
+def test_a_bag_reads_back_with_both_readings(sidewinder: Genome, tmp_path: Path,
+                                             reading: str) -> None:
+    from snakebot_ros import bags
+    genome = dataclasses.replace(sidewinder, fitness_reading=reading)
+    config = scored_by(dataclasses.replace(MUJOCO, periods=10), genome)
+    result = run_trial(genome, config)
+    bag = bags.write_trial_bag(tmp_path / 'trial', result, genome=genome, config=config)
+    back = bags.read_trial_bag(bag).result
+    assert back.fitness_reading == reading and back.fitness == result.fitness
+    assert back.path_cm == result.path_cm  # the recorded centre of mass, sample for sample
+    for name in ('fitness_displacement', 'fitness_path'):
+        assert getattr(back, name) == pytest.approx(getattr(result, name), rel=1e-12)
+
+
+def test_analyze_scores_a_genome_by_its_reading_and_shows_both(tmp_path: Path) -> None:
+    data = {**json.loads((GENOMES / 'sidewinder.json').read_text()), 'fitness_reading': 'path'}
+    (tmp_path / 'g.json').write_text(json.dumps(data))
+    done = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--genome', str(tmp_path / 'g.json'),
+         '--duration', '0.4', '--no-render', '--no-ablation', '--out', str(tmp_path / 'a')],
+        capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    assert '(path; displacement ' in done.stdout
+    summary = json.loads((tmp_path / 'a' / 'summary.json').read_text())
+    assert summary['fitness_reading'] == 'path' and summary['fitness'] == summary['fitness_path']
+    assert 'a path of 7 L' in (tmp_path / 'a' / 'report.md').read_text()
