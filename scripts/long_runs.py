@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Keep the long experiments of ``results/evolution/`` going across sessions on this machine.
 
-Three committed experiments take more CPU than one session has: the paper preset on ODE
+Five committed experiments take more CPU than one session has: the paper preset on ODE
 (``paper_ode``, 20 runs of 200 x 40), the readings screen on MuJoCo (``screen_mujoco``,
-6 arms of 10 runs of 100 x 20) and the screen's best reading at full scale (``paper_steps``,
-20 runs of 200 x 40 on MuJoCo). Each runs in a frozen worktree of the commit that made its
-first runs, so that every run of an experiment comes from the same code. A run is a pure
-function of its configuration and seed, so run K of an experiment is made as a one-run
-experiment of seed K (``evolver --runs 1 --seed K ...``) in ``WORK/EXPERIMENT/[ARM/]seed_KK``;
+6 arms of 10 runs of 100 x 20), the screen's best reading at full scale (``paper_steps``,
+20 runs of 200 x 40 on MuJoCo), and the path-length reading (``paper_path_ode``, 20 runs of
+200 x 40 on ODE; ``paper_path_mujoco``, 10 runs of 100 x 20 on MuJoCo). Each runs in a
+frozen worktree of the commit that made its first runs, so that every run of an experiment
+comes from the same code. A run is a pure function of its configuration and seed, so run K
+of an experiment is made as a one-run experiment of seed K (``evolver --runs 1 --seed K
+...``) in ``WORK/EXPERIMENT/[ARM/]seed_KK``;
 that is what lets a session start the unfinished runs without the checkpoints of the finished
 ones.
 
@@ -96,6 +98,14 @@ EXPERIMENTS = (
     Experiment('paper_steps', '9d93ada', Path('/work/wt-paper-steps'),
                ('--preset', 'paper_steps', '--engine', 'mujoco', '--workers', '1'), 20,
                evidence=True),
+    # Issue 31: the paper's experiment under the path-length reading on its engine, and the
+    # cross-check on MuJoCo at the readings screen's scale.
+    Experiment('paper_path_ode', '411484f', Path('/work/wt-path-runs'),
+               ('--preset', 'paper_path', '--engine', 'ode', '--workers', '1'), 20,
+               evidence=True),
+    Experiment('paper_path_mujoco', '411484f', Path('/work/wt-path-runs'),
+               ('--preset', 'paper_path', '--engine', 'mujoco', '--population', '100',
+                '--generations', '20', '--workers', '1'), 10, evidence=True),
 )
 
 
