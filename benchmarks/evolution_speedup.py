@@ -117,6 +117,9 @@ def main() -> int:
                             check=True, capture_output=True, text=True).stdout.strip()
     here = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', 'HEAD'],
                           check=True, capture_output=True, text=True).stdout.strip()
+    if subprocess.run(['git', '-C', str(REPO), 'status', '--porcelain', '--untracked-files=no'],
+                      check=True, capture_output=True, text=True).stdout.strip():
+        here += '+changes'  # what runs is the working tree, not the commit alone
     tree = worktree(commit, args.worktree or Path(tempfile.gettempdir()) / f'snakebot-{commit}')
     print(f'base {commit} (worktree {tree}) against this checkout ({here}); paper preset, '
           f'population {args.population}, {args.generations} generations, seeds '

@@ -1,6 +1,7 @@
 """Cost of a trial on each engine, against bare stepping of the same motions, measured in one run.
 
-For each genome (the shipped open-loop sidewinder and a sensing one) and each engine, prints the
+For each genome (the shipped open-loop sidewinder, a sensing one, and ``--random N`` random
+genomes of a generation 0 timed together) and each engine, prints the
 wall time of a 20 s trial in the corridor in evolution's loop (``full_trace=False``: only the
 sensors that fire are read) and with the full trace (every reading and contact, as ``evaluate``
 records), and of bare stepping of the same model for the same number of physics steps with the
@@ -43,6 +44,15 @@ def genomes() -> dict[str, Genome]:
     return {'sidewinder (open loop)': sidewinder, 'sensing': sensing}
 
 
+def random_genomes(count: int) -> list[Genome]:
+    """The first ``count`` genomes of a generation 0 of Table 1 (seed 12345), whose folded
+    bodies make more contacts than gaits do."""
+    from snakebot_ros.evolution.config import PAPER
+    from snakebot_ros.evolution.operators import initial_population
+    from snakebot_ros.evolution.run import generation_rng
+    return initial_population(generation_rng(12345, 0), PAPER)[:count]
+
+
 def bare_stepping(engine: PhysicsEngine, config: TrialConfig, scene: Scene,
                   commands: np.ndarray) -> float:
     """Seconds to replay ``commands`` with nothing but the engine's own calls."""
@@ -74,6 +84,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--scene', default='corridor')
     parser.add_argument('--repeat', type=int, default=5)
+    parser.add_argument('--random', type=int, default=4, metavar='N',
+                        help='random genomes of a generation 0, timed together (default 4)')
     args = parser.parse_args()
     base = TrialConfig(scene=args.scene)
     scene = load_scene(args.scene, length_m=base.robot.length_m)
@@ -82,21 +94,29 @@ def main() -> None:
                for name in ENGINES}
     best: dict[tuple[str, str, str], float] = {}
     fitness: dict[tuple[str, str], float] = {}
+    groups = {name: [genome] for name, genome in genomes().items()}
+    if args.random:
+        groups[f'random (generation 0 of Table 1, {args.random} genomes together; fitness: '
+               'their mean)'] = random_genomes(args.random)
     for _ in range(args.repeat):
-        for gname, genome in genomes().items():
+        for gname, members in groups.items():
             for name in ENGINES:
                 engine, config = engines[name], configs[name]
-                times = {}
-                start = time.process_time()
-                fast = run_trial(genome, config, engine=engine, scene=scene, full_trace=False)
-                times['evolution loop'] = time.process_time() - start
-                start = time.process_time()
-                full = run_trial(genome, config, engine=engine, scene=scene)
-                times['full trace'] = time.process_time() - start
-                assert full.trace is not None and fast.fitness == full.fitness
-                times['bare stepping'] = bare_stepping(engine, config, scene,
-                                                       full.trace.commands)
-                fitness[(gname, name)] = full.fitness
+                times = dict.fromkeys(('evolution loop', 'full trace', 'bare stepping'), 0.0)
+                scores = []
+                for genome in members:
+                    start = time.process_time()
+                    fast = run_trial(genome, config, engine=engine, scene=scene,
+                                     full_trace=False)
+                    times['evolution loop'] += time.process_time() - start
+                    start = time.process_time()
+                    full = run_trial(genome, config, engine=engine, scene=scene)
+                    times['full trace'] += time.process_time() - start
+                    assert full.trace is not None and fast.fitness == full.fitness
+                    times['bare stepping'] += bare_stepping(engine, config, scene,
+                                                            full.trace.commands)
+                    scores.append(full.fitness)
+                fitness[(gname, name)] = sum(scores) / len(scores)
                 for what, seconds in times.items():
                     key = (gname, name, what)
                     best[key] = min(best.get(key, float('inf')), seconds)
@@ -107,14 +127,15 @@ def main() -> None:
     print(f'scene {args.scene}, {base.periods} periods of {base.period_s * 1000:g} ms; CPU s, '
           f'best of {args.repeat} interleaved runs; ' + ', '.join(
               f'{name} {steps[name]} steps' for name in ENGINES))
-    for gname in genomes():
+    for gname, members in groups.items():
         print(f'\n{gname}')
         for name in ENGINES:
             loop, full, bare = (best[(gname, name, w)] for w in
                                 ('evolution loop', 'full trace', 'bare stepping'))
+            per_step = 1e6 * bare / (steps[name] * len(members))
             print(f'  {name:<9} fitness {fitness[(gname, name)]:7.2f}   evolution loop '
                   f'{loop:6.3f} s   full trace {full:6.3f} s   bare {bare:6.3f} s '
-                  f'({1e6 * bare / steps[name]:5.1f} us/step)   loop/bare {loop / bare:5.3f}'
+                  f'({per_step:5.1f} us/step)   loop/bare {loop / bare:5.3f}'
                   f'   full/bare {full / bare:5.3f}')
         ratio = best[(gname, 'mujoco', 'evolution loop')] / best[(gname, 'pybullet',
                                                                    'evolution loop')]
