@@ -269,3 +269,39 @@ def test_analyze_scores_a_genome_by_its_reading_and_shows_both(tmp_path: Path) -
     summary = json.loads((tmp_path / 'a' / 'summary.json').read_text())
     assert summary['fitness_reading'] == 'path' and summary['fitness'] == summary['fitness_path']
     assert 'a path of 7 L' in (tmp_path / 'a' / 'report.md').read_text()
+
+
+def test_analyze_readings_replays_a_path_run_by_both_readings(tmp_path: Path) -> None:
+    # A finished paper_path experiment: its best replays to its recorded fitness by the path,
+    # its perturbed median by the path is robust.json's, and both readings are in the table.
+    out = tmp_path / 'experiment'
+    done = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.evolver', '--preset', 'paper_path', '--runs',
+         '2', '--population', '6', '--generations', '2', '--trial-periods', '20',
+         '--workers', '1', '--out', str(out)],
+        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stderr
+    made = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--readings', str(out),
+         '--workers', '1'], capture_output=True, text=True, timeout=300, cwd=REPO,
+        stdin=subprocess.DEVNULL)
+    assert made.returncode == 0, made.stderr
+    record = json.loads((out / 'readings.json').read_text())
+    assert len(record['runs']) == 2
+    for row in record['runs']:
+        run = Path(row['run'])
+        best = load_genome(run / 'best.json')
+        assert row['selected_by'] == 'path' and row['fitness']['path'] == best.fitness
+        assert row['fitness']['path'] >= row['fitness']['displacement']
+        robust = json.loads((run / 'robust.json').read_text())
+        assert row['perturbed_median']['path'] == pytest.approx(robust['median'], abs=1e-6)
+        assert set(row['other_engines']) == {'pybullet', 'ode'}
+        assert not row['reached_end'] and row['end_time_s'] is None  # 0.8 s trials
+    table = (out / 'readings.md').read_text()
+    assert '| path |' in table and '- by path:' in table and '- by displacement:' in table
+    assert (out / 'readings_paths.png').stat().st_size > 10_000
+    # Run folders alone need --out; nothing is written without it.
+    refused = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--readings', str(out / 'run_00')],
+        capture_output=True, text=True, timeout=120, cwd=REPO, stdin=subprocess.DEVNULL)
+    assert refused.returncode == 2 and '--out' in refused.stderr

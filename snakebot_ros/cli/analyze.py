@@ -145,6 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
                                'results/evolution/paper_ode): the --screen table and figure, '
                                'printed, and comparison.md, .json and .png in --out (default '
                                'comparison)')
+    evidence.add_argument('--readings', nargs='+', metavar='DIR',
+                          help='finished runs (or experiments) by both fitness readings '
+                               '(displacement and path, SPEC 10): each best replayed, whether '
+                               'it reached the end and when, path / displacement, strategy, '
+                               'sensors, robust scores by both; readings.md, readings.json and '
+                               'readings_paths.png into each experiment folder, or --out for '
+                               'run folders')
     evidence.add_argument('--engines', metavar='A,B',
                           help='--paths: the engines, one panel each (default: every engine '
                                'that runs here)')
@@ -154,10 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
 MODES = {'urdf': '--urdf', 'transfer': '--transfer', 'diagnose': '--diagnose',
          'ablation': '--ablation', 'table': '--table', 'transfer_table': '--transfer-table',
          'sensor_firing': '--sensor-firing', 'paths': '--paths', 'screen': '--screen',
-         'compare': '--compare'}
+         'compare': '--compare', 'readings': '--readings'}
 """The options that replace the analysis of a bag, a run or a genome, one at a time."""
 EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths',
-                  'screen', 'compare')
+                  'screen', 'compare', 'readings')
 NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'engines': 'paths'}
 """Options that belong to one mode."""
 WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table', 'screen')
@@ -452,6 +459,39 @@ def _compare(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def _readings(args: argparse.Namespace, command: str) -> int:
+    """``analyze --readings DIR... [--out DIR] [--workers N]``."""
+    import os
+
+    from snakebot_ros.analysis import readings
+    from snakebot_ros.files import write_report
+
+    plan = [_runs_of(folder) for folder in _folders(args.readings)]
+    for experiment, members in plan:
+        if experiment is not None and not members:
+            raise UsageError(f'{experiment}: no run has finished yet (none has robust.json)')
+    loose = [run for experiment, members in plan if experiment is None for run in members]
+    if loose and args.out is None:
+        raise UsageError('--readings of run folders: give --out DIR for the table')
+    runs = list(dict.fromkeys(run for _, found in plan for run in found))
+    rows = readings.rows_of(runs, workers=args.workers or os.cpu_count() or 1)
+    by_run = {row['run']: row for row in rows}
+    targets = [(experiment, members) for experiment, members in plan if experiment is not None]
+    if loose:
+        out = _output(args.out)
+        claim_output(out, kind='readings', source=', '.join(map(str, loose)))
+        targets.append((out, loose))
+    for folder, members in targets:
+        chosen = [by_run[str(run)] for run in members]
+        lines = readings.table_lines(chosen, command)
+        write_report(folder, readings.TABLE_FILE, lines, readings.JSON_FILE,
+                     {'command': command, 'runs': chosen})
+        readings.draw_paths(chosen, folder / readings.FIGURE_FILE)
+        print('\n'.join(lines[-2:]))
+        print(f'readings: {folder / readings.TABLE_FILE}, {folder / readings.FIGURE_FILE}')
+    return 0
+
+
 def _transfer_table(args: argparse.Namespace) -> int:
     """``analyze --transfer-table DIR... [--selected]``."""
     from snakebot_ros.analysis.transfer_table import table_lines
@@ -580,6 +620,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _screen(args, command)
             if mode == 'compare':
                 return _compare(args, command)
+            if mode == 'readings':
+                return _readings(args, command)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         if args.gif_every < 1:
