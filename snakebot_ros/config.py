@@ -217,6 +217,21 @@ class WorldVariation:
     softness; MuJoCo never goes below two steps). MuJoCo only: PyBullet's contacts are rigid."""
     noise_seed: int = 0
     """Seed of the sensor noise and dropouts of the trial."""
+    imu_attitude_noise_rad: float = 0.0
+    """Standard deviation of the IMU orientation's noise, about each of the segment's axes,
+    per reading. Radians."""
+    imu_yaw_drift_rad_s: float = 0.0
+    """Rate at which the IMU's orientation drifts about the world's vertical. rad/s."""
+    imu_gyro_noise_rad_s: float = 0.0
+    """Standard deviation of the IMU angular velocity's noise, each axis. rad/s."""
+    imu_gyro_bias_rad_s: tuple[float, ...] = ()
+    """Constant bias of the IMU angular velocity, about the segment's three axes; empty: none.
+    rad/s."""
+    imu_accel_noise_m_s2: float = 0.0
+    """Standard deviation of the IMU linear acceleration's noise, each axis. m/s²."""
+    imu_accel_bias_m_s2: tuple[float, ...] = ()
+    """Constant bias of the IMU linear acceleration, along the segment's three axes; empty:
+    none. m/s²."""
 
     @property
     def nominal(self) -> bool:

@@ -29,8 +29,9 @@ from snakebot_ros.files import read_data_file, shipped_names
 PERTURBATION_FORMAT = 'snakebot-perturbations/1'
 DEFAULT_SET = 'default'
 BUILTIN_SETS = shipped_names('perturbations')
-"""Shipped sets, by name: the files in ``snakebot_ros/data/perturbations/`` (``default``, and
-``model``: the default's and the MuJoCo model's own uncertainty)."""
+"""Shipped sets, by name: the files in ``snakebot_ros/data/perturbations/`` (``default``;
+``model``: the default's and the MuJoCo model's own uncertainty; ``imu``: the default's and an
+imperfect IMU)."""
 PARAMETERS: dict[str, str] = {
     'segment_mass': 'relative',
     'ground_friction': 'relative',
@@ -47,11 +48,23 @@ PARAMETERS: dict[str, str] = {
     'servo_stiffness': 'relative',
     'rotor_inertia': 'relative',
     'contact_softness': 'relative',
+    'imu_attitude_noise': 'deg',
+    'imu_yaw_drift': 'deg/s',
+    'imu_gyro_noise': 'deg/s',
+    'imu_gyro_bias': 'deg/s',
+    'imu_accel_noise': 'm/s2',
+    'imu_accel_bias': 'm/s2',
 }
 """Every quantity a set may perturb, with the unit its values are in, in drawing order (new
-ones go last, so that a set without them draws what it always drew). The last three are the
-MuJoCo model's own uncertainty (the servo's torque-speed slope, its rotor inertia, the contacts'
-softness), which PyBullet's model has no parameter for: it ignores them."""
+ones go last, so that a set without them draws what it always drew). ``servo_stiffness``,
+``rotor_inertia`` and ``contact_softness`` are the MuJoCo model's own uncertainty (the servo's
+torque-speed slope, its rotor inertia, the contacts' softness), which PyBullet's model has no
+parameter for: it ignores them. The ``imu_*`` ones are the inertial unit's errors
+(``sensing.imu``): noise on the orientation (each axis) and on the rates and accelerations,
+a yaw drift of the orientation, and biases drawn per axis; a set without them has a perfect
+IMU, and a ``fixed`` 0 draws nothing either."""
+PER_AXIS = ('imu_gyro_bias', 'imu_accel_bias')
+"""Parameters drawn once for each of the IMU's three axes."""
 DISTRIBUTIONS = ('uniform', 'normal', 'choice', 'fixed')
 
 
@@ -93,7 +106,8 @@ class PerturbationSet:
             distribution = self.parameters.get(name)
             if distribution is None:
                 continue
-            size = robot.n_segments if name == 'segment_mass' else None
+            size = (robot.n_segments if name == 'segment_mass' else
+                    3 if name in PER_AXIS else None)
             values[name] = distribution.draw(rng, size)
         return to_world(values, robot, noise_seed=seed)
 
@@ -146,13 +160,43 @@ def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> 
         world = replace(world, start_y_m=float(values['start_y']) / 100.0)
     if 'start_heading' in values:
         world = replace(world, start_heading_rad=math.radians(float(values['start_heading'])))
-    return world
+    return _with_imu(world, values)
+
+
+def _with_imu(world: WorldVariation, values: dict[str, Any]) -> WorldVariation:
+    """``world`` with the drawn IMU errors (degrees turned into radians); a bias of 0 on every
+    axis stays empty, as a perfect IMU's."""
+    changes: dict[str, Any] = {}
+    for name, field in (('imu_attitude_noise', 'imu_attitude_noise_rad'),
+                        ('imu_gyro_noise', 'imu_gyro_noise_rad_s')):
+        if name in values:
+            changes[field] = math.radians(abs(float(values[name])))
+    if 'imu_yaw_drift' in values:
+        changes['imu_yaw_drift_rad_s'] = math.radians(float(values['imu_yaw_drift']))
+    if 'imu_accel_noise' in values:
+        changes['imu_accel_noise_m_s2'] = abs(float(values['imu_accel_noise']))
+    for name, field, scale in (('imu_gyro_bias', 'imu_gyro_bias_rad_s', math.pi / 180.0),
+                               ('imu_accel_bias', 'imu_accel_bias_m_s2', 1.0)):
+        if name in values:
+            bias = tuple(float(v) * scale for v in np.asarray(values[name], dtype=float))
+            if any(bias):
+                changes[field] = bias
+    return replace(world, **changes) if changes else world
+
+
+IMU_FIELDS = ('imu_attitude_noise_rad', 'imu_yaw_drift_rad_s', 'imu_gyro_noise_rad_s',
+              'imu_gyro_bias_rad_s', 'imu_accel_noise_m_s2', 'imu_accel_bias_m_s2')
+"""A world's IMU errors: written in its stored form only when not perfect, so that the record
+of every world without them is what it always was."""
 
 
 def world_to_dict(world: WorldVariation) -> dict[str, Any]:
-    """Plain JSON form of a world, for results, bags and provenance (units in the names)."""
+    """Plain JSON form of a world, for results, bags and provenance (units in the names); the
+    IMU's errors only where it has any (:data:`IMU_FIELDS`)."""
+    perfect = WorldVariation()
     return {name: (list(value) if isinstance(value, tuple) else value)
-            for name, value in world.__dict__.items()}
+            for name, value in world.__dict__.items()
+            if name not in IMU_FIELDS or value != getattr(perfect, name)}
 
 
 def world_from_dict(data: Any, *, source: str) -> WorldVariation:
@@ -173,6 +217,11 @@ def world_from_dict(data: Any, *, source: str) -> WorldVariation:
             if name.endswith('_actuators'):
                 values[name] = tuple(_integer(v, f'{where}[{i}]', high=2 * N_JOINTS - 1)
                                      for i, v in enumerate(value))
+            elif name.endswith('_bias_rad_s') or name.endswith('_bias_m_s2'):
+                if value and len(value) != 3:
+                    raise PerturbationError(f'{where}: expected 3 values, one an axis, got '
+                                            f'{len(value)}')
+                values[name] = tuple(_number(v, f'{where}[{i}]') for i, v in enumerate(value))
             else:  # segment_mass_scale: none, or one factor a segment
                 if value and len(value) != N_SEGMENTS:
                     raise PerturbationError(f'{where}: expected {N_SEGMENTS} factors, one a '
@@ -191,7 +240,9 @@ def world_from_dict(data: Any, *, source: str) -> WorldVariation:
 
 
 _LOWEST = {'ground_friction': 0.0, 'wall_friction': 0.0, 'lrf_noise_m': 0.0, 'lrf_dropout': 0.0,
-           'start_x_m': -math.inf, 'start_y_m': -math.inf, 'start_heading_rad': -math.inf}
+           'start_x_m': -math.inf, 'start_y_m': -math.inf, 'start_heading_rad': -math.inf,
+           'imu_attitude_noise_rad': 0.0, 'imu_yaw_drift_rad_s': -math.inf,
+           'imu_gyro_noise_rad_s': 0.0, 'imu_accel_noise_m_s2': 0.0}
 """The least value of a world's quantity that :func:`to_world` can make (the scales' least
 is 0.05 of nominal)."""
 
@@ -244,7 +295,7 @@ def _distribution(entry: Any, unit: str, where: str) -> Distribution:
     low = min(values) if kind != 'normal' else values[0] - 4 * values[1]
     if unit == 'relative' and low <= -1.0:
         raise PerturbationError(f'{where}: a relative change must stay above -1 (-100 %)')
-    if unit in ('cm', 'periods', 'probability') and name_needs_positive(where) and low < 0:
+    if name_needs_positive(where) and low < 0:
         raise PerturbationError(f'{where}: values must not be negative')
     if unit == 'probability' and max(values) > 1.0:
         raise PerturbationError(f'{where}: a probability must not exceed 1')
@@ -253,7 +304,9 @@ def _distribution(entry: Any, unit: str, where: str) -> Distribution:
 
 def name_needs_positive(where: str) -> bool:
     """Whether the parameter named at the end of ``where`` cannot be negative."""
-    return where.rsplit('.', 1)[-1] in ('lrf_noise', 'lrf_dropout', 'actuation_delay')
+    return where.rsplit('.', 1)[-1] in ('lrf_noise', 'lrf_dropout', 'actuation_delay',
+                                        'imu_attitude_noise', 'imu_gyro_noise',
+                                        'imu_accel_noise')
 
 
 def set_from_dict(data: Any, *, source: str) -> PerturbationSet:

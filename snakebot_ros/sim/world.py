@@ -1,11 +1,11 @@
 """The world's half of a control period: the simulated Snakebot of one trial.
 
 This is the one place outside ``physics/`` that steps an engine. A world holds the engine, the
-scene and the trial's perturbation (imperfect range finders, actuation delay, stuck servos);
-it gives the body's state and the raw readings, takes 28 servo commands, steps one control
-period, guards against blow-ups and scores the trial. The offline trial
-(:func:`snakebot_ros.sim.trial.run_trial`) and the ROS simulation node both drive it, with the
-controller's half (:class:`snakebot_ros.sim.controller.GenomeController`) in between.
+scene and the trial's perturbation (imperfect range finders and IMU, actuation delay, stuck
+servos); it gives the body's state, the raw readings and one segment's IMU reading, takes 28
+servo commands, steps one control period, guards against blow-ups and scores the trial. The
+offline trial (:func:`snakebot_ros.sim.trial.run_trial`) and the ROS simulation node both drive
+it, with a controller (:class:`snakebot_ros.sim.controllers.base.Controller`) in between.
 """
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import numpy as np
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
 from snakebot_ros.scene import SIDES, Scene, with_width_scale
+from snakebot_ros.sensing.imu import Imu, ImuReading
 from snakebot_ros.sensing.lrf import LrfMounting, ReadingNoise, read_sensors
 from snakebot_ros.sim.fitness import (REACHED_FITNESS, centres_of_mass, displacement_m, fitness,
                                       path_fitness, path_length_m)
@@ -30,12 +31,13 @@ class SimWorld:
     keeps every state in :attr:`positions` and only stops at once for a runaway or
     non-finite state; :meth:`result` runs the watchdog's other tests over the whole trace, with
     the same outcome. ``contacts=False`` reads no wall contacts (evolution's fast loop). Either
-    way a physics blow-up ends the trial and scores 0.
+    way a physics blow-up ends the trial and scores 0. ``imu_segment`` names the segment whose
+    IMU :meth:`imu` reads (None: the world keeps no IMU, as for a controller that reads none).
     """
 
     def __init__(self, config: TrialConfig, mounting: LrfMounting, scene: Scene,
                  engine: PhysicsEngine | None = None, *, record: bool = False,
-                 contacts: bool = True) -> None:
+                 contacts: bool = True, imu_segment: int | None = None) -> None:
         if record and config.periods <= 0:
             raise ValueError('a recording world needs config.periods > 0')
         self.config = config
@@ -46,6 +48,7 @@ class SimWorld:
         self.engine = engine
         self.record = record
         self.read_contacts = contacts
+        self.imu_segment = imu_segment
         self.k = 0
         self.done = False
         self._reason = ''
@@ -82,6 +85,11 @@ class SimWorld:
         self._pending = [np.zeros(2 * robot.n_joints)] * world.delay_periods
         self._stuck = np.array(world.stuck_actuators, dtype=int)
         self._last_command = np.zeros(2 * robot.n_joints)
+        self._imu: Imu | None = None
+        if self.imu_segment is not None:
+            self._imu = Imu(self.imu_segment, config.period_s, config.physics.gravity_m_s2,
+                            world)
+            self._imu.start(self.state.positions, self.state.rotations)
 
     @property
     def time_ns(self) -> int:
@@ -99,6 +107,12 @@ class SimWorld:
             self._raw = read_sensors(self.engine, state.positions, state.rotations,
                                      self.mounting, self._noise)[0]
         return self._raw
+
+    def imu(self) -> ImuReading:
+        """The IMU reading of the current state (of segment :attr:`imu_segment`)."""
+        if self._imu is None:
+            raise RuntimeError('this world keeps no IMU: give imu_segment')
+        return self._imu.read()
 
     def step(self, command: np.ndarray | None) -> None:
         """Apply ``command`` (28 targets; None keeps the servos' targets) and run one period."""
@@ -127,6 +141,8 @@ class SimWorld:
         self._raw = None
         self.k += 1
         self._noise.draw()
+        if self._imu is not None:
+            self._imu.advance(self.state.positions, self.state.rotations)
         if self.record:
             self.positions[self.k] = self.state.positions
             # Only a runaway or non-finite state stops the loop at once (one reduction), and
