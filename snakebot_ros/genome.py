@@ -35,7 +35,7 @@ from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
 
 __all__ = [
     'DEFAULT_MAX_RANGE_CM', 'FORMAT', 'Genome', 'GenomeError', 'LrfGenes', 'genome_from_dict',
-    'TIME_UNITS', 'load_genome', 'lrf_bounds', 'save_genome',
+    'TIME_UNITS', 'load_genome', 'lrf_bounds', 'read_json_file', 'save_genome',
 ]
 
 FORMAT = 'snakebot-genome/1'
@@ -317,17 +317,15 @@ def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return result
 
 
-def load_genome(path: str | os.PathLike[str], *,
-                max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> Genome:
-    """Read and check a genome file; a ``GenomeError`` names the file and the problem.
-    The file must exist, be readable UTF-8 JSON (a syntax error reports line and column)
-    holding one object, and pass ``genome_from_dict``.
-    """
+def read_json_file(path: str | os.PathLike[str], *, what: str = 'genome') -> dict[str, Any]:
+    """The one JSON object of a controller file (``what``: the kind the messages name); a
+    ``GenomeError`` names the file and the problem: a missing or unreadable file, text that is
+    not UTF-8, JSON syntax (line and column), a repeated key, or anything but one object."""
     where = os.fspath(path)
     try:
         text = Path(path).read_text(encoding='utf-8')
     except FileNotFoundError:
-        raise GenomeError(where, 'no such genome file') from None
+        raise GenomeError(where, f'no such {what} file') from None
     except UnicodeDecodeError as error:
         raise GenomeError(where, f'not UTF-8 text ({error.reason} at byte {error.start})') \
             from None
@@ -339,13 +337,23 @@ def load_genome(path: str | os.PathLike[str], *,
         raise GenomeError(where, f'not JSON: {error.msg} at line {error.lineno} column '
                           f'{error.colno}') from None
     except ValueError as error:
-        raise GenomeError(where, f'not a valid genome file: {error}') from None
+        raise GenomeError(where, f'not a valid {what} file: {error}') from None
     except RecursionError:
-        raise GenomeError(where, 'not a valid genome file: JSON nested too deeply') from None
+        raise GenomeError(where, f'not a valid {what} file: JSON nested too deeply') from None
     if not isinstance(data, dict):
-        raise GenomeError(where, f'a genome file holds one JSON object, got '
+        raise GenomeError(where, f'a {what} file holds one JSON object, got '
                           f'{_type_name(data)}')
-    return genome_from_dict(data, source=where, max_range_cm=max_range_cm)
+    return data
+
+
+def load_genome(path: str | os.PathLike[str], *,
+                max_range_cm: float = DEFAULT_MAX_RANGE_CM) -> Genome:
+    """Read and check a genome file; a ``GenomeError`` names the file and the problem.
+    The file must exist, be readable UTF-8 JSON (a syntax error reports line and column)
+    holding one object (:func:`read_json_file`), and pass ``genome_from_dict``.
+    """
+    data = read_json_file(path)
+    return genome_from_dict(data, source=os.fspath(path), max_range_cm=max_range_cm)
 
 
 def save_genome(genome: Genome, path: str | os.PathLike[str], *,

@@ -1,16 +1,19 @@
-"""One trial of a genome: the offline evaluator shared by evolution, ``evaluate`` and tests.
+"""One trial of a controller: the offline evaluator shared by evolution, ``evaluate`` and tests.
 
 The loop of a control period k (time t = k × 40 ms) is the same as through ROS, and made of the
 same two halves: the world (:class:`~snakebot_ros.sim.world.SimWorld`: the body's state, the
-sensor rays; the servos, one period's physics) and the controller
-(:class:`~snakebot_ros.sim.controller.GenomeController`: sample-and-hold by the evolved
-threshold, the two expressions). The full trace is returned so that bags, plots and analyses
-can be made from it without re-simulating.
+sensor rays, the IMU; the servos, one period's physics) and a controller of any kind through
+the seam of :mod:`snakebot_ros.sim.controllers` (a GP genome: sample-and-hold by the evolved
+threshold, the two expressions; a steered gait: the wall estimator and the feedback). The
+loop gives the controller only what it declares it reads. The full trace is returned so that
+bags, plots and analyses can be made from it without re-simulating.
 """
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,9 +21,16 @@ from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import Scene, load_scene
-from snakebot_ros.sim.controller import GenomeController
+from snakebot_ros.sim.controllers.base import Controller, Observation, make_controller
 from snakebot_ros.sim.result import TrialResult, contact_events
 from snakebot_ros.sim.world import SimWorld
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.steered import SteeredGait
+
+Observer = Callable[[Observation, Controller, SimWorld], None]
+"""Called once a period after the controller's step, before the world's: what the controller
+saw, the controller, and the world (whose true state an evaluation may read)."""
 
 __all__ = ['Trace', 'TrialResult', 'contact_events', 'run_trial', 'scored_by']
 
@@ -57,19 +67,24 @@ class Trace:
                      self.contacts[:periods])
 
 
-def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
+def run_trial(genome: Genome | SteeredGait, config: TrialConfig = TrialConfig(), *,
               engine: PhysicsEngine | None = None, scene: Scene | None = None,
-              ablate_lrf: bool = False, full_trace: bool = True) -> TrialResult:
-    """Simulate ``genome`` for ``config.periods`` control periods and score it.
+              ablate_lrf: bool = False, full_trace: bool = True,
+              observe: Observer | None = None) -> TrialResult:
+    """Simulate a controller (``genome``: a GP genome or a steered gait, see
+    :func:`snakebot_ros.sim.controllers.read_controller`) for ``config.periods`` control
+    periods and score it.
 
     ``engine`` lets a worker reuse one physics client across trials (the world is rebuilt from
     scratch each time, so trials stay independent and deterministic); ``scene`` skips re-reading
-    the scene file. ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
-    ``full_trace=False`` is evolution's fast loop: it reads only the sensors that fire (a held
-    reading is all the controller ever uses), none at all for a genome that ignores them, and no
-    wall contacts, so the trace's ``raw_lrf`` is NaN where nothing was read, its contacts are
-    all False and ``wall_contacts`` is empty; the motion and the fitness are those of the full
-    trace, bit for bit.
+    the scene file. ``ablate_lrf`` blinds the range finders, for measuring sensor use (a
+    genome's ``lrf`` terminal is held at 0; a steered gait's estimator sees nothing).
+    ``full_trace=False`` is evolution's fast loop: it reads only the sensors the controller
+    uses this period (for a held reading, those that fire), none at all for a controller that
+    ignores them, and no wall contacts, so the trace's ``raw_lrf`` is NaN where nothing was
+    read, its contacts are all False and ``wall_contacts`` is empty; the motion and the fitness
+    are those of the full trace, bit for bit. ``observe`` is called once a period
+    (:data:`Observer`).
     """
     if scene is None:
         scene = load_scene(config.scene, length_m=config.robot.length_m)
@@ -77,16 +92,18 @@ def run_trial(genome: Genome, config: TrialConfig = TrialConfig(), *,
     if engine is None:
         engine = make_engine(config.physics.engine)
     try:
-        controller = GenomeController(genome, config, ablate_lrf=ablate_lrf)
+        controller = make_controller(genome, config, ablate_lrf=ablate_lrf)
         world = SimWorld(config, controller.mounting, scene, engine, record=True,
-                         contacts=full_trace)
-        return _simulate(world, controller, full_trace)
+                         contacts=full_trace,
+                         imu_segment=controller.imu_segment if 'imu' in controller.reads
+                         else None)
+        return _simulate(world, controller, full_trace, observe)
     finally:
         if own_engine:
             engine.close()
 
 
-def scored_by(config: TrialConfig, genome: Genome,
+def scored_by(config: TrialConfig, genome: Genome | SteeredGait,
               fitness_reading: str | None = None) -> TrialConfig:
     """``config`` scoring by ``fitness_reading`` when given (a reader's ``--fitness``), else by
     the reading ``genome`` records: how every reader replays a genome to its own fitness.
@@ -100,8 +117,10 @@ def scored_by(config: TrialConfig, genome: Genome,
     return dataclasses.replace(config, fitness_reading=reading)
 
 
-def _simulate(world: SimWorld, controller: GenomeController, full_trace: bool) -> TrialResult:
-    """The period loop: the controller's commands from the world's state, one period each."""
+def _simulate(world: SimWorld, controller: Controller, full_trace: bool,
+              observe: Observer | None = None) -> TrialResult:
+    """The period loop: the controller's commands from what the world lets a robot measure,
+    one period each."""
     config = world.config
     n, periods = config.robot.n_segments, config.periods
     trace = Trace(
@@ -111,30 +130,33 @@ def _simulate(world: SimWorld, controller: GenomeController, full_trace: bool) -
         commands=np.zeros((periods, 2 * config.robot.n_joints)), raw_lrf=np.zeros((periods, n)),
         held_lrf=np.zeros((periods, n)), fired=np.zeros((periods, n), dtype=bool),
         contacts=world.contacts)
-    # The fast loop skips sensing altogether for a genome whose expressions ignore it (an
-    # ablated one still senses: only its ``lrf`` terminal is held at 0).
-    sensing = full_trace or controller.program.uses_lrf
-    no_fire = np.zeros(n, dtype=bool)
+    # The fast loop senses only what the controller reads: no ray at all for a genome whose
+    # expressions ignore the sensors (an ablated one still senses: only its ``lrf`` terminal
+    # is held at 0), and for a held reading only the sensors that fire.
+    sensing = full_trace or 'lrf' in controller.reads
+    reads_imu = 'imu' in controller.reads
+    unread = np.full(n, np.nan)
     if not full_trace:
         trace.raw_lrf[:] = np.nan
     for k in range(periods):
         angles = world.state.joint_angles
-        if full_trace:
-            raw = world.readings()
-            fired = controller.update(raw, angles)
+        raw = unread
+        if sensing:
+            wanted = controller.lrf_wanted(angles)
+            if full_trace or wanted is None:
+                raw = world.readings()
+            elif wanted.any():
+                raw = np.full(n, np.nan)
+                raw[wanted] = world.readings(wanted)
             trace.raw_lrf[k] = raw
-        elif not sensing:
-            fired = no_fire
-        else:
-            fired = controller.fire(angles)
-            if fired.any():
-                raw = world.readings(fired)
-                controller.hold(fired, raw)
-                trace.raw_lrf[k, fired] = raw
-        command = controller.commands(k, out=trace.commands[k])
+        obs = Observation(k=k, time_s=float(trace.time_s[k]), joint_angles=angles, raw_lrf=raw,
+                          imu=world.imu() if reads_imu else None)
+        command = controller.step(obs, out=trace.commands[k])
         trace.joint_angles[k] = angles
-        trace.held_lrf[k] = controller.held_m
-        trace.fired[k] = fired
+        trace.held_lrf[k] = controller.held_lrf
+        trace.fired[k] = controller.fired
+        if observe is not None:
+            observe(obs, controller, world)
         world.step(command)
         if world.done:
             break

@@ -1,0 +1,182 @@
+"""The first controller kind: an evolved GP genome turned into servo commands (SPEC 3).
+
+In period k the controller takes the body's actual horizontal angles and the raw readings,
+samples and holds them by the genome's firing threshold, turns the held readings into the
+``lrf`` terminal's proximities, evaluates the two expressions and applies the genome's command
+rate limit, if it has one. :func:`snakebot_ros.sim.trial.run_trial` drives it through the
+controller seam (:class:`snakebot_ros.sim.controllers.base.Controller`: :meth:`lrf_wanted`,
+then :meth:`step`), the ROS controller node through :meth:`command`; the world's half is
+:class:`snakebot_ros.sim.world.SimWorld`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import Genome
+from snakebot_ros.gp.evaluate import GaitProgram
+from snakebot_ros.sensing.lrf import LrfMounting, SampleAndHold, gate_range, proximity
+from snakebot_ros.sim.controllers.base import Observation
+from snakebot_ros.sim.rate_limit import RateLimiter
+
+
+class GenomeController:
+    """The controller's half of a control period for one genome.
+
+    Three ways in, all giving the same floats for the same inputs:
+
+    - :meth:`command` (period index k; the trial's precomputed tables): lockstep through ROS;
+    - :meth:`command_at` (any time in seconds; the plain interpreter): real time through ROS;
+    - :meth:`lrf_wanted`, then :meth:`step` (the controller seam): the offline trial, which
+      reads only the sensors that fire when it keeps no full trace; :meth:`update` or
+      :meth:`fire` + :meth:`hold`, then :meth:`commands`, are the same steps one by one.
+
+    ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
+    """
+
+    kind = 'genome'
+    imu_segment: int | None = None
+    """A genome reads no IMU."""
+
+    def __init__(self, genome: Genome, config: TrialConfig = TrialConfig(), *,
+                 ablate_lrf: bool = False) -> None:
+        robot = config.robot
+        self.n_joints = robot.n_joints
+        self.mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
+                                               robot.radius_m)
+        self.sampler = SampleAndHold(robot.n_segments, math.radians(genome.lrf.threshold_deg))
+        self.program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
+                                   period_ns=config.period_ns, periods=config.periods,
+                                   limit_rad=robot.joint_limit_rad,
+                                   time_unit=genome.time_unit)
+        self.period_s = config.period_s
+        self.limiter = (None if genome.max_rate_deg_s is None else
+                        RateLimiter(2 * robot.n_joints, genome.max_rate_deg_s))
+        self.ablate_lrf = ablate_lrf
+        self._zeros = np.zeros(robot.n_joints)
+        self._last_time_s: float | None = None
+        # The lrf terminal's values change only when a reading is held: kept until then.
+        self._proximity: np.ndarray | None = None
+        # The sensors that fire this period, once lrf_wanted has asked (step holds them).
+        self._wanted: np.ndarray | None = None
+        self.fired = np.zeros(robot.n_segments, dtype=bool)
+        """Which sensors the last :meth:`step` held a reading of."""
+
+    @property
+    def reads(self) -> frozenset[str]:
+        """``{'lrf'}`` when the expressions read the sensors (an ablated genome still senses,
+        only its terminal is held at 0), else nothing: a blind genome's loop casts no ray."""
+        return frozenset({'lrf'}) if self.program.uses_lrf else frozenset()
+
+    @property
+    def held_lrf(self) -> np.ndarray:
+        """The 15 held readings (:attr:`held_m`). Metres, ``+inf`` for nothing."""
+        return self.sampler.held_m
+
+    @property
+    def uses_lrf(self) -> bool:
+        """Whether the commands depend on the readings at all (ablated: they do not)."""
+        return self.program.uses_lrf and not self.ablate_lrf
+
+    @property
+    def held_m(self) -> np.ndarray:
+        """The 15 held readings. Metres, ``+inf`` for nothing."""
+        return self.sampler.held_m
+
+    def reset(self) -> None:
+        """Start a new trial: forget the angle history, the held readings and the last
+        command (the rate limit starts from the rest pose)."""
+        self.sampler.reset()
+        if self.limiter is not None:
+            self.limiter.reset()
+        self._last_time_s = None
+        self._proximity = None
+        self._wanted = None
+        self.fired = np.zeros(len(self.fired), dtype=bool)
+
+    # The controller seam (``sim.controllers.base.Controller``).
+
+    def lrf_wanted(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """The sensors whose readings this period's :meth:`step` holds: those that fire, from
+        the angles alone (sample-and-hold, SPEC 2), so that a loop reads only those."""
+        self._wanted = self.sampler.fire(joint_angles_rad[:self.n_joints])
+        return self._wanted
+
+    def step(self, obs: Observation, out: np.ndarray | None = None) -> np.ndarray:
+        """The 28 commands of period ``obs.k`` (see :meth:`commands`), holding the readings of
+        the sensors :meth:`lrf_wanted` said fire (none when it was not asked: a blind genome's
+        fast loop). Radians."""
+        fired, self._wanted = self._wanted, None
+        if fired is None:
+            self.fired = np.zeros(len(self.fired), dtype=bool)
+        else:
+            self.fired = fired
+            if fired.any():
+                self.hold(fired, obs.raw_lrf[fired])
+        return self.commands(obs.k, out)
+
+    # The offline trial's steps.
+
+    def update(self, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """Sample and hold the raw readings of all sensors; which fired."""
+        fired = self.sampler.update(raw_m, joint_angles_rad[:self.n_joints])
+        if fired.any():
+            self._proximity = None
+        return fired
+
+    def fire(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """Which sensors fire in this period, from the angles alone (then :meth:`hold`)."""
+        return self.sampler.fire(joint_angles_rad[:self.n_joints])
+
+    def hold(self, fired: np.ndarray, raw_fired_m: np.ndarray) -> None:
+        """Hold the readings of the sensors that fired."""
+        self.sampler.hold(fired, raw_fired_m)
+        self._proximity = None
+
+    def lrf(self) -> np.ndarray:
+        """The ``lrf`` terminal's values for joints 1..14 from the held readings."""
+        if not self.uses_lrf:
+            return self._zeros
+        if self._proximity is None:
+            self._proximity = proximity(self.sampler.held_m, self.mounting.range_m)[1:]
+        return self._proximity
+
+    def commands(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
+        """The 28 commands of period ``k`` from the held readings (horizontal 1..14, then
+        vertical), rate-limited over one period; written into ``out`` if given. Radians."""
+        command = np.empty(2 * self.n_joints) if out is None else out
+        command[:self.n_joints], command[self.n_joints:] = self.program.commands(k, self.lrf())
+        if self.limiter is not None:
+            command[:] = self.limiter.limit(command, self.period_s)
+        return command
+
+    # The ROS controller's steps.
+
+    def sense(self, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """One period's ``lrf`` terminal values (joints 1..14) from raw readings and angles."""
+        # A robot's sensor may see farther than the evolved range: the genome's range applies.
+        self.update(gate_range(raw_m, self.mounting.range_m), joint_angles_rad)
+        return proximity(self.sampler.held_m, self.mounting.range_m)[1:]
+
+    def command(self, k: int, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """The 28 commands of control period ``k`` (horizontal 1..14, then vertical). Radians."""
+        horizontal, vertical = self.program.commands(k, self.sense(raw_m, joint_angles_rad))
+        command = np.concatenate([horizontal, vertical])
+        if self.limiter is None:
+            return command
+        return self.limiter.limit(command, self.period_s)
+
+    def command_at(self, time_s: float, raw_m: np.ndarray,
+                   joint_angles_rad: np.ndarray) -> np.ndarray:
+        """The 28 commands at ``time_s`` seconds since the trial started. Radians."""
+        horizontal, vertical = self.program.commands_at(time_s,
+                                                        self.sense(raw_m, joint_angles_rad))
+        command = np.concatenate([horizontal, vertical])
+        if self.limiter is None:
+            return command
+        # The first command of a trial is one period's move from rest, as in lockstep.
+        dt = self.period_s if self._last_time_s is None else time_s - self._last_time_s
+        self._last_time_s = time_s
+        return self.limiter.limit(command, dt)
