@@ -21,7 +21,7 @@ from snakebot_ros.sim.controllers.steered import (SteeredController, SteeredGait
                                                   load_steered, save_steered,
                                                   steered_from_dict)
 from snakebot_ros.sim.trial import run_trial
-from tests.conftest import GENOMES
+from tests.conftest import GENOMES, REPO
 
 GAIT = {'amp_h_head': 0.182915, 'amp_h_tail': 0.503556, 'amp_v_head': 0.89715,
         'amp_v_tail': 0.744298, 'omega': 4.722566, 'k': 0.504801, 'phi': 3.138359,
@@ -149,3 +149,14 @@ def test_a_genome_still_reads_only_the_sensors_that_fire() -> None:
     genome = load_genome(GENOMES / 'sidewinder.json')
     blind = run_trial(genome, replace(SHORT, periods=20), full_trace=False)
     assert blind.trace is not None and np.isnan(blind.trace.raw_lrf).all()
+
+
+def test_the_committed_steered_gait_replays_its_recorded_nominal_trial() -> None:
+    # results/wall_estimator/: the nominal world's fitness as accuracy.json records it.
+    folder = REPO / 'results' / 'wall_estimator'
+    record = json.loads((folder / 'accuracy.json').read_text(encoding='utf-8'))
+    nominal = next(row for row in record['worlds'] if row['world'] == 'nominal')
+    result = run_trial(load_steered(folder / 'steered.json'),
+                       TrialConfig(physics=PhysicsConfig(engine=record['engine'])),
+                       full_trace=False)
+    assert round(result.fitness, 3) == nominal['fitness']
