@@ -129,14 +129,14 @@ def figure(worlds: list[tuple[str, np.ndarray]], rows: list[dict[str, Any]], pat
         more = twin.get_legend_handles_labels()
         ax.legend(lines[0] + more[0], lines[1] + more[1], fontsize=8, loc='upper left')
     ax = axes[1, 0]
-    for name, table in worlds:
-        ax.scatter(100 * table[:, 0], 100 * table[:, 1], s=2, alpha=0.4, label=name)
+    for name, table in worlds:  # every fourth period: the file stays small
+        ax.scatter(100 * table[::4, 0], 100 * table[::4, 1], s=2, alpha=0.5, label=name)
     low = 100 * min(min(t[:, 0].min(), t[:, 1].min()) for _, t in worlds)
     high = 100 * max(max(t[:, 0].max(), t[:, 1].max()) for _, t in worlds)
     ax.plot([low, high], [low, high], color='black', lw=0.8)
     ax.set_xlabel('true offset (cm)')
     ax.set_ylabel('estimated offset (cm)')
-    ax.set_title('every period of every world', fontsize=10)
+    ax.set_title('every fourth period of every world', fontsize=10)
     ax.legend(fontsize=6, markerscale=4, ncol=2)
     ax = axes[1, 1]
     names = [row['world'] for row in rows]
@@ -150,7 +150,7 @@ def figure(worlds: list[tuple[str, np.ndarray]], rows: list[dict[str, Any]], pat
     fig.suptitle('Wall estimator (joint angles + IMU + raw ranges) against the truth from the '
                  'simulator, corridor', fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=64)
     plt.close(fig)
 
 
