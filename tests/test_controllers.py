@@ -15,6 +15,7 @@ import pytest
 from snakebot_ros.config import PhysicsConfig, TrialConfig
 from snakebot_ros.evolution.families import gait_family
 from snakebot_ros.genome import Genome, GenomeError, load_genome
+from snakebot_ros.gp.tree import parse
 from snakebot_ros.sim.controllers import (Observation, controller_kind, load_controller,
                                           read_controller)
 from snakebot_ros.sim.controllers.steered import (SteeredController, SteeredGait,
@@ -149,6 +150,15 @@ def test_a_genome_still_reads_only_the_sensors_that_fire() -> None:
     genome = load_genome(GENOMES / 'sidewinder.json')
     blind = run_trial(genome, replace(SHORT, periods=20), full_trace=False)
     assert blind.trace is not None and np.isnan(blind.trace.raw_lrf).all()
+    sensing = replace(genome, horizontal=parse(
+        '(* (+ 0.2 (* 0.3 lrf)) (cos (+ (* 3.5 time) (* 0.6 segment_id))))',
+        field='horizontal', allow_adf=False))
+    fast, full = (run_trial(sensing, SHORT, full_trace=trace) for trace in (False, True))
+    assert fast.trace is not None and full.trace is not None
+    read = ~np.isnan(fast.trace.raw_lrf)
+    assert read.any() and np.array_equal(read, fast.trace.fired)
+    assert np.array_equal(fast.trace.raw_lrf[read], full.trace.raw_lrf[read])
+    assert np.array_equal(fast.trace.commands, full.trace.commands)
 
 
 def test_the_committed_steered_gait_replays_its_recorded_nominal_trial() -> None:
