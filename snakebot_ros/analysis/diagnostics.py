@@ -204,9 +204,18 @@ def diagnose(directory: Path) -> Diagnosis:
 def figure(diagnosis: Diagnosis, png: Path) -> None:
     """Best and mean fitness per generation with the share of new offspring, and the histogram
     of the speeds the best genome's commands ask against the servos' top speed."""
+    import matplotlib.pyplot as plt
+    fig = diagnosis_figure(diagnosis)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def diagnosis_figure(diagnosis: Diagnosis) -> Any:
+    """The figure of :func:`figure` (a matplotlib ``Figure``), not yet saved."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     report = diagnosis.report
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
     generations = [int(g) for g in diagnosis.generations]
@@ -214,6 +223,7 @@ def figure(diagnosis: Diagnosis, png: Path) -> None:
     ax1.plot(generations, [float(m) for m in diagnosis.mean], label='mean')
     ax1.axhline(150, color='green', ls='--', lw=1)
     ax1.set_xlabel('generation')
+    ax1.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax1.set_ylabel('fitness')
     if report['new_offspring_share'] is not None:
         ax1b = ax1.twinx()
@@ -236,8 +246,7 @@ def figure(diagnosis: Diagnosis, png: Path) -> None:
                  f'{100 * report["command_speed_over_limit_share"]:.0f} % of joint-periods '
                  'ask more than the servos give')
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def write_run(diagnosis: Diagnosis, out: Path) -> None:

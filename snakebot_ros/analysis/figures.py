@@ -9,7 +9,8 @@
   (Figure 5).
 
 Each function takes plain data (a trace, a scene, run statistics) and a PNG path, and returns
-the path it wrote.
+the path it wrote; ``trajectory_figure``, ``lrf_figure`` and ``convergence_figure`` return the
+same figures unsaved, for a caller (a test) that reads what they show.
 """
 from __future__ import annotations
 
@@ -22,7 +23,9 @@ import matplotlib
 matplotlib.use('Agg')  # files only: no display on a build machine or in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from snakebot_ros.analysis.metrics import (TRACKED_SEGMENTS, cycle_peaks,  # noqa: E402
                                            horizontal_column)
@@ -66,15 +69,32 @@ def draw_scene(axes: Axes, scene: Scene) -> None:
                                  facecolor=WALL_COLOURS.get(box.side, 'grey'), zorder=1))
 
 
-def plot_trajectory(trace: Trace, scene: Scene, instants: Sequence[int], png: Path, *,
-                    radius_m: float = 0.03, title: str = '') -> Path:
-    """Top view: corridor, path of the centre of mass, body poses at ``instants`` (7a/b)."""
+def rounded(value: float, digits: int = 1) -> str:
+    """``value`` for a title or a label: at most ``digits`` decimals, no trailing zeros
+    (``14.6``, ``45``), never the seven significant digits a sensor gene carries."""
+    text = f'{value:.{digits}f}'
+    return text.rstrip('0').rstrip('.') if '.' in text else text
+
+
+def x_axis_label(scene: Scene) -> str:
+    """What the top view's x axis is in ``scene``: along its corridor, the direction its
+    fitness counts, or only x on a plane scored in both directions."""
+    if scene.corridor:
+        return 'x (m): along the corridor'
+    return 'x (m)' if scene.planar_fitness else 'x (m): the direction the fitness counts'
+
+
+def trajectory_figure(trace: Trace, scene: Scene, instants: Sequence[int], *,
+                      radius_m: float = 0.03, title: str = '') -> plt.Figure:
+    """The figure of :func:`plot_trajectory`, not yet saved."""
     figure, axes = plt.subplots(figsize=(11.0, 3.8))
     draw_scene(axes, scene)
     path = trace.com[:len(trace.time_s) + 1]
     axes.plot(path[:, 0], path[:, 1], color='black', linewidth=1.3, zorder=3,
               label='centre of mass')
-    axes.plot(path[0, 0], path[0, 1], marker='s', color='black', markersize=5, zorder=4)
+    axes.plot(path[0, 0], path[0, 1], marker='s', color='black', markersize=5, zorder=4,
+              linestyle='none', label='start')
+    poses: list[Line2D] = []
     for n, k in enumerate(instants):
         colour = POSE_COLOURS[n % len(POSE_COLOURS)]
         body = trace.positions[k]
@@ -83,9 +103,13 @@ def plot_trajectory(trace: Trace, scene: Scene, instants: Sequence[int], png: Pa
             axes.add_patch(Circle((centre[0], centre[1]), radius_m, facecolor=colour,
                                   edgecolor='black', linewidth=0.3, alpha=0.75, zorder=3))
         axes.plot(body[0, 0], body[0, 1], marker='o', color='black', markersize=3, zorder=4)
-        axes.plot(trace.com[k, 0], trace.com[k, 1], marker='o', markersize=8,
+        axes.plot(trace.com[k, 0], trace.com[k, 1], marker='o', markersize=8, color=colour,
                   markerfacecolor='none', markeredgecolor=colour, markeredgewidth=1.5,
-                  zorder=4, label=f't = {trace.time_s[k]:.2f} s')
+                  linestyle='none', zorder=4)
+        # The legend shows a pose as it is drawn: spheres of its colour on a line of it.
+        poses.append(Line2D([], [], color=colour, linewidth=0.8, marker='o', markersize=6,
+                            markerfacecolor=colour, markeredgecolor='black',
+                            markeredgewidth=0.3, label=f'body at t = {trace.time_s[k]:.2f} s'))
     # Frame the corridor and the bot, wherever it went.
     xs = np.concatenate([path[:, 0], trace.positions[:, :, 0].ravel()])
     ys = np.concatenate([path[:, 1], trace.positions[:, :, 1].ravel()])
@@ -99,18 +123,34 @@ def plot_trajectory(trace: Trace, scene: Scene, instants: Sequence[int], png: Pa
     axes.set_xlim(finite_x.min() - margin, finite_x.max() + margin)
     axes.set_ylim(finite_y.min() - margin, finite_y.max() + margin)
     axes.set_aspect('equal')
-    axes.set_xlabel('x (m): along the corridor')
+    axes.set_xlabel(x_axis_label(scene))
     axes.set_ylabel('y (m): +y is left')
     axes.set_title(title or 'Trajectory of the centre of mass and body poses (head: black dot)')
-    axes.legend(fontsize=7, loc='upper center', bbox_to_anchor=(0.5, -0.2), ncol=5)
+    handles, _ = axes.get_legend_handles_labels()
+    axes.legend(handles=[*handles, *poses], fontsize=7, loc='upper center',
+                bbox_to_anchor=(0.5, -0.2), ncol=6)
     axes.grid(alpha=0.25)
     figure.tight_layout()
-    return _save(figure, png)
+    return figure
+
+
+def plot_trajectory(trace: Trace, scene: Scene, instants: Sequence[int], png: Path, *,
+                    radius_m: float = 0.03, title: str = '') -> Path:
+    """Top view: corridor, path of the centre of mass, body poses at ``instants`` (7a/b)."""
+    return _save(trajectory_figure(trace, scene, instants, radius_m=radius_m, title=title),
+                 png)
 
 
 def plot_lrf(trace: Trace, instants: Sequence[int], png: Path, *, range_cm: float,
              segments: Sequence[int] = TRACKED_SEGMENTS) -> Path:
-    """Readings of the sensors of ``segments`` over time (Figure 7c).
+    """Readings of the sensors of ``segments`` over time (Figure 7c), as
+    :func:`lrf_figure` draws them."""
+    return _save(lrf_figure(trace, instants, range_cm=range_cm, segments=segments), png)
+
+
+def lrf_figure(trace: Trace, instants: Sequence[int], *, range_cm: float,
+               segments: Sequence[int] = TRACKED_SEGMENTS) -> plt.Figure:
+    """Readings of the sensors of ``segments`` over time, not yet saved.
 
     The thin line is the raw reading (gaps: nothing within range); the step line is the reading
     held since the sensor last fired, which is what the controller's ``lrf`` terminal sees;
@@ -136,10 +176,11 @@ def plot_lrf(trace: Trace, instants: Sequence[int], png: Path, *, range_cm: floa
         axes.grid(alpha=0.3)
         _mark_instants(axes, trace, instants)
     panels[0, 0].legend(fontsize=7, loc='upper right', ncol=3)
-    panels[0, 0].set_title(f'Sensor readings (range {range_cm:g} cm; gaps: nothing seen)')
+    panels[0, 0].set_title(f'Sensor readings (range {rounded(range_cm)} cm; gaps: nothing '
+                           'seen)')
     panels[-1, 0].set_xlabel('time (s)')
     figure.tight_layout()
-    return _save(figure, png)
+    return figure
 
 
 def plot_angles(trace: Trace, instants: Sequence[int], png: Path, *,
@@ -176,9 +217,15 @@ def plot_angles(trace: Trace, instants: Sequence[int], png: Path, *,
     return _save(figure, png)
 
 
-def plot_convergence(runs: Sequence[RunStatistics], png: Path, *,
-                     success_fitness: float = REACHED_FITNESS, title: str = '') -> Path:
-    """Best fitness per generation of every run with the dashed success line (Figure 5)."""
+def integer_ticks(axes: Axes) -> None:
+    """Whole numbers only on ``axes``' x axis: generations have no halves."""
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
+def convergence_figure(runs: Sequence[RunStatistics], *,
+                       success_fitness: float = REACHED_FITNESS, title: str = '',
+                       goal: str = 'the end of the corridor') -> plt.Figure:
+    """The figure of :func:`plot_convergence`, not yet saved."""
     figure, axes = plt.subplots(figsize=(7.5, 4.5))
     successes = 0
     for run in runs:
@@ -186,10 +233,12 @@ def plot_convergence(runs: Sequence[RunStatistics], png: Path, *,
                   label=run.name)
         successes += bool(run.best.size and run.best.max() >= success_fitness)
     axes.axhline(success_fitness, color='black', linestyle='--', linewidth=1.0)
-    axes.annotate(f'{success_fitness:g}: end of the corridor in 20 s', (0.01, success_fitness),
-                  xycoords=('axes fraction', 'data'), textcoords='offset points',
-                  xytext=(0, 4), fontsize=8)
+    # The line says what the number stands for: "150 (7 L of ...)" already does.
+    reached = goal if goal.startswith(f'{success_fitness:g}') else f'{success_fitness:g}: {goal}'
+    axes.annotate(reached, (0.01, success_fitness), xycoords=('axes fraction', 'data'),
+                  textcoords='offset points', xytext=(0, 4), fontsize=8)
     axes.set_xlabel('generation')
+    integer_ticks(axes)
     axes.set_ylabel('best fitness')
     axes.set_title(title or f'Fitness convergence: {successes} of {len(runs)} runs reached '
                    f'{success_fitness:g}')
@@ -197,4 +246,13 @@ def plot_convergence(runs: Sequence[RunStatistics], png: Path, *,
     if len(runs) <= 20:
         axes.legend(fontsize=7, loc='lower right', ncol=2)
     figure.tight_layout()
-    return _save(figure, png)
+    return figure
+
+
+def plot_convergence(runs: Sequence[RunStatistics], png: Path, *,
+                     success_fitness: float = REACHED_FITNESS, title: str = '',
+                     goal: str = 'the end of the corridor') -> Path:
+    """Best fitness per generation of every run with the dashed success line (Figure 5),
+    labelled with what it stands for (``goal``)."""
+    return _save(convergence_figure(runs, success_fitness=success_fitness, title=title,
+                                    goal=goal), png)

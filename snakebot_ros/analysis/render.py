@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -111,24 +112,33 @@ def render_frames(trace: Trace, scene: Scene, periods: Sequence[int], *, width: 
     return frames
 
 
-def render_snapshots(trace: Trace, scene: Scene, instants: Sequence[int], png: Path, *,
-                     radius_m: float = 0.03) -> Path:
-    """One PNG with the rendered bot at each of ``instants`` (the paper's Figure 7a)."""
+def snapshots_figure(frames: Sequence[np.ndarray], times_s: Sequence[float]) -> Any:
+    """The figure of :func:`render_snapshots`, from its pictures and their times, not yet
+    saved (a matplotlib ``Figure``)."""
     import matplotlib
     matplotlib.use('Agg')  # files only: no display on a build machine or in CI
     import matplotlib.pyplot as plt
 
-    frames = render_frames(trace, scene, instants, radius_m=radius_m)
     columns = max(1, min(4, len(frames)))
     rows = max(1, math.ceil(len(frames) / columns))
+    # 'compressed' lays out a grid of fixed-aspect pictures with their titles inside the
+    # figure (tight_layout left the titles cut at the top edge).
     figure, panels = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.6 * rows),
-                                  squeeze=False)
+                                  squeeze=False, layout='compressed')
     for axes in panels.ravel():
         axes.axis('off')
-    for axes, frame, k in zip(panels.ravel(), frames, instants, strict=False):
+    for axes, frame, time_s in zip(panels.ravel(), frames, times_s, strict=False):
         axes.imshow(frame)
-        axes.set_title(f't = {trace.time_s[k]:.2f} s (head red, tail blue)', fontsize=8)
-    figure.tight_layout()
+        axes.set_title(f't = {time_s:.2f} s (head red, tail blue)', fontsize=8)
+    return figure
+
+
+def render_snapshots(trace: Trace, scene: Scene, instants: Sequence[int], png: Path, *,
+                     radius_m: float = 0.03) -> Path:
+    """One PNG with the rendered bot at each of ``instants`` (the paper's Figure 7a)."""
+    frames = render_frames(trace, scene, instants, radius_m=radius_m)
+    figure = snapshots_figure(frames, [float(trace.time_s[k]) for k in instants])
+    import matplotlib.pyplot as plt
     png.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(png, dpi=110)
     plt.close(figure)

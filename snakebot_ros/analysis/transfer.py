@@ -23,10 +23,13 @@ from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome
 from snakebot_ros.perturb import PerturbationSet, world_seeds
+from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, robust_score
 from snakebot_ros.sim.trial import run_trial
 
+ENGINE_COLOURS = {'pybullet': 'tab:blue', 'mujoco': 'tab:orange', 'ode': 'tab:purple'}
+"""One colour per engine in the figure."""
 DEFAULT_ROS = RosConditions()
 """The live loop's default latency and losses."""
 KEEP_SHARE = 0.8
@@ -57,6 +60,30 @@ def _verdict_ros(offline: float, live: float) -> str:
     return f'{word}: {100 * share:.0f} % of the offline trial in the same world'
 
 
+def recorded_scene(genome: Genome) -> str | None:
+    """The scene the genome's provenance records (``provenance.scene``: a shipped scene's name
+    or a scene file), or None."""
+    scene = (genome.provenance or {}).get('scene')
+    return scene if isinstance(scene, str) and scene else None
+
+
+def goal_text(config: TrialConfig) -> tuple[str, bool]:
+    """What fitness 150 stands for in ``config``'s scene by its reading, with the trial's
+    length (``end of the corridor in 20 s``, ``7 L of planar displacement in 20 s``), and
+    whether that is the end of a corridor."""
+    scene = load_scene(config.scene, length_m=config.robot.length_m)
+    words, _ = scene.goal_words(config.robot.length_m, config.fitness_reading)
+    return f'{words} in {config.duration_s:g} s', words == 'end of the corridor'
+
+
+def _verdict_nominal(nominal: float, goal: str, corridor_end: bool) -> str:
+    if corridor_end:
+        return ('reaches the end' if nominal >= REACHED_FITNESS else
+                f'does not reach the end ({nominal:.1f} of 150)')
+    return (f'reaches 150 ({goal})' if nominal >= REACHED_FITNESS else
+            f'does not reach 150 ({nominal:.1f}; 150 = {goal})')
+
+
 def transfer_report(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
                     *, worlds: int, seed: int, executor: Executor, out: Path,
                     ros_genome_path: Path | None = None,
@@ -66,6 +93,7 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
     in real time, in the first perturbed world with ``ros``'s latency and losses, against the
     offline trial in that world (which lockstep reproduces exactly)."""
     out.mkdir(parents=True, exist_ok=True)
+    goal, corridor_end = goal_text(config)
     rows: list[dict[str, Any]] = []
     scores: dict[str, Any] = {}
     for engine in ENGINES:
@@ -89,8 +117,7 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
                                               'drop_rate': ros.drop_rate}
         rows += [
             {'engine': engine, 'row': 'nominal', 'fitness': [nominal],
-             'verdict': 'reaches the end' if nominal >= REACHED_FITNESS else
-             f'does not reach the end ({nominal:.1f} of 150)'},
+             'verdict': _verdict_nominal(nominal, goal, corridor_end)},
             {'engine': engine, 'row': f'perturbed ({worlds} worlds, {perturbations.name})',
              'fitness': list(score.fitness), 'median': score.median, 'p10': score.p10,
              'reached_share': score.reached_share,
@@ -111,45 +138,60 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
     median = scores[evolved]['perturbed']['median']
     robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS
                   and scores[other]['nominal'] >= REACHED_FITNESS)
-    summary = {'genome_fitness': genome.fitness, 'scene': config.scene, 'evolved_engine': evolved,
+    summary = {'genome_fitness': genome.fitness, 'scene': config.scene, 'goal': goal,
+               'fitness_reading': config.fitness_reading, 'evolved_engine': evolved,
                'worlds': worlds, 'seed': seed, 'perturbation_set': perturbations.name,
                'engines': scores, 'robust_success': robust, 'rows': rows,
                'robust_success_rule': f'median over >= {ROBUST_SUCCESS_WORLDS} worlds of the '
                                       f'{evolved} engine >= 150 and >= 150 on {other}'}
     write_json(out / 'transfer.json', summary)
-    _figure(rows, out / 'transfer.png')
+    _save(transfer_figure(rows, goal=goal, fitness_reading=config.fitness_reading),
+          out / 'transfer.png')
     write_text(out / 'transfer.md', _markdown(summary))
     return summary
 
 
-def _figure(rows: list[dict[str, Any]], path: Path) -> None:
+def transfer_figure(rows: list[dict[str, Any]], *, goal: str,
+                    fitness_reading: str = 'displacement') -> Any:
+    """The strip plot of the rows (a matplotlib ``Figure``, not yet saved): one colour per
+    engine, the median as a bar, and the line of 150 saying what it stands for (``goal``)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 1.5))
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 1.8))
     rng = np.random.default_rng(0)  # jitter only, for legibility
+    named: set[str] = set()
     for y, row in enumerate(rows):
         values = np.asarray(row['fitness'], dtype=float)
         jitter = rng.uniform(-0.15, 0.15, len(values)) if len(values) > 1 else np.zeros(1)
-        colour = 'tab:blue' if row['engine'] == 'pybullet' else 'tab:orange'
-        ax.scatter(values, y + jitter, s=18, color=colour, alpha=0.8)
+        engine = row['engine']
+        ax.scatter(values, y + jitter, s=18, color=ENGINE_COLOURS.get(engine, 'tab:gray'),
+                   alpha=0.8, label=None if engine in named else engine)
+        named.add(engine)
         if 'median' in row:
             ax.plot([row['median']] * 2, [y - 0.3, y + 0.3], color='black', lw=2)
-    ax.axvline(REACHED_FITNESS, color='green', ls='--', label='end of the corridor (150)')
+    ax.axvline(REACHED_FITNESS, color='black', ls='--', lw=1,
+               label=f'{REACHED_FITNESS:g}: {goal}')
     ax.set_yticks(range(len(rows)), [f'{r["engine"]}: {r["row"]}' for r in rows])
     ax.invert_yaxis()
-    ax.set_xlabel('fitness')
+    ax.set_xlabel(f'fitness (by {fitness_reading})')
     ax.grid(alpha=0.3, axis='x')
-    ax.legend(loc='lower right')
+    ax.legend(loc='lower right', fontsize=8)
     ax.set_title('Transfer: nominal, perturbed (median bar) and blind')
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
+
+
+def _save(figure: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
 
 
 def _markdown(summary: dict[str, Any]) -> str:
     lines = ['# Transfer report', '',
-             f'Scene {summary["scene"]}, evolved on {summary["evolved_engine"]}, recorded '
+             f'Scene {summary["scene"]} (150 = {summary["goal"]}; fitness by '
+             f'{summary["fitness_reading"]}), evolved on {summary["evolved_engine"]}, recorded '
              f'fitness {summary["genome_fitness"]}; {summary["worlds"]} worlds of the '
              f'{summary["perturbation_set"]!r} set, seed {summary["seed"]}.', '',
              '| engine | row | median | 10th pct. | reached 150 | verdict |',

@@ -11,7 +11,9 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from snakebot_ros.evolution.stats import (EXPERIMENT_FILE, GENERATIONS_FILE, RUN_FOLDER_GLOB,
                                           SUMMARY_FILE, RunFileError, read_generations)
@@ -55,32 +57,66 @@ def success_fitness(experiment: Path) -> float:
     return REACHED_FITNESS
 
 
+def success_words(experiment: Path, success: float) -> str:
+    """What the success line stands for: at 150, what 150 is in the scene the experiment's
+    configuration records, by its fitness reading (``the end of the corridor``, ``7 L of planar
+    displacement``); otherwise, or when the record names no usable scene, the success
+    fitness."""
+    from snakebot_ros.config import RobotConfig
+    from snakebot_ros.scene import SceneError, load_scene
+
+    if success != REACHED_FITNESS:
+        return 'the success fitness'
+    try:
+        record = json.loads((experiment / EXPERIMENT_FILE).read_text(encoding='utf-8'))
+        trial = record['config']['trial']
+        scene = load_scene(trial['scene'], length_m=RobotConfig().length_m)
+        words, _ = scene.goal_words(RobotConfig().length_m,
+                                    trial.get('fitness_reading', 'displacement'))
+    except (OSError, ValueError, KeyError, TypeError, SceneError):
+        return 'the success fitness'
+    return words if words != 'end of the corridor' else 'the end of the corridor'
+
+
 def plot_best_fitness(experiment: Path, png: Path) -> None:
     """Write the plot of best fitness per generation for all runs of ``experiment``; every
     table is read, and checked, before anything is drawn or written."""
     success = success_fitness(experiment)
     tables = sorted(experiment.glob(f'{RUN_FOLDER_GLOB}/{GENERATIONS_FILE}'))
     curves = [(path.parent.name, *read_best(path)) for path in tables]
+    figure = best_fitness_figure(curves, success, experiment.name,
+                                 success_words(experiment, success))
+    png.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(png)
 
+    import matplotlib.pyplot as plt
+    plt.close(figure)
+
+
+def best_fitness_figure(curves: Sequence[tuple[str, Sequence[int], Sequence[float]]],
+                        success: float, name: str, words: str = 'the success fitness') -> Any:
+    """The figure of :func:`plot_best_fitness` (a matplotlib ``Figure``, not yet saved): a
+    line per run of ``(run name, generations, best)``, whole generations on the axis, and the
+    success line labelled with what it stands for (``words``)."""
     import matplotlib
     matplotlib.use('Agg')  # files only: no display on a build machine or in CI
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     figure, axes = plt.subplots(figsize=(7.0, 4.2), dpi=110)
     for name, generations, best in curves:
         axes.plot(generations, best, marker='o', markersize=3, linewidth=1.4,
                   label=name.replace('_', ' '))
     axes.axhline(success, color='black', linestyle='--', linewidth=1.0,
-                 label=f'{success:g}: the success fitness')
+                 label=f'{success:g}: {words}')
     axes.set_xlabel('generation')
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes.set_ylabel('best fitness')
-    axes.set_title(f'Best fitness per generation: {experiment.name}')
+    axes.set_title(f'Best fitness per generation: {name}')
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8, loc='best')
     figure.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(png)
-    plt.close(figure)
+    return figure
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -748,22 +748,34 @@ def write_adaptation(directory: Path, state: RunState, config: EvolutionConfig) 
               'limp': list(config.trial.world.limp_actuators),
               'stuck': list(config.trial.world.stuck_actuators)}
     write_json(directory / ADAPTATION_FILE, record)
+    import matplotlib.pyplot as plt
+    fig = adaptation_figure(bests, before, damaged, share)
+    fig.savefig(directory / ADAPTATION_PLOT_FILE, dpi=110)
+    plt.close(fig)
+
+
+def adaptation_figure(bests: Sequence[float], before: float, damaged: float,
+                      share: float | None) -> Any:
+    """The best of every generation of an adaptation run against the source run's best
+    (``before``) and generation 0's (``damaged``), whole generations on the axis: a matplotlib
+    ``Figure``, not yet saved."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot(range(len(bests)), bests, marker='o', ms=3, label='best of the generation')
     ax.axhline(before, color='green', ls='--', label='source run, before the change')
     ax.axhline(damaged, color='red', ls=':', label='generation 0 after the change')
     ax.set_xlabel('generation')
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel('fitness')
     ax.set_title('Adaptation' + (f': {100 * share:.0f} % of the loss recovered'
                                  if share is not None else ''))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(directory / ADAPTATION_PLOT_FILE, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the default perturbation '
