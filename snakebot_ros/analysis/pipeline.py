@@ -30,7 +30,8 @@ from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome
 from snakebot_ros.gp.tree import to_sexpr
-from snakebot_ros.scene import SceneError, load_scene
+from snakebot_ros.scene import Scene, SceneError, load_scene
+from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 SUMMARY_FILE = 'summary.json'
 REPORT_FILE = 'report.md'
@@ -81,6 +82,7 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
                                             source.config.fitness_reading)
     summary['goal'] = f'{goal} in {source.config.duration_s:g} s'
     summary['reached_label'] = reached
+    summary['walls'] = bool(source.scene.boxes)
     if source.result is not None and source.result.blew_up:
         # The trial's score is 0 when its physics blew up; the path's own figure is kept apart.
         summary['fitness_of_path'] = summary['fitness']
@@ -208,6 +210,18 @@ def next_steps(experiment: Experiment, best_genome: str | None, best_reached: bo
     return steps
 
 
+def _goal(scene: Scene, config: TrialConfig, success_fitness: float) -> str:
+    """What a run of ``config`` in ``scene`` reaches at ``success_fitness``: at 150, the end of
+    a corridor scored along it by displacement, else 150 and what it stands for there
+    (``150 (7 L of planar displacement)``); another success fitness is only its number."""
+    if success_fitness != REACHED_FITNESS:
+        return f'{success_fitness:g}'
+    words, _ = scene.goal_words(config.robot.length_m, config.fitness_reading)
+    if words == 'end of the corridor':
+        return 'the end of the corridor'
+    return f'150 ({words})'
+
+
 def analyze_experiment(experiment: Experiment, out: Path, options: Options = Options(), *,
                        periods: int | None = None) -> dict[str, Any]:
     """Convergence, success count and strategy table of an experiment (or one run).
@@ -218,9 +232,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
     """
     out.mkdir(parents=True, exist_ok=True)
     runs = experiment.runs
-    figure = figures.plot_convergence(runs, out / 'convergence.png',
-                                      success_fitness=experiment.success_fitness)
     rows: list[dict[str, Any]] = []
+    goals: set[tuple[str, bool]] = set()
     notes = [*experiment.warnings, *(f'{item} (skipped)' for item in experiment.skipped)]
     best_source: TrialSource | None = None
     best_strategy: Strategy | None = None
@@ -247,6 +260,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
             scene = load_scene(config.scene, length_m=config.robot.length_m)
         except SceneError as error:
             raise AnalysisInputError(f'{run.directory}: {error}') from None
+        goals.add((_goal(scene, config, experiment.success_fitness),
+                   bool(scene.boxes)))
         strategy, intact, _ = assess(genome, config, scene=scene)
         row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
         row['genome'] = str(run.best_genome)
@@ -283,6 +298,17 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
                      "(their mean, or the run's robust statistic), and its replay in the "
                      'nominal world ("replayed") differs from it by design: '
                      + ', '.join(robust_runs))
+    # Words for what the runs reached: their scene's when they share one (the corridor's
+    # when no run could be replayed), else the number alone.
+    if len(goals) == 1:
+        goal, walls = goals.pop()
+    else:
+        goal = (f'{experiment.success_fitness:g}' if goals or
+                experiment.success_fitness != REACHED_FITNESS else 'the end of the corridor')
+        walls = not goals or any(walled for _, walled in goals)
+    figure = figures.plot_convergence(runs, out / 'convergence.png',
+                                      success_fitness=experiment.success_fitness,
+                                      goal=goal)
     assessed = [row for row in rows if 'label' in row and row['label'] in LABELS]
     counted = sum(bool(row['reached']) for row in rows)
     if 'successes' in experiment.summary and experiment.summary['successes'] != counted:
@@ -294,6 +320,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'runs': len(runs),
         'unfinished': [run.name for run in runs if not run.finished],
         'successes': counted,
+        'goal': goal,
+        'walls': walls,
         'plausible_successes': sum(bool(row['reached']) and row.get('label') != IMPLAUSIBLE
                                    for row in rows),
         'success_rule': f'best fitness >= {experiment.success_fitness:g}' + (

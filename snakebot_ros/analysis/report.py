@@ -14,7 +14,8 @@ from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVEN
                                               CONTACTLESS_OPEN_LOOP,
                                               CONTACTLESS_SENSING, EITHER_WALL, IMPLAUSIBLE,
                                               LEFT_SHARE_MIN, LEFT_WALL, NOT_REACHED,
-                                              SENSOR_USE_MIN_DROP)
+                                              OPEN_LOOP, OPEN_SENSING, SENSOR_USE_MIN_DROP,
+                                              SHORT_OF_GOAL)
 
 
 def _number(value: Any, digits: int = 2) -> str:
@@ -33,14 +34,30 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
     return lines
 
 
-def thresholds_section() -> list[str]:
-    """How the labels are decided, with the thresholds' values."""
+def thresholds_section(walls: bool = True) -> list[str]:
+    """How the labels are decided, with the thresholds' values: those of a scene with walls,
+    or (``walls`` False) of one without."""
+    implausible = (f'0. the centre of mass faster than {MAX_COM_SPEED_M_S:g} m/s over a period, '
+                   f'higher than {MAX_COM_HEIGHT_M:g} m'
+                   + (", or a segment beyond a wall's outer face" if walls else '')
+                   + f': **{IMPLAUSIBLE}** (not a strategy: the fitness measures a solver '
+                   'explosion);')
+    sensing = (f'holding the `lrf` terminal at 0 costs at least {SENSOR_USE_MIN_DROP:g} fitness '
+               f'points and more than {CHAOS_MARGIN:g} times the chaos floor')
+    chaos = ('Sensor use is the fitness of the trial minus the fitness of the same trial '
+             'with the `lrf` terminal held at 0; the chaos floor is how far the fitness moves '
+             'when every mass is changed by one part in a billion, which no controller can '
+             'notice.')
+    if not walls:
+        return ['### How strategies are labelled (a scene without walls)', '', implausible,
+                f'1. fitness below 150 (or physics blown up): **{SHORT_OF_GOAL}**;',
+                f'2. otherwise **{OPEN_SENSING}** when {sensing}, else **{OPEN_LOOP}**.', '',
+                "With no wall to touch or follow, the paper's wall strategies do not apply. "
+                + chaos, '']
     return [
         '### How strategies are labelled',
         '',
-        f'0. the centre of mass faster than {MAX_COM_SPEED_M_S:g} m/s over a period, higher '
-        f"than {MAX_COM_HEIGHT_M:g} m, or a segment beyond a wall's outer face: "
-        f'**{IMPLAUSIBLE}** (not a strategy: the fitness measures a solver explosion);',
+        implausible,
         f'1. fitness below 150 (or physics blown up): **{NOT_REACHED}**;',
         f'2. at most {CONTACTLESS_MAX_EVENTS} side-wall contact event(s): contactless; '
         f'**{CONTACTLESS_SENSING}** when holding the `lrf` terminal at 0 costs at least '
@@ -73,6 +90,7 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
         lines.append(f'> **Note:** {note}')
         lines.append('')
     by_side = summary.get('wall_contacts_by_side', {})
+    walls = summary.get('walls', True)
     rows: list[list[Any]] = [
         [f'fitness (150 = {summary.get("goal", "end of the corridor in 20 s")})',
          summary.get('fitness')],
@@ -84,8 +102,9 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
         [summary.get('reached_label', 'reached end'), summary.get('reached_end')],
         ['periods (40 ms)', summary.get('periods')],
         ['complete trial', summary.get('complete')],
-        ['wall contact events left / right / back',
-         f'{by_side.get("left")} / {by_side.get("right")} / {by_side.get("back")}'],
+        *([['wall contact events left / right / back',
+            f'{by_side.get("left")} / {by_side.get("right")} / {by_side.get("back")}']]
+          if walls else []),
         ['lateral drift (cm, + is left)', summary.get('lateral_drift_cm')],
         ['fastest centre of mass (m/s)', summary.get('physics', {}).get('max_com_speed_m_s')],
         ['highest centre of mass (m)', summary.get('physics', {}).get('max_com_height_m')],
@@ -130,7 +149,7 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
                           [[f'#{s}', p['joint'], p['cycles'], p['mean_peak_deg']]
                            for s, p in peaks.items()]), '']
     if use:
-        lines += thresholds_section()
+        lines += thresholds_section(walls)
     lines += ['Numbers: `summary.json` in this folder.', '']
     return '\n'.join(lines)
 
@@ -144,8 +163,9 @@ def experiment_report(summary: dict[str, Any], *,
                       best_summary: dict[str, Any] | None = None) -> str:
     """The page of an experiment (or a single run)."""
     lines = ['# Experiment analysis', '', f'Source: {summary.get("origin", "")}', '',
-             f'**{summary["successes"]} of {summary["runs"]} runs** reached the end of the '
-             f'corridor (rule: {summary["success_rule"]}); '
+             f'**{summary["successes"]} of {summary["runs"]} runs** reached '
+             f'{summary.get("goal", "the end of the corridor")} (rule: '
+             f'{summary["success_rule"]}); '
              f'{summary["plausible_successes"]} of them by believable locomotion.', '']
     unfinished = summary.get('unfinished') or []
     if unfinished:
@@ -160,16 +180,19 @@ def experiment_report(summary: dict[str, Any], *,
     lines += ['## Fitness convergence (paper Fig. 5)', '',
               f'![best fitness per generation]({summary["figures"]["convergence"]})', '']
     lines += ['## Strategies of the best-of-run bots', '']
+    walls = summary.get('walls', True)
     rows = [[row['run'], row.get('seed'), row['best_fitness'], row['reached'],
-             row.get('replayed_fitness'), row.get('left_contacts'), row.get('right_contacts'),
+             row.get('replayed_fitness'),
+             *((row.get('left_contacts'), row.get('right_contacts')) if walls else ()),
              row.get('ablated_fitness'), row.get('sensor_effect'), row.get('chaos_floor'),
              row.get('label')] for row in summary['per_run']]
-    lines += _table(['run', 'seed', 'best fitness', 'reached', 'replayed', 'left', 'right',
-                     'lrf at 0', 'sensor use', 'chaos floor', 'strategy'], rows)
+    lines += _table(['run', 'seed', 'best fitness', 'reached', 'replayed',
+                     *(('left', 'right') if walls else ()), 'lrf at 0', 'sensor use',
+                     'chaos floor', 'strategy'], rows)
     lines += ['', 'Counts: ' + (', '.join(f'{label}: {count}' for label, count in
                                           summary['strategies'].items()) or 'none'),
               '', 'Table as CSV: [strategies.csv](strategies.csv).', '']
-    lines += thresholds_section()
+    lines += thresholds_section(walls)
     if best_summary is not None:
         best = summary.get('best', {})
         lines += [f'## The best genome ({best.get("run")}, fitness '

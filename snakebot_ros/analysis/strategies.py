@@ -28,12 +28,19 @@ CONTACTLESS_OPEN_LOOP = 'contactless, open loop (sensors unused)'
 """Not one of the paper's strategies: a bot that clears the corridor without touching it and
 without using its sensors. The paper saw none; if evolution finds one, it is named, not forced
 into one of the other labels."""
+SHORT_OF_GOAL = 'did not reach 150'
+"""Where no wall stands (the open plane, rough ground): there is no end to reach, only the
+scene's 150 (its goal distance, as the scene's fitness counts it)."""
+OPEN_SENSING = 'reached 150, uses its sensors'
+OPEN_LOOP = 'reached 150, open loop (sensors unused)'
+"""Where no wall stands, a bot that reached 150 touched no wall: what is left to say is whether
+it used its sensors (the same test as the contactless labels')."""
 IMPLAUSIBLE = 'physics exploit (implausible motion)'
 """Not a strategy: the trial fails :func:`~snakebot_ros.analysis.metrics.physics_checks` (the
 bot was flung faster than its servos can move it, rose above the walls, or passed through one),
 so its fitness measures a solver explosion, whatever its value."""
 LABELS = (IMPLAUSIBLE, NOT_REACHED, LEFT_WALL, EITHER_WALL, CONTACTLESS_SENSING,
-          CONTACTLESS_OPEN_LOOP)
+          CONTACTLESS_OPEN_LOOP, SHORT_OF_GOAL, OPEN_SENSING, OPEN_LOOP)
 
 CONTACTLESS_MAX_EVENTS = 1
 """Most side-wall contact events (left + right onsets) a "contactless" bot may have in a trial.
@@ -111,7 +118,7 @@ def uses_sensors(sensor_effect: float, chaos_floor: float = 0.0) -> bool:
 
 def classify(*, fitness: float, ablated_fitness: float, left_contacts: int,
              right_contacts: int, blew_up: bool = False, plausible: bool = True,
-             chaos_floor: float = 0.0) -> str:
+             chaos_floor: float = 0.0, walls: bool = True) -> str:
     """The strategy label of a bot, from its numbers alone.
 
     In order: a trial that is not believable locomotion is a "physics exploit"; a bot below 150
@@ -120,10 +127,16 @@ def classify(*, fitness: float, ablated_fitness: float, left_contacts: int,
     when ablation costs it at least :data:`SENSOR_USE_MIN_DROP` and more than
     :data:`CHAOS_MARGIN` × ``chaos_floor``; a bot with at least
     :data:`LEFT_SHARE_MIN` of its contacts on the left "bumps the left wall"; any other
-    "bumps either wall".
+    "bumps either wall". In a scene without ``walls`` the labels say no more than the numbers
+    can: :data:`SHORT_OF_GOAL`, or 150 reached with (:data:`OPEN_SENSING`) or without
+    (:data:`OPEN_LOOP`) the sensors' use.
     """
     if not plausible:
         return IMPLAUSIBLE
+    if not walls:
+        if blew_up or fitness < REACHED_FITNESS:
+            return SHORT_OF_GOAL
+        return OPEN_SENSING if uses_sensors(fitness - ablated_fitness, chaos_floor) else OPEN_LOOP
     if blew_up or fitness < REACHED_FITNESS:
         return NOT_REACHED
     side_contacts = left_contacts + right_contacts
@@ -159,7 +172,8 @@ def assess(genome: Genome, config: TrialConfig, *, scene: Scene | None = None,
         reasons = physics_checks(intact.trace, scene, period_s=config.period_s)['reasons']
     label = classify(fitness=intact.fitness, ablated_fitness=ablated.fitness,
                      left_contacts=left, right_contacts=right, blew_up=intact.blew_up,
-                     plausible=not reasons, chaos_floor=abs(intact.fitness - probe.fitness))
+                     plausible=not reasons, chaos_floor=abs(intact.fitness - probe.fitness),
+                     walls=bool(scene.boxes))
     strategy = Strategy(fitness=intact.fitness, ablated_fitness=ablated.fitness,
                         left_contacts=left, right_contacts=right,
                         uses_lrf_terminal=uses(genome.horizontal, 'lrf')

@@ -179,8 +179,9 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
               else f'{summary["fitness"]:.2f}')
     line = (f'fitness {scored}, distance {summary["distance_cm"]:.1f} cm, '
             f'{summary.get("reached_label", "reached end")} '
-            f'{"yes" if summary["reached_end"] else "no"}, wall contacts left '
-            f'{by_side["left"]} right {by_side["right"]}')
+            f'{"yes" if summary["reached_end"] else "no"}'
+            + (f', wall contacts left {by_side["left"]} right {by_side["right"]}'
+               if summary.get('walls', True) else ''))
     use = summary.get('sensor_use')
     if use:
         line += (f', lrf held at 0: {use["ablated_fitness"]:.2f} ({summary["strategy"]})')
@@ -223,11 +224,14 @@ def _transfer(args: argparse.Namespace) -> int:
         raise UsageError(f'--worlds: expected 1 to 1000, got {args.worlds}')
     defaults = TrialConfig()
     genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
-    config = _scored(replace(defaults, scene=args.scene or defaults.scene,
+    scene, told = _transfer_scene(args.scene, genome, args.transfer, defaults.scene)
+    config = _scored(replace(defaults, scene=scene,
                              periods=_periods(args.duration, defaults.period_s)
                              or defaults.periods), genome, args)
     perturbations = load_perturbation_set(args.perturb_set)
     out = _output(args.out or f'transfer_{Path(args.transfer).stem}')
+    if told:
+        print(told, file=sys.stderr, flush=True)
     claim_output(out, kind='transfer', source=f'genome {args.transfer}')
     with ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
         summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
@@ -237,13 +241,30 @@ def _transfer(args: argparse.Namespace) -> int:
         values = row['fitness']
         print(f'{row["engine"]:<9} {row["row"]:<34} {row.get("median", values[0]):8.2f}  '
               f'{row["verdict"]}')
-    if config.fitness_reading != 'displacement':
-        print(f'fitness by the {config.fitness_reading} reading'
-              + (' (the one the genome records)' if args.fitness is None else ''))
+    print(f'fitness by the {config.fitness_reading} reading'
+          + (' (the one the genome records)' if args.fitness is None and
+             config.fitness_reading != 'displacement' else '')
+          + f'; 150 = {summary["goal"]} in scene {config.scene}')
     print(f'robust success: {"yes" if summary["robust_success"] else "no"} '
           f'({summary["robust_success_rule"]})')
     print(f'report: {out / "transfer.md"}')
     return 0
+
+
+def _transfer_scene(given: str | None, genome: Genome, path: str,
+                    default: str) -> tuple[str, str]:
+    """The scene ``analyze --transfer`` scores ``genome`` in: ``--scene``, else the one its
+    provenance records, else ``default``; and the line that says so (empty for ``--scene``)."""
+    from snakebot_ros.analysis.transfer import recorded_scene
+
+    if given:
+        return given, ''
+    recorded = recorded_scene(genome)
+    if recorded:
+        return recorded, (f"{PROG}: scene {recorded}, from the genome's provenance (--scene to "
+                          'choose another)')
+    return default, (f'{PROG}: scene {default}: {path} records no scene in its provenance '
+                     '(--scene open for the open plane)')
 
 
 def _urdf(args: argparse.Namespace) -> int:
@@ -632,7 +653,8 @@ def main(argv: list[str] | None = None) -> int:
             summary = pipeline.analyze_experiment(experiment, out, options, periods=periods)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
-        print(f'{summary["successes"]} of {summary["runs"]} runs reached the end; '
+        print(f'{summary["successes"]} of {summary["runs"]} runs reached '
+              f'{summary.get("goal", "the end of the corridor")}; '
               'strategies: ' + (', '.join(f'{label} {count}' for label, count in
                                           summary['strategies'].items()) or 'none'))
         for note in summary['notes']:

@@ -83,7 +83,7 @@ def format_summary(result: TrialResult, genome_path: str,
                    max_rate_deg_s: float | None = None, *, scene: Scene | None = None,
                    config: TrialConfig = TrialConfig()) -> str:
     """A short human-readable report of one trial in ``scene`` (the corridor when None) with
-    the trial settings ``config``."""
+    the trial settings ``config``; the wall contacts only where the scene has walls."""
     goal, reached = (scene.goal_words(config.robot.length_m, result.fitness_reading)
                      if scene is not None else ('end of the corridor', 'reached end'))
     if scene is None and result.fitness_reading == 'path':
@@ -98,9 +98,10 @@ def format_summary(result: TrialResult, genome_path: str,
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
         f'({result.speed_cm_s:.1f} cm/s); path {result.path_cm:.1f} cm',
         f'{reached:<13} {"yes" if result.reached_end else "no"}',
-        'wall contacts ' + ', '.join(f'{side} {count}'
-                                     for side, count in result.wall_contacts.items()),
     ]
+    if scene is None or scene.boxes:  # no walls, nothing to touch
+        lines.append('wall contacts ' + ', '.join(f'{side} {count}'
+                                                  for side, count in result.wall_contacts.items()))
     if result.blew_up:
         lines.append(f'PHYSICS BLEW UP: {result.blow_up_reason}; scored 0')
     return '\n'.join(lines)
