@@ -158,7 +158,7 @@ def test_the_launch_file_and_its_twin_start_the_same_pair() -> None:
     assert 'from snakebot_ros.ros.launching import LAUNCH_ARGUMENTS, PairLaunch, pair_lines' in (
         source)
     assert list(launching.LAUNCH_ARGUMENTS) == ['genome', 'engine', 'scene', 'mode', 'world',
-                                                'params_file']
+                                                'params_file', 'exit_when_done']
     # Under ros2 launch a declared default counts as given: only 'mode' has one, so that the
     # parameter file's engine, scene, genome and world hold.
     assert {name: default for name, (default, _) in launching.LAUNCH_ARGUMENTS.items()
@@ -168,14 +168,15 @@ def test_the_launch_file_and_its_twin_start_the_same_pair() -> None:
          'world': '12', 'params_file': ''}))
     assert (sim.executable, controller.executable) == ('sim_node', 'controller')
     assert dict(sim.parameters) == {'use_sim_time': False, 'mode': 'lockstep', 'engine': 'ode',
-                                    'scene': 'open', 'genome': 'G.json', 'world': 12}
+                                    'scene': 'open', 'genome': 'G.json', 'world': 12,
+                                    'exit_when_done': True}
     assert dict(controller.parameters) == {'use_sim_time': True, 'genome': 'G.json'}
     assert controller.arguments == ('--genome', 'G.json')
     command = sim.command(Path('p.yaml'))
     assert command[1:] == ['-m', 'snakebot_ros.ros.sim_node', '--ros-args', '--params-file',
                            'p.yaml', '-p', 'use_sim_time:=false', '-p', 'mode:=lockstep',
                            '-p', 'engine:=ode', '-p', 'scene:=open', '-p', 'genome:=G.json',
-                           '-p', 'world:=12']
+                           '-p', 'world:=12', '-p', 'exit_when_done:=true']
     # Real time: the controller on the wall clock; nothing given, nothing overridden.
     sim, controller = launching.pair_lines(launching.PairLaunch.from_arguments({}))
     assert dict(sim.parameters) == {'use_sim_time': False, 'mode': 'realtime'}

@@ -5,7 +5,9 @@ the one launcher that the tests, the benchmarks and ``analyze --transfer --ros``
 engine, scene, mode, world, params_file) into the same two nodes: ``sim_node`` and
 ``controller``, the controller on sim time in lockstep. Without a ROS installation (no
 ``ros2 launch``), ``python -m snakebot_ros.ros.launching genome:=G.json mode:=lockstep`` starts
-the pair with the same arguments and stops both on Ctrl-C, or when the sim exits.
+the pair with the same arguments and stops both on Ctrl-C, or when the sim exits: with
+``exit_when_done`` (the default in lockstep) the sim exits when its trial is over, having
+logged its fitness, and the controller is stopped after it.
 
 Plain Python, no rclpy: a node is a ``python -m snakebot_ros.ros.MODULE`` process, and
 :func:`isolated_env` keeps it on a ROS domain of its own, discovering this host only.
@@ -37,6 +39,8 @@ LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
     'mode': ('realtime', 'realtime (25 Hz wall clock) or lockstep (sim time)'),
     'world': ('', 'seed of a perturbed world (empty: the nominal world)'),
     'params_file': ('', 'parameter file (empty: the installed config/snakebot.yaml)'),
+    'exit_when_done': ('', 'end the launch when the trial is over, its fitness printed: true or '
+                           'false (empty: true in lockstep, false in real time)'),
 }
 """The launch file's arguments: name -> (default, description). An empty default adds no
 parameter, so that the parameter file's value holds (``ros2 launch`` passes a declared
@@ -48,6 +52,8 @@ STOP_S = 10.0
 """How long a node gets to end after SIGINT before it is killed. Seconds."""
 
 ParameterValue = str | bool | int | float
+BOOLEANS: dict[str, bool | None] = {'': None, 'true': True, 'false': False}
+"""A boolean launch argument's words (``ros2 launch`` passes text), '' for not given."""
 
 
 def source_root() -> Path:
@@ -136,6 +142,8 @@ class PairLaunch:
     world: str = ''
     """Seed of a perturbed world; empty: the nominal world."""
     params_file: str = ''
+    exit_when_done: bool | None = None
+    """Whether the pair ends with its trial; None: in lockstep only."""
     sim_arguments: tuple[str, ...] = ()
     """Further ``sim_node`` options, such as ``--summary F`` or ``--exit-when-done``."""
     sim_parameters: Mapping[str, ParameterValue] = field(default_factory=dict)
@@ -154,9 +162,19 @@ class PairLaunch:
         world = values.get('world', '')
         if world and not world.lstrip('-').isdigit():
             raise ValueError(f'world: expected an integer seed, got {world!r}')
+        ends = values.get('exit_when_done', '').strip().lower()
+        if ends not in BOOLEANS:
+            raise ValueError(f'exit_when_done: expected true or false (or nothing), got '
+                             f'{values["exit_when_done"]!r}')
         return cls(genome=values.get('genome', ''), engine=values.get('engine', ''),
                    scene=values.get('scene', ''), mode=mode, world=world,
-                   params_file=values.get('params_file', ''))
+                   params_file=values.get('params_file', ''), exit_when_done=BOOLEANS[ends])
+
+    @property
+    def ends_with_trial(self) -> bool:
+        """Whether the sim exits when its trial is over, and the pair with it: as asked, else
+        in lockstep (whose trial takes seconds; a real-time pair runs until stopped)."""
+        return self.mode == 'lockstep' if self.exit_when_done is None else self.exit_when_done
 
 
 def pair_lines(launch: PairLaunch) -> tuple[NodeLine, NodeLine]:
@@ -176,6 +194,10 @@ def pair_lines(launch: PairLaunch) -> tuple[NodeLine, NodeLine]:
         controller_arguments = ('--genome', launch.genome, *controller_arguments)
     if launch.world:
         sim['world'] = int(launch.world)
+    if launch.ends_with_trial:
+        sim['exit_when_done'] = True
+    elif launch.exit_when_done is False:
+        sim['exit_when_done'] = False  # over a parameter file's true
     sim.update(launch.sim_parameters)
     return (NodeLine('sim_node', SIM_MODULE, tuple(launch.sim_arguments), sim),
             NodeLine('controller', CONTROLLER_MODULE, controller_arguments, controller))
@@ -364,7 +386,14 @@ def main(argv: list[str] | None = None) -> int:
             ended = pair.wait_any()
         except KeyboardInterrupt:
             return 0
-        return int(ended.process.returncode)
+        status = int(ended.process.returncode)
+        if ended is pair.sim and status == 0 and launch.ends_with_trial:
+            # The sim logged the trial's fitness and left: the controller has nothing to do.
+            pair.controller.stop()
+            print(f'launching: the trial is over; controller ended with status '
+                  f'{pair.controller.process.returncode}', file=sys.stderr, flush=True)
+            return int(pair.controller.process.returncode or 0)
+        return status
 
 
 if __name__ == '__main__':

@@ -49,6 +49,7 @@ from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genom
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
 from snakebot_ros import views
 from snakebot_ros.ros import messages, spinning
+from snakebot_ros.sim.result import readings_text
 from snakebot_ros.sim.world import SimWorld
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sensing.lrf import LrfMounting
@@ -464,13 +465,20 @@ class SimNode(Node):
             self._publish_state()
 
     def _finish(self) -> None:
-        summary = self.world.result().summary()
+        result = self.world.result()
+        summary = result.summary()
         # Wall time from the first step to the last: the lockstep benchmark's figure.
         start = self._first_step_s if self._first_step_s is not None else time.monotonic()
         summary['wall_time_s'] = round(time.monotonic() - start, 6)
         summary['views_drawn'] = self._views.drawn
         text = json.dumps(summary)
-        self.get_logger().info(f'trial over: {text}')
+        scored = readings_text(result.fitness_reading, result.fitness_displacement,
+                               result.fitness_path)
+        self.get_logger().info(
+            f'trial over: fitness {scored}, distance {result.distance_cm:.1f} cm in '
+            f'{result.duration_s:.2f} s' + ('; exiting (exit_when_done)' if self.exit_when_done
+                                            else f'; {RESET_SERVICE} starts another'))
+        self.get_logger().info(f'trial summary: {text}')
         if self.summary_path is not None:
             write_text(self.summary_path, text + '\n')  # a reader never sees half of it
         if self.exit_when_done:
