@@ -56,10 +56,16 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check snakebot_ros tests scripts benchmarks studies
 	$(PY) -m mypy snakebot_ros
 
+# The three speed benchmarks, one after the other: about BENCH_MINUTES minutes on two idle cores
+# (longer beside other work). Each prints its figures on stdout and, on stderr, a line per
+# measurement with the time left.
+BENCH := trial_speed evolution_throughput ros_lockstep
+BENCH_MINUTES := 4
 bench: $(STAMP)
-	$(PY) benchmarks/trial_speed.py
-	$(PY) benchmarks/evolution_throughput.py
-	$(PY) benchmarks/ros_lockstep.py
+	@echo 'make bench: $(words $(BENCH)) benchmarks ($(BENCH)), about $(BENCH_MINUTES) min on two idle cores'
+	@n=0; for name in $(BENCH); do n=$$((n + 1)); \
+	  echo "make bench: [$$n/$(words $(BENCH))] benchmarks/$$name.py"; \
+	  $(PY) benchmarks/$$name.py || exit $$?; done
 
 # The screen of the paper's open readings: each reading one factor against the paper preset, on
 # SCREEN_ENGINE (MuJoCo, where the paper preset does best: mean best 74.6 against 52.2 on ODE

@@ -18,7 +18,8 @@ default, and PyBullet), and printed as ratios:
   than the 40-generation figure assumes), for the engine it ran on.
 
 The rates are measured on random genomes (a generation 0), whose folded bodies make more
-contacts than evolved gaits, so the projections lean high.
+contacts than evolved gaits, so the projections lean high. The figures go to stdout; a line per
+measurement, with the time left, to stderr.
 """
 from __future__ import annotations
 
@@ -37,9 +38,14 @@ sys.path.insert(0, str(REPO))
 from snakebot_ros.evolution.config import EvolutionConfig  # noqa: E402
 from snakebot_ros.evolution.executors import ProcessExecutor, TrialOutcome  # noqa: E402
 from snakebot_ros.evolution.operators import initial_population  # noqa: E402
+from snakebot_ros.evolution.progress import Countdown  # noqa: E402
 from snakebot_ros.evolution.run import generation_rng, read_run_record, run_evolution  # noqa: E402
 from snakebot_ros.evolution.stats import GenerationStats  # noqa: E402
 from snakebot_ros.genome import Genome  # noqa: E402
+
+ENGINE_COST = {'pybullet': 4.0, 'mujoco': 1.0, 'ode': 1.3}
+"""A random genome's trial on each engine relative to MuJoCo: the weights of the time-left
+estimate."""
 
 
 def rate(workers: int, genomes: Sequence[Genome],
@@ -122,6 +128,16 @@ def main() -> int:
         if engine not in args.engines:
             parser.error(f'--trials-of {folder}: it ran on {engine}; add it to --engines')
     paper_trials = 20 * (200 + 39 * (200 - 4))
+    # Per engine: the 1-worker rate, the 2-worker rate, the overhead run (in trials per
+    # worker), weighted by the engine's cost of a trial.
+    stages = [(engine, stage, ENGINE_COST.get(engine, 1.0) * trials) for engine in args.engines
+              for stage, trials in (('1 worker', args.trials), ('2 workers', args.trials / 2),
+                                    ('overhead run', args.generations * args.trials / 2))]
+    print(f'evolution_throughput: {len(stages)} measurements ({", ".join(args.engines)}: '
+          f'{args.trials} trials of {args.periods} periods on 1 and on 2 workers, then '
+          f'{args.generations} generations of {args.trials}); the time left follows each one',
+          file=sys.stderr, flush=True)
+    countdown = Countdown('evolution_throughput', [weight for *_, weight in stages])
     for engine in args.engines:
         base = EvolutionConfig(population=args.trials, generations=args.generations, runs=1)
         physics = dataclasses.replace(base.trial.physics, engine=engine)
@@ -129,8 +145,11 @@ def main() -> int:
             base.trial, periods=args.periods, physics=physics))
         genomes = initial_population(generation_rng(12345, 0), config)
         one, cpu_one = rate(1, genomes, config)
+        countdown.step(f'{engine}: {one:.2f} trials/s on 1 worker')
         two, cpu_two = rate(2, genomes, config)
+        countdown.step(f'{engine}: {two:.2f} trials/s on 2 workers')
         fraction, measured, simulated = overhead(config, 2)
+        countdown.step(f'{engine}: overhead run')
         print(f'== {engine}: trials of {config.trial.duration_s:g} s on {len(genomes)} random '
               'genomes')
         print(f'1 worker   {one:6.3f} trials/s  ({1 / one:.3f} s per trial, {cpu_one:.3f} '

@@ -20,6 +20,8 @@ weighs on all alike):
 
 Usage: python benchmarks/ros_lockstep.py [--genome G.json] [--engine pybullet|mujoco]
        [--repeats N]
+
+The figures go to stdout; a line per trial, with the time left, to stderr.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig  # noqa: E402
+from snakebot_ros.evolution.progress import Countdown  # noqa: E402
 from snakebot_ros.genome import load_genome  # noqa: E402
 from snakebot_ros.ros.launching import (NodePair, NodeProcess, PairLaunch,  # noqa: E402
                                         isolated_env, pair_lines, private_domain_id)
@@ -111,6 +114,9 @@ VIEWS = {
 }
 """Each run's views; with ``markers``, a ROS subscriber takes them; with ``Foxglove``, a
 Foxglove server streams them, to a WebSocket client but with ``no client``."""
+ROS_COST = 2.5
+"""A trial through the nodes against the offline one (``run_trial`` and an ``evaluate``
+process), start-up and discovery included: the weight of the time-left estimate."""
 
 
 @dataclass(frozen=True)
@@ -243,14 +249,21 @@ def main() -> None:
     offline: list[tuple[float, float, dict[str, object]]] = []
     ros: dict[str, list[RosTrial]] = {v: [] for v in VIEWS}
     order = list(VIEWS)
+    print(f'ros_lockstep: {args.repeats} repeats of an offline trial and {len(VIEWS)} trials '
+          f'through the nodes ({args.engine}, 20 s each); the time left follows each one',
+          file=sys.stderr, flush=True)
+    # A trial through the nodes also starts two processes and lets them discover each other.
+    countdown = Countdown('ros_lockstep', [1.0, *[ROS_COST] * len(VIEWS)] * args.repeats)
     with tempfile.TemporaryDirectory() as tmp:
         for repeat in range(args.repeats):
             offline.append(offline_trial(args.genome, args.engine))
+            countdown.step(f'repeat {repeat + 1}: offline')
             # Each repeat starts with another view, so that none always follows the offline
             # trial.
             for views in order[repeat % len(order):] + order[:repeat % len(order)]:
                 ros[views].append(ros_trial(args.genome, args.engine, Path(tmp), domain_id,
                                             views))
+                countdown.step(f'repeat {repeat + 1}: through ROS, views {views}')
     fitness = offline[0][2]['fitness']
     same = all(r.summary['fitness'] == fitness for runs in ros.values() for r in runs)
     loop_off = statistics.median(o[0] for o in offline)

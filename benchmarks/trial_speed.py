@@ -13,10 +13,13 @@ same genome (goal 0.2) and ODE / MuJoCo (goal 1.5). ODE's bare stepping replays 
 targets through its servos, as PyBullet's does. Run:
 
     .venv/bin/python benchmarks/trial_speed.py [--scene corridor] [--repeat 5]
+
+The figures go to stdout; a line per measurement, with the time left, to stderr.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -25,6 +28,7 @@ import numpy as np
 
 from snakebot_ros.analysis.validation import SENSING
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
+from snakebot_ros.evolution.progress import Countdown
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.gp.tree import parse
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
@@ -32,6 +36,9 @@ from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import run_trial
 
 REPO = Path(__file__).resolve().parents[1]
+ENGINE_COST = {'pybullet': 3.0, 'mujoco': 1.0, 'ode': 1.3}
+"""A trial's cost on each engine relative to MuJoCo (``results/speed/trial_speed.txt``): the
+weights of the time-left estimate."""
 
 
 def genomes() -> dict[str, Genome]:
@@ -82,7 +89,13 @@ def main() -> None:
                for name in ENGINES}
     best: dict[tuple[str, str, str], float] = {}
     fitness: dict[tuple[str, str], float] = {}
-    for _ in range(args.repeat):
+    plan = [(repeat, gname, name) for repeat in range(args.repeat) for gname in genomes()
+            for name in ENGINES]
+    print(f'trial_speed: {len(plan)} measurements ({args.repeat} repeats x '
+          f'{len(genomes())} genomes x {len(ENGINES)} engines), each three trials; the time '
+          'left follows each one', file=sys.stderr, flush=True)
+    countdown = Countdown('trial_speed', [ENGINE_COST.get(name, 1.0) for *_, name in plan])
+    for repeat in range(args.repeat):
         for gname, genome in genomes().items():
             for name in ENGINES:
                 engine, config = engines[name], configs[name]
@@ -100,6 +113,7 @@ def main() -> None:
                 for what, seconds in times.items():
                     key = (gname, name, what)
                     best[key] = min(best.get(key, float('inf')), seconds)
+                countdown.step(f'repeat {repeat + 1}, {gname}, {name}')
     physics = PhysicsConfig()
     steps = {'pybullet': base.periods * physics.substeps,
              'mujoco': base.periods * round(base.period_s / physics.mujoco.timestep_s),

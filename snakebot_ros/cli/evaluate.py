@@ -199,6 +199,10 @@ def main(argv: list[str] | None = None) -> int:
             return _perturbed(args, genome, config, perturbations)
         if args.world is not None:
             config = replace(config, world=perturbations.draw(args.world, config.robot))
+        if args.ablate_lrf:
+            print(f"{PROG}: --ablate-lrf: the expressions' lrf terminal is held at 0 in this "
+                  'trial (the sensors still fire and are recorded)', file=sys.stderr,
+                  flush=True)
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
         if args.record is not None:
             # Imported here: rosbags is needed only by those who record.
@@ -209,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
                 write_trial_bag(args.record, result, genome=genome, config=config, scene=scene)
             except WriterError as error:
                 raise UsageError(f'--record: {error}') from None
+            print(f'{PROG}: trial recorded in the bag {args.record} (rosbag2, MCAP): '
+                  f'`analyze {args.record}` draws it', file=sys.stderr, flush=True)
         if args.json:
             print(json.dumps(result.summary()), flush=True)
         else:

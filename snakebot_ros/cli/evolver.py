@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
@@ -20,8 +21,9 @@ from snakebot_ros.evolution.config import METHODS, PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.families import DEFAULT_FAMILY, families
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
-from snakebot_ros.evolution.run import (Experiment, ExperimentError, adapted_population,
-                                        plan_experiment, run_experiment)
+from snakebot_ros.evolution.run import (CHECKPOINT_FILE, Experiment, ExperimentError,
+                                        adapted_population, plan_experiment, run_experiment)
+from snakebot_ros.evolution.stats import RUN_FOLDER_GLOB
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.scene import load_scene
 
@@ -226,6 +228,38 @@ def next_step_hint(config: Any, best_path: Path) -> str:
               'docs/evolution-and-presets.md')
 
 
+RESUMED_AS_GIVEN = (('workers', '--workers'), ('executor', '--executor'),
+                    ('ray_address', '--ray-address'), ('holdout', '--holdout'),
+                    ('holdout_set', '--holdout-set'))
+"""Options the experiment does not record, given again on ``--resume`` as they were."""
+
+
+def resume_command(args: argparse.Namespace) -> str:
+    """The command that continues the experiment of ``args`` where it stopped: this program
+    (as it was started), ``--out DIR --resume``, and the options the experiment does not
+    record (workers, executor, holdout); the recorded ones come from ``experiment.json``."""
+    started = Path(sys.argv[0])
+    program = ([sys.argv[0]] if started.name == PROG else
+               [sys.executable, '-m', 'snakebot_ros.cli.evolver'])
+    words = [*program, '--out', str(args.out), '--resume']
+    defaults = build_parser().parse_args(['--out', str(args.out)])
+    for name, flag in RESUMED_AS_GIVEN:
+        value = getattr(args, name)
+        if value != getattr(defaults, name):
+            words += [flag, str(value)]
+    return shlex.join(words)
+
+
+def interrupted_hint(args: argparse.Namespace) -> str:
+    """What Ctrl-C leaves: the command that resumes the experiment, or, before its first
+    checkpoint, that there is nothing to resume."""
+    if any(args.out.glob(f'{RUN_FOLDER_GLOB}/{CHECKPOINT_FILE}')):
+        return (f'{PROG}: interrupted; the generations written are kept. Resume with:\n'
+                f'  {resume_command(args)}')
+    return (f'{PROG}: interrupted before the first generation was written: nothing to resume; '
+            f'remove {args.out} and start again')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``evolver`` executable."""
     args = build_parser().parse_args(argv)
@@ -247,7 +281,13 @@ def main(argv: list[str] | None = None) -> int:
         try:
             summary = run_experiment(experiment, executor, progress=progress,
                                      holdout_worlds=args.holdout,
-                                     holdout_set=args.holdout_set)
+                                     holdout_set=args.holdout_set,
+                                     announce=lambda text: progress.note(f'{PROG}: {text}'))
+        except KeyboardInterrupt:
+            if isinstance(progress, RichProgress):
+                progress.close()
+            print(interrupted_hint(args), file=sys.stderr, flush=True)
+            return 130
         except ExperimentError as error:
             print(f'{PROG}: error: {error}', file=sys.stderr)
             return 1

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -97,11 +97,13 @@ def transfer_checks(genome: Genome, trial: TrialConfig, seed: int, other: str,
 
 def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generations: int,
                       perturbation_set: str, engines: Sequence[str], other: str,
-                      worlds: int, executor: Executor, max_range_cm: float) -> dict[str, Any]:
+                      worlds: int, executor: Executor, max_range_cm: float,
+                      announce: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Score the run's candidates in ``worlds`` holdout worlds, write ``selected.json`` and
     ``holdout.json``, and return the record. A record made with the same candidates and worlds
     is returned as it is (the work is done once, also across ``--resume``), unless some of its
-    trials could not be run: then it is made again."""
+    trials could not be run: then it is made again. ``announce`` is told, in one line, what is
+    about to be scored."""
     path = directory / HOLDOUT_FILE
     found = candidates(directory, generations, max_range_cm=max_range_cm)
     seeds = holdout_world_seeds(seed, worlds)
@@ -117,6 +119,10 @@ def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generat
         pass
     trials = on_engines(perturbed_trials(trial, load_perturbation_set(perturbation_set), seeds),
                         engines)
+    if announce is not None:
+        announce(f'choosing the answer among {len(found)} generation bests in {worlds} holdout '
+                 f'worlds ({len(found) * len(trials)} trials), then checking it '
+                 f'({2 + 2 * ROBUST_SUCCESS_WORLDS} trials)')
     scores, failed = score_on_worlds(executor, found, trials)
     rows: list[dict[str, Any]] = []
     totals: list[float] = []

@@ -22,6 +22,39 @@ def format_duration(seconds: float | None) -> str:
     return f'{whole // 3600}:{whole // 60 % 60:02d}:{whole % 60:02d}'
 
 
+class Countdown:
+    """Progress of a long script made of known steps (a benchmark's measurements): one line per
+    step done, on stderr, with the time so far and an estimate of the time left.
+
+    Steps may differ in cost: each has a weight (its expected cost relative to the others, such
+    as an engine's relative speed), and the time left is the time so far per unit of weight
+    done, times the weight still to do.
+    """
+
+    def __init__(self, what: str, weights: Sequence[float], stream: TextIO | None = None) -> None:
+        self.what = what
+        self._weights = [float(weight) for weight in weights]
+        self._done = 0
+        self._stream = stream
+        self._start = time.perf_counter()
+
+    def left_s(self) -> float | None:
+        """Seconds left at the pace so far; None before the first step."""
+        done = sum(self._weights[:self._done])
+        if not done:
+            return None
+        elapsed = time.perf_counter() - self._start
+        return elapsed / done * sum(self._weights[self._done:])
+
+    def step(self, text: str) -> None:
+        """One more step is done: print ``what: [k/n] text`` with the times."""
+        self._done = min(self._done + 1, len(self._weights))
+        elapsed = time.perf_counter() - self._start
+        print(f'{self.what}: [{self._done}/{len(self._weights)}] {text} '
+              f'({format_duration(elapsed)} so far, about {format_duration(self.left_s())} '
+              'left)', file=self._stream or sys.stderr, flush=True)
+
+
 class _Rate:
     """Trials per second over the session, and the time left at that rate."""
 
@@ -87,6 +120,10 @@ class PlainProgress:
             line += f'  [run ends: {stop}]'
         print(line, file=self._stream, flush=True)
 
+    def note(self, text: str) -> None:
+        """A line of its own: what the experiment does between generations."""
+        print(text, file=self._stream, flush=True)
+
 
 class RichProgress:
     """A rich progress bar per generation, kept on screen when the generation is done."""
@@ -142,6 +179,10 @@ class RichProgress:
         if stop:
             self._progress.console.print(f'run {run:02d} ends after generation '
                                          f'{stats.generation} ({stop}), best {stats.best:.2f}')
+
+    def note(self, text: str) -> None:
+        """A line of its own above the bars: what the experiment does between generations."""
+        self._progress.console.print(text, highlight=False, markup=False)
 
     def close(self) -> None:
         """Leave the terminal as it was."""

@@ -677,11 +677,20 @@ def _with_start_point(config: EvolutionConfig) -> EvolutionConfig:
 def run_experiment(experiment: Experiment, executor: Executor, *,
                    progress: Progress | None = None,
                    on_run_done: Callable[[RunState | CmaesState], None] | None = None,
-                   holdout_worlds: int = 0, holdout_set: str | None = None) -> dict[str, Any]:
+                   holdout_worlds: int = 0, holdout_set: str | None = None,
+                   announce: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run every run of the experiment not yet finished, then write the summary; return it.
     With ``holdout_worlds``, every finished run's answer is also chosen on that many holdout
     worlds (:mod:`snakebot_ros.evolution.holdout`) drawn from ``holdout_set`` (None: the
-    experiment's own perturbation set), which does not change the runs."""
+    experiment's own perturbation set), which does not change the runs. ``announce`` is told,
+    one line each, what is scored after a run's last generation (its best on the other engines
+    and in perturbed worlds), which takes a while and shows no generation's progress."""
+    def told(run: int) -> Callable[[str], None] | None:
+        if announce is None:
+            return None
+        say = announce
+        return lambda text: say(f'run {run:02d}: {text}')
+
     config, out = experiment.config, experiment.out
     out.mkdir(parents=True, exist_ok=True)
     if not experiment.resume:
@@ -698,15 +707,17 @@ def run_experiment(experiment: Experiment, executor: Executor, *,
             state = continue_run(config, run, directory, executor, progress=progress,
                                  trials_after=later)
         summaries.append(state.summary(config))
-        transfers.append(rescore_in_other_engines(directory, state, config, executor))
-        robust.append(check_robustness(directory, state, config, executor, transfers[-1]))
+        transfers.append(rescore_in_other_engines(directory, state, config, executor,
+                                                  announce=told(run)))
+        robust.append(check_robustness(directory, state, config, executor, transfers[-1],
+                                       announce=told(run)))
         if holdout_worlds:
             holdouts.append(select_on_holdout(
                 directory, trial=config.trial, seed=state.seed, generations=len(state.rows),
                 perturbation_set=holdout_set or config.perturbation_set,
                 engines=config.robust_engines,
                 other=other_engine(config.trial.physics.engine), worlds=holdout_worlds,
-                executor=executor, max_range_cm=config.max_range_cm))
+                executor=executor, max_range_cm=config.max_range_cm, announce=told(run)))
         if config.start_from and isinstance(state, RunState):
             write_adaptation(directory, state, config)
         if on_run_done is not None:
@@ -783,14 +794,16 @@ ROBUST_RULE = (f'median fitness over {ROBUST_SUCCESS_WORLDS} worlds of the defau
 
 
 def check_robustness(directory: Path, state: RunState | CmaesState, config: EvolutionConfig,
-                     executor: Executor, other: dict[str, Any]) -> dict[str, Any]:
+                     executor: Executor, other: dict[str, Any],
+                     announce: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Score the run's best genome in 8 worlds of the default perturbation set (seeds
     ``seed * 1000 + i``) on every engine, once, next to it (``robust.json``): with the other
     engines' nominal scores (``other``, from :func:`rescore_in_other_engines`), whether it is a
     robust success (SPEC 8). The other engines' distributions over the same worlds
     (``other_engines_perturbed``) say whether one nominal score is typical of the gait there or
     one draw of a chaotic one; ``other_engine_perturbed`` is that of the engine with the lower
-    nominal score, the one the rule turns on."""
+    nominal score, the one the rule turns on. ``announce`` hears one line before the trials,
+    when they are run (not when the record is kept)."""
     path = directory / ROBUST_FILE
     others = other_engines(config.trial.physics.engine)
     if path.exists():
@@ -803,6 +816,10 @@ def check_robustness(directory: Path, state: RunState | CmaesState, config: Evol
             pass
     perturbations = load_perturbation_set(DEFAULT_SET)
     seeds = world_seeds(state.seed, ROBUST_SUCCESS_WORLDS)
+    if announce is not None:
+        engines = (config.trial.physics.engine, *others)
+        announce(f'scoring the best in {len(seeds)} perturbed worlds of the {DEFAULT_SET!r} set '
+                 f'on {", ".join(engines)} ({len(seeds) * len(engines)} trials)')
     score = robust_score(state.best, config.trial, perturbations, seeds, executor)
     elsewhere: dict[str, dict[str, Any]] = {}
     for engine in others:
@@ -845,11 +862,13 @@ def other_engine(name: str) -> str:
 
 
 def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
-                             config: EvolutionConfig, executor: Executor) -> dict[str, Any]:
+                             config: EvolutionConfig, executor: Executor,
+                             announce: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Score the run's best genome in each other engine, once, and keep the result next to it
     (``other_engine.json``): the first transfer check of an evolved gait. ``engines`` holds
     every engine's score; the top-level ``engine`` and ``fitness`` are those of the engine
-    where the genome scores lowest, which decides whether it transfers."""
+    where the genome scores lowest, which decides whether it transfers. ``announce`` hears one
+    line before the trials, when they are run."""
     path = directory / OTHER_ENGINE_FILE
     evolved = config.trial.physics.engine
     others = other_engines(evolved)
@@ -863,6 +882,9 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
             pass  # unreadable: score it again
     trials = [dataclasses.replace(config.trial, physics=dataclasses.replace(
         config.trial.physics, engine=engine)) for engine in others]
+    if announce is not None:
+        announce(f'scoring the best (fitness {float(state.best.fitness or 0.0):.2f} on '
+                 f'{evolved}) on {" and ".join(others)}, one nominal trial each')
     outcomes = executor.map([state.best] * len(trials), trials)
     scores = {engine: {'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
                        'failed': outcome.failed, 'message': outcome.message,

@@ -176,12 +176,14 @@ def main(argv: list[str] | None = None) -> int:
         thread.start()
         replays = (None if args.foxglove is None else
                    _replays(args.foxglove, experiment.config))
-        reporter = GenerationReporter(node, args.out, experiment.config, PlainProgress(),
+        lines = PlainProgress()
+        reporter = GenerationReporter(node, args.out, experiment.config, lines,
                                       bags=not args.no_bags, replays=replays)
         try:
             summary = run_experiment(experiment, executor, progress=reporter,
                                      holdout_worlds=args.holdout,
-                                     holdout_set=args.holdout_set)
+                                     holdout_set=args.holdout_set,
+                                     announce=lambda text: lines.note(f'{PROG}: {text}'))
         finally:
             if replays is not None:
                 # The last best plays to the end, to a client that is there.
