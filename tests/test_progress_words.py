@@ -112,12 +112,13 @@ def test_a_countdown_tells_the_time_left_by_the_weights_done() -> None:
 
 
 def test_a_benchmark_prints_its_plan_and_a_line_per_measurement() -> None:
-    done = subprocess.run([sys.executable, 'benchmarks/trial_speed.py', '--repeat', '1'],
+    done = subprocess.run([sys.executable, 'benchmarks/trial_speed.py', '--repeat', '1',
+                           '--random', '0'],
                           capture_output=True, text=True, cwd=REPO, env=_env(), timeout=600)
     assert done.returncode == 0, done.stderr
     lines = [line for line in done.stderr.splitlines() if line.startswith('trial_speed: ')]
-    assert lines[0] == ('trial_speed: 6 measurements (1 repeats x 2 genomes x 3 engines), each '
-                        'three trials; the time left follows each one')
+    assert lines[0] == ('trial_speed: 6 measurements (1 repeats x 2 genome groups x 3 engines), '
+                        'each three trials a genome; the time left follows each one')
     steps = lines[1:]
     assert [line.split(']')[0] for line in steps] == [f'trial_speed: [{k}/6' for k in
                                                        range(1, 7)]

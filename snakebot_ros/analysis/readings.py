@@ -45,6 +45,8 @@ TABLE_FILE = 'readings.md'
 JSON_FILE = 'readings.json'
 FIGURE_FILE = 'readings_paths.png'
 READINGS = ('displacement', 'path')
+MAX_PANELS = 40
+"""The most runs drawn in one figure of paths."""
 PATH_EVERY = 4
 """The figure's path keeps every this many periods' centre of mass (the readings use all)."""
 
@@ -204,8 +206,16 @@ def summary_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     return out
 
 
-def draw_paths(rows: Sequence[dict[str, Any]], out: Path) -> Path:
-    """Every run's centre-of-mass path in its scene, one panel each, walls in grey."""
+def without_path(row: dict[str, Any]) -> dict[str, Any]:
+    """A row as the JSON file keeps it: without the path's points (the figure's input)."""
+    return {key: value for key, value in row.items() if key != 'path_xy'}
+
+
+def draw_paths(rows: Sequence[dict[str, Any]], out: Path) -> Path | None:
+    """Every run's centre-of-mass path in its scene, one panel each, walls in grey; None (and
+    nothing drawn) for more than :data:`MAX_PANELS` runs, whose figure would be a poster."""
+    if len(rows) > MAX_PANELS:
+        return None
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -238,6 +248,6 @@ def draw_paths(rows: Sequence[dict[str, Any]], out: Path) -> Path:
     figure.suptitle('centre-of-mass paths of the bests (green: start; red dashes: the end, 7 L)',
                     fontsize=9)
     figure.tight_layout()
-    figure.savefig(out, dpi=110)
+    figure.savefig(out, dpi=90)
     plt.close(figure)
     return out

@@ -481,7 +481,8 @@ def _compare(args: argparse.Namespace, command: str) -> int:
 
 
 def _readings(args: argparse.Namespace, command: str) -> int:
-    """``analyze --readings DIR... [--out DIR] [--workers N]``."""
+    """``analyze --readings DIR... [--out DIR] [--workers N]``: one table per experiment folder
+    given, written into it; with ``--out``, one table of every run given, written there."""
     import os
 
     from snakebot_ros.analysis import readings
@@ -491,25 +492,26 @@ def _readings(args: argparse.Namespace, command: str) -> int:
     for experiment, members in plan:
         if experiment is not None and not members:
             raise UsageError(f'{experiment}: no run has finished yet (none has robust.json)')
-    loose = [run for experiment, members in plan if experiment is None for run in members]
-    if loose and args.out is None:
-        raise UsageError('--readings of run folders: give --out DIR for the table')
     runs = list(dict.fromkeys(run for _, found in plan for run in found))
+    if args.out is None and any(experiment is None for experiment, _ in plan):
+        raise UsageError('--readings of run folders: give --out DIR for the table')
+    out = None if args.out is None else _output(args.out)
     rows = readings.rows_of(runs, workers=args.workers or os.cpu_count() or 1)
     by_run = {row['run']: row for row in rows}
-    targets = [(experiment, members) for experiment, members in plan if experiment is not None]
-    if loose:
-        out = _output(args.out)
-        claim_output(out, kind='readings', source=', '.join(map(str, loose)))
-        targets.append((out, loose))
+    targets: list[tuple[Path, list[Path]]] = [(experiment, members) for experiment, members
+                                              in plan if experiment is not None]
+    if out is not None:
+        claim_output(out, kind='readings', source=', '.join(map(str, _folders(args.readings))))
+        targets = [(out, runs)]
     for folder, members in targets:
         chosen = [by_run[str(run)] for run in members]
         lines = readings.table_lines(chosen, command)
         write_report(folder, readings.TABLE_FILE, lines, readings.JSON_FILE,
-                     {'command': command, 'runs': chosen})
-        readings.draw_paths(chosen, folder / readings.FIGURE_FILE)
+                     {'command': command, 'runs': [readings.without_path(row)
+                                                   for row in chosen]})
+        drawn = readings.draw_paths(chosen, folder / readings.FIGURE_FILE)
         print('\n'.join(lines[-2:]))
-        print(f'readings: {folder / readings.TABLE_FILE}, {folder / readings.FIGURE_FILE}')
+        print(f'readings: {folder / readings.TABLE_FILE}' + (f', {drawn}' if drawn else ''))
     return 0
 
 
