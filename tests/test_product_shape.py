@@ -65,7 +65,8 @@ def test_package_xml_names_every_runtime_requirement_of_setup_py() -> None:
     setup = (REPO / 'setup.py').read_text(encoding='utf-8')
     block = re.search(r'install_requires=\[(.*?)\]', setup, re.DOTALL)
     assert block is not None
-    required = set(re.findall(r"'([\w-]+)'", block.group(1))) - {'setuptools'}
+    # A name, or a name with an environment marker ('pybullet; python_version < "3.12"').
+    required = set(re.findall(r"'([\w-]+)(?:;[^']*)?'", block.group(1))) - {'setuptools'}
     assert {'mujoco', 'cma', 'pybullet', 'rosbags'} <= required
     keys = {element.text for element in
             ElementTree.parse(REPO / 'package.xml').getroot().iter('exec_depend')}

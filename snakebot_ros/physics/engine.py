@@ -7,6 +7,7 @@ engine (PyBullet, MuJoCo, ODE, or a real robot's state estimate) implements the 
 """
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import dataclass
 from collections.abc import Iterable
@@ -107,11 +108,25 @@ def start_quaternion(world: WorldVariation) -> tuple[float, float, float, float]
     return (math.cos(half), 0.0, 0.0, math.sin(half))
 
 
+ENGINE_MODULES = {'pybullet': 'pybullet', 'mujoco': 'mujoco'}
+"""The Python package each engine imports (ODE's is this package's own C stepper)."""
+ENGINE_INSTALL = {'pybullet': 'pip install pybullet; where it has no wheel, as on Python 3.12, '
+                              'pip builds it from source: docs/ros.md',
+                  'mujoco': 'pip install mujoco'}
+"""How each engine's package is installed."""
+
+
 def engine_problem(name: str) -> str:
     """Why ``name`` cannot run here, as a one-line message naming the option ('' if it can):
-    an unknown name, or the ODE engine without libode or its built stepper."""
+    an unknown name, an engine whose Python package is not installed (PyBullet on a Python
+    it has no wheel for), or the ODE engine without libode or its built stepper."""
     if name not in ENGINES:
         return f'--engine: unknown engine {name!r}; choose one of {", ".join(ENGINES)}'
+    module = ENGINE_MODULES.get(name)
+    if module is not None and importlib.util.find_spec(module) is None:
+        others = ', '.join(other for other in ENGINES if other != name)
+        return (f'engine {name} needs the Python package {module}, which is not installed '
+                f'here ({ENGINE_INSTALL[name]}); choose another engine: {others}')
     if name == 'ode':
         from snakebot_ros.physics import ode_engine
         try:
