@@ -39,7 +39,8 @@ from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.evolution.families import (FAMILY_NAMES, GaitFamily, extends, family_of,
                                              gait_family)
 from snakebot_ros.evolution.run import (NoProgress, Progress, check_failures, record_resume,
-                                        run_record, score_genomes, write_run_config)
+                                        run_record, score_genomes, trial_provenance,
+                                        write_run_config)
 from snakebot_ros.evolution.stats import (BEST_FILE, CHECKPOINT_FILE, GENERATIONS_FILE, RUN_FILE,
                                           TRIALS_FILE, GenerationStats, RunSummary,
                                           best_of_generation_file, write_generations)
@@ -178,7 +179,7 @@ def _genome_at(config: EvolutionConfig, run: int, history: Sequence[CmaesGenerat
     x = found.x[index]
     return candidate_genome(config, x, fitness=found.fitness[index], provenance={
         'run': run, 'generation': generation, 'seed': config.run_seed(run),
-        'engine': config.trial.physics.engine, 'method': 'cmaes', 'family': family.name,
+        **trial_provenance(config.trial), 'method': 'cmaes', 'family': family.name,
         'restart': found.restart, 'trial': trial, 'unit_box': list(x),
         'parameters': family.physical(x)})
 

@@ -210,11 +210,26 @@ def _gp_state(state: RunState | CmaesState | None) -> RunState | None:
     return state
 
 
+def trial_provenance(trial: TrialConfig) -> dict[str, Any]:
+    """What a genome file records of the trial that scored it, beside its run (SPEC 9): the
+    engine always, the scene and the damaged actuators when they are not the defaults (so
+    that a corridor genome's file is as it always was). Every reader replays the genome so
+    unless told otherwise (:func:`snakebot_ros.cli.common.genome_trial`)."""
+    recorded: dict[str, Any] = {'engine': trial.physics.engine}
+    if trial.scene != TrialConfig().scene:
+        recorded['scene'] = trial.scene
+    if trial.world.limp_actuators:
+        recorded['limp'] = list(trial.world.limp_actuators)
+    if trial.world.stuck_actuators:
+        recorded['stuck'] = list(trial.world.stuck_actuators)
+    return recorded
+
+
 def _with_provenance(genome: Genome, run: int, generation: int, seed: int,
-                     engine: str) -> Genome:
+                     trial: TrialConfig) -> Genome:
     made = (genome.provenance or {}).get('operators')
     return dataclasses.replace(genome, provenance={
-        'run': run, 'generation': generation, 'seed': seed, 'engine': engine,
+        'run': run, 'generation': generation, 'seed': seed, **trial_provenance(trial),
         **({'operators': made} if made else {})})
 
 
@@ -222,12 +237,12 @@ def _write_outputs(directory: Path, state: RunState, config: EvolutionConfig) ->
     """Rewrite the files derived from the state; the checkpoint goes last (the commit point)."""
     best_now = state.population[elite_indices(
         [float(genome.fitness or 0.0) for genome in state.population], 1)[0]]
-    engine = config.trial.physics.engine
-    save_genome(_with_provenance(best_now, state.run, state.generation, state.seed, engine),
+    save_genome(_with_provenance(best_now, state.run, state.generation, state.seed,
+                                 stage_trial(config, state.generation)),
                 directory / best_of_generation_file(state.generation),
                 max_range_cm=config.max_range_cm)
     save_genome(_with_provenance(state.best, state.run, state.best_generation, state.seed,
-                                 engine),
+                                 stage_trial(config, state.best_generation)),
                 directory / BEST_FILE, max_range_cm=config.max_range_cm)
     write_generations(directory / GENERATIONS_FILE, state.rows)
     write_json(directory / RUN_FILE, run_record(state))
