@@ -105,20 +105,21 @@ def test_the_engine_comes_from_the_genomes_provenance_unless_given(tmp_path: Pat
     told = evaluate(*args, '--json')
     assert told.returncode == 0, told.stderr
     assert json.loads(told.stdout)['engine'] == 'mujoco'
-    assert 'provenance' not in told.stderr  # --json keeps the streams quiet
+    assert 'genome records' not in told.stderr  # --json keeps the streams quiet
     plain = evaluate(*args)
     assert plain.returncode == 0, plain.stderr
-    assert "evaluate: engine mujoco, from the genome's provenance" in plain.stderr
+    assert plain.stderr.splitlines() == [
+        'evaluate: engine mujoco, as the genome records (--engine to change)']
     assert '(mujoco)' in plain.stdout
     chosen = evaluate(*args, '--engine', 'pybullet', '--json')
     assert chosen.returncode == 0, chosen.stderr
     assert json.loads(chosen.stdout)['engine'] == 'pybullet'
-    assert 'provenance' not in chosen.stderr
+    assert 'genome records' not in chosen.stderr
     # A genome that records no engine runs on PyBullet, without a word about it.
     default = evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
                        '--duration', '0.4')
     assert default.returncode == 0, default.stderr
-    assert '(pybullet)' in default.stdout and 'provenance' not in default.stderr
+    assert '(pybullet)' in default.stdout and 'genome records' not in default.stderr
 
 
 SHIPPED_SCENES = sorted(path.stem for path in (REPO / 'snakebot_ros/data/scenes').glob('*.json'))

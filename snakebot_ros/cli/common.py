@@ -4,15 +4,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
-from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.config import ENGINES, FITNESS_READINGS, TrialConfig, WorldVariation
 from snakebot_ros.physics.engine import engine_problem
 
-from snakebot_ros.genome import GenomeError
+from snakebot_ros.genome import Genome, GenomeError
 from snakebot_ros.perturb import BUILTIN_SETS, DEFAULT_SET, PerturbationError
 from snakebot_ros.scene import BUILTIN_SCENES, SceneError
 
@@ -95,3 +95,158 @@ def scene_help(default: str | None = 'corridor') -> str:
 def perturb_set_help(default: str | None = DEFAULT_SET) -> str:
     """What a ``--perturb-set`` option takes: every shipped perturbation set, or a file."""
     return shipped_choices(BUILTIN_SETS, 'perturbation set', default)
+
+
+RECORDED_DAMAGE = ('limp', 'stuck')
+"""The damage a genome's provenance may record: the evolver's ``--limp`` and ``--stuck``
+actuators (``WorldVariation.limp_actuators`` and ``stuck_actuators``)."""
+OPTION_FLAGS = {'engine': '--engine', 'scene': '--scene', 'fitness': '--fitness'}
+"""How a command names the options that override a genome's record (sim_node: parameters)."""
+
+
+def _recorded_engine(recorded: object, source: str, flag: str) -> str:
+    """The engine ``provenance.engine`` of the genome file ``source`` records, checked: an
+    unknown one is the file's bad field, one that cannot run here says which option helps."""
+    if not isinstance(recorded, str) or recorded not in ENGINES:
+        raise GenomeError('provenance.engine', f'unknown engine {recorded!r}; the engines are '
+                          f'{", ".join(ENGINES)}' + (f' ({flag} to run it on one of them)'
+                                                     if flag else ''), source)
+    problem = engine_problem(recorded)
+    if problem:
+        raise UsageError(f'{source}: provenance.engine records {recorded}, which cannot run '
+                         f'here ({problem.removeprefix("--engine: ")})'
+                         + (f'; give {flag} to choose another' if flag else ''))
+    return recorded
+
+
+def _recorded_scene(recorded: object, source: str, config: TrialConfig) -> str:
+    """The scene ``provenance.scene`` records, checked (a name or file that does not load is
+    the file's bad field)."""
+    from snakebot_ros.scene import SceneError, load_scene
+
+    if not isinstance(recorded, str) or not recorded:
+        raise GenomeError('provenance.scene', f'expected a scene name or file, got '
+                          f'{recorded!r}', source)
+    try:
+        load_scene(recorded, length_m=config.robot.length_m)
+    except SceneError as error:
+        raise GenomeError('provenance.scene', str(error), source) from None
+    return recorded
+
+
+def _recorded_damage(provenance: Mapping[str, Any], source: str,
+                     config: TrialConfig) -> dict[str, tuple[int, ...]]:
+    """The damaged actuators ``provenance.limp`` and ``provenance.stuck`` record, checked."""
+    count = 2 * config.robot.n_joints
+    found: dict[str, tuple[int, ...]] = {}
+    for name in RECORDED_DAMAGE:
+        if name not in provenance:
+            continue
+        value = provenance[name]
+        if not isinstance(value, list) or not all(
+                isinstance(item, int) and not isinstance(item, bool) and 0 <= item < count
+                for item in value):
+            raise GenomeError(f'provenance.{name}', f'expected a list of actuators 0 to '
+                              f'{count - 1}, got {value!r}', source)
+        if value:
+            found[name] = tuple(sorted(set(value)))
+    return found
+
+
+def genome_trial(prog: str, genome: Genome, config: TrialConfig, *, source: str,
+                 engine: str | None = None, scene: str | None = None,
+                 fitness: str | None = None,
+                 flags: Mapping[str, str] = OPTION_FLAGS) -> tuple[TrialConfig, str]:
+    """The one rule of every reader of a genome file (SPEC 9): ``config`` running the genome
+    from the file ``source`` on the engine, in the scene and damaged world, and scored by the
+    reading that the options give (``engine``, ``scene``, ``fitness``: None when not given),
+    else that the genome records (``provenance.engine``, ``provenance.scene``,
+    ``provenance.limp`` and ``provenance.stuck``, ``fitness_reading``), else ``config``'s own;
+    and the one line ``PROG: ..., as the genome records (OPTIONS to change)`` saying what was
+    taken from the file, '' when nothing was. The genome's controller readings (``time_unit``,
+    ``max_rate_deg_s``) always hold and are named in that line. A bad option is a
+    :class:`UsageError` naming it (``flags``: how the command spells its options); a bad
+    record a :class:`GenomeError` naming the field of the file."""
+    provenance = genome.provenance or {}
+    taken: list[str] = []
+    changeable: list[str] = []
+    flags = {**OPTION_FLAGS, **flags}
+    if engine is not None:
+        config = with_engine(config, engine)
+    elif 'engine' in provenance:
+        recorded = _recorded_engine(provenance['engine'], source, flags['engine'])
+        config = replace(config, physics=replace(config.physics, engine=recorded))
+        taken.append(f'engine {recorded}')
+        changeable.append(flags['engine'])
+    else:
+        config = with_engine(config, config.physics.engine)
+    if scene is not None:
+        config = replace(config, scene=scene)
+    elif 'scene' in provenance:
+        config = replace(config, scene=_recorded_scene(provenance['scene'], source, config))
+        taken.append(f'scene {config.scene}')
+        changeable.append(flags['scene'])
+    damage = _recorded_damage(provenance, source, config)
+    if damage:
+        config = replace(config, world=replace(
+            config.world,
+            limp_actuators=damage.get('limp', config.world.limp_actuators),
+            stuck_actuators=damage.get('stuck', config.world.stuck_actuators)))
+        taken += [f'{name} actuators {",".join(map(str, actuators))}'
+                  for name, actuators in damage.items()]
+    reading = fitness if fitness is not None else genome.fitness_reading
+    if reading not in FITNESS_READINGS:
+        raise UsageError(f'{flags["fitness"]}: expected one of {", ".join(FITNESS_READINGS)}, '
+                         f'got {reading!r}')
+    config = replace(config, fitness_reading=reading)
+    if fitness is None and genome.fitness_reading != 'displacement':
+        taken.append(f'scored by the {reading} reading')
+        changeable.append(flags['fitness'])
+    if genome.time_unit != 'second':
+        taken.append(f'time in {config.period_s * 1000:g} ms steps')
+    if genome.max_rate_deg_s is not None:
+        taken.append(f'commands rate-limited to {genome.max_rate_deg_s:g} deg/s')
+    if not taken:
+        return config, ''
+    changeable = [flag for flag in changeable if flag]
+    return config, (f'{prog}: {", ".join(taken)}, as the genome records'
+                    + (f' ({", ".join(changeable)} to change)' if changeable else ''))
+
+
+def with_recorded_damage(config: TrialConfig, world: WorldVariation) -> WorldVariation:
+    """``world`` (a world drawn from a perturbation set) carrying the damage
+    ``config``'s world has: a perturbed world of a damaged genome stays damaged."""
+    return replace(world, limp_actuators=config.world.limp_actuators,
+                   stuck_actuators=config.world.stuck_actuators)
+
+
+def check_port(flag: str, port: int) -> None:
+    """Refuse (:class:`UsageError`) a TCP ``port`` that a server of ours could not listen on at
+    127.0.0.1, before any work: out of 0 (any free port) to 65535, or in use now."""
+    import socket
+
+    if not 0 <= port <= 65535:
+        raise UsageError(f'{flag} {port}: expected a port from 1 to 65535 (0: any free port)')
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        # As a server sets it: a port left in TIME_WAIT is free, one listened on is not.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(('127.0.0.1', port))
+        except OSError as error:
+            raise UsageError(f'{flag} {port}: cannot listen on 127.0.0.1:{port} '
+                             f'({error.strerror or error}); give a free port, or 0 for any'
+                             ) from None
+
+
+NOMINAL_WORLD_SEED = -1
+"""The world seed that means the nominal world, everywhere a seed picks a world (``evaluate
+--world``, ``sim_node``'s ``world``, ``config/snakebot.yaml``)."""
+
+
+def check_world_seed(flag: str, seed: int) -> None:
+    """Refuse a world seed below :data:`NOMINAL_WORLD_SEED` (-1: the nominal world)."""
+    if seed < NOMINAL_WORLD_SEED:
+        raise UsageError(f'{flag} {seed}: expected a seed >= 0, or {NOMINAL_WORLD_SEED} for '
+                         'the nominal world')

@@ -6,18 +6,20 @@ import json
 import os
 import sys
 from dataclasses import replace
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from snakebot_ros.cli.common import (UsageError, add_engine_option, perturb_set_help, run_cli,
-                                     scene_help, with_engine)
+from snakebot_ros.cli.common import (NOMINAL_WORLD_SEED, UsageError, add_engine_option,
+                                     check_port, check_world_seed, genome_trial,
+                                     perturb_set_help, run_cli, scene_help,
+                                     with_recorded_damage)
 from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.result import readings_text
-from snakebot_ros.sim.trial import TrialResult, run_trial, scored_by
+from snakebot_ros.sim.trial import TrialResult, run_trial
 from snakebot_ros.topics import FOXGLOVE_PORT
 
 PROG = 'evaluate'
@@ -28,7 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG, description='Run one trial of a genome and print its score.')
     parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
-    parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
+    parser.add_argument('--scene', default=None,
+                        help=f"scene: {scene_help(None)} (default: the scene the genome's "
+                             'provenance records, else corridor)')
     add_engine_option(parser, None, "the engine the genome's provenance records, else "
                       'pybullet')
     parser.add_argument('--fitness', default=None, metavar='READING',
@@ -50,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                              'S * 1000 + i; default 0)')
     parser.add_argument('--world', type=int, default=None, metavar='SEED',
                         help='one trial in the world this seed draws from the perturbation set '
-                             '(to look at one world of --perturb: S * 1000 + i)')
+                             '(to look at one world of --perturb: S * 1000 + i; -1: the nominal '
+                             'world, as for sim_node)')
     parser.add_argument('--workers', type=int, default=None,
                         help='parallel trials of --perturb (default: the number of CPUs)')
     parser.add_argument('--record', metavar='BAG_DIR',
@@ -62,21 +67,6 @@ def build_parser() -> argparse.ArgumentParser:
                         f'{FOXGLOVE_PORT}; 0: any free port), when a Foxglove client connects')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
-
-
-def provenance_engine(path: str) -> tuple[str, str]:
-    """The engine a genome file's provenance records (SPEC 9), and a line saying it was taken
-    from there; PyBullet and '' when it records none (or the file is unreadable: loading it
-    afterwards reports that properly)."""
-    try:
-        data = json.loads(Path(path).read_text(encoding='utf-8'))
-        engine = data.get('provenance', {}).get('engine')
-    except (OSError, ValueError, AttributeError):
-        return 'pybullet', ''
-    if isinstance(engine, str) and engine:
-        return engine, (f"{PROG}: engine {engine}, from the genome's provenance "
-                        '(--engine to choose another)')
-    return 'pybullet', ''
 
 
 def format_summary(result: TrialResult, genome_path: str,
@@ -148,14 +138,20 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
     return 0
 
 
+def _foxglove_module() -> Any:
+    """:mod:`snakebot_ros.foxglove_view`, or a :class:`UsageError` saying what to install."""
+    try:
+        # Imported here: foxglove-sdk is needed only by those who watch.
+        from snakebot_ros import foxglove_view
+    except ImportError as error:
+        raise UsageError(f'--foxglove needs the foxglove-sdk package ({error})') from None
+    return foxglove_view
+
+
 def _watch(result: TrialResult, genome: Genome, scene: Scene, config: TrialConfig,
            port: int) -> None:
     """``--foxglove``: the finished trial in 3-D, played to the first Foxglove client."""
-    try:
-        # Imported here: foxglove-sdk is needed only by those who watch.
-        from snakebot_ros.foxglove_view import stream_trial
-    except ImportError as error:
-        raise UsageError(f'--foxglove needs the foxglove-sdk package ({error})') from None
+    stream_trial = _foxglove_module().stream_trial
     assert result.trace is not None  # run_trial keeps the whole trace
     try:
         stream_trial(result.trace, genome=genome, scene=scene, config=config, port=port,
@@ -170,25 +166,29 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def body() -> int:
-        engine, told = args.engine, ''
-        if engine is None:
-            engine, told = provenance_engine(args.genome)
-        config = with_engine(TrialConfig(scene=args.scene), engine)
-        if told and not args.json:
-            print(told, file=sys.stderr)
-        if args.duration is not None:
-            if not 0 < args.duration <= 3600:
-                raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {args.duration}')
-            config = replace(config, periods=max(1, round(args.duration / config.period_s)))
+        if args.duration is not None and not 0 < args.duration <= 3600:
+            raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {args.duration}')
+        if args.world is not None:
+            check_world_seed('--world', args.world)
+        if args.perturb is not None and args.world is not None:
+            raise UsageError('--perturb and --world: --perturb N scores N worlds of --seed, '
+                             '--world SEED one world; give one of them')
+        if args.foxglove is not None:
+            check_port('--foxglove', args.foxglove)
+            _foxglove_module()
         if args.record is not None and os.path.lexists(args.record):
             # A bag is a record: never overwrite one, and fail before the trial, not after.
             raise UsageError(f'--record: {args.record} exists; give a new directory')
-        genome = load_genome(args.genome, max_range_cm=config.robot.length_m * 100)
-        try:
-            config = scored_by(config, genome, args.fitness)
-        except ValueError as error:
-            raise UsageError(str(error)) from None
-        scene = load_scene(args.scene, length_m=config.robot.length_m)
+        defaults = TrialConfig()
+        genome = load_genome(args.genome, max_range_cm=defaults.robot.length_m * 100)
+        config, told = genome_trial(PROG, genome, defaults, source=args.genome,
+                                    engine=args.engine, scene=args.scene,
+                                    fitness=args.fitness)
+        if told and not args.json:
+            print(told, file=sys.stderr)
+        if args.duration is not None:
+            config = replace(config, periods=max(1, round(args.duration / config.period_s)))
+        scene = load_scene(config.scene, length_m=config.robot.length_m)
         if args.perturb is not None or args.world is not None:
             perturbations = load_perturbation_set(args.perturb_set)
         if args.perturb is not None:
@@ -196,8 +196,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
                                  'world')
             return _perturbed(args, genome, config, perturbations)
-        if args.world is not None:
-            config = replace(config, world=perturbations.draw(args.world, config.robot))
+        if args.world is not None and args.world != NOMINAL_WORLD_SEED:
+            config = replace(config, world=with_recorded_damage(
+                config, perturbations.draw(args.world, config.robot)))
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
         if args.record is not None:
             # Imported here: rosbags is needed only by those who record.

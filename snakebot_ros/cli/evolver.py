@@ -14,14 +14,17 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from snakebot_ros.cli.common import (UsageError, check_imported_copy, fail, perturb_set_help,
-                                     run_cli, scene_help)
+from snakebot_ros.cli.common import (UsageError, check_imported_copy, fail, genome_trial,
+                                     perturb_set_help, run_cli, scene_help)
+from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.config import METHODS, PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
 from snakebot_ros.evolution.families import DEFAULT_FAMILY, families
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
+from snakebot_ros.evolution.stats import BEST_FILE
 from snakebot_ros.evolution.run import (Experiment, ExperimentError, adapted_population,
                                         plan_experiment, run_experiment)
+from snakebot_ros.genome import load_genome
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.scene import load_scene
 
@@ -176,8 +179,11 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     if args.executor not in ('process', 'ray'):
         raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
                          'or ray')
+    options = experiment_options(args)
+    if args.resume_from is not None and not args.resume:
+        options = _as_the_source_records(args, options)
     try:
-        experiment = plan_experiment(args.out, experiment_options(args), resume=args.resume)
+        experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:
             load_perturbation_set(experiment.config.perturbation_set)  # refused here if bad
         if experiment.config.start_from and experiment.config.method == 'gp':
@@ -190,6 +196,39 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
     except (ConfigError, ExecutorError) as error:
         raise UsageError(str(error)) from None
     return experiment, executor
+
+
+def _as_the_source_records(args: argparse.Namespace,
+                           options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` of an adaptation (``--resume-from``) completed, where no option is given,
+    with what the source run's best genome records (the one rule of every reader of a genome,
+    :func:`~snakebot_ros.cli.common.genome_trial`): its engine, scene, damage and fitness
+    reading, said in one line on stderr. A source without ``best.json`` is left to the
+    planner, which refuses it."""
+    source = Path(args.resume_from)
+    best = source if source.is_file() else source / BEST_FILE
+    if not best.is_file():
+        return options
+    genome = load_genome(best)
+    trial, told = genome_trial(PROG, genome, TrialConfig(), source=str(best),
+                               engine=args.engine, scene=args.scene, fitness=args.fitness)
+    recorded = genome.provenance or {}
+    options = dict(options)
+    if args.engine is None and 'engine' in recorded:
+        options['engine'] = trial.physics.engine
+    if args.scene is None and 'scene' in recorded:
+        options['scene'] = trial.scene
+    if args.limp is None and args.stuck is None:
+        # Damage is one option: either flag replaces the source's whole damage.
+        for name, field in (('limp', 'limp_actuators'), ('stuck', 'stuck_actuators')):
+            if getattr(trial.world, field):
+                options[name] = list(getattr(trial.world, field))
+    if args.fitness is None and genome.fitness_reading != 'displacement':
+        options['fitness_reading'] = genome.fitness_reading
+    if told:
+        print(told.replace('as the genome records', f'as the best genome of '
+                           f'{args.resume_from} records'), file=sys.stderr)
+    return options
 
 
 def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
