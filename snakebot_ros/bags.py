@@ -395,6 +395,35 @@ class RecordedTrial:
     """Generation statistics stored in the bag (the evolver's bags), oldest first."""
 
 
+def bag_problem(bag: Path, error: Exception) -> str:
+    """One line saying why the bag at ``bag`` cannot be read (rosbags' own message spans
+    several lines when ``metadata.yaml`` is damaged): the metadata file that is not YAML,
+    where, or the first line of the reader's message."""
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import MarkedYAMLError, YAMLError
+
+    metadata = bag / 'metadata.yaml'
+    cut = 'cut off or changed after it was written'
+    try:
+        loaded = YAML(typ='safe').load(metadata.read_text(encoding='utf-8'))
+    except MarkedYAMLError as damaged:
+        mark = damaged.problem_mark
+        where = f' at line {mark.line + 1} column {mark.column + 1}' if mark else ''
+        return (f'{metadata}: damaged bag metadata, not valid YAML{where} '
+                f'({damaged.problem or damaged.context}): {cut}')
+    except (YAMLError, UnicodeDecodeError) as damaged:
+        first = ' '.join(str(damaged).split())
+        return f'{metadata}: damaged bag metadata, not valid YAML ({first}): {cut}'
+    except OSError:
+        loaded = None
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    reason = lines[0] if lines else type(error).__name__
+    if metadata.is_file() and (not isinstance(loaded, dict) or not isinstance(
+            loaded.get('rosbag2_bagfile_information'), dict) or 'metadata key' in reason):
+        return f'{metadata}: damaged bag metadata ({reason}): {cut}'
+    return f'{bag}: cannot read the bag: {reason}'
+
+
 def bag_topics(path: str | os.PathLike[str]) -> dict[str, str]:
     """The topics of a bag and their message types."""
     with Reader(Path(path)) as reader:
@@ -471,7 +500,7 @@ def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
     try:
         found = _messages(bag)
     except (ReaderError, OSError) as error:
-        raise BagError(f'{bag}: cannot read the bag: {error}') from None
+        raise BagError(bag_problem(bag, error)) from None
     missing = [topic for topic in TRIAL_TOPICS if topic not in found]
     if missing:
         raise BagError(f'{bag}: not a recorded trial: no {", ".join(missing)}')

@@ -107,8 +107,8 @@ def _read_partial(path: Path) -> Trace:
             connections = [c for c in reader.connections if c.topic in wanted]
             for connection, _, raw in reader.messages(connections=connections):
                 found[connection.topic].append(store.deserialize_cdr(raw, connection.msgtype))
-    except (ReaderError, OSError, ValueError, KeyError) as error:
-        raise AnalysisInputError(f'{path}: cannot read the bag: {error}') from None
+    except (ReaderError, OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise AnalysisInputError(bags.bag_problem(path, error)) from None
     steps, joints, commands = (found[topic] for topic in wanted)
     # A recording stopped mid-period may hold a period's joint state without its step; the
     # last step's centre of mass closes the previous period, so one period fewer is complete.
@@ -154,8 +154,8 @@ def load_bag(path: Path, *, scene_arg: str | None = None,
     length_m = defaults.robot.length_m
     try:
         topics = bags.bag_topics(path)
-    except (ReaderError, OSError, ValueError, KeyError) as error:
-        raise AnalysisInputError(f'{path}: cannot read the bag: {error}') from None
+    except (ReaderError, OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise AnalysisInputError(bags.bag_problem(path, error)) from None
     if not topics:
         raise AnalysisInputError(f'{path}: empty bag: it holds no topics')
     notes: list[str] = []

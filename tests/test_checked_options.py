@@ -1,0 +1,82 @@
+"""Every option checked before any work (issue 32): one line on stderr, exit status 2, nothing
+written or run: world seeds (-1 is the nominal world everywhere), ports, contradictory options,
+damaged bag metadata."""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from snakebot_ros import bags
+from snakebot_ros.cli.analyze import main as analyze_main
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.genome import load_genome
+from snakebot_ros.sim.trial import run_trial
+from tests.conftest import GENOMES
+
+SIDEWINDER = str(GENOMES / 'sidewinder.json')
+QUICK = ['--genome', SIDEWINDER, '--scene', 'open', '--duration', '0.4']
+
+
+def _evaluate(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evaluate', *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+def _refused(done: subprocess.CompletedProcess[str], *words: str) -> None:
+    assert done.returncode == 2, done.stderr
+    assert done.stdout == ''  # no trial was run, nothing printed
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith('evaluate: error: '), done.stderr
+    for word in words:
+        assert word in lines[0], done.stderr
+
+
+def test_world_minus_one_is_the_nominal_world_as_for_sim_node() -> None:
+    nominal = _evaluate(*QUICK, '--json')
+    minus_one = _evaluate(*QUICK, '--world', '-1', '--json')
+    assert minus_one.returncode == 0, minus_one.stderr
+    assert json.loads(minus_one.stdout) == json.loads(nominal.stdout)
+    _refused(_evaluate(*QUICK, '--world', '-2'), '--world -2', 'nominal')
+
+
+def test_perturb_and_world_together_are_refused() -> None:
+    _refused(_evaluate(*QUICK, '--perturb', '2', '--world', '3'), '--perturb', '--world')
+
+
+def test_a_port_out_of_range_is_refused_before_the_trial() -> None:
+    _refused(_evaluate(*QUICK, '--foxglove', '99999'), '--foxglove 99999', '65535')
+    _refused(_evaluate(*QUICK, '--foxglove', '-3'), '--foxglove -3')
+
+
+def test_a_busy_port_is_found_before_the_trial() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        _refused(_evaluate(*QUICK, '--foxglove', str(port)), f'--foxglove {port}',
+                 'free port')
+
+
+def test_a_bag_whose_metadata_is_cut_off_is_one_line_naming_the_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = load_genome(SIDEWINDER)
+    config = TrialConfig(periods=10, scene='open')
+    bag = tmp_path / 'trial'
+    bags.write_trial_bag(bag, run_trial(genome, config), genome=genome, config=config)
+    metadata = bag / 'metadata.yaml'
+    text = metadata.read_text()
+    metadata.write_text(text[:len(text) // 2])
+    try:
+        code = analyze_main([str(bag), '--out', str(tmp_path / 'analysis')])
+    except SystemExit as stop:
+        code = int(stop.code or 0)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert str(metadata) in err and 'damaged bag metadata' in err
+    assert not (tmp_path / 'analysis').exists()
