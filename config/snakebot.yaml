@@ -8,8 +8,8 @@ sim_node:
   ros__parameters:
     genome: ''                # genome JSON file for the sensors (or --genome); '': lrf_*
     mode: realtime            # realtime (25 Hz on the wall clock) or lockstep (sim time)
-    scene: corridor           # a shipped scene name or a scene JSON file
-    engine: pybullet          # pybullet, mujoco or ode
+    scene: ''                 # a shipped scene or a scene file; '': the genome's, or corridor
+    engine: ''                # pybullet, mujoco or ode; '': the genome's, or pybullet
     duration_s: 20.0          # trial length, seconds; 0 runs until stopped
     perturb_set: default      # perturbation set that world draws from
     world: -1                 # seed of a perturbed world; -1: the nominal world

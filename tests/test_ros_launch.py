@@ -97,6 +97,33 @@ def test_the_file_at_its_defaults_leaves_the_options_be() -> None:
     assert with_file.orientation_deg == genome.lrf.orientation_deg
 
 
+def test_the_sim_takes_the_genome_s_engine_and_scene_unless_told(tmp_path: Path) -> None:
+    # One rule with evaluate: a genome made on MuJoCo in the open runs there, through the
+    # options, the shipped parameter file and the launch file's parameters alike.
+    import dataclasses
+
+    from snakebot_ros.genome import save_genome
+    genome = tmp_path / 'g.json'
+    save_genome(dataclasses.replace(load_genome(SIDEWINDER), fitness_reading='path',
+                                    provenance={'engine': 'mujoco', 'scene': 'open'}), genome)
+    shipped = _params()['sim_node']['ros__parameters']
+    for overrides in (None, shipped):
+        _, settings = _sim_settings(['--genome', str(genome)], overrides)
+        config = settings.config
+        assert (config.physics.engine, config.scene, config.fitness_reading) == (
+            'mujoco', 'open', 'path')
+        assert settings.note == ('sim_node: engine mujoco, scene open, scored by the path '
+                                 'reading, as the genome records (--engine, --scene to change)')
+    _, told = _sim_settings(['--genome', str(genome)], {'engine': 'pybullet',
+                                                         'scene': 'corridor'})
+    assert (told.config.physics.engine, told.config.scene) == ('pybullet', 'corridor')
+    _, plain = _sim_settings([])
+    assert (plain.config.physics.engine, plain.config.scene, plain.note) == (
+        'pybullet', 'corridor', '')
+    sim, _ = launching.pair_lines(launching.PairLaunch(genome=str(genome), mode='lockstep'))
+    assert 'engine' not in sim.parameters and 'scene' not in sim.parameters
+
+
 @pytest.mark.parametrize('name, value, message', [
     ('mode', 'fast', 'mode: expected one of realtime, lockstep'),
     ('world', -2, 'world: expected a seed >= 0'),

@@ -133,7 +133,10 @@ class _Controller(Node):
             f'{lrf.orientation_deg:g} deg, range {lrf.range_cm:g} cm, threshold '
             f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.controller.program.uses_lrf}'
             + ('' if genome.max_rate_deg_s is None else
-               f'; commands rate-limited to {genome.max_rate_deg_s:g} deg/s'))
+               f'; commands rate-limited to {genome.max_rate_deg_s:g} deg/s')
+            + ('' if genome.time_unit == 'second' else
+               f'; time in {config.period_s * 1000:g} ms steps')
+            + ', as the genome records')
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:

@@ -32,8 +32,10 @@ CONTROLLER_MODULE = f'{PACKAGE}.ros.controller_node'
 MODES = ('realtime', 'lockstep')
 LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
     'genome': ('', 'genome JSON file for the controller and the sensors'),
-    'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's)"),
-    'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's)"),
+    'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's; the "
+                   "shipped file's: the genome's record, else pybullet)"),
+    'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's; the "
+                  "shipped file's: the genome's record, else corridor)"),
     'mode': ('realtime', 'realtime (25 Hz wall clock) or lockstep (sim time)'),
     'world': ('', 'seed of a perturbed world (empty: the nominal world)'),
     'params_file': ('', 'parameter file (empty: the installed config/snakebot.yaml)'),

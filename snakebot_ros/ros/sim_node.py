@@ -41,11 +41,12 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from snakebot_ros.cli.common import UsageError, perturb_set_help, scene_help, with_engine
+from snakebot_ros.cli.common import (UsageError, genome_trial, perturb_set_help, scene_help,
+                                     with_engine, with_recorded_damage)
 from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf
 from snakebot_ros.files import write_text
-from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, load_genome
+from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
 from snakebot_ros import views
 from snakebot_ros.ros import messages, spinning
@@ -93,9 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
         + ', '.join(PARAMETERS) + '.')
     parser.add_argument('--genome', default='', help='genome JSON file whose LRF orientation, '
                         'range and threshold the sensors use (otherwise the lrf_* parameters)')
-    parser.add_argument('--scene', default='corridor', help=f'scene: {scene_help()}')
-    parser.add_argument('--engine', default='pybullet', metavar='NAME',
-                        help='physics engine: pybullet (default, the reference), mujoco or ode')
+    parser.add_argument('--scene', default='',
+                        help=f"scene: {scene_help(None)} (default: the scene the genome's "
+                             'provenance records, else corridor)')
+    parser.add_argument('--engine', default='', metavar='NAME',
+                        help="physics engine: pybullet, mujoco or ode (default: the engine the "
+                             "genome's provenance records, else pybullet, the reference)")
     parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
                         help=f'perturbation set that --world draws from: {perturb_set_help()}')
     parser.add_argument('--world', type=int, default=NOMINAL, metavar='SEED',
@@ -157,6 +161,8 @@ class Settings:
     exit_when_done: bool
     markers_hz: float
     foxglove_port: int
+    note: str = ''
+    """The one line saying what was taken from the genome's record ('' when nothing)."""
 
 
 def _settings(node: Node, options: argparse.Namespace) -> Settings:
@@ -181,10 +187,9 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     genome_path = declare_option('genome', 'genome', str)
     lrf = {'orientation': 0.0, 'range': max_range_cm, 'threshold': 0.0}
     genes = dict(lrf)
-    reading = base.fitness_reading
+    genome: Genome | None = None
     if genome_path:
         genome = load_genome(genome_path, max_range_cm=max_range_cm)
-        reading = genome.fitness_reading  # the trial's summary scores by the genome's reading
         genes = {'orientation': genome.lrf.orientation_deg, 'range': genome.lrf.range_cm,
                  'threshold': genome.lrf.threshold_deg}
     mode = declare_option('mode', 'mode', str)
@@ -228,17 +233,27 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     if world < NOMINAL:
         raise UsageError(f'world: expected a seed >= 0, or {NOMINAL} for the nominal world, '
                          f'got {world}')
-    config = with_engine(replace(base, scene=scene_name, fitness_reading=reading,
-                                 periods=round(duration_s / base.period_s)), engine)
+    base = replace(base, periods=round(duration_s / base.period_s))
+    note = ''
+    if genome is None:
+        config = with_engine(replace(base, scene=scene_name or base.scene),
+                             engine or base.physics.engine)
+    else:
+        # The genome's engine, scene, damage and fitness reading (the trial's summary scores
+        # by it), unless a parameter says otherwise.
+        config, note = genome_trial(PROG, genome, base, source=genome_path,
+                                    engine=engine or None, scene=scene_name or None,
+                                    flags={'fitness': ''})
     if world != NOMINAL:
         perturbations = load_perturbation_set(perturb_set)
-        config = replace(config, world=perturbations.draw(world, robot))
+        config = replace(config, world=with_recorded_damage(
+            config, perturbations.draw(world, robot)))
     return Settings(config=config, mode=mode, orientation_deg=orientation_deg,
                     range_cm=range_cm, threshold_deg=threshold_deg,
                     latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
                     start_on_command=start_on_command, summary=summary,
                     exit_when_done=exit_when_done, markers_hz=markers_hz,
-                    foxglove_port=foxglove_port)
+                    foxglove_port=foxglove_port, note=note)
 
 
 def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
@@ -392,8 +407,11 @@ class SimNode(Node):
             self.create_timer(config.period_s, self._tick)
         if self._latency_s > 0.0:
             self.create_timer(LATENCY_TICK_S, self._release)
+        if settings.note:
+            self.get_logger().info(settings.note)
         self.get_logger().info(
-            f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r}; LRF '
+            f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r} on '
+            f'{config.physics.engine}; LRF '
             f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm'
             + self._views.describe())
         self._publish_state()
