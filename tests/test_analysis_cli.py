@@ -526,3 +526,45 @@ def test_a_generations_table_that_lost_its_end_is_refused_and_nothing_is_written
     _fails([str(experiment), '--out', str(tmp_path / 'garbled_out'), '--no-render'], capsys,
            str(table), 'line 3', 'column best')
     assert not (tmp_path / 'garbled_out').exists()
+
+
+def test_an_output_folder_holds_one_analysis_and_nothing_stale(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # An earlier genome's snapshots and GIF must not stay beside a later analysis that drew
+    # none; a file the user put there is not analyze's to remove.
+    out = tmp_path / 'earlier'
+    first = ['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--duration',
+             '0.4', '--no-ablation', '--gif-every', '5', '--out', str(out)]
+    code, _, err = _analyze(first, capsys)
+    assert code == 0, err
+    assert (out / 'snapshots.png').exists() and (out / 'trial.gif').exists()
+    listed = json.loads((out / 'analysis.json').read_text())['files']
+    assert set(TRIAL_FILES) <= set(listed) and 'analysis.json' not in listed
+    (out / 'notes.txt').write_text('mine')
+    other = tmp_path / 'other.json'
+    save_genome(dataclasses.replace(load_genome(GENOMES / 'sidewinder.json'),
+                                    lrf=dataclasses.replace(load_genome(
+                                        GENOMES / 'sidewinder.json').lrf, range_cm=30.0)),
+                other)
+    code, _, err = _analyze(['--genome', str(other), '--scene', 'open', '--duration', '0.4',
+                             '--no-ablation', '--no-render', '--out', str(out)], capsys)
+    assert code == 0, err
+    left = sorted(path.name for path in out.iterdir())
+    assert left == sorted(['analysis.json', 'notes.txt', 'trajectory.png', 'lrf.png',
+                           'angles.png', 'summary.json', 'report.md'])
+    assert json.loads((out / 'summary.json').read_text())['origin'] == f'genome {other}'
+    assert (out / 'notes.txt').read_text() == 'mine'
+
+
+def test_a_genome_s_analysis_without_out_goes_under_out_not_into_the_working_folder(
+        tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--genome',
+         str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--duration', '0.2',
+         '--no-render', '--no-ablation'],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert sorted(path.name for path in tmp_path.iterdir()) == ['out']
+    report = tmp_path / 'out' / 'analysis_sidewinder' / 'report.md'
+    assert report.is_file()
+    assert done.stdout.splitlines()[-1] == f'report: {report.relative_to(tmp_path)}'

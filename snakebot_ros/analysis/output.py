@@ -5,11 +5,19 @@ else (a run, a bag, a user's notes). ``analyze`` marks every folder it writes wi
 :data:`MARKER_FILE` before its first figure, and may write again into a folder so marked, or
 into one holding the ``summary.json``, ``transfer.json`` or ``sensor_firing.json`` of an
 analysis made before the marker existed.
+
+A folder belongs to one analysis: the marker lists every file the analysis wrote there (its
+manifest, ``files``), and the next analysis into the folder first removes those files, and only
+those, so that nothing of an earlier genome's analysis (its snapshots, its GIF) is left beside
+the new one's.
 """
 from __future__ import annotations
 
 import json
-from pathlib import Path
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from snakebot_ros.files import write_json
@@ -58,8 +66,69 @@ def output_problem(out: Path) -> str:
             'new directory')
 
 
-def claim_output(out: Path, *, kind: str, source: str) -> None:
-    """Create ``out`` if needed and mark it as an analysis of ``source`` (a ``kind``: trial,
-    run, experiment or transfer), so that a later analysis may write there again."""
+def _listed(out: Path) -> list[Path]:
+    """The files the marker of ``out`` lists as written by the analysis before, each a plain
+    relative path inside ``out`` (anything else in the list is ignored, never touched)."""
+    marker = _json_object(out / MARKER_FILE)
+    names = marker.get('files') if marker is not None else None
+    if not isinstance(names, list):
+        return []
+    found = []
+    for name in names:
+        if not isinstance(name, str) or not name:
+            continue
+        relative = PurePosixPath(name)
+        if relative.is_absolute() or '..' in relative.parts or name == MARKER_FILE:
+            continue
+        found.append(out.joinpath(*relative.parts))
+    return found
+
+
+def _files(out: Path) -> dict[str, tuple[int, int]]:
+    """Every file under ``out`` (relative POSIX path -> modification time and size)."""
+    found = {}
+    for folder, _, names in os.walk(out):
+        for name in names:
+            path = Path(folder, name)
+            if path.is_symlink() or not path.is_file():
+                continue
+            stat = path.stat()
+            found[path.relative_to(out).as_posix()] = (stat.st_mtime_ns, stat.st_size)
+    found.pop(MARKER_FILE, None)
+    return found
+
+
+def _remove_earlier(out: Path) -> None:
+    """Remove the files the earlier analysis of ``out`` listed, then the folders that this
+    leaves empty (never ``out`` itself, never a file the list does not name)."""
+    for path in _listed(out):
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+            parent = path.parent
+            while parent != out and parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()
+                parent = parent.parent
+
+
+def _mark(out: Path, kind: str, source: str, files: list[str]) -> None:
+    write_json(out / MARKER_FILE, {'format': MARKER_FORMAT, 'kind': kind, 'source': source,
+                                   'files': files})
+
+
+@contextmanager
+def claimed_output(out: Path, *, kind: str, source: str) -> Iterator[Path]:
+    """Create ``out`` if needed, remove what an earlier analysis wrote there (the files its
+    marker lists), and mark it as an analysis of ``source`` (a ``kind``: trial, run,
+    experiment, transfer, ...); on leaving, even by an error, the marker lists every file the
+    analysis wrote (new or rewritten), so that the next one replaces them all."""
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / MARKER_FILE, {'format': MARKER_FORMAT, 'kind': kind, 'source': source})
+    _remove_earlier(out)
+    before = _files(out)
+    _mark(out, kind, source, [])
+    try:
+        yield out
+    finally:
+        written = sorted(name for name, seen in _files(out).items()
+                         if before.get(name) != seen)
+        _mark(out, kind, source, written)
+

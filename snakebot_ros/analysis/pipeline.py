@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from snakebot_ros.analysis import figures, render, report
+from snakebot_ros.analysis import figures, report
 from snakebot_ros.analysis.inputs import TrialSource
 from snakebot_ros.analysis.runs import (AnalysisInputError, Experiment, replay_as_scored,
                                         robust_worlds, trial_config)
@@ -30,6 +30,7 @@ from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome
 from snakebot_ros.gp.tree import to_sexpr
+from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.scene import SceneError, load_scene
 
 SUMMARY_FILE = 'summary.json'
@@ -80,6 +81,11 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
     goal, reached = source.scene.goal_words(source.config.robot.length_m,
                                             source.config.fitness_reading)
     summary['goal'] = f'{goal} in {source.config.duration_s:g} s'
+    # Which trial this is, so that a report is never taken for another engine's or scene's.
+    summary['engine'] = source.config.physics.engine
+    summary['scene'] = source.config.scene
+    summary['world'] = ('nominal' if source.config.world.nominal
+                        else world_to_dict(source.config.world))
     summary['reached_label'] = reached
     if source.result is not None and source.result.blew_up:
         # The trial's score is 0 when its physics blew up; the path's own figure is kept apart.
@@ -103,6 +109,9 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
         'angles': figures.plot_angles(trace, instants, out / 'angles.png'),
     }
     if options.render:
+        # Imported here: the renderer is PyBullet's, which a machine without it (Python 3.12)
+        # does without, with --no-render.
+        from snakebot_ros.analysis import render
         written['snapshots'] = render.render_snapshots(
             trace, source.scene, instants, out / 'snapshots.png',
             radius_m=source.config.robot.radius_m)

@@ -69,6 +69,11 @@ def _figure(summary: dict[str, Any], name: str, caption: str, prefix: str = '') 
 def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
     """The page of one trial."""
     lines = [f'# {title or "Trial analysis"}', '', f'Source: {summary.get("origin", "")}', '']
+    if 'engine' in summary:
+        world = summary.get('world', 'nominal')
+        lines += [f'Trial: scene {summary.get("scene")} on engine {summary["engine"]}, '
+                  + ('the nominal world' if world == 'nominal' else 'a perturbed or damaged '
+                     'world (summary.json: world)') + '.', '']
     for note in summary.get('notes', []):
         lines.append(f'> **Note:** {note}')
         lines.append('')

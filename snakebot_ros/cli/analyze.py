@@ -20,15 +20,17 @@ the option's help and its module under :mod:`snakebot_ros.analysis`.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
+from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from snakebot_ros.analysis.output import claim_output, output_problem
-from snakebot_ros.cli.common import (UsageError, perturb_set_help, run_cli, scene_help,
-                                     with_engine)
+from snakebot_ros.analysis.output import claimed_output, output_problem
+from snakebot_ros.cli.common import (UsageError, genome_trial, perturb_set_help, run_cli,
+                                     scene_help)
 from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET
@@ -50,15 +52,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--out', metavar='DIR',
                         help='output folder, new or empty, or an earlier analysis (whose files '
                              'are replaced) (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
-                             'analysis_GENOME for --genome)')
+                             'out/analysis_GENOME for --genome)')
     parser.add_argument('--scene', default=None,
-                        help=f'scene of a simulated trial: {scene_help()}; or the file of a '
-                             "bag's scene when it is not shipped")
+                        help=f'scene of a simulated trial: {scene_help(None)} (default: the '
+                             "scene the genome's provenance records, else corridor); or the "
+                             "file of a bag's scene when it is not shipped")
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help='length of simulated trials (default: 20 s, or what the run used)')
     parser.add_argument('--engine', default=None, metavar='NAME',
-                        help='physics engine of a simulated trial: pybullet (default), mujoco or '
-                             "ode (--sensor-firing: default mujoco, the evolver's); a bag or a "
+                        help='physics engine of a simulated trial: pybullet, mujoco or ode '
+                             "(default: the engine the genome's provenance records, else "
+                             "pybullet; --sensor-firing: else mujoco, the evolver's); a bag or a "
                              'run is replayed on the engine it recorded')
     parser.add_argument('--fitness', default=None, metavar='READING',
                         help=f'score a simulated genome (--genome, --transfer, --paths, '
@@ -67,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                              'both are shown')
     parser.add_argument('--transfer', metavar='G.json',
                         help='transfer report of a genome: nominal, perturbed (--worlds) and '
-                             'blind, on every engine, with a verdict per row')
+                             'blind, on every engine, with a verdict per row, in the scene the '
+                             'genome records unless --scene (--out default out/transfer_G)')
     parser.add_argument('--worlds', type=int, default=8, metavar='N',
                         help='perturbed worlds of --transfer and --paths (default 8)')
     parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
@@ -125,14 +130,15 @@ def build_parser() -> argparse.ArgumentParser:
                                'evolver --holdout) instead of best.json')
     evidence.add_argument('--sensor-firing', nargs='+', metavar='G.json',
                           help="whether genomes' range finders ever fire in the nominal world "
-                               '(--scene, default corridor): sensor_firing.md and .json in '
-                               '--out (default sensor_firing)')
+                               "(--scene, default: the genomes', else corridor): "
+                               'sensor_firing.md and .json in '
+                               '--out (default out/sensor_firing)')
     evidence.add_argument('--paths', metavar='G.json',
                           help="a genome's centre-of-mass paths in the nominal and --worlds "
-                               'perturbed worlds (--scene, default corridor), one panel per '
-                               'engine, seen from above: a PNG at --out (a new file, default '
-                               'paths_G.png) and the fitness and heading of each trial in the '
-                               'JSON file of the same name')
+                               "perturbed worlds (--scene, default: the genome's, else "
+                               'corridor), one panel per engine, seen from above: a PNG at '
+                               '--out (a new file, default out/paths_G.png) and the fitness and '
+                               'heading of each trial in the JSON file of the same name')
     evidence.add_argument('--screen', metavar='SCREEN_DIR',
                           help="the screen of the paper's open readings (make screen): one "
                                'experiment folder per arm, faithful/ among them; counts, median '
@@ -144,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
                                'reference (for example results/evolution/paper and '
                                'results/evolution/paper_ode): the --screen table and figure, '
                                'printed, and comparison.md, .json and .png in --out (default '
-                               'comparison)')
+                               'out/comparison)')
     evidence.add_argument('--engines', metavar='A,B',
                           help='--paths: the engines, one panel each (default: every engine '
                                'that runs here)')
@@ -190,14 +196,15 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
     print(f'report: {out / "report.md"}')
 
 
-def _scored(config: TrialConfig, genome: Genome, args: argparse.Namespace) -> TrialConfig:
-    """``config`` scoring ``genome`` by ``--fitness``, else by the genome's own reading."""
-    from snakebot_ros.sim.trial import scored_by
+DEFAULT_OUT = Path('out')
+"""Where an analysis of a genome (or of several experiments) goes without ``--out``: ``out/``
+of the working folder, which the checkout's ``.gitignore`` keeps out of git, as ``make run``'s
+experiments; never the working folder itself."""
 
-    try:
-        return scored_by(config, genome, args.fitness)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
+
+def _default_out(name: str) -> str:
+    """``out/NAME``, the default output of an analysis that reads no folder of its own."""
+    return str(DEFAULT_OUT / name)
 
 
 def _output(name: str) -> Path:
@@ -221,15 +228,20 @@ def _transfer(args: argparse.Namespace) -> int:
         raise UsageError('--transfer takes the genome itself; no BAG_DIR, RUN_DIR or --genome')
     if not 1 <= args.worlds <= 1000:
         raise UsageError(f'--worlds: expected 1 to 1000, got {args.worlds}')
+    if args.engine is not None:
+        raise UsageError('--engine: --transfer scores the genome on every engine')
     defaults = TrialConfig()
     genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
-    config = _scored(replace(defaults, scene=args.scene or defaults.scene,
-                             periods=_periods(args.duration, defaults.period_s)
-                             or defaults.periods), genome, args)
+    config, told = genome_trial(
+        PROG, genome, replace(defaults, periods=_periods(args.duration, defaults.period_s)
+                              or defaults.periods),
+        source=args.transfer, scene=args.scene, fitness=args.fitness, flags={'engine': ''})
     perturbations = load_perturbation_set(args.perturb_set)
-    out = _output(args.out or f'transfer_{Path(args.transfer).stem}')
-    claim_output(out, kind='transfer', source=f'genome {args.transfer}')
-    with ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
+    out = _output(args.out or _default_out(f'transfer_{Path(args.transfer).stem}'))
+    if told:
+        print(told, file=sys.stderr)
+    with claimed_output(out, kind='transfer', source=f'genome {args.transfer}'), \
+            ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
         summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
                                   seed=args.seed, executor=executor, out=out,
                                   ros_genome_path=Path(args.transfer) if args.ros else None)
@@ -340,12 +352,12 @@ def _diagnose(args: argparse.Namespace, command: str) -> int:
         diagnostics.check_run(run)
     # Every run is diagnosed before anything is written: a damaged file stops it all.
     found = [diagnostics.diagnose(run) for run in runs]
-    if out is not None:
-        claim_output(out, kind='diagnostics', source=str(runs[0]))
-    for run, diagnosis in zip(runs, found, strict=True):
-        diagnostics.write_run(diagnosis, out or run)
-        print(json.dumps({key: value for key, value in diagnosis.report.items()
-                          if key not in ('new_offspring_share', 'best_tree_sizes')}))
+    with (nullcontext() if out is None else
+          claimed_output(out, kind='diagnostics', source=str(runs[0]))):
+        for run, diagnosis in zip(runs, found, strict=True):
+            diagnostics.write_run(diagnosis, out or run)
+            print(json.dumps({key: value for key, value in diagnosis.report.items()
+                              if key not in ('new_offspring_share', 'best_tree_sizes')}))
     reports = {str(run): diagnosis.report for run, diagnosis in zip(runs, found, strict=True)}
     for experiment, members in plan:
         if experiment is not None:
@@ -436,17 +448,17 @@ def _compare(args: argparse.Namespace, command: str) -> int:
     if len(folders) < 2:
         raise UsageError('--compare: give the reference experiment and at least one other')
     arms = screen.read_experiments(folders)
-    out = _output(args.out or 'comparison')
+    out = _output(args.out or _default_out('comparison'))
     rows = screen.summarise(arms, describe=screen.setup)
     paper = screen.against_the_paper(rows, arms)
     lines = [*screen.table_lines(rows, command, noun='experiment'),
              *screen.against_the_paper_lines(rows, paper)]
-    claim_output(out, kind='comparison', source=', '.join(map(str, folders)))
     table, data, figure = (out / name for name in screen.COMPARISON_FILES)
-    write_report(out, table.name, lines, data.name, {
-        'command': command, 'experiments': rows,
-        'paper_reached': list(screen.PAPER_REACHED), 'against_the_paper_fisher_p': paper})
-    screen.plot(rows, figure, screen.comparison_title(arms))
+    with claimed_output(out, kind='comparison', source=', '.join(map(str, folders))):
+        write_report(out, table.name, lines, data.name, {
+            'command': command, 'experiments': rows,
+            'paper_reached': list(screen.PAPER_REACHED), 'against_the_paper_fisher_p': paper})
+        screen.plot(rows, figure, screen.comparison_title(arms))
     print('\n'.join(lines[2:]))
     print(f'comparison: {table}, {data}, {figure}')
     return 0
@@ -474,16 +486,27 @@ def _sensor_firing(args: argparse.Namespace, command: str) -> int:
     from snakebot_ros.scene import load_scene
 
     duration, periods = _evidence_trial(args.duration)
-    config = with_engine(replace(TrialConfig(), scene=args.scene or 'corridor', periods=periods),
-                         args.engine or 'mujoco')
-    load_scene(config.scene, length_m=config.robot.length_m)
     genomes = [(name, load_genome(name)) for name in args.sensor_firing]
-    for _, genome in genomes:
-        _scored(config, genome, args)  # a bad --fitness is refused before any work
-    out = _output(args.out or 'sensor_firing')
-    claim_output(out, kind='sensor-firing', source=', '.join(args.sensor_firing))
-    lines = sensor_firing(genomes, config, duration_s=duration, workers=args.workers, out=out,
-                          command=command, fitness_reading=args.fitness)
+    # One trial for all: each genome's record must agree with the others' where no option
+    # says otherwise, and the evolver's engine (MuJoCo) and the corridor hold where none
+    # records one.
+    base = replace(TrialConfig(), scene='corridor', periods=periods)
+    base = replace(base, physics=replace(base.physics, engine='mujoco'))
+    found = [genome_trial(PROG, genome, base, source=name, engine=args.engine,
+                          scene=args.scene, fitness=args.fitness) for name, genome in genomes]
+    settings = {(config.physics.engine, config.scene, config.world) for config, _ in found}
+    if len(settings) > 1:
+        raise UsageError('--sensor-firing: the genomes record different engines, scenes or '
+                         'damage; give --engine and --scene, or analyse them apart')
+    config = found[0][0]
+    load_scene(config.scene, length_m=config.robot.length_m)
+    out = _output(args.out or _default_out('sensor_firing'))
+    told = {line for _, line in found if line}
+    if len(told) == 1:
+        print(told.pop(), file=sys.stderr)
+    with claimed_output(out, kind='sensor-firing', source=', '.join(args.sensor_firing)):
+        lines = sensor_firing(genomes, config, duration_s=duration, workers=args.workers,
+                              out=out, command=command, fitness_reading=args.fitness)
     print('\n'.join(lines))
     print(f'report: {out / TABLE_FILE}')
     return 0
@@ -518,21 +541,27 @@ def _paths(args: argparse.Namespace) -> int:
         raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
     if args.seed < 0:
         raise UsageError(f'--seed {args.seed}: expected 0 or more')
+    if args.engine is not None:
+        raise UsageError('--engine: --paths draws one panel per engine; give --engines A,B')
     engines = _engines(args.engines)
     duration, periods = _evidence_trial(args.duration)
-    base = replace(TrialConfig(), scene=args.scene or 'corridor', periods=periods)
-    scene = load_scene(base.scene, length_m=base.robot.length_m)
     genome = load_genome(args.paths)
-    base = _scored(base, genome, args)
+    base, told = genome_trial(PROG, genome, replace(TrialConfig(), periods=periods),
+                              source=args.paths, scene=args.scene, fitness=args.fitness,
+                              flags={'engine': ''})
+    scene = load_scene(base.scene, length_m=base.robot.length_m)
     perturbations = load_perturbation_set(args.perturb_set)
-    png = Path(args.out or f'paths_{Path(args.paths).stem}.png')
+    png = Path(args.out or _default_out(f'paths_{Path(args.paths).stem}.png'))
     if png.suffix != '.png':
         raise UsageError(f'--out {png}: --paths writes a PNG file; give a name ending in .png')
     for path in (png, png.with_suffix('.json')):
         if path.exists() or path.is_symlink():
             raise UsageError(f'--out {png}: {path} exists; give a new file')
+    if told:
+        print(told, file=sys.stderr)
     seeds = world_seeds(args.seed, args.worlds)
     found = world_paths.paths(genome, base, engines, perturbations, seeds, args.workers)
+    png.parent.mkdir(parents=True, exist_ok=True)
     record = world_paths.write_paths(found, scene, png, genome_path=args.paths,
                                      scene_name=base.scene, duration_s=duration,
                                      perturbations=perturbations, seed=args.seed, seeds=seeds)
@@ -584,6 +613,9 @@ def main(argv: list[str] | None = None) -> int:
             raise UsageError(str(error)) from None
         if args.gif_every < 1:
             raise UsageError(f'--gif-every: expected a positive number, got {args.gif_every}')
+        if not args.no_render and importlib.util.find_spec('pybullet') is None:
+            raise UsageError("the snapshots and the GIF are drawn by PyBullet's renderer, and "
+                             'the pybullet package is not installed here: give --no-render')
         options = pipeline.Options(render=not args.no_render, gif_every=args.gif_every,
                                    ablate=not args.no_ablation)
         defaults = TrialConfig()
@@ -596,14 +628,17 @@ def main(argv: list[str] | None = None) -> int:
                 if genome is None:
                     raise UsageError('give a BAG_DIR, RUN_DIR or EXPERIMENT_DIR, or --genome '
                                      'G.json')
-                config = _scored(with_engine(
-                    replace(defaults, scene=args.scene or defaults.scene,
-                            periods=periods or defaults.periods),
-                    args.engine or defaults.physics.engine), genome, args)
-                out = _output(args.out or f'analysis_{Path(args.genome).stem}')
+                config, told = genome_trial(
+                    PROG, genome, replace(defaults, periods=periods or defaults.periods),
+                    source=args.genome, engine=args.engine, scene=args.scene,
+                    fitness=args.fitness)
+                out = _output(args.out or _default_out(f'analysis_{Path(args.genome).stem}'))
+                if told:
+                    print(told, file=sys.stderr)
                 source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
-                claim_output(out, kind='trial', source=source.origin)
-                _print_trial(pipeline.analyze_trial(source, out, options), out)
+                with claimed_output(out, kind='trial', source=source.origin):
+                    summary = pipeline.analyze_trial(source, out, options)
+                _print_trial(summary, out)
                 return 0
             if args.engine is not None:
                 raise UsageError('--engine applies to a simulated trial (--genome); a bag or '
@@ -618,8 +653,9 @@ def main(argv: list[str] | None = None) -> int:
                     raise UsageError('--duration: a bag is analysed as recorded')
                 out = _output(args.out or f'{path.as_posix().rstrip("/")}_analysis')
                 source = inputs.load_bag(path, scene_arg=args.scene, genome=genome)
-                claim_output(out, kind='trial', source=source.origin)
-                _print_trial(pipeline.analyze_trial(source, out, options), out)
+                with claimed_output(out, kind='trial', source=source.origin):
+                    summary = pipeline.analyze_trial(source, out, options)
+                _print_trial(summary, out)
                 return 0
             if genome is not None or args.scene is not None:
                 raise UsageError(f'{path}: --genome and --scene apply to a bag or a simulated '
@@ -628,8 +664,9 @@ def main(argv: list[str] | None = None) -> int:
             experiment = load_experiment(path)
             for warning in experiment.warnings:  # now, not after minutes of replays
                 print(f'{PROG}: warning: {warning}', file=sys.stderr)
-            claim_output(out, kind=kind, source=str(path))
-            summary = pipeline.analyze_experiment(experiment, out, options, periods=periods)
+            with claimed_output(out, kind=kind, source=str(path)):
+                summary = pipeline.analyze_experiment(experiment, out, options,
+                                                      periods=periods)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         print(f'{summary["successes"]} of {summary["runs"]} runs reached the end; '
