@@ -115,5 +115,6 @@ def test_the_readme_s_colcon_recipe_pins_what_requirements_txt_pins() -> None:
     line = next(line for line in (REPO / 'README.md').read_text(encoding='utf-8').splitlines()
                 if 'pip install' in line)
     named = dict(re.findall(r'([\w.-]+)==([\w.]+)', line))
-    assert {'pybullet', 'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
+    # Jazzy's Python 3.12 has no PyBullet wheel: the recipe runs on MuJoCo and ODE.
+    assert {'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
     assert {name: pinned.get(name) for name in named} == named
