@@ -80,3 +80,14 @@ def test_a_bag_whose_metadata_is_cut_off_is_one_line_naming_the_file(
     assert len(err.splitlines()) == 1, err
     assert str(metadata) in err and 'damaged bag metadata' in err
     assert not (tmp_path / 'analysis').exists()
+
+
+def test_the_evolver_node_checks_its_port_before_planning(tmp_path: Path) -> None:
+    out = tmp_path / 'experiment'
+    done = subprocess.run([sys.executable, '-m', 'snakebot_ros.ros.evolver_node', '--preset',
+                           'quick', '--foxglove', '99999', '--out', str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [done.stderr.strip()]
+    assert '--foxglove 99999' in done.stderr and 'Traceback' not in done.stderr
+    assert not out.exists()

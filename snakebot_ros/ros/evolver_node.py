@@ -32,7 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from snakebot_ros.bags import GenerationRecord, write_trial_bag
-from snakebot_ros.cli.common import UsageError, run_cli
+from snakebot_ros.cli.common import UsageError, check_port, run_cli
 from snakebot_ros.cli.evolver import build_parser, plan_from_args
 from snakebot_ros.evolution.config import EvolutionConfig
 from snakebot_ros.evolution.progress import PlainProgress
@@ -164,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_node_parser().parse_args(remove_ros_args(args=args_all)[1:])
 
     def body() -> int:
+        if args.foxglove is not None:
+            check_port('--foxglove', args.foxglove)  # before anything is planned or written
         experiment, executor = plan_from_args(args)
         logging.basicConfig(level=logging.WARNING, format=f'{PROG}: %(message)s')
         # Ctrl-C interrupts the evolution as it does the command (resumable, status 130).
