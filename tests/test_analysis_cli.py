@@ -568,3 +568,20 @@ def test_a_genome_s_analysis_without_out_goes_under_out_not_into_the_working_fol
     report = tmp_path / 'out' / 'analysis_sidewinder' / 'report.md'
     assert report.is_file()
     assert done.stdout.splitlines()[-1] == f'report: {report.relative_to(tmp_path)}'
+
+
+def test_an_analysis_made_before_folders_listed_their_files_is_replaced_too(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The marker of an earlier version holds no list: what it could have written goes.
+    out = tmp_path / 'old'
+    out.mkdir()
+    (out / 'analysis.json').write_text(json.dumps({'format': 'snakebot-analysis/1',
+                                                   'kind': 'trial', 'source': 'genome x'}))
+    for name in ('snapshots.png', 'trial.gif', 'summary.json', 'notes.txt'):
+        (out / name).write_text('earlier')
+    code, _, err = _analyze(['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                             '--duration', '0.4', '--no-ablation', '--no-render', '--out',
+                             str(out)], capsys)
+    assert code == 0, err
+    assert not (out / 'snapshots.png').exists() and not (out / 'trial.gif').exists()
+    assert (out / 'notes.txt').read_text() == 'earlier'

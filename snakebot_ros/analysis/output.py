@@ -66,13 +66,24 @@ def output_problem(out: Path) -> str:
             'new directory')
 
 
+_TRIAL_OUTPUTS = ('trajectory.png', 'lrf.png', 'angles.png', 'snapshots.png', 'trial.gif',
+                  'summary.json', 'report.md')
+EARLIER_OUTPUTS = (*_TRIAL_OUTPUTS, *(f'best/{name}' for name in _TRIAL_OUTPUTS),
+                   'convergence.png', 'strategies.csv', 'transfer.json', 'transfer.md',
+                   'transfer.png', 'sensor_firing.md', 'sensor_firing.json', 'diagnostics.json',
+                   'diagnostics.png', 'comparison.md', 'comparison.json', 'comparison.png')
+"""What an analysis made before the marker listed its files could have written: the files it
+leaves in a folder that :func:`written_by_analyze` knows for its own are replaced as these."""
+
+
 def _listed(out: Path) -> list[Path]:
     """The files the marker of ``out`` lists as written by the analysis before, each a plain
-    relative path inside ``out`` (anything else in the list is ignored, never touched)."""
+    relative path inside ``out`` (anything else in the list is ignored, never touched); for an
+    analysis made before markers listed files, the names it could have written."""
     marker = _json_object(out / MARKER_FILE)
     names = marker.get('files') if marker is not None else None
     if not isinstance(names, list):
-        return []
+        names = list(EARLIER_OUTPUTS) if written_by_analyze(out) else []
     found = []
     for name in names:
         if not isinstance(name, str) or not name:
