@@ -251,6 +251,9 @@ def test_experiment_convergence_successes_and_strategies(
     report = (out / 'report.md').read_text()
     assert '](convergence.png)' in report and '1 of 2 runs' in report
     assert '1 of these runs has not finished (run_01)' in report
+    # The report names the trials it replayed: a report of another engine's trial is no trap.
+    assert summary['trials'] == ['scene corridor on engine pybullet']
+    assert 'Trials replayed as the runs made them: scene corridor on engine pybullet.' in report
     assert '](best/trajectory.png)' in report
     # What to try next: its one finished run reached the end, and so did the best bot, so
     # neither the paper's scale nor the open plane; the best bot off its one world.

@@ -258,6 +258,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
             raise AnalysisInputError(f'{run.directory}: {error}') from None
         strategy, intact, _ = assess(genome, config, scene=scene)
         row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
+        row.update({'engine': config.physics.engine, 'scene': config.scene})
         row['genome'] = str(run.best_genome)
         worlds = robust_worlds(run)
         if worlds:
@@ -311,6 +312,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'strategies': dict(Counter(row['label'] for row in assessed)),
         'thresholds': thresholds(),
         'trial_periods': periods,
+        'trials': sorted({f'scene {row["scene"]} on engine {row["engine"]}' for row in rows
+                          if 'engine' in row}),
         'per_run': rows,
         'notes': notes,
         'figures': {'convergence': figure.name},

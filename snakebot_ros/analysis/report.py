@@ -157,6 +157,8 @@ def experiment_report(summary: dict[str, Any], *,
         lines += [f'{len(unfinished)} of these runs {"has" if len(unfinished) == 1 else "have"} '
                   f'not finished ({", ".join(unfinished)}): '
                   f'{"its" if len(unfinished) == 1 else "their"} rows give the best so far.', '']
+    if summary.get('trials'):
+        lines += [f'Trials replayed as the runs made them: {", ".join(summary["trials"])}.', '']
     if summary.get('trial_periods') is not None:
         lines += [f'> **Note:** strategies were judged on shortened trials of '
                   f'{summary["trial_periods"]} periods.', '']
