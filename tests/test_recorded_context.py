@@ -139,3 +139,26 @@ def test_an_adaptation_starts_from_what_the_source_s_best_records(
     options = evolver._as_the_source_records(args, evolver.experiment_options(args))
     assert (options['engine'], options['scene'], options['limp'], options['stuck'],
             options['fitness_reading']) == ('mujoco', 'corridor', None, [5], 'displacement')
+
+
+def test_transfer_and_paths_score_the_genome_in_its_recorded_scene(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    genome = _recording(tmp_path, engine='mujoco', scene='open')
+    out = tmp_path / 'transfer'
+    code = analyze_main(['--transfer', str(genome), '--worlds', '1', '--duration', '0.2',
+                         '--workers', '1', '--out', str(out)])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert 'analyze: engine mujoco, scene open, as the genome records (--scene to change)' in err
+    transfer = json.loads((out / 'transfer.json').read_text())
+    assert (transfer['scene'], transfer['evolved_engine']) == ('open', 'mujoco')
+    png = tmp_path / 'paths.png'
+    code = analyze_main(['--paths', str(genome), '--worlds', '0', '--duration', '0.2',
+                         '--engines', 'mujoco', '--workers', '1', '--out', str(png)])
+    assert code == 0, capsys.readouterr().err
+    assert json.loads(png.with_suffix('.json').read_text())['scene'] == 'open'
+    # --engine would be ignored by modes that run every engine: refused.
+    with pytest.raises(SystemExit) as stop:
+        analyze_main(['--transfer', str(genome), '--engine', 'ode', '--out',
+                      str(tmp_path / 'no')])
+    assert stop.value.code == 2 and not (tmp_path / 'no').exists()
