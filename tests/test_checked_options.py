@@ -91,3 +91,19 @@ def test_the_evolver_node_checks_its_port_before_planning(tmp_path: Path) -> Non
     assert done.stderr.splitlines() == [done.stderr.strip()]
     assert '--foxglove 99999' in done.stderr and 'Traceback' not in done.stderr
     assert not out.exists()
+
+
+def test_seeds_below_the_nominal_world_are_refused_by_analyze_and_the_launchers(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from snakebot_ros.ros import launching
+
+    out = tmp_path / 'transfer'
+    with pytest.raises(SystemExit) as stop:
+        analyze_main(['--transfer', SIDEWINDER, '--seed', '-1', '--out', str(out)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.splitlines() == [err.strip()] and '--seed -1' in err
+    assert not out.exists()
+    # The launch file and its twin share the arguments' check: -1 is the nominal world.
+    assert launching.PairLaunch.from_arguments({'world': '-1'}).world == '-1'
+    with pytest.raises(ValueError, match='-1 for the nominal world'):
+        launching.PairLaunch.from_arguments({'world': '-2'})

@@ -305,6 +305,9 @@ def _check_mode(args: argparse.Namespace) -> str | None:
                              'prints')
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
+    if args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: expected 0 or more (world i of seed S is drawn '
+                         'by S * 1000 + i)')
     return mode
 
 

@@ -154,8 +154,9 @@ class PairLaunch:
         if mode not in MODES:
             raise ValueError(f'mode: expected one of {", ".join(MODES)}, got {mode!r}')
         world = values.get('world', '')
-        if world and not world.lstrip('-').isdigit():
-            raise ValueError(f'world: expected an integer seed, got {world!r}')
+        if world and (not world.lstrip('-').isdigit() or int(world) < -1):
+            raise ValueError(f'world: expected a seed >= 0, or -1 for the nominal world, got '
+                             f'{world!r}')
         return cls(genome=values.get('genome', ''), engine=values.get('engine', ''),
                    scene=values.get('scene', ''), mode=mode, world=world,
                    params_file=values.get('params_file', ''))
