@@ -107,3 +107,21 @@ def test_seeds_below_the_nominal_world_are_refused_by_analyze_and_the_launchers(
     assert launching.PairLaunch.from_arguments({'world': '-1'}).world == '-1'
     with pytest.raises(ValueError, match='-1 for the nominal world'):
         launching.PairLaunch.from_arguments({'world': '-2'})
+
+
+@pytest.mark.parametrize('extra, named', [
+    (['--seed', '5'], '--seed'),
+    (['--workers', '2'], '--workers'),
+    (['--perturb-set', 'model'], '--perturb-set'),
+])
+def test_an_option_of_perturbed_trials_alone_is_refused_not_ignored(extra: list[str],
+                                                                    named: str) -> None:
+    _refused(_evaluate(*QUICK, *extra), named, '--perturb')
+
+
+def test_the_options_of_perturbed_trials_still_go_together() -> None:
+    done = _evaluate(*QUICK, '--world', '3', '--perturb-set', 'model', '--json')
+    assert done.returncode == 0, done.stderr
+    done = _evaluate(*QUICK, '--perturb', '1', '--seed', '2', '--workers', '1', '--json')
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)['seeds'] == [2000]

@@ -47,9 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--perturb', type=int, metavar='N', default=None,
                         help='score the genome in N worlds drawn from the perturbation set '
                              '(in parallel) and print the distribution')
-    parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
+    parser.add_argument('--perturb-set', default=None, metavar='FILE',
                         help=f'perturbation set of --perturb and --world: {perturb_set_help()}')
-    parser.add_argument('--seed', type=int, default=0,
+    parser.add_argument('--seed', type=int, default=None,
                         help='seed of the perturbed worlds (world i of seed S is drawn by '
                              'S * 1000 + i; default 0)')
     parser.add_argument('--world', type=int, default=None, metavar='SEED',
@@ -104,15 +104,16 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
 
     if not 1 <= args.perturb <= 10000:
         raise UsageError(f'--perturb: expected 1 to 10000 worlds, got {args.perturb}')
-    if args.seed < 0:
-        raise UsageError(f'--seed {args.seed}: seeds are non-negative integers')
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0:
+        raise UsageError(f'--seed {seed}: seeds are non-negative integers')
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
     workers = min(args.perturb + 1, args.workers or os.cpu_count() or 1)
     with ProcessExecutor(workers) as executor:
         nominal = executor.map([genome], config)[0]
         score = robust_score(genome, config, perturbations,
-                             world_seeds(args.seed, args.perturb), executor)
+                             world_seeds(seed, args.perturb), executor)
     summary = {'genome': args.genome, 'scene': config.scene, 'nominal_fitness': nominal.fitness,
                'nominal_fitness_displacement': nominal.fitness_displacement,
                'nominal_fitness_path': nominal.fitness_path, **score.to_dict(),
@@ -132,7 +133,7 @@ def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
           f'perturbed     {score.median:.2f} median ({config.fitness_reading}; {other} median '
           f'{other_median:.2f}), {float(np.mean(score.fitness)):.2f} mean, '
           f'{score.p10:.2f} 10th percentile over '
-          f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {args.seed}); '
+          f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {seed}); '
           f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
           f'per world     ' + ' '.join(f'{f:.1f}' for f in score.fitness))
     return 0
@@ -173,6 +174,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.perturb is not None and args.world is not None:
             raise UsageError('--perturb and --world: --perturb N scores N worlds of --seed, '
                              '--world SEED one world; give one of them')
+        if args.perturb is None:
+            for given, option in ((args.seed, '--seed'), (args.workers, '--workers')):
+                if given is not None:
+                    raise UsageError(f'{option} goes with --perturb N (one trial takes no '
+                                     f'{option}; --world SEED picks one perturbed world)')
+            if args.perturb_set is not None and args.world is None:
+                raise UsageError('--perturb-set goes with --perturb N or --world SEED')
         if args.foxglove is not None:
             check_port('--foxglove', args.foxglove)
             _foxglove_module()
@@ -190,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             config = replace(config, periods=max(1, round(args.duration / config.period_s)))
         scene = load_scene(config.scene, length_m=config.robot.length_m)
         if args.perturb is not None or args.world is not None:
-            perturbations = load_perturbation_set(args.perturb_set)
+            perturbations = load_perturbation_set(args.perturb_set or DEFAULT_SET)
         if args.perturb is not None:
             if args.record is not None or args.ablate_lrf or args.foxglove is not None:
                 raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
