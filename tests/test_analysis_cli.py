@@ -251,6 +251,9 @@ def test_experiment_convergence_successes_and_strategies(
     report = (out / 'report.md').read_text()
     assert '](convergence.png)' in report and '1 of 2 runs' in report
     assert '1 of these runs has not finished (run_01)' in report
+    # The report names the trials it replayed: a report of another engine's trial is no trap.
+    assert summary['trials'] == ['scene corridor on engine pybullet']
+    assert 'Trials replayed as the runs made them: scene corridor on engine pybullet.' in report
     assert '](best/trajectory.png)' in report
     # What to try next: its one finished run reached the end, and so did the best bot, so
     # neither the paper's scale nor the open plane; the best bot off its one world.
@@ -526,3 +529,62 @@ def test_a_generations_table_that_lost_its_end_is_refused_and_nothing_is_written
     _fails([str(experiment), '--out', str(tmp_path / 'garbled_out'), '--no-render'], capsys,
            str(table), 'line 3', 'column best')
     assert not (tmp_path / 'garbled_out').exists()
+
+
+def test_an_output_folder_holds_one_analysis_and_nothing_stale(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # An earlier genome's snapshots and GIF must not stay beside a later analysis that drew
+    # none; a file the user put there is not analyze's to remove.
+    out = tmp_path / 'earlier'
+    first = ['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--duration',
+             '0.4', '--no-ablation', '--gif-every', '5', '--out', str(out)]
+    code, _, err = _analyze(first, capsys)
+    assert code == 0, err
+    assert (out / 'snapshots.png').exists() and (out / 'trial.gif').exists()
+    listed = json.loads((out / 'analysis.json').read_text())['files']
+    assert set(TRIAL_FILES) <= set(listed) and 'analysis.json' not in listed
+    (out / 'notes.txt').write_text('mine')
+    other = tmp_path / 'other.json'
+    save_genome(dataclasses.replace(load_genome(GENOMES / 'sidewinder.json'),
+                                    lrf=dataclasses.replace(load_genome(
+                                        GENOMES / 'sidewinder.json').lrf, range_cm=30.0)),
+                other)
+    code, _, err = _analyze(['--genome', str(other), '--scene', 'open', '--duration', '0.4',
+                             '--no-ablation', '--no-render', '--out', str(out)], capsys)
+    assert code == 0, err
+    left = sorted(path.name for path in out.iterdir())
+    assert left == sorted(['analysis.json', 'notes.txt', 'trajectory.png', 'lrf.png',
+                           'angles.png', 'summary.json', 'report.md'])
+    assert json.loads((out / 'summary.json').read_text())['origin'] == f'genome {other}'
+    assert (out / 'notes.txt').read_text() == 'mine'
+
+
+def test_a_genome_s_analysis_without_out_goes_under_out_not_into_the_working_folder(
+        tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--genome',
+         str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--duration', '0.2',
+         '--no-render', '--no-ablation'],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert sorted(path.name for path in tmp_path.iterdir()) == ['out']
+    report = tmp_path / 'out' / 'analysis_sidewinder' / 'report.md'
+    assert report.is_file()
+    assert done.stdout.splitlines()[-1] == f'report: {report.relative_to(tmp_path)}'
+
+
+def test_an_analysis_made_before_folders_listed_their_files_is_replaced_too(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The marker of an earlier version holds no list: what it could have written goes.
+    out = tmp_path / 'old'
+    out.mkdir()
+    (out / 'analysis.json').write_text(json.dumps({'format': 'snakebot-analysis/1',
+                                                   'kind': 'trial', 'source': 'genome x'}))
+    for name in ('snapshots.png', 'trial.gif', 'summary.json', 'notes.txt'):
+        (out / name).write_text('earlier')
+    code, _, err = _analyze(['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                             '--duration', '0.4', '--no-ablation', '--no-render', '--out',
+                             str(out)], capsys)
+    assert code == 0, err
+    assert not (out / 'snapshots.png').exists() and not (out / 'trial.gif').exists()
+    assert (out / 'notes.txt').read_text() == 'earlier'

@@ -65,7 +65,8 @@ def test_package_xml_names_every_runtime_requirement_of_setup_py() -> None:
     setup = (REPO / 'setup.py').read_text(encoding='utf-8')
     block = re.search(r'install_requires=\[(.*?)\]', setup, re.DOTALL)
     assert block is not None
-    required = set(re.findall(r"'([\w-]+)'", block.group(1))) - {'setuptools'}
+    # A name, or a name with an environment marker ('pybullet; python_version < "3.12"').
+    required = set(re.findall(r"'([\w-]+)(?:;[^']*)?'", block.group(1))) - {'setuptools'}
     assert {'mujoco', 'cma', 'pybullet', 'rosbags'} <= required
     keys = {element.text for element in
             ElementTree.parse(REPO / 'package.xml').getroot().iter('exec_depend')}
@@ -114,5 +115,6 @@ def test_the_readme_s_colcon_recipe_pins_what_requirements_txt_pins() -> None:
     line = next(line for line in (REPO / 'README.md').read_text(encoding='utf-8').splitlines()
                 if 'pip install' in line)
     named = dict(re.findall(r'([\w.-]+)==([\w.]+)', line))
-    assert {'pybullet', 'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
+    # Jazzy's Python 3.12 has no PyBullet wheel: the recipe runs on MuJoCo and ODE.
+    assert {'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
     assert {name: pinned.get(name) for name in named} == named

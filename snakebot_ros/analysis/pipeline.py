@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from snakebot_ros.analysis import figures, render, report
+from snakebot_ros.analysis import figures, report
 from snakebot_ros.analysis.inputs import TrialSource
 from snakebot_ros.analysis.runs import (AnalysisInputError, Experiment, replay_as_scored,
                                         robust_worlds, trial_config)
@@ -30,6 +30,7 @@ from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.files import write_json, write_text
 from snakebot_ros.genome import Genome, GenomeError, load_genome
 from snakebot_ros.gp.tree import to_sexpr
+from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.scene import Scene, SceneError, load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
@@ -81,6 +82,11 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
     goal, reached = source.scene.goal_words(source.config.robot.length_m,
                                             source.config.fitness_reading)
     summary['goal'] = f'{goal} in {source.config.duration_s:g} s'
+    # Which trial this is, so that a report is never taken for another engine's or scene's.
+    summary['engine'] = source.config.physics.engine
+    summary['scene'] = source.config.scene
+    summary['world'] = ('nominal' if source.config.world.nominal
+                        else world_to_dict(source.config.world))
     summary['reached_label'] = reached
     summary['walls'] = bool(source.scene.boxes)
     if source.result is not None and source.result.blew_up:
@@ -105,6 +111,9 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
         'angles': figures.plot_angles(trace, instants, out / 'angles.png'),
     }
     if options.render:
+        # Imported here: the renderer is PyBullet's, which a machine without it (Python 3.12)
+        # does without, with --no-render.
+        from snakebot_ros.analysis import render
         written['snapshots'] = render.render_snapshots(
             trace, source.scene, instants, out / 'snapshots.png',
             radius_m=source.config.robot.radius_m)
@@ -264,6 +273,7 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
                    bool(scene.boxes)))
         strategy, intact, _ = assess(genome, config, scene=scene)
         row.update({'replayed_fitness': intact.fitness, **strategy.to_dict()})
+        row.update({'engine': config.physics.engine, 'scene': config.scene})
         row['genome'] = str(run.best_genome)
         worlds = robust_worlds(run)
         if worlds:
@@ -330,6 +340,8 @@ def analyze_experiment(experiment: Experiment, out: Path, options: Options = Opt
         'strategies': dict(Counter(row['label'] for row in assessed)),
         'thresholds': thresholds(),
         'trial_periods': periods,
+        'trials': sorted({f'scene {row["scene"]} on engine {row["engine"]}' for row in rows
+                          if 'engine' in row}),
         'per_run': rows,
         'notes': notes,
         'figures': {'convergence': figure.name},

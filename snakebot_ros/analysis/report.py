@@ -86,6 +86,11 @@ def _figure(summary: dict[str, Any], name: str, caption: str, prefix: str = '') 
 def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
     """The page of one trial."""
     lines = [f'# {title or "Trial analysis"}', '', f'Source: {summary.get("origin", "")}', '']
+    if 'engine' in summary:
+        world = summary.get('world', 'nominal')
+        lines += [f'Trial: scene {summary.get("scene")} on engine {summary["engine"]}, '
+                  + ('the nominal world' if world == 'nominal' else 'a perturbed or damaged '
+                     'world (summary.json: world)') + '.', '']
     for note in summary.get('notes', []):
         lines.append(f'> **Note:** {note}')
         lines.append('')
@@ -172,6 +177,8 @@ def experiment_report(summary: dict[str, Any], *,
         lines += [f'{len(unfinished)} of these runs {"has" if len(unfinished) == 1 else "have"} '
                   f'not finished ({", ".join(unfinished)}): '
                   f'{"its" if len(unfinished) == 1 else "their"} rows give the best so far.', '']
+    if summary.get('trials'):
+        lines += [f'Trials replayed as the runs made them: {", ".join(summary["trials"])}.', '']
     if summary.get('trial_periods') is not None:
         lines += [f'> **Note:** strategies were judged on shortened trials of '
                   f'{summary["trial_periods"]} periods.', '']

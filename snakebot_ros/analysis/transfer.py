@@ -60,13 +60,6 @@ def _verdict_ros(offline: float, live: float) -> str:
     return f'{word}: {100 * share:.0f} % of the offline trial in the same world'
 
 
-def recorded_scene(genome: Genome) -> str | None:
-    """The scene the genome's provenance records (``provenance.scene``: a shipped scene's name
-    or a scene file), or None."""
-    scene = (genome.provenance or {}).get('scene')
-    return scene if isinstance(scene, str) and scene else None
-
-
 def goal_text(config: TrialConfig) -> tuple[str, bool]:
     """What fitness 150 stands for in ``config``'s scene by its reading, with the trial's
     length (``end of the corridor in 20 s``, ``7 L of planar displacement in 20 s``), and

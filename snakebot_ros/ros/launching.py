@@ -34,8 +34,10 @@ CONTROLLER_MODULE = f'{PACKAGE}.ros.controller_node'
 MODES = ('realtime', 'lockstep')
 LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
     'genome': ('', 'genome JSON file for the controller and the sensors'),
-    'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's)"),
-    'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's)"),
+    'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's; the "
+                   "shipped file's: the genome's record, else pybullet)"),
+    'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's; the "
+                  "shipped file's: the genome's record, else corridor)"),
     'mode': ('realtime', 'realtime (25 Hz wall clock) or lockstep (sim time)'),
     'world': ('', 'seed of a perturbed world (empty: the nominal world)'),
     'params_file': ('', 'parameter file (empty: the installed config/snakebot.yaml)'),
@@ -160,8 +162,9 @@ class PairLaunch:
         if mode not in MODES:
             raise ValueError(f'mode: expected one of {", ".join(MODES)}, got {mode!r}')
         world = values.get('world', '')
-        if world and not world.lstrip('-').isdigit():
-            raise ValueError(f'world: expected an integer seed, got {world!r}')
+        if world and (not world.lstrip('-').isdigit() or int(world) < -1):
+            raise ValueError(f'world: expected a seed >= 0, or -1 for the nominal world, got '
+                             f'{world!r}')
         ends = values.get('exit_when_done', '').strip().lower()
         if ends not in BOOLEANS:
             raise ValueError(f'exit_when_done: expected true or false (or nothing), got '
