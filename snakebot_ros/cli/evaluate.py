@@ -193,17 +193,19 @@ def main(argv: list[str] | None = None) -> int:
         config, told = genome_trial(PROG, genome, defaults, source=args.genome,
                                     engine=args.engine, scene=args.scene,
                                     fitness=args.fitness)
-        if told and not args.json:
-            print(told, file=sys.stderr)
         if args.duration is not None:
             config = replace(config, periods=max(1, round(args.duration / config.period_s)))
         scene = load_scene(config.scene, length_m=config.robot.length_m)
         if args.perturb is not None or args.world is not None:
             perturbations = load_perturbation_set(args.perturb_set or DEFAULT_SET)
+        if args.perturb is not None and (args.record is not None or args.ablate_lrf
+                                         or args.foxglove is not None):
+            raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
+                             'world')
+        if told and not args.json:
+            # Once every option is checked: a refusal stays one line.
+            print(told, file=sys.stderr)
         if args.perturb is not None:
-            if args.record is not None or args.ablate_lrf or args.foxglove is not None:
-                raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
-                                 'world')
             return _perturbed(args, genome, config, perturbations)
         if args.world is not None and args.world != NOMINAL_WORLD_SEED:
             config = replace(config, world=with_recorded_damage(

@@ -181,8 +181,9 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
         raise UsageError(f'--executor: unknown executor {args.executor!r}; choose process '
                          'or ray')
     options = experiment_options(args)
+    told = ''
     if args.resume_from is not None and not args.resume:
-        options = _as_the_source_records(args, options)
+        options, told = _as_the_source_records(args, options)
     try:
         experiment = plan_experiment(args.out, options, resume=args.resume)
         if experiment.config.robust_worlds:
@@ -196,20 +197,22 @@ def plan_from_args(args: argparse.Namespace) -> tuple[Experiment, Executor]:
         executor = make_executor(args.executor, args.workers, address=args.ray_address)
     except (ConfigError, ExecutorError) as error:
         raise UsageError(str(error)) from None
+    if told:
+        print(told, file=sys.stderr)
     return experiment, executor
 
 
 def _as_the_source_records(args: argparse.Namespace,
-                           options: dict[str, Any]) -> dict[str, Any]:
+                           options: dict[str, Any]) -> tuple[dict[str, Any], str]:
     """``options`` of an adaptation (``--resume-from``) completed, where no option is given,
     with what the source run's best genome records (the one rule of every reader of a genome,
     :func:`~snakebot_ros.cli.common.genome_trial`): its engine, scene, damage and fitness
-    reading, said in one line on stderr. A source without ``best.json`` is left to the
-    planner, which refuses it."""
+    reading, and the line that says so (for stderr once the options are checked). A source
+    without ``best.json`` is left to the planner, which refuses it."""
     source = Path(args.resume_from)
     best = source if source.is_file() else source / BEST_FILE
     if not best.is_file():
-        return options
+        return options, ''
     genome = load_genome(best)
     trial, told = genome_trial(PROG, genome, TrialConfig(), source=str(best),
                                engine=args.engine, scene=args.scene, fitness=args.fitness)
@@ -226,10 +229,8 @@ def _as_the_source_records(args: argparse.Namespace,
                 options[name] = list(getattr(trial.world, field))
     if args.fitness is None and genome.fitness_reading != 'displacement':
         options['fitness_reading'] = genome.fitness_reading
-    if told:
-        print(told.replace('as the genome records', f'as the best genome of '
-                           f'{args.resume_from} records'), file=sys.stderr)
-    return options
+    return options, told.replace('as the genome records',
+                                 f'as the best genome of {args.resume_from} records')
 
 
 def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
