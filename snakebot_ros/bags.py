@@ -29,7 +29,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from rosbags.interfaces import (MessageDefinitionFormat, Qos, QosDurability, QosHistory,
@@ -52,6 +52,9 @@ from snakebot_ros.topics import (CLOCK_TOPIC, CLOCK_TYPE, COMMAND_TYPE, COMMANDS
                                  JOINT_STATES_TOPIC, LASER_SCAN_TYPE, LRF_FRAME, LRF_TOPIC,
                                  MARKERS_TOPIC, MARKERS_TYPE, N_COMMANDS, TF_TOPIC, TF_TYPE,
                                  stamp_ns, stamp_parts)
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 PACKAGE = 'snakebot_ros'
 MESSAGES = ('TrialSummary', 'TrialStep', 'GenerationStats')
@@ -229,7 +232,7 @@ class BagWriter:
         return self.store.types['std_msgs/msg/Header'](stamp=self._time(time_ns),
                                                        frame_id=frame_id)
 
-    def write_trial(self, result: TrialResult, *, genome: Genome,
+    def write_trial(self, result: TrialResult, *, genome: ControllerSpec,
                     config: TrialConfig = TrialConfig(), start_ns: int = 0,
                     scene: Scene | None = None) -> None:
         """All periods of ``result``'s trace, then its summary; period k at ``start_ns + k T``;
@@ -290,8 +293,8 @@ class BagWriter:
             world_json='' if result.world.nominal else json.dumps(world_to_dict(result.world))),
             end_ns)
 
-    def write_views(self, trace: Trace, *, genome: Genome, config: TrialConfig, start_ns: int,
-                    scene: Scene | None) -> None:
+    def write_views(self, trace: Trace, *, genome: ControllerSpec, config: TrialConfig,
+                    start_ns: int, scene: Scene | None) -> None:
         """The trial's 3-D view: the URDF once, a ``/tf`` of every segment each period, and
         the markers (:func:`snakebot_ros.views.markers`) every :data:`MARKERS_EVERY`."""
         types = self.store.types
@@ -366,7 +369,7 @@ class BagWriter:
             time_ns)
 
 
-def write_trial_bag(path: str | os.PathLike[str], result: TrialResult, *, genome: Genome,
+def write_trial_bag(path: str | os.PathLike[str], result: TrialResult, *, genome: ControllerSpec,
                     config: TrialConfig = TrialConfig(),
                     generation: GenerationRecord | None = None,
                     scene: Scene | None = None) -> Path:
@@ -390,7 +393,8 @@ class RecordedTrial:
 
     result: TrialResult
     """The outcome, with the whole trace."""
-    genome: Genome
+    genome: ControllerSpec
+    """The controller the trial ran, of either kind (a GP genome or a steered gait)."""
     generations: tuple[GenerationRecord, ...]
     """Generation statistics stored in the bag (the evolver's bags), oldest first."""
 
@@ -473,7 +477,7 @@ def _world(text: str, source: str) -> WorldVariation:
         raise BagError(f'{source}: world_json: not JSON ({error})') from None
 
 
-def _readings(recorded: float, distance_cm: float, trace: Trace, genome: Genome,
+def _readings(recorded: float, distance_cm: float, trace: Trace, genome: ControllerSpec,
               blew_up: bool) -> dict[str, Any]:
     """Both fitness readings of a recorded trial: the summary holds the one it was scored by
     (the genome's); the other follows from the two lengths, since both readings are 150 x a
@@ -488,6 +492,17 @@ def _readings(recorded: float, distance_cm: float, trace: Trace, genome: Genome,
     return {'fitness_reading': reading, 'path_cm': path_cm,
             'fitness_path': recorded if by_path else derived,
             'fitness_displacement': derived if by_path else recorded}
+
+
+def _recorded_controller(data: object, source: str) -> ControllerSpec:
+    """The controller a bag's summary stores, of either kind (SPEC 10): a GP genome read with
+    no range bound (the bag's own record), a steered gait as its reader checks it."""
+    from snakebot_ros.sim.controllers.base import KINDS
+
+    if isinstance(data, dict) and KINDS.get(str(data.get('format'))) == 'steered':
+        from snakebot_ros.sim.controllers.steered import steered_from_dict
+        return steered_from_dict(data, source=source)
+    return genome_from_dict(data, source=source, max_range_cm=float('inf'))
 
 
 def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
@@ -531,8 +546,7 @@ def read_trial_bag(path: str | os.PathLike[str]) -> RecordedTrial:
         contacts=np.array([np.asarray(s.contacts, dtype=bool).reshape(-1, n_sides)
                            for s in steps]).reshape(len(steps), n_segments, n_sides))
     contacts = {side: int(getattr(summary, f'wall_contacts_{side}')) for side in SIDES}
-    genome = genome_from_dict(json.loads(summary.genome_json), source=f'{bag} (summary)',
-                              max_range_cm=float('inf'))
+    genome = _recorded_controller(json.loads(summary.genome_json), f'{bag} (summary)')
     result = TrialResult(
         fitness=float(summary.fitness), distance_cm=float(summary.distance_cm),
         reached_end=bool(summary.reached_end), wall_contacts=contacts,

@@ -16,7 +16,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import foxglove
 import numpy as np
@@ -28,11 +28,13 @@ from foxglove.messages import (Color, CubePrimitive, FrameTransform, FrameTransf
 
 from snakebot_ros import views
 from snakebot_ros.config import RobotConfig, TrialConfig
-from snakebot_ros.genome import Genome
 from snakebot_ros.scene import Scene
 from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.sim.trial import Trace
 from snakebot_ros.topics import FOXGLOVE_SCENE_TOPIC, TF_TOPIC
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 SCENE_TOPIC = FOXGLOVE_SCENE_TOPIC
 IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
@@ -259,7 +261,7 @@ def play_trace(stream: FoxgloveView, trace: Trace, mounting: LrfMounting, *,
     return sent
 
 
-def stream_trial(trace: Trace, *, genome: Genome, scene: Scene, config: TrialConfig,
+def stream_trial(trace: Trace, *, genome: ControllerSpec, scene: Scene, config: TrialConfig,
                  port: int, announce: Callable[[str], None],
                  wait_s: float | None = None) -> int:
     """``evaluate --foxglove``: serve a finished trial on ``port`` and play it in real time as
@@ -297,7 +299,7 @@ class TrialReplays:
         self._thread = threading.Thread(target=self._run, name='foxglove-replays', daemon=True)
         self._thread.start()
 
-    def submit(self, trace: Trace, genome: Genome) -> None:
+    def submit(self, trace: Trace, genome: ControllerSpec) -> None:
         """Play ``trace`` next (in place of any trial still waiting)."""
         mounting = LrfMounting.from_genes(genome.lrf.orientation_deg, genome.lrf.range_cm,
                                           self.config.robot.radius_m)

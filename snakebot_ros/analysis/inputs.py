@@ -9,18 +9,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from snakebot_ros import bags
 from snakebot_ros.analysis.runs import AnalysisInputError, is_run_directory, run_folders
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.genome import Genome
 from snakebot_ros.scene import BUILTIN_SCENES, SIDES, Scene, SceneError, load_scene
 from snakebot_ros.sim.trial import Trace, TrialResult, run_trial
 from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC, MessageError,
                                  joint_positions, stamp_ns)
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
+
 
 InputKind = Literal['bag', 'run', 'experiment']
 BAG_MARKERS = ('metadata.yaml',)
@@ -60,7 +63,8 @@ class TrialSource:
     scene: Scene
     config: TrialConfig
     """Settings that reproduce the trial (its length is the trace's)."""
-    genome: Genome | None
+    genome: ControllerSpec | None
+    """The controller the trial ran, of either kind (None: not known)."""
     complete: bool
     """False for a trial cut off before its end (a partial bag)."""
     result: TrialResult | None = None
@@ -141,7 +145,7 @@ def _read_partial(path: Path) -> Trace:
 
 
 def load_bag(path: Path, *, scene_arg: str | None = None,
-             genome: Genome | None = None) -> TrialSource:
+             genome: ControllerSpec | None = None) -> TrialSource:
     """A recorded trial from the bag at ``path`` (whole, or as far as a cut-off bag goes).
 
     ``scene_arg`` names the scene when the bag's is not built in or not recorded; ``genome``
@@ -203,7 +207,7 @@ def load_bag(path: Path, *, scene_arg: str | None = None,
                        genome=genome, complete=False, notes=tuple(notes), from_bag=True)
 
 
-def simulate(genome: Genome, config: TrialConfig, *, origin: str,
+def simulate(genome: ControllerSpec, config: TrialConfig, *, origin: str,
              scene: Scene | None = None) -> TrialSource:
     """A trial of ``genome`` simulated now, as a source like a bag's."""
     if scene is None:

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from snakebot_ros.config import ENGINES, FITNESS_READINGS, TrialConfig, WorldVariation
 from snakebot_ros.physics.engine import engine_problem
@@ -15,6 +15,9 @@ from snakebot_ros.physics.engine import engine_problem
 from snakebot_ros.genome import Genome, GenomeError
 from snakebot_ros.perturb import BUILTIN_SETS, DEFAULT_SET, PerturbationError
 from snakebot_ros.scene import BUILTIN_SCENES, SceneError
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.steered import SteeredGait
 
 USER_ERRORS = (GenomeError, SceneError, PerturbationError)
 
@@ -153,7 +156,23 @@ def _recorded_damage(provenance: Mapping[str, Any], source: str,
     return found
 
 
-def genome_trial(prog: str, genome: Genome, config: TrialConfig, *, source: str,
+def load_controller_file(path: str, *, max_range_cm: float) -> Genome | SteeredGait:
+    """The controller a ``--genome`` file holds, of either kind (SPEC 10), checked as its kind's
+    reader checks it: a GP genome exactly as :func:`snakebot_ros.genome.load_genome` reads it
+    (ranges up to ``max_range_cm``), a steered gait as
+    :func:`snakebot_ros.sim.controllers.steered.steered_from_dict` does; a ``GenomeError``
+    naming the file and the field for anything refused."""
+    from snakebot_ros.genome import genome_from_dict, read_json_file
+    from snakebot_ros.sim.controllers.base import controller_kind
+
+    data = read_json_file(path, what='controller')
+    if controller_kind(data, path) == 'genome':
+        return genome_from_dict(data, source=path, max_range_cm=max_range_cm)
+    from snakebot_ros.sim.controllers.steered import steered_from_dict
+    return steered_from_dict(data, source=path)
+
+
+def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *, source: str,
                  engine: str | None = None, scene: str | None = None,
                  fitness: str | None = None,
                  flags: Mapping[str, str] = OPTION_FLAGS) -> tuple[TrialConfig, str]:
@@ -202,7 +221,7 @@ def genome_trial(prog: str, genome: Genome, config: TrialConfig, *, source: str,
     if fitness is None and genome.fitness_reading != 'displacement':
         taken.append(f'scored by the {reading} reading')
         changeable.append(flags['fitness'])
-    if genome.time_unit != 'second':
+    if getattr(genome, 'time_unit', 'second') != 'second':
         taken.append(f'time in {config.period_s * 1000:g} ms steps')
     if genome.max_rate_deg_s is not None:
         taken.append(f'commands rate-limited to {genome.max_rate_deg_s:g} deg/s')

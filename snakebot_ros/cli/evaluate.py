@@ -1,4 +1,5 @@
-"""``evaluate``: one trial of a genome, no ROS graph needed (SPEC section 7)."""
+"""``evaluate``: one trial of a controller file of either kind (a GP genome or a steered gait,
+SPEC 10), no ROS graph needed (SPEC section 7)."""
 from __future__ import annotations
 
 import argparse
@@ -6,21 +7,24 @@ import json
 import os
 import sys
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from snakebot_ros.cli.common import (NOMINAL_WORLD_SEED, UsageError, add_engine_option,
-                                     check_port, check_world_seed, genome_trial,
-                                     perturb_set_help, run_cli, scene_help,
-                                     with_recorded_damage)
+                                     check_port, check_world_seed,
+                                     genome_trial, load_controller_file, perturb_set_help,
+                                     run_cli, scene_help, with_recorded_damage)
 from snakebot_ros.config import FITNESS_READINGS, TrialConfig
-from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.genome import Genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
 from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.result import readings_text
 from snakebot_ros.sim.trial import TrialResult, run_trial
 from snakebot_ros.topics import FOXGLOVE_PORT
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.steered import SteeredGait
 
 PROG = 'evaluate'
 
@@ -29,7 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``evaluate``."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Run one trial of a genome and print its score.')
-    parser.add_argument('--genome', required=True, help='genome JSON file (snakebot-genome/1)')
+    parser.add_argument('--genome', required=True,
+                        help='controller JSON file: a GP genome (snakebot-genome/1) or a '
+                             'steered gait (snakebot-steered/1)')
     parser.add_argument('--scene', default=None,
                         help=f"scene: {scene_help(None)} (default: the scene the genome's "
                              'provenance records, else corridor)')
@@ -42,8 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help="trial length in seconds (default 20, the paper's)")
     parser.add_argument('--ablate-lrf', action='store_true',
-                        help='hold the lrf terminal at 0 (measures how much the bot uses its '
-                             'sensors)')
+                        help="blind the range finders (a genome's lrf terminal held at 0, a "
+                             "steered gait's wall estimator sees nothing): measures how much "
+                             'the bot uses its sensors')
     parser.add_argument('--perturb', type=int, metavar='N', default=None,
                         help='score the genome in N worlds drawn from the perturbation set '
                              '(in parallel) and print the distribution')
@@ -97,7 +104,7 @@ def format_summary(result: TrialResult, genome_path: str,
     return '\n'.join(lines)
 
 
-def _perturbed(args: argparse.Namespace, genome: Genome, config: TrialConfig,
+def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: TrialConfig,
                perturbations: PerturbationSet) -> int:
     """``--perturb N``: the nominal trial and N perturbed ones, and their distribution."""
     from snakebot_ros.evolution.executors import ProcessExecutor
@@ -150,8 +157,8 @@ def _foxglove_module() -> Any:
     return foxglove_view
 
 
-def _watch(result: TrialResult, genome: Genome, scene: Scene, config: TrialConfig,
-           port: int) -> None:
+def _watch(result: TrialResult, genome: Genome | SteeredGait, scene: Scene,
+           config: TrialConfig, port: int) -> None:
     """``--foxglove``: the finished trial in 3-D, played to the first Foxglove client."""
     stream_trial = _foxglove_module().stream_trial
     assert result.trace is not None  # run_trial keeps the whole trace
@@ -189,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
             # A bag is a record: never overwrite one, and fail before the trial, not after.
             raise UsageError(f'--record: {args.record} exists; give a new directory')
         defaults = TrialConfig()
-        genome = load_genome(args.genome, max_range_cm=defaults.robot.length_m * 100)
+        genome = load_controller_file(args.genome, max_range_cm=defaults.robot.length_m * 100)
         config, told = genome_trial(PROG, genome, defaults, source=args.genome,
                                     engine=args.engine, scene=args.scene,
                                     fitness=args.fitness)
@@ -209,9 +216,11 @@ def main(argv: list[str] | None = None) -> int:
             config = replace(config, world=with_recorded_damage(
                 config, perturbations.draw(args.world, config.robot)))
         if args.ablate_lrf:
-            print(f"{PROG}: --ablate-lrf: the expressions' lrf terminal is held at 0 in this "
-                  'trial (the sensors still fire and are recorded)', file=sys.stderr,
-                  flush=True)
+            blinded = ("the expressions' lrf terminal is held at 0"
+                       if isinstance(genome, Genome) else 'the wall estimator sees no range '
+                       'reading')
+            print(f'{PROG}: --ablate-lrf: {blinded} in this trial (the sensors still fire and '
+                  'are recorded)', file=sys.stderr, flush=True)
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
         if args.record is not None:
             # Imported here: rosbags is needed only by those who record.

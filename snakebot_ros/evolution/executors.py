@@ -9,6 +9,7 @@ twice (a dead worker or an exception) scores 0, is marked ``failed`` and is logg
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import multiprocessing
@@ -20,7 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from types import TracebackType
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from snakebot_ros.genome import Genome
 from snakebot_ros.gp.tree import to_sexpr
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import Scene
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 LOG = logging.getLogger('snakebot_ros.evolution')
 ATTEMPTS = 2
@@ -62,7 +66,7 @@ class TrialOutcome:
     """The trial's path reading (SPEC 10), likewise."""
 
 
-TrialFunction = Callable[[PhysicsEngine, Genome, TrialConfig], TrialOutcome]
+TrialFunction = Callable[[PhysicsEngine, 'ControllerSpec', TrialConfig], TrialOutcome]
 """What a worker runs per genome, given its engine; replaceable for tests."""
 DoneCallback = Callable[[int, TrialOutcome], None]
 """Called in the driver with (index, outcome) as each trial finishes, in completion order."""
@@ -70,7 +74,7 @@ DoneCallback = Callable[[int, TrialOutcome], None]
 _SCENES: dict[tuple[str, float], Scene] = {}
 
 
-def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig) -> TrialOutcome:
     """One trial of ``genome`` on the worker's engine; a blown-up trial scores 0, whatever it
     reports as distance.
 
@@ -96,7 +100,7 @@ def simulate(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> Trial
                         fitness_path=float(result.fitness_path))
 
 
-def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: Genome,
+def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: ControllerSpec,
             trial: TrialConfig) -> TrialOutcome:
     """Run a trial in a worker, turning an exception into a failed outcome and timing it."""
     start, start_cpu = time.perf_counter(), time.process_time()
@@ -130,7 +134,8 @@ class Executor(Protocol):
     def workers(self) -> int:
         """Trials that run at once."""
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
+    def map(self, genomes: Sequence[ControllerSpec],
+            trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order; never raises for a failed trial.
         ``trial`` is one configuration for all, or one per genome (perturbed worlds)."""
@@ -162,7 +167,7 @@ the mean; the worst world (a gait must then work in every one, on every engine);
 engine's mean (with ``robust_engines``: neither engine can carry a gait the other fails)."""
 
 
-def score_over_worlds(executor: Executor, genomes: Sequence[Genome],
+def score_over_worlds(executor: Executor, genomes: Sequence[ControllerSpec],
                       worlds: Sequence[TrialConfig], *, statistic: str = 'mean',
                       on_done: DoneCallback | None = None) -> list[TrialOutcome]:
     """Each genome's trial in every one of ``worlds``, as one outcome per genome: the
@@ -183,7 +188,7 @@ def score_over_worlds(executor: Executor, genomes: Sequence[Genome],
     return outcomes
 
 
-def per_genome(genomes: Sequence[Genome],
+def per_genome(genomes: Sequence[ControllerSpec],
                trial: TrialConfig | Sequence[TrialConfig]) -> list[TrialConfig]:
     """One trial configuration per genome."""
     if isinstance(trial, TrialConfig):
@@ -197,7 +202,7 @@ def per_genome(genomes: Sequence[Genome],
 class _Retries:
     """Bookkeeping shared by both executors: what to run next and what failed how often."""
 
-    def __init__(self, genomes: Sequence[Genome], on_done: DoneCallback | None) -> None:
+    def __init__(self, genomes: Sequence[ControllerSpec], on_done: DoneCallback | None) -> None:
         self.genomes = genomes
         self.queue: deque[int] = deque(range(len(genomes)))
         self.results: list[TrialOutcome | None] = [None] * len(genomes)
@@ -221,9 +226,13 @@ class _Retries:
             return
         # The genome itself goes to the log, so that the failure can be reproduced.
         genome = self.genomes[index]
-        LOG.warning('trial %d failed twice (%s); it scores 0: lrf %s horizontal %s vertical %s',
-                    index, message, genome.lrf.to_dict(), to_sexpr(genome.horizontal),
-                    to_sexpr(genome.vertical))
+        if isinstance(genome, Genome):
+            LOG.warning('trial %d failed twice (%s); it scores 0: lrf %s horizontal %s '
+                        'vertical %s', index, message, genome.lrf.to_dict(),
+                        to_sexpr(genome.horizontal), to_sexpr(genome.vertical))
+        else:
+            LOG.warning('trial %d failed twice (%s); it scores 0: %s', index, message,
+                        json.dumps(genome.to_dict()))
         outcome = TrialOutcome(0.0, failed=True, message=message)
         self.results[index] = outcome
         if self.on_done is not None:
@@ -313,7 +322,8 @@ class ProcessExecutor:
         self.replaced += 1
         self._pool[slot] = self._start()
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
+    def map(self, genomes: Sequence[ControllerSpec],
+            trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
         trials = per_genome(genomes, trial)
@@ -390,7 +400,8 @@ class RayWorker:
         self._trial_function = trial_function
         self._engines = WorkerEngines()
 
-    def run(self, index: int, genome: Genome, trial: TrialConfig) -> tuple[int, TrialOutcome]:
+    def run(self, index: int, genome: ControllerSpec,
+            trial: TrialConfig) -> tuple[int, TrialOutcome]:
         """One trial, tagged with its index."""
         return index, run_one(self._trial_function, self._engines.for_trial(trial), genome, trial)
 
@@ -469,7 +480,8 @@ class RayExecutor:
         """Process ids of the actors."""
         return list(self._ray.get([actor.pid.remote() for actor in self._actors]))
 
-    def map(self, genomes: Sequence[Genome], trial: TrialConfig | Sequence[TrialConfig], *,
+    def map(self, genomes: Sequence[ControllerSpec],
+            trial: TrialConfig | Sequence[TrialConfig], *,
             on_done: DoneCallback | None = None) -> list[TrialOutcome]:
         """Outcomes of one trial of each genome, in order (see ``Executor``)."""
         ray = self._ray

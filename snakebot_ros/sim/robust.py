@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.genome import Genome
 from snakebot_ros.perturb import PerturbationSet, world_to_dict
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
 if TYPE_CHECKING:
     from snakebot_ros.evolution.executors import Executor
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 ROBUST_SUCCESS_WORLDS = 8
 """Fewest perturbed worlds a robust success is judged on (SPEC section 8)."""
@@ -100,7 +100,7 @@ def on_engines(worlds: Sequence[TrialConfig], engines: Sequence[str]) -> list[Tr
         world.physics, engine=engines[j % len(engines)])) for j, world in enumerate(worlds)]
 
 
-def robust_score(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
+def robust_score(genome: ControllerSpec, config: TrialConfig, perturbations: PerturbationSet,
                  seeds: Sequence[int], executor: Executor) -> RobustScore:
     """Score ``genome`` in the world of every seed, on ``executor``'s workers."""
     trials = perturbed_trials(config, perturbations, seeds)

@@ -1,0 +1,100 @@
+"""A steered gait (SPEC 10) through the command lines a genome goes through: ``evaluate`` runs
+it with the same options and summary, refuses a bad field in one line, and its ``--ablate-lrf``
+blinds the wall estimator."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from snakebot_ros.config import TrialConfig
+from snakebot_ros.sim.controllers import read_controller
+from snakebot_ros.sim.trial import run_trial
+from tests.conftest import REPO
+
+STEERED = REPO / 'results' / 'wall_estimator' / 'steered.json'
+DATA = json.loads(STEERED.read_text())
+PERIODS_2S = 50
+
+
+def evaluate(*args: str, command: str = 'evaluate') -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, '-m', f'snakebot_ros.cli.{command}', *args],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+
+
+def _json(done: subprocess.CompletedProcess[str]) -> dict[str, object]:
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert isinstance(summary, dict)
+    return summary
+
+
+def test_evaluate_json_is_run_trials_fitness_to_the_digit() -> None:
+    summary = _json(evaluate('--genome', str(STEERED), '--duration', '2', '--json'))
+    for key in ('fitness', 'distance_cm', 'reached_end', 'wall_contacts', 'fitness_path',
+                'fitness_displacement'):
+        assert key in summary
+    assert summary['periods'] == PERIODS_2S and summary['engine'] == 'pybullet'
+    result = run_trial(read_controller(STEERED), replace(TrialConfig(), periods=PERIODS_2S))
+    assert summary['fitness'] == round(result.fitness, 6)
+    assert summary['distance_cm'] == round(result.distance_cm, 4)
+
+
+def test_ablate_lrf_changes_a_steered_trial() -> None:
+    args = ('--genome', str(STEERED), '--duration', '2', '--json', '--engine', 'mujoco')
+    seeing = _json(evaluate(*args))
+    done = evaluate(*args, '--ablate-lrf')
+    blind = _json(done)
+    assert 'wall estimator sees no range reading' in done.stderr
+    assert blind['distance_cm'] != seeing['distance_cm']
+
+
+def test_readable_summary_in_the_open_on_another_engine() -> None:
+    done = evaluate('--genome', str(STEERED), '--duration', '0.4', '--scene', 'open',
+                    '--engine', 'mujoco')
+    assert done.returncode == 0, done.stderr
+    assert 'open (mujoco)' in done.stdout and 'cm/s' in done.stdout
+
+
+def test_one_perturbed_world_and_perturbed_worlds() -> None:
+    one = _json(evaluate('--genome', str(STEERED), '--duration', '0.4', '--json',
+                         '--engine', 'mujoco', '--world', '3'))
+    assert 'world' in one
+    many = _json(evaluate('--genome', str(STEERED), '--duration', '0.4', '--json',
+                          '--engine', 'mujoco', '--perturb', '2', '--workers', '1'))
+    assert many['worlds'] == 2 and len(many['fitness']) == 2  # type: ignore[arg-type]
+
+
+def test_record_writes_a_bag_that_reads_back_as_the_steered_gait(tmp_path: Path) -> None:
+    from snakebot_ros.bags import read_trial_bag
+
+    bag = tmp_path / 'bag'
+    summary = _json(evaluate('--genome', str(STEERED), '--duration', '0.4', '--json',
+                             '--engine', 'mujoco', '--record', str(bag)))
+    recorded = read_trial_bag(bag)
+    assert recorded.genome == read_controller(STEERED)
+    assert round(recorded.result.fitness, 6) == summary['fitness']
+
+
+@pytest.mark.parametrize('change,field', [
+    ({'feedback': {'k_e': 'fast', 'k_psi': 0.0}}, 'feedback.k_e'),
+    ({'lrf': {**DATA['lrf'], 'sampling': 'sometimes'}}, 'lrf.sampling'),
+    ({'gait': {**DATA['gait'], 'omega': 1e9}}, 'gait.omega'),
+    ({'levers': {'steer_harder': 1.0}}, 'levers.steer_harder'),
+    ({'colour': 'green'}, 'colour'),
+    ({'imu': {'segment': 40}}, 'imu.segment'),
+])
+def test_a_bad_field_is_one_line_naming_it(tmp_path: Path, change: dict[str, object],
+                                           field: str) -> None:
+    path = tmp_path / 'steered.json'
+    path.write_text(json.dumps({**DATA, **change}))
+    done = evaluate('--genome', str(path), '--duration', '0.1')
+    assert done.returncode == 2
+    assert 'Traceback' not in done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and str(path) in lines[0]
+
