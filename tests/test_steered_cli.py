@@ -1,6 +1,7 @@
 """A steered gait (SPEC 10) through the command lines a genome goes through: ``evaluate`` runs
 it with the same options and summary, refuses a bad field in one line, and its ``--ablate-lrf``
-blinds the wall estimator."""
+blinds the wall estimator; ``analyze --genome`` simulates and reports it, and ``analyze`` of
+its bag replays it."""
 from __future__ import annotations
 
 import json
@@ -24,6 +25,10 @@ PERIODS_2S = 50
 def evaluate(*args: str, command: str = 'evaluate') -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, '-m', f'snakebot_ros.cli.{command}', *args],
                           capture_output=True, text=True, timeout=300, cwd=REPO)
+
+
+def analyze(*args: str) -> subprocess.CompletedProcess[str]:
+    return evaluate(*args, command='analyze')
 
 
 def _json(done: subprocess.CompletedProcess[str]) -> dict[str, object]:
@@ -98,3 +103,32 @@ def test_a_bad_field_is_one_line_naming_it(tmp_path: Path, change: dict[str, obj
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and str(path) in lines[0]
 
+
+def test_analyze_genome_reports_a_steered_trial_and_its_blinded_one(tmp_path: Path) -> None:
+    out = tmp_path / 'analysis'
+    done = analyze('--genome', str(STEERED), '--duration', '1', '--engine', 'mujoco',
+                   '--no-render', '--out', str(out))
+    assert done.returncode == 0, done.stderr
+    assert 'range finders blinded' in done.stdout
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['genome']['kind'] == 'steered'
+    assert summary['genome']['feedback'] == DATA['feedback']
+    trial = _json(evaluate('--genome', str(STEERED), '--duration', '1', '--engine', 'mujoco',
+                           '--json'))
+    blind = _json(evaluate('--genome', str(STEERED), '--duration', '1', '--engine', 'mujoco',
+                           '--json', '--ablate-lrf'))
+    assert summary['fitness'] == pytest.approx(trial['fitness'], abs=1e-6)
+    assert summary['sensor_use']['ablated_fitness'] == pytest.approx(blind['fitness'], abs=1e-6)
+    report = (out / 'report.md').read_text()
+    assert '## Steered gait' in report and 'k_psi' in report
+
+
+def test_analyze_replays_a_steered_bag_to_its_recording(tmp_path: Path) -> None:
+    bag, out = tmp_path / 'bag', tmp_path / 'analysis'
+    done = evaluate('--genome', str(STEERED), '--duration', '0.6', '--engine', 'mujoco',
+                    '--record', str(bag))
+    assert done.returncode == 0, done.stderr
+    done = analyze(str(bag), '--no-render', '--out', str(out))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['replay_matches'] is True and summary['genome']['kind'] == 'steered'

@@ -13,7 +13,7 @@ import json
 from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from snakebot_ros.analysis import figures, report
 from snakebot_ros.analysis.inputs import TrialSource
@@ -34,6 +34,9 @@ from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.scene import Scene, SceneError, load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
+
 SUMMARY_FILE = 'summary.json'
 REPORT_FILE = 'report.md'
 REPLAY_TOLERANCE = 1e-6
@@ -53,8 +56,15 @@ class Options:
     """Measure sensor use (one more trial; two for a bag, whose trial is replayed first)."""
 
 
-def genome_record(genome: Genome) -> dict[str, Any]:
-    """The genome as the summary shows it."""
+def genome_record(genome: ControllerSpec) -> dict[str, Any]:
+    """The controller as the summary shows it: a genome's mounting and trees, or a steered
+    gait's file (``kind`` says which)."""
+    if not isinstance(genome, Genome):
+        data = genome.to_dict()
+        return {'kind': 'steered', 'lrf': data['lrf'],
+                **{key: data[key] for key in ('gait', 'imu', 'estimator', 'feedback', 'levers')},
+                'max_rate_deg_s': genome.max_rate_deg_s, 'recorded_fitness': genome.fitness,
+                'provenance': dict(genome.provenance) if genome.provenance else None}
     return {'lrf': genome.lrf.to_dict(), 'horizontal': to_sexpr(genome.horizontal),
             'vertical': to_sexpr(genome.vertical), 'size': genome.size,
             'recorded_fitness': genome.fitness,

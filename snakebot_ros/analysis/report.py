@@ -6,6 +6,7 @@ be moved or committed as it is.
 """
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -116,11 +117,14 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
         ['believable locomotion', summary.get('physics', {}).get('plausible')],
     ]
     use = summary.get('sensor_use')
+    steered = (summary.get('genome') or {}).get('kind') == 'steered'
     if use:
-        rows += [['fitness with lrf held at 0', use.get('ablated_fitness')],
+        rows += [['fitness with the range finders blinded' if steered else
+                  'fitness with lrf held at 0', use.get('ablated_fitness')],
                  ['sensor use (fitness lost without lrf)', use.get('sensor_effect')],
                  ['chaos floor (fitness moved by masses x (1 + 1e-9))', use.get('chaos_floor')],
-                 ['expressions use the lrf terminal', use.get('uses_lrf_terminal')],
+                 ['the wall estimator reads the range finders' if steered else
+                  'expressions use the lrf terminal', use.get('uses_lrf_terminal')],
                  ['uses its sensors (thresholds below)', use.get('uses_sensors')],
                  ['strategy', summary.get('strategy')]]
     elif 'sensor_use' in summary:
@@ -129,7 +133,15 @@ def trial_report(summary: dict[str, Any], *, title: str = '') -> str:
         rows.append(['fitness when the genome is replayed', summary['replayed_fitness']])
     lines += ['## Summary', '', *_table(['', 'value'], rows), '']
     genome = summary.get('genome')
-    if genome:
+    if genome and steered:
+        lrf = genome['lrf']
+        lines += ['## Steered gait', '',
+                  f'LRF: orientation {lrf["orientation_deg"]:g}°, range {lrf["range_cm"]:g} cm,'
+                  f' read {lrf["sampling"].replace("_", " ")}; IMU of segment '
+                  f'{genome["imu"]["segment"]}.', '', '```',
+                  *(f'{name}: {json.dumps(genome[name])}'
+                    for name in ('gait', 'estimator', 'feedback', 'levers')), '```', '']
+    elif genome:
         lrf = genome['lrf']
         lines += ['## Genome', '',
                   f'LRF: orientation {lrf["orientation_deg"]:g}°, range {lrf["range_cm"]:g} cm,'

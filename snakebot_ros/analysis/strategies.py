@@ -10,6 +10,7 @@ hand from the table.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
 from snakebot_ros.analysis.metrics import physics_checks
 from snakebot_ros.config import TrialConfig
@@ -19,6 +20,10 @@ from snakebot_ros.physics.engine import PhysicsEngine
 from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 from snakebot_ros.sim.trial import TrialResult, run_trial
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
+
 
 NOT_REACHED = 'did not reach the end'
 LEFT_WALL = 'bumps the left wall'
@@ -76,7 +81,8 @@ class Strategy:
     right_contacts: int
     """Contact events with the right wall (-Y)."""
     uses_lrf_terminal: bool
-    """Whether either expression contains ``lrf`` at all."""
+    """Whether either expression contains ``lrf`` at all (a steered gait: always, its wall
+    estimator reads the range finders)."""
     reached_end: bool
     blew_up: bool
     label: str
@@ -149,7 +155,15 @@ def classify(*, fitness: float, ablated_fitness: float, left_contacts: int,
     return EITHER_WALL
 
 
-def assess(genome: Genome, config: TrialConfig, *, scene: Scene | None = None,
+def reads_lrf(spec: ControllerSpec) -> bool:
+    """Whether a controller can read its range finders at all: a genome whose expressions
+    contain ``lrf``; a steered gait always (its wall estimator reads them)."""
+    if isinstance(spec, Genome):
+        return bool(uses(spec.horizontal, 'lrf') or uses(spec.vertical, 'lrf'))
+    return True
+
+
+def assess(genome: ControllerSpec, config: TrialConfig, *, scene: Scene | None = None,
            engine: PhysicsEngine | None = None,
            intact: TrialResult | None = None) -> tuple[Strategy, TrialResult, TrialResult]:
     """Simulate ``genome`` intact (unless ``intact`` is given), with ``lrf`` held at 0, and
@@ -176,8 +190,7 @@ def assess(genome: Genome, config: TrialConfig, *, scene: Scene | None = None,
                      walls=bool(scene.boxes))
     strategy = Strategy(fitness=intact.fitness, ablated_fitness=ablated.fitness,
                         left_contacts=left, right_contacts=right,
-                        uses_lrf_terminal=uses(genome.horizontal, 'lrf')
-                        or uses(genome.vertical, 'lrf'),
+                        uses_lrf_terminal=reads_lrf(genome),
                         reached_end=intact.reached_end, blew_up=intact.blew_up, label=label,
                         chaos_fitness=probe.fitness, implausible=tuple(reasons))
     return strategy, intact, ablated

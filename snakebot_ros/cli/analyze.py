@@ -26,15 +26,18 @@ import sys
 from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from snakebot_ros.analysis.output import claimed_output, output_problem
-from snakebot_ros.cli.common import (UsageError, genome_trial, perturb_set_help, run_cli,
-                                     scene_help)
+from snakebot_ros.cli.common import (UsageError, genome_trial, load_controller_file,
+                                     perturb_set_help, run_cli, scene_help)
 from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET
 from snakebot_ros.sim.result import readings_text
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.steered import SteeredGait
 
 PROG = 'analyze'
 
@@ -47,8 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('path', nargs='?', metavar='BAG_DIR|RUN_DIR|EXPERIMENT_DIR',
                         help='a rosbag2 trial bag, a run folder or an experiment folder')
     parser.add_argument('--genome', metavar='G.json',
-                        help='simulate this genome and analyse the trial; with a bag, the '
-                             'genome for the sensor-use ablation when the bag lacks it')
+                        help='simulate this controller (a GP genome or a steered gait) and '
+                             'analyse the trial; with a bag, the controller for the sensor-use '
+                             'ablation when the bag lacks it')
     parser.add_argument('--out', metavar='DIR',
                         help='output folder, new or empty, or an earlier analysis (whose files '
                              'are replaced) (default: BAG_DIR_analysis, RUN_DIR/analysis, or '
@@ -197,7 +201,9 @@ def _print_trial(summary: dict[str, Any], out: Path) -> None:
                if summary.get('walls', True) else ''))
     use = summary.get('sensor_use')
     if use:
-        line += (f', lrf held at 0: {use["ablated_fitness"]:.2f} ({summary["strategy"]})')
+        blinded = ('range finders blinded' if (summary.get('genome') or {}).get('kind')
+                   == 'steered' else 'lrf held at 0')
+        line += f', {blinded}: {use["ablated_fitness"]:.2f} ({summary["strategy"]})'
     print(line)
     for note in summary.get('notes', []):
         print(f'note: {note}')
@@ -277,8 +283,8 @@ def _urdf(args: argparse.Namespace) -> int:
     robot = TrialConfig().robot
     orientation_deg = None
     if args.genome is not None:
-        genome = load_genome(args.genome, max_range_cm=robot.length_m * 100)
-        orientation_deg = genome.lrf.orientation_deg
+        orientation_deg = load_controller_file(
+            args.genome, max_range_cm=robot.length_m * 100).lrf.orientation_deg
     text = robot_urdf(robot, orientation_deg)
     path = Path(args.urdf)
     try:
@@ -673,9 +679,10 @@ def main(argv: list[str] | None = None) -> int:
                                    ablate=not args.no_ablation)
         defaults = TrialConfig()
         periods = _periods(args.duration, defaults.period_s)
-        genome: Genome | None = None
+        genome: Genome | SteeredGait | None = None
         if args.genome is not None:
-            genome = load_genome(args.genome, max_range_cm=defaults.robot.length_m * 100)
+            genome = load_controller_file(args.genome,
+                                          max_range_cm=defaults.robot.length_m * 100)
         try:
             if args.path is None:
                 if genome is None:
