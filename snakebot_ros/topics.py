@@ -20,6 +20,10 @@ LRF_TOPIC = f'{NAMESPACE}/lrf'
 """sensor_msgs/LaserScan, ``ranges`` = 15 raw readings head to tail, metres, ``+inf`` for none."""
 COMMANDS_TOPIC = f'{NAMESPACE}/joint_commands'
 """std_msgs/Float64MultiArray, 28 desired angles in radians: controller to sim (or robot)."""
+IMU_TOPIC = f'{NAMESPACE}/imu'
+"""sensor_msgs/Imu of one named segment (the middle one, ``segment_07``), each period: its
+orientation in the world, angular velocity and linear acceleration in its own frame (SPEC 10):
+sim (or robot) to controller."""
 CLOCK_TOPIC = '/clock'
 """rosgraph_msgs/Clock, published by the sim: the trial's time."""
 RESET_SERVICE = f'{NAMESPACE}/reset'
@@ -39,6 +43,7 @@ FOXGLOVE_PORT = 8765
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 LASER_SCAN_TYPE = 'sensor_msgs/msg/LaserScan'
 COMMAND_TYPE = 'std_msgs/msg/Float64MultiArray'
+IMU_TYPE = 'sensor_msgs/msg/Imu'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
@@ -47,6 +52,12 @@ DESCRIPTION_TYPE = 'std_msgs/msg/String'
 LRF_FRAME = 'snakebot_lrf'
 """``frame_id`` of the LaserScan. Its 15 ranges come from 15 sensors on 15 segments, not from one
 sweeping beam, so the scan's angle fields are 0 and carry no geometry."""
+
+def ros_quaternion(wxyz: Sequence[float] | np.ndarray) -> tuple[float, float, float, float]:
+    """A quaternion as ROS messages order it, (x, y, z, w), from the package's (w, x, y, z)."""
+    w, x, y, z = (float(v) for v in wxyz)
+    return x, y, z, w
+
 
 JOINT_NAMES: tuple[str, ...] = (
     tuple(f'joint_{i:02d}_horizontal' for i in range(1, N_JOINTS + 1))

@@ -14,14 +14,16 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState, LaserScan
+from sensor_msgs.msg import Imu, JointState, LaserScan
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snakebot_ros.config import RobotConfig
 from snakebot_ros.physics.engine import BodyState
-from snakebot_ros.topics import JOINT_NAMES, LRF_FRAME, N_COMMANDS, stamp_ns, stamp_parts
+from snakebot_ros.sensing.imu import ImuReading
+from snakebot_ros.topics import (JOINT_NAMES, LRF_FRAME, N_COMMANDS, ros_quaternion, stamp_ns,
+                                 stamp_parts)
 from snakebot_ros import views
 
 TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -87,6 +89,21 @@ def laser_scan_msg(raw_m: np.ndarray, time_ns: int, *, range_m: float,
     msg.range_min = 0.0
     msg.range_max = float(range_m)
     msg.ranges = array('f', np.asarray(raw_m, dtype=np.float32).tobytes())
+    return msg
+
+
+def imu_msg(reading: ImuReading, time_ns: int, *, frame_id: str) -> Imu:
+    """One IMU reading as ``sensor_msgs/Imu`` in the segment's frame ``frame_id``: the
+    orientation in ROS's (x, y, z, w) order, rad/s and m/s²; the covariances 0 (unknown)."""
+    msg = Imu()
+    msg.header.stamp = time_msg(time_ns)
+    msg.header.frame_id = frame_id
+    o = msg.orientation
+    o.x, o.y, o.z, o.w = ros_quaternion(reading.orientation)
+    v = msg.angular_velocity
+    v.x, v.y, v.z = (float(c) for c in reading.angular_velocity_rad_s)
+    a = msg.linear_acceleration
+    a.x, a.y, a.z = (float(c) for c in reading.linear_acceleration_m_s2)
     return msg
 
 

@@ -1,7 +1,9 @@
 """``sim_node``: the simulated Snakebot on the ROS graph (SPEC section 7).
 
-Publishes ``/snakebot/joint_states``, ``/snakebot/lrf`` (15 raw readings) and ``/clock`` (the
-trial's time, which also stamps the other two), and applies ``/snakebot/joint_commands``. At start
+Publishes ``/snakebot/joint_states``, ``/snakebot/lrf`` (15 raw readings), ``/snakebot/imu``
+(the IMU of the middle segment, :mod:`snakebot_ros.sensing.imu`, as a robot's IMU reports it) and
+``/clock`` (the trial's time, which also stamps the others), and applies
+``/snakebot/joint_commands``. At start
 it publishes the robot's URDF, with the frames of the range finders it simulates, on
 ``/robot_description`` (latched: transient local, so a later subscriber gets it too).
 
@@ -36,7 +38,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState, LaserScan
+from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -44,7 +46,7 @@ from visualization_msgs.msg import MarkerArray
 from snakebot_ros.cli.common import (UsageError, genome_trial, perturb_set_help, scene_help,
                                      with_engine, with_recorded_damage)
 from snakebot_ros.config import RobotConfig, TrialConfig
-from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf
+from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_link
 from snakebot_ros.files import write_text
 from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
@@ -53,10 +55,11 @@ from snakebot_ros.ros import messages, spinning
 from snakebot_ros.sim.result import readings_text
 from snakebot_ros.sim.world import SimWorld
 from snakebot_ros.scene import load_scene
+from snakebot_ros.sensing.imu import DEFAULT_IMU_SEGMENT
 from snakebot_ros.sensing.lrf import LrfMounting
-from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, FOXGLOVE_PORT, JOINT_STATES_TOPIC,
-                                 LRF_TOPIC, MARKERS_TOPIC, RESET_SERVICE, MessageError,
-                                 check_command)
+from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, FOXGLOVE_PORT, IMU_TOPIC,
+                                 JOINT_STATES_TOPIC, LRF_TOPIC, MARKERS_TOPIC, RESET_SERVICE,
+                                 MessageError, check_command)
 
 PROG = 'sim_node'
 MODES = ('realtime', 'lockstep')
@@ -87,8 +90,9 @@ robot_state_publisher does."""
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``sim_node``; each one is also the default of a ROS parameter."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings '
-        'and /clock, and applies joint commands; publishes the URDF on /robot_description and '
+        prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings, '
+        f'the IMU of segment {DEFAULT_IMU_SEGMENT} ({IMU_TOPIC}) and /clock, and applies joint '
+        'commands; publishes the URDF on /robot_description and '
         f'the 3-D scene on {MARKERS_TOPIC}. Every option is also a ROS parameter that '
         'overrides it unless it holds the default (--ros-args -p NAME:=VALUE or '
         '--params-file FILE): '
@@ -373,6 +377,8 @@ class SimNode(Node):
         self._latency_s = settings.latency_s
         self._drop_rate = settings.drop_rate
         self._drop_rng = np.random.default_rng([config.world.noise_seed, 0xD809])
+        # The IMU's losses are drawn apart, so the states and scans are lost as before it.
+        self._imu_drop_rng = np.random.default_rng([config.world.noise_seed, 0xD809, 1])
         self._delayed: list[tuple[float, Any, Any]] = []
         self.config = config
         self.lockstep = settings.mode == 'lockstep'
@@ -383,7 +389,9 @@ class SimNode(Node):
         scene = load_scene(config.scene, length_m=robot.length_m)
         mounting = LrfMounting.from_genes(settings.orientation_deg, settings.range_cm,
                                           robot.radius_m)
-        self.world = SimWorld(config, mounting, scene)
+        # The IMU only observes the poses: keeping it changes no trial.
+        self.world = SimWorld(config, mounting, scene, imu_segment=DEFAULT_IMU_SEGMENT)
+        self._imu_frame = segment_link(DEFAULT_IMU_SEGMENT)
         self._command: np.ndarray | None = None
         self._last_publish = 0.0
         self._first_step_s: float | None = None
@@ -394,6 +402,7 @@ class SimNode(Node):
                                                 messages.TOPIC_QOS, event_callbacks=matched)
         self._lrf_pub = self.create_publisher(LaserScan, LRF_TOPIC, messages.TOPIC_QOS,
                                               event_callbacks=matched)
+        self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, messages.TOPIC_QOS)
         self.create_subscription(Float64MultiArray, COMMANDS_TOPIC, self._on_command,
                                  messages.TOPIC_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
@@ -422,12 +431,16 @@ class SimNode(Node):
         world = self.world
         now_ns = world.time_ns
         # What the controller needs goes first; /clock last, while the controller computes.
-        for publisher, message in (
-                (self._state_pub, messages.joint_state_msg(world.state, now_ns)),
+        for publisher, message, drops in (
+                (self._state_pub, messages.joint_state_msg(world.state, now_ns),
+                 self._drop_rng),
                 (self._lrf_pub, messages.laser_scan_msg(
                     world.readings(), now_ns, range_m=world.mounting.range_m,
-                    period_s=self.config.period_s))):
-            if self._drop_rate and self._drop_rng.random() < self._drop_rate:
+                    period_s=self.config.period_s), self._drop_rng),
+                (self._imu_pub, messages.imu_msg(world.imu(), now_ns,
+                                                 frame_id=self._imu_frame),
+                 self._imu_drop_rng)):
+            if self._drop_rate and drops.random() < self._drop_rate:
                 continue  # lost on the way
             if self._latency_s > 0.0:
                 self._delayed.append((time.monotonic() + self._latency_s, publisher, message))
