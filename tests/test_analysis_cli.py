@@ -170,8 +170,9 @@ def test_genome_is_simulated_and_analysed(tmp_path: Path,
                            '--out', str(out)], capsys)
     assert code == 0
     summary = json.loads((out / 'summary.json').read_text())
-    direct = run_trial(load_genome(genome), TrialConfig(periods=50))
-    assert summary['periods'] == 50
+    # Replayed where the genome records it was made: the open plane, on PyBullet.
+    direct = run_trial(load_genome(genome), TrialConfig(periods=50, scene='open'))
+    assert summary['periods'] == 50 and summary['scene'] == 'open'
     assert summary['fitness'] == pytest.approx(direct.fitness, abs=1e-9)
     assert summary['sensor_use']['ablated_fitness'] == pytest.approx(direct.fitness)
 

@@ -298,7 +298,7 @@ def test_evaluate_record_writes_the_trial_and_refuses_an_existing_bag(tmp_path: 
     printed = json.loads(done.stdout)
     recorded = bags.read_trial_bag(bag)
     assert recorded.result.summary() == printed
-    reference = run_trial(load_genome(genome), TrialConfig(periods=25))
+    reference = run_trial(load_genome(genome), TrialConfig(periods=25, scene='open'))
     _assert_same_trace(recorded.result.trace, reference.trace)
     again = _evaluate('--genome', str(genome), '--duration', '1', '--record', str(bag))
     assert again.returncode == 2

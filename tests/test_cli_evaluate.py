@@ -25,7 +25,8 @@ def test_json_output_is_one_object() -> None:
     summary = json.loads(done.stdout)  # stdout holds the JSON object and nothing else
     for key in ('fitness', 'distance_cm', 'reached_end', 'wall_contacts'):
         assert key in summary
-    assert summary['periods'] == 25 and summary['scene'] == 'corridor'
+    # The shipped sidewinder records the open plane it was made for: evaluate replays it there.
+    assert summary['periods'] == 25 and summary['scene'] == 'open'
 
 
 def test_readable_summary() -> None:

@@ -102,8 +102,8 @@ def test_the_rule_takes_options_over_the_record_and_names_the_genome_s_readings(
     assert told == ('evaluate: limp actuators 3, stuck actuators 20, time in 40 ms steps, '
                     'commands rate-limited to 60 deg/s, as the genome records')
     # A genome that records nothing: the defaults, and not a word.
-    assert genome_trial('evaluate', SIDEWINDER, TrialConfig(), source='s.json') == (
-        TrialConfig(), '')
+    blank = dataclasses.replace(SIDEWINDER, provenance=None)
+    assert genome_trial('evaluate', blank, TrialConfig(), source='s.json') == (TrialConfig(), '')
 
 
 def test_the_evolver_records_the_scene_and_damage_of_the_trial() -> None:
@@ -127,16 +127,17 @@ def test_an_adaptation_starts_from_what_the_source_s_best_records(
     save_genome(dataclasses.replace(SIDEWINDER, fitness_reading='path', provenance={
         'run': 0, 'engine': 'pybullet', 'scene': 'open', 'limp': [3]}), source / 'best.json')
     args = _evolver_args('--resume-from', str(source))
-    options = evolver._as_the_source_records(args, evolver.experiment_options(args))
+    options, told = evolver._as_the_source_records(args, evolver.experiment_options(args))
     assert (options['engine'], options['scene'], options['limp'], options['stuck'],
             options['fitness_reading']) == ('pybullet', 'open', [3], None, 'path')
-    assert capsys.readouterr().err.startswith(
+    # The line is printed once the options are checked (evolver's _plan).
+    assert told.startswith(
         f'evolver: engine pybullet, scene open, limp actuators 3, scored by the path reading, '
         f'as the best genome of {source} records')
     # Options say otherwise: they hold; damage is one option.
     args = _evolver_args('--resume-from', str(source), '--engine', 'mujoco', '--stuck', '5',
                          '--fitness', 'displacement', '--scene', 'corridor')
-    options = evolver._as_the_source_records(args, evolver.experiment_options(args))
+    options, _ = evolver._as_the_source_records(args, evolver.experiment_options(args))
     assert (options['engine'], options['scene'], options['limp'], options['stuck'],
             options['fitness_reading']) == ('mujoco', 'corridor', None, [5], 'displacement')
 

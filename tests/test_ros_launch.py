@@ -240,10 +240,13 @@ def test_the_twin_runs_the_pair_in_lockstep_to_the_fitness_of_evaluate(tmp_path:
          'mode:=lockstep', 'params_file:=params.yaml'],
         env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
+    # The scene is the one the genome records (the open plane).
     offline = run_trial(load_genome(SIDEWINDER),
-                        TrialConfig(periods=10, physics=PhysicsConfig(engine='mujoco')))
+                        TrialConfig(periods=10, scene='open',
+                                    physics=PhysicsConfig(engine='mujoco')))
     recorded = _summary(summary)
     assert recorded['periods'] == 10 and recorded['engine'] == 'mujoco'
+    assert recorded['scene'] == 'open'
     assert recorded['fitness'] == offline.summary()['fitness']
     # A wrong argument: one line, status 2, nothing started.
     done = subprocess.run([sys.executable, '-m', 'snakebot_ros.ros.launching', 'mode=lockstep'],

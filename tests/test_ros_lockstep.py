@@ -128,7 +128,7 @@ def _assert_same_trial(graph: RosGraph, summary: dict[str, object],
 def test_open_loop_genome_gives_the_fitness_of_evaluate(graph: RosGraph,
                                                         tmp_path: Path) -> None:
     summary = _lockstep(graph, SIDEWINDER, tmp_path)
-    reference = run_trial(load_genome(SIDEWINDER), TrialConfig(periods=PERIODS))
+    reference = run_trial(load_genome(SIDEWINDER), TrialConfig(periods=PERIODS, scene='open'))
     _assert_same_trial(graph, summary, reference)
 
 
@@ -138,7 +138,7 @@ def test_a_genome_scored_by_its_path_gives_the_path_reading_of_evaluate(
     path.write_text(json.dumps({**json.loads(SIDEWINDER.read_text()), 'fitness_reading': 'path'}))
     genome = load_genome(path)
     summary = _lockstep(graph, path, tmp_path)
-    reference = run_trial(genome, scored_by(TrialConfig(periods=PERIODS), genome))
+    reference = run_trial(genome, scored_by(TrialConfig(periods=PERIODS, scene='open'), genome))
     assert reference.fitness_reading == 'path' and reference.fitness == reference.fitness_path
     _assert_same_trial(graph, summary, reference)
 

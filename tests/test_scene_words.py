@@ -100,8 +100,8 @@ def test_transfer_scores_the_genome_in_the_scene_it_records(tmp_path: Path) -> N
     assert json.loads(SIDEWINDER.read_text())['provenance']['scene'] == 'open'
     done = _transfer(tmp_path, SIDEWINDER)
     assert done.returncode == 0, done.stderr
-    assert "analyze: scene open, from the genome's provenance (--scene to choose another)" in \
-        done.stderr.splitlines()
+    assert [line for line in done.stderr.splitlines() if line.startswith('analyze: scene')] == [
+        'analyze: scene open, as the genome records (--scene to change)']
     summary = json.loads((tmp_path / 't' / 'transfer.json').read_text())
     assert summary['scene'] == 'open'
     assert summary['goal'] == '7 L of planar displacement in 4 s'
@@ -115,7 +115,7 @@ def test_transfer_scores_the_genome_in_the_scene_it_records(tmp_path: Path) -> N
         done.stdout
 
 
-def test_a_genome_that_records_no_scene_is_scored_in_the_corridor_and_told_so(
+def test_a_genome_that_records_no_scene_is_scored_in_the_corridor(
         tmp_path: Path) -> None:
     data = json.loads(SIDEWINDER.read_text())
     del data['provenance']['scene']
@@ -123,9 +123,8 @@ def test_a_genome_that_records_no_scene_is_scored_in_the_corridor_and_told_so(
     genome.write_text(json.dumps(data))
     done = _transfer(tmp_path, genome, '--duration', '1')
     assert done.returncode == 0, done.stderr
-    told = [line for line in done.stderr.splitlines() if 'records no scene' in line]
-    assert told == [f'analyze: scene corridor: {genome} records no scene in its provenance '
-                    '(--scene open for the open plane)']
+    # The default scene, as for every reader of a genome (cli.common.genome_trial).
+    assert 'scene open' not in done.stderr
     assert json.loads((tmp_path / 't' / 'transfer.json').read_text())['scene'] == 'corridor'
 
 

@@ -23,8 +23,9 @@ def test_a_firing_angle_the_lifting_joints_never_reach_never_fires(
         paths.append(tmp_path / f'threshold_{threshold:g}.json')
         save_genome(genome, paths[-1])
     out = tmp_path / 'out'
+    # In the corridor, though the sidewinder records the open plane.
     argv = ['--sensor-firing', *map(str, paths), '--duration', '3', '--workers', '2',
-            '--out', str(out)]
+            '--scene', 'corridor', '--out', str(out)]
     code, printed, err = analyze(argv, capsys)
     assert code == 0, err
     record = json.loads((out / 'sensor_firing.json').read_text())
