@@ -7,6 +7,7 @@ import hashlib
 import logging
 import os
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,9 @@ from snakebot_ros.evolution.operators import genome_key, initial_population
 from snakebot_ros.evolution.run import generation_rng, run_evolution
 from snakebot_ros.genome import Genome
 from snakebot_ros.physics.engine import PhysicsEngine
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = EvolutionConfig(population=8, generations=3, runs=1, seed=3,
@@ -105,24 +109,30 @@ def _marker(genome: Genome) -> Path:
     return Path(os.environ[MARKERS]) / digest
 
 
-def dies_once(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+def dies_once(engine: PhysicsEngine, genome: ControllerSpec,
+              trial: TrialConfig) -> TrialOutcome:
     """Kill the worker the first time it sees a genome with a `sin` at the root of its
     horizontal tree; simulate normally otherwise."""
+    assert isinstance(genome, Genome)
     if genome.horizontal[0] == 'sin' and not _marker(genome).exists():
         _marker(genome).touch()
         os._exit(17)
     return simulate(engine, genome, trial)
 
 
-def always_dies(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+def always_dies(engine: PhysicsEngine, genome: ControllerSpec,
+                trial: TrialConfig) -> TrialOutcome:
     """Kill the worker every time on a `sin`-rooted horizontal tree."""
+    assert isinstance(genome, Genome)
     if genome.horizontal[0] == 'sin':
         os._exit(18)
     return simulate(engine, genome, trial)
 
 
-def always_raises(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+def always_raises(engine: PhysicsEngine, genome: ControllerSpec,
+                  trial: TrialConfig) -> TrialOutcome:
     """Raise on a `sin`-rooted horizontal tree."""
+    assert isinstance(genome, Genome)
     if genome.horizontal[0] == 'sin':
         raise RuntimeError('solver exploded')
     return simulate(engine, genome, trial)
@@ -187,7 +197,7 @@ class _ray_dies_once:  # noqa: N801 - used like a function
     def __init__(self, directory: str) -> None:
         self.directory = directory
 
-    def __call__(self, engine: PhysicsEngine, genome: Genome,
+    def __call__(self, engine: PhysicsEngine, genome: ControllerSpec,
                  trial: TrialConfig) -> TrialOutcome:
         os.environ[MARKERS] = self.directory
         return dies_once(engine, genome, trial)
@@ -219,7 +229,8 @@ def test_a_blown_up_trial_scores_zero_whatever_its_distance(
     assert outcome.message == 'implausible physics: 5 m/s'
 
 
-def never_runs(engine: PhysicsEngine, genome: Genome, trial: TrialConfig) -> TrialOutcome:
+def never_runs(engine: PhysicsEngine, genome: ControllerSpec,
+               trial: TrialConfig) -> TrialOutcome:
     """A trial that cannot run at all, as after a broken install."""
     raise RuntimeError('broken install')
 
