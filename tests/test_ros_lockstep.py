@@ -207,6 +207,9 @@ def test_a_perturbed_world_through_ros_is_the_offline_trial_in_that_world(
     _assert_same_trial(graph, summary, reference)
 
 
+# A kill lands between two periods by wall-clock timing: on a loaded machine the first
+# period after it is sometimes one later (seen twice in full suites, never alone).
+@pytest.mark.flaky(reruns=2)
 def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
         graph: RosGraph, tmp_path: Path) -> None:
     probe = graph.probe
