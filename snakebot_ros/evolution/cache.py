@@ -53,7 +53,7 @@ def _options(genome: Genome) -> str:
     """Everything a genome records besides its alleles and trees that changes its trial: its
     command rate limit and the controller options of its file (``time`` is in the table)."""
     rate = '' if genome.max_rate_deg_s is None else float(genome.max_rate_deg_s).hex()
-    return repr((rate, genome.time_unit, getattr(genome, 'fitness_reading', 'displacement')))
+    return repr((rate, genome.time_unit, genome.fitness_reading))
 
 
 class FitnessCache:
