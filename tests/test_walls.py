@@ -182,3 +182,32 @@ def test_the_heading_is_the_offsets_change_over_its_window_at_the_known_speed() 
     assert [e.heading_rad for e in estimates[:5]] == [0.0] * 5
     assert [e.heading_rad for e in estimates[5:]] == pytest.approx(
         [math.atan2(0.01, 0.2 * 5 * 0.04)] * 3, abs=1e-9)
+
+
+@pytest.mark.parametrize('gain', [0.0, 1.0])
+def test_a_width_learnt_from_both_walls_centres_a_corridor_of_another_width(gain: float) -> None:
+    # The bent body of the test above sees both walls of a corridor 1.1 L wide; the nominal
+    # width is set to 0.8 L. Later only the left wall is seen: with the width learnt from the
+    # two walls the offset is the engine's; with the nominal width it is off by half the
+    # difference of the widths.
+    world = _world(0.02, 0.0)
+    try:
+        bend = np.concatenate([np.zeros(ROBOT.n_joints), np.full(ROBOT.n_joints, -0.16)])
+        for _ in range(30):
+            world.step(bend)
+        settings = WallSettings(width_l=0.8, width_gain=gain, memory_periods=2)
+        estimator = WallEstimator(settings, world.mounting, ROBOT, IMU)
+        estimator.reset(corridor_yaw_rad=0.0)
+        state = world.state
+        readings = world.readings()
+        orientation = world.imu().orientation
+        assert estimator.update(0, state.joint_angles, readings, orientation).walls_seen == 2
+        assert np.nanmin(estimator.points[:, 1]) < 0 < np.nanmax(estimator.points[:, 1])
+        left_only = np.where(estimator.points[:, 1] > 0, readings, np.inf)
+        estimate = estimator.update(5, state.joint_angles, left_only, orientation)
+        true_offset = float(state.positions.mean(axis=0)[1])
+        assert estimate.walls_seen == 1
+        error = (0.8 - WIDTH_L) * ROBOT.length_m / 2 * (1.0 - gain)
+        assert estimate.offset_m == pytest.approx(true_offset + error, abs=1e-6)
+    finally:
+        world.close()

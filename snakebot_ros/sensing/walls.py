@@ -16,8 +16,11 @@ origin at the IMU segment. Each period:
 3. The hits left (+Y) and right of the body's centre of mass place that side's wall at their
    median, relative to the centre of mass. A wall's last place is kept for ``memory_periods``.
 4. The lateral offset of the centre of mass to the left of the centre line is minus the mean
-   of the two walls' places, or, with one wall seen, half the nominal width from it; with
-   neither, the last offset stays (0 before any wall is seen).
+   of the two walls' places, or, with one wall seen, half the width from it; with neither, the
+   last offset stays (0 before any wall is seen). The width is the nominal one, or, with a
+   ``width_gain`` above 0, learnt from the periods that see both walls: each such period moves
+   it by ``width_gain`` of the way to the width measured between them, so that a corridor of
+   another width than the nominal one is centred too.
 5. The heading, the direction of motion relative to the walls (counterclockwise from the
    corridor's direction), is ``atan2(change of the offset over window_periods, speed_m_s x
    window)``, with the gait's forward speed taken as known; 0 for the first window.
@@ -58,6 +61,9 @@ class WallSettings:
     """A hit lower than this above the lowest sphere's bottom is on the floor. Metres."""
     self_m: float = 0.01
     """A hit closer than this to another sphere's surface is on the robot itself. Metres."""
+    width_gain: float = 0.0
+    """How far each period that sees both walls moves the width toward the one measured
+    between them (0: the nominal width always; 1: the last measured width)."""
     facing: float = 0.5
     """Least size of a ray direction's component across the corridor (0.5: within 60 degrees
     of the walls' normal, for a horizontal ray) for its hit to count."""
@@ -94,7 +100,6 @@ class WallEstimator:
         self.robot = robot
         self.imu_segment = imu_segment
         self.period_s = period_s
-        self.half_width_m = settings.width_l * robot.length_m / 2
         c, s = math.cos(mounting.orientation_rad), math.sin(mounting.orientation_rad)
         self._axes = np.array([c, 0.0, s])
         self.reset()
@@ -108,6 +113,9 @@ class WallEstimator:
         self._seen: dict[int, tuple[float, int]] = {}
         self._offsets: list[float] = []
         self.offset_m = 0.0
+        self.half_width_m = self.settings.width_l * self.robot.length_m / 2
+        """Half the corridor's width as the estimator takes it now (the nominal one until
+        ``width_gain`` learns another). Metres."""
         self.points = np.full((self.robot.n_segments, 3), np.nan)
         """This period's kept hit points, relative to the centre of mass, in the corridor
         frame (NaN for none). Metres."""
@@ -148,6 +156,9 @@ class WallEstimator:
                  if k - when <= settings.memory_periods}
         if len(fresh) == 2:
             self.offset_m = -(fresh[1] + fresh[-1]) / 2
+            if settings.width_gain and all(self._seen[side][1] == k for side in SIDES):
+                self.half_width_m += settings.width_gain * (
+                    (fresh[1] - fresh[-1]) / 2 - self.half_width_m)
         elif fresh:
             side, place = next(iter(fresh.items()))
             self.offset_m = side * self.half_width_m - place
