@@ -31,7 +31,7 @@ DEFAULT_SET = 'default'
 BUILTIN_SETS = shipped_names('perturbations')
 """Shipped sets, by name: the files in ``snakebot_ros/data/perturbations/`` (``default``;
 ``model``: the default's and the MuJoCo model's own uncertainty; ``imu``: the default's and an
-imperfect IMU)."""
+imperfect IMU; ``corridors``: the imu set in corridors of other widths and bends)."""
 PARAMETERS: dict[str, str] = {
     'segment_mass': 'relative',
     'ground_friction': 'relative',
@@ -54,6 +54,7 @@ PARAMETERS: dict[str, str] = {
     'imu_gyro_bias': 'deg/s',
     'imu_accel_noise': 'm/s2',
     'imu_accel_bias': 'm/s2',
+    'corridor_bend': 'factor',
 }
 """Every quantity a set may perturb, with the unit its values are in, in drawing order (new
 ones go last, so that a set without them draws what it always drew). ``servo_stiffness``,
@@ -62,7 +63,9 @@ torque-speed slope, its rotor inertia, the contacts' softness), which PyBullet's
 parameter for: it ignores them. The ``imu_*`` ones are the inertial unit's errors
 (``sensing.imu``): noise on the orientation (each axis) and on the rates and accelerations,
 a yaw drift of the orientation, and biases drawn per axis; a set without them has a perfect
-IMU, and a ``fixed`` 0 draws nothing either."""
+IMU, and a ``fixed`` 0 draws nothing either. ``corridor_bend`` is the factor on the
+corridor's bend (the Y of each wall pair's centre line: 0 straight, -1 the other way), so
+that a controller is judged over corridors of other bends than the scene file's."""
 PER_AXIS = ('imu_gyro_bias', 'imu_accel_bias')
 """Parameters drawn once for each of the IMU's three axes."""
 DISTRIBUTIONS = ('uniform', 'normal', 'choice', 'fixed')
@@ -160,6 +163,8 @@ def to_world(values: dict[str, Any], robot: RobotConfig, *, noise_seed: int) -> 
         world = replace(world, start_y_m=float(values['start_y']) / 100.0)
     if 'start_heading' in values:
         world = replace(world, start_heading_rad=math.radians(float(values['start_heading'])))
+    if 'corridor_bend' in values:
+        world = replace(world, corridor_bend_scale=float(values['corridor_bend']))
     return _with_imu(world, values)
 
 
@@ -188,15 +193,19 @@ IMU_FIELDS = ('imu_attitude_noise_rad', 'imu_yaw_drift_rad_s', 'imu_gyro_noise_r
               'imu_gyro_bias_rad_s', 'imu_accel_noise_m_s2', 'imu_accel_bias_m_s2')
 """A world's IMU errors: written in its stored form only when not perfect, so that the record
 of every world without them is what it always was."""
+WRITTEN_WHEN_CHANGED = (*IMU_FIELDS, 'corridor_bend_scale')
+"""Fields written only when they differ from the nominal world's (the IMU's errors and the
+corridor's bend, added after many worlds were recorded)."""
 
 
 def world_to_dict(world: WorldVariation) -> dict[str, Any]:
     """Plain JSON form of a world, for results, bags and provenance (units in the names); the
-    IMU's errors only where it has any (:data:`IMU_FIELDS`)."""
+    IMU's errors and the bend only where they differ from nominal
+    (:data:`WRITTEN_WHEN_CHANGED`)."""
     perfect = WorldVariation()
     return {name: (list(value) if isinstance(value, tuple) else value)
             for name, value in world.__dict__.items()
-            if name not in IMU_FIELDS or value != getattr(perfect, name)}
+            if name not in WRITTEN_WHEN_CHANGED or value != getattr(perfect, name)}
 
 
 def world_from_dict(data: Any, *, source: str) -> WorldVariation:
@@ -242,7 +251,8 @@ def world_from_dict(data: Any, *, source: str) -> WorldVariation:
 _LOWEST = {'ground_friction': 0.0, 'wall_friction': 0.0, 'lrf_noise_m': 0.0, 'lrf_dropout': 0.0,
            'start_x_m': -math.inf, 'start_y_m': -math.inf, 'start_heading_rad': -math.inf,
            'imu_attitude_noise_rad': 0.0, 'imu_yaw_drift_rad_s': -math.inf,
-           'imu_gyro_noise_rad_s': 0.0, 'imu_accel_noise_m_s2': 0.0}
+           'imu_gyro_noise_rad_s': 0.0, 'imu_accel_noise_m_s2': 0.0,
+           'corridor_bend_scale': -math.inf}
 """The least value of a world's quantity that :func:`to_world` can make (the scales' least
 is 0.05 of nominal)."""
 

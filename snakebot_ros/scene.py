@@ -228,3 +228,29 @@ def with_width_scale(scene: Scene, scale: float) -> Scene:
             (cx, cy, cz), (hx, hy, hz) = box.centre_m, box.half_extents_m
             boxes[index] = Box((cx, cy, cz), (hx, hy * scale, hz), 'back')
     return replace(scene, boxes=tuple(boxes), corridor=tuple(drawn))
+
+
+def with_bend_scale(scene: Scene, scale: float) -> Scene:
+    """``scene`` with its corridor's bend ``scale`` times as large: every wall pair moved across
+    so that its centre line's Y is ``scale`` times the scene's (0: a straight corridor; -1: the
+    bend mirrored), the back wall stretched to close it; the same scene when ``scale`` is 1 or
+    it has no pairs."""
+    if scale == 1.0 or not scene.corridor:
+        return scene
+    boxes = list(scene.boxes)
+    drawn = []
+    for k, (x0, x1, right_face, left_face) in enumerate(scene.corridor):
+        shift = (left_face + right_face) / 2 * (scale - 1.0)
+        for index in (2 * k, 2 * k + 1):  # left, then right, per pair
+            box = boxes[index]
+            cx, cy, cz = box.centre_m
+            boxes[index] = Box((cx, cy + shift, cz), box.half_extents_m, box.side)
+        drawn.append((x0, x1, right_face + shift, left_face + shift))
+    thick = 2 * boxes[0].half_extents_m[1]
+    y_lo = min(pair[2] for pair in drawn) - thick
+    y_hi = max(pair[3] for pair in drawn) + thick
+    for index, box in enumerate(boxes):
+        if box.side == 'back':
+            (cx, _, cz), (hx, _, hz) = box.centre_m, box.half_extents_m
+            boxes[index] = Box((cx, (y_lo + y_hi) / 2, cz), (hx, (y_hi - y_lo) / 2, hz), 'back')
+    return replace(scene, boxes=tuple(boxes), corridor=tuple(drawn))

@@ -13,7 +13,7 @@ import numpy as np
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.physics.engine import BodyState, PhysicsEngine, make_engine
-from snakebot_ros.scene import SIDES, Scene, with_width_scale
+from snakebot_ros.scene import SIDES, Scene, with_bend_scale, with_width_scale
 from snakebot_ros.sensing.imu import Imu, ImuReading
 from snakebot_ros.sensing.lrf import LrfMounting, ReadingNoise, read_sensors
 from snakebot_ros.sim.fitness import (REACHED_FITNESS, centres_of_mass, displacement_m, fitness,
@@ -42,7 +42,8 @@ class SimWorld:
             raise ValueError('a recording world needs config.periods > 0')
         self.config = config
         self.mounting = mounting
-        self.scene = with_width_scale(scene, config.world.corridor_width_scale)
+        self.scene = with_bend_scale(with_width_scale(scene, config.world.corridor_width_scale),
+                                     config.world.corridor_bend_scale)
         if engine is None:
             engine = make_engine(config.physics.engine)
         self.engine = engine
