@@ -543,7 +543,7 @@ def test_the_wave_seeds_of_a_gp_population_are_the_wave_family() -> None:
         assert genome.vertical == ('*', b, 'sin', *wave)
         assert genome.lrf == random_lrf(again, 69.0)
     assert set(FAMILY_NAMES) == {'open', 'sensing', 'sensing_on', 'sensing_amp',
-                                 'sensing_arc', 'wave'}
+                                 'sensing_arc', 'wave', 'steered'}
 
 
 def test_analyze_reads_a_cmaes_experiment_like_a_gp_one(tiny: Path, tmp_path: Path) -> None:

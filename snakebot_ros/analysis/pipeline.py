@@ -28,7 +28,7 @@ from snakebot_ros.analysis.strategies import (CHAOS_MARGIN, CONTACTLESS_MAX_EVEN
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.files import write_json, write_text
-from snakebot_ros.genome import Genome, GenomeError, load_genome
+from snakebot_ros.genome import Genome, GenomeError
 from snakebot_ros.gp.tree import to_sexpr
 from snakebot_ros.perturb import world_to_dict
 from snakebot_ros.scene import Scene, SceneError, load_scene
@@ -164,9 +164,10 @@ def analyze_trial(source: TrialSource, out: Path, options: Options = Options(), 
     return summary
 
 
-def _load_best(path: Path, max_range_cm: float) -> Genome:
+def _load_best(path: Path, max_range_cm: float) -> ControllerSpec:
+    from snakebot_ros.sim.controllers.base import read_controller
     try:
-        return load_genome(path, max_range_cm=max_range_cm)
+        return read_controller(path, max_range_cm=max_range_cm)
     except GenomeError as error:
         raise AnalysisInputError(str(error)) from None
 

@@ -16,16 +16,17 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from snakebot_ros.cli.common import (UsageError, check_imported_copy, fail, genome_trial,
-                                     perturb_set_help, run_cli, scene_help)
+                                     load_controller_file, perturb_set_help, run_cli,
+                                     scene_help)
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.config import METHODS, PRESETS, ConfigError
 from snakebot_ros.evolution.executors import Executor, ExecutorError, make_executor
-from snakebot_ros.evolution.families import DEFAULT_FAMILY, families
+from snakebot_ros.evolution.families import DEFAULT_FAMILY, searched_families
 from snakebot_ros.evolution.progress import PlainProgress, RichProgress
 from snakebot_ros.evolution.run import (CHECKPOINT_FILE, Experiment, ExperimentError,
                                         adapted_population, plan_experiment, run_experiment)
 from snakebot_ros.evolution.stats import BEST_FILE, RUN_FOLDER_GLOB
-from snakebot_ros.genome import load_genome
+from snakebot_ros.genome import GenomeError
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.scene import load_scene
 
@@ -78,8 +79,13 @@ def build_parser() -> argparse.ArgumentParser:
     cmaes.add_argument('--family', default=None, metavar='NAME',
                        help='gait family searched: '
                             + '; '.join(f'{name} ({family.dimension} numbers)'
-                                        for name, family in families().items())
+                                        for name, family in searched_families().items())
                             + f' (default {DEFAULT_FAMILY}; see docs/evolution-and-presets.md)')
+    cmaes.add_argument('--start-from', default=None, metavar='STEERED.json',
+                       help='--family steered: the steered gait file (snakebot-steered/1) whose '
+                            'range finders, IMU segment and wall estimator every candidate '
+                            'keeps and whose 16 numbers are the first mean (default: those of '
+                            'results/wall_estimator/steered.json, a random mean)')
     cmaes.add_argument('--sigma0', type=float, default=None, metavar='S',
                        help="CMA's initial step size in the family's unit box (default 0.25)")
     cmaes.add_argument('--budget', type=int, default=None, metavar='N',
@@ -213,7 +219,10 @@ def _as_the_source_records(args: argparse.Namespace,
     best = source if source.is_file() else source / BEST_FILE
     if not best.is_file():
         return options, ''
-    genome = load_genome(best)
+    try:
+        genome = load_controller_file(str(best), max_range_cm=TrialConfig().robot.length_m * 100)
+    except GenomeError as error:
+        raise UsageError(f'--resume-from {args.resume_from}: {error}') from None
     trial, told = genome_trial(PROG, genome, TrialConfig(), source=str(best),
                                engine=args.engine, scene=args.scene, fitness=args.fitness)
     recorded = genome.provenance or {}
@@ -248,7 +257,8 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'robust_statistic': args.robust_statistic, 'time_unit': args.time_unit,
             'mutation_per': args.mutation_per, 'selection': args.selection,
             'open_stage': args.open_stage, 'method': args.method, 'family': args.family,
-            'sigma0': args.sigma0, 'budget': args.budget, 'fitness_reading': args.fitness}
+            'sigma0': args.sigma0, 'budget': args.budget, 'fitness_reading': args.fitness,
+            'steered_start': args.start_from}
 
 
 def next_step_hint(config: Any, best_path: Path) -> str:

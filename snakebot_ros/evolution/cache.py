@@ -13,7 +13,11 @@ and only one of them needs simulating. What a trial depends on:
   GaitProgram` gives it to the controller) and of the rest of what the controller does with it
   (the rate limit) and how the trial is scored (the genome's recorded options): its sensor
   alleles and the texts of its trees do not enter. ``(* 1 time)`` and ``time``, or two genomes
-  that differ only in an LRF allele, share one trial.
+  that differ only in an LRF allele, share one trial;
+- a steered gait (SPEC 10) always senses (its estimator reads the walls every period): it is
+  keyed exactly, by its file's content without fitness and provenance (floats as their
+  shortest exact text), so two steered gaits share a trial only when every number, the
+  mounting, the estimator and the reading are the same.
 
 A key is only valid for one trial configuration: the cache holds one table per configuration
 (the open plane of incremental evolution's first stage, the corridor after it), and none
@@ -22,20 +26,39 @@ between generations in robust mode with fresh worlds, whose trials change every 
 from __future__ import annotations
 
 import hashlib
+import json
 from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.operators import genome_key
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
+
 TrialKey = Hashable
 """What one trial of a genome depends on, within one trial configuration."""
 
 
-def behaviour_key(genome: Genome, trial: TrialConfig) -> TrialKey:
+def exact_key(spec: ControllerSpec) -> TrialKey:
+    """A controller's exact identity, its fitness and provenance left out: a genome's alleles,
+    trees and options, a steered gait's file content."""
+    if isinstance(spec, Genome):
+        return ('genome', genome_key(spec), _options(spec))
+    data = spec.to_dict()
+    data.pop('fitness', None)
+    data.pop('provenance', None)
+    return ('steered', json.dumps(data, sort_keys=True, allow_nan=False))
+
+
+def behaviour_key(genome: ControllerSpec, trial: TrialConfig) -> TrialKey:
     """The cache key of ``genome`` in trials of ``trial``: its command table's digest when it
-    cannot sense, its exact identity when it can (see the module's docstring)."""
+    cannot sense, its exact identity when it can (a steered gait always can; see the
+    module's docstring)."""
+    if not isinstance(genome, Genome):
+        return exact_key(genome)
     robot = trial.robot
     program = GaitProgram(genome.horizontal, genome.vertical, n_joints=robot.n_joints,
                           period_ns=trial.period_ns, periods=trial.periods,
@@ -66,13 +89,13 @@ class FitnessCache:
 
     def __init__(self) -> None:
         self._tables: dict[TrialConfig, dict[TrialKey, float]] = {}
-        self._keys: dict[tuple[TrialConfig, object, str], TrialKey] = {}
+        self._keys: dict[tuple[TrialConfig, TrialKey], TrialKey] = {}
 
-    def keys(self, genomes: Sequence[Genome], trial: TrialConfig) -> list[TrialKey]:
+    def keys(self, genomes: Sequence[ControllerSpec], trial: TrialConfig) -> list[TrialKey]:
         """The keys of ``genomes`` in trials of ``trial``."""
         keys = []
         for genome in genomes:
-            exact = (trial, genome_key(genome), _options(genome))
+            exact = (trial, exact_key(genome))
             key = self._keys.get(exact)
             if key is None:
                 key = self._keys[exact] = behaviour_key(genome, trial)

@@ -30,14 +30,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from snakebot_ros.evolution.config import CmaesConfig, ConfigError, EvolutionConfig
 from snakebot_ros.evolution.executors import Executor
-from snakebot_ros.evolution.families import (FAMILY_NAMES, GaitFamily, extends, family_of,
-                                             gait_family)
+from snakebot_ros.evolution.families import (FAMILY_NAMES, STEERED, FamilyError, GaitFamily,
+                                             SearchedNumbers, SteeredFamily, extends,
+                                             family_of, gait_family, searched_family)
 from snakebot_ros.evolution.run import (NoProgress, Progress, check_failures, record_resume,
                                         run_record, score_genomes, trial_provenance,
                                         write_run_config)
@@ -45,7 +46,12 @@ from snakebot_ros.evolution.stats import (BEST_FILE, CHECKPOINT_FILE, GENERATION
                                           TRIALS_FILE, GenerationStats, RunSummary,
                                           best_of_generation_file, write_generations)
 from snakebot_ros.files import write_json, write_text
-from snakebot_ros.genome import Genome, GenomeError, load_genome, save_genome
+from snakebot_ros.genome import GenomeError, load_genome
+from snakebot_ros.sim.controllers.base import read_controller, save_controller
+from snakebot_ros.sim.controllers.steered import SteeredGait
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 CHECKPOINT_FORMAT = 'snakebot-cmaes-run-checkpoint/1'
 STOP = 'budget'
@@ -87,8 +93,9 @@ class CmaesState:
     seed: int
     history: tuple[CmaesGeneration, ...]
     rows: tuple[GenerationStats, ...]
-    best: Genome
-    """Best genome of the run so far (the first of the best fitness), with provenance."""
+    best: ControllerSpec
+    """Best candidate of the run so far (the first of the best fitness), with provenance: a
+    genome, or a steered gait for the steered family."""
     best_generation: int
     stop: str = ''
     """``budget`` once the run has scored its budget, else empty."""
@@ -131,9 +138,9 @@ def settings_of(config: EvolutionConfig) -> CmaesConfig:
     return config.cmaes
 
 
-def family_of_config(config: EvolutionConfig) -> GaitFamily:
+def family_of_config(config: EvolutionConfig) -> GaitFamily | SteeredFamily:
     """The gait family a CMA-ES configuration searches, for its robot."""
-    return gait_family(settings_of(config).family, config.trial.robot)
+    return searched_family(settings_of(config).family, config.trial.robot)
 
 
 def new_strategy(config: EvolutionConfig, seed: int, restart: int) -> Any:
@@ -150,12 +157,19 @@ def new_strategy(config: EvolutionConfig, seed: int, restart: int) -> Any:
         'maxiter': math.inf, 'maxfevals': math.inf})
 
 
-def candidate_genome(config: EvolutionConfig, x: Sequence[float], **metadata: Any) -> Genome:
-    """The genome a candidate point stands for, with the run's command rate limit and fitness
-    reading."""
+def candidate_genome(config: EvolutionConfig, x: Sequence[float],
+                     **metadata: Any) -> ControllerSpec:
+    """The controller a candidate point stands for, with the run's fitness reading: a genome
+    with the run's command rate limit, or, for the steered family, a steered gait with the
+    run's fixed range finders, IMU and estimator (its rate limit is one of its numbers)."""
     if config.fitness_reading != 'displacement':
         metadata['fitness_reading'] = config.fitness_reading
-    return family_of_config(config).genome(x, max_rate_deg_s=config.max_rate_deg_s, **metadata)
+    family = family_of_config(config)
+    if isinstance(family, SteeredFamily):
+        fixed = settings_of(config).steered_fixed
+        assert fixed is not None  # EvolutionConfig.check refuses a steered family without
+        return family.controller(x, fixed, **metadata)
+    return family.genome(x, max_rate_deg_s=config.max_rate_deg_s, **metadata)
 
 
 def _best_of(history: Sequence[CmaesGeneration]) -> tuple[int, int, int]:
@@ -172,8 +186,8 @@ def _best_of(history: Sequence[CmaesGeneration]) -> tuple[int, int, int]:
 
 
 def _genome_at(config: EvolutionConfig, run: int, history: Sequence[CmaesGeneration],
-               generation: int, index: int, trial: int) -> Genome:
-    """Candidate ``index`` of ``generation`` as a genome with its fitness and provenance."""
+               generation: int, index: int, trial: int) -> ControllerSpec:
+    """Candidate ``index`` of ``generation`` with its fitness and provenance."""
     family = family_of_config(config)
     found = history[generation]
     x = found.x[index]
@@ -312,7 +326,7 @@ def _load(directory: Path, config: EvolutionConfig,
     return _state(config, run, history, rows), strategy, restart
 
 
-def _trials_csv(state: CmaesState, family: GaitFamily) -> str:
+def _trials_csv(state: CmaesState, family: SearchedNumbers) -> str:
     lines = [','.join(('trial', 'generation', 'restart', 'fitness', 'blew_up', 'failed',
                        *family.names))]
     trial = 0
@@ -333,10 +347,10 @@ def write_outputs(directory: Path, state: CmaesState, config: EvolutionConfig) -
     last = state.history[-1]
     index = int(np.argmax(last.fitness))  # the first of the generation's best fitness
     trial = state.trials - len(last.x) + index + 1
-    save_genome(_genome_at(config, state.run, state.history, last.generation, index, trial),
-                directory / best_of_generation_file(last.generation),
-                max_range_cm=config.max_range_cm)
-    save_genome(state.best, directory / BEST_FILE, max_range_cm=config.max_range_cm)
+    save_controller(_genome_at(config, state.run, state.history, last.generation, index, trial),
+                    directory / best_of_generation_file(last.generation),
+                    max_range_cm=config.max_range_cm)
+    save_controller(state.best, directory / BEST_FILE, max_range_cm=config.max_range_cm)
     write_generations(directory / GENERATIONS_FILE, state.rows)
     write_text(directory / TRIALS_FILE, _trials_csv(state, family))
     write_json(directory / RUN_FILE, run_record(state))
@@ -438,7 +452,7 @@ def start_point(source: Path, config: EvolutionConfig) -> tuple[float, ...]:
                                       fitness_reading='displacement'):
         raise ConfigError(f'{START_FLAG} {source}: its trees are not the {name} family at its '
                           'unit_box')
-    if not extends(origin, target):
+    if not isinstance(target, GaitFamily) or not extends(origin, target):
         raise ConfigError(f'{START_FLAG} {source}: a point of the {name} family, not of '
                           f'--family {target.name} or of the open family it extends')
     if rate != config.max_rate_deg_s:
@@ -448,14 +462,58 @@ def start_point(source: Path, config: EvolutionConfig) -> tuple[float, ...]:
     return tuple(float(v) for v in point) + (0.5,) * (target.dimension - origin.dimension)
 
 
+def steered_start(source: Path, flag: str, config: EvolutionConfig
+                  ) -> tuple[dict[str, Any], tuple[float, ...]]:
+    """The fixed members and the unit-box point of the steered gait file ``source`` (or of a
+    run folder's ``best.json``) that ``flag`` names, checked: a steered gait's file whose
+    numbers lie in the steered family's ranges (a ``ConfigError`` naming the file and the
+    field). A file the steered family wrote (its provenance names the family and a point that
+    rebuilds it) starts at that point exactly; any other at its numbers."""
+    path = source / BEST_FILE if source.is_dir() else source
+    family = family_of_config(config)
+    assert isinstance(family, SteeredFamily)
+    try:
+        gait = read_controller(path, max_range_cm=config.max_range_cm)
+        if not isinstance(gait, SteeredGait):
+            raise ConfigError(f'{flag} {source}: format: a GP genome (snakebot-genome/1), not '
+                              'the steered gait (snakebot-steered/1) --family steered starts '
+                              'from')
+        point = family.point_of(gait)
+    except (OSError, GenomeError, FamilyError) as error:
+        raise ConfigError(f'{flag} {source}: {error}') from None
+    fixed = family.fixed_of(gait)
+    provenance = gait.provenance or {}
+    recorded = provenance.get('unit_box')
+    if family_of(provenance) == STEERED and isinstance(recorded, list) and \
+            len(recorded) == family.dimension and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0
+                for v in recorded):
+        rebuilt = family.controller(recorded, fixed)
+        if rebuilt.to_dict() == family.controller(point, fixed).to_dict():
+            point = tuple(float(v) for v in recorded)
+    return fixed, point
+
+
 def with_start_point(config: EvolutionConfig) -> EvolutionConfig:
-    """A CMA-ES configuration with ``x0`` read from its ``start_from`` (unchanged without)."""
+    """A CMA-ES configuration with ``x0`` read from its ``start_from`` (unchanged without);
+    for the steered family, ``x0`` and the fixed members from its ``steered_start`` or its
+    ``start_from`` (one of them)."""
+    settings = settings_of(config)
+    if settings.family == STEERED and (settings.steered_start or config.start_from):
+        if settings.steered_start and config.start_from:
+            raise ConfigError(f'--start-from and {START_FLAG}: give one (each starts the '
+                              'steered search at a steered gait file)')
+        flag, where = (('--start-from', settings.steered_start) if settings.steered_start
+                       else (START_FLAG, config.start_from))
+        fixed, x0 = steered_start(Path(where), flag, config)
+        return dataclasses.replace(config, cmaes=dataclasses.replace(
+            settings, x0=x0, steered_fixed=fixed))
     if not config.start_from:
         return config
     x0 = start_point(Path(config.start_from), config)
-    return dataclasses.replace(config, cmaes=dataclasses.replace(settings_of(config), x0=x0))
+    return dataclasses.replace(config, cmaes=dataclasses.replace(settings, x0=x0))
 
 
 __all__ = ['CHECKPOINT_FORMAT', 'TRIALS_FILE', 'CmaesGeneration', 'CmaesState',
            'candidate_genome', 'load_state', 'new_strategy', 'run_cmaes', 'start_point',
-           'with_start_point']
+           'steered_start', 'with_start_point']

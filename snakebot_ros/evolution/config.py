@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from snakebot_ros.config import ENGINES, FITNESS_READINGS, PhysicsConfig, TrialConfig
 from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
 from snakebot_ros.evolution.executors import ROBUST_STATISTICS
-from snakebot_ros.evolution.families import DEFAULT_FAMILY, FAMILY_NAMES, gait_family
+from snakebot_ros.evolution.families import (DEFAULT_FAMILY, FAMILY_NAMES, STEERED,
+                                             STEERED_RANGES, default_steered_fixed,
+                                             searched_family)
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
 from snakebot_ros.physics.engine import engine_problem
 
@@ -44,7 +46,8 @@ GP_OPTIONS = {'generations': '--generations', 'wave_seeds': '--wave-seeds',
               'mutation_per': '--mutation-per', 'selection': '--selection',
               'open_stage': '--open-stage', 'time_unit': '--time-unit'}
 """Options that only the GP reads (name: flag)."""
-CMAES_OPTIONS = {'family': '--family', 'sigma0': '--sigma0', 'budget': '--budget'}
+CMAES_OPTIONS = {'family': '--family', 'sigma0': '--sigma0', 'budget': '--budget',
+                 'steered_start': '--start-from'}
 """Options that only CMA-ES reads (name: flag)."""
 MAX_CMAES_SEED = 3_999_999
 """Largest run seed of CMA-ES, whose restart r of seed s seeds CMA with 1000 s + r + 1 (below
@@ -125,7 +128,16 @@ class CmaesConfig:
     coordinate of the unit box."""
     x0: tuple[float, ...] | None = None
     """Mean of every run's first CMA, a point of the unit box (``--resume-from``: another run's
-    best point); None: a random point, as after every restart."""
+    best point; ``--start-from``: a steered gait's numbers); None: a random point, as after
+    every restart."""
+    steered_start: str = ''
+    """``--start-from`` (the steered family only): the steered gait file whose range finders,
+    IMU segment and estimator every candidate keeps and whose numbers are ``x0``; ''
+    for none."""
+    steered_fixed: Mapping[str, Any] | None = None
+    """The steered family's fixed members (``families.STEERED_FIXED``) as its files hold them:
+    the start file's (``--start-from`` or a steered ``--resume-from``), else
+    ``families.default_steered_fixed``; None for the other families."""
 
 
 @dataclass(frozen=True)
@@ -316,7 +328,19 @@ class EvolutionConfig:
             raise ConfigError('--time-unit: the gait families count time in seconds')
         if self.open_stage:
             raise ConfigError('--open-stage: an option of --method gp')
-        dimension = gait_family(settings.family, self.trial.robot).dimension
+        steered = settings.family == STEERED
+        if settings.steered_start and not steered:
+            raise ConfigError(f'--start-from: an option of --family {STEERED} (a steered gait '
+                              'file), not of --family ' + settings.family)
+        if steered and self.max_rate_deg_s:
+            low, high = STEERED_RANGES['max_rate_deg_s']
+            raise ConfigError(f'--max-rate: the {STEERED} family searches its rate limit '
+                              f'(controller.max_rate_deg_s, {low:g} to {high:g} deg/s); leave '
+                              'it out')
+        if steered != (settings.steered_fixed is not None):
+            raise ConfigError(f'--family {settings.family}: the steered family, and only it, '
+                              'holds fixed range finders, IMU and estimator')
+        dimension = searched_family(settings.family, self.trial.robot).dimension
         if settings.x0 is not None and (len(settings.x0) != dimension
                                         or not all(0.0 <= v <= 1.0 for v in settings.x0)):
             raise ConfigError(f'--resume-from: the start point must be {dimension} numbers in '
@@ -415,7 +439,7 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             open_stage: int | None = None, fitness_reading: str | None = None,
             method: str | None = None,
             family: str | None = None, sigma0: float | None = None,
-            budget: int | None = None) -> EvolutionConfig:
+            budget: int | None = None, steered_start: str | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``).
 
     With ``method`` ``cmaes`` the preset gives the trial, the robust scoring and the number of
@@ -470,23 +494,27 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
     config = dataclasses.replace(config, **changes)
     if method is not None and method != 'gp':
         config = _as_cmaes(config, method, family=family, sigma0=sigma0, budget=budget,
-                           population=population)
+                           population=population, steered_start=steered_start)
     config.check()
     return config
 
 
 def _as_cmaes(config: EvolutionConfig, method: str, *, family: str | None,
-              sigma0: float | None, budget: int | None,
-              population: int | None) -> EvolutionConfig:
-    """``config`` (a GP configuration with the options applied) as a CMA-ES one."""
+              sigma0: float | None, budget: int | None, population: int | None,
+              steered_start: str | None = None) -> EvolutionConfig:
+    """``config`` (a GP configuration with the options applied) as a CMA-ES one (the steered
+    family with its default fixed members: a start file replaces them, with
+    ``cmaes.with_start_point``)."""
     name = family if family is not None else DEFAULT_FAMILY
     if name not in FAMILY_NAMES:
         raise ConfigError(f'--family: unknown gait family {name!r}; choose from '
                           f'{", ".join(FAMILY_NAMES)}')
     popsize = (population if population is not None
-               else gait_family(name, config.trial.robot).default_popsize)
+               else searched_family(name, config.trial.robot).default_popsize)
     candidates = budget if budget is not None else config.genomes_per_run()
-    settings = CmaesConfig(family=name, budget=candidates)
+    settings = CmaesConfig(family=name, budget=candidates, steered_start=steered_start or '',
+                           steered_fixed=(default_steered_fixed(config.trial.robot)
+                                          if name == STEERED else None))
     if sigma0 is not None:
         settings = dataclasses.replace(settings, sigma0=float(sigma0))
     # A generation is one CMA population: the budget decides how many there are.

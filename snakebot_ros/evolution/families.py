@@ -25,12 +25,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from snakebot_ros.config import RobotConfig
 from snakebot_ros.genome import (MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, THRESHOLD_LIMITS_DEG,
                                  Genome, LrfGenes)
 from snakebot_ros.gp.tree import parse
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.steered import SteeredGait
 
 STOP_JOINT_RAD = 0.96
 """Largest searched amplitude: the servos' +-55 deg stops (0.9599 rad) rounded up to two
@@ -69,20 +72,12 @@ class FamilyError(ValueError):
 
 
 @dataclass(frozen=True)
-class GaitFamily:
-    """A gait family: its searched numbers and the two expression templates they fill in."""
+class SearchedNumbers:
+    """What CMA-ES searches: named numbers, each mapped linearly from [0, 1] to its range."""
 
     name: str
     description: str
     parameters: tuple[Parameter, ...]
-    horizontal: str
-    """Template of the horizontal-actuator tree (``str.format`` fields: coefficients)."""
-    vertical: str
-    """Template of the vertical-actuator tree."""
-    robot: RobotConfig
-    graded: bool = True
-    """Amplitudes given at the head and tail joints (``amp_h_head`` ...), turned into the
-    coefficients ``a_h0 + a_h1 i`` of the templates."""
 
     @property
     def dimension(self) -> int:
@@ -104,6 +99,20 @@ class GaitFamily:
         if len(x) != self.dimension:
             raise FamilyError(f'family {self.name} has {self.dimension} numbers, got {len(x)}')
         return {p.name: p.value(v) for p, v in zip(self.parameters, x, strict=True)}
+
+
+@dataclass(frozen=True)
+class GaitFamily(SearchedNumbers):
+    """A gait family: its searched numbers and the two expression templates they fill in."""
+
+    horizontal: str
+    """Template of the horizontal-actuator tree (``str.format`` fields: coefficients)."""
+    vertical: str
+    """Template of the vertical-actuator tree."""
+    robot: RobotConfig
+    graded: bool = True
+    """Amplitudes given at the head and tail joints (``amp_h_head`` ...), turned into the
+    coefficients ``a_h0 + a_h1 i`` of the templates."""
 
     def coefficients(self, params: Mapping[str, float]) -> dict[str, float]:
         """The constants the templates take: the parameters, the graded amplitudes'
@@ -165,7 +174,9 @@ _GRADED_H = '(+ {a_h0} (* {a_h1} segment_id))'
 _GRADED_V = '(+ {a_v0} (* {a_v1} segment_id))'
 _LIFT = f'(+ (* {_GRADED_H} (cos (+ {_WAVE} {{phi}}))) {{offset_h}})'
 _BEND = f'(* {_GRADED_V} (sin {_WAVE}))'
-FAMILY_NAMES = ('open', 'sensing', 'sensing_on', 'sensing_amp', 'sensing_arc', 'wave')
+STEERED = 'steered'
+"""The family whose points are steered gaits (``snakebot-steered/1``), not genomes."""
+FAMILY_NAMES = ('open', 'sensing', 'sensing_on', 'sensing_amp', 'sensing_arc', 'wave', STEERED)
 """The families ``evolver --method cmaes --family`` chooses from."""
 
 
@@ -243,10 +254,28 @@ def families(robot: RobotConfig | None = None) -> dict[str, GaitFamily]:
 
 
 def gait_family(name: str, robot: RobotConfig | None = None) -> GaitFamily:
-    """The family called ``name`` for ``robot``; :class:`FamilyError` naming the choices."""
+    """The genome family called ``name`` for ``robot``; :class:`FamilyError` naming the
+    choices (the steered family is :func:`searched_family`'s)."""
     found = families(robot).get(name)
     if found is None:
+        if name == STEERED:
+            raise FamilyError(f'the {STEERED} family makes steered gaits, not genomes')
         raise FamilyError(f'unknown gait family {name!r}; choose from {", ".join(FAMILY_NAMES)}')
+    return found
+
+
+def searched_family(name: str, robot: RobotConfig | None = None) -> GaitFamily | SteeredFamily:
+    """Any family ``evolver --method cmaes --family`` searches, by name: a genome family or
+    the steered one; :class:`FamilyError` naming the choices."""
+    if name == STEERED:
+        return steered_family(robot)
+    return gait_family(name, robot)
+
+
+def searched_families(robot: RobotConfig | None = None) -> dict[str, GaitFamily | SteeredFamily]:
+    """Every family of :data:`FAMILY_NAMES` for ``robot``, by name."""
+    found: dict[str, GaitFamily | SteeredFamily] = dict(families(robot))
+    found[STEERED] = steered_family(robot)
     return found
 
 
@@ -273,5 +302,142 @@ def family_of(provenance: Mapping[str, Any]) -> str | None:
     return next((name for name in FAMILY_NAMES if f' over the {name} ' in origin), 'open')
 
 
-__all__ = ['DEFAULT_FAMILY', 'FAMILY_NAMES', 'FIXED_LRF', 'FamilyError', 'GaitFamily',
-           'Parameter', 'extends', 'families', 'family_of', 'gait_family']
+# -- the steered family -------------------------------------------------------------------------
+STEERED_RANGES = {
+    'k_e': (-6.0, 6.0), 'k_psi': (-3.0, 3.0),
+    'taper': (-0.4, 0.4), 'arc': (-0.2, 0.2), 'lift_taper': (-0.4, 0.4), 'phase': (-0.5, 0.5),
+    'max_rate_deg_s': (40.0, 100.0),
+}
+"""The searched range of every number of a steered gait besides the open family's: the
+feedback gains, the levers (inside the file's own ranges; the arc, which bends every joint the
+same way, half as far) and the command rate limit (below the servos' 100 deg/s, SPEC 2, a
+margin that leaves the gait authority to turn)."""
+STEERED_FIXED = ('lrf', 'imu', 'estimator')
+"""The members of a steered gait's file that its family does not search: they come from the
+start file (``evolver --start-from``) or :func:`default_steered_fixed`."""
+
+
+def default_steered_fixed(robot: RobotConfig | None = None) -> dict[str, Any]:
+    """The steered family's fixed members without a start file, those of the committed steered
+    gait (``results/wall_estimator/steered.json``): rays along each segment's joint axis
+    (0 degrees) as far as the body is long, read every period; the IMU of the middle segment;
+    the estimator's defaults with a heading window of 25 periods (1 s)."""
+    from snakebot_ros.sensing.imu import DEFAULT_IMU_SEGMENT
+    from snakebot_ros.sensing.walls import WallSettings
+    robot = robot or RobotConfig()
+    estimator = WallSettings(window_periods=25)
+    return {'lrf': {'orientation_deg': 0.0, 'range_cm': round(robot.length_m * 100.0, 6),
+                    'threshold_deg': 0.0, 'sampling': 'every_period'},
+            'imu': {'segment': DEFAULT_IMU_SEGMENT},
+            'estimator': {name: getattr(estimator, name)
+                          for name in estimator.__dataclass_fields__}}
+
+
+@dataclass(frozen=True)
+class SteeredFamily(SearchedNumbers):
+    """The steered family: a steered gait's 16 numbers (the open family's 9, the feedback's two
+    gains, the four levers and the command rate limit), with its range finders, IMU segment
+    and wall estimator held fixed. A point becomes a steered gait's file
+    (:mod:`snakebot_ros.sim.controllers.steered`), checked as every reader checks one."""
+
+    robot: RobotConfig
+
+    @staticmethod
+    def field(name: str) -> str:
+        """Where number ``name`` stands in a steered gait's file (``feedback.k_e`` ...)."""
+        from snakebot_ros.sim.controllers.steered import GAINS, LEVERS
+        if name in GAINS:
+            return f'feedback.{name}'
+        if name in LEVERS:
+            return f'levers.{name}'
+        if name == 'max_rate_deg_s':
+            return 'controller.max_rate_deg_s'
+        return f'gait.{name}'
+
+    def gait_of(self, params: Mapping[str, float], fixed: Mapping[str, Any],
+                **metadata: Any) -> SteeredGait:
+        """The steered gait of physical values ``params`` (every number named) and the fixed
+        members ``fixed`` (:data:`STEERED_FIXED`); ``metadata``: ``fitness``,
+        ``fitness_reading``, ``provenance``, as the file holds them (None: left out)."""
+        from snakebot_ros.sim.controllers.steered import (GAINS, LEVERS, STEERED_FORMAT,
+                                                          steered_from_dict)
+        missing = [name for name in self.names if name not in params]
+        if missing:
+            raise FamilyError(f'family {self.name}: no value for {missing[0]}')
+        data: dict[str, Any] = {
+            'format': STEERED_FORMAT,
+            'gait': {'family': 'open', **{name: float(params[name]) for name in self.names
+                                          if self.field(name).startswith('gait.')}},
+            **{key: fixed[key] for key in STEERED_FIXED if key in fixed},
+            'feedback': {name: float(params[name]) for name in GAINS},
+            'levers': {name: float(params[name]) for name in LEVERS},
+            'controller': {'max_rate_deg_s': float(params['max_rate_deg_s'])},
+            **{key: value for key, value in metadata.items() if value is not None}}
+        if data.get('fitness_reading') == 'displacement':
+            del data['fitness_reading']  # the file's default, written as genomes write it
+        return steered_from_dict(data, source=f'the {self.name} family')
+
+    def controller(self, x: Sequence[float], fixed: Mapping[str, Any],
+                   **metadata: Any) -> SteeredGait:
+        """The steered gait of a point of the unit box (see :meth:`gait_of`)."""
+        return self.gait_of(self.physical(x), fixed, **metadata)
+
+    def point_of(self, gait: SteeredGait) -> tuple[float, ...]:
+        """The point of the unit box whose numbers are ``gait``'s: a lever it does not name
+        is 0, and a gait without a rate limit starts at the highest searched one (the servos'
+        own 100 deg/s: the limit nearest to none); :class:`FamilyError` naming the file's field
+        of a number out of the searched range."""
+        rate = self.parameters[self.names.index('max_rate_deg_s')].high
+        values = {**gait.gait, **gait.gains,
+                  **{name: gait.lever(name) for name in ('taper', 'arc', 'lift_taper', 'phase')},
+                  'max_rate_deg_s': rate if gait.max_rate_deg_s is None else gait.max_rate_deg_s}
+        point = []
+        for parameter in self.parameters:
+            where = self.field(parameter.name)
+            value = float(values[parameter.name])
+            # Its ends as written (6 decimals) are in range: -3.141593 is phi's lowest.
+            if not min(parameter.low, parameter.value(0.0)) <= value <= \
+                    max(parameter.high, parameter.value(1.0)):
+                raise FamilyError(f"{where}: {value:g} is outside the {self.name} family's "
+                                  f'range [{parameter.low:g}, {parameter.high:g}] '
+                                  f'{parameter.unit}')
+            unit = (value - parameter.low) / (parameter.high - parameter.low)
+            point.append(min(max(unit, 0.0), 1.0))
+        return tuple(point)
+
+    @staticmethod
+    def fixed_of(gait: SteeredGait) -> dict[str, Any]:
+        """The members of ``gait``'s file that the family holds fixed (:data:`STEERED_FIXED`)."""
+        data = gait.to_dict()
+        return {key: data[key] for key in STEERED_FIXED}
+
+    def describe(self) -> dict[str, Any]:
+        """What the family is, for an experiment's record."""
+        return {'name': self.name, 'description': self.description,
+                'parameters': [p.to_dict() for p in self.parameters],
+                'fields': {p.name: self.field(p.name) for p in self.parameters},
+                'fixed': list(STEERED_FIXED)}
+
+
+def steered_family(robot: RobotConfig | None = None) -> SteeredFamily:
+    """The steered family for ``robot`` (default: the paper's Snakebot)."""
+    from snakebot_ros.sim.controllers.steered import GAINS, LEVERS
+    robot = robot or RobotConfig()
+    meanings = {name: bound.meaning for name, bound in {**GAINS, **LEVERS}.items()}
+    units = {name: bound.unit for name, bound in {**GAINS, **LEVERS}.items()}
+    meanings['max_rate_deg_s'] = 'fastest the commands may move, per actuator'
+    units['max_rate_deg_s'] = 'deg/s'
+    searched = tuple(Parameter(name, low, high, units[name], meanings[name])
+                     for name, (low, high) in STEERED_RANGES.items())
+    return SteeredFamily(
+        STEERED, 'the open-loop waves steered by the wall estimator: u = tanh(k_e e / 10 cm + '
+        'k_psi psi / 0.3 rad) of its lateral offset e and heading psi moves four levers '
+        '(bending taper, arc, lifting taper, phase), commands rate-limited; range finders, IMU '
+        'and estimator fixed by the start file (16 numbers)',
+        _sidewinding(robot) + searched, robot)
+
+
+__all__ = ['DEFAULT_FAMILY', 'FAMILY_NAMES', 'FIXED_LRF', 'STEERED', 'STEERED_FIXED',
+           'STEERED_RANGES', 'FamilyError', 'GaitFamily', 'Parameter', 'SearchedNumbers',
+           'SteeredFamily', 'default_steered_fixed', 'extends', 'families', 'family_of',
+           'gait_family', 'searched_families', 'searched_family', 'steered_family']

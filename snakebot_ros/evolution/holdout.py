@@ -21,18 +21,21 @@ import dataclasses
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.executors import Executor, by_engine
-from snakebot_ros.evolution.operators import genome_key
+from snakebot_ros.evolution.cache import exact_key
 from snakebot_ros.evolution.stats import HOLDOUT_FILE, SELECTED_FILE, best_of_generation_file
 from snakebot_ros.files import write_json
-from snakebot_ros.genome import Genome, load_genome, save_genome
+from snakebot_ros.sim.controllers.base import read_controller, save_controller
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 HOLDOUT_SEED_BASE = 10 ** 12
 """Holdout world seeds are ``HOLDOUT_SEED_BASE + run seed * 1000 + i``: far above evolution's
@@ -44,14 +47,16 @@ def holdout_world_seeds(seed: int, count: int) -> list[int]:
     return [HOLDOUT_SEED_BASE + seed * 1000 + i for i in range(count)]
 
 
-def candidates(directory: Path, generations: int, *, max_range_cm: float) -> list[Genome]:
-    """The distinct genomes among the bests of generations ``0 .. generations - 1``
-    (``best_gen_XXX.json``), first appearance first; fitness and provenance as recorded."""
-    found: dict[Any, Genome] = {}
+def candidates(directory: Path, generations: int, *,
+               max_range_cm: float) -> list[ControllerSpec]:
+    """The distinct controllers (genomes, or steered gaits) among the bests of generations
+    ``0 .. generations - 1`` (``best_gen_XXX.json``), first appearance first; fitness and
+    provenance as recorded."""
+    found: dict[Any, ControllerSpec] = {}
     for generation in range(generations):
-        genome = load_genome(directory / best_of_generation_file(generation),
-                             max_range_cm=max_range_cm)
-        found.setdefault(genome_key(genome), genome)
+        genome = read_controller(directory / best_of_generation_file(generation),
+                                 max_range_cm=max_range_cm)
+        found.setdefault(exact_key(genome), genome)
     return list(found.values())
 
 
@@ -62,7 +67,7 @@ def holdout_score(fitness: Sequence[float], engines: Sequence[str]) -> tuple[flo
     return min(medians.values()), medians
 
 
-def score_on_worlds(executor: Executor, genomes: Sequence[Genome],
+def score_on_worlds(executor: Executor, genomes: Sequence[ControllerSpec],
                     worlds: Sequence[TrialConfig]) -> tuple[list[list[float]], int]:
     """Every genome's fitness in every world (one batch on the executor), and how many of
     those trials could not be run at all (scored 0)."""
@@ -73,7 +78,7 @@ def score_on_worlds(executor: Executor, genomes: Sequence[Genome],
             sum(o.failed for o in flat))
 
 
-def transfer_checks(genome: Genome, trial: TrialConfig, seed: int, other: str,
+def transfer_checks(genome: ControllerSpec, trial: TrialConfig, seed: int, other: str,
                     executor: Executor) -> dict[str, Any]:
     """The checks every run's answer gets: the nominal world and the default set's
     :data:`ROBUST_SUCCESS_WORLDS` worlds of ``seed``, on ``trial``'s engine and on ``other``."""
@@ -134,7 +139,7 @@ def select_on_holdout(directory: Path, *, trial: TrialConfig, seed: int, generat
                      'medians': medians, 'holdout_fitness': fitness})
     chosen = int(np.argmax(totals))
     selected = found[chosen]
-    save_genome(dataclasses.replace(selected, provenance={
+    save_controller(dataclasses.replace(selected, provenance={
         **dict(selected.provenance or {}), 'selected_on_holdout': {
             'worlds': worlds, 'holdout_score': rows[chosen]['holdout_score']}}),
         directory / SELECTED_FILE, max_range_cm=max_range_cm)

@@ -58,6 +58,7 @@ from snakebot_ros.sim.robust import (ROBUST_SUCCESS_WORLDS, on_engines, perturbe
 
 if TYPE_CHECKING:
     from snakebot_ros.evolution.cmaes import CmaesState
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 EXPERIMENT_FORMAT = 'snakebot-evolution/1'
 CHECKPOINT_FORMAT = 'snakebot-evolution-checkpoint/1'
@@ -66,13 +67,13 @@ OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_pe
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
                 'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
-                'method', 'family', 'sigma0', 'budget', 'fitness_reading')
+                'method', 'family', 'sigma0', 'budget', 'fitness_reading', 'steered_start')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 OPTION_FLAGS = {'robust_worlds': '--robust', 'perturbation_set': '--perturb-set',
                 'start_from': '--resume-from', 'robust_fresh': '--robust-fixed',
-                'fitness_reading': '--fitness'}
+                'fitness_reading': '--fitness', 'steered_start': '--start-from'}
 """The command-line flags of the options whose name is not the flag's."""
-UNSET_CMAES_OPTIONS = {'family': '', 'sigma0': 0.0, 'budget': 0}
+UNSET_CMAES_OPTIONS = {'family': '', 'sigma0': 0.0, 'budget': 0, 'steered_start': ''}
 """What a GP experiment records for the options only CMA-ES reads."""
 
 
@@ -436,7 +437,7 @@ def generation_trials(config: EvolutionConfig, trial: TrialConfig, seed: int,
     return on_engines(perturbed_trials(trial, perturbations, seeds), config.robust_engines)
 
 
-def score_genomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
+def score_genomes(genomes: Sequence[ControllerSpec], config: EvolutionConfig, trial: TrialConfig,
                   seed: int, generation: int, executor: Executor,
                   progress: Progress) -> list[TrialOutcome]:
     """Each genome's outcome as generation ``generation`` of the run with seed ``seed`` scores
@@ -449,8 +450,8 @@ def score_genomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: Tri
     return _robust_outcomes(genomes, config, trial, seed, generation, executor, progress)
 
 
-def _robust_outcomes(genomes: Sequence[Genome], config: EvolutionConfig, trial: TrialConfig,
-                     seed: int, generation: int, executor: Executor,
+def _robust_outcomes(genomes: Sequence[ControllerSpec], config: EvolutionConfig,
+                     trial: TrialConfig, seed: int, generation: int, executor: Executor,
                      progress: Progress) -> list[TrialOutcome]:
     """Each genome's fitness over the generation's perturbed worlds of ``trial``, summed up by
     the robust statistic, as one outcome."""
@@ -676,7 +677,8 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'selection': config.operators.selection, 'open_stage': config.open_stage,
             'method': config.method, 'fitness_reading': config.fitness_reading,
             **({'family': config.cmaes.family, 'sigma0': config.cmaes.sigma0,
-                'budget': config.cmaes.budget} if config.cmaes is not None
+                'budget': config.cmaes.budget, 'steered_start': config.cmaes.steered_start}
+               if config.cmaes is not None
                else UNSET_CMAES_OPTIONS)}
 
 

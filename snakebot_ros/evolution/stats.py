@@ -43,7 +43,7 @@ import numpy as np
 from snakebot_ros.files import write_json, write_text
 
 if TYPE_CHECKING:
-    from snakebot_ros.genome import Genome
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 EXPERIMENT_FILE = 'experiment.json'
 """An experiment's options and resolved configuration."""
@@ -288,7 +288,7 @@ class RunSummary:
     seconds: float
 
     @classmethod
-    def of(cls, *, run: int, seed: int, stop: str, best: Genome, best_generation: int,
+    def of(cls, *, run: int, seed: int, stop: str, best: ControllerSpec, best_generation: int,
            rows: Sequence[GenerationStats], success_fitness: float,
            success_generations: int | None = None) -> RunSummary:
         """A run's row from its generations: a success is a generation whose best reached

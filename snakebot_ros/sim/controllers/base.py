@@ -107,25 +107,46 @@ def controller_kind(data: object, source: str = '<controller>') -> str:
     return kind
 
 
-def controller_from_dict(data: object, *, source: str = '<controller>') -> ControllerSpec:
-    """A decoded controller file of either kind, checked as its kind's reader checks it."""
+def controller_from_dict(data: object, *, source: str = '<controller>',
+                         max_range_cm: float | None = None) -> ControllerSpec:
+    """A decoded controller file of either kind, checked as its kind's reader checks it (a
+    genome's LRF ranges up to ``max_range_cm``; None: the paper's body length)."""
     kind = controller_kind(data, source)
     if kind == 'genome':
         from snakebot_ros.genome import genome_from_dict
-        return genome_from_dict(data, source=source)
+        if max_range_cm is None:
+            return genome_from_dict(data, source=source)
+        return genome_from_dict(data, source=source, max_range_cm=max_range_cm)
     from snakebot_ros.sim.controllers.steered import steered_from_dict
     return steered_from_dict(data, source=source)
 
 
-def read_controller(path_or_dict: str | os.PathLike[str] | Mapping[str, Any]
-                    ) -> ControllerSpec:
+def read_controller(path_or_dict: str | os.PathLike[str] | Mapping[str, Any], *,
+                    max_range_cm: float | None = None) -> ControllerSpec:
     """The controller a file (by path) or a decoded file (a mapping) holds, of either kind; a
-    ``GenomeError`` naming the file and the field for anything it refuses."""
+    ``GenomeError`` naming the file and the field for anything it refuses (a genome's LRF
+    ranges up to ``max_range_cm``; None: the paper's body length)."""
     if isinstance(path_or_dict, Mapping):
-        return controller_from_dict(path_or_dict)
+        return controller_from_dict(path_or_dict, max_range_cm=max_range_cm)
     from snakebot_ros.genome import read_json_file
     where = os.fspath(path_or_dict)
-    return controller_from_dict(read_json_file(where, what='controller'), source=where)
+    return controller_from_dict(read_json_file(where, what='controller'), source=where,
+                                max_range_cm=max_range_cm)
+
+
+def save_controller(spec: ControllerSpec, path: str | os.PathLike[str], *,
+                    max_range_cm: float | None = None) -> None:
+    """Write a controller file of either kind atomically, checked first as its reader reads
+    it (a genome's LRF ranges up to ``max_range_cm``; None: the paper's body length)."""
+    from snakebot_ros.genome import Genome, save_genome
+    if isinstance(spec, Genome):
+        if max_range_cm is None:
+            save_genome(spec, path)
+        else:
+            save_genome(spec, path, max_range_cm=max_range_cm)
+        return
+    from snakebot_ros.sim.controllers.steered import save_steered
+    save_steered(spec, path)
 
 
 def make_controller(spec: ControllerSpec, config: TrialConfig = TrialConfig(), *,

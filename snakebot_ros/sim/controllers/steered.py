@@ -151,6 +151,11 @@ class SteeredGait:
     """What ``fitness`` scores (``config.FITNESS_READINGS``)."""
     provenance: Mapping[str, Any] | None = None
 
+    @property
+    def size(self) -> int:
+        """Nodes of its expression trees, as the run tables list a genome's: none (0)."""
+        return 0
+
     def lever(self, name: str) -> float:
         """The push of lever ``name`` at u = 1 (0 when the file names none)."""
         return float(self.levers.get(name, 0.0))
@@ -247,8 +252,12 @@ def _gait(data: Mapping[str, Any], source: str) -> tuple[str, dict[str, float]]:
         where = f'gait.{parameter.name}'
         if parameter.name not in raw:
             raise GenomeError(where, 'missing', source)
+        # The range as the family writes its ends (6 decimals: -pi is -3.141593), so that every
+        # point CMA-ES searches reads back.
+        low, high = (min(parameter.low, parameter.value(0.0)),
+                     max(parameter.high, parameter.value(1.0)))
         values[parameter.name] = _number(raw[parameter.name], where, source, Bound(
-            parameter.low, parameter.high, parameter.unit, parameter.meaning))
+            low, high, parameter.unit, parameter.meaning))
     return name, values
 
 
