@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,12 +21,14 @@ from snakebot_ros.analysis.ros_trial import RosConditions, realtime_trial
 from snakebot_ros.config import ENGINES, TrialConfig
 from snakebot_ros.evolution.executors import Executor
 from snakebot_ros.files import write_json, write_text
-from snakebot_ros.genome import Genome
 from snakebot_ros.perturb import PerturbationSet, world_seeds
 from snakebot_ros.scene import load_scene
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 from snakebot_ros.sim.robust import ROBUST_SUCCESS_WORLDS, robust_score
 from snakebot_ros.sim.trial import run_trial
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 ENGINE_COLOURS = {'pybullet': 'tab:blue', 'mujoco': 'tab:orange', 'ode': 'tab:purple'}
 """One colour per engine in the figure."""
@@ -77,7 +79,7 @@ def _verdict_nominal(nominal: float, goal: str, corridor_end: bool) -> str:
             f'does not reach 150 ({nominal:.1f}; 150 = {goal})')
 
 
-def transfer_report(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
+def transfer_report(genome: ControllerSpec, config: TrialConfig, perturbations: PerturbationSet,
                     *, worlds: int, seed: int, executor: Executor, out: Path,
                     ros_genome_path: Path | None = None,
                     ros: RosConditions = DEFAULT_ROS) -> dict[str, Any]:

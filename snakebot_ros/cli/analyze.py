@@ -245,7 +245,7 @@ def _transfer(args: argparse.Namespace) -> int:
     if args.engine is not None:
         raise UsageError('--engine: --transfer scores the genome on every engine')
     defaults = TrialConfig()
-    genome = load_genome(args.transfer, max_range_cm=defaults.robot.length_m * 100)
+    genome = load_controller_file(args.transfer, max_range_cm=defaults.robot.length_m * 100)
     config, told = genome_trial(
         PROG, genome, replace(defaults, periods=_periods(args.duration, defaults.period_s)
                               or defaults.periods),

@@ -20,6 +20,16 @@ fitness, and ``--resume`` replays them through CMA (no trial is run again). The 
 come out identical, or resuming is refused. Besides the files of every run folder
 (:mod:`snakebot_ros.evolution.run`), a CMA-ES run writes ``trials.csv``: one row per candidate
 with its fitness and its family's numbers.
+
+The steered family (``--family steered``). Its candidates are steered gaits: the wall
+estimator is in the loop of every trial, so no candidate shares another's trial unless its file
+is the same. The members it does not search (range finders, IMU segment, estimator) are the
+configuration's ``cmaes.steered_fixed``: those of the start file (``--start-from
+STEERED.json``, or a steered run's best with ``--resume-from``), whose numbers are ``x0``
+(exactly its recorded ``unit_box`` for a file the family wrote), else the family's defaults
+with a random mean. The rate limit is one of its numbers, so the configuration's own
+(``--max-rate``) must be 0. Its ``best.json``, ``best_gen_NNN.json`` and ``selected.json``
+are steered gait files carrying ``fitness`` and ``provenance`` as genomes do.
 """
 from __future__ import annotations
 

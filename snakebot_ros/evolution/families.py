@@ -19,6 +19,17 @@ families add the LRF reading to the bending wave; ``wave`` is the plain travelli
 
 Bounds that depend on the body come from :class:`snakebot_ros.config.RobotConfig`: the LRF range
 up to the body length L, the joint numbers, the middle of the body.
+
+The ``steered`` family (:class:`SteeredFamily`) is the one whose points are not genomes but
+steered gaits (``snakebot-steered/1``, SPEC 10, :mod:`snakebot_ros.sim.controllers.steered`):
+16 numbers, the ``open`` family's 9 (same ranges), the feedback gains ``k_e`` in [-6, 6] and
+``k_psi`` in [-3, 3], the levers ``taper`` and ``lift_taper`` in [-0.4, 0.4] rad (the file's
+own limits), ``arc`` in [-0.2, 0.2] rad and ``phase`` in [-0.5, 0.5] rad, and the command rate
+limit ``max_rate_deg_s`` in [40, 100] deg/s (the servos' cap is 100 deg/s: a margin leaves the
+gait authority to turn). Gains and levers at the middle of their ranges are exactly 0, the open
+gait. The range finders, the IMU segment and the wall estimator (:data:`STEERED_FIXED`) are not
+searched: they come from a start file or :func:`default_steered_fixed`. Every point is written
+as a steered gait's file and checked by its reader, so every candidate is a valid file.
 """
 from __future__ import annotations
 
