@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Keep the long experiments of ``results/evolution/`` going across sessions on this machine.
 
-Five committed experiments take more CPU than one session has: the paper preset on ODE
+Six committed experiments take more CPU than one session has: the paper preset on ODE
 (``paper_ode``, 20 runs of 200 x 40), the readings screen on MuJoCo (``screen_mujoco``,
 6 arms of 10 runs of 100 x 20), the screen's best reading at full scale (``paper_steps``,
 20 runs of 200 x 40 on MuJoCo), and the path-length reading (``paper_path_ode``, 20 runs of
-200 x 40 on ODE; ``paper_path_mujoco``, 10 runs of 100 x 20 on MuJoCo). Each runs in a
+200 x 40 on ODE; ``paper_path_mujoco``, 10 runs of 100 x 20 on MuJoCo), and the steered
+controller's search (``steered_search``, 5 CMA-ES seeds of 300 candidates). Each runs in a
 frozen worktree of the commit that made its first runs, so that every run of an experiment
 comes from the same code. A run is a pure function of its configuration and seed, so run K
 of an experiment is made as a one-run experiment of seed K (``evolver --runs 1 --seed K
@@ -106,6 +107,15 @@ EXPERIMENTS = (
     Experiment('paper_path_mujoco', '411484f', Path('/work/wt-path-runs'),
                ('--preset', 'paper_path', '--engine', 'mujoco', '--population', '100',
                 '--generations', '20', '--workers', '1'), 10, evidence=True),
+    # Issue 33: CMA-ES over the steered family with the wall estimator in the loop, from the
+    # wall estimator's steered gait, scored by the worse engine's mean over 2 MuJoCo and 2
+    # PyBullet worlds of the 'corridors' set (other widths and bends), fresh each generation.
+    Experiment('steered_search', 'c7028b9', Path('/work/wt-steered-runs'),
+               ('--method', 'cmaes', '--family', 'steered', '--start-from',
+                'results/wall_estimator/steered.json', '--scene', 'corridor', '--budget', '300',
+                '--sigma0', '0.06', '--robust', '4', '--perturb-set', 'corridors',
+                '--robust-engines', 'mujoco,pybullet', '--robust-statistic', 'engine_min',
+                '--workers', '1'), 5),
 )
 
 
