@@ -6,7 +6,7 @@
 # and use_sim_time (true for the controller in lockstep); ROS declares use_sim_time itself.
 sim_node:
   ros__parameters:
-    genome: ''                # genome JSON file for the sensors (or --genome); '': lrf_*
+    genome: ''                # genome or steered gait file for the sensors; '': lrf_*
     mode: realtime            # realtime (25 Hz on the wall clock) or lockstep (sim time)
     scene: ''                 # a shipped scene or a scene file; '': the genome's, or corridor
     engine: ''                # pybullet, mujoco or ode; '': the genome's, or pybullet
@@ -25,6 +25,6 @@ sim_node:
     lrf_threshold_deg: 0.0    # firing threshold when no genome is given (markers), degrees
 controller:
   ros__parameters:
-    genome: ''                # genome JSON file, read with --managed (else give --genome)
+    genome: ''                # genome or steered gait file, read with --managed
     sensor_qos: reliable      # reliable or best_effort
     readings_timeout_s: 0.2   # hold the last command after this long without readings, s

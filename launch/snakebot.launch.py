@@ -1,6 +1,6 @@
-"""The simulated Snakebot and its evolved controller: ``ros2 launch snakebot_ros snakebot.launch.py
+"""The simulated Snakebot and its controller: ``ros2 launch snakebot_ros snakebot.launch.py
 genome:=G.json [engine:=ode] [scene:=open] [mode:=lockstep] [world:=SEED] [params_file:=F]
-[exit_when_done:=true|false]``.
+[exit_when_done:=true|false]``; ``genome`` is a GP genome or a steered gait.
 
 ``params_file`` (default: the installed ``config/snakebot.yaml``) gives every node parameter;
 the launch arguments override it. In lockstep both nodes run on sim time, so the pair

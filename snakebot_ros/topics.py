@@ -12,6 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from snakebot_ros.config import N_JOINTS, N_SEGMENTS
+from snakebot_ros.sensing.imu import ImuReading
 
 NAMESPACE = '/snakebot'
 JOINT_STATES_TOPIC = f'{NAMESPACE}/joint_states'
@@ -134,6 +135,26 @@ def check_ranges(ranges: Sequence[float], n: int = N_READINGS) -> np.ndarray:
     if values.shape != (n,):
         raise MessageError(f'expected {n} LRF readings (one per segment), got {values.size}')
     return values
+
+
+def imu_reading(orientation_xyzw: Sequence[float], angular_velocity_rad_s: Sequence[float],
+                linear_acceleration_m_s2: Sequence[float]) -> ImuReading:
+    """An Imu message's three quantities as the reading a controller takes, the orientation
+    back in the package's (w, x, y, z) order (the estimator normalises it), or a
+    ``MessageError``: a zero quaternion, or a value that is not finite, would steer by
+    nothing."""
+    x, y, z, w = (float(v) for v in orientation_xyzw)
+    orientation = np.array([w, x, y, z])
+    rates = np.array(angular_velocity_rad_s, dtype=np.float64).reshape(3)
+    accelerations = np.array(linear_acceleration_m_s2, dtype=np.float64).reshape(3)
+    for name, values in (('orientation', orientation), ('angular velocity', rates),
+                         ('linear acceleration', accelerations)):
+        if not np.isfinite(values).all():
+            raise MessageError(f'non-finite IMU {name} {values.tolist()}')
+    if not float(np.linalg.norm(orientation)) > 1e-6:
+        raise MessageError('IMU orientation is a zero quaternion: no rotation')
+    return ImuReading(orientation=orientation, angular_velocity_rad_s=rates,
+                      linear_acceleration_m_s2=accelerations)
 
 
 def stamp_ns(sec: int, nanosec: int) -> int:

@@ -6,6 +6,7 @@ so that modules, and other work on the machine, never hear each other.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -25,10 +26,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 
 from snakebot_ros.ros import messages  # noqa: E402
 from snakebot_ros.ros.launching import NodeProcess, isolated_env, private_domain_id  # noqa: E402
-from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC  # noqa: E402
+from snakebot_ros.sim.result import TrialResult  # noqa: E402
+from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,  # noqa: E402
+                                 RESET_SERVICE)
 
 STARTUP_S = 30.0
 """Longest wait for a node to appear on the graph (imports and discovery, on a busy machine)."""
@@ -191,3 +195,79 @@ def ros_graph(tmp_path_factory: pytest.TempPathFactory, name: str) -> Iterator[R
         graph.stop_all()
         probe.close()
         rclpy.try_shutdown(context=context)
+
+
+def reset_trial(graph: RosGraph) -> None:
+    """Call the sim's reset service and wait for its success."""
+    probe = graph.probe
+    client = probe.node.create_client(Trigger, RESET_SERVICE)
+    try:
+        assert client.wait_for_service(timeout_sec=30)
+        future = client.call_async(Trigger.Request())
+        probe.spin_until(future.done, 30, 'the reset')
+        response = future.result()
+        assert response is not None and response.success
+    finally:
+        probe.node.destroy_client(client)
+
+
+def lockstep_trial(graph: RosGraph, genome: Path, tmp_path: Path, periods: int, *,
+                   engine: str = 'pybullet', extra: tuple[str, ...] = ()) -> dict[str, object]:
+    """One trial of ``periods`` periods of the controller file ``genome`` through the two
+    nodes in lockstep on ``engine``; the sim's summary.
+
+    The probe may discover the nodes after they have found each other and run the whole trial,
+    so the trial it checks is the second one, after a reset: a new trial from scratch.
+    """
+    probe = graph.probe
+    summary = tmp_path / 'summary.json'
+    sim = graph.sim('--genome', str(genome), '--engine', engine, '--mode', 'lockstep',
+                    '--duration', str(periods * 0.04), '--summary', str(summary), *extra)
+    controller = graph.controller(genome, sim_time=True)
+    probe.spin_until(summary.exists, 120, 'the end of the first trial')
+    # Discovery can take seconds on a busy machine (a missed announcement waits for the next).
+    probe.spin_until(lambda: probe.node.count_publishers(COMMANDS_TOPIC) > 0
+                     and probe.node.count_publishers(JOINT_STATES_TOPIC) > 0, 60,
+                     'the probe to discover both nodes')
+    probe.spin(0.5)
+    first = json.loads(summary.read_text())
+    # A probe that the graph lists may still miss a trial's first messages while its readers
+    # match the writers (seen on a loaded machine): a trial it did not hear whole is run again.
+    for _ in range(3):
+        summary.unlink()
+        probe.clear()
+        reset_trial(graph)
+        probe.spin_until(summary.exists, 120, 'the end of the trial after a reset')
+        probe.spin(0.3)  # the last messages in flight
+        heard = stamps(probe.since(JOINT_STATES_TOPIC, 0.0))
+        if (len(probe.since(COMMANDS_TOPIC, 0.0)) >= periods
+                and {stamp // 40_000_000 for stamp in heard} >= set(range(periods))):
+            break
+    second = json.loads(summary.read_text())
+    assert sim.alive() and controller.alive(), sim.log() + controller.log()
+    assert 'a new trial' in controller.log()
+    first.pop('wall_time_s')
+    second.pop('wall_time_s')
+    assert first == second  # a reset starts the same trial again
+    return second
+
+
+def assert_same_trial(graph: RosGraph, summary: dict[str, object], reference: TrialResult,
+                      periods: int) -> None:
+    """The lockstep trial the probe heard is ``reference`` (the offline trial): its summary,
+    its commands and its states, to the bit."""
+    expected = reference.summary()
+    for key in ('fitness', 'fitness_reading', 'fitness_displacement', 'fitness_path',
+                'distance_cm', 'path_cm', 'wall_contacts_by_side', 'periods', 'blew_up'):
+        assert summary[key] == expected[key], key
+    assert reference.trace is not None
+    # Every period's 28 commands, exactly, one per period: none lost, none twice.
+    commands = command_array(graph.probe.since(COMMANDS_TOPIC, 0.0))
+    np.testing.assert_array_equal(commands, reference.trace.commands)
+    # And every state the sim published.
+    states = graph.probe.since(JOINT_STATES_TOPIC, 0.0)
+    heard = {stamp // 40_000_000: np.asarray(msg.position)
+             for stamp, msg in zip(stamps(states), states, strict=True)}
+    assert sorted(heard) == list(range(periods))
+    for k, angles in heard.items():
+        np.testing.assert_array_equal(angles, reference.trace.joint_angles[k])

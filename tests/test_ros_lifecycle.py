@@ -27,11 +27,12 @@ from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
 from snakebot_ros.sim.controller import GenomeController
-from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
+from snakebot_ros.topics import COMMANDS_TOPIC, IMU_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES, REPO
 from tests.ros_support import STARTUP_S, NodeProcess, RosGraph, command_array, ros_graph
 
 PERIOD_NS = 40_000_000
+STEERED = REPO / 'results' / 'wall_estimator' / 'steered.json'
 SENSING = {
     'format': 'snakebot-genome/1',
     'lrf': {'orientation_deg': 180.0, 'range_cm': 40.0, 'threshold_deg': 5.0},
@@ -258,12 +259,18 @@ def test_a_bad_genome_fails_configure_and_names_the_file(graph: RosGraph,
     out_of_range = tmp_path / 'far.json'
     out_of_range.write_text(json.dumps({**SENSING, 'lrf': {**SENSING['lrf'],  # type: ignore
                                                             'range_cm': 900.0}}))
+    steered = json.loads(STEERED.read_text())
+    bad_steered = tmp_path / 'bad_steered.json'
+    bad_steered.write_text(json.dumps({**steered, 'lrf': {**steered['lrf'],
+                                                          'sampling': 'sometimes'}}))
     # The genome given as a ROS parameter, as a launch file would.
     node, lifecycle = _managed(graph, sim_time=True, parameters=(f'genome:={missing}',))
     try:
-        for path, problem in ((missing, 'no such genome file'),
+        for path, problem in ((missing, 'no such controller file'),
                               (malformed, 'not JSON: Expecting value at line 1 column 12'),
-                              (out_of_range, 'lrf.range_cm: must be in [5, 69] cm, got 900.0')):
+                              (out_of_range, 'lrf.range_cm: must be in [5, 69] cm, got 900.0'),
+                              (bad_steered, "lrf.sampling: expected one of held, "
+                                            "every_period, got 'sometimes'")):
             if path != missing:
                 lifecycle.set_genome(path)
             assert not lifecycle.change('configure')
@@ -271,10 +278,17 @@ def test_a_bad_genome_fails_configure_and_names_the_file(graph: RosGraph,
             graph.probe.spin(0.2)
             assert f'configure failed: {path}: {problem}' in node.log()
         assert graph.probe.subscribers(JOINT_STATES_TOPIC) == 0
-        # Fixed: the same node configures.
+        # Fixed: the same node configures, with a genome or a steered gait.
         lifecycle.set_genome(GENOMES / 'sidewinder.json')
         assert lifecycle.change('configure')
         assert lifecycle.state() == 'inactive'
+        assert lifecycle.change('cleanup')
+        lifecycle.set_genome(STEERED)
+        assert lifecycle.change('configure')
+        assert lifecycle.state() == 'inactive'
+        # A steered gait reads the IMU.
+        graph.probe.spin_until(lambda: graph.probe.subscribers(IMU_TOPIC) == 1, STARTUP_S,
+                               'the IMU subscription')
         assert lifecycle.change('shutdown')
         assert lifecycle.state() == 'finalized'
     finally:

@@ -19,16 +19,15 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
-from std_srvs.srv import Trigger
 
 from snakebot_ros import bags
 from snakebot_ros.config import PhysicsConfig, TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.sim.trial import TrialResult, run_trial, scored_by
-from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
-                                 RESET_SERVICE)
+from snakebot_ros.topics import CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES, REPO
-from tests.ros_support import RosGraph, command_array, ros_graph, stamps
+from tests.ros_support import (RosGraph, assert_same_trial, lockstep_trial, ros_graph,
+                                stamps)
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
 SENSING = {
@@ -53,76 +52,14 @@ def _clean(graph: RosGraph) -> Iterator[None]:
     graph.stop_all()
 
 
-def _reset(graph: RosGraph) -> None:
-    probe = graph.probe
-    client = probe.node.create_client(Trigger, RESET_SERVICE)
-    try:
-        assert client.wait_for_service(timeout_sec=30)
-        future = client.call_async(Trigger.Request())
-        probe.spin_until(future.done, 30, 'the reset')
-        response = future.result()
-        assert response is not None and response.success
-    finally:
-        probe.node.destroy_client(client)
-
-
 def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,
               engine: str = 'pybullet', extra: tuple[str, ...] = ()) -> dict[str, object]:
-    """One trial of PERIODS periods through the two nodes on ``engine``; the sim's summary.
-
-    The probe may discover the nodes after they have found each other and run the whole trial,
-    so the trial it checks is the second one, after a reset: a new trial from scratch.
-    """
-    probe = graph.probe
-    summary = tmp_path / 'summary.json'
-    sim = graph.sim('--genome', str(genome), '--engine', engine, '--mode', 'lockstep',
-                    '--duration', str(PERIODS * 0.04), '--summary', str(summary), *extra)
-    controller = graph.controller(genome, sim_time=True)
-    probe.spin_until(summary.exists, 120, 'the end of the first trial')
-    # Discovery can take seconds on a busy machine (a missed announcement waits for the next).
-    probe.spin_until(lambda: probe.node.count_publishers(COMMANDS_TOPIC) > 0
-                     and probe.node.count_publishers(JOINT_STATES_TOPIC) > 0, 60,
-                     'the probe to discover both nodes')
-    probe.spin(0.5)
-    first = json.loads(summary.read_text())
-    # A probe that the graph lists may still miss a trial's first messages while its readers
-    # match the writers (seen on a loaded machine): a trial it did not hear whole is run again.
-    for _ in range(3):
-        summary.unlink()
-        probe.clear()
-        _reset(graph)
-        probe.spin_until(summary.exists, 120, 'the end of the trial after a reset')
-        probe.spin(0.3)  # the last messages in flight
-        heard = stamps(probe.since(JOINT_STATES_TOPIC, 0.0))
-        if (len(probe.since(COMMANDS_TOPIC, 0.0)) >= PERIODS
-                and {stamp // 40_000_000 for stamp in heard} >= set(range(PERIODS))):
-            break
-    second = json.loads(summary.read_text())
-    assert sim.alive() and controller.alive(), sim.log() + controller.log()
-    assert 'a new trial' in controller.log()
-    first.pop('wall_time_s')
-    second.pop('wall_time_s')
-    assert first == second  # a reset starts the same trial again
-    return second
+    return lockstep_trial(graph, genome, tmp_path, PERIODS, engine=engine, extra=extra)
 
 
 def _assert_same_trial(graph: RosGraph, summary: dict[str, object],
                        reference: TrialResult) -> None:
-    expected = reference.summary()
-    for key in ('fitness', 'fitness_reading', 'fitness_displacement', 'fitness_path',
-                'distance_cm', 'path_cm', 'wall_contacts_by_side', 'periods', 'blew_up'):
-        assert summary[key] == expected[key], key
-    assert reference.trace is not None
-    # Every period's 28 commands, exactly, one per period: none lost, none twice.
-    commands = command_array(graph.probe.since(COMMANDS_TOPIC, 0.0))
-    np.testing.assert_array_equal(commands, reference.trace.commands)
-    # And every state the sim published.
-    states = graph.probe.since(JOINT_STATES_TOPIC, 0.0)
-    heard = {stamp // 40_000_000: np.asarray(msg.position)
-             for stamp, msg in zip(stamps(states), states, strict=True)}
-    assert sorted(heard) == list(range(PERIODS))
-    for k, angles in heard.items():
-        np.testing.assert_array_equal(angles, reference.trace.joint_angles[k])
+    assert_same_trial(graph, summary, reference, PERIODS)
 
 
 def test_open_loop_genome_gives_the_fitness_of_evaluate(graph: RosGraph,

@@ -1,15 +1,22 @@
-"""``controller --genome G.json``: the evolved controller on the ROS graph (SPEC section 7).
+"""``controller --genome FILE``: a controller of either kind on the ROS graph (SPEC 7 and 10).
 
-Takes ``/snakebot/joint_states`` and ``/snakebot/lrf`` (raw readings, from the sim or a robot),
-applies the genome's range and threshold to the readings (the shared sensing code), evaluates the
-two expressions (the shared evaluator) and publishes 28 commands on ``/snakebot/joint_commands``.
+``FILE`` is a GP genome (``snakebot-genome/1``) or a steered gait (``snakebot-steered/1``).
+Each period the node builds the :class:`~snakebot_ros.sim.controllers.base.Observation` a
+robot measures from ``/snakebot/joint_states``, ``/snakebot/lrf`` (raw readings, from the sim or
+a robot) and, for a controller that reads it (a steered gait), ``/snakebot/imu``, and runs the
+same controller code as the offline trial (:mod:`snakebot_ros.sim.controllers`: a genome's
+sample-and-hold and two expressions; a steered gait's wall estimator and feedback), then
+publishes 28 commands on ``/snakebot/joint_commands``. The range applies to the raw readings (a
+robot's sensor may see farther); an IMU message of another segment's frame than the one the
+controller reads is refused.
 
-- On sim time (``use_sim_time:=true``) a control period is a new stamp: when the joint states and
-  the readings of one stamp are both in, the controller answers with the commands of period
-  ``k = stamp / 40 ms``, exactly as the offline trial computes them. This is what drives a
-  lockstep sim; each stamp is answered once, unless the sim sends it again after a while (its
-  answer was lost). A stamp earlier than the last one means a new trial: sensing starts afresh.
-- On the wall clock it runs a 25 Hz timer and evaluates the expressions at the time since the
+- On sim time (``use_sim_time:=true``) a control period is a new stamp: when the joint states,
+  the readings (and the IMU, when read) of one stamp are all in, the controller answers with the
+  commands of period ``k = stamp / 40 ms``, exactly as the offline trial computes them. This is
+  what drives a lockstep sim; each stamp is answered once, unless the sim sends it again after a
+  while (its answer was lost). A stamp earlier than the last one means a new trial: sensing
+  starts afresh.
+- On the wall clock it runs a 25 Hz timer and steps the controller at the time since the
   first readings came. Readings older than ``readings_timeout_s`` do not count: the controller
   then publishes its last command again (holds it) and warns, throttled.
 
@@ -25,6 +32,7 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rclpy
@@ -33,16 +41,22 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import JointState, LaserScan
+from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 
-from snakebot_ros.cli.common import USER_ERRORS, UsageError
+from snakebot_ros.cli.common import USER_ERRORS, UsageError, load_controller_file
 from snakebot_ros.config import TrialConfig
-from snakebot_ros.genome import Genome, load_genome
+from snakebot_ros.description import segment_link
 from snakebot_ros.ros import messages, spinning
-from snakebot_ros.sim.controller import GenomeController
-from snakebot_ros.topics import (COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC, MessageError,
-                                 check_ranges, joint_positions, period_index)
+from snakebot_ros.sensing.imu import ImuReading
+from snakebot_ros.sensing.lrf import gate_range
+from snakebot_ros.sim.controllers.base import Controller, Observation, make_controller
+from snakebot_ros.topics import (COMMANDS_TOPIC, IMU_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC,
+                                 MessageError, check_ranges, imu_reading, joint_positions,
+                                 period_index)
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 PROG = 'controller'
 WARN_EVERY_S = 1.0
@@ -55,7 +69,7 @@ REANSWER_S = 0.4
 @dataclass
 class _Reading:
     stamp_ns: int
-    values: np.ndarray
+    values: np.ndarray | ImuReading
     arrived_s: float
     """``time.monotonic()`` when it came."""
 
@@ -63,25 +77,46 @@ class _Reading:
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``controller``."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description='Evolved Snakebot controller: joint states and raw LRF readings '
-        'in, 28 joint commands out. ROS parameters: use_sim_time (true: one period per new '
+        prog=PROG, description='Snakebot controller (an evolved GP genome or a steered gait): '
+        f'joint states and raw LRF readings in ({IMU_TOPIC} too for a steered gait), 28 joint '
+        'commands out. ROS parameters: use_sim_time (true: one period per new '
         'stamp, for a lockstep sim), sensor_qos (reliable|best_effort), readings_timeout_s, '
         'genome (--managed: the file configure loads when --genome is not given).')
-    parser.add_argument('--genome', help='genome JSON file (snakebot-genome/1); required '
-                        'unless --managed')
+    parser.add_argument('--genome', metavar='FILE',
+                        help='controller JSON file: a GP genome (snakebot-genome/1) or a '
+                        'steered gait (snakebot-steered/1); required unless --managed')
     parser.add_argument('--managed', action='store_true',
-                        help='run as a lifecycle node: configure loads the genome (--genome or '
+                        help='run as a lifecycle node: configure loads the file (--genome or '
                         'the genome parameter), activate starts commanding, deactivate holds')
     return parser
 
 
-def _load(path: str, config: TrialConfig) -> Genome:
-    return load_genome(path, max_range_cm=config.robot.length_m * 100.0)
+def _load(path: str, config: TrialConfig) -> ControllerSpec:
+    return load_controller_file(path, max_range_cm=config.robot.length_m * 100.0)
+
+
+def _describe(spec: ControllerSpec, controller: Controller, config: TrialConfig) -> str:
+    """What the start line says of the controller: its kind, its sensors and what its file
+    records that changes its commands."""
+    lrf = spec.lrf
+    text = (f'{controller.kind} controller; LRF orientation {lrf.orientation_deg:g} deg, range '
+            f'{lrf.range_cm:g} cm, ')
+    sampling = getattr(lrf, 'sampling', 'held')
+    text += (f'threshold {lrf.threshold_deg:g} deg' if sampling == 'held'
+             else 'read every period')
+    text += f'; reads: {", ".join(sorted(controller.reads)) or "joint angles only"}'
+    if controller.imu_segment is not None and 'imu' in controller.reads:
+        text += f' (IMU of {segment_link(controller.imu_segment)})'
+    if spec.max_rate_deg_s is not None:
+        text += f'; commands rate-limited to {spec.max_rate_deg_s:g} deg/s'
+    if getattr(spec, 'time_unit', 'second') != 'second':
+        text += f'; time in {config.period_s * 1000:g} ms steps'
+    return text + ', as the file records'
 
 
 class _Controller(Node):
-    """Sensing and the two expressions of one genome, between the robot's topics: what the
-    unmanaged and the managed controller share. ``_commanding`` says whether inputs may turn
+    """One controller of either kind between the robot's topics: what the unmanaged and the
+    managed controller share. ``_commanding`` says whether inputs may turn
     into commands (always, unmanaged; while active, managed)."""
 
     _commanding = True
@@ -103,14 +138,19 @@ class _Controller(Node):
             raise UsageError(f'readings_timeout_s: expected > 0, got {self.timeout_s}')
         return qos
 
-    def _start(self, genome: Genome, config: TrialConfig, qos: QoSProfile,
+    def _start(self, spec: ControllerSpec, config: TrialConfig, qos: QoSProfile,
                publisher: Publisher) -> None:
-        """Fresh state for ``genome``; subscriptions and the timer of the clock in use."""
+        """Fresh state for the controller of ``spec``; subscriptions and the timer of the clock
+        in use."""
         self.config = config
-        self.controller = GenomeController(genome, config)
+        self.controller = make_controller(spec, config)
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._reads_imu = 'imu' in self.controller.reads
+        self._imu_frame = ('' if self.controller.imu_segment is None
+                           else segment_link(self.controller.imu_segment))
         self._joints: _Reading | None = None
         self._ranges: _Reading | None = None
+        self._imu: _Reading | None = None
         self._last_stamp: int | None = None
         self._answered_s = 0.0
         self._start_ns: int | None = None
@@ -121,22 +161,16 @@ class _Controller(Node):
         self._inputs = [
             self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos),
             self.create_subscription(LaserScan, LRF_TOPIC, self._on_lrf, qos)]
+        if self._reads_imu:
+            self._inputs.append(self.create_subscription(Imu, IMU_TOPIC, self._on_imu, qos))
         if self.sim_time:
             # Sim time stands still while nothing comes: the watchdog needs the wall clock.
             self._timer = self.create_timer(WARN_EVERY_S / 2, self._watchdog,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._timer = self.create_timer(config.period_s, self._tick)
-        lrf = genome.lrf
-        self.get_logger().info(
-            f'{"sim-time" if self.sim_time else "real-time"} controller; LRF orientation '
-            f'{lrf.orientation_deg:g} deg, range {lrf.range_cm:g} cm, threshold '
-            f'{lrf.threshold_deg:g} deg; expressions use lrf: {self.controller.program.uses_lrf}'
-            + ('' if genome.max_rate_deg_s is None else
-               f'; commands rate-limited to {genome.max_rate_deg_s:g} deg/s')
-            + ('' if genome.time_unit == 'second' else
-               f'; time in {config.period_s * 1000:g} ms steps')
-            + ', as the genome records')
+        self.get_logger().info(f'{"sim-time" if self.sim_time else "real-time"} '
+                               + _describe(spec, self.controller, config))
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -161,6 +195,42 @@ class _Controller(Node):
         if self.sim_time and self._commanding:
             self._try_period()
 
+    def _on_imu(self, msg: Imu) -> None:
+        try:
+            if msg.header.frame_id and msg.header.frame_id != self._imu_frame:
+                raise MessageError(f'frame {msg.header.frame_id!r}, but the controller reads '
+                                   f'the IMU of {self._imu_frame!r}')
+            o, v, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+            reading = imu_reading((o.x, o.y, o.z, o.w), (v.x, v.y, v.z), (a.x, a.y, a.z))
+        except MessageError as error:
+            self.get_logger().warning(f'IMU message rejected: {error}',
+                                      throttle_duration_sec=WARN_EVERY_S)
+            return
+        self._imu = _Reading(messages.time_of(msg.header.stamp), reading, time.monotonic())
+        if self.sim_time and self._commanding:
+            self._try_period()
+
+    def _inputs_in(self) -> list[tuple[str, _Reading | None]]:
+        """Each input the controller reads, by name, with its latest reading."""
+        inputs = [('joint states', self._joints), ('LRF', self._ranges)]
+        return inputs + [('IMU', self._imu)] if self._reads_imu else inputs
+
+    def _command(self, k: int, time_s: float) -> np.ndarray:
+        """The controller's step on the latest inputs: the observation of period ``k`` at
+        ``time_s`` seconds into the trial, built as the offline trial builds it."""
+        joints, ranges = self._joints, self._ranges
+        assert joints is not None and ranges is not None
+        controller = self.controller
+        angles = np.asarray(joints.values)
+        # A robot's sensor may see farther than the controller's range: its range applies.
+        raw = gate_range(np.asarray(ranges.values), controller.mounting.range_m)
+        if 'lrf' in controller.reads:
+            controller.lrf_wanted(angles)
+        imu = self._imu.values if self._reads_imu and self._imu is not None else None
+        assert imu is None or isinstance(imu, ImuReading)
+        return controller.step(Observation(k=k, time_s=time_s, joint_angles=angles,
+                                           raw_lrf=raw, imu=imu))
+
     def _new_trial_if_rewound(self, stamp_ns: int) -> None:
         if self._last_stamp is not None and stamp_ns < self._last_stamp:
             self.get_logger().info('time went back: a new trial, sensing starts afresh')
@@ -174,10 +244,12 @@ class _Controller(Node):
 
     # -- sim time: one period per stamp -----------------------------------------------------
     def _try_period(self) -> None:
-        joints, ranges = self._joints, self._ranges
-        if joints is None or ranges is None or joints.stamp_ns != ranges.stamp_ns:
+        inputs = [reading for _, reading in self._inputs_in()]
+        if any(reading is None for reading in inputs) or len(
+                {reading.stamp_ns for reading in inputs if reading is not None}) != 1:
             return
-        stamp = joints.stamp_ns
+        assert self._joints is not None
+        stamp = self._joints.stamp_ns
         now = time.monotonic()
         if stamp == self._last_stamp and now - self._answered_s < REANSWER_S:
             return
@@ -191,7 +263,7 @@ class _Controller(Node):
                 self._publish(self._last_command)
         else:
             k = period_index(stamp, self.config.period_ns)
-            self._publish(self.controller.command(k, ranges.values, joints.values))
+            self._publish(self._command(k, k * self.config.period_ns / 1e9))
         self._last_stamp = stamp
         self._answered_s = self._last_period_s = now
 
@@ -208,32 +280,34 @@ class _Controller(Node):
 
     # -- wall clock: 25 Hz ------------------------------------------------------------------
     def _tick(self) -> None:
-        joints, ranges = self._joints, self._ranges
         now = time.monotonic()
-        if (joints is None or ranges is None or now - joints.arrived_s > self.timeout_s
-                or now - ranges.arrived_s > self.timeout_s):
-            self._hold(now, joints, ranges)
+        missing = [name for name, reading in self._inputs_in()
+                   if reading is None or now - reading.arrived_s > self.timeout_s]
+        if missing:
+            self._hold(missing)
             return
-        self._new_trial_if_rewound(joints.stamp_ns)
+        assert self._joints is not None
+        self._new_trial_if_rewound(self._joints.stamp_ns)
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
             self._start_ns = now_ns
-        time_s = (now_ns - self._start_ns) / 1e9
-        self._publish(self.controller.command_at(time_s, ranges.values, joints.values))
-        self._last_stamp = joints.stamp_ns
+        elapsed_ns = now_ns - self._start_ns
+        # The period the time falls in, for what counts periods (a wall's memory); the time
+        # itself drives the gait.
+        self._publish(self._command(period_index(elapsed_ns, self.config.period_ns),
+                                    elapsed_ns / 1e9))
+        self._last_stamp = self._joints.stamp_ns
 
-    def _hold(self, now: float, joints: _Reading | None, ranges: _Reading | None) -> None:
+    def _hold(self, missing: list[str]) -> None:
         if self._last_command is not None:
             self._publish(self._last_command)
-        missing = [name for name, reading in (('joint states', joints), ('LRF', ranges))
-                   if reading is None or now - reading.arrived_s > self.timeout_s]
         held = 'holding the last command' if self._last_command is not None else 'no command yet'
         self.get_logger().warning(f'no fresh {" and ".join(missing)}; {held}',
                                   throttle_duration_sec=WARN_EVERY_S)
 
 
 class ControllerNode(_Controller):
-    """``controller --genome G.json``: commanding from the start, until the process ends."""
+    """``controller --genome FILE``: commanding from the start, until the process ends."""
 
     def __init__(self, options: argparse.Namespace) -> None:
         super().__init__('controller')
@@ -241,10 +315,10 @@ class ControllerNode(_Controller):
             raise UsageError('--genome G.json is required (or --managed, to give the genome '
                              'at configure)')
         config = TrialConfig()
-        genome = _load(options.genome, config)
+        spec = _load(options.genome, config)
         self._declare_settings()
         qos = self._settings()
-        self._start(genome, config, qos, self.create_publisher(
+        self._start(spec, config, qos, self.create_publisher(
             Float64MultiArray, COMMANDS_TOPIC, messages.TOPIC_QOS))
 
 
@@ -285,14 +359,14 @@ class ManagedControllerNode(LifecycleNodeMixin, _Controller):
             return _FAILURE
         config = TrialConfig()
         try:
-            genome = _load(path, config)
+            spec = _load(path, config)
             qos = self._settings()
         except (*USER_ERRORS, UsageError) as error:
             self.get_logger().error(f'configure failed: {error}')
             return _FAILURE
         self._commands = self.create_lifecycle_publisher(Float64MultiArray, COMMANDS_TOPIC,
                                                          messages.TOPIC_QOS)
-        self._start(genome, config, qos, self._commands)
+        self._start(spec, config, qos, self._commands)
         self._timer.cancel()
         self._configured = True
         self._paused_ns = None

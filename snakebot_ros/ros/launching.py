@@ -33,7 +33,8 @@ SIM_MODULE = f'{PACKAGE}.ros.sim_node'
 CONTROLLER_MODULE = f'{PACKAGE}.ros.controller_node'
 MODES = ('realtime', 'lockstep')
 LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
-    'genome': ('', 'genome JSON file for the controller and the sensors'),
+    'genome': ('', 'controller file for the controller and the sensors: a GP genome or a '
+                   'steered gait'),
     'engine': ('', "physics engine: pybullet, mujoco or ode (empty: the parameter file's; the "
                    "shipped file's: the genome's record, else pybullet)"),
     'scene': ('', "shipped scene name or scene JSON file (empty: the parameter file's; the "

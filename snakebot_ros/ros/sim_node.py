@@ -1,9 +1,14 @@
 """``sim_node``: the simulated Snakebot on the ROS graph (SPEC section 7).
 
 Publishes ``/snakebot/joint_states``, ``/snakebot/lrf`` (15 raw readings), ``/snakebot/imu``
-(the IMU of the middle segment, :mod:`snakebot_ros.sensing.imu`, as a robot's IMU reports it) and
-``/clock`` (the trial's time, which also stamps the others), and applies
-``/snakebot/joint_commands``. At start
+(the IMU of one segment, :mod:`snakebot_ros.sensing.imu`, as a robot's IMU reports it: the one
+the controller file names, else the middle one) and ``/clock`` (the trial's time, which also
+stamps the others), and applies ``/snakebot/joint_commands``. With ``--genome FILE`` (a GP
+genome or a steered gait) the sensors are mounted as the file's controller declares, and the
+trial runs on the engine, in the scene and world, and is scored by the reading, that the file
+records (unless told otherwise). Every ray is cast and published every period, so a controller
+may read them all (a steered gait's ``every_period`` sampling) or sample them (a genome's, or
+``held``). At start
 it publishes the robot's URDF, with the frames of the range finders it simulates, on
 ``/robot_description`` (latched: transient local, so a later subscriber gets it too).
 
@@ -30,7 +35,7 @@ import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
@@ -43,15 +48,17 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from snakebot_ros.cli.common import (UsageError, genome_trial, perturb_set_help, scene_help,
-                                     with_engine, with_recorded_damage)
+from snakebot_ros.cli.common import (UsageError, genome_trial, load_controller_file,
+                                     perturb_set_help, scene_help, with_engine,
+                                     with_recorded_damage)
 from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_link
 from snakebot_ros.files import write_text
-from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG, Genome, load_genome
+from snakebot_ros.genome import MIN_RANGE_CM, ORIENTATION_LIMITS_DEG
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set
 from snakebot_ros import views
 from snakebot_ros.ros import messages, spinning
+from snakebot_ros.sim.controllers.base import make_controller
 from snakebot_ros.sim.result import readings_text
 from snakebot_ros.sim.world import SimWorld
 from snakebot_ros.scene import load_scene
@@ -60,6 +67,9 @@ from snakebot_ros.sensing.lrf import LrfMounting
 from snakebot_ros.topics import (CLOCK_TOPIC, COMMANDS_TOPIC, FOXGLOVE_PORT, IMU_TOPIC,
                                  JOINT_STATES_TOPIC, LRF_TOPIC, MARKERS_TOPIC, RESET_SERVICE,
                                  MessageError, check_command)
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 PROG = 'sim_node'
 MODES = ('realtime', 'lockstep')
@@ -91,20 +101,23 @@ def build_parser() -> argparse.ArgumentParser:
     """Command-line options of ``sim_node``; each one is also the default of a ROS parameter."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Simulated Snakebot: publishes joint states, raw LRF readings, '
-        f'the IMU of segment {DEFAULT_IMU_SEGMENT} ({IMU_TOPIC}) and /clock, and applies joint '
-        'commands; publishes the URDF on /robot_description and '
+        f'the IMU of one segment ({IMU_TOPIC}: the one the controller file names, else '
+        f'{DEFAULT_IMU_SEGMENT}) and /clock, and applies joint commands; publishes the URDF '
+        'on /robot_description and '
         f'the 3-D scene on {MARKERS_TOPIC}. Every option is also a ROS parameter that '
         'overrides it unless it holds the default (--ros-args -p NAME:=VALUE or '
         '--params-file FILE): '
         + ', '.join(PARAMETERS) + '.')
-    parser.add_argument('--genome', default='', help='genome JSON file whose LRF orientation, '
-                        'range and threshold the sensors use (otherwise the lrf_* parameters)')
+    parser.add_argument('--genome', default='', metavar='FILE',
+                        help='controller JSON file, a GP genome or a steered gait, whose LRF '
+                        'orientation, range and threshold the sensors use (otherwise the lrf_* '
+                        'parameters) and whose IMU segment the IMU is on')
     parser.add_argument('--scene', default='',
-                        help=f"scene: {scene_help(None)} (default: the scene the genome's "
+                        help=f"scene: {scene_help(None)} (default: the scene the file's "
                              'provenance records, else corridor)')
     parser.add_argument('--engine', default='', metavar='NAME',
                         help="physics engine: pybullet, mujoco or ode (default: the engine the "
-                             "genome's provenance records, else pybullet, the reference)")
+                             "file's provenance records, else pybullet, the reference)")
     parser.add_argument('--perturb-set', default=DEFAULT_SET, metavar='FILE',
                         help=f'perturbation set that --world draws from: {perturb_set_help()}')
     parser.add_argument('--world', type=int, default=NOMINAL, metavar='SEED',
@@ -166,6 +179,8 @@ class Settings:
     exit_when_done: bool
     markers_hz: float
     foxglove_port: int
+    imu_segment: int = DEFAULT_IMU_SEGMENT
+    """The segment whose IMU is published: the controller's, else the middle one."""
     note: str = ''
     """The one line saying what was taken from the genome's record ('' when nothing)."""
 
@@ -192,11 +207,15 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     genome_path = declare_option('genome', 'genome', str)
     lrf = {'orientation': 0.0, 'range': max_range_cm, 'threshold': 0.0}
     genes = dict(lrf)
-    genome: Genome | None = None
+    genome: ControllerSpec | None = None
+    imu_segment = DEFAULT_IMU_SEGMENT
     if genome_path:
-        genome = load_genome(genome_path, max_range_cm=max_range_cm)
+        genome = load_controller_file(genome_path, max_range_cm=max_range_cm)
         genes = {'orientation': genome.lrf.orientation_deg, 'range': genome.lrf.range_cm,
                  'threshold': genome.lrf.threshold_deg}
+        # The segment the controller reads its IMU on, as it declares it.
+        declared = make_controller(genome, base).imu_segment
+        imu_segment = DEFAULT_IMU_SEGMENT if declared is None else declared
     mode = declare_option('mode', 'mode', str)
     scene_name = declare_option('scene', 'scene', str)
     engine = declare_option('engine', 'engine', str)
@@ -258,7 +277,7 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
                     latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
                     start_on_command=start_on_command, summary=summary,
                     exit_when_done=exit_when_done, markers_hz=markers_hz,
-                    foxglove_port=foxglove_port, note=note)
+                    foxglove_port=foxglove_port, imu_segment=imu_segment, note=note)
 
 
 def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
@@ -390,8 +409,8 @@ class SimNode(Node):
         mounting = LrfMounting.from_genes(settings.orientation_deg, settings.range_cm,
                                           robot.radius_m)
         # The IMU only observes the poses: keeping it changes no trial.
-        self.world = SimWorld(config, mounting, scene, imu_segment=DEFAULT_IMU_SEGMENT)
-        self._imu_frame = segment_link(DEFAULT_IMU_SEGMENT)
+        self.world = SimWorld(config, mounting, scene, imu_segment=settings.imu_segment)
+        self._imu_frame = segment_link(settings.imu_segment)
         self._command: np.ndarray | None = None
         self._last_publish = 0.0
         self._first_step_s: float | None = None
@@ -422,8 +441,8 @@ class SimNode(Node):
         self.get_logger().info(
             f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r} on '
             f'{config.physics.engine}; LRF '
-            f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm'
-            + self._views.describe())
+            f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm; '
+            f'IMU on {self._imu_frame}' + self._views.describe())
         self._publish_state()
 
     # -- publishing -----------------------------------------------------------------------------

@@ -27,11 +27,13 @@ class GenomeController:
 
     Three ways in, all giving the same floats for the same inputs:
 
-    - :meth:`command` (period index k; the trial's precomputed tables): lockstep through ROS;
-    - :meth:`command_at` (any time in seconds; the plain interpreter): real time through ROS;
     - :meth:`lrf_wanted`, then :meth:`step` (the controller seam): the offline trial, which
-      reads only the sensors that fire when it keeps no full trace; :meth:`update` or
-      :meth:`fire` + :meth:`hold`, then :meth:`commands`, are the same steps one by one.
+      reads only the sensors that fire when it keeps no full trace, and the ROS controller
+      node, in lockstep (period k's time: the precomputed tables) and in real time (any time
+      in seconds: the plain interpreter); :meth:`update` or :meth:`fire` + :meth:`hold`, then
+      :meth:`commands`, are the same steps one by one;
+    - :meth:`command` (period index k) and :meth:`command_at` (any time in seconds): the same
+      floats from one call a period, raw readings and angles in.
 
     ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
     """
@@ -107,7 +109,8 @@ class GenomeController:
     def step(self, obs: Observation, out: np.ndarray | None = None) -> np.ndarray:
         """The 28 commands of period ``obs.k`` (see :meth:`commands`), holding the readings of
         the sensors :meth:`lrf_wanted` said fire (none when it was not asked: a blind genome's
-        fast loop). Radians."""
+        fast loop). At any other time than period k's own (a real-time loop's), the commands
+        at ``obs.time_s`` (see :meth:`command_at`). Radians."""
         fired, self._wanted = self._wanted, None
         if fired is None:
             self.fired = np.zeros(len(self.fired), dtype=bool)
@@ -115,7 +118,15 @@ class GenomeController:
             self.fired = fired
             if fired.any():
                 self.hold(fired, obs.raw_lrf[fired])
-        return self.commands(obs.k, out)
+        if obs.time_s == obs.k * self.program.period_ns / 1e9:
+            self._last_time_s = obs.time_s
+            return self.commands(obs.k, out)
+        command = self._rate_limited_at(obs.time_s, np.concatenate(
+            self.program.commands_at(obs.time_s, self.lrf())))
+        if out is None:
+            return command
+        out[:] = command
+        return out
 
     # The offline trial's steps.
 
@@ -173,7 +184,10 @@ class GenomeController:
         """The 28 commands at ``time_s`` seconds since the trial started. Radians."""
         horizontal, vertical = self.program.commands_at(time_s,
                                                         self.sense(raw_m, joint_angles_rad))
-        command = np.concatenate([horizontal, vertical])
+        return self._rate_limited_at(time_s, np.concatenate([horizontal, vertical]))
+
+    def _rate_limited_at(self, time_s: float, command: np.ndarray) -> np.ndarray:
+        """``command`` at ``time_s`` rate-limited over the time since the last one."""
         if self.limiter is None:
             return command
         # The first command of a trial is one period's move from rest, as in lockstep.
