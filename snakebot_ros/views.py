@@ -199,15 +199,18 @@ def segment_transforms(positions: np.ndarray, rotations: np.ndarray,
 
 class ViewTracker:
     """What a live view adds to a world's states: which sensors fire (the controller's rule,
-    by the genome's threshold, from the same joint angles) and the centre-of-mass path.
+    by the genome's threshold, from the same joint angles; all of them every period for a
+    controller that reads ``every_period``) and the centre-of-mass path.
 
     :meth:`update` takes every period's state, since firing is a crossing from one period to
     the next; :meth:`view` makes the view of the latest one and extends the path.
     """
 
-    def __init__(self, robot: RobotConfig, mounting: LrfMounting, threshold_rad: float) -> None:
+    def __init__(self, robot: RobotConfig, mounting: LrfMounting, threshold_rad: float, *,
+                 every_period: bool = False) -> None:
         self.robot = robot
         self.mounting = mounting
+        self.every_period = every_period
         self._sampler = SampleAndHold(robot.n_segments, threshold_rad)
         self.fired = np.zeros(robot.n_segments, dtype=bool)
         self._path: list[np.ndarray] = []
@@ -220,6 +223,9 @@ class ViewTracker:
 
     def update(self, joint_angles: np.ndarray) -> None:
         """Take one period's 28 joint angles (radians)."""
+        if self.every_period:
+            self.fired = np.ones(self.robot.n_segments, dtype=bool)
+            return
         self.fired = self._sampler.fire(np.asarray(joint_angles)[:self.robot.n_joints])
 
     def view(self, time_ns: int, positions: np.ndarray, rotations: np.ndarray,

@@ -16,6 +16,7 @@ from snakebot_ros.evolution.operators import genome_key, initial_population
 from snakebot_ros.genome import Genome, LrfGenes, load_genome
 from snakebot_ros.gp.tree import parse
 from snakebot_ros.sim.controller import GenomeController
+from snakebot_ros.sim.controllers import Observation
 from snakebot_ros.sim.rate_limit import RateLimiter
 from snakebot_ros.sim.trial import run_trial
 from tests.conftest import GENOMES
@@ -64,6 +65,12 @@ def test_a_rated_trial_sends_rate_limited_commands_and_the_controller_sends_the_
     later = core.command_at(0.2, rated.trace.raw_lrf[1], rated.trace.joint_angles[1])
     assert np.abs(later - first).max() <= 5 * step + 1e-12
     assert np.abs(later - first).max() > 1.5 * step
+    # The controller seam, as the ROS node steps it in real time, sends the same floats.
+    seam = GenomeController(_rated(sidewinder, 30.0), config)
+    for k, time_s in ((0, 0.0), (5, 0.2)):
+        obs = Observation(k=k, time_s=time_s, joint_angles=rated.trace.joint_angles[min(k, 1)],
+                          raw_lrf=rated.trace.raw_lrf[min(k, 1)])
+        np.testing.assert_array_equal(seam.step(obs), first if k == 0 else later)
 
 
 def _fast_wave(rate: float | None) -> Genome:

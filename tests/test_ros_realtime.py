@@ -11,11 +11,11 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from std_srvs.srv import Trigger
 
-from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, RESET_SERVICE
+from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC
 from tests.conftest import GENOMES
-from tests.ros_support import NodeProcess, RosGraph, command_array, ros_graph, stamps
+from tests.ros_support import (NodeProcess, RosGraph, command_array, reset_trial, ros_graph,
+                                stamps)
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
 PERIOD_NS = 40_000_000
@@ -115,17 +115,9 @@ def test_reset_starts_a_new_trial(graph: RosGraph) -> None:
     _, controller = _pair(graph)
     probe.spin(1.0)
     before = max(stamps(probe.since(JOINT_STATES_TOPIC, 0.0)))
-    client = probe.node.create_client(Trigger, RESET_SERVICE)
-    try:
-        assert client.wait_for_service(timeout_sec=30)
-        future = client.call_async(Trigger.Request())
-        probe.spin_until(future.done, 30, 'the reset')
-        response = future.result()
-        assert response is not None and response.success
-        mark = time.monotonic()
-        probe.spin(1.0)
-    finally:
-        probe.node.destroy_client(client)
+    reset_trial(graph)
+    mark = time.monotonic()
+    probe.spin(1.0)
     after = stamps(probe.since(JOINT_STATES_TOPIC, mark))
     assert after and after[0] < before and min(after) < 40 * PERIOD_NS
     _wait_commands(graph, mark)

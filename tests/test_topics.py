@@ -64,3 +64,21 @@ def test_stamps_round_trip_and_give_back_the_period() -> None:
         assert period_index(time_ns, 40_000_000) == k
         # A stamp a little off (a robot's clock) still names the nearest period.
         assert period_index(time_ns + 19_999_999, 40_000_000) == k
+
+
+def test_an_imu_message_reads_back_to_the_reading_it_was_made_of() -> None:
+    from snakebot_ros.sensing.imu import ImuReading
+    from snakebot_ros.topics import imu_reading, ros_quaternion
+
+    reading = ImuReading(orientation=np.array([0.5, 0.5, -0.5, 0.5]),
+                         angular_velocity_rad_s=np.array([0.1, -0.2, 0.3]),
+                         linear_acceleration_m_s2=np.array([0.0, 0.5, 9.81]))
+    back = imu_reading(ros_quaternion(reading.orientation), (0.1, -0.2, 0.3), (0.0, 0.5, 9.81))
+    np.testing.assert_array_equal(back.orientation, reading.orientation)
+    np.testing.assert_array_equal(back.angular_velocity_rad_s, reading.angular_velocity_rad_s)
+    np.testing.assert_array_equal(back.linear_acceleration_m_s2,
+                                  reading.linear_acceleration_m_s2)
+    with pytest.raises(MessageError, match='zero quaternion'):
+        imu_reading((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81))
+    with pytest.raises(MessageError, match='non-finite IMU angular velocity'):
+        imu_reading((0.0, 0.0, 0.0, 1.0), (math.nan, 0.0, 0.0), (0.0, 0.0, 9.81))

@@ -181,6 +181,8 @@ class Settings:
     foxglove_port: int
     imu_segment: int = DEFAULT_IMU_SEGMENT
     """The segment whose IMU is published: the controller's, else the middle one."""
+    every_period: bool = False
+    """Whether the controller reads every ray every period (the views show them all fired)."""
     note: str = ''
     """The one line saying what was taken from the genome's record ('' when nothing)."""
 
@@ -209,13 +211,17 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
     genes = dict(lrf)
     genome: ControllerSpec | None = None
     imu_segment = DEFAULT_IMU_SEGMENT
+    every_period = False
     if genome_path:
         genome = load_controller_file(genome_path, max_range_cm=max_range_cm)
         genes = {'orientation': genome.lrf.orientation_deg, 'range': genome.lrf.range_cm,
                  'threshold': genome.lrf.threshold_deg}
-        # The segment the controller reads its IMU on, as it declares it.
-        declared = make_controller(genome, base).imu_segment
+        # The segment the controller reads its IMU on, and whether it reads every ray every
+        # period, as it declares them.
+        controller = make_controller(genome, base)
+        declared = controller.imu_segment
         imu_segment = DEFAULT_IMU_SEGMENT if declared is None else declared
+        every_period = controller.lrf_wanted(np.zeros(2 * robot.n_joints)) is None
     mode = declare_option('mode', 'mode', str)
     scene_name = declare_option('scene', 'scene', str)
     engine = declare_option('engine', 'engine', str)
@@ -277,7 +283,8 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
                     latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
                     start_on_command=start_on_command, summary=summary,
                     exit_when_done=exit_when_done, markers_hz=markers_hz,
-                    foxglove_port=foxglove_port, imu_segment=imu_segment, note=note)
+                    foxglove_port=foxglove_port, imu_segment=imu_segment,
+                    every_period=every_period, note=note)
 
 
 def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
@@ -320,7 +327,8 @@ class _Views:
         robot = config.robot
         self._robot = robot
         self._tracker = views.ViewTracker(robot, world.mounting,
-                                          math.radians(settings.threshold_deg))
+                                          math.radians(settings.threshold_deg),
+                                          every_period=settings.every_period)
         walls = views.wall_markers(world.scene)
         self._arrays = messages.MarkerArrays(walls)
         self._walls_every = max(1, round(WALLS_EVERY_S / (self.every * config.period_s)))

@@ -109,8 +109,8 @@ class GenomeController:
     def step(self, obs: Observation, out: np.ndarray | None = None) -> np.ndarray:
         """The 28 commands of period ``obs.k`` (see :meth:`commands`), holding the readings of
         the sensors :meth:`lrf_wanted` said fire (none when it was not asked: a blind genome's
-        fast loop). At any other time than period k's own (a real-time loop's), the commands
-        at ``obs.time_s`` (see :meth:`command_at`). Radians."""
+        fast loop). At any other time than period k's own, one period after the last step (a
+        real-time loop's), the commands at ``obs.time_s`` (see :meth:`command_at`). Radians."""
         fired, self._wanted = self._wanted, None
         if fired is None:
             self.fired = np.zeros(len(self.fired), dtype=bool)
@@ -118,7 +118,11 @@ class GenomeController:
             self.fired = fired
             if fired.any():
                 self.hold(fired, obs.raw_lrf[fired])
-        if obs.time_s == obs.k * self.program.period_ns / 1e9:
+        period_ns, last = self.program.period_ns, self._last_time_s
+        # Period k's own time, one period after the last command (or the first): the tables,
+        # rate-limited over one period; any other time is a real-time loop's.
+        if obs.time_s == obs.k * period_ns / 1e9 and (
+                last is None or last == (obs.k - 1) * period_ns / 1e9):
             self._last_time_s = obs.time_s
             return self.commands(obs.k, out)
         command = self._rate_limited_at(obs.time_s, np.concatenate(
