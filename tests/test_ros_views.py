@@ -25,11 +25,13 @@ from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import segment_link
 from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.scene import load_scene
+from snakebot_ros.sim.controllers import read_controller
 from snakebot_ros.sim.trial import run_trial
 from snakebot_ros.topics import MARKERS_TOPIC
 from tests.conftest import GENOMES, REPO
 
 ROBOT = RobotConfig()
+STEERED = json.loads((REPO / 'results' / 'wall_estimator' / 'steered.json').read_text())
 SIDEWINDER = GENOMES / 'sidewinder.json'
 SENSING = {
     'format': 'snakebot-genome/1',
@@ -121,11 +123,15 @@ def _markers(graph: Any) -> tuple[list[Any], Any]:
     return received, subscription
 
 
-def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path) -> None:
+# A GP genome, whose sensors fire by its threshold, and a steered gait reading every ray
+# every period.
+@pytest.mark.parametrize('data', [SENSING, STEERED], ids=['genome', 'steered'])
+def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path,
+                                                 data: dict[str, Any]) -> None:
     from snakebot_ros.ros.messages import time_of
 
-    genome = tmp_path / 'sensing.json'
-    genome.write_text(json.dumps(SENSING), encoding='utf-8')
+    genome = tmp_path / 'controller.json'
+    genome.write_text(json.dumps(data), encoding='utf-8')
     received, subscription = _markers(graph)
     try:
         sim = graph.sim('--genome', str(genome), '--mode', 'lockstep', '--duration', '2',
@@ -138,7 +144,7 @@ def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path) -> 
         graph.probe.spin(0.5)
     finally:
         graph.probe.node.destroy_subscription(subscription)
-    offline = run_trial(genome_from_dict(SENSING), TrialConfig(periods=50))
+    offline = run_trial(read_controller(data), TrialConfig(periods=50))
     trace = offline.trace
     assert trace is not None
     by_period: dict[int, Any] = {}
