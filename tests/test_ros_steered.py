@@ -1,13 +1,15 @@
 """A steered gait (SPEC 10) through ROS: ``sim_node`` mounts its range finders and publishes
 the IMU of its segment, ``controller`` builds each period's observation from the joint states,
 the raw readings and the IMU and steps the same controller as the offline trial, so a lockstep
-pair over real DDS is ``evaluate`` of the same file to the last digit; in real time the trial
+pair over real DDS is ``evaluate`` of the same file to the last digit (in a perturbed world with
+an imperfect IMU too); in real time the trial
 runs and ends with a fitness; a bad file is one line naming the field, exit status 2.
 
 Short trials on MuJoCo, in the corridor, where the estimator sees the walls from the start.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -19,6 +21,7 @@ import numpy as np
 import pytest
 
 from snakebot_ros.config import PhysicsConfig, TrialConfig
+from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.controllers import read_controller
 from snakebot_ros.sim.trial import run_trial
 from tests.conftest import REPO
@@ -89,6 +92,21 @@ def test_held_sampling_on_another_imu_segment_is_the_offline_trial(
     assert every.fitness != reference.fitness
     assert_same_trial(graph, summary, reference, PERIODS)
     assert 'IMU on segment_04' in graph.started[0].log()
+
+
+def test_a_world_with_an_imperfect_imu_through_ros_is_the_offline_trial_in_that_world(
+        graph: RosGraph, tmp_path: Path) -> None:
+    # World 3 of the imu set: attitude, rate and acceleration noise, biases and a yaw drift on
+    # top of the default set's range-finder noise, dropouts and delay.
+    world = load_perturbation_set('imu').draw(3)
+    assert world.imu_attitude_noise_rad > 0.0 and world.imu_yaw_drift_rad_s != 0.0
+    config = dataclasses.replace(MUJOCO, world=world)
+    summary = lockstep_trial(graph, STEERED, tmp_path, PERIODS, engine='mujoco',
+                             extra=('--world', '3', '--perturb-set', 'imu'))
+    reference = run_trial(read_controller(STEERED), config)
+    assert summary['fitness'] != run_trial(read_controller(STEERED), MUJOCO).fitness
+    assert summary['world'] == reference.summary()['world']
+    assert_same_trial(graph, summary, reference, PERIODS)
 
 
 @pytest.mark.parametrize('module', ['snakebot_ros.ros.controller_node',
