@@ -2,8 +2,8 @@
 the IMU of its segment, ``controller`` builds each period's observation from the joint states,
 the raw readings and the IMU and steps the same controller as the offline trial, so a lockstep
 pair over real DDS is ``evaluate`` of the same file to the last digit (in a perturbed world with
-an imperfect IMU too); in real time the trial
-runs and ends with a fitness; a bad file is one line naming the field, exit status 2.
+an imperfect IMU too); in real time the trial runs and ends with a fitness; a bad file is one
+line naming the field, exit status 2.
 
 Short trials on MuJoCo, in the corridor, where the estimator sees the walls from the start.
 """
