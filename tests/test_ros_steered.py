@@ -120,6 +120,9 @@ def test_a_bad_steered_file_is_one_line_naming_the_field(graph: RosGraph, tmp_pa
     prog = 'controller' if module.endswith('controller_node') else 'sim_node'
     assert done.stderr.strip().splitlines() == [
         f'{prog}: error: {path}: feedback.k_e: must be in [-10, 10] 1/(10 cm), got 30.0']
+    # The option keeps its name, and says what it takes.
+    helped = _run('-m', module, '--help', env=graph.env)
+    assert 'a GP genome or a steered gait' in ' '.join(helped.stdout.split())
 
 
 def test_the_real_time_script_runs_both_ways_and_ends_with_fitnesses(tmp_path: Path) -> None:

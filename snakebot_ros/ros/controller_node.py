@@ -83,8 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
         'stamp, for a lockstep sim), sensor_qos (reliable|best_effort), readings_timeout_s, '
         'genome (--managed: the file configure loads when --genome is not given).')
     parser.add_argument('--genome', metavar='FILE',
-                        help='controller JSON file: a GP genome (snakebot-genome/1) or a '
-                        'steered gait (snakebot-steered/1); required unless --managed')
+                        help='controller JSON file, a GP genome or a steered gait '
+                        '(snakebot-genome/1, snakebot-steered/1); required unless --managed')
     parser.add_argument('--managed', action='store_true',
                         help='run as a lifecycle node: configure loads the file (--genome or '
                         'the genome parameter), activate starts commanding, deactivate holds')
