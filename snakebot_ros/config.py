@@ -232,6 +232,9 @@ class WorldVariation:
     imu_accel_bias_m_s2: tuple[float, ...] = ()
     """Constant bias of the IMU linear acceleration, along the segment's three axes; empty:
     none. m/s²."""
+    passage_width_scale: float = 1.0
+    """Factor on the width of every wall pair after the first, about its centre line (the pair
+    around the start keeps its width, so the body lying across it still fits)."""
     corridor_bend_scale: float = 1.0
     """Factor on the corridor's bend: on the Y of every wall pair's centre line (1: the scene's
     own; 0 straightens the corridor; -1 bends it the other way)."""

@@ -54,6 +54,7 @@ PARAMETERS: dict[str, str] = {
     'imu_gyro_bias': 'deg/s',
     'imu_accel_noise': 'm/s2',
     'imu_accel_bias': 'm/s2',
+    'passage_width': 'relative',
     'corridor_bend': 'factor',
 }
 """Every quantity a set may perturb, with the unit its values are in, in drawing order (new
@@ -63,7 +64,10 @@ torque-speed slope, its rotor inertia, the contacts' softness), which PyBullet's
 parameter for: it ignores them. The ``imu_*`` ones are the inertial unit's errors
 (``sensing.imu``): noise on the orientation (each axis) and on the rates and accelerations,
 a yaw drift of the orientation, and biases drawn per axis; a set without them has a perfect
-IMU, and a ``fixed`` 0 draws nothing either. ``corridor_bend`` is the factor on the
+IMU, and a ``fixed`` 0 draws nothing either. ``passage_width`` scales the width of every
+wall pair after the first (``corridor_width`` scales all of them, the start pair too, which
+the body lying across it fills: narrowed by more than a few percent it wedges the body at
+the start). ``corridor_bend`` is the factor on the
 corridor's bend (the Y of each wall pair's centre line: 0 straight, -1 the other way), so
 that a controller is judged over corridors of other bends than the scene file's."""
 PER_AXIS = ('imu_gyro_bias', 'imu_accel_bias')
@@ -126,7 +130,8 @@ SCALED_FIELDS = {'servo_torque': 'torque_scale', 'servo_speed': 'speed_scale',
                  'corridor_width': 'corridor_width_scale',
                  'servo_stiffness': 'servo_stiffness_scale',
                  'rotor_inertia': 'rotor_inertia_scale',
-                 'contact_softness': 'contact_timeconst_scale'}
+                 'contact_softness': 'contact_timeconst_scale',
+                 'passage_width': 'passage_width_scale'}
 """Relative parameters that scale one factor of the world (at least 0.05 of nominal)."""
 
 
@@ -193,9 +198,9 @@ IMU_FIELDS = ('imu_attitude_noise_rad', 'imu_yaw_drift_rad_s', 'imu_gyro_noise_r
               'imu_gyro_bias_rad_s', 'imu_accel_noise_m_s2', 'imu_accel_bias_m_s2')
 """A world's IMU errors: written in its stored form only when not perfect, so that the record
 of every world without them is what it always was."""
-WRITTEN_WHEN_CHANGED = (*IMU_FIELDS, 'corridor_bend_scale')
-"""Fields written only when they differ from the nominal world's (the IMU's errors and the
-corridor's bend, added after many worlds were recorded)."""
+WRITTEN_WHEN_CHANGED = (*IMU_FIELDS, 'passage_width_scale', 'corridor_bend_scale')
+"""Fields written only when they differ from the nominal world's (the IMU's errors, the
+passage's width and the corridor's bend, added after many worlds were recorded)."""
 
 
 def world_to_dict(world: WorldVariation) -> dict[str, Any]:

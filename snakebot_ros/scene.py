@@ -208,14 +208,18 @@ def load_scene(name_or_path: str | Path, *, length_m: float) -> Scene:
     return scene_from_dict(data, length_m=length_m, source=text_source)
 
 
-def with_width_scale(scene: Scene, scale: float) -> Scene:
-    """``scene`` with every wall pair ``scale`` times as wide about its centre line (the back
-    wall stretched to match); the same scene when ``scale`` is 1 or it has no pairs."""
+def with_width_scale(scene: Scene, scale: float, *, from_pair: int = 0) -> Scene:
+    """``scene`` with every wall pair from the ``from_pair``-th on (0: all of them) ``scale``
+    times as wide about its centre line (the back wall stretched to match); the same scene when
+    ``scale`` is 1 or it has no pairs."""
     if scale == 1.0 or not scene.corridor:
         return scene
     boxes = list(scene.boxes)
     drawn = []
     for k, (x0, x1, right_face, left_face) in enumerate(scene.corridor):
+        if k < from_pair:
+            drawn.append((x0, x1, right_face, left_face))
+            continue
         centre, half = (left_face + right_face) / 2, (left_face - right_face) / 2
         shift = half * (scale - 1.0)
         for index, sign in ((2 * k, 1.0), (2 * k + 1, -1.0)):  # left, then right, per pair

@@ -8,7 +8,7 @@ import pytest
 
 from snakebot_ros.config import TrialConfig, WorldVariation
 from snakebot_ros.perturb import (load_perturbation_set, world_from_dict, world_to_dict)
-from snakebot_ros.scene import load_scene, with_bend_scale
+from snakebot_ros.scene import load_scene, with_bend_scale, with_width_scale
 from snakebot_ros.sim.world import SimWorld
 from snakebot_ros.sensing.lrf import LrfMounting
 from tests.conftest import ROBOT
@@ -64,8 +64,28 @@ def test_only_the_corridors_set_draws_a_bend_and_only_a_bend_is_written() -> Non
     bends = [load_perturbation_set('corridors').draw(seed) for seed in range(40)]
     scales = [world.corridor_bend_scale for world in bends]
     assert all(-2.0 <= s <= 2.0 for s in scales) and min(scales) < 0 < max(scales)
-    assert all(0.9 <= world.corridor_width_scale <= 1.1 for world in bends)
+    assert all(0.97 <= world.corridor_width_scale <= 1.03 for world in bends)
+    assert all(0.9 <= world.passage_width_scale <= 1.1 for world in bends)
+    assert 'passage_width_scale' in world_to_dict(bends[0])
+    assert 'passage_width_scale' not in world_to_dict(load_perturbation_set('default').draw(7))
     record = world_to_dict(bends[0])
     assert record['corridor_bend_scale'] == scales[0]
     assert world_from_dict(record, source='test') == bends[0]
     assert dataclasses.replace(bends[0], corridor_bend_scale=1.0) != bends[0]
+
+
+def test_the_passage_narrows_after_the_start_pair_and_the_world_builds_it() -> None:
+    # The start pair keeps its width (the body lies across it); every later pair scales.
+    scene = load_scene('corridor', length_m=ROBOT.length_m)
+    narrow = with_width_scale(scene, 0.9, from_pair=1)
+    assert _widths(narrow)[0] == pytest.approx(_widths(scene)[0])
+    assert _widths(narrow)[1:] == pytest.approx([0.9 * w for w in _widths(scene)[1:]])
+    assert _centres(narrow) == pytest.approx(_centres(scene))
+    config = TrialConfig(periods=1, world=WorldVariation(passage_width_scale=0.9,
+                                                         corridor_bend_scale=0.0))
+    world = SimWorld(config, LrfMounting(0.0, 0.69), scene)
+    try:
+        assert _widths(world.scene) == pytest.approx(_widths(narrow))
+        assert _centres(world.scene) == pytest.approx([0.0] * len(scene.corridor))
+    finally:
+        world.close()

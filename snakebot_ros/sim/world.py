@@ -42,8 +42,10 @@ class SimWorld:
             raise ValueError('a recording world needs config.periods > 0')
         self.config = config
         self.mounting = mounting
-        self.scene = with_bend_scale(with_width_scale(scene, config.world.corridor_width_scale),
-                                     config.world.corridor_bend_scale)
+        variation = config.world
+        widened = with_width_scale(with_width_scale(scene, variation.corridor_width_scale),
+                                   variation.passage_width_scale, from_pair=1)
+        self.scene = with_bend_scale(widened, variation.corridor_bend_scale)
         if engine is None:
             engine = make_engine(config.physics.engine)
         self.engine = engine
