@@ -110,7 +110,7 @@ EXPERIMENTS = (
     # Issue 33: CMA-ES over the steered family with the wall estimator in the loop, from the
     # wall estimator's steered gait, scored by the worse engine's mean over 2 MuJoCo and 2
     # PyBullet worlds of the 'corridors' set (other widths and bends), fresh each generation.
-    Experiment('steered_search', 'c7028b9', Path('/work/wt-steered-runs'),
+    Experiment('steered_search', 'e20b2dc', Path('/work/wt-steered-runs'),
                ('--method', 'cmaes', '--family', 'steered', '--start-from',
                 'results/wall_estimator/steered.json', '--scene', 'corridor', '--budget', '300',
                 '--sigma0', '0.06', '--robust', '4', '--perturb-set', 'corridors',
