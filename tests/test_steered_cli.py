@@ -132,3 +132,15 @@ def test_analyze_replays_a_steered_bag_to_its_recording(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['replay_matches'] is True and summary['genome']['kind'] == 'steered'
+
+
+def test_the_shipped_steered_controller_replays_to_its_recorded_fitness_where_it_records() -> None:
+    # genomes/steered.json names its engine and scene; evaluate runs it there, unasked.
+    path = REPO / 'genomes' / 'steered.json'
+    recorded = json.loads(path.read_text())
+    done = evaluate('--genome', str(path), '--json')
+    assert done.returncode == 0, done.stderr
+    summary = _json(done)
+    assert (summary['engine'], summary['scene']) == (recorded['provenance']['engine'],
+                                                      recorded['provenance']['scene'])
+    assert summary['fitness'] == pytest.approx(recorded['fitness'], abs=1e-6)
