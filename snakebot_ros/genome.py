@@ -15,12 +15,33 @@ and ``{"time_unit": "step"}`` makes the ``time`` terminal count 40 ms control pe
 seconds (one of the paper's open readings). ``"fitness_reading": "path"`` says that
 ``fitness`` (and every reader's score) is the path reading of SPEC 10 instead of the
 displacement; written only then, so a displacement-scored genome's file is as it always was.
+
+``controller.walls`` is the wall terminals option (off when absent, the paper's grammar):
+the trees may then also hold ``wall_offset``, the lateral offset of the centre of mass to
+the left of the corridor's centre line in units of 10 cm, and ``wall_heading``, the direction
+of motion relative to the corridor, counterclockwise, in units of 0.3 rad, both the same for
+every joint of a period, as the wall estimator (:mod:`snakebot_ros.sensing.walls`) gives them
+each control period from what a robot measures: the joint angles, the raw readings of the
+genome's own range finders (its ``lrf`` mounting: orientation and range) and the attitude of
+one segment's IMU. Its object records the estimator's settings in full::
+
+    "controller": {"walls": {"sampling": "every_period", "imu_segment": 7,
+                             "estimator": {"memory_periods": 5, "width_l": 0.9, ...}}}
+
+``sampling`` is how the estimator's rays are read: ``every_period`` (all 15 every period,
+the default: the estimator needs raw readings every period to work well) or ``held`` (only
+the readings the genome's threshold takes, SPEC 2); the ``lrf`` terminal is held as SPEC 2
+says either way. ``imu_segment`` (0-14, default 7) is the segment whose IMU the estimator
+reads; ``estimator`` holds :class:`~snakebot_ros.sensing.walls.WallSettings`' fields (each
+optional on reading, its default then; all written). With the range finders ablated the
+estimator sees no reading, so both terminals are 0 all trial (what it gives without a wall).
 Everything else is checked, and a refusal
 is a ``GenomeError`` naming the field (``lrf.range_cm``, ``horizontal``, ...) and the source.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -31,11 +52,15 @@ from typing import Any
 
 from snakebot_ros.config import FITNESS_READINGS, RobotConfig
 from snakebot_ros.files import write_text
-from snakebot_ros.gp.tree import GenomeError, Tree, parse, to_sexpr, validate
+from snakebot_ros.gp.tree import (WALL_TERMINALS, GenomeError, Tree, parse, to_sexpr, uses,
+                                  validate)
+from snakebot_ros.sensing.imu import DEFAULT_IMU_SEGMENT
+from snakebot_ros.sensing.walls import WallSettings
 
 __all__ = [
     'DEFAULT_MAX_RANGE_CM', 'FORMAT', 'Genome', 'GenomeError', 'LrfGenes', 'genome_from_dict',
-    'TIME_UNITS', 'load_genome', 'lrf_bounds', 'read_json_file', 'save_genome',
+    'TIME_UNITS', 'WALL_SAMPLINGS', 'WallTerminals', 'load_genome', 'lrf_bounds',
+    'read_json_file', 'save_genome',
 ]
 
 FORMAT = 'snakebot-genome/1'
@@ -58,6 +83,9 @@ MAX_RATE_LIMITS_DEG_S = (1.0, 1000.0)
 TIME_UNITS = ('second', 'step')
 """What a genome's ``time`` terminal counts: seconds since the trial's start (SPEC 3), or
 control periods (40 ms steps)."""
+WALL_SAMPLINGS = ('every_period', 'held')
+"""How the wall estimator of a genome with the wall terminals reads its rays: all every
+period, or only the readings the genome's threshold holds (SPEC 2)."""
 # Provenance is free-form but must stay plain JSON; this bounds its nesting (and breaks cycles).
 _MAX_PROVENANCE_DEPTH = 32
 
@@ -89,6 +117,24 @@ class LrfGenes:
 
 
 @dataclass(frozen=True)
+class WallTerminals:
+    """The wall terminals option of a genome (``controller.walls``): how the wall estimator
+    that gives ``wall_offset`` and ``wall_heading`` senses, and its settings."""
+
+    sampling: str = 'every_period'
+    """How the estimator's rays are read, one of :data:`WALL_SAMPLINGS`."""
+    imu_segment: int = DEFAULT_IMU_SEGMENT
+    """The segment whose IMU the estimator reads (0 is the head)."""
+    estimator: WallSettings = WallSettings()
+    """The estimator's settings."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The option as the JSON object of the genome file, every setting written."""
+        return {'sampling': self.sampling, 'imu_segment': int(self.imu_segment),
+                'estimator': dataclasses.asdict(self.estimator)}
+
+
+@dataclass(frozen=True)
 class Genome:
     """One individual: LRF chromosome, horizontal and vertical trees, and optional metadata.
     ``fitness`` is the score of its last trial when known; ``provenance`` is free-form plain
@@ -111,6 +157,15 @@ class Genome:
     """What ``fitness`` scores, and what a reader scores the genome by unless told otherwise:
     ``displacement`` (SPEC 5) or ``path`` (SPEC 10), one of ``config.FITNESS_READINGS``. A
     scoring choice, not a controller property: it leaves what the genome does unchanged."""
+    walls: WallTerminals | None = None
+    """The wall terminals option: None (the paper's grammar) or how the estimator behind
+    ``wall_offset`` and ``wall_heading`` senses."""
+
+    @property
+    def uses_walls(self) -> bool:
+        """Whether either tree holds a wall terminal (then the genome reads the IMU too)."""
+        return any(uses(tree, name) for tree in (self.horizontal, self.vertical)
+                   for name in WALL_TERMINALS)
 
     @property
     def size(self) -> int:
@@ -136,6 +191,8 @@ class Genome:
             controller['max_rate_deg_s'] = float(self.max_rate_deg_s)
         if self.time_unit != 'second':
             controller['time_unit'] = self.time_unit
+        if self.walls is not None:
+            controller['walls'] = self.walls.to_dict()
         if controller:
             data['controller'] = controller
         return data
@@ -191,13 +248,14 @@ def _lrf(data: object, source: str, max_range_cm: float) -> LrfGenes:
     return LrfGenes(**values)
 
 
-def _tree(data: Mapping[Any, Any], name: str, source: str, *, allow_adf: bool) -> Tree:
+def _tree(data: Mapping[Any, Any], name: str, source: str, *, allow_adf: bool,
+          allow_walls: bool) -> Tree:
     text = data[name]
     if not isinstance(text, str):
         raise GenomeError(name, f'must be a string holding an S-expression, got '
                           f'{_type_name(text)}', source)
     try:
-        return parse(text, field=name, allow_adf=allow_adf)
+        return parse(text, field=name, allow_adf=allow_adf, allow_walls=allow_walls)
     except GenomeError as error:
         raise GenomeError(error.field, error.message, source) from None
 
@@ -259,8 +317,10 @@ def genome_from_dict(data: object, *, source: str = '<genome>',
         if name not in data:
             raise GenomeError(name, 'missing', source)
     lrf = _lrf(data['lrf'], source, max_range_cm)
-    horizontal = _tree(data, 'horizontal', source, allow_adf=False)
-    vertical = _tree(data, 'vertical', source, allow_adf=True)
+    rate, unit, walls = _controller(data.get('controller'), source)
+    horizontal = _tree(data, 'horizontal', source, allow_adf=False,
+                       allow_walls=walls is not None)
+    vertical = _tree(data, 'vertical', source, allow_adf=True, allow_walls=walls is not None)
     fitness = data.get('fitness')
     if fitness is not None:
         fitness = _number(fitness, 'fitness', source)
@@ -270,22 +330,21 @@ def genome_from_dict(data: object, *, source: str = '<genome>',
             raise GenomeError('provenance', f'must be an object, got {_type_name(provenance)}',
                               source)
         provenance = _plain_json(provenance, 'provenance', source)
-    rate, unit = _controller(data.get('controller'), source)
     reading = data.get('fitness_reading', 'displacement')
     if reading not in FITNESS_READINGS:
         raise GenomeError('fitness_reading', f'expected one of {", ".join(FITNESS_READINGS)}, '
                           f'got {reading!r}', source)
     return Genome(lrf=lrf, horizontal=horizontal, vertical=vertical, fitness=fitness,
                   provenance=provenance, max_rate_deg_s=rate, time_unit=unit,
-                  fitness_reading=str(reading))
+                  fitness_reading=str(reading), walls=walls)
 
 
-def _controller(data: object, source: str) -> tuple[float | None, str]:
-    """The command rate limit (None when absent) and the time unit of the optional
-    ``controller`` object."""
+def _controller(data: object, source: str) -> tuple[float | None, str, WallTerminals | None]:
+    """The command rate limit (None when absent), the time unit and the wall terminals option
+    (None when absent) of the optional ``controller`` object."""
     if data is None:
-        return None, 'second'
-    allowed = ('max_rate_deg_s', 'time_unit')
+        return None, 'second', None
+    allowed = ('max_rate_deg_s', 'time_unit', 'walls')
     if not isinstance(data, Mapping) or not data:
         raise GenomeError('controller', f'must be an object with {" or ".join(allowed)}, got '
                           f'{_type_name(data) if data != {} else "an empty object"}', source)
@@ -304,7 +363,36 @@ def _controller(data: object, source: str) -> tuple[float | None, str]:
     if unit not in TIME_UNITS:
         raise GenomeError('controller.time_unit', f'expected one of {", ".join(TIME_UNITS)}, '
                           f'got {unit!r}', source)
-    return rate, str(unit)
+    walls = _walls(data['walls'], source) if 'walls' in data else None
+    return rate, str(unit), walls
+
+
+def _walls(data: object, source: str) -> WallTerminals:
+    """The wall terminals option of ``controller.walls``, checked."""
+    allowed = ('sampling', 'imu_segment', 'estimator')
+    if not isinstance(data, Mapping):
+        raise GenomeError('controller.walls', f'must be an object with {", ".join(allowed)} '
+                          f'(each optional), got {_type_name(data)}', source)
+    unknown = sorted(str(key) for key in data if key not in allowed)
+    if unknown:
+        raise GenomeError(f'controller.walls.{unknown[0]}', 'unknown field; allowed: '
+                          + ', '.join(allowed), source)
+    sampling = data.get('sampling', 'every_period')
+    if sampling not in WALL_SAMPLINGS:
+        raise GenomeError('controller.walls.sampling', f'expected one of '
+                          f'{", ".join(WALL_SAMPLINGS)}, got {sampling!r}', source)
+    segment = data.get('imu_segment', DEFAULT_IMU_SEGMENT)
+    count = RobotConfig().n_segments
+    if isinstance(segment, bool) or not isinstance(segment, int) or not 0 <= segment < count:
+        raise GenomeError('controller.walls.imu_segment', f'expected a segment 0 to '
+                          f'{count - 1}, got {segment!r}', source)
+    estimator = WallSettings()
+    if 'estimator' in data:
+        # Checked as a steered gait's estimator is, by the same bounds.
+        from snakebot_ros.sim.controllers.steered import wall_settings_from_dict
+        estimator = wall_settings_from_dict(data['estimator'], 'controller.walls.estimator',
+                                            source)
+    return WallTerminals(sampling=str(sampling), imu_segment=segment, estimator=estimator)
 
 
 def _refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -369,7 +457,7 @@ def save_genome(genome: Genome, path: str | os.PathLike[str], *,
     for name, tree, allow_adf in (('horizontal', genome.horizontal, False),
                                   ('vertical', genome.vertical, True)):
         try:
-            validate(tree, field=name, allow_adf=allow_adf)
+            validate(tree, field=name, allow_adf=allow_adf, allow_walls=genome.walls is not None)
         except GenomeError as error:
             raise GenomeError(error.field, error.message, where) from None
     data = genome.to_dict()

@@ -136,6 +136,9 @@ def ablate(runs: Sequence[FinishedRun], *, workers: int, command: str) -> list[d
                   'perturbation_set': run.perturbation_set,
                   'uses_lrf': bool(uses(run.genome.horizontal, 'lrf')
                                    or uses(run.genome.vertical, 'lrf')),
+                  # A genome with the wall terminals senses through them too (ablated: 0).
+                  **({'uses_walls': run.genome.uses_walls} if run.genome.walls is not None
+                     else {}),
                   'verdict': verdict(worlds), 'worlds': worlds}
         write_json(run.record_file, record)
         records.append(record)

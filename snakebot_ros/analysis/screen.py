@@ -178,7 +178,7 @@ def fisher_exact(hits: int, runs: int, reference_hits: int, reference_runs: int)
 def reading(options: dict[str, Any]) -> str:
     """The options that set an arm apart from the paper preset as it is."""
     defaults = {'time_unit': 'second', 'mutation_per': 'offspring', 'selection': 'copy',
-                'open_stage': 0, 'fitness_reading': 'displacement'}
+                'open_stage': 0, 'fitness_reading': 'displacement', 'wall_terminals': False}
     flags = {'fitness_reading': '--fitness'}
     changed = [f'{flags.get(key, "--" + key.replace("_", "-"))} {options[key]}'
                for key, value in defaults.items() if key in options and options[key] != value]

@@ -1,7 +1,9 @@
 """The behavioural strategies of best-of-run bots, as in the paper's section 3.
 
 For each genome: count its wall contacts per side, measure its sensor use by ablation (the same
-trial again with the ``lrf`` terminal held at 0; the fitness change is the sensors' worth),
+trial again with the ``lrf`` terminal held at 0 and, for a genome with the wall terminals, its
+wall estimator blind, so ``wall_offset`` and ``wall_heading`` are 0 too; the fitness change is
+the sensors' worth),
 measure the genome's own chaos floor (the trial again with every mass changed by one part in a
 billion, which no controller can notice), and label it with :func:`classify`. The thresholds
 are module constants, documented where they are defined, so that a reader can check a label by
@@ -157,9 +159,11 @@ def classify(*, fitness: float, ablated_fitness: float, left_contacts: int,
 
 def reads_lrf(spec: ControllerSpec) -> bool:
     """Whether a controller can read its range finders at all: a genome whose expressions
-    contain ``lrf``; a steered gait always (its wall estimator reads them)."""
+    contain ``lrf`` or a wall terminal (its wall estimator reads them); a steered gait
+    always."""
     if isinstance(spec, Genome):
-        return bool(uses(spec.horizontal, 'lrf') or uses(spec.vertical, 'lrf'))
+        return bool(uses(spec.horizontal, 'lrf') or uses(spec.vertical, 'lrf')
+                    or spec.uses_walls)
     return True
 
 

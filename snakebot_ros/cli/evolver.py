@@ -61,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f'starting configuration: {", ".join(PRESETS)} (default quick: '
                              'about a minute on 2 cores; paper: Table 1, 20 runs; paper_steps: '
                              'the same with time in 40 ms steps; paper_path: the same scored by '
-                             'the path reading; improved: the same budget with a better '
+                             'the path reading; paper_walls: the same with the wall '
+                             'terminals; improved: the same budget with a better '
                              'search, see README)')
     parser.add_argument('--method', default=None, metavar='NAME',
                         help=f'optimiser: {" or ".join(METHODS)} (default gp: the co-evolution '
@@ -142,6 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
     readings.add_argument('--open-stage', type=int, default=None, metavar='G',
                           help='incremental evolution: the first G generations on the open '
                                'plane, then the rest in the scene (default 0: one stage)')
+    parser.add_argument('--wall-terminals', action='store_true',
+                        help='two more GP terminals, wall_offset (10 cm) and wall_heading '
+                             "(0.3 rad): the wall estimator's offset from the corridor's "
+                             "centre line and heading, from the genome's own range finders "
+                             'read every period, the joint angles and an IMU (written in every '
+                             'genome file; --preset paper_walls is paper with them)')
     parser.add_argument('--scene', default=None,
                         help=f'scene of the trials: {scene_help()}')
     parser.add_argument('--limp', type=_actuators, default=None, metavar='A,B',
@@ -248,7 +255,8 @@ def experiment_options(args: argparse.Namespace) -> dict[str, Any]:
             'robust_statistic': args.robust_statistic, 'time_unit': args.time_unit,
             'mutation_per': args.mutation_per, 'selection': args.selection,
             'open_stage': args.open_stage, 'method': args.method, 'family': args.family,
-            'sigma0': args.sigma0, 'budget': args.budget, 'fitness_reading': args.fitness}
+            'sigma0': args.sigma0, 'budget': args.budget, 'fitness_reading': args.fitness,
+            'wall_terminals': True if args.wall_terminals else None}
 
 
 def next_step_hint(config: Any, best_path: Path) -> str:

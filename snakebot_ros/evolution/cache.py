@@ -3,10 +3,12 @@
 Trials are deterministic, so two genomes whose trials are the same trial have the same fitness,
 and only one of them needs simulating. What a trial depends on:
 
-- a genome whose trees read ``lrf`` (directly, or through ``adf``) senses: its commands depend
-  on the readings, hence on its LRF alleles and on its trees as functions of the readings. It
-  is keyed exactly, by :func:`~snakebot_ros.evolution.operators.genome_key` (the alleles as hex
-  floats and the trees' texts);
+- a genome whose trees read ``lrf`` or a wall terminal (directly, or through ``adf``) senses:
+  its commands depend on the readings (and, for the wall terminals, on the IMU and on the
+  estimator's settings its ``controller.walls`` records), hence on its LRF alleles and on its
+  trees as functions of them. It is keyed exactly, by
+  :func:`~snakebot_ros.evolution.operators.genome_key` (the alleles as hex floats, the trees'
+  texts and that option);
 - a genome that cannot sense is a fixed command table: ``time`` and ``segment_id`` give its 28
   clipped commands of every period before the trial, and the fast loop never casts a ray for
   it. It is keyed by a digest of that table (bit for bit, as :class:`~snakebot_ros.gp.evaluate.
@@ -53,7 +55,9 @@ def _options(genome: Genome) -> str:
     """Everything a genome records besides its alleles and trees that changes its trial: its
     command rate limit and the controller options of its file (``time`` is in the table)."""
     rate = '' if genome.max_rate_deg_s is None else float(genome.max_rate_deg_s).hex()
-    return repr((rate, genome.time_unit, genome.fitness_reading))
+    if genome.walls is None:
+        return repr((rate, genome.time_unit, genome.fitness_reading))
+    return repr((rate, genome.time_unit, genome.fitness_reading, genome.walls))
 
 
 class FitnessCache:

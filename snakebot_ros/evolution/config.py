@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from snakebot_ros.config import ENGINES, FITNESS_READINGS, PhysicsConfig, TrialConfig
-from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S
+from snakebot_ros.genome import MAX_RATE_LIMITS_DEG_S, WallTerminals
 from snakebot_ros.evolution.executors import ROBUST_STATISTICS
 from snakebot_ros.evolution.families import DEFAULT_FAMILY, FAMILY_NAMES, gait_family
 from snakebot_ros.gp.tree import MAX_DEPTH, MAX_NODES
@@ -42,7 +42,8 @@ METHODS = ('gp', 'cmaes')
 family."""
 GP_OPTIONS = {'generations': '--generations', 'wave_seeds': '--wave-seeds',
               'mutation_per': '--mutation-per', 'selection': '--selection',
-              'open_stage': '--open-stage', 'time_unit': '--time-unit'}
+              'open_stage': '--open-stage', 'time_unit': '--time-unit',
+              'wall_terminals': '--wall-terminals'}
 """Options that only the GP reads (name: flag)."""
 CMAES_OPTIONS = {'family': '--family', 'sigma0': '--sigma0', 'budget': '--budget'}
 """Options that only CMA-ES reads (name: flag)."""
@@ -178,6 +179,12 @@ class EvolutionConfig:
     """What the ``time`` terminal counts in every genome of the run (one of
     :data:`TIME_UNITS`, stamped on generation 0 and kept in every genome file): seconds since
     the trial's start (SPEC 3) or control periods. A reading of the paper."""
+    walls: WallTerminals | None = None
+    """The wall terminals option (``evolver --wall-terminals``), stamped on generation 0 and
+    kept in every genome file as ``controller.walls``: the trees may also hold
+    ``wall_offset`` and ``wall_heading``, the wall estimator's offset (10 cm) and heading
+    (0.3 rad) of each period, and random trees and mutation draw them. None: the paper's
+    grammar."""
     open_stage: int = 0
     """Incremental evolution: the first this many generations are scored on the open plane
     (planar displacement, :data:`OPEN_STAGE_SCENE`); the next generation is the last open one
@@ -316,6 +323,8 @@ class EvolutionConfig:
             raise ConfigError('--time-unit: the gait families count time in seconds')
         if self.open_stage:
             raise ConfigError('--open-stage: an option of --method gp')
+        if self.walls is not None:
+            raise ConfigError('--wall-terminals: an option of --method gp')
         dimension = gait_family(settings.family, self.trial.robot).dimension
         if settings.x0 is not None and (len(settings.x0) != dimension
                                         or not all(0.0 <= v <= 1.0 for v in settings.x0)):
@@ -394,8 +403,14 @@ PAPER_PATH = dataclasses.replace(
 """Table 1 as ``paper`` has it, every genome scored by the path reading (SPEC 10): 150 x the
 planar length of the centre of mass's path / 7 L, which rewards moving at all, in any
 direction, instead of progress along the corridor."""
+PAPER_WALLS = dataclasses.replace(PAPER, walls=WallTerminals())
+"""Table 1 as ``paper`` has it, the grammar with the two wall terminals (``wall_offset``,
+``wall_heading``: the wall estimator's offset and heading from the genome's own range
+finders, read every period, the joint angles and the IMU of segment 7; the estimator's default
+settings): whether co-evolution finds sensor use when the sensing carries the signal."""
 PRESETS: dict[str, EvolutionConfig] = {'quick': QUICK, 'paper': PAPER, 'paper_steps': PAPER_STEPS,
-                                       'paper_path': PAPER_PATH, 'improved': IMPROVED}
+                                       'paper_path': PAPER_PATH, 'paper_walls': PAPER_WALLS,
+                                       'improved': IMPROVED}
 """Named configurations of ``evolver --preset``."""
 
 
@@ -413,7 +428,7 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
             robust_statistic: str | None = None, time_unit: str | None = None,
             mutation_per: str | None = None, selection: str | None = None,
             open_stage: int | None = None, fitness_reading: str | None = None,
-            method: str | None = None,
+            method: str | None = None, wall_terminals: bool | None = None,
             family: str | None = None, sigma0: float | None = None,
             budget: int | None = None) -> EvolutionConfig:
     """A preset with the given options replacing its values, checked (``ConfigError``).
@@ -443,6 +458,12 @@ def resolve(preset: str, *, runs: int | None = None, seed: int | None = None,
         raise ConfigError(f'--wave-seeds: expected a share in [0, 1], got {wave_seeds}')
     if operators:
         changes['operators'] = dataclasses.replace(config.operators, **operators)
+    if wall_terminals is not None:
+        if not isinstance(wall_terminals, bool):
+            raise ConfigError(f'--wall-terminals: expected true or false, got '
+                              f'{wall_terminals!r}')
+        # On: the estimator's default settings, unless the preset has its own.
+        changes['walls'] = (config.walls or WallTerminals()) if wall_terminals else None
     trial = config.trial
     if trial_periods is not None:
         trial = dataclasses.replace(trial, periods=trial_periods)

@@ -16,7 +16,11 @@ Choices the paper leaves open, and what is done here:
 - on the LRF chromosome a single-point crossover cuts after the first or the second allele;
 - an offspring over ``max_nodes`` or ``max_depth`` is refused and the receiving parent is kept,
   as in Koza's GP; a subtree mutation that would exceed them leaves the tree unchanged;
-- an allele mutation redraws the allele uniformly within its range.
+- an allele mutation redraws the allele uniformly within its range;
+- with the wall terminals option (``EvolutionConfig.walls``, stamped on every genome of
+  generation 0) ``wall_offset`` and ``wall_heading`` are two more terminal kinds, drawn as
+  often as ``lrf``, by random trees and by the subtrees mutation grows in a genome that has
+  the option; without it the draws are exactly the paper grammar's.
 """
 from __future__ import annotations
 
@@ -29,7 +33,8 @@ import numpy as np
 from snakebot_ros.evolution.config import EvolutionConfig, OperatorConfig
 from snakebot_ros.evolution.families import gait_family
 from snakebot_ros.genome import Genome, LrfGenes, lrf_bounds
-from snakebot_ros.gp.tree import FUNCTIONS, Node, Tree, arity, depth, subtree_end, to_sexpr
+from snakebot_ros.gp.tree import (FUNCTIONS, WALL_TERMINALS, Node, Tree, arity, depth,
+                                  subtree_end, to_sexpr)
 
 COMPONENTS = ('lrf', 'horizontal', 'vertical')
 """The three parts of a genome, in the order crossover and mutation draw them."""
@@ -56,6 +61,8 @@ def genome_key(genome: Genome) -> GenomeKey:
     lrf = ' '.join(float(getattr(genome.lrf, name)).hex() for name in ALLELES)
     if genome.max_rate_deg_s is not None:
         lrf += f' rate {float(genome.max_rate_deg_s).hex()}'
+    if genome.walls is not None:
+        lrf += f' walls {genome.walls!r}'
     return lrf, to_sexpr(genome.horizontal), to_sexpr(genome.vertical)
 
 
@@ -67,15 +74,17 @@ def _terminal(rng: np.random.Generator, kinds: Sequence[str], ops: OperatorConfi
 
 
 def random_tree(rng: np.random.Generator, max_depth: int, *, full: bool, allow_adf: bool,
-                ops: OperatorConfig) -> Tree:
+                ops: OperatorConfig, walls: bool = False) -> Tree:
     """A random tree of depth at most ``max_depth`` by Koza's full or grow method.
 
     Full puts functions on every level above ``max_depth`` and terminals on it; grow draws each
     node below the root among functions and terminal kinds alike, so branches end early. The
     root is a function whenever ``max_depth`` allows one. ``adf`` is a terminal only when
-    ``allow_adf`` (the vertical tree).
+    ``allow_adf`` (the vertical tree), the wall terminals only with ``walls``.
     """
     kinds = _VERTICAL_TERMINALS if allow_adf else _HORIZONTAL_TERMINALS
+    if walls:
+        kinds = (*kinds, *WALL_TERMINALS)
     p_function = len(_FUNCTION_NAMES) / (len(_FUNCTION_NAMES) + len(kinds))
     nodes: list[Node] = []
     # Depths of the nodes still to draw, the next one on top: children of one call share a
@@ -109,14 +118,17 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
     ramp = ops.init_max_depth - ops.init_min_depth + 1
     population: list[Genome] = []
     seen: set[GenomeKey] = set()
+    walls = config.walls is not None
     for index in range(config.population):
         tree_depth = ops.init_min_depth + index % ramp
         full = (index // ramp) % 2 == 0
         for _ in range(50):
             genome = Genome(
                 lrf=random_lrf(rng, config.max_range_cm),
-                horizontal=random_tree(rng, tree_depth, full=full, allow_adf=False, ops=ops),
-                vertical=random_tree(rng, tree_depth, full=full, allow_adf=True, ops=ops))
+                horizontal=random_tree(rng, tree_depth, full=full, allow_adf=False, ops=ops,
+                                       walls=walls),
+                vertical=random_tree(rng, tree_depth, full=full, allow_adf=True, ops=ops,
+                                     walls=walls))
             if genome_key(genome) not in seen:
                 break
         seen.add(genome_key(genome))
@@ -129,10 +141,12 @@ def initial_population(rng: np.random.Generator, config: EvolutionConfig) -> lis
 
 
 def with_rate_limit(population: list[Genome], config: EvolutionConfig) -> list[Genome]:
-    """Generation 0 with the configuration's command rate limit, time unit and fitness
-    reading stamped on every genome (all offspring inherit them); unchanged when the
-    configuration sets none of them."""
+    """Generation 0 with the configuration's command rate limit, time unit, fitness reading
+    and wall terminals option stamped on every genome (all offspring inherit them);
+    unchanged when the configuration sets none of them."""
     changes: dict[str, Any] = {}
+    if config.walls is not None:
+        changes['walls'] = config.walls
     if config.max_rate_deg_s:
         changes['max_rate_deg_s'] = config.max_rate_deg_s
     if config.time_unit != 'second':
@@ -241,15 +255,16 @@ def mutate(genome: Genome, rng: np.random.Generator, ops: OperatorConfig,
         return dataclasses.replace(child, lrf=dataclasses.replace(genome.lrf, **{name: value}))
     tree: Tree = getattr(genome, component)
     return _with_tree(child, component,
-                      _replace_subtree(tree, int(rng.integers(len(tree))), component, rng, ops))
+                      _replace_subtree(tree, int(rng.integers(len(tree))), component, rng, ops,
+                                       genome.walls is not None))
 
 
 def _replace_subtree(tree: Tree, point: int, component: str, rng: np.random.Generator,
-                     ops: OperatorConfig) -> Tree:
+                     ops: OperatorConfig, walls: bool) -> Tree:
     """``tree`` with the subtree at ``point`` replaced by a grown one (unchanged if that would
-    break the size or depth limits)."""
+    break the size or depth limits); the wall terminals among its terminals with ``walls``."""
     grown = random_tree(rng, int(rng.integers(1, ops.mutation_max_depth + 1)), full=False,
-                        allow_adf=component == 'vertical', ops=ops)
+                        allow_adf=component == 'vertical', ops=ops, walls=walls)
     mutated = tree[:point] + grown + tree[subtree_end(tree, point):]
     return mutated if _within(mutated, ops) else tree
 
@@ -269,7 +284,8 @@ def mutate_per_node(genome: Genome, rng: np.random.Generator, ops: OperatorConfi
         tree: Tree = getattr(child, component)
         points = np.flatnonzero(rng.random(len(tree)) < ops.mutation_rate)
         for point in points[::-1]:
-            tree = _replace_subtree(tree, int(point), component, rng, ops)
+            tree = _replace_subtree(tree, int(point), component, rng, ops,
+                                    genome.walls is not None)
         child = _with_tree(child, component, tree)
     return child
 

@@ -66,7 +66,7 @@ OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_pe
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
                 'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
-                'method', 'family', 'sigma0', 'budget', 'fitness_reading')
+                'method', 'family', 'sigma0', 'budget', 'fitness_reading', 'wall_terminals')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 OPTION_FLAGS = {'robust_worlds': '--robust', 'perturbation_set': '--perturb-set',
                 'start_from': '--resume-from', 'robust_fresh': '--robust-fixed',
@@ -621,7 +621,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                               ('robust_statistic', 'mean'), ('time_unit', 'second'),
                               ('mutation_per', 'offspring'), ('selection', 'copy'),
                               ('open_stage', 0), ('method', 'gp'),
-                              ('fitness_reading', 'displacement'),
+                              ('fitness_reading', 'displacement'), ('wall_terminals', False),
                               *UNSET_CMAES_OPTIONS.items()):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
@@ -675,6 +675,7 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'mutation_per': config.operators.mutation_per,
             'selection': config.operators.selection, 'open_stage': config.open_stage,
             'method': config.method, 'fitness_reading': config.fitness_reading,
+            'wall_terminals': config.walls is not None,
             **({'family': config.cmaes.family, 'sigma0': config.cmaes.sigma0,
                 'budget': config.cmaes.budget} if config.cmaes is not None
                else UNSET_CMAES_OPTIONS)}

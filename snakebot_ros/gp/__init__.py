@@ -5,6 +5,7 @@ from snakebot_ros.gp.tree import (
     MAX_DEPTH,
     MAX_NODES,
     TERMINALS,
+    WALL_TERMINALS,
     GenomeError,
     Node,
     Tree,
@@ -20,6 +21,6 @@ from snakebot_ros.gp.tree import (
 
 __all__ = [
     'FUNCTIONS', 'MAX_DEPTH', 'MAX_NODES', 'TERMINALS', 'GaitProgram', 'GenomeError', 'Node',
-    'Tree', 'arity', 'clip_command', 'depth', 'evaluate_tree', 'parse', 'size', 'subtree_end',
-    'to_sexpr', 'uses', 'validate',
+    'Tree', 'WALL_TERMINALS', 'arity', 'clip_command', 'depth', 'evaluate_tree', 'parse',
+    'size', 'subtree_end', 'to_sexpr', 'uses', 'validate',
 ]

@@ -4,12 +4,15 @@ Semantics (SPEC section 3): ``+ - * sin cos`` as usual; ``/`` is protected, a de
 magnitude is below ``PROTECTED_BELOW`` gives 1.0; ``pi`` is math.pi, ``time`` is seconds since
 the trial start, ``segment_id`` is the joint index i (1...14) as a float, ``lrf`` the proximity of
 joint i's held reading, and ``adf`` the raw, unclipped value of the horizontal tree for the same
-joint and period. Overflow and NaN never raise or warn; ``clip_command`` turns a non-finite
+joint and period; ``wall_offset`` and ``wall_heading`` (a genome's wall terminals option,
+``gp.tree.WALL_TERMINALS``) the wall estimator's offset and heading of the period, the same for
+every joint. Overflow and NaN never raise or warn; ``clip_command`` turns a non-finite
 command into 0 and limits the rest to the actuator stops.
 
 ``GaitProgram`` is what a trial calls once per control period. Everything that does not depend
 on the sensor is evaluated once over the whole (period, joint) grid when the program is built, so
-a period only interprets the few nodes on the paths from ``lrf`` leaves to the root, with
+a period only interprets the few nodes on the paths from ``lrf`` and wall-terminal leaves (what
+the period's state gives) to the root, with
 preallocated buffers. ``commands_at`` is the plain interpreter on the same trees and gives the
 same values (the tests hold the two paths together).
 """
@@ -23,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from snakebot_ros.gp.tree import FUNCTIONS, Tree, uses, validate
+from snakebot_ros.gp.tree import FUNCTIONS, WALL_TERMINALS, Tree, uses, validate
 
 FloatArray = NDArray[np.float64]
 
@@ -70,11 +73,13 @@ def _interpret(tree: Tree, leaves: Mapping[str, Any]) -> Any:
 
 
 def evaluate_tree(tree: Tree, *, time_s: ArrayLike, segment_id: ArrayLike,
-                  lrf: ArrayLike | None, adf: ArrayLike | None = None) -> FloatArray:
+                  lrf: ArrayLike | None, adf: ArrayLike | None = None,
+                  walls: tuple[float, float] | None = None) -> FloatArray:
     """Raw (unclipped) value of a tree, broadcast over its inputs, as a new float64 array.
     The inputs may be scalars or arrays of any mutually broadcastable shapes; the result has
-    their common shape, including the shape of an input the tree does not use. ``lrf`` and
-    ``adf`` may be None when the tree does not use them (otherwise a ``ValueError``). Overflow,
+    their common shape, including the shape of an input the tree does not use. ``walls`` is the
+    (``wall_offset``, ``wall_heading``) pair. ``lrf``, ``adf`` and ``walls`` may be None when
+    the tree does not use them (otherwise a ``ValueError``). Overflow,
     division by zero and NaN propagate as values, never as warnings.
     """
     inputs: dict[str, Any] = {
@@ -86,6 +91,12 @@ def evaluate_tree(tree: Tree, *, time_s: ArrayLike, segment_id: ArrayLike,
             inputs[name] = np.asarray(value, dtype=np.float64)
         elif uses(tree, name):
             raise ValueError(f'the tree uses {name!r} but no {name} value was given')
+    for name, value in zip(WALL_TERMINALS, walls if walls is not None else (None, None),
+                           strict=True):
+        if value is not None:
+            inputs[name] = np.asarray(value, dtype=np.float64)
+        elif uses(tree, name):
+            raise ValueError(f'the tree uses {name!r} but no walls value was given')
     shape = np.broadcast_shapes(*(value.shape for value in inputs.values()))
     with np.errstate(all='ignore'):
         value = _interpret(tree, {**inputs, 'pi': math.pi})
@@ -122,7 +133,8 @@ class _Dynamic:
 
 
 class _Compiler:
-    """Splits trees into grid tables and the per-period residual that depends on ``lrf``.
+    """Splits trees into grid tables and the per-period residual that depends on ``lrf`` and
+    the wall terminals (the period's state).
 
     Equal subtrees (in either tree) are compiled once: GP trees repeat themselves, and a repeat
     costs nothing when its value is shared. A static operand of a per-period node is either a
@@ -134,6 +146,7 @@ class _Compiler:
         self.n_joints = n_joints
         self.periods = periods
         self.lrf = np.zeros(n_joints)
+        self.walls = {name: np.zeros(n_joints) for name in WALL_TERMINALS}
         self.tables: list[FloatArray] = []
         self.specs: list[tuple[str, list[_Operand], FloatArray]] = []
         self.operands: dict[int, _Operand] = {}
@@ -251,18 +264,20 @@ class _Compiler:
 
 class GaitProgram:
     """The two evolved expressions of a genome, compiled for a trial of ``periods`` periods.
-    ``commands(k, lrf)`` gives the clipped horizontal and vertical commands (radians, one per
-    joint) of control period ``k``, at ``time_s = k * period_ns / 1e9``; ``commands_at`` gives
-    them at any time with the plain interpreter, and the two agree. Commands of an expression
-    that does not depend on ``lrf`` are precomputed tables, returned as read-only rows; the
+    ``commands(k, lrf, walls)`` gives the clipped horizontal and vertical commands (radians, one
+    per joint) of control period ``k``, at ``time_s = k * period_ns / 1e9``; ``commands_at``
+    gives them at any time with the plain interpreter, and the two agree. ``walls`` is the
+    period's (``wall_offset``, ``wall_heading``), needed only by trees that hold them. Commands
+    of an expression that depends on neither ``lrf`` nor the wall terminals are precomputed
+    tables, returned as read-only rows; the
     others are new arrays. A program holds buffers, so one program serves one trial at a time.
     """
 
     def __init__(self, horizontal: Tree, vertical: Tree, *, n_joints: int = 14,
                  period_ns: int = 40_000_000, periods: int = 500,
                  limit_rad: float = DEFAULT_LIMIT_RAD, time_unit: str = 'second') -> None:
-        validate(horizontal, field='horizontal', allow_adf=False)
-        validate(vertical, field='vertical', allow_adf=True)
+        validate(horizontal, field='horizontal', allow_adf=False, allow_walls=True)
+        validate(vertical, field='vertical', allow_adf=True, allow_walls=True)
         if time_unit not in ('second', 'step'):
             raise ValueError(f"time_unit: expected 'second' or 'step', got {time_unit!r}")
         self.horizontal = horizontal
@@ -279,16 +294,23 @@ class GaitProgram:
         grid = {'time': times.reshape(periods, 1),
                 'segment_id': self._segments.reshape(1, n_joints), 'pi': math.pi}
         compiler = _Compiler(n_joints, periods)
+        state = {'lrf': compiler.lrf, **compiler.walls}
         with np.errstate(all='ignore'):
-            h_root = compiler.compile(horizontal, grid, {'lrf': compiler.lrf})
+            h_root = compiler.compile(horizontal, grid, state)
             if isinstance(h_root, _Dynamic):
-                v_root = compiler.compile(vertical, grid, {'lrf': compiler.lrf, 'adf': h_root.out})
+                v_root = compiler.compile(vertical, grid, {**state, 'adf': h_root.out})
             else:
                 static_v = {**grid, 'adf': self._table(h_root.value)}
-                v_root = compiler.compile(vertical, static_v, {'lrf': compiler.lrf})
+                v_root = compiler.compile(vertical, static_v, state)
             self._h_table = self._command_table(h_root)
             self._v_table = self._command_table(v_root)
         self._lrf_in = compiler.lrf
+        self._walls_in = tuple(compiler.walls[name] for name in WALL_TERMINALS)
+        self.uses_walls = any(uses(tree, name) for tree in (horizontal, vertical)
+                              for name in WALL_TERMINALS)
+        """Whether either expression holds a wall terminal (then :meth:`commands` needs
+        ``walls``)."""
+        self._uses_lrf = uses(horizontal, 'lrf') or uses(vertical, 'lrf')
         self._table_rows, self._block = compiler.block()
         self._steps = compiler.steps(self._block)
         self._h_out = self._v_out = compiler.lrf
@@ -301,13 +323,15 @@ class GaitProgram:
 
     @property
     def uses_lrf(self) -> bool:
-        """Whether either command depends on the sensor (directly, or through ``adf``)."""
-        return self._h_table is None or self._v_table is None
+        """Whether either command depends on the ``lrf`` terminal (directly, or through
+        ``adf``)."""
+        return self._uses_lrf
 
     def command_tables(self) -> tuple[FloatArray, FloatArray] | None:
         """The clipped (horizontal, vertical) commands of every period, (periods, joints) each
         and read-only, exactly as :meth:`commands` returns them row by row; None for a program
-        that depends on ``lrf``, whose commands are not known before the trial."""
+        that depends on ``lrf`` or the wall terminals, whose commands are not known before the
+        trial."""
         if self._h_table is None or self._v_table is None:
             return None
         return self._h_table, self._v_table
@@ -322,13 +346,15 @@ class GaitProgram:
         table.flags.writeable = False
         return table
 
-    def commands(self, k: int, lrf: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def commands(self, k: int, lrf: ArrayLike,
+                 walls: tuple[float, float] | None = None) -> tuple[FloatArray, FloatArray]:
         """Clipped (horizontal, vertical) commands of period ``k`` given the sensor proximities.
-        ``lrf`` holds one proximity in [0, 1] per joint. A ``k`` outside 0...periods-1 falls
-        back to ``commands_at(k * period_ns / 1e9, lrf)``.
+        ``lrf`` holds one proximity in [0, 1] per joint; ``walls`` the period's wall terminals
+        (``wall_offset``, ``wall_heading``), required when a tree holds one. A ``k`` outside
+        0...periods-1 falls back to ``commands_at(k * period_ns / 1e9, lrf, walls)``.
         """
         if not 0 <= k < self.periods:
-            return self.commands_at(k * self.period_ns / 1e9, lrf)
+            return self.commands_at(k * self.period_ns / 1e9, lrf, walls)
         # A wrong reading is refused even when the tables make it irrelevant, so that an
         # interface bug shows with every genome, not only with sensing ones.
         if getattr(lrf, 'shape', None) != self._lrf_in.shape:
@@ -337,6 +363,11 @@ class GaitProgram:
         if h_table is not None and v_table is not None:
             return h_table[k], v_table[k]
         np.copyto(self._lrf_in, lrf)
+        if self.uses_walls:
+            if walls is None:
+                raise ValueError('the trees use the wall terminals but no walls value was given')
+            for buffer, value in zip(self._walls_in, walls, strict=True):
+                buffer.fill(value)
         if self._block.size:
             self._block[...] = self._table_rows[k]
         with np.errstate(all='ignore'):
@@ -353,14 +384,15 @@ class GaitProgram:
             return float(round(time_s * 1e9 / self.period_ns))
         return time_s
 
-    def commands_at(self, time_s: float, lrf: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def commands_at(self, time_s: float, lrf: ArrayLike,
+                    walls: tuple[float, float] | None = None) -> tuple[FloatArray, FloatArray]:
         """Clipped (horizontal, vertical) commands at any time, by the plain interpreter."""
         proximity = self._lrf(lrf)
         time = self._time_value(time_s)
         raw_h = evaluate_tree(self.horizontal, time_s=time, segment_id=self._segments,
-                              lrf=proximity)
+                              lrf=proximity, walls=walls)
         raw_v = evaluate_tree(self.vertical, time_s=time, segment_id=self._segments,
-                              lrf=proximity, adf=raw_h)
+                              lrf=proximity, adf=raw_h, walls=walls)
         return clip_command(raw_h, self.limit_rad), clip_command(raw_v, self.limit_rad)
 
     def _lrf(self, lrf: ArrayLike) -> FloatArray:

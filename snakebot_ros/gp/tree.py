@@ -9,6 +9,10 @@ iterative, so neither a deep tree nor a hostile text can exhaust the Python stac
 
 Depth counts nodes on the longest root-to-leaf path: a single leaf has depth 1, ``(sin time)``
 has depth 2.
+
+The wall terminals (:data:`WALL_TERMINALS`) are a recorded option of a genome (its
+``controller.walls``, :mod:`snakebot_ros.genome`): a tree may hold them only when the caller
+allows them (``allow_walls``), and without the option they are refused by name.
 """
 from __future__ import annotations
 
@@ -24,12 +28,17 @@ FUNCTIONS: dict[str, int] = {'+': 2, '-': 2, '*': 2, '/': 2, 'sin': 1, 'cos': 1}
 """Function names and their arities."""
 TERMINALS: tuple[str, ...] = ('time', 'segment_id', 'lrf', 'pi', 'adf')
 """Named terminals; ``adf`` is allowed only in the vertical tree."""
+WALL_TERMINALS: tuple[str, ...] = ('wall_offset', 'wall_heading')
+"""Terminals of a genome with the wall terminals option: the wall estimator's lateral offset
+of the centre of mass from the corridor's centre line, in units of 10 cm, and its heading
+relative to the corridor, in units of 0.3 rad (the same for every joint of a period)."""
 MAX_NODES = 2000
 """Largest accepted tree, in nodes."""
 MAX_DEPTH = 64
 """Deepest accepted tree, in nodes on the longest root-to-leaf path (a leaf alone is 1)."""
 
 _TERMINAL_SET = frozenset(TERMINALS)
+_WALL_SET = frozenset(WALL_TERMINALS)
 _KNOWN_NAMES = ' '.join([*FUNCTIONS, *TERMINALS])
 # Only ASCII digits: str.isdigit and \d would let other scripts' digits through to float().
 _NUMBER = re.compile(r'-?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?')
@@ -78,8 +87,17 @@ def _tokens(text: str) -> Iterator[tuple[int, str]]:
         yield index, match.group()
 
 
-def _leaf(token: str, index: int, *, field: str, allow_adf: bool) -> Node:
+def _walls_refused(name: str, where: str, field: str) -> GenomeError:
+    return GenomeError(field, f'{name!r} at {where} needs the wall terminals option '
+                       '(controller.walls)')
+
+
+def _leaf(token: str, index: int, *, field: str, allow_adf: bool, allow_walls: bool) -> Node:
     """Turn an atom outside a function position into a terminal or a constant, or refuse it."""
+    if token in _WALL_SET:
+        if not allow_walls:
+            raise _walls_refused(token, f'token {index}', field)
+        return token
     if token in _TERMINAL_SET:
         if token == 'adf' and not allow_adf:
             raise GenomeError(
@@ -120,13 +138,14 @@ def _arguments(count: int) -> str:
     return '1 argument' if count == 1 else f'{count} arguments'
 
 
-def parse(text: str, *, field: str, allow_adf: bool) -> Tree:
+def parse(text: str, *, field: str, allow_adf: bool, allow_walls: bool = False) -> Tree:
     """Parse a prefix S-expression into a tree, refusing anything outside the grammar.
     The whole text is one expression: a bare terminal or number (``time``, ``-1.5``) or a call
     ``(f a ...)`` with exactly the function's arity of arguments. A leading minus directly on
     digits makes a number literal; a lone ``-`` is subtraction. Parentheses around a terminal
     alone, unknown names, wrong arities, unbalanced parentheses, trailing tokens, ``adf`` when
-    ``allow_adf`` is false, and trees over ``MAX_NODES`` nodes or ``MAX_DEPTH`` deep raise a
+    ``allow_adf`` is false, a wall terminal when ``allow_walls`` is false, and trees over
+    ``MAX_NODES`` nodes or ``MAX_DEPTH`` deep raise a
     ``GenomeError`` whose field is ``field`` and whose message says where and what went wrong.
     The parser is iterative and stops at the first error, so hostile input costs little.
     """
@@ -168,7 +187,7 @@ def parse(text: str, *, field: str, allow_adf: bool) -> Tree:
                 open_calls.append(_Call(token, FUNCTIONS[token], pending_open))
                 nodes.append(token)
                 pending_open = None
-            elif token in _TERMINAL_SET or _NUMBER.fullmatch(token):
+            elif token in _TERMINAL_SET or token in _WALL_SET or _NUMBER.fullmatch(token):
                 raise GenomeError(
                     field, f'{_show(token)} in parentheses at token {index}: a terminal or '
                     f'number stands alone, write {token} instead of ({token})')
@@ -190,7 +209,8 @@ def parse(text: str, *, field: str, allow_adf: bool) -> Tree:
             start_argument(index)
             if len(open_calls) + 1 > MAX_DEPTH:
                 raise GenomeError(field, f'deeper than {MAX_DEPTH} levels at token {index}')
-            nodes.append(_leaf(token, index, field=field, allow_adf=allow_adf))
+            nodes.append(_leaf(token, index, field=field, allow_adf=allow_adf,
+                               allow_walls=allow_walls))
             done_at = finish_argument(index)
         if len(nodes) > MAX_NODES:
             raise GenomeError(field, f'more than {MAX_NODES} nodes')
@@ -253,10 +273,11 @@ def uses(tree: Tree, name: str) -> bool:
     return any(isinstance(node, str) and node == name for node in tree)
 
 
-def validate(tree: Tree, *, field: str, allow_adf: bool) -> None:
+def validate(tree: Tree, *, field: str, allow_adf: bool, allow_walls: bool = False) -> None:
     """Check a tree built by code (crossover, mutation) against the rules ``parse`` enforces.
     The tree must be a non-empty tuple of known names and finite float constants, form exactly
-    one expression with correct arities, use ``adf`` only when ``allow_adf`` is true, and stay
+    one expression with correct arities, use ``adf`` only when ``allow_adf`` is true and the
+    wall terminals only when ``allow_walls`` is true, and stay
     within ``MAX_NODES`` and ``MAX_DEPTH``. Positions in messages are 0-based node indices.
     Raises ``GenomeError`` with ``field`` otherwise.
     """
@@ -279,6 +300,10 @@ def validate(tree: Tree, *, field: str, allow_adf: bool) -> None:
                     raise GenomeError(
                         field, f"'adf' at index {index} is not allowed here: only the vertical "
                         'tree may use the value of the horizontal tree')
+                count = 0
+            elif node in _WALL_SET:
+                if not allow_walls:
+                    raise _walls_refused(node, f'index {index}', field)
                 count = 0
             else:
                 raise GenomeError(field, f'unknown name {_show(node)} at index {index}')

@@ -76,7 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load(path: str, config: TrialConfig) -> Genome:
-    return load_genome(path, max_range_cm=config.robot.length_m * 100.0)
+    genome = load_genome(path, max_range_cm=config.robot.length_m * 100.0)
+    if genome.uses_walls:
+        # Its wall estimator needs /snakebot/imu, which this node does not subscribe to yet.
+        raise UsageError(f'{path}: controller.walls: a genome with wall terminals runs '
+                         'offline (evaluate, analyze), not through this node yet')
+    return genome
 
 
 class _Controller(Node):

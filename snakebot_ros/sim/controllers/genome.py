@@ -3,7 +3,14 @@
 In period k the controller takes the body's actual horizontal angles and the raw readings,
 samples and holds them by the genome's firing threshold, turns the held readings into the
 ``lrf`` terminal's proximities, evaluates the two expressions and applies the genome's command
-rate limit, if it has one. :func:`snakebot_ros.sim.trial.run_trial` drives it through the
+rate limit, if it has one. A genome with the wall terminals option (``controller.walls``,
+:mod:`snakebot_ros.genome`) whose trees hold ``wall_offset`` or ``wall_heading`` also reads
+the IMU of its ``imu_segment``, and each period gives its wall estimator
+(:class:`~snakebot_ros.sensing.walls.WallEstimator`, the steered kind's) the joint angles, the
+raw readings of its own range finders (all of them, or with ``held`` sampling only those its
+threshold takes) and the IMU's attitude; the terminals are the estimate's offset / 10 cm and
+heading / 0.3 rad. Ablated, the estimator sees nothing and both terminals are 0.
+:func:`snakebot_ros.sim.trial.run_trial` drives it through the
 controller seam (:class:`snakebot_ros.sim.controllers.base.Controller`: :meth:`lrf_wanted`,
 then :meth:`step`), the ROS controller node through :meth:`command`; the world's half is
 :class:`snakebot_ros.sim.world.SimWorld`.
@@ -18,7 +25,9 @@ from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.gp.evaluate import GaitProgram
 from snakebot_ros.sensing.lrf import LrfMounting, SampleAndHold, gate_range, proximity
+from snakebot_ros.sensing.walls import WallEstimate, WallEstimator
 from snakebot_ros.sim.controllers.base import Observation
+from snakebot_ros.sim.controllers.steered import HEADING_SCALE_RAD, OFFSET_SCALE_M
 from snakebot_ros.sim.rate_limit import RateLimiter
 
 
@@ -33,12 +42,11 @@ class GenomeController:
       reads only the sensors that fire when it keeps no full trace; :meth:`update` or
       :meth:`fire` + :meth:`hold`, then :meth:`commands`, are the same steps one by one.
 
-    ``ablate_lrf`` holds the ``lrf`` terminal at 0, for measuring sensor use.
+    ``ablate_lrf`` holds the ``lrf`` terminal at 0, and blinds the wall estimator (both wall
+    terminals 0), for measuring sensor use.
     """
 
     kind = 'genome'
-    imu_segment: int | None = None
-    """A genome reads no IMU."""
 
     def __init__(self, genome: Genome, config: TrialConfig = TrialConfig(), *,
                  ablate_lrf: bool = False) -> None:
@@ -55,6 +63,24 @@ class GenomeController:
         self.limiter = (None if genome.max_rate_deg_s is None else
                         RateLimiter(2 * robot.n_joints, genome.max_rate_deg_s))
         self.ablate_lrf = ablate_lrf
+        walls = genome.walls
+        if self.program.uses_walls and walls is None:
+            raise ValueError('the trees hold wall terminals but the genome has no '
+                             'controller.walls')
+        self.estimator: WallEstimator | None = None
+        """The wall estimator behind the wall terminals (None: the trees hold none, or the
+        range finders are ablated)."""
+        self.imu_segment: int | None = None
+        """The segment whose IMU the controller reads (None: none)."""
+        self._every_period = False
+        if walls is not None and self.program.uses_walls and not ablate_lrf:
+            self.estimator = WallEstimator(walls.estimator, self.mounting, robot,
+                                           walls.imu_segment, config.period_s)
+            self.imu_segment = walls.imu_segment
+            self._every_period = walls.sampling == 'every_period'
+        self.estimate: WallEstimate | None = None
+        """The wall estimator's output of the last step (None before one, or without one)."""
+        self._walls = (0.0, 0.0)
         self._zeros = np.zeros(robot.n_joints)
         self._last_time_s: float | None = None
         # The lrf terminal's values change only when a reading is held: kept until then.
@@ -67,8 +93,17 @@ class GenomeController:
     @property
     def reads(self) -> frozenset[str]:
         """``{'lrf'}`` when the expressions read the sensors (an ablated genome still senses,
-        only its terminal is held at 0), else nothing: a blind genome's loop casts no ray."""
+        only its terminal is held at 0), with ``'imu'`` too when its wall estimator runs, else
+        nothing: a blind genome's loop casts no ray."""
+        if self.estimator is not None:
+            return frozenset({'lrf', 'imu'})
         return frozenset({'lrf'}) if self.program.uses_lrf else frozenset()
+
+    @property
+    def walls(self) -> tuple[float, float]:
+        """The wall terminals' values of the last step: (``wall_offset``, ``wall_heading``),
+        the estimate's offset in 10 cm and heading in 0.3 rad; (0, 0) without an estimator."""
+        return self._walls
 
     @property
     def held_lrf(self) -> np.ndarray:
@@ -95,14 +130,19 @@ class GenomeController:
         self._proximity = None
         self._wanted = None
         self.fired = np.zeros(len(self.fired), dtype=bool)
+        if self.estimator is not None:
+            self.estimator.reset()
+        self.estimate = None
+        self._walls = (0.0, 0.0)
 
     # The controller seam (``sim.controllers.base.Controller``).
 
-    def lrf_wanted(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+    def lrf_wanted(self, joint_angles_rad: np.ndarray) -> np.ndarray | None:
         """The sensors whose readings this period's :meth:`step` holds: those that fire, from
-        the angles alone (sample-and-hold, SPEC 2), so that a loop reads only those."""
+        the angles alone (sample-and-hold, SPEC 2), so that a loop reads only those; all
+        (None) when the wall estimator reads every ray every period."""
         self._wanted = self.sampler.fire(joint_angles_rad[:self.n_joints])
-        return self._wanted
+        return None if self._every_period else self._wanted
 
     def step(self, obs: Observation, out: np.ndarray | None = None) -> np.ndarray:
         """The 28 commands of period ``obs.k`` (see :meth:`commands`), holding the readings of
@@ -115,7 +155,21 @@ class GenomeController:
             self.fired = fired
             if fired.any():
                 self.hold(fired, obs.raw_lrf[fired])
+        if self.estimator is not None:
+            self._estimate(self.estimator, obs)
         return self.commands(obs.k, out)
+
+    def _estimate(self, estimator: WallEstimator, obs: Observation) -> None:
+        """Give the wall estimator this period's measurements; set the wall terminals."""
+        if obs.imu is None:
+            raise ValueError('a genome with wall terminals needs the IMU reading of its '
+                             'segment')
+        raw = gate_range(obs.raw_lrf, self.mounting.range_m)
+        new = raw if self._every_period else np.where(self.fired, raw, np.nan)
+        estimate = estimator.update(obs.k, obs.joint_angles, new, obs.imu.orientation)
+        self.estimate = estimate
+        self._walls = (estimate.offset_m / OFFSET_SCALE_M,
+                       estimate.heading_rad / HEADING_SCALE_RAD)
 
     # The offline trial's steps.
 
@@ -147,15 +201,23 @@ class GenomeController:
         """The 28 commands of period ``k`` from the held readings (horizontal 1..14, then
         vertical), rate-limited over one period; written into ``out`` if given. Radians."""
         command = np.empty(2 * self.n_joints) if out is None else out
-        command[:self.n_joints], command[self.n_joints:] = self.program.commands(k, self.lrf())
+        command[:self.n_joints], command[self.n_joints:] = self.program.commands(
+            k, self.lrf(), self._walls)
         if self.limiter is not None:
             command[:] = self.limiter.limit(command, self.period_s)
         return command
 
     # The ROS controller's steps.
 
+    def _no_walls(self) -> None:
+        # The ROS controller node's steps take no IMU reading yet.
+        if self.program.uses_walls:
+            raise ValueError('a genome with wall terminals runs through the controller seam '
+                             '(step, with the IMU), not command or command_at')
+
     def sense(self, raw_m: np.ndarray, joint_angles_rad: np.ndarray) -> np.ndarray:
         """One period's ``lrf`` terminal values (joints 1..14) from raw readings and angles."""
+        self._no_walls()
         # A robot's sensor may see farther than the evolved range: the genome's range applies.
         self.update(gate_range(raw_m, self.mounting.range_m), joint_angles_rad)
         return proximity(self.sampler.held_m, self.mounting.range_m)[1:]

@@ -268,15 +268,23 @@ def _lrf(data: Mapping[str, Any], source: str) -> SteeredLrf:
     return SteeredLrf(sampling=str(sampling), **values)
 
 
-def _estimator(data: Mapping[str, Any], source: str) -> WallSettings:
-    raw = _object(data, 'estimator', source, tuple(ESTIMATOR_BOUNDS))
+def wall_settings_from_dict(value: object, name: str, source: str) -> WallSettings:
+    """The wall estimator's settings of the decoded object ``value``, found at field ``name``
+    of its file (``estimator`` here; ``controller.walls.estimator`` in a genome with the wall
+    terminals): each field in its :data:`ESTIMATOR_BOUNDS`, the rest their defaults; a
+    ``GenomeError`` naming ``name.field`` otherwise."""
+    raw = _object({name: value}, name, source, tuple(ESTIMATOR_BOUNDS))
     values: dict[str, Any] = {}
-    for name, bound in ESTIMATOR_BOUNDS.items():
-        if name in raw:
-            whole = name.endswith('_periods')
-            number = _number(raw[name], f'estimator.{name}', source, bound, whole=whole)
-            values[name] = int(number) if whole else number
+    for key, bound in ESTIMATOR_BOUNDS.items():
+        if key in raw:
+            whole = key.endswith('_periods')
+            number = _number(raw[key], f'{name}.{key}', source, bound, whole=whole)
+            values[key] = int(number) if whole else number
     return WallSettings(**values)
+
+
+def _estimator(data: Mapping[str, Any], source: str) -> WallSettings:
+    return wall_settings_from_dict(data['estimator'], 'estimator', source)
 
 
 def _numbers(data: Mapping[str, Any], name: str, source: str, bounds: Mapping[str, Bound], *,
