@@ -346,7 +346,8 @@ def _controller(data: object, source: str) -> tuple[float | None, str, WallTermi
         return None, 'second', None
     allowed = ('max_rate_deg_s', 'time_unit', 'walls')
     if not isinstance(data, Mapping) or not data:
-        raise GenomeError('controller', f'must be an object with {" or ".join(allowed)}, got '
+        raise GenomeError('controller', f'must be an object with {", ".join(allowed[:-1])} '
+                          f'or {allowed[-1]}, got '
                           f'{_type_name(data) if data != {} else "an empty object"}', source)
     unknown = sorted(str(key) for key in data if key not in allowed)
     if unknown:

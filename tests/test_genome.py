@@ -226,7 +226,7 @@ REFUSALS: list[tuple[str, Edit, str, str]] = [
     ('provenance cyclic', _set('provenance', _cyclic()), 'provenance' + '.self' * 33,
      'nested deeper than 32 levels'),
     ('controller not an object', _set('controller', 60), 'controller',
-     'must be an object with max_rate_deg_s or time_unit, got int'),
+     'must be an object with max_rate_deg_s, time_unit or walls, got int'),
     ('controller unknown field', _set('controller', {'max_rate_deg_s': 60, 'gain': 1}),
      'controller.gain', 'unknown field; allowed: max_rate_deg_s, time_unit'),
     ('controller empty', _set('controller', {}), 'controller', 'an empty object'),

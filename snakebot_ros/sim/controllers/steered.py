@@ -99,7 +99,7 @@ ESTIMATOR_BOUNDS = {
     'width_l': Bound(0.2, 3.0, 'L', "the corridor's nominal width"),
     'speed_m_s': Bound(0.01, 2.0, 'm/s', "the gait's forward speed, taken as known"),
     'window_periods': Bound(1, 250, 'periods', 'the window of the heading'),
-    'width_gain': Bound(0.0, 1.0, '', "how fast the width is learnt from two walls (0: never)"),
+    'width_gain': Bound(0.0, 1.0, '', 'how fast the width is learnt from two walls (0: never)'),
     'floor_m': Bound(0.0, 0.1, 'm', 'height below which a hit is on the floor'),
     'self_m': Bound(0.0, 0.1, 'm', 'distance within which a hit is on the robot'),
     'facing': Bound(0.0, 1.0, '', 'least component of a counted ray across the corridor'),
