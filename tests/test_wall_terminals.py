@@ -159,13 +159,14 @@ def test_a_bad_option_is_refused_in_one_line_naming_the_field(walls: object,
 def test_the_cache_keys_a_wall_genome_exactly() -> None:
     genome = walls_genome()
     key = behaviour_key(genome, MUJOCO)
-    assert key[0] == 'exact'
+    assert isinstance(key, tuple) and key[0] == 'exact'
     other = dataclasses.replace(genome, walls=WallTerminals(estimator=WallSettings(
         memory_periods=6)))
     assert behaviour_key(other, MUJOCO) != key and genome_key(other) != genome_key(genome)
     # The option without the terminals in the trees: a command table, like any blind genome.
     blind = dataclasses.replace(genome_from_dict(BASE), walls=WallTerminals())
-    assert behaviour_key(blind, MUJOCO)[0] == 'table'
+    table = behaviour_key(blind, MUJOCO)
+    assert isinstance(table, tuple) and table[0] == 'table'
 
 
 def test_the_option_on_the_evolver_and_cmaes_refusal() -> None:
@@ -228,3 +229,13 @@ def test_a_tiny_run_is_deterministic_and_its_best_replays(tmp_path: Path) -> Non
     assert sensing
     for genome in sensing[:3]:
         assert run_trial(genome, config).fitness == genome.fitness
+    # An adaptation from this run keeps the option, or is refused naming it.
+    from snakebot_ros.evolution.run import adapted_population
+    for preset in ('paper_walls', 'paper'):
+        adaptation = resolve(preset, population=8, generations=2, trial_periods=20,
+                             start_from=str(run))
+        if adaptation.walls is not None:
+            assert all(g.walls == WallTerminals() for g in adapted_population(adaptation))
+            continue
+        with pytest.raises(ConfigError, match='--wall-terminals'):
+            adapted_population(adaptation)

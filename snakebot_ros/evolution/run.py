@@ -408,6 +408,14 @@ def adapted_population(config: EvolutionConfig) -> list[Genome]:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume-from {config.start_from}: no usable checkpoint '
                           f'({error})') from None
+    # A tree holding a wall terminal is valid only with the option it was evolved with.
+    recorded = {genome.walls for genome in state.population} - {None}
+    if recorded and recorded != {config.walls}:
+        raise ConfigError(f'--resume-from {config.start_from}: its genomes have the wall '
+                          'terminals (controller.walls) ' + (
+                              'with other settings than this experiment'
+                              if config.walls is not None else
+                              'and this experiment has not: give --wall-terminals'))
     # Re-scored by this experiment's reading, whichever the population was evolved by.
     population = with_rate_limit([dataclasses.replace(genome, fitness=None,
                                                       fitness_reading=config.fitness_reading)
