@@ -229,6 +229,17 @@ def test_a_tiny_run_is_deterministic_and_its_best_replays(tmp_path: Path) -> Non
     assert sensing
     for genome in sensing[:3]:
         assert run_trial(genome, config).fitness == genome.fitness
+    # analyze --genome replays one of them too, and counts its wall terminals as sensing.
+    path = tmp_path / 'sensing.json'
+    save_genome(dataclasses.replace(sensing[0], provenance={'engine': 'mujoco'}), path)
+    analysed = subprocess.run(
+        [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--genome', str(path), '--duration',
+         '0.8', '--no-render', '--out', str(tmp_path / 'analysis')],
+        capture_output=True, text=True, timeout=300, cwd=REPO, stdin=subprocess.DEVNULL)
+    assert analysed.returncode == 0, analysed.stderr
+    summary = json.loads((tmp_path / 'analysis' / 'summary.json').read_text())
+    assert summary['fitness'] == sensing[0].fitness
+    assert summary['sensor_use']['uses_lrf_terminal'] is True
     # An adaptation from this run keeps the option, or is refused naming it.
     from snakebot_ros.evolution.run import adapted_population
     for preset in ('paper_walls', 'paper'):
