@@ -1,7 +1,9 @@
 """Cost of a trial on each engine, against bare stepping of the same motions, measured in one run.
 
 For each genome (the shipped open-loop sidewinder, a sensing one, and ``--random N`` random
-genomes of a generation 0 timed together) and each engine, prints the
+genomes of a generation 0 timed together; with ``--walls`` the sidewinder steered by the wall
+terminals too, whose loop runs the wall estimator and reads every ray every period) and each
+engine, prints the
 wall time of a 20 s trial in the corridor in evolution's loop (``full_trace=False``: only the
 sensors that fire are read) and with the full trace (every reading and contact, as ``evaluate``
 records), and of bare stepping of the same model for the same number of physics steps with the
@@ -13,7 +15,7 @@ trial / bare (the overhead of everything but physics; goal 1.10), MuJoCo / PyBul
 same genome (goal 0.2) and ODE / MuJoCo (goal 1.5). ODE's bare stepping replays the same
 targets through its servos, as PyBullet's does. Run:
 
-    .venv/bin/python benchmarks/trial_speed.py [--scene corridor] [--repeat 5]
+    .venv/bin/python benchmarks/trial_speed.py [--scene corridor] [--repeat 5] [--walls]
 
 The figures go to stdout; a line per measurement, with the time left, to stderr.
 """
@@ -31,7 +33,7 @@ from snakebot_ros.analysis.validation import SENSING
 from snakebot_ros.config import ENGINES, PhysicsConfig, TrialConfig
 from snakebot_ros.evolution.progress import Countdown
 from snakebot_ros.genome import Genome, load_genome
-from snakebot_ros.gp.tree import parse
+from snakebot_ros.gp.tree import parse, to_sexpr
 from snakebot_ros.physics.engine import PhysicsEngine, make_engine
 from snakebot_ros.scene import Scene, load_scene
 from snakebot_ros.sim.trial import run_trial
@@ -49,6 +51,17 @@ def genomes() -> dict[str, Genome]:
     sensing = replace(sidewinder, horizontal=parse(SENSING[0], field='horizontal',
                                                    allow_adf=False))
     return {'sidewinder (open loop)': sidewinder, 'sensing': sensing}
+
+
+def walls_genome() -> Genome:
+    """The open-loop sidewinder with ``0.2 wall_offset`` added to its lifting wave and the wall
+    terminals option's defaults (``controller.walls``): the cost of the wall estimator."""
+    from snakebot_ros.genome import WallTerminals
+    sidewinder = load_genome(REPO / 'genomes' / 'sidewinder.json')
+    horizontal = parse(f'(+ (* 0.2 wall_offset) {to_sexpr(sidewinder.horizontal)})',
+                       field='horizontal', allow_adf=False, allow_walls=True)
+    return replace(sidewinder, horizontal=horizontal, walls=WallTerminals(),
+                   lrf=replace(sidewinder.lrf, range_cm=69.0))
 
 
 def random_genomes(count: int) -> list[Genome]:
@@ -93,6 +106,8 @@ def main() -> None:
     parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--random', type=int, default=4, metavar='N',
                         help='random genomes of a generation 0, timed together (default 4)')
+    parser.add_argument('--walls', action='store_true',
+                        help='also time a genome steered by the wall terminals')
     args = parser.parse_args()
     base = TrialConfig(scene=args.scene)
     scene = load_scene(args.scene, length_m=base.robot.length_m)
@@ -102,6 +117,8 @@ def main() -> None:
     best: dict[tuple[str, str, str], float] = {}
     fitness: dict[tuple[str, str], float] = {}
     groups = {name: [genome] for name, genome in genomes().items()}
+    if args.walls:
+        groups['wall terminals (the sidewinder + 0.2 wall_offset)'] = [walls_genome()]
     if args.random:
         groups[f'random (generation 0 of Table 1, {args.random} genomes together; fitness: '
                'their mean)'] = random_genomes(args.random)
