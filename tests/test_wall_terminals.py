@@ -190,6 +190,7 @@ def _evolve(out: Path) -> subprocess.CompletedProcess[str]:
         capture_output=True, text=True, timeout=400, cwd=REPO, stdin=subprocess.DEVNULL)
 
 
+@pytest.mark.slow
 def test_a_tiny_run_is_deterministic_and_its_best_replays(tmp_path: Path) -> None:
     first, second = tmp_path / 'a', tmp_path / 'b'
     for out in (first, second):
@@ -250,3 +251,15 @@ def test_a_tiny_run_is_deterministic_and_its_best_replays(tmp_path: Path) -> Non
             continue
         with pytest.raises(ConfigError, match='--wall-terminals'):
             adapted_population(adaptation)
+
+
+def test_the_ros_controller_node_refuses_a_wall_genome_in_one_line(tmp_path: Path) -> None:
+    pytest.importorskip('rclpy')
+    from snakebot_ros.cli.common import UsageError
+    from snakebot_ros.ros.controller_node import _load
+    save_genome(walls_genome(), tmp_path / 'g.json')
+    with pytest.raises(UsageError, match='controller.walls') as error:
+        _load(str(tmp_path / 'g.json'), MUJOCO)
+    assert '\n' not in str(error.value)
+    save_genome(genome_from_dict(BASE), tmp_path / 'plain.json')
+    assert _load(str(tmp_path / 'plain.json'), MUJOCO).walls is None
