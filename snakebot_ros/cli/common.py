@@ -183,7 +183,7 @@ def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *
     ``provenance.limp`` and ``provenance.stuck``, ``fitness_reading``), else ``config``'s own;
     and the one line ``PROG: ..., as the genome records (OPTIONS to change)`` saying what was
     taken from the file, '' when nothing was. The genome's controller readings (``time_unit``,
-    ``max_rate_deg_s``) always hold and are named in that line. A bad option is a
+    ``max_rate_deg_s``, ``walls``) always hold and are named in that line. A bad option is a
     :class:`UsageError` naming it (``flags``: how the command spells its options); a bad
     record a :class:`GenomeError` naming the field of the file."""
     provenance = genome.provenance or {}
@@ -225,6 +225,11 @@ def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *
         taken.append(f'time in {config.period_s * 1000:g} ms steps')
     if genome.max_rate_deg_s is not None:
         taken.append(f'commands rate-limited to {genome.max_rate_deg_s:g} deg/s')
+    walls = getattr(genome, 'walls', None)
+    if walls is not None:
+        taken.append(f'wall terminals from rays read '
+                     f'{"every period" if walls.sampling == "every_period" else "when held"}'
+                     f' and the IMU of segment {walls.imu_segment}')
     if not taken:
         return config, ''
     changeable = [flag for flag in changeable if flag]
