@@ -145,3 +145,16 @@ def test_the_committed_real_time_result_replays_its_offline_fitness() -> None:
     config = TrialConfig(physics=PhysicsConfig(engine=record['offline']['engine']))
     assert run_trial(spec, config).summary()['fitness'] == record['offline']['fitness']
     assert record['lockstep']['fitness'] == record['offline']['fitness']
+
+
+def test_a_genome_with_wall_terminals_runs_through_the_nodes_as_offline(
+        graph: RosGraph, tmp_path: Path) -> None:
+    # The GP kind that reads the IMU (controller.walls) goes through the same seam: the
+    # controller subscribes to /snakebot/imu for it, and lockstep is the offline trial.
+    from snakebot_ros.genome import save_genome
+    from tests.test_wall_terminals import walls_genome
+    path = tmp_path / 'walls.json'
+    save_genome(walls_genome(), path)
+    summary = lockstep_trial(graph, path, tmp_path, PERIODS, engine='mujoco')
+    reference = run_trial(read_controller(path), MUJOCO)
+    assert_same_trial(graph, summary, reference, PERIODS)

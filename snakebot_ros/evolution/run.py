@@ -67,7 +67,8 @@ OPTION_NAMES = ('preset', 'runs', 'seed', 'population', 'generations', 'trial_pe
                 'engine', 'robust_worlds', 'perturbation_set', 'scene', 'limp', 'stuck',
                 'start_from', 'robust_fresh', 'wave_seeds', 'max_rate', 'robust_engines',
                 'robust_statistic', 'time_unit', 'mutation_per', 'selection', 'open_stage',
-                'method', 'family', 'sigma0', 'budget', 'fitness_reading', 'steered_start')
+                'method', 'family', 'sigma0', 'budget', 'fitness_reading', 'steered_start',
+                'wall_terminals')
 """The ``evolver`` options that decide an experiment's result (workers and executor do not)."""
 OPTION_FLAGS = {'robust_worlds': '--robust', 'perturbation_set': '--perturb-set',
                 'start_from': '--resume-from', 'robust_fresh': '--robust-fixed',
@@ -409,6 +410,14 @@ def adapted_population(config: EvolutionConfig) -> list[Genome]:
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ConfigError(f'--resume-from {config.start_from}: no usable checkpoint '
                           f'({error})') from None
+    # A tree holding a wall terminal is valid only with the option it was evolved with.
+    recorded = {genome.walls for genome in state.population} - {None}
+    if recorded and recorded != {config.walls}:
+        raise ConfigError(f'--resume-from {config.start_from}: its genomes have the wall '
+                          'terminals (controller.walls) ' + (
+                              'with other settings than this experiment'
+                              if config.walls is not None else
+                              'and this experiment has not: give --wall-terminals'))
     # Re-scored by this experiment's reading, whichever the population was evolved by.
     population = with_rate_limit([dataclasses.replace(genome, fitness=None,
                                                       fitness_reading=config.fitness_reading)
@@ -622,7 +631,7 @@ def plan_experiment(out: Path, options: dict[str, Any], *, resume: bool) -> Expe
                               ('robust_statistic', 'mean'), ('time_unit', 'second'),
                               ('mutation_per', 'offspring'), ('selection', 'copy'),
                               ('open_stage', 0), ('method', 'gp'),
-                              ('fitness_reading', 'displacement'),
+                              ('fitness_reading', 'displacement'), ('wall_terminals', False),
                               *UNSET_CMAES_OPTIONS.items()):
             stored.setdefault(name, default)
         if record.get('format') != EXPERIMENT_FORMAT or set(stored) != set(OPTION_NAMES):
@@ -676,6 +685,7 @@ def _filled(preset: str, config: EvolutionConfig) -> dict[str, Any]:
             'mutation_per': config.operators.mutation_per,
             'selection': config.operators.selection, 'open_stage': config.open_stage,
             'method': config.method, 'fitness_reading': config.fitness_reading,
+            'wall_terminals': config.walls is not None,
             **({'family': config.cmaes.family, 'sigma0': config.cmaes.sigma0,
                 'budget': config.cmaes.budget, 'steered_start': config.cmaes.steered_start}
                if config.cmaes is not None
