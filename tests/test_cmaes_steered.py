@@ -12,13 +12,14 @@ from pathlib import Path
 import pytest
 
 from snakebot_ros.cli.common import genome_trial, load_controller_file
+from snakebot_ros.cli.evolver import build_parser, experiment_options
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution import cmaes
 from snakebot_ros.evolution.cache import FitnessCache
 from snakebot_ros.evolution.executors import ProcessExecutor
 from snakebot_ros.evolution.families import (STEERED_FIXED, default_steered_fixed,
                                              steered_family)
-from snakebot_ros.evolution.run import continue_run
+from snakebot_ros.evolution.run import continue_run, plan_experiment
 from snakebot_ros.sim.controllers.steered import (GAINS, LEVERS, SteeredGait, load_steered,
                                                   steered_from_dict)
 from snakebot_ros.sim.trial import run_trial
@@ -246,3 +247,51 @@ def test_a_steered_configuration_starts_from_its_file_s_numbers(tmp_path: Path) 
         assert got == pytest.approx(value, abs=1e-6)
     assert start.max_rate_deg_s is None and first.max_rate_deg_s == 100.0
     assert fixed == steered_family().fixed_of(start)
+
+
+def test_a_robust_steered_search_scores_the_mean_of_its_generation_s_worlds(
+        tmp_path: Path) -> None:
+    from snakebot_ros.analysis.runs import load_run, replay_as_scored
+    out = tmp_path / 'robust'
+    assert evolver('--method', 'cmaes', '--family', 'steered', '--scene', 'corridor', '--seed',
+                   '1', '--population', '2', '--budget', '2', '--trial-periods', '25',
+                   '--workers', '2', '--robust', '2', '--perturb-set', 'model',
+                   '--out', str(out)) == 0
+    best = steered_file(out / 'run_00' / 'best.json')
+    generation = (best.provenance or {})['generation']
+    assert best.fitness is not None
+    assert replay_as_scored(load_run(out / 'run_00'), best, generation) == \
+        pytest.approx(best.fitness, abs=1e-9)
+
+
+def test_analyze_transfer_checks_a_steered_best(tiny: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from snakebot_ros.cli.analyze import main as analyze
+    best = tiny / 'run_00' / 'best.json'
+    out = tmp_path / 'transfer'
+    assert analyze(['--transfer', str(best), '--worlds', '2', '--duration', '1', '--out',
+                    str(out)]) == 0
+    summary = json.loads((out / 'transfer.json').read_text())
+    assert summary['genome_fitness'] == steered_file(best).fitness
+    assert 'robust success' in capsys.readouterr().out
+
+
+def test_resuming_after_the_start_file_changed_is_refused(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    start = tmp_path / 'start.json'
+    shutil.copy(START, start)
+    out = tmp_path / 'run'
+    args = ['--method', 'cmaes', '--family', 'steered', '--start-from', str(start), '--scene',
+            'open', '--population', '2', '--budget', '4', '--trial-periods', '5']
+    experiment = plan_experiment(out, experiment_options(build_parser().parse_args(
+        [*args, '--out', str(out)])), resume=False)
+    with ProcessExecutor(1) as executor:
+        continue_run(experiment.config, 0, out / 'run_00', executor, stop_after=1)
+    (out / 'experiment.json').write_text(json.dumps(experiment.record()))
+    assert plan_experiment(out, {}, resume=True).config == experiment.config
+    _changed(tmp_path, 'lrf', 'range_cm', 40.0)  # rewrites start.json
+    capsys.readouterr()
+    assert evolver('--resume', '--out', str(out)) == 2
+    err = capsys.readouterr().err
+    assert 'differs from what its options give' in err and len(err.strip().splitlines()) == 1

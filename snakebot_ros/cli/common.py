@@ -162,14 +162,8 @@ def load_controller_file(path: str, *, max_range_cm: float) -> Genome | SteeredG
     (ranges up to ``max_range_cm``), a steered gait as
     :func:`snakebot_ros.sim.controllers.steered.steered_from_dict` does; a ``GenomeError``
     naming the file and the field for anything refused."""
-    from snakebot_ros.genome import genome_from_dict, read_json_file
-    from snakebot_ros.sim.controllers.base import controller_kind
-
-    data = read_json_file(path, what='controller')
-    if controller_kind(data, path) == 'genome':
-        return genome_from_dict(data, source=path, max_range_cm=max_range_cm)
-    from snakebot_ros.sim.controllers.steered import steered_from_dict
-    return steered_from_dict(data, source=path)
+    from snakebot_ros.sim.controllers.base import read_controller
+    return read_controller(path, max_range_cm=max_range_cm)
 
 
 def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *, source: str,

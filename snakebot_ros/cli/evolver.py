@@ -8,6 +8,7 @@ reported as one line with exit status 2; a previous experiment is never overwrit
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import shlex
@@ -26,7 +27,7 @@ from snakebot_ros.evolution.progress import PlainProgress, RichProgress
 from snakebot_ros.evolution.run import (CHECKPOINT_FILE, Experiment, ExperimentError,
                                         adapted_population, plan_experiment, run_experiment)
 from snakebot_ros.evolution.stats import BEST_FILE, RUN_FOLDER_GLOB
-from snakebot_ros.genome import GenomeError
+from snakebot_ros.genome import Genome, GenomeError
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.scene import load_scene
 
@@ -223,6 +224,9 @@ def _as_the_source_records(args: argparse.Namespace,
         genome = load_controller_file(str(best), max_range_cm=TrialConfig().robot.length_m * 100)
     except GenomeError as error:
         raise UsageError(f'--resume-from {args.resume_from}: {error}') from None
+    if not isinstance(genome, Genome):
+        # The steered family searches its rate limit: the source's is only where it starts.
+        genome = dataclasses.replace(genome, max_rate_deg_s=None)
     trial, told = genome_trial(PROG, genome, TrialConfig(), source=str(best),
                                engine=args.engine, scene=args.scene, fitness=args.fitness)
     recorded = genome.provenance or {}
