@@ -295,3 +295,15 @@ def test_resuming_after_the_start_file_changed_is_refused(tmp_path: Path,
     assert evolver('--resume', '--out', str(out)) == 2
     err = capsys.readouterr().err
     assert 'differs from what its options give' in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_run_tables_read_a_steered_search_and_diagnose_refuses_it(
+        tiny: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from snakebot_ros.cli.analyze import main as analyze
+    assert analyze(['--transfer-table', str(tiny)]) == 0
+    assert f'{tiny.name}/run_00 | ' in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exited:
+        analyze(['--diagnose', str(tiny / 'run_00')])
+    assert exited.value.code == 2
+    err = capsys.readouterr().err
+    assert 'a --method cmaes run' in err and len(err.strip().splitlines()) == 1

@@ -157,7 +157,13 @@ def check_run(directory: Path) -> RunStatistics:
     if not (directory / GENERATIONS_FILE).is_file() or not (directory / BEST_FILE).is_file():
         raise AnalysisInputError(f'{directory}: not a run folder with {GENERATIONS_FILE} and '
                                  f'{BEST_FILE}')
-    return load_run(directory)
+    run = load_run(directory)
+    inner = run.config.get('config')
+    if isinstance(inner, dict) and inner.get('method', 'gp') != 'gp':
+        # Its offspring shares, tree sizes and final population are a GP run's alone.
+        raise AnalysisInputError(f'{directory}: a --method {inner["method"]} run; --diagnose '
+                                 "reads a GP run's population, trees and operators")
+    return run
 
 
 def diagnose(directory: Path) -> Diagnosis:

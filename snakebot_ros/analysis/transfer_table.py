@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,9 +28,12 @@ from snakebot_ros.evolution.stats import (BEST_FILE, EXPERIMENT_FILE, HOLDOUT_FI
                                           OTHER_ENGINE_FILE, ROBUST_FILE, RUN_CONFIG_FILE,
                                           SELECTED_FILE)
 from snakebot_ros.files import read_json_object
-from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.sim.controllers.base import read_controller
 from snakebot_ros.sim.trial import run_trial, scored_by
+
+if TYPE_CHECKING:
+    from snakebot_ros.sim.controllers.base import ControllerSpec
 
 GOAL = 0.8
 """Share of the nominal fitness a transferring gait keeps."""
@@ -101,7 +104,7 @@ def checks(run: Path) -> dict[str, Any] | None:
             'other_median': perturbed.get('median') if isinstance(perturbed, dict) else None}
 
 
-def median_elsewhere(genome: Genome, trial: TrialConfig, seeds: list[int]) -> float:
+def median_elsewhere(genome: ControllerSpec, trial: TrialConfig, seeds: list[int]) -> float:
     """The genome's median over the default set's worlds of ``seeds`` in ``trial``."""
     perturbations = load_perturbation_set()
     return float(np.median([run_trial(genome, dataclasses.replace(
@@ -125,7 +128,7 @@ def row(run: Path, selected: bool = False) -> tuple[str, bool, bool] | None:
     found = selected_checks(run) if selected else checks(run)
     if found is None:
         return None
-    genome = load_genome(run / found.get('genome', BEST_FILE))
+    genome = read_controller(run / found.get('genome', BEST_FILE))
     # Scored by the reading the genome records, as the run scored it.
     trial = scored_by(TrialConfig(scene=scene_of(run),
                                   physics=PhysicsConfig(engine=found['engine'])), genome)
