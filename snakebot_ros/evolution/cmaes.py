@@ -498,8 +498,10 @@ def steered_start(source: Path, flag: str, config: EvolutionConfig
             len(recorded) == family.dimension and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0
                 for v in recorded):
-        rebuilt = family.controller(recorded, fixed)
-        if rebuilt.to_dict() == family.controller(point, fixed).to_dict():
+        # Only the point matters: a start evolved by another reading is one too.
+        bare = dataclasses.replace(gait, fitness=None, provenance=None,
+                                   fitness_reading='displacement')
+        if family.controller(recorded, fixed) == bare:
             point = tuple(float(v) for v in recorded)
     return fixed, point
 

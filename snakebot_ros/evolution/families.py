@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 from snakebot_ros.config import RobotConfig
@@ -340,8 +340,7 @@ def default_steered_fixed(robot: RobotConfig | None = None) -> dict[str, Any]:
     return {'lrf': {'orientation_deg': 0.0, 'range_cm': round(robot.length_m * 100.0, 6),
                     'threshold_deg': 0.0, 'sampling': 'every_period'},
             'imu': {'segment': DEFAULT_IMU_SEGMENT},
-            'estimator': {name: getattr(estimator, name)
-                          for name in estimator.__dataclass_fields__}}
+            'estimator': {item.name: getattr(estimator, item.name) for item in fields(estimator)}}
 
 
 @dataclass(frozen=True)
@@ -398,9 +397,9 @@ class SteeredFamily(SearchedNumbers):
         is 0, and a gait without a rate limit starts at the highest searched one (the servos'
         own 100 deg/s: the limit nearest to none); :class:`FamilyError` naming the file's field
         of a number out of the searched range."""
+        from snakebot_ros.sim.controllers.steered import LEVERS
         rate = self.parameters[self.names.index('max_rate_deg_s')].high
-        values = {**gait.gait, **gait.gains,
-                  **{name: gait.lever(name) for name in ('taper', 'arc', 'lift_taper', 'phase')},
+        values = {**gait.gait, **gait.gains, **{name: gait.lever(name) for name in LEVERS},
                   'max_rate_deg_s': rate if gait.max_rate_deg_s is None else gait.max_rate_deg_s}
         point = []
         for parameter in self.parameters:
