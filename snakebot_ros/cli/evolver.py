@@ -159,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--resume-from', default=None, metavar='RUN_DIR',
                         help="adaptation: start from that run's last population, re-scored in "
                              'this scene and damage (--method cmaes: start the search at the '
-                             "best point of that CMA-ES run, or of its best.json file)")
+                             "best point of that CMA-ES run, or of its best.json file; with "
+                             '--family steered, its range finders, IMU and estimator too)')
     parser.add_argument('--workers', type=int,
                         help='parallel trials (default: the number of CPUs, or the Ray '
                              "cluster's CPUs)")
