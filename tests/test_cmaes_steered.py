@@ -307,3 +307,27 @@ def test_the_run_tables_read_a_steered_search_and_diagnose_refuses_it(
     assert exited.value.code == 2
     err = capsys.readouterr().err
     assert 'a --method cmaes run' in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_steered_candidate_carries_the_run_s_fitness_reading(tmp_path: Path) -> None:
+    config = planned('--method', 'cmaes', '--family', 'steered', '--fitness', 'path',
+                     out=tmp_path / 'none')
+    candidate = cmaes.candidate_genome(config, [0.5] * 16)
+    assert isinstance(candidate, SteeredGait) and candidate.fitness_reading == 'path'
+    assert candidate.to_dict()['fitness_reading'] == 'path'
+
+
+def test_a_cmaes_experiment_recorded_before_the_steered_family_resumes(tmp_path: Path) -> None:
+    out = tmp_path / 'open'
+    args = ['--method', 'cmaes', '--scene', 'open', '--population', '2', '--budget', '4',
+            '--trial-periods', '5', '--out', str(out)]
+    experiment = plan_experiment(out, experiment_options(build_parser().parse_args(args)),
+                                 resume=False)
+    with ProcessExecutor(1) as executor:
+        continue_run(experiment.config, 0, out / 'run_00', executor, stop_after=1)
+    record = experiment.record()
+    del record['options']['steered_start']
+    del record['config']['cmaes']['steered_start'], record['config']['cmaes']['steered_fixed']
+    (out / 'experiment.json').write_text(json.dumps(record))
+    resumed = plan_experiment(out, {}, resume=True)
+    assert resumed.config == experiment.config and resumed.options['steered_start'] == ''
