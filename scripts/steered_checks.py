@@ -62,9 +62,9 @@ def check(path: str, workers: int) -> dict[str, Any]:
                                      'blinded': _perturbed(path, engine, workers, True)}
     print(f'{path}: ode, nominal; held-out corridors on every engine', file=sys.stderr,
           flush=True)
-    result['ode'] = {'nominal': _evaluate(path, '--engine', 'ode', '--scene', 'corridor')['fitness'],
-                     'blinded': _evaluate(path, '--engine', 'ode', '--scene', 'corridor',
-                                          '--ablate-lrf')['fitness']}
+    ode = ('--engine', 'ode', '--scene', 'corridor')
+    result['ode'] = {'nominal': _evaluate(path, *ode)['fitness'],
+                     'blinded': _evaluate(path, *ode, '--ablate-lrf')['fitness']}
     for scene in HELD_OUT:
         result['held_out'][scene] = {engine: _evaluate(path, '--engine', engine, '--scene',
                                                        scene)['fitness']
@@ -93,7 +93,7 @@ def _table(results: list[dict[str, Any]]) -> str:
         for engine in ENGINES:
             s, b = r['engines'][engine]['seeing'], r['engines'][engine]['blinded']
             cells.append(f"{s['median']:.1f} / {s['min']:.1f} ({b['median']:.1f})")
-        held = ', '.join(f"{statistics.median(v.values()):.1f}" for v in r['held_out'].values())
+        held = ', '.join(f'{statistics.median(v.values()):.1f}' for v in r['held_out'].values())
         met = sum(r['goals'].values())
         rows.append(f"| `{r['controller']}` | {cells[0]} | {cells[1]} | "
                     f"{r['ode']['nominal']:.1f} ({r['ode']['blinded']:.1f}) | {held} | "

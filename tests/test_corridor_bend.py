@@ -34,7 +34,8 @@ def test_a_bent_corridor_moves_every_pair_across_and_keeps_its_widths(scale: flo
         assert left_box.centre_m[1] - left_box.half_extents_m[1] == pytest.approx(left)
         assert right_box.centre_m[1] + right_box.half_extents_m[1] == pytest.approx(right)
     back = next(box for box in bent.boxes if box.side == 'back')
-    low, high = back.centre_m[1] - back.half_extents_m[1], back.centre_m[1] + back.half_extents_m[1]
+    (_, y, _), (_, half, _) = back.centre_m, back.half_extents_m
+    low, high = y - half, y + half
     assert low < min(right for *_, right, _ in bent.corridor)
     assert high > max(left for *_, left in bent.corridor)
 

@@ -144,3 +144,20 @@ def test_the_shipped_steered_controller_replays_to_its_recorded_fitness_where_it
     assert (summary['engine'], summary['scene']) == (recorded['provenance']['engine'],
                                                       recorded['provenance']['scene'])
     assert summary['fitness'] == pytest.approx(recorded['fitness'], abs=1e-6)
+
+
+def test_perturbed_worlds_blinded_are_the_blinded_trials_of_those_worlds() -> None:
+    # evaluate --perturb N --ablate-lrf: the sensor-use rule of issue 33 over the same worlds.
+    from snakebot_ros.config import PhysicsConfig
+    from snakebot_ros.perturb import load_perturbation_set, world_seeds
+    options = ('--genome', str(STEERED), '--duration', '1.2', '--json', '--engine', 'mujoco',
+               '--perturb', '2', '--seed', '100', '--workers', '1')
+    seeing, blinded = _json(evaluate(*options)), _json(evaluate(*options, '--ablate-lrf'))
+    assert blinded['ablate_lrf'] is True and seeing['ablate_lrf'] is False
+    gait = read_controller(STEERED)
+    config = TrialConfig(periods=30, physics=PhysicsConfig(engine='mujoco'))
+    worlds = load_perturbation_set('default')
+    expected = [run_trial(gait, replace(config, world=worlds.draw(seed)), ablate_lrf=True,
+                          full_trace=False).fitness for seed in world_seeds(100, 2)]
+    assert blinded['fitness'] == pytest.approx(expected, abs=1e-6)
+    assert blinded['fitness'] != seeing['fitness']

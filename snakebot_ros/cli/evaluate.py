@@ -106,8 +106,9 @@ def format_summary(result: TrialResult, genome_path: str,
 
 def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: TrialConfig,
                perturbations: PerturbationSet) -> int:
-    """``--perturb N``: the nominal trial and N perturbed ones, and their distribution."""
-    from snakebot_ros.evolution.executors import ProcessExecutor
+    """``--perturb N``: the nominal trial and N perturbed ones, and their distribution (every
+    one with the range finders blinded, with ``--ablate-lrf``)."""
+    from snakebot_ros.evolution.executors import ProcessExecutor, simulate, simulate_blinded
     from snakebot_ros.sim.robust import robust_score
 
     if not 1 <= args.perturb <= 10000:
@@ -118,11 +119,13 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
     if args.workers is not None and args.workers < 1:
         raise UsageError(f'--workers {args.workers}: at least 1 worker is needed')
     workers = min(args.perturb + 1, args.workers or os.cpu_count() or 1)
-    with ProcessExecutor(workers) as executor:
+    trial_function = simulate_blinded if args.ablate_lrf else simulate
+    with ProcessExecutor(workers, trial_function=trial_function) as executor:
         nominal = executor.map([genome], config)[0]
         score = robust_score(genome, config, perturbations,
                              world_seeds(seed, args.perturb), executor)
-    summary = {'genome': args.genome, 'scene': config.scene, 'nominal_fitness': nominal.fitness,
+    summary = {'genome': args.genome, 'scene': config.scene, 'ablate_lrf': args.ablate_lrf,
+               'nominal_fitness': nominal.fitness,
                'nominal_fitness_displacement': nominal.fitness_displacement,
                'nominal_fitness_path': nominal.fitness_path, **score.to_dict(),
                **score.readings()}
@@ -141,7 +144,8 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
           f'perturbed     {score.median:.2f} median ({config.fitness_reading}; {other} median '
           f'{other_median:.2f}), {float(np.mean(score.fitness)):.2f} mean, '
           f'{score.p10:.2f} 10th percentile over '
-          f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {seed}); '
+          f'{len(score.fitness)} worlds of set {perturbations.name!r} (seed {seed})'
+          f'{", range finders blinded" if args.ablate_lrf else ""}; '
           f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
           f'per world     ' + ' '.join(f'{f:.1f}' for f in score.fitness))
     return 0
@@ -205,24 +209,23 @@ def main(argv: list[str] | None = None) -> int:
         scene = load_scene(config.scene, length_m=config.robot.length_m)
         if args.perturb is not None or args.world is not None:
             perturbations = load_perturbation_set(args.perturb_set or DEFAULT_SET)
-        if args.perturb is not None and (args.record is not None or args.ablate_lrf
-                                         or args.foxglove is not None):
-            raise UsageError('--perturb: give --world SEED to record, ablate or watch one '
-                             'world')
+        if args.perturb is not None and (args.record is not None or args.foxglove is not None):
+            raise UsageError('--perturb: give --world SEED to record or watch one world')
         if told and not args.json:
             # Once every option is checked: a refusal stays one line.
             print(told, file=sys.stderr)
+        if args.ablate_lrf:
+            blinded = ("the expressions' lrf terminal is held at 0"
+                       if isinstance(genome, Genome) else 'the wall estimator sees no range '
+                       'reading')
+            where = 'in every world' if args.perturb is not None else 'in this trial'
+            print(f'{PROG}: --ablate-lrf: {blinded} {where} (the sensors still fire and '
+                  'are recorded)', file=sys.stderr, flush=True)
         if args.perturb is not None:
             return _perturbed(args, genome, config, perturbations)
         if args.world is not None and args.world != NOMINAL_WORLD_SEED:
             config = replace(config, world=with_recorded_damage(
                 config, perturbations.draw(args.world, config.robot)))
-        if args.ablate_lrf:
-            blinded = ("the expressions' lrf terminal is held at 0"
-                       if isinstance(genome, Genome) else 'the wall estimator sees no range '
-                       'reading')
-            print(f'{PROG}: --ablate-lrf: {blinded} in this trial (the sensors still fire and '
-                  'are recorded)', file=sys.stderr, flush=True)
         result = run_trial(genome, config, scene=scene, ablate_lrf=args.ablate_lrf)
         if args.record is not None:
             # Imported here: rosbags is needed only by those who record.

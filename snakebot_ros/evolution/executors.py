@@ -74,8 +74,10 @@ DoneCallback = Callable[[int, TrialOutcome], None]
 _SCENES: dict[tuple[str, float], Scene] = {}
 
 
-def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig) -> TrialOutcome:
-    """One trial of ``genome`` on the worker's engine; a blown-up trial scores 0, whatever it
+def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig, *,
+             ablate_lrf: bool = False) -> TrialOutcome:
+    """One trial of ``genome`` on the worker's engine (its range finders blinded with
+    ``ablate_lrf``, as ``run_trial`` blinds them); a blown-up trial scores 0, whatever it
     reports as distance.
 
     The trial's physics watchdog (``sim.watchdog``) ends a trial that is not believable motion:
@@ -90,7 +92,7 @@ def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig) 
     if key not in _SCENES:
         _SCENES[key] = load_scene(trial.scene, length_m=trial.robot.length_m)
     result = trial_module.run_trial(genome, trial, engine=engine, scene=_SCENES[key],
-                                    full_trace=False)
+                                    full_trace=False, ablate_lrf=ablate_lrf)
     if result.blew_up:
         return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason)
     if not math.isfinite(result.fitness):
@@ -98,6 +100,13 @@ def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig) 
     return TrialOutcome(float(result.fitness),
                         fitness_displacement=float(result.fitness_displacement),
                         fitness_path=float(result.fitness_path))
+
+
+def simulate_blinded(engine: PhysicsEngine, genome: ControllerSpec,
+                     trial: TrialConfig) -> TrialOutcome:
+    """:func:`simulate` with the range finders blinded: the trial function of
+    ``evaluate --perturb N --ablate-lrf``."""
+    return simulate(engine, genome, trial, ablate_lrf=True)
 
 
 def run_one(trial_function: TrialFunction, engine: PhysicsEngine, genome: ControllerSpec,
