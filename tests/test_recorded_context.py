@@ -163,3 +163,27 @@ def test_transfer_and_paths_score_the_genome_in_its_recorded_scene(
         analyze_main(['--transfer', str(genome), '--engine', 'ode', '--out',
                       str(tmp_path / 'no')])
     assert stop.value.code == 2 and not (tmp_path / 'no').exists()
+
+
+def test_every_perturbed_world_of_a_damaged_trial_keeps_its_damage() -> None:
+    from snakebot_ros.perturb import load_perturbation_set
+    from snakebot_ros.sim.robust import perturbed_trials
+
+    damaged = TrialConfig(world=WorldVariation(limp_actuators=(3, 17), stuck_actuators=(20,)))
+    worlds = perturbed_trials(damaged, load_perturbation_set('default'), [0, 1, 2])
+    assert [(w.world.limp_actuators, w.world.stuck_actuators) for w in worlds] == [
+        ((3, 17), (20,))] * 3
+    assert all(w.world.segment_mass_scale for w in worlds)  # and perturbed all the same
+
+
+def test_evaluate_perturb_replays_a_damaged_genome_damaged_in_every_world(
+        tmp_path: Path) -> None:
+    # Every actuator stuck at 0 rad: the body cannot move in any world. The perturbed worlds
+    # used to replace the recorded damage, and there the genome sidewound again.
+    genome = _recording(tmp_path, scene='open', engine='mujoco', stuck=list(range(28)))
+    done = _evaluate('--genome', str(genome), '--duration', '2', '--perturb', '2',
+                     '--workers', '1', '--json')
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert abs(summary['nominal_fitness']) < 1.0
+    assert max(abs(f) for f in summary['fitness']) < 1.0, summary['fitness']

@@ -31,6 +31,7 @@ from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.gp.tree import uses
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.physics.engine import engine_problem
+from snakebot_ros.sim.robust import perturbed_world
 from snakebot_ros.sim.trial import run_trial
 
 TABLE_FILE = 'ablation.md'
@@ -80,8 +81,7 @@ def finished_run(directory: Path) -> FinishedRun:
     base = trial_config(load_run(directory))
     base = dataclasses.replace(base, physics=dataclasses.replace(base.physics, engine=engine))
     perturbations = load_perturbation_set(name)
-    worlds = tuple((seed, dataclasses.replace(base, world=perturbations.draw(seed, base.robot)))
-                   for seed in seeds)
+    worlds = tuple((seed, perturbed_world(base, perturbations, seed)) for seed in seeds)
     return FinishedRun(directory=directory, genome=load_genome(directory / BEST_FILE),
                        engine=engine, perturbation_set=name, worlds=worlds)
 

@@ -30,6 +30,7 @@ from snakebot_ros.evolution.stats import (BEST_FILE, EXPERIMENT_FILE, HOLDOUT_FI
 from snakebot_ros.files import read_json_object
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import load_perturbation_set
+from snakebot_ros.sim.robust import perturbed_world
 from snakebot_ros.sim.trial import run_trial, scored_by
 
 GOAL = 0.8
@@ -104,9 +105,8 @@ def checks(run: Path) -> dict[str, Any] | None:
 def median_elsewhere(genome: Genome, trial: TrialConfig, seeds: list[int]) -> float:
     """The genome's median over the default set's worlds of ``seeds`` in ``trial``."""
     perturbations = load_perturbation_set()
-    return float(np.median([run_trial(genome, dataclasses.replace(
-        trial, world=perturbations.draw(seed, trial.robot)), full_trace=False).fitness
-        for seed in seeds]))
+    return float(np.median([run_trial(genome, perturbed_world(trial, perturbations, seed),
+                                      full_trace=False).fitness for seed in seeds]))
 
 
 def scene_of(run: Path) -> str:

@@ -234,9 +234,11 @@ def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *
 
 def with_recorded_damage(config: TrialConfig, world: WorldVariation) -> WorldVariation:
     """``world`` (a world drawn from a perturbation set) carrying the damage
-    ``config``'s world has: a perturbed world of a damaged genome stays damaged."""
-    return replace(world, limp_actuators=config.world.limp_actuators,
-                   stuck_actuators=config.world.stuck_actuators)
+    ``config``'s world has: a perturbed world of a damaged genome stays damaged
+    (:func:`snakebot_ros.sim.robust.keeping_damage`)."""
+    from snakebot_ros.sim.robust import keeping_damage
+
+    return keeping_damage(config, world)
 
 
 def check_port(flag: str, port: int) -> None:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from snakebot_ros.config import TrialConfig
+from snakebot_ros.config import TrialConfig, WorldVariation
 from snakebot_ros.perturb import PerturbationSet, world_to_dict
 from snakebot_ros.sim.fitness import REACHED_FITNESS
 
@@ -84,11 +84,30 @@ class RobustScore:
         return data
 
 
+def keeping_damage(config: TrialConfig, world: WorldVariation) -> WorldVariation:
+    """``world`` (a world drawn from a perturbation set) with the damage of ``config``'s own
+    world kept: the limp and stuck actuators of a damaged run, or that a genome records, hold
+    in every perturbed world of it (a drawn world's own damage, were a set to draw any, too)."""
+    def union(drawn: tuple[int, ...], kept: tuple[int, ...]) -> tuple[int, ...]:
+        return tuple(sorted({*drawn, *kept}))
+
+    return dataclasses.replace(
+        world, limp_actuators=union(world.limp_actuators, config.world.limp_actuators),
+        stuck_actuators=union(world.stuck_actuators, config.world.stuck_actuators))
+
+
+def perturbed_world(config: TrialConfig, perturbations: PerturbationSet,
+                    seed: int) -> TrialConfig:
+    """``config`` in the world ``seed`` draws from ``perturbations``, its damage kept."""
+    return dataclasses.replace(config, world=keeping_damage(
+        config, perturbations.draw(seed, config.robot)))
+
+
 def perturbed_trials(config: TrialConfig, perturbations: PerturbationSet,
                      seeds: Sequence[int]) -> list[TrialConfig]:
-    """``config`` in the world each seed draws from ``perturbations``."""
-    return [dataclasses.replace(config, world=perturbations.draw(seed, config.robot))
-            for seed in seeds]
+    """``config`` in the world each seed draws from ``perturbations``, its damage kept
+    (:func:`perturbed_world`)."""
+    return [perturbed_world(config, perturbations, seed) for seed in seeds]
 
 
 def on_engines(worlds: Sequence[TrialConfig], engines: Sequence[str]) -> list[TrialConfig]:
