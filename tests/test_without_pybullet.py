@@ -4,6 +4,7 @@ Each check runs in a process of its own with ``import pybullet`` blocked."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -80,3 +81,28 @@ def test_the_launch_twin_needs_no_ros_launch() -> None:
     done = _without_pybullet(code)
     assert done.returncode == 0, done.stderr
     assert 'genome:=' in done.stdout and 'mode:=' in done.stdout
+
+
+def test_the_evolver_checks_its_best_on_the_engines_that_run_here(tmp_path: Path) -> None:
+    # The end of a run scores the best on the other engines. Without PyBullet its trials
+    # killed worker after worker ("worker died", each retried) and scored 0.
+    site = tmp_path / 'site'
+    site.mkdir()
+    (site / 'sitecustomize.py').write_text(BLOCK)  # the evolver's workers are spawned
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+        [str(site), *filter(None, [os.environ.get('PYTHONPATH')])])}
+    out = tmp_path / 'run'
+    done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evolver', '--preset', 'quick',
+                           '--population', '6', '--generations', '1', '--trial-periods', '30',
+                           '--workers', '1', '--engine', 'mujoco', '--out', str(out)],
+                          capture_output=True, text=True, timeout=600, cwd=REPO, env=env)
+    said = done.stdout + done.stderr
+    assert done.returncode == 0, said
+    assert 'died' not in said and 'failed' not in said, said
+    assert ('evolver: run 00: the best is not scored on pybullet, which cannot run here '
+            '(engine pybullet needs the Python package pybullet') in said
+    other = json.loads((out / 'run_00' / 'other_engine.json').read_text())
+    assert (set(other['engines']), other['engine'], set(other['not_run'])) == (
+        {'ode'}, 'ode', {'pybullet'})
+    robust = json.loads((out / 'run_00' / 'robust.json').read_text())
+    assert set(robust['other_engines_perturbed']) == {'ode'}

@@ -53,6 +53,7 @@ from snakebot_ros.evolution.stats import (
 from snakebot_ros.files import code_version, read_json_object, write_json
 from snakebot_ros.genome import Genome, genome_from_dict, save_genome
 from snakebot_ros.perturb import DEFAULT_SET, load_perturbation_set, world_seeds
+from snakebot_ros.physics.engine import engine_problem
 from snakebot_ros.sim.robust import (ROBUST_SUCCESS_WORLDS, on_engines, perturbed_trials,
                                      robust_score)
 
@@ -843,7 +844,7 @@ def check_robustness(directory: Path, state: RunState | CmaesState, config: Evol
         elsewhere[engine] = {key: value for key, value in robust_score(
             state.best, trial, perturbations, seeds, executor).to_dict().items()
             if key not in ('perturbation_set', 'seeds')}
-    worse = str(other.get('engine') or others[0])
+    worse = str(other.get('engine') or (others or ('',))[0])
     record = {'run': state.run, 'genome': BEST_FILE, 'genome_fitness': state.best.fitness,
               **score.to_dict(), 'other_engine': worse,
               'other_engine_fitness': other.get('fitness'),
@@ -866,14 +867,23 @@ def _readings(config: EvolutionConfig, outcome: TrialOutcome) -> dict[str, float
 
 
 def other_engines(name: str) -> tuple[str, ...]:
-    """The engines a result is checked on: all but the one it was made with, in
-    :data:`ENGINES` order."""
-    return tuple(engine for engine in ENGINES if engine != name)
+    """The engines a result is checked on: all but the one it was made with that can run here
+    (:func:`engines_left_out` names the others), in :data:`ENGINES` order."""
+    return tuple(engine for engine in ENGINES
+                 if engine != name and not engine_problem(engine))
+
+
+def engines_left_out(name: str) -> dict[str, str]:
+    """The other engines than ``name`` that cannot run here, each with why (PyBullet without
+    its package, as on Python 3.12; ODE without libode): a result is not checked on them."""
+    problems = {engine: engine_problem(engine) for engine in ENGINES if engine != name}
+    return {engine: problem.split('; choose another engine')[0]
+            for engine, problem in problems.items() if problem}
 
 
 def other_engine(name: str) -> str:
     """The first of :func:`other_engines`: the one a holdout choice is checked on."""
-    return other_engines(name)[0]
+    return (other_engines(name) or tuple(engine for engine in ENGINES if engine != name))[0]
 
 
 def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
@@ -897,10 +907,14 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
             pass  # unreadable: score it again
     trials = [dataclasses.replace(config.trial, physics=dataclasses.replace(
         config.trial.physics, engine=engine)) for engine in others]
+    left_out = engines_left_out(evolved)
     if announce is not None:
-        announce(f'scoring the best (fitness {float(state.best.fitness or 0.0):.2f} on '
-                 f'{evolved}) on {" and ".join(others)}, one nominal trial each')
-    outcomes = executor.map([state.best] * len(trials), trials)
+        for engine, problem in left_out.items():
+            announce(f'the best is not scored on {engine}, which cannot run here ({problem})')
+        if others:
+            announce(f'scoring the best (fitness {float(state.best.fitness or 0.0):.2f} on '
+                     f'{evolved}) on {" and ".join(others)}, one nominal trial each')
+    outcomes = executor.map([state.best] * len(trials), trials) if trials else []
     scores = {engine: {'fitness': outcome.fitness, 'blew_up': outcome.blew_up,
                        'failed': outcome.failed, 'message': outcome.message,
                        'reached_end': outcome.fitness >= config.success_fitness,
@@ -910,14 +924,14 @@ def rescore_in_other_engines(directory: Path, state: RunState | CmaesState,
                        **_readings(config, outcome)}
               for engine, outcome in zip(others, outcomes, strict=True)}
     fitness = {engine: outcome.fitness for engine, outcome in zip(others, outcomes, strict=True)}
-    worst = min(others, key=fitness.__getitem__)
+    worst = min(others, key=fitness.__getitem__) if others else None
     record = {'run': state.run, 'genome': BEST_FILE, 'evolved_engine': evolved,
               'genome_fitness': state.best.fitness,
               **({} if config.fitness_reading == 'displacement'
                  else {'fitness_reading': config.fitness_reading}),
-              'engine': worst, **scores[worst],
+              'engine': worst, **(scores[worst] if worst else {'fitness': None}),
               'failed': any(score['failed'] for score in scores.values()),
-              'engines': scores}
+              'engines': scores, **({'not_run': left_out} if left_out else {})}
     write_json(path, record)
     return record
 
