@@ -187,3 +187,20 @@ def test_evaluate_perturb_replays_a_damaged_genome_damaged_in_every_world(
     summary = json.loads(done.stdout)
     assert abs(summary['nominal_fitness']) < 1.0
     assert max(abs(f) for f in summary['fitness']) < 1.0, summary['fitness']
+    assert summary['stuck_actuators'] == list(range(28)) and 'limp_actuators' not in summary
+
+
+def test_the_summaries_name_the_world_and_the_damage_of_the_trial(tmp_path: Path) -> None:
+    genome = _recording(tmp_path, scene='open', limp=[3], stuck=[20])
+    done = _evaluate('--genome', str(genome), '--duration', '0.4', '--world', '3')
+    assert done.returncode == 0, done.stderr
+    assert ("world         perturbed world 3 of set 'default', limp actuators 3, stuck "
+            "actuators 20") in done.stdout.splitlines()
+    done = _evaluate('--genome', str(genome), '--duration', '0.4', '--perturb', '1',
+                     '--workers', '1')
+    assert done.returncode == 0, done.stderr
+    assert ('damage        limp actuators 3, stuck actuators 20, in every world'
+            in done.stdout.splitlines())
+    nominal = _evaluate('--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open',
+                        '--duration', '0.4')
+    assert nominal.returncode == 0 and 'world ' not in nominal.stdout, nominal.stdout

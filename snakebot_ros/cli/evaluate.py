@@ -76,11 +76,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def world_words(config: TrialConfig, seed: int | None = None,
+                set_name: str | None = None) -> str:
+    """The world of a trial in a few words, '' for the nominal one: the perturbed world of
+    ``seed`` (of the set ``set_name``) and the damaged actuators, which every world keeps."""
+    words = [f'perturbed world {seed}' + (f' of set {set_name!r}' if set_name else '')
+             ] if seed is not None else []
+    for name, actuators in (('limp', config.world.limp_actuators),
+                            ('stuck', config.world.stuck_actuators)):
+        if actuators:
+            words.append(f'{name} actuators {",".join(map(str, actuators))}')
+    return ', '.join(words)
+
+
 def format_summary(result: TrialResult, genome_path: str,
                    max_rate_deg_s: float | None = None, *, scene: Scene | None = None,
-                   config: TrialConfig = TrialConfig()) -> str:
+                   config: TrialConfig = TrialConfig(), world: str = '') -> str:
     """A short human-readable report of one trial in ``scene`` (the corridor when None) with
-    the trial settings ``config``; the wall contacts only where the scene has walls."""
+    the trial settings ``config``, in the ``world`` :func:`world_words` gives ('' for the
+    nominal one, not named); the wall contacts only where the scene has walls."""
     goal, reached = (scene.goal_words(config.robot.length_m, result.fitness_reading)
                      if scene is not None else ('end of the corridor', 'reached end'))
     if scene is None and result.fitness_reading == 'path':
@@ -91,6 +105,7 @@ def format_summary(result: TrialResult, genome_path: str,
         f'genome        {genome_path}' + (f' (commands rate-limited to {max_rate_deg_s:g} deg/s)'
                                           if max_rate_deg_s is not None else ''),
         f'scene         {result.scene} ({result.engine})',
+        *([f'world         {world}'] if world else []),
         f'fitness       {scored}  (150 = {goal} in {config.duration_s:g} s)',
         f'distance      {result.distance_cm:.1f} cm in {result.duration_s:.2f} s '
         f'({result.speed_cm_s:.1f} cm/s); path {result.path_cm:.1f} cm',
@@ -125,7 +140,10 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
     summary = {'genome': args.genome, 'scene': config.scene, 'nominal_fitness': nominal.fitness,
                'nominal_fitness_displacement': nominal.fitness_displacement,
                'nominal_fitness_path': nominal.fitness_path, **score.to_dict(),
-               **score.readings()}
+               **score.readings(),
+               **{f'{name}_actuators': list(actuators) for name, actuators in (
+                   ('limp', config.world.limp_actuators), ('stuck', config.world.stuck_actuators))
+                  if actuators}}
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -135,8 +153,10 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
                                    else score.fitness_displacement))
     nominal_text = readings_text(config.fitness_reading, nominal.fitness_displacement,
                                  nominal.fitness_path)
+    damage = world_words(config)
     print(f'genome        {args.genome}\n'
           f'scene         {config.scene} ({config.physics.engine})\n'
+          + (f'damage        {damage}, in every world\n' if damage else '') +
           f'nominal       {nominal_text}\n'
           f'perturbed     {score.median:.2f} median ({config.fitness_reading}; {other} median '
           f'{other_median:.2f}), {float(np.mean(score.fitness)):.2f} mean, '
@@ -238,8 +258,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             print(json.dumps(result.summary()), flush=True)
         else:
+            drawn = args.world is not None and args.world != NOMINAL_WORLD_SEED
+            world = (world_words(config, args.world, perturbations.name) if drawn
+                     else world_words(config))
             print(format_summary(result, args.genome, genome.max_rate_deg_s, scene=scene,
-                                 config=config), flush=True)
+                                 config=config, world=world), flush=True)
         if args.foxglove is not None:
             _watch(result, genome, scene, config, args.foxglove)
         return 0
