@@ -589,3 +589,17 @@ def test_an_analysis_made_before_folders_listed_their_files_is_replaced_too(
     assert code == 0, err
     assert not (out / 'snapshots.png').exists() and not (out / 'trial.gif').exists()
     assert (out / 'notes.txt').read_text() == 'earlier'
+
+
+def test_a_trial_s_analysis_says_what_it_does_before_the_wait(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # `analyze --genome G` was silent for 20-40 s (the trial, two more trials, the renders).
+    argv = ['--genome', str(GENOMES / 'sidewinder.json'), '--scene', 'open', '--duration', '0.4',
+            '--no-render']
+    assert main([*argv, '--out', str(tmp_path / 'a')]) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        'analyze: simulating the trial, then drawing its figures, and two more trials (the lrf '
+        'held at 0, the chaos floor): tens of seconds']
+    assert main([*argv, '--no-ablation', '--out', str(tmp_path / 'b')]) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        'analyze: simulating the trial, then drawing its figures: tens of seconds']

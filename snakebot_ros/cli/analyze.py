@@ -37,6 +37,7 @@ from snakebot_ros.perturb import DEFAULT_SET
 from snakebot_ros.sim.result import readings_text
 
 if TYPE_CHECKING:
+    from snakebot_ros.analysis.pipeline import Options
     from snakebot_ros.sim.controllers.steered import SteeredGait
 
 PROG = 'analyze'
@@ -187,6 +188,14 @@ def _periods(duration: float | None, period_s: float) -> int | None:
     if not 0 < duration <= 3600:
         raise UsageError(f'--duration: expected 0 < seconds <= 3600, got {duration}')
     return max(2, round(duration / period_s))
+
+
+def _announce_trial(options: Options, first: str) -> None:
+    """One line before the wait of a trial's analysis (tens of seconds), saying what it does."""
+    drawn = ['its figures', *(['the snapshots and the GIF'] if options.render else [])]
+    print(f'{PROG}: {first}, then drawing {", ".join(drawn)}'
+          + (', and two more trials (the lrf held at 0, the chaos floor)' if options.ablate
+             else '') + ': tens of seconds', file=sys.stderr, flush=True)
 
 
 def _print_trial(summary: dict[str, Any], out: Path) -> None:
@@ -695,6 +704,7 @@ def main(argv: list[str] | None = None) -> int:
                 out = _output(args.out or _default_out(f'analysis_{Path(args.genome).stem}'))
                 if told:
                     print(told, file=sys.stderr)
+                _announce_trial(options, 'simulating the trial')
                 source = inputs.simulate(genome, config, origin=f'genome {args.genome}')
                 with claimed_output(out, kind='trial', source=source.origin):
                     summary = pipeline.analyze_trial(source, out, options)
@@ -713,6 +723,7 @@ def main(argv: list[str] | None = None) -> int:
                     raise UsageError('--duration: a bag is analysed as recorded')
                 out = _output(args.out or f'{path.as_posix().rstrip("/")}_analysis')
                 source = inputs.load_bag(path, scene_arg=args.scene, genome=genome)
+                _announce_trial(options, 'bag read')
                 with claimed_output(out, kind='trial', source=source.origin):
                     summary = pipeline.analyze_trial(source, out, options)
                 _print_trial(summary, out)
