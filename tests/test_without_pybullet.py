@@ -83,19 +83,27 @@ def test_the_launch_twin_needs_no_ros_launch() -> None:
     assert 'genome:=' in done.stdout and 'mode:=' in done.stdout
 
 
+def _spawned_without_pybullet(tmp_path: Path, module: str,
+                              *argv: str) -> subprocess.CompletedProcess[str]:
+    """``python -m module argv`` with ``import pybullet`` blocked in it and in the worker
+    processes it spawns (through a ``sitecustomize`` on their path)."""
+    site = tmp_path / 'site'
+    site.mkdir(exist_ok=True)
+    (site / 'sitecustomize.py').write_text(BLOCK)
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+        [str(site), *filter(None, [os.environ.get('PYTHONPATH')])])}
+    return subprocess.run([sys.executable, '-m', module, *argv], capture_output=True, text=True,
+                          timeout=600, cwd=REPO, env=env)
+
+
 def test_the_evolver_checks_its_best_on_the_engines_that_run_here(tmp_path: Path) -> None:
     # The end of a run scores the best on the other engines. Without PyBullet its trials
     # killed worker after worker ("worker died", each retried) and scored 0.
-    site = tmp_path / 'site'
-    site.mkdir()
-    (site / 'sitecustomize.py').write_text(BLOCK)  # the evolver's workers are spawned
-    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
-        [str(site), *filter(None, [os.environ.get('PYTHONPATH')])])}
     out = tmp_path / 'run'
-    done = subprocess.run([sys.executable, '-m', 'snakebot_ros.cli.evolver', '--preset', 'quick',
-                           '--population', '6', '--generations', '1', '--trial-periods', '30',
-                           '--workers', '1', '--engine', 'mujoco', '--out', str(out)],
-                          capture_output=True, text=True, timeout=600, cwd=REPO, env=env)
+    done = _spawned_without_pybullet(
+        tmp_path, 'snakebot_ros.cli.evolver', '--preset', 'quick', '--population', '6',
+        '--generations', '1', '--trial-periods', '30', '--workers', '1', '--engine', 'mujoco',
+        '--out', str(out))
     said = done.stdout + done.stderr
     assert done.returncode == 0, said
     assert 'died' not in said and 'failed' not in said, said
@@ -106,3 +114,22 @@ def test_the_evolver_checks_its_best_on_the_engines_that_run_here(tmp_path: Path
         {'ode'}, 'ode', {'pybullet'})
     robust = json.loads((out / 'run_00' / 'robust.json').read_text())
     assert set(robust['other_engines_perturbed']) == {'ode'}
+
+
+def test_a_transfer_report_scores_the_engines_that_run_here(tmp_path: Path) -> None:
+    genome = tmp_path / 'mujoco.json'
+    data = json.loads((GENOMES / 'sidewinder.json').read_text())
+    genome.write_text(json.dumps({**data, 'provenance': {'run': 0, 'engine': 'mujoco'}}))
+    out = tmp_path / 'transfer'
+    done = _spawned_without_pybullet(
+        tmp_path, 'snakebot_ros.cli.analyze', '--transfer', str(genome), '--scene', 'open',
+        '--duration', '0.4', '--worlds', '1', '--workers', '1', '--out', str(out))
+    assert done.returncode == 0, done.stderr
+    assert 'died' not in done.stderr and 'Traceback' not in done.stderr, done.stderr
+    assert ('analyze: --transfer: not scored on pybullet, which cannot run here (engine '
+            'pybullet needs the Python package pybullet') in done.stderr
+    assert ('analyze: --transfer: 6 trials on mujoco, ode (nominal, 1 perturbed world, the '
+            'lrf held at 0)') in done.stderr
+    summary = json.loads((out / 'transfer.json').read_text())
+    assert set(summary['engines']) == {'mujoco', 'ode'}
+    assert summary['robust_success_rule'].endswith('>= 150 on ode')

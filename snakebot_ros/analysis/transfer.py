@@ -12,6 +12,7 @@ and >= 150 on the other engine), a strip plot of the distributions, ``transfer.j
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +81,10 @@ def _verdict_nominal(nominal: float, goal: str, corridor_end: bool) -> str:
 def transfer_report(genome: Genome, config: TrialConfig, perturbations: PerturbationSet,
                     *, worlds: int, seed: int, executor: Executor, out: Path,
                     ros_genome_path: Path | None = None,
-                    ros: RosConditions = DEFAULT_ROS) -> dict[str, Any]:
-    """Score ``genome`` as described above, on both engines; write the report into ``out``.
+                    ros: RosConditions = DEFAULT_ROS,
+                    engines: Sequence[str] = ENGINES) -> dict[str, Any]:
+    """Score ``genome`` as described above, on ``engines`` (those that can run here: every
+    one, or all but PyBullet on a Python it has no wheel for); write the report into ``out``.
     With ``ros_genome_path`` (the genome's file), also through ``sim_node`` + ``controller``
     in real time, in the first perturbed world with ``ros``'s latency and losses, against the
     offline trial in that world (which lockstep reproduces exactly)."""
@@ -89,7 +92,7 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
     goal, corridor_end = goal_text(config)
     rows: list[dict[str, Any]] = []
     scores: dict[str, Any] = {}
-    for engine in ENGINES:
+    for engine in engines:
         trial = dataclasses.replace(config, physics=dataclasses.replace(config.physics,
                                                                         engine=engine))
         nominal = executor.map([genome], trial)[0].fitness
@@ -127,10 +130,11 @@ def transfer_report(genome: Genome, config: TrialConfig, perturbations: Perturba
                          'fitness': [live_fitness],
                          'verdict': _verdict_ros(offline, live_fitness)})
     evolved = str((genome.provenance or {}).get('engine', config.physics.engine))
-    other = next(e for e in ENGINES if e != evolved)
-    median = scores[evolved]['perturbed']['median']
-    robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS
-                  and scores[other]['nominal'] >= REACHED_FITNESS)
+    others = [engine for engine in engines if engine != evolved]
+    other = ' and '.join(others) or 'another engine (none runs here)'
+    median = scores[evolved]['perturbed']['median'] if evolved in scores else 0.0
+    robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS and others
+                  and all(scores[engine]['nominal'] >= REACHED_FITNESS for engine in others))
     summary = {'genome_fitness': genome.fitness, 'scene': config.scene, 'goal': goal,
                'fitness_reading': config.fitness_reading, 'evolved_engine': evolved,
                'worlds': worlds, 'seed': seed, 'perturbation_set': perturbations.name,

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from snakebot_ros.analysis.output import claimed_output, output_problem
 from snakebot_ros.cli.common import (UsageError, genome_trial, load_controller_file,
                                      perturb_set_help, run_cli, scene_help)
-from snakebot_ros.config import FITNESS_READINGS, TrialConfig
+from snakebot_ros.config import ENGINES, FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome, load_genome
 from snakebot_ros.perturb import DEFAULT_SET
 from snakebot_ros.sim.result import readings_text
@@ -246,6 +246,7 @@ def _transfer(args: argparse.Namespace) -> int:
     from snakebot_ros.analysis.transfer import transfer_report
     from snakebot_ros.evolution.executors import ProcessExecutor
     from snakebot_ros.perturb import load_perturbation_set
+    from snakebot_ros.physics.engine import engine_problem
 
     if args.path is not None or args.genome is not None:
         raise UsageError('--transfer takes the genome itself; no BAG_DIR, RUN_DIR or --genome')
@@ -263,11 +264,22 @@ def _transfer(args: argparse.Namespace) -> int:
     out = _output(args.out or _default_out(f'transfer_{Path(args.transfer).stem}'))
     if told:
         print(told, file=sys.stderr)
+    engines = [engine for engine in ENGINES if not engine_problem(engine)]
+    for engine in ENGINES:
+        if engine not in engines:
+            problem = engine_problem(engine).split('; choose another engine')[0]
+            print(f'{PROG}: --transfer: not scored on {engine}, which cannot run here '
+                  f'({problem})', file=sys.stderr)
+    print(f'{PROG}: --transfer: {len(engines) * (args.worlds + 2)} trials on '
+          f'{", ".join(engines)} (nominal, {args.worlds} perturbed '
+          f'world{"s" if args.worlds != 1 else ""}, the lrf held at 0)',
+          file=sys.stderr, flush=True)
     with claimed_output(out, kind='transfer', source=f'genome {args.transfer}'), \
             ProcessExecutor(args.workers or os.cpu_count() or 1) as executor:
         summary = transfer_report(genome, config, perturbations, worlds=args.worlds,
                                   seed=args.seed, executor=executor, out=out,
-                                  ros_genome_path=Path(args.transfer) if args.ros else None)
+                                  ros_genome_path=Path(args.transfer) if args.ros else None,
+                                  engines=engines)
     for row in summary['rows']:
         values = row['fitness']
         print(f'{row["engine"]:<9} {row["row"]:<34} {row.get("median", values[0]):8.2f}  '
