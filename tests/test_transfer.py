@@ -56,3 +56,12 @@ def test_the_transfer_report_can_add_a_real_time_ros_row(tmp_path: Path) -> None
         assert live['world'] == 0 and abs(live['fitness'] / live['offline_fitness'] - 1) < 0.2
     live_rows = [row for row in summary['rows'] if row['row'].startswith('ROS real time')]
     assert len(live_rows) == len(ENGINES)
+
+
+def test_a_blind_trial_that_scores_the_same_changes_by_plus_zero() -> None:
+    from snakebot_ros.analysis.transfer import _verdict_ablated
+
+    # A genome that ignores its sensors: 38.42 both ways read "-0.0 points".
+    assert _verdict_ablated(38.42, 38.42).endswith('changes by +0.0 points')
+    assert _verdict_ablated(38.42, 38.40).endswith('changes by +0.0 points')
+    assert _verdict_ablated(38.42, 36.42).endswith('changes by -2.0 points')

@@ -50,7 +50,8 @@ def _verdict_ablated(nominal: float, ablated: float) -> str:
     cost = nominal - ablated
     if cost >= 10.0:
         return f'uses its sensors: blind, it loses {cost:.1f} points'
-    return f'open loop in effect: blind, it changes by {-cost:+.1f} points'
+    # + 0.0: no change reads +0.0, not -0.0.
+    return f'open loop in effect: blind, it changes by {round(-cost, 1) + 0.0:+.1f} points'
 
 
 def _verdict_ros(offline: float, live: float) -> str:
