@@ -12,6 +12,7 @@ and >= 150 on the other engine), a strip plot of the distributions, ``transfer.j
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -51,7 +52,8 @@ def _verdict_ablated(nominal: float, ablated: float) -> str:
     cost = nominal - ablated
     if cost >= 10.0:
         return f'uses its sensors: blind, it loses {cost:.1f} points'
-    return f'open loop in effect: blind, it changes by {-cost:+.1f} points'
+    # + 0.0: no change reads +0.0, not -0.0.
+    return f'open loop in effect: blind, it changes by {round(-cost, 1) + 0.0:+.1f} points'
 
 
 def _verdict_ros(offline: float, live: float) -> str:
@@ -82,8 +84,10 @@ def _verdict_nominal(nominal: float, goal: str, corridor_end: bool) -> str:
 def transfer_report(genome: ControllerSpec, config: TrialConfig, perturbations: PerturbationSet,
                     *, worlds: int, seed: int, executor: Executor, out: Path,
                     ros_genome_path: Path | None = None,
-                    ros: RosConditions = DEFAULT_ROS) -> dict[str, Any]:
-    """Score ``genome`` as described above, on both engines; write the report into ``out``.
+                    ros: RosConditions = DEFAULT_ROS,
+                    engines: Sequence[str] = ENGINES) -> dict[str, Any]:
+    """Score ``genome`` as described above, on ``engines`` (those that can run here: every
+    one, or all but PyBullet on a Python it has no wheel for); write the report into ``out``.
     With ``ros_genome_path`` (the genome's file), also through ``sim_node`` + ``controller``
     in real time, in the first perturbed world with ``ros``'s latency and losses, against the
     offline trial in that world (which lockstep reproduces exactly)."""
@@ -91,7 +95,7 @@ def transfer_report(genome: ControllerSpec, config: TrialConfig, perturbations: 
     goal, corridor_end = goal_text(config)
     rows: list[dict[str, Any]] = []
     scores: dict[str, Any] = {}
-    for engine in ENGINES:
+    for engine in engines:
         trial = dataclasses.replace(config, physics=dataclasses.replace(config.physics,
                                                                         engine=engine))
         nominal = executor.map([genome], trial)[0].fitness
@@ -129,10 +133,11 @@ def transfer_report(genome: ControllerSpec, config: TrialConfig, perturbations: 
                          'fitness': [live_fitness],
                          'verdict': _verdict_ros(offline, live_fitness)})
     evolved = str((genome.provenance or {}).get('engine', config.physics.engine))
-    other = next(e for e in ENGINES if e != evolved)
-    median = scores[evolved]['perturbed']['median']
-    robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS
-                  and scores[other]['nominal'] >= REACHED_FITNESS)
+    others = [engine for engine in engines if engine != evolved]
+    other = ' and '.join(others) or 'another engine (none runs here)'
+    median = scores[evolved]['perturbed']['median'] if evolved in scores else 0.0
+    robust = bool(worlds >= ROBUST_SUCCESS_WORLDS and median >= REACHED_FITNESS and others
+                  and all(scores[engine]['nominal'] >= REACHED_FITNESS for engine in others))
     summary = {'genome_fitness': genome.fitness, 'scene': config.scene, 'goal': goal,
                'fitness_reading': config.fitness_reading, 'evolved_engine': evolved,
                'worlds': worlds, 'seed': seed, 'perturbation_set': perturbations.name,
