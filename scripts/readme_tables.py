@@ -53,6 +53,9 @@ class Row:
     """'evolution' (an evolver experiment), 'screen' (``make screen``: one experiment per arm)
     or 'baseline' (a CMA-ES folder of the script that preceded ``evolver --method cmaes``:
     ``summary.json`` with one entry per seed)."""
+    runs: int | None = None
+    """How many runs the experiment makes, for one whose runs are one-run experiments of
+    ``scripts/long_runs.py`` (no experiment-level ``experiment.json`` says it)."""
 
 
 ROWS = (
@@ -68,6 +71,9 @@ ROWS = (
     Row('`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo',
         'results/evolution/paper_steps',
         '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
+    Row('`paper_path` preset: `paper` scored by the length of the centre of mass\'s path, ODE',
+        'results/evolution/paper_path_ode',
+        '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
         'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
         'results/evolution/improved',
@@ -80,6 +86,13 @@ ROWS = (
         'results/baselines/corridor_rate60_model4_4000',
         '`evolver --method cmaes --runs 2 --budget 4000 --max-rate 60 --robust 4 '
         '--perturb-set model --out DIR`', 'baseline'),
+    Row('CMA-ES over a steered gait (waves, gains, levers, rate) with the wall estimator in '
+        'the loop, 2 + 2 `corridors` worlds of MuJoCo and PyBullet a candidate',
+        'results/evolution/steered_search',
+        '`evolver --method cmaes --family steered --start-from results/wall_estimator/steered.json '
+        '--robust 4 '
+        '--perturb-set corridors --robust-engines mujoco,pybullet --robust-statistic engine_min '
+        '--budget 300 --sigma0 0.06 --out DIR`', 'evolution', runs=5),
 )
 
 
@@ -95,11 +108,12 @@ def _planned(folder: Path, found: int) -> int:
     return int((record.get('options') or {}).get('runs') or found)
 
 
-def _evolution(folder: Path) -> tuple[list[str], bool]:
+def _evolution(folder: Path, runs_planned: int | None = None) -> tuple[list[str], bool]:
     runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
     if not runs and not (folder / 'experiment.json').is_file():
         raise TableError(f'{folder} holds no run_* folder and no experiment.json')
-    return _run_cells(runs, _planned(folder, len(runs)), lambda run: 'run ' + run.name[4:])
+    planned = runs_planned or _planned(folder, len(runs))
+    return _run_cells(runs, planned, lambda run: 'run ' + run.name[4:])
 
 
 def _screen(folder: Path) -> tuple[list[str], bool]:
@@ -160,7 +174,7 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
     for row in ROWS:
         folder = repo / row.folder
         if row.kind == 'evolution':
-            cells, final = _evolution(folder)
+            cells, final = _evolution(folder, row.runs)
         elif row.kind == 'screen':
             cells, final = _screen(folder)
         else:
