@@ -20,6 +20,7 @@ import pytest
 
 from snakebot_ros.analysis.runs import load_run, replay_as_scored
 from snakebot_ros.genome import load_genome
+from snakebot_ros.sim.controllers import read_controller
 from tests.cmaes_support import replay_baseline_best
 from tests.conftest import REPO
 
@@ -66,7 +67,8 @@ def test_every_committed_experiment_has_its_readme(folder: Path) -> None:
 
 @pytest.mark.parametrize('run_dir', EVOLVED, ids=_name)
 def test_an_evolved_best_replays_to_its_recorded_fitness(run_dir: Path) -> None:
-    genome = load_genome(run_dir / 'best.json')
+    # A GP genome, or a steered gait of a --family steered run.
+    genome = read_controller(run_dir / 'best.json')
     generation = (genome.provenance or {}).get('generation')
     assert genome.fitness is not None and isinstance(generation, int)
     again = replay_as_scored(load_run(run_dir), genome, generation)
