@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Keep the long experiments of ``results/evolution/`` going across sessions on this machine.
 
-Seven committed experiments take more CPU than one session has: the paper preset on ODE
+Eight committed experiments take more CPU than one session has: the paper preset on ODE
 (``paper_ode``, 20 runs of 200 x 40), the readings screen on MuJoCo (``screen_mujoco``,
 6 arms of 10 runs of 100 x 20), the screen's best reading at full scale (``paper_steps``,
 20 runs of 200 x 40 on MuJoCo), the path-length reading (``paper_path_ode``, 20 runs of
 200 x 40 on ODE; ``paper_path_mujoco``, 10 runs of 100 x 20 on MuJoCo), the steered
-controller's search (``steered_search``, 5 CMA-ES seeds of 300 candidates) and the GP with the
+controller's searches (``steered_search`` and ``steered_search_fast``, 5 CMA-ES seeds of 300
+candidates each, from two start gaits) and the GP with the
 wall estimator's terminals (``paper_walls``, 10 runs of 200 x 40 on MuJoCo). Each runs in a
 frozen worktree of the commit that made its first runs, so that every run of an experiment
 comes from the same code. A run is a pure function of its configuration and seed, so run K
@@ -117,6 +118,15 @@ EXPERIMENTS = (
                 '--sigma0', '0.06', '--robust', '4', '--perturb-set', 'corridors',
                 '--robust-engines', 'mujoco,pybullet', '--robust-statistic', 'engine_min',
                 '--workers', '1'), 5),
+    # The same search from the open plane's fastest robust gait (27.7 cm/s on MuJoCo's open
+    # plane against 22.8 for the gait above; 179 along +X without walls) under the same
+    # estimator, gains and levers, with a rate limit of 100 deg/s.
+    Experiment('steered_search_fast', 'FAST_COMMIT', Path('/work/wt-steered-fast-runs'),
+               ('--method', 'cmaes', '--family', 'steered', '--start-from',
+                'results/evolution/steered_search_fast/start.json', '--scene', 'corridor',
+                '--budget', '300', '--sigma0', '0.06', '--robust', '4', '--perturb-set',
+                'corridors', '--robust-engines', 'mujoco,pybullet', '--robust-statistic',
+                'engine_min', '--workers', '1'), 5),
     # Issue 33's GP arm: the paper's experiment with the wall estimator's offset and heading
     # as two more terminals, 10 runs at the paper's budget on MuJoCo.
     Experiment('paper_walls', 'ddeb366', Path('/work/wt-walls-runs'),
