@@ -121,7 +121,7 @@ EXPERIMENTS = (
     # The same search from the open plane's fastest robust gait (27.7 cm/s on MuJoCo's open
     # plane against 22.8 for the gait above; 179 along +X without walls) under the same
     # estimator, gains and levers, with a rate limit of 100 deg/s.
-    Experiment('steered_search_fast', 'FAST_COMMIT', Path('/work/wt-steered-fast-runs'),
+    Experiment('steered_search_fast', '3f33bf7', Path('/work/wt-steered-fast-runs'),
                ('--method', 'cmaes', '--family', 'steered', '--start-from',
                 'results/evolution/steered_search_fast/start.json', '--scene', 'corridor',
                 '--budget', '300', '--sigma0', '0.06', '--robust', '4', '--perturb-set',
