@@ -71,7 +71,7 @@ ROWS = (
     Row('`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo',
         'results/evolution/paper_steps',
         '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
-    Row('`paper_path` preset: `paper` scored by the length of the centre of mass\'s path, ODE',
+    Row("`paper_path` preset: `paper` scored by the length of the centre of mass's path, ODE",
         'results/evolution/paper_path_ode',
         '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
