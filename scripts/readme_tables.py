@@ -89,9 +89,9 @@ ROWS = (
     Row('CMA-ES over a steered gait (waves, gains, levers, rate) with the wall estimator in '
         'the loop, 2 + 2 `corridors` worlds of MuJoCo and PyBullet a candidate',
         'results/evolution/steered_search',
-        '`evolver --method cmaes --family steered --start-from results/wall_estimator/steered.json '
-        '--robust 4 '
-        '--perturb-set corridors --robust-engines mujoco,pybullet --robust-statistic engine_min '
+        '`evolver --method cmaes --family steered --start-from '
+        'results/wall_estimator/steered.json --robust 4 --perturb-set corridors '
+        '--robust-engines mujoco,pybullet --robust-statistic engine_min '
         '--budget 300 --sigma0 0.06 --out DIR`', 'evolution', runs=5),
 )
 
