@@ -110,7 +110,7 @@ def _planned(folder: Path, found: int) -> int:
 
 def _evolution(folder: Path, runs_planned: int | None = None) -> tuple[list[str], bool]:
     runs = sorted(p for p in folder.glob('run_*') if p.is_dir())
-    if not runs and not (folder / 'experiment.json').is_file():
+    if not runs and not (folder / 'experiment.json').is_file() and runs_planned is None:
         raise TableError(f'{folder} holds no run_* folder and no experiment.json')
     planned = runs_planned or _planned(folder, len(runs))
     return _run_cells(runs, planned, lambda run: 'run ' + run.name[4:])

@@ -82,10 +82,10 @@ def test_a_run_under_way_leaves_a_bundle_that_restores_it(tmp_path: Path,
 def test_the_experiments_take_turns(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(long_runs, 'finished', lambda folder: False)  # nothing run yet
     runs = long_runs.pending(tmp_path)
-    assert len(runs) == 60 + 20 + 20 + 20 + 10
-    assert [run.experiment.name for run in runs[:6]] == [
+    assert len(runs) == 60 + 20 + 20 + 20 + 10 + 5 + 5 + 10
+    assert [run.experiment.name for run in runs[:9]] == [
         'screen_mujoco', 'paper_ode', 'paper_steps', 'paper_path_ode', 'paper_path_mujoco',
-        'screen_mujoco']
+        'steered_search', 'steered_search_fast', 'paper_walls', 'screen_mujoco']
     only = long_runs.pending(tmp_path, 'paper_steps')
     assert [run.seed for run in only] == list(range(20))
 

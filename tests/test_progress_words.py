@@ -53,6 +53,8 @@ def test_the_evolver_says_what_it_scores_after_the_last_generation(tmp_path: Pat
     assert 'scoring the best' not in again.stdout
 
 
+@pytest.mark.flaky(reruns=2)  # the interrupt lands by wall-clock timing: on a loaded machine
+# the tiny experiment once ran to its end between the line read and the signal
 def test_ctrl_c_prints_the_command_that_resumes(tmp_path: Path) -> None:
     out = tmp_path / 'stopped'
     # Many generations of a tiny run: the interrupt comes well before the end.

@@ -116,7 +116,7 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     improved = next(line for line in lines if line.startswith('| `improved`'))
     assert '| 1 of 2 finished (under way) | 0 of 1 | 0 of 1 | 90.0 (run 00; 80.0, 50.0) |' \
         in improved
-    baseline = lines[-1]
+    baseline = next(line for line in lines if line.startswith('| CMA-ES, the same family'))
     assert '| 1 × 400 trials | 0 of 1 | 0 of 1 | 120.0 (seed 0; 100.0, 30.0) |' in baseline
 
     bests = [line for line, _ in script.gp_bests_rows(tmp_path)]
