@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from snakebot_ros.evolution.progress import Countdown
 from tests.conftest import GENOMES, REPO
 
