@@ -231,6 +231,19 @@ def genome_trial(prog: str, genome: Genome | SteeredGait, config: TrialConfig, *
                     + (f' ({", ".join(changeable)} to change)' if changeable else ''))
 
 
+def world_words(config: TrialConfig, seed: int | None = None,
+                set_name: str | None = None) -> str:
+    """The world of a trial in a few words, '' for the nominal one: the perturbed world of
+    ``seed`` (of the set ``set_name``) and the damaged actuators, which every world keeps."""
+    words = [f'perturbed world {seed}' + (f' of set {set_name!r}' if set_name else '')
+             ] if seed is not None else []
+    for name, actuators in (('limp', config.world.limp_actuators),
+                            ('stuck', config.world.stuck_actuators)):
+        if actuators:
+            words.append(f'{name} actuators {",".join(map(str, actuators))}')
+    return ', '.join(words)
+
+
 def with_recorded_damage(config: TrialConfig, world: WorldVariation) -> WorldVariation:
     """``world`` (a world drawn from a perturbation set) carrying the damage
     ``config``'s world has: a perturbed world of a damaged genome stays damaged

@@ -14,7 +14,7 @@ import numpy as np
 from snakebot_ros.cli.common import (NOMINAL_WORLD_SEED, UsageError, add_engine_option,
                                      check_port, check_world_seed,
                                      genome_trial, load_controller_file, perturb_set_help,
-                                     run_cli, scene_help, with_recorded_damage)
+                                     run_cli, scene_help, with_recorded_damage, world_words)
 from snakebot_ros.config import FITNESS_READINGS, TrialConfig
 from snakebot_ros.genome import Genome
 from snakebot_ros.perturb import DEFAULT_SET, PerturbationSet, load_perturbation_set, world_seeds
@@ -74,19 +74,6 @@ def build_parser() -> argparse.ArgumentParser:
                         f'{FOXGLOVE_PORT}; 0: any free port), when a Foxglove client connects')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     return parser
-
-
-def world_words(config: TrialConfig, seed: int | None = None,
-                set_name: str | None = None) -> str:
-    """The world of a trial in a few words, '' for the nominal one: the perturbed world of
-    ``seed`` (of the set ``set_name``) and the damaged actuators, which every world keeps."""
-    words = [f'perturbed world {seed}' + (f' of set {set_name!r}' if set_name else '')
-             ] if seed is not None else []
-    for name, actuators in (('limp', config.world.limp_actuators),
-                            ('stuck', config.world.stuck_actuators)):
-        if actuators:
-            words.append(f'{name} actuators {",".join(map(str, actuators))}')
-    return ', '.join(words)
 
 
 def format_summary(result: TrialResult, genome_path: str,

@@ -18,7 +18,13 @@ controller reads is refused.
   starts afresh.
 - On the wall clock it runs a 25 Hz timer and steps the controller at the time since the
   first readings came. Readings older than ``readings_timeout_s`` do not count: the controller
-  then publishes its last command again (holds it) and warns, throttled.
+  then publishes its last command again (holds it).
+
+Either way a silence is said once, not every second: one warning when the inputs stop (again
+only when what is missing changes), one line when the sim leaves the graph (nothing publishes
+the joint states), one when readings come again. The controller does not exit when its sim
+does: a sim's silence does not tell a finished trial (a lockstep sim waits for a reset) from a
+restarting sim or a robot's driver that paused, and the controller picks up either.
 
 ``controller --managed`` is the same controller as a lifecycle (managed) node, driven through
 ``/controller/change_state``: ``configure`` loads and checks the genome (``--genome``, or the
@@ -104,14 +110,28 @@ def _describe(spec: ControllerSpec, controller: Controller, config: TrialConfig)
     sampling = getattr(lrf, 'sampling', 'held')
     text += (f'threshold {lrf.threshold_deg:g} deg' if sampling == 'held'
              else 'read every period')
-    text += f'; reads: {", ".join(sorted(controller.reads)) or "joint angles only"}'
-    if controller.imu_segment is not None and 'imu' in controller.reads:
-        text += f' (IMU of {segment_link(controller.imu_segment)})'
+    text += '; ' + _reads_words(controller)
     if spec.max_rate_deg_s is not None:
         text += f'; commands rate-limited to {spec.max_rate_deg_s:g} deg/s'
     if getattr(spec, 'time_unit', 'second') != 'second':
         text += f'; time in {config.period_s * 1000:g} ms steps'
     return text + ', as the file records'
+
+
+def _reads_words(controller: Controller) -> str:
+    """What the controller reads besides the joint angles, in plain words: "its expressions
+    read the LRF", "its expressions do not read the LRF (joint angles only)", "it reads the
+    LRF and the IMU of segment_7"."""
+    genome = controller.kind == 'genome'
+    who, read = ('its expressions', 'read') if genome else ('it', 'reads')
+    sensors = []
+    if 'lrf' in controller.reads:
+        sensors.append('the LRF')
+    if 'imu' in controller.reads and controller.imu_segment is not None:
+        sensors.append(f'the IMU of {segment_link(controller.imu_segment)}')
+    if not sensors:
+        return f'{who} {"do" if genome else "does"} not read the LRF (joint angles only)'
+    return f'{who} {read} {" and ".join(sensors)}'
 
 
 class _Controller(Node):
@@ -156,7 +176,10 @@ class _Controller(Node):
         self._start_ns: int | None = None
         self._last_command: np.ndarray | None = None
         self._last_period_s = time.monotonic()
-        self._warn_after_s = 2 * WARN_EVERY_S
+        self._quiet_key: object = None
+        """What kind of silence was last said (None: the inputs flow)."""
+        self._quiet_said_s = 0.0
+        self._sim_gone = False
         self._pub = publisher
         self._inputs = [
             self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos),
@@ -270,13 +293,38 @@ class _Controller(Node):
     def _watchdog(self) -> None:
         quiet_s = time.monotonic() - self._last_period_s
         if quiet_s < 2 * WARN_EVERY_S:
-            self._warn_after_s = 2 * WARN_EVERY_S
-        elif quiet_s >= self._warn_after_s:
-            # Each warning waits twice as long as the one before: a sim whose trial is over
-            # (waiting for a reset) is quiet for good.
-            self._warn_after_s = 2 * quiet_s
-            self.get_logger().warning(f'no readings for {quiet_s:.1f} s on sim time; the last '
-                                      'command stays')
+            self._quiet(None)
+        else:
+            self._quiet(f'no readings for {quiet_s:.1f} s on sim time; the last command stays',
+                        key='sim time')
+
+    # -- saying what stopped, once ------------------------------------------------------------
+    def _quiet(self, what: str | None, key: object = None) -> None:
+        """Say once that the inputs stopped (``what``; ``key``, default ``what``, is its kind:
+        another kind, such as another input missing, is said again, at most every
+        ``WARN_EVERY_S``), once that they came back (``what`` None), and once that the sim left
+        the graph while they were quiet.
+        A sim whose trial is over, or that has exited, is quiet for good: a warning a second
+        would bury the last lines worth reading."""
+        if what is None:
+            if self._quiet_key is not None:
+                self.get_logger().info('readings again: commanding')
+            self._quiet_key = None
+            self._sim_gone = False
+            return
+        key = what if key is None else key
+        now = time.monotonic()
+        if key != self._quiet_key and (self._quiet_key is None
+                                       or now - self._quiet_said_s >= WARN_EVERY_S):
+            self._quiet_key, self._quiet_said_s = key, now
+            self.get_logger().warning(
+                f'{what} (said once; "readings again" when they come)')
+        # Left: it was heard before (a controller started first waits for it in silence).
+        gone = self._joints is not None and self.count_publishers(JOINT_STATES_TOPIC) == 0
+        if gone and not self._sim_gone:
+            self.get_logger().info(f'nothing publishes {JOINT_STATES_TOPIC} any more: the sim '
+                                   'has left the graph')
+        self._sim_gone = gone
 
     # -- wall clock: 25 Hz ------------------------------------------------------------------
     def _tick(self) -> None:
@@ -286,6 +334,7 @@ class _Controller(Node):
         if missing:
             self._hold(missing)
             return
+        self._quiet(None)
         assert self._joints is not None
         self._new_trial_if_rewound(self._joints.stamp_ns)
         now_ns = self.get_clock().now().nanoseconds
@@ -301,9 +350,10 @@ class _Controller(Node):
     def _hold(self, missing: list[str]) -> None:
         if self._last_command is not None:
             self._publish(self._last_command)
-        held = 'holding the last command' if self._last_command is not None else 'no command yet'
-        self.get_logger().warning(f'no fresh {" and ".join(missing)}; {held}',
-                                  throttle_duration_sec=WARN_EVERY_S)
+        held = ('holding the last command' if self._last_command is not None
+                else 'no command yet')
+        # The kind of silence is what is missing, not whether a command was sent yet.
+        self._quiet(f'no fresh {" and ".join(missing)}; {held}', key=tuple(missing))
 
 
 class ControllerNode(_Controller):

@@ -50,7 +50,7 @@ from visualization_msgs.msg import MarkerArray
 
 from snakebot_ros.cli.common import (UsageError, genome_trial, load_controller_file,
                                      perturb_set_help, scene_help, with_engine,
-                                     with_recorded_damage)
+                                     with_recorded_damage, world_words)
 from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_link
 from snakebot_ros.files import write_text
@@ -185,6 +185,9 @@ class Settings:
     """Whether the controller reads every ray every period (the views show them all fired)."""
     note: str = ''
     """The one line saying what was taken from the genome's record ('' when nothing)."""
+    world: str = 'nominal world'
+    """The world in a few words (:func:`world_words`): the perturbed world and its set, the
+    limp and stuck actuators; 'nominal world' for neither."""
 
 
 def _settings(node: Node, options: argparse.Namespace) -> Settings:
@@ -278,13 +281,17 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
         perturbations = load_perturbation_set(perturb_set)
         config = replace(config, world=with_recorded_damage(
             config, perturbations.draw(world, robot)))
+        world_text = world_words(config, world, perturbations.name)
+    else:
+        world_text = world_words(config)
     return Settings(config=config, mode=mode, orientation_deg=orientation_deg,
                     range_cm=range_cm, threshold_deg=threshold_deg,
                     latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
                     start_on_command=start_on_command, summary=summary,
                     exit_when_done=exit_when_done, markers_hz=markers_hz,
                     foxglove_port=foxglove_port, imu_segment=imu_segment,
-                    every_period=every_period, note=note)
+                    every_period=every_period, note=note,
+                    world=world_text or 'nominal world')
 
 
 def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
@@ -411,6 +418,7 @@ class SimNode(Node):
         self.lockstep = settings.mode == 'lockstep'
         self.summary_path = Path(settings.summary) if settings.summary else None
         self.exit_when_done = settings.exit_when_done
+        self.world_text = settings.world
         self.finished = Future()
         """Done when a trial is over and ``--exit-when-done`` was given."""
         scene = load_scene(config.scene, length_m=robot.length_m)
@@ -448,7 +456,7 @@ class SimNode(Node):
             self.get_logger().info(settings.note)
         self.get_logger().info(
             f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r} on '
-            f'{config.physics.engine}; LRF '
+            f'{config.physics.engine}, {settings.world}; LRF '
             f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm; '
             f'IMU on {self._imu_frame}' + self._views.describe())
         self._publish_state()
@@ -534,8 +542,9 @@ class SimNode(Node):
                                result.fitness_path)
         self.get_logger().info(
             f'trial over: fitness {scored}, distance {result.distance_cm:.1f} cm in '
-            f'{result.duration_s:.2f} s' + ('; exiting (exit_when_done)' if self.exit_when_done
-                                            else f'; {RESET_SERVICE} starts another'))
+            f'{result.duration_s:.2f} s ({self.world_text})'
+            + ('; exiting (exit_when_done)' if self.exit_when_done
+               else f'; {RESET_SERVICE} starts another'))
         self.get_logger().info(f'trial summary: {text}')
         if self.summary_path is not None:
             write_text(self.summary_path, text + '\n')  # a reader never sees half of it
