@@ -19,7 +19,7 @@ import logging
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -71,15 +71,20 @@ def stats_message(run: int, seed: int, stats: Any, stop: str, time_ns: int) -> D
 
 
 class GenerationReporter:
-    """Progress that also publishes each generation and records its best trial in a bag."""
+    """Progress that also publishes each generation and records its best trial in a bag;
+    ``announce`` says once a run where its bags go."""
 
     def __init__(self, node: Node, out: Path, config: EvolutionConfig, inner: Progress, *,
-                 bags: bool, replays: Any = None) -> None:
+                 bags: bool, replays: Any = None,
+                 announce: Callable[[str], None] | None = None) -> None:
         self._node = node
         self._out = out
         self._config = config
         self._inner = inner
         self._bags = bags
+        self._announce = announce or (lambda text: print(text, file=sys.stderr, flush=True))
+        self._announced: set[int] = set()
+        """The runs whose bags' folder was named."""
         self._replays = replays
         """``--foxglove``: a :class:`snakebot_ros.foxglove_view.TrialReplays`, or None."""
         self._pub = node.create_publisher(DiagnosticArray, STATS_TOPIC, STATS_QOS)
@@ -100,6 +105,11 @@ class GenerationReporter:
         self._pub.publish(stats_message(run, seed, stats, stop, time.time_ns()))
         if self._bags or self._replays is not None:
             self._record(run, seed, stats, stop)
+        if self._bags and run not in self._announced:
+            self._announced.add(run)
+            bags = run_directory(self._out, run) / 'bags'
+            self._announce(f'run {run:02d}: the best trial of each generation is recorded as a '
+                           f'bag in {bags}/gen_NNN (`analyze {bags}/gen_000` draws one)')
 
     def _record(self, run: int, seed: int, stats: Any, stop: str) -> None:
         directory = run_directory(self._out, run)
@@ -180,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
                    _replays(args.foxglove, experiment.config))
         lines = PlainProgress()
         reporter = GenerationReporter(node, args.out, experiment.config, lines,
-                                      bags=not args.no_bags, replays=replays)
+                                      bags=not args.no_bags, replays=replays,
+                                      announce=lambda text: lines.note(f'{PROG}: {text}'))
         try:
             summary = run_experiment(experiment, executor, progress=reporter,
                                      holdout_worlds=args.holdout,

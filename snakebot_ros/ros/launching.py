@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -53,6 +54,13 @@ DOMAIN_IDS = (1, 101)
 ephemeral ones on Linux."""
 STOP_S = 10.0
 """How long a node gets to end after SIGINT before it is killed. Seconds."""
+SIM_STARTED = ' trial of '
+"""Words of ``sim_node``'s start line (``lockstep trial of 20 s in scene ...``), logged once
+its settings are checked and its world is built: the sim is up."""
+SIM_READY_S = 60.0
+"""The twin starts the controller once the sim has said :data:`SIM_STARTED`, or after this
+long if the sim is still running without a word of it (a log format without the message).
+Seconds."""
 
 ParameterValue = str | bool | int | float
 BOOLEANS: dict[str, bool | None] = {'': None, 'true': True, 'false': False}
@@ -212,20 +220,25 @@ class NodeProcess:
 
     Its stderr, where ROS logs, goes to ``log_path`` (appended, so that a node restarted under
     the same name keeps one log; :meth:`log` reads this process's part), to this process's own
-    stderr with ``screen``, or nowhere.
+    stderr with ``screen`` (through this process, line by line, with ``relay``, so that
+    :meth:`log` has it too), or nowhere.
     """
 
     def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str],
                  log_path: Path | None = None, *, screen: bool = False,
-                 command: Sequence[str] | None = None) -> None:
+                 command: Sequence[str] | None = None, relay: bool = False) -> None:
         self.module = module
         self.args = list(args)
         self.log_path = log_path
         argv = list(command) if command is not None else [sys.executable, '-m', module,
                                                           *self.args]
-        stderr: int | IO[bytes] | None = None if screen else subprocess.DEVNULL
+        relay = relay and screen and log_path is None
+        stderr: int | IO[bytes] | None = (subprocess.PIPE if relay else
+                                          None if screen else subprocess.DEVNULL)
         log: IO[bytes] | None = None
         self._log_start = 0
+        self._relayed: list[bytes] = []
+        self._relay: threading.Thread | None = None
         if log_path is not None:
             log_path.parent.mkdir(parents=True, exist_ok=True)
             log = stderr = open(log_path, 'ab')
@@ -237,12 +250,31 @@ class NodeProcess:
         finally:
             if log is not None:
                 log.close()  # the child holds its own descriptor
+        if relay:
+            self._relay = threading.Thread(target=self._pass_on, daemon=True)
+            self._relay.start()
+
+    def _pass_on(self) -> None:
+        """``relay``: the child's stderr to this process's, each line as it comes, kept."""
+        stream = self.process.stderr
+        assert stream is not None
+        out = sys.stderr.buffer
+        for line in iter(stream.readline, b''):
+            self._relayed.append(line)
+            out.write(line)
+            out.flush()
+        stream.close()
+
+    def _relayed_all(self) -> None:
+        """After the exit: wait until the relay has passed on the child's last lines."""
+        if self._relay is not None:
+            self._relay.join(timeout=STOP_S)
 
     def log(self) -> str:
         """Everything this process of the node wrote on stderr so far (its ROS log lines
         among them), not what an earlier process of the same name left in the file."""
         if self.log_path is None:
-            return ''
+            return b''.join(self._relayed).decode('utf-8', errors='replace')
         with open(self.log_path, 'rb') as file:
             file.seek(self._log_start)
             return file.read().decode('utf-8', errors='replace')
@@ -252,46 +284,72 @@ class NodeProcess:
 
     def wait(self, timeout_s: float | None = None) -> int:
         """Wait for the exit; its status (``subprocess.TimeoutExpired`` after ``timeout_s``)."""
-        return self.process.wait(timeout=timeout_s)
+        status = self.process.wait(timeout=timeout_s)
+        self._relayed_all()
+        return status
 
     def kill(self) -> None:
         """SIGKILL: the node dies without any clean-up, as in a crash."""
         self.process.kill()
-        self.process.wait(timeout=STOP_S)
+        self.wait(timeout_s=STOP_S)
 
     def interrupt(self, timeout_s: float = 15.0) -> int:
         """SIGINT (Ctrl-C), then the exit status."""
         self.process.send_signal(signal.SIGINT)
-        return self.process.wait(timeout=timeout_s)
+        return self.wait(timeout_s)
 
     def stop(self, timeout_s: float = STOP_S) -> None:
         """End the process whatever its state: SIGINT, then SIGKILL if it lingers."""
         if self.alive():
             self.process.send_signal(signal.SIGINT)
             try:
-                self.process.wait(timeout=timeout_s)
+                self.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 self.kill()
+        self._relayed_all()
 
 
 class NodePair:
     """``sim_node`` and ``controller`` of a :class:`PairLaunch`, started at once (a context
-    manager that stops both)."""
+    manager that stops both).
+
+    With ``sim_first`` the controller starts only once the sim is up (it has logged
+    :data:`SIM_STARTED`), and not at all when the sim exits first, refusing its settings: then
+    :attr:`nodes` holds the sim alone, and the sim's error is the last line its user reads.
+    """
 
     def __init__(self, launch: PairLaunch, *, env: Mapping[str, str],
-                 log_dir: Path | None = None, screen: bool = False) -> None:
+                 log_dir: Path | None = None, screen: bool = False,
+                 sim_first: bool = False) -> None:
         params = Path(launch.params_file) if launch.params_file else None
         self.lines = pair_lines(launch)
         self.nodes: list[NodeProcess] = []
         try:
             for line in self.lines:
+                if self.nodes and sim_first and not self._sim_up():
+                    break
                 self.nodes.append(NodeProcess(
                     line.module, line.arguments, env, screen=screen,
                     log_path=None if log_dir is None else log_dir / f'{line.executable}.log',
-                    command=line.command(params)))
+                    command=line.command(params), relay=sim_first))
         except BaseException:
             self.stop()
             raise
+
+    def _sim_up(self, poll_s: float = 0.05) -> bool:
+        """Wait until the sim has said it started (True) or has exited (False); True after
+        :data:`SIM_READY_S` of a sim that runs without saying it."""
+        end = time.monotonic() + SIM_READY_S
+        while self.sim.alive():
+            if SIM_STARTED in self.sim.log() or time.monotonic() > end:
+                return True
+            time.sleep(poll_s)
+        return False
+
+    @property
+    def started(self) -> bool:
+        """Whether both nodes were started (with ``sim_first``: the sim did not refuse)."""
+        return len(self.nodes) == len(self.lines)
 
     @property
     def sim(self) -> NodeProcess:
@@ -385,19 +443,32 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f'launching: error: {error}', file=sys.stderr)
         return 2
-    with _terminate_as_interrupt(), NodePair(launch, env=dict(os.environ), screen=True) as pair:
+    with _terminate_as_interrupt():
         try:
-            ended = pair.wait_any()
+            pair = NodePair(launch, env=dict(os.environ), screen=True, sim_first=True)
         except KeyboardInterrupt:
-            return 0
-        status = int(ended.process.returncode)
-        if ended is pair.sim and status == 0 and launch.ends_with_trial:
-            # The sim logged the trial's fitness and left: the controller has nothing to do.
-            pair.controller.stop()
-            print(f'launching: the trial is over; controller ended with status '
-                  f'{pair.controller.process.returncode}', file=sys.stderr, flush=True)
-            return int(pair.controller.process.returncode or 0)
-        return status
+            return 0  # stopped while the sim started: nothing left running
+        with pair:
+            return _wait_pair(pair, launch)
+
+
+def _wait_pair(pair: NodePair, launch: PairLaunch) -> int:
+    """The twin's wait for its started pair; its exit status (see :func:`main`)."""
+    try:
+        if not pair.started:
+            # The sim refused to start (its one line said why): no controller to wait for.
+            return pair.sim.wait()
+        ended = pair.wait_any()
+    except KeyboardInterrupt:
+        return 0
+    status = int(ended.wait())
+    if ended is pair.sim and status == 0 and launch.ends_with_trial:
+        # The sim logged the trial's fitness and left: the controller has nothing to do.
+        pair.controller.stop()
+        print(f'launching: the trial is over; controller ended with status '
+              f'{pair.controller.process.returncode}', file=sys.stderr, flush=True)
+        return int(pair.controller.process.returncode or 0)
+    return status
 
 
 if __name__ == '__main__':
