@@ -82,10 +82,22 @@ def test_the_twin_in_lockstep_ends_with_its_trial_and_prints_its_fitness(
         periods=10, scene='open', physics=PhysicsConfig(engine='mujoco')))
     scored = readings_text(offline.fitness_reading, offline.fitness_displacement,
                            offline.fitness_path)
-    assert f'trial over: fitness {scored}, distance {offline.distance_cm:.1f} cm in 0.40 s; ' \
-           'exiting (exit_when_done)' in err
+    assert f'trial over: fitness {scored}, distance {offline.distance_cm:.1f} cm in 0.40 s ' \
+           '(nominal world); exiting (exit_when_done)' in err
     assert 'launching: the trial is over; controller ended with status 0' in err
     assert 'Traceback' not in err
+
+
+def test_the_twin_starts_no_controller_when_the_sim_refuses_to_start(tmp_path: Path) -> None:
+    env = ros_env(launching.private_domain_id(), tmp_path)
+    status, out, err = _run_group(
+        [sys.executable, '-m', 'snakebot_ros.ros.launching', f'genome:={SIDEWINDER}',
+         'scene:=nowhere', 'engine:=mujoco', 'mode:=lockstep'],
+        env=env, cwd=tmp_path, timeout_s=120)
+    assert status == 2, (status, err)
+    # The sim's one line is the last thing the user reads: no controller was started.
+    assert err.strip().splitlines()[-1].startswith('sim_node: error: nowhere: unknown scene')
+    assert '[controller]' not in err and 'Traceback' not in err
 
 
 class _Recorded:

@@ -133,30 +133,3 @@ def test_sigint_stops_both_with_status_0(graph: RosGraph, mode: str) -> None:
     assert status == 0, (status, sim.log()[-3000:])
     status = controller.interrupt()
     assert status == 0, (status, controller.log()[-3000:])
-
-
-def test_on_sim_time_a_quiet_sim_is_warned_of_ever_more_seldom(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    # A lockstep sim whose trial is over waits for a reset, quiet for good: the controller
-    # warns after 2 s, then each time the quiet has doubled, not every second.
-    from types import SimpleNamespace
-
-    from snakebot_ros.ros import controller_node
-    warned: list[str] = []
-    node = SimpleNamespace(_last_period_s=0.0, _warn_after_s=2.0,
-                           get_logger=lambda: SimpleNamespace(warning=warned.append))
-    clock = {'now': 0.0}
-    monkeypatch.setattr(controller_node.time, 'monotonic', lambda: clock['now'])
-    for tick in range(121):  # a minute of the watchdog's half-second ticks
-        clock['now'] = tick / 2
-        controller_node._Controller._watchdog(node)  # type: ignore[arg-type]
-    assert [w.split(' s ')[0] for w in warned] == [
-        'no readings for 2.0', 'no readings for 4.0', 'no readings for 8.0',
-        'no readings for 16.0', 'no readings for 32.0']
-    # Readings again, then quiet again: the first warning comes after 2 s once more.
-    node._last_period_s = 60.0
-    warned.clear()
-    for tick in range(121, 127):
-        clock['now'] = tick / 2
-        controller_node._Controller._watchdog(node)  # type: ignore[arg-type]
-    assert warned == ['no readings for 2.0 s on sim time; the last command stays']

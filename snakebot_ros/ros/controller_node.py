@@ -20,9 +20,9 @@ controller reads is refused.
   first readings came. Readings older than ``readings_timeout_s`` do not count: the controller
   then publishes its last command again (holds it).
 
-Either way a silence is said once, not every second: one warning when the inputs stop (again
-only when what is missing changes), one line when the sim leaves the graph (nothing publishes
-the joint states), one when readings come again. The controller does not exit when its sim
+Either way a silence is said once, not every second: one warning when the inputs have stopped
+for a second (two on sim time), one line when the sim leaves the graph (nothing publishes the
+joint states), one when readings come again. The controller does not exit when its sim
 does: a sim's silence does not tell a finished trial (a lockstep sim waits for a reset) from a
 restarting sim or a robot's driver that paused, and the controller picks up either.
 
@@ -176,10 +176,11 @@ class _Controller(Node):
         self._start_ns: int | None = None
         self._last_command: np.ndarray | None = None
         self._last_period_s = time.monotonic()
-        self._quiet_key: object = None
-        """What kind of silence was last said (None: the inputs flow)."""
-        self._quiet_said_s = 0.0
+        self._quiet_said = False
+        """Whether the silence going on was said."""
         self._sim_gone = False
+        self._held_since_s: float | None = None
+        """Wall clock: when the controller began to hold (None: it commands)."""
         self._pub = publisher
         self._inputs = [
             self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos),
@@ -295,30 +296,22 @@ class _Controller(Node):
         if quiet_s < 2 * WARN_EVERY_S:
             self._quiet(None)
         else:
-            self._quiet(f'no readings for {quiet_s:.1f} s on sim time; the last command stays',
-                        key='sim time')
+            self._quiet(f'no readings for {quiet_s:.1f} s on sim time; the last command stays')
 
     # -- saying what stopped, once ------------------------------------------------------------
-    def _quiet(self, what: str | None, key: object = None) -> None:
-        """Say once that the inputs stopped (``what``; ``key``, default ``what``, is its kind:
-        another kind, such as another input missing, is said again, at most every
-        ``WARN_EVERY_S``), once that they came back (``what`` None), and once that the sim left
-        the graph while they were quiet.
-        A sim whose trial is over, or that has exited, is quiet for good: a warning a second
-        would bury the last lines worth reading."""
+    def _quiet(self, what: str | None) -> None:
+        """Say once that the inputs stopped (``what``, said at the first call of a silence),
+        once that they came back (``what`` None), and once that the sim left the graph while
+        they were quiet. A sim whose trial is over, or that has exited, is quiet for good: a
+        warning a second would bury the last lines worth reading."""
         if what is None:
-            if self._quiet_key is not None:
+            if self._quiet_said:
                 self.get_logger().info('readings again: commanding')
-            self._quiet_key = None
-            self._sim_gone = False
+            self._quiet_said = self._sim_gone = False
             return
-        key = what if key is None else key
-        now = time.monotonic()
-        if key != self._quiet_key and (self._quiet_key is None
-                                       or now - self._quiet_said_s >= WARN_EVERY_S):
-            self._quiet_key, self._quiet_said_s = key, now
-            self.get_logger().warning(
-                f'{what} (said once; "readings again" when they come)')
+        if not self._quiet_said:
+            self._quiet_said = True
+            self.get_logger().warning(f'{what} (said once; "readings again" when they come)')
         # Left: it was heard before (a controller started first waits for it in silence).
         gone = self._joints is not None and self.count_publishers(JOINT_STATES_TOPIC) == 0
         if gone and not self._sim_gone:
@@ -332,8 +325,9 @@ class _Controller(Node):
         missing = [name for name, reading in self._inputs_in()
                    if reading is None or now - reading.arrived_s > self.timeout_s]
         if missing:
-            self._hold(missing)
+            self._hold(missing, now)
             return
+        self._held_since_s = None
         self._quiet(None)
         assert self._joints is not None
         self._new_trial_if_rewound(self._joints.stamp_ns)
@@ -347,13 +341,17 @@ class _Controller(Node):
                                     elapsed_ns / 1e9))
         self._last_stamp = self._joints.stamp_ns
 
-    def _hold(self, missing: list[str]) -> None:
+    def _hold(self, missing: list[str], now: float) -> None:
         if self._last_command is not None:
             self._publish(self._last_command)
-        held = ('holding the last command' if self._last_command is not None
-                else 'no command yet')
-        # The kind of silence is what is missing, not whether a command was sent yet.
-        self._quiet(f'no fresh {" and ".join(missing)}; {held}', key=tuple(missing))
+        if self._held_since_s is None:
+            self._held_since_s = now
+        # Said after a while: inputs stopping together (a sim that exits) time out one tick
+        # after another, and a blip of a few periods is not worth a line.
+        if now - self._held_since_s >= WARN_EVERY_S:
+            held = ('holding the last command' if self._last_command is not None
+                    else 'no command yet')
+            self._quiet(f'no fresh {" and ".join(missing)}; {held}')
 
 
 class ControllerNode(_Controller):

@@ -38,7 +38,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
+from rclpy.event_handler import (PublisherEventCallbacks, QoSPublisherMatchedInfo,
+                                 QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -438,8 +439,9 @@ class SimNode(Node):
         self._lrf_pub = self.create_publisher(LaserScan, LRF_TOPIC, messages.TOPIC_QOS,
                                               event_callbacks=matched)
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, messages.TOPIC_QOS)
-        self.create_subscription(Float64MultiArray, COMMANDS_TOPIC, self._on_command,
-                                 messages.TOPIC_QOS)
+        self.create_subscription(
+            Float64MultiArray, COMMANDS_TOPIC, self._on_command, messages.TOPIC_QOS,
+            event_callbacks=SubscriptionEventCallbacks(matched=self._on_commanders))
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         # Kept on the node: a latched message lives as long as its publisher.
         self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
@@ -496,6 +498,14 @@ class SimNode(Node):
         # A controller that just appeared missed the state it must answer: send it again.
         if self.lockstep and info.current_count_change > 0 and not self.world.done:
             self._publish_state()
+
+    def _on_commanders(self, info: QoSSubscriptionMatchedInfo) -> None:
+        # Two controllers, or another graph on this ROS domain: their commands would mix, and
+        # a lockstep trial would step once per command of either.
+        if info.current_count > 1 and info.current_count_change > 0:
+            self.get_logger().warning(
+                f'{info.current_count} publishers on {COMMANDS_TOPIC}: their commands mix in '
+                'this trial (another controller, or another graph on this ROS_DOMAIN_ID?)')
 
     def _resend(self) -> None:
         if not self.world.done and time.monotonic() - self._last_publish >= RESEND_S:
