@@ -7,7 +7,9 @@ engine, scene, mode, world, params_file) into the same two nodes: ``sim_node`` a
 ``ros2 launch``), ``python -m snakebot_ros.ros.launching genome:=G.json mode:=lockstep`` starts
 the pair with the same arguments and stops both on Ctrl-C, or when the sim exits: with
 ``exit_when_done`` (the default in lockstep) the sim exits when its trial is over, having
-logged its fitness, and the controller is stopped after it.
+logged its fitness, and the controller is stopped after it. The twin starts the controller
+once the sim is up (:class:`NodePair`'s ``sim_first``): a sim that refuses its settings ends the
+twin with its one line and its status, and no controller is started.
 
 Plain Python, no rclpy: a node is a ``python -m snakebot_ros.ros.MODULE`` process, and
 :func:`isolated_env` keeps it on a ROS domain of its own, discovering this host only.

@@ -20,6 +20,10 @@ it publishes the robot's URDF, with the frames of the range finders it simulates
   that starts late, or restarts, picks the trial up where it is.
 
 ``/snakebot/reset`` (std_srvs/Trigger) rebuilds the world and starts a new trial at time 0.
+The start line and the ``trial over`` line name the world (nominal, or the perturbed world of
+``--world`` and its set) and the limp and stuck actuators. A second publisher on
+``/snakebot/joint_commands`` (another controller, or another graph on the same domain) is
+warned of: its commands would mix into the trial.
 
 Every ``markers_hz`` of trial time, while anyone subscribes, it publishes the 3-D scene on
 ``/snakebot/markers`` (visualization_msgs/MarkerArray in the ``world`` frame: the segments, the
