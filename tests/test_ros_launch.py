@@ -278,3 +278,15 @@ def test_a_node_s_log_is_what_its_own_process_wrote(tmp_path: Path) -> None:
         assert node.wait(30) == 0
         assert node.log() == f'{word} trial of\n'
     assert path.read_text() == 'first trial of\nsecond trial of\n'
+
+
+def test_a_relayed_node_s_log_is_kept_and_passed_on_whole(
+        capfd: pytest.CaptureFixture[str]) -> None:
+    # The twin relays the sim's stderr (to see its start line): every line reaches the screen,
+    # the last one too, before wait() returns.
+    node = launching.NodeProcess('x', [], {}, screen=True, relay=True, command=[
+        sys.executable, '-c', 'import sys; sys.stderr.write("up: a trial of\\nsim_node: error: '
+        'no\\n"); sys.exit(2)'])
+    assert node.wait(30) == 2
+    assert node.log() == 'up: a trial of\nsim_node: error: no\n'
+    assert capfd.readouterr().err == node.log()

@@ -222,8 +222,8 @@ class NodeProcess:
 
     Its stderr, where ROS logs, goes to ``log_path`` (appended, so that a node restarted under
     the same name keeps one log; :meth:`log` reads this process's part), to this process's own
-    stderr with ``screen`` (through this process, line by line, with ``relay``, so that
-    :meth:`log` has it too), or nowhere.
+    stderr with ``screen``, or nowhere; with ``relay`` (and no ``log_path``) it comes through
+    this process, line by line, so that :meth:`log` has it too.
     """
 
     def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str],
@@ -234,7 +234,8 @@ class NodeProcess:
         self.log_path = log_path
         argv = list(command) if command is not None else [sys.executable, '-m', module,
                                                           *self.args]
-        relay = relay and screen and log_path is None
+        relay = relay and log_path is None
+        self._echo = screen
         stderr: int | IO[bytes] | None = (subprocess.PIPE if relay else
                                           None if screen else subprocess.DEVNULL)
         log: IO[bytes] | None = None
@@ -257,14 +258,16 @@ class NodeProcess:
             self._relay.start()
 
     def _pass_on(self) -> None:
-        """``relay``: the child's stderr to this process's, each line as it comes, kept."""
+        """``relay``: the child's stderr kept, each line as it comes, and passed on to this
+        process's with ``screen``."""
         stream = self.process.stderr
         assert stream is not None
         out = sys.stderr.buffer
         for line in iter(stream.readline, b''):
             self._relayed.append(line)
-            out.write(line)
-            out.flush()
+            if self._echo:
+                out.write(line)
+                out.flush()
         stream.close()
 
     def _relayed_all(self) -> None:
