@@ -121,7 +121,7 @@ def _describe(spec: ControllerSpec, controller: Controller, config: TrialConfig)
 def _reads_words(controller: Controller) -> str:
     """What the controller reads besides the joint angles, in plain words: "its expressions
     read the LRF", "its expressions do not read the LRF (joint angles only)", "it reads the
-    LRF and the IMU of segment_7"."""
+    LRF and the IMU of segment_07"."""
     genome = controller.kind == 'genome'
     who, read = ('its expressions', 'read') if genome else ('it', 'reads')
     sensors = []
