@@ -118,3 +118,29 @@ def test_the_readme_s_colcon_recipe_pins_what_requirements_txt_pins() -> None:
     # Jazzy's Python 3.12 has no PyBullet wheel: the recipe runs on MuJoCo and ODE.
     assert {'mujoco', 'rosbags', 'cma', 'rich'} <= set(named)
     assert {name: pinned.get(name) for name in named} == named
+
+
+def test_docs_ros_jazzy_recipe_is_the_readme_s() -> None:
+    # docs/ros.md#jazzy walks the README's recipe further (to the launch file): the same apt
+    # packages and the same pins, and the facts of this machine as they are.
+    def recipe(text: str) -> str:
+        return text.split('```sh\n', 1)[1].split('```', 1)[0].replace('\\\n', ' ')
+
+    readme = (REPO / 'README.md').read_text(encoding='utf-8')
+    docs = (REPO / 'docs' / 'ros.md').read_text(encoding='utf-8')
+    jazzy = docs[docs.index('<a id="jazzy"></a>'):]
+    jazzy = jazzy[:jazzy.index('\n## ', jazzy.index('## ') + 3)]  # to the next section
+    readme_recipe = recipe(readme[readme.index('With a system ROS 2 Jazzy'):])
+    docs_recipe = recipe(jazzy)
+
+    def words(text: str, start: str) -> set[str]:
+        line = next(line for line in text.splitlines() if start in line)
+        return set(line.split(start, 1)[1].split('&&', 1)[0].split())
+
+    assert words(docs_recipe, 'apt-get install') == words(readme_recipe, 'apt-get install')
+    assert 'python3-dev' in words(docs_recipe, 'apt-get install')
+    assert words(docs_recipe, 'pip install') == words(readme_recipe, 'pip install')
+    assert 'colcon-common-extensions==0.3.0' in words(docs_recipe, 'pip install')
+    flat = ' '.join(jazzy.split())
+    assert 'no Python 3.12' not in flat
+    assert 'pybullet==3.2.7' in flat and 'setuptools==65.5.0' in flat
