@@ -64,7 +64,7 @@ class _Quiet:
         self.publishers = publishers
         node: Any = SimpleNamespace(
             _last_period_s=0.0, _quiet_said=False, _sim_gone=False, _held_since_s=None,
-            _joints=object(), _last_command=None, get_logger=lambda: log,
+            _joints=object(), _ranges=object(), _last_command=None, get_logger=lambda: log,
             count_publishers=lambda topic: self.publishers if topic == JOINT_STATES_TOPIC
             else 1)
         node._quiet = lambda *a, **k: controller_node._Controller._quiet(node, *a, **k)
@@ -121,6 +121,25 @@ def test_on_the_wall_clock_a_silence_is_said_once(monkeypatch: pytest.MonkeyPatc
         quiet.now = 100.0 + tick * 0.04
         quiet.hold(['LRF'])
     assert quiet.lines == []
+
+
+def test_the_first_readings_get_time_to_be_discovered(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A controller started with its sim finds it in a few seconds: no warning before five.
+    quiet = _Quiet(monkeypatch)
+    quiet.node._joints = quiet.node._ranges = None
+    for tick in range(10 * 25):
+        quiet.now = tick * 0.04
+        quiet.hold(['joint states', 'LRF'])
+        if quiet.now < 5.0:
+            assert quiet.lines == []
+    assert quiet.lines == ['WARN no joint states and LRF yet; no command yet (said once; '
+                           '"readings again" when they come)']
+    sim_time = _Quiet(monkeypatch)
+    sim_time.node._joints = None
+    for tick in range(20):
+        sim_time.now = tick / 2
+        sim_time.watchdog()
+    assert [line.split(' s ')[0] for line in sim_time.lines] == ['WARN no readings for 5.0']
 
 
 def test_after_the_sim_exits_the_controller_warns_once(graph: RosGraph) -> None:

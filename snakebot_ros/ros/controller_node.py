@@ -20,11 +20,12 @@ controller reads is refused.
   first readings came. Readings older than ``readings_timeout_s`` do not count: the controller
   then publishes its last command again (holds it).
 
-Either way a silence is said once, not every second: one warning when the inputs have stopped
-for a second (two on sim time), one line when the sim leaves the graph (nothing publishes the
-joint states), one when readings come again. The controller does not exit when its sim
-does: a sim's silence does not tell a finished trial (a lockstep sim waits for a reset) from a
-restarting sim or a robot's driver that paused, and the controller picks up either.
+Either way a silence is said once, not every second: one warning when the inputs have
+stopped for a second (two on sim time; the first readings get five, for discovery), one line
+when the sim leaves the graph (nothing publishes the joint states), one when readings come
+again. The controller does not exit when its sim does: a sim's silence does not tell a
+finished trial (a lockstep sim waits for a reset) from a restarting sim or a robot's driver
+that paused, and the controller picks up either.
 
 ``controller --managed`` is the same controller as a lifecycle (managed) node, driven through
 ``/controller/change_state``: ``configure`` loads and checks the genome (``--genome``, or the
@@ -66,7 +67,11 @@ if TYPE_CHECKING:
 
 PROG = 'controller'
 WARN_EVERY_S = 1.0
-"""Shortest interval between two warnings of the same kind. Seconds."""
+"""Shortest interval between two warnings of the same kind; on the wall clock, how long a
+silence lasts before it is said. Seconds."""
+FIRST_READINGS_S = 5.0
+"""On the wall clock, how long the controller waits for its first readings before it says that
+none came: finding a sim that starts with it takes a few seconds of discovery. Seconds."""
 REANSWER_S = 0.4
 """Sim time: answer a stamp again if it comes back this long after the answer (the sim waits
 ``RESEND_S`` = 0.5 s before sending a state again, so a live exchange never gets two)."""
@@ -293,7 +298,7 @@ class _Controller(Node):
 
     def _watchdog(self) -> None:
         quiet_s = time.monotonic() - self._last_period_s
-        if quiet_s < 2 * WARN_EVERY_S:
+        if quiet_s < (2 * WARN_EVERY_S if self._joints is not None else FIRST_READINGS_S):
             self._quiet(None)
         else:
             self._quiet(f'no readings for {quiet_s:.1f} s on sim time; the last command stays')
@@ -347,8 +352,12 @@ class _Controller(Node):
         if self._held_since_s is None:
             self._held_since_s = now
         # Said after a while: inputs stopping together (a sim that exits) time out one tick
-        # after another, and a blip of a few periods is not worth a line.
-        if now - self._held_since_s >= WARN_EVERY_S:
+        # after another, and a blip of a few periods is not worth a line; the first readings
+        # wait for discovery too.
+        if self._joints is None and self._ranges is None:
+            if now - self._held_since_s >= FIRST_READINGS_S:
+                self._quiet(f'no {" and ".join(missing)} yet; no command yet')
+        elif now - self._held_since_s >= WARN_EVERY_S:
             held = ('holding the last command' if self._last_command is not None
                     else 'no command yet')
             self._quiet(f'no fresh {" and ".join(missing)}; {held}')
