@@ -20,6 +20,10 @@ it publishes the robot's URDF, with the frames of the range finders it simulates
   that starts late, or restarts, picks the trial up where it is.
 
 ``/snakebot/reset`` (std_srvs/Trigger) rebuilds the world and starts a new trial at time 0.
+The start line and the ``trial over`` line name the world (nominal, or the perturbed world of
+``--world`` and its set) and the limp and stuck actuators. A second publisher on
+``/snakebot/joint_commands`` (another controller, or another graph on the same domain) is
+warned of: its commands would mix into the trial.
 
 Every ``markers_hz`` of trial time, while anyone subscribes, it publishes the 3-D scene on
 ``/snakebot/markers`` (visualization_msgs/MarkerArray in the ``world`` frame: the segments, the
@@ -38,7 +42,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
+from rclpy.event_handler import (PublisherEventCallbacks, QoSPublisherMatchedInfo,
+                                 QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -50,7 +55,7 @@ from visualization_msgs.msg import MarkerArray
 
 from snakebot_ros.cli.common import (UsageError, genome_trial, load_controller_file,
                                      perturb_set_help, scene_help, with_engine,
-                                     with_recorded_damage)
+                                     with_recorded_damage, world_words)
 from snakebot_ros.config import RobotConfig, TrialConfig
 from snakebot_ros.description import ROBOT_DESCRIPTION_TOPIC, robot_urdf, segment_link
 from snakebot_ros.files import write_text
@@ -185,6 +190,9 @@ class Settings:
     """Whether the controller reads every ray every period (the views show them all fired)."""
     note: str = ''
     """The one line saying what was taken from the genome's record ('' when nothing)."""
+    world: str = 'nominal world'
+    """The world in a few words (:func:`world_words`): the perturbed world and its set, the
+    limp and stuck actuators; 'nominal world' for neither."""
 
 
 def _settings(node: Node, options: argparse.Namespace) -> Settings:
@@ -278,13 +286,17 @@ def _settings(node: Node, options: argparse.Namespace) -> Settings:
         perturbations = load_perturbation_set(perturb_set)
         config = replace(config, world=with_recorded_damage(
             config, perturbations.draw(world, robot)))
+        world_text = world_words(config, world, perturbations.name)
+    else:
+        world_text = world_words(config)
     return Settings(config=config, mode=mode, orientation_deg=orientation_deg,
                     range_cm=range_cm, threshold_deg=threshold_deg,
                     latency_s=latency_ms / 1000.0, drop_rate=drop_rate,
                     start_on_command=start_on_command, summary=summary,
                     exit_when_done=exit_when_done, markers_hz=markers_hz,
                     foxglove_port=foxglove_port, imu_segment=imu_segment,
-                    every_period=every_period, note=note)
+                    every_period=every_period, note=note,
+                    world=world_text or 'nominal world')
 
 
 def _foxglove_view(port: int, walls: list[views.Marker], robot: RobotConfig) -> Any:
@@ -411,6 +423,7 @@ class SimNode(Node):
         self.lockstep = settings.mode == 'lockstep'
         self.summary_path = Path(settings.summary) if settings.summary else None
         self.exit_when_done = settings.exit_when_done
+        self.world_text = settings.world
         self.finished = Future()
         """Done when a trial is over and ``--exit-when-done`` was given."""
         scene = load_scene(config.scene, length_m=robot.length_m)
@@ -430,8 +443,9 @@ class SimNode(Node):
         self._lrf_pub = self.create_publisher(LaserScan, LRF_TOPIC, messages.TOPIC_QOS,
                                               event_callbacks=matched)
         self._imu_pub = self.create_publisher(Imu, IMU_TOPIC, messages.TOPIC_QOS)
-        self.create_subscription(Float64MultiArray, COMMANDS_TOPIC, self._on_command,
-                                 messages.TOPIC_QOS)
+        self.create_subscription(
+            Float64MultiArray, COMMANDS_TOPIC, self._on_command, messages.TOPIC_QOS,
+            event_callbacks=SubscriptionEventCallbacks(matched=self._on_commanders))
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         # Kept on the node: a latched message lives as long as its publisher.
         self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC,
@@ -448,7 +462,7 @@ class SimNode(Node):
             self.get_logger().info(settings.note)
         self.get_logger().info(
             f'{settings.mode} trial of {config.duration_s:g} s in scene {scene.name!r} on '
-            f'{config.physics.engine}; LRF '
+            f'{config.physics.engine}, {settings.world}; LRF '
             f'orientation {settings.orientation_deg:g} deg, range {settings.range_cm:g} cm; '
             f'IMU on {self._imu_frame}' + self._views.describe())
         self._publish_state()
@@ -488,6 +502,14 @@ class SimNode(Node):
         # A controller that just appeared missed the state it must answer: send it again.
         if self.lockstep and info.current_count_change > 0 and not self.world.done:
             self._publish_state()
+
+    def _on_commanders(self, info: QoSSubscriptionMatchedInfo) -> None:
+        # Two controllers, or another graph on this ROS domain: their commands would mix, and
+        # a lockstep trial would step once per command of either.
+        if info.current_count > 1 and info.current_count_change > 0:
+            self.get_logger().warning(
+                f'{info.current_count} publishers on {COMMANDS_TOPIC}: their commands mix in '
+                'this trial (another controller, or another graph on this ROS_DOMAIN_ID?)')
 
     def _resend(self) -> None:
         if not self.world.done and time.monotonic() - self._last_publish >= RESEND_S:
@@ -534,8 +556,9 @@ class SimNode(Node):
                                result.fitness_path)
         self.get_logger().info(
             f'trial over: fitness {scored}, distance {result.distance_cm:.1f} cm in '
-            f'{result.duration_s:.2f} s' + ('; exiting (exit_when_done)' if self.exit_when_done
-                                            else f'; {RESET_SERVICE} starts another'))
+            f'{result.duration_s:.2f} s ({self.world_text})'
+            + ('; exiting (exit_when_done)' if self.exit_when_done
+               else f'; {RESET_SERVICE} starts another'))
         self.get_logger().info(f'trial summary: {text}')
         if self.summary_path is not None:
             write_text(self.summary_path, text + '\n')  # a reader never sees half of it
