@@ -245,8 +245,9 @@ def draw_paths(rows: Sequence[dict[str, Any]], out: Path) -> Path | None:
         axis.tick_params(labelsize=6)
     for axis in list(axes.flat)[len(rows):]:
         axis.set_visible(False)
-    figure.suptitle('centre-of-mass paths of the bests (green: start; red dashes: the end, 7 L)',
-                    fontsize=9)
+    title = 'centre-of-mass paths of the bests (green: start; red dashes: the end, 7 L)'
+    # A figure of one or two panels is narrower than the title: wrap it there.
+    figure.suptitle(title if columns > 2 else title.replace(' (', '\n(', 1), fontsize=9)
     figure.tight_layout()
     figure.savefig(out, dpi=90)
     plt.close(figure)
