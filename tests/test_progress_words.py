@@ -15,8 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from snakebot_ros.evolution.progress import Countdown
 from tests.conftest import GENOMES, REPO
 
@@ -55,8 +53,12 @@ def test_the_evolver_says_what_it_scores_after_the_last_generation(tmp_path: Pat
     assert 'scoring the best' not in again.stdout
 
 
-@pytest.mark.flaky(reruns=2)  # the interrupt lands by wall-clock timing: on a loaded machine
-# the tiny experiment once ran to its end between the line read and the signal
+def _ctrl_c_as_in_a_terminal() -> None:
+    # A pytest-xdist worker ignores SIGINT, and a child inherits an ignored signal (Python
+    # then installs no KeyboardInterrupt for it): give the evolver a terminal's default.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_prints_the_command_that_resumes(tmp_path: Path) -> None:
     out = tmp_path / 'stopped'
     # Many generations of a tiny run: the interrupt comes well before the end.
@@ -64,7 +66,7 @@ def test_ctrl_c_prints_the_command_that_resumes(tmp_path: Path) -> None:
         _evolver('--population', '5', '--generations', '60', '--trial-periods', '10',
                  '--runs', '2', '--workers', '1', '--out', str(out)),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=_env(),
-        stdin=subprocess.DEVNULL, start_new_session=True)
+        stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_ctrl_c_as_in_a_terminal)
     try:
         assert process.stdout is not None
         for line in process.stdout:
