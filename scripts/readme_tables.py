@@ -71,7 +71,7 @@ ROWS = (
     Row('`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo',
         'results/evolution/paper_steps',
         '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
-    Row("`paper_path` preset: `paper` scored by the length of the centre of mass's path, ODE",
+    Row('`paper_path` preset: `paper` scored by path length, ODE',
         'results/evolution/paper_path_ode',
         '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
     Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
@@ -86,13 +86,9 @@ ROWS = (
         'results/baselines/corridor_rate60_model4_4000',
         '`evolver --method cmaes --runs 2 --budget 4000 --max-rate 60 --robust 4 '
         '--perturb-set model --out DIR`', 'baseline'),
-    Row('CMA-ES over a steered gait (waves, gains, levers, rate) with the wall estimator in '
-        'the loop, 2 + 2 `corridors` worlds of MuJoCo and PyBullet a candidate',
+    Row('CMA-ES over the steered family, 2 + 2 `corridors` worlds a candidate',
         'results/evolution/steered_search',
-        '`evolver --method cmaes --family steered --start-from '
-        'results/wall_estimator/steered.json --robust 4 --perturb-set corridors '
-        '--robust-engines mujoco,pybullet --robust-statistic engine_min '
-        '--budget 300 --sigma0 0.06 --out DIR`', 'evolution', runs=5),
+        'its `README.md`', 'evolution', runs=5),
 )
 
 

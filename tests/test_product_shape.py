@@ -1,4 +1,4 @@
-"""The shape of the product a new user meets: a README that is a manual of at most 18 kB, a
+"""The shape of the product a new user meets: a README that is a manual of at most 15 kB, a
 licence that is the one the package declares, package metadata naming what the code imports,
 a scripts/ folder of at most five files, results/ as small curated evidence, and documentation
 whose links lead somewhere."""
@@ -24,7 +24,7 @@ def _tracked(*paths: str) -> list[str]:
 
 def test_the_readme_is_a_manual_of_at_most_15_kb() -> None:
     text = (REPO / 'README.md').read_text(encoding='utf-8')
-    assert len(text.encode('utf-8')) <= 18_000
+    assert len(text.encode('utf-8')) <= 15_000
     # Its first screen says what the project is, cites the paper, and how to install it.
     head = text[:3000]
     assert 'Tanev' in head and 'Shimohara' in head and 'GECCO 2008' in head
