@@ -130,7 +130,7 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
                'nominal_fitness': nominal.fitness,
                'nominal_fitness_displacement': nominal.fitness_displacement,
                'nominal_fitness_path': nominal.fitness_path, **score.to_dict(),
-               **score.readings(),
+               **score.readings(), 'blew_up_at_start': list(score.blew_up_at_start),
                **{f'{name}_actuators': list(actuators) for name, actuators in (
                    ('limp', config.world.limp_actuators), ('stuck', config.world.stuck_actuators))
                   if actuators}}
@@ -155,7 +155,25 @@ def _perturbed(args: argparse.Namespace, genome: Genome | SteeredGait, config: T
           f'{", range finders blinded" if args.ablate_lrf else ""}; '
           f'{share:.0f} % reached 150; {score.blew_up} blew up\n'
           f'per world     ' + ' '.join(f'{f:.1f}' for f in score.fitness))
+    if score.blew_up_at_start:
+        print(start_blow_ups_text(config, perturbations, score.blew_up_at_start))
     return 0
+
+
+def start_blow_ups_text(config: TrialConfig, perturbations: PerturbationSet,
+                        seeds: tuple[int, ...]) -> str:
+    """The worlds that blew up in their first period, and how narrow each one's start pair is:
+    a body lying across a pair narrower than itself starts pressed into both walls."""
+    from snakebot_ros.sim.robust import perturbed_world
+
+    widths = ', '.join(
+        f'{seed} (start pair '
+        f'{perturbed_world(config, perturbations, seed).world.corridor_width_scale:.3f} L)'
+        for seed in seeds)
+    return (f'at the start  {len(seeds)} world(s) blew up in their first period, before the '
+            f'commands could move the body: {widths}. The body, L long, starts lying across the '
+            f'start pair, pressed into its walls, and {config.physics.engine} throws it out '
+            f'whatever the controller')
 
 
 def _foxglove_module() -> Any:

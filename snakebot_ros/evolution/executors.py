@@ -64,6 +64,9 @@ class TrialOutcome:
     blow-up or a failure, and for a summary over worlds."""
     fitness_path: float = 0.0
     """The trial's path reading (SPEC 10), likewise."""
+    periods: int = 0
+    """For a blow-up, the control periods run up to it, the one that blew up included (1: it
+    blew up before any command could move the body); 0 otherwise."""
 
 
 TrialFunction = Callable[[PhysicsEngine, 'ControllerSpec', TrialConfig], TrialOutcome]
@@ -94,7 +97,8 @@ def simulate(engine: PhysicsEngine, genome: ControllerSpec, trial: TrialConfig, 
     result = trial_module.run_trial(genome, trial, engine=engine, scene=_SCENES[key],
                                     full_trace=False, ablate_lrf=ablate_lrf)
     if result.blew_up:
-        return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason)
+        return TrialOutcome(0.0, blew_up=True, message=result.blow_up_reason,
+                            periods=result.periods)
     if not math.isfinite(result.fitness):
         return TrialOutcome(0.0, blew_up=True, message='non-finite fitness')
     return TrialOutcome(float(result.fitness),

@@ -45,6 +45,10 @@ class RobustScore:
     """Each world's displacement reading (SPEC 5), in the order of ``seeds``."""
     fitness_path: tuple[float, ...] = ()
     """Each world's path reading (SPEC 10), likewise."""
+    blew_up_at_start: tuple[int, ...] = dataclasses.field(default=(), compare=False)
+    """The seeds of the worlds whose trial blew up in its first control period, before any
+    command could move the body: the start itself throws it (a body pressed into the walls of
+    a narrowed start pair, on PyBullet), whatever the controller. Not part of the record."""
 
     @property
     def median(self) -> float:
@@ -129,7 +133,9 @@ def robust_score(genome: ControllerSpec, config: TrialConfig, perturbations: Per
                        set_name=perturbations.name, engine=config.physics.engine,
                        fitness_reading=config.fitness_reading,
                        fitness_displacement=tuple(o.fitness_displacement for o in outcomes),
-                       fitness_path=tuple(o.fitness_path for o in outcomes))
+                       fitness_path=tuple(o.fitness_path for o in outcomes),
+                       blew_up_at_start=tuple(seed for seed, o in zip(seeds, outcomes, strict=True)
+                                              if o.blew_up and o.periods == 1))
 
 
 def describe_world(config: TrialConfig) -> dict[str, Any]:
