@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState, LaserScan  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from snakebot_ros.physics.engine import BodyState  # noqa: E402
 from snakebot_ros.ros import messages  # noqa: E402
 from snakebot_ros.ros.launching import NodeProcess, isolated_env, private_domain_id  # noqa: E402
 from snakebot_ros.sim.result import TrialResult  # noqa: E402
@@ -121,6 +122,15 @@ class Probe:
         self.spin_until(lambda: self.node.count_publishers(topic) > 0, timeout_s,
                         f'a publisher on {topic}')
 
+    def wait_for_controller(self, what: str, timeout_s: float = STARTUP_S) -> None:
+        """Wait until a controller listens to the joint states and the LRF and publishes
+        commands, then half a second more (the graph may list its subscriptions before they
+        have matched the probe's publishers), so that what the test sends next is heard."""
+        self.spin_until(lambda: self.subscribers(JOINT_STATES_TOPIC) > 0
+                        and self.subscribers(LRF_TOPIC) > 0
+                        and self.node.count_publishers(COMMANDS_TOPIC) > 0, timeout_s, what)
+        self.spin(0.5)
+
     def clear(self) -> None:
         """Forget what was heard, after taking what nodes of an earlier test left queued."""
         self.spin(0.3)
@@ -195,6 +205,58 @@ def ros_graph(tmp_path_factory: pytest.TempPathFactory, name: str) -> Iterator[R
         graph.stop_all()
         probe.close()
         rclpy.try_shutdown(context=context)
+
+
+def graph_fixtures(name: str) -> tuple[object, object]:
+    """The two fixtures of a test module whose tests all use the ROS graph, to be bound at
+    module level as ``graph, _clean = graph_fixtures(NAME)``.
+
+    ``graph`` is module-scoped (:func:`ros_graph`: one domain and one probe for all the
+    module's tests, rclpy started once); the autouse ``_clean`` gives each test a probe that
+    has heard nothing yet and stops every node the test started, so that no test hears
+    another's nodes. ``name`` names the module's log folder. Made here, not written out in each
+    module, so that the modules cannot drift apart.
+    """
+    @pytest.fixture(scope='module', name='graph')
+    def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
+        """The module's ROS domain, probe and node processes."""
+        yield from ros_graph(tmp_path_factory, name)
+
+    @pytest.fixture(autouse=True, name='_clean')
+    def clean(graph: RosGraph) -> Iterator[None]:
+        """Each test on a cleared probe; its nodes stopped after it."""
+        graph.probe.clear()
+        yield
+        graph.stop_all()
+
+    return graph, clean
+
+
+def body_state(angles: np.ndarray) -> BodyState:
+    """A body at the origin with the joint angles ``angles`` (28) and no motion: all that a
+    JointState message carries, for a probe that stands in for the sim."""
+    return BodyState(positions=np.zeros((15, 3)), rotations=np.zeros((15, 3, 3)),
+                     joint_angles=angles, joint_velocities=np.zeros(28))
+
+
+def run_heard_trial(graph: RosGraph, genome: Path, *args: str, topic: str,
+                    publisher: str) -> None:
+    """A lockstep trial of ``genome`` (sim ``ARGS``, ``--exit-when-done``) run to its end,
+    with the probe's own subscription to ``topic`` (made by the caller) in place first;
+    ``publisher`` names the sim's publisher on ``topic`` in a time-out's message.
+
+    The controller starts only once the sim's publisher on ``topic`` is on the graph and a
+    second more has passed, so that the sim has matched the caller's subscription before the
+    first period: none of the trial's messages on ``topic`` is lost.
+    """
+    probe = graph.probe
+    sim = graph.sim('--genome', str(genome), '--mode', 'lockstep', *args, '--exit-when-done')
+    probe.spin_until(lambda: probe.node.count_publishers(topic) > 0, 60,
+                     f'the {publisher} publisher')
+    probe.spin(1.0)  # the sim sees this subscription before the controller comes
+    graph.controller(genome, sim_time=True)
+    probe.spin_until(lambda: not sim.alive(), 120, 'the end of the trial')
+    probe.spin(0.5)
 
 
 def reset_trial(graph: RosGraph) -> None:

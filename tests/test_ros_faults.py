@@ -6,34 +6,22 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
 
 import numpy as np
-import pytest
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import load_genome
-from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
 from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES
-from tests.ros_support import RosGraph, command_array, ros_graph
+from tests.ros_support import RosGraph, body_state, command_array, graph_fixtures
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
 PERIOD_NS = 40_000_000
 
 
-@pytest.fixture(scope='module')
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
-    yield from ros_graph(tmp_path_factory, 'faults')
-
-
-@pytest.fixture(autouse=True)
-def _clean(graph: RosGraph) -> Iterator[None]:
-    graph.probe.clear()
-    yield
-    graph.stop_all()
+graph, _clean = graph_fixtures('faults')
 
 
 def _publish_for(graph: RosGraph, seconds: float, data: list[float]) -> None:
@@ -70,25 +58,16 @@ def test_bad_commands_are_rejected_and_the_last_valid_one_stays(graph: RosGraph)
     assert sim.alive()
 
 
-def _state(angles: np.ndarray) -> BodyState:
-    return BodyState(positions=np.zeros((15, 3)), rotations=np.zeros((15, 3, 3)),
-                     joint_angles=angles, joint_velocities=np.zeros(28))
-
-
 def test_bad_sensor_messages_are_rejected(graph: RosGraph) -> None:
     probe = graph.probe
     controller = graph.controller(SIDEWINDER, sim_time=True)
-    probe.spin_until(lambda: probe.subscribers(JOINT_STATES_TOPIC) > 0
-                     and probe.subscribers(LRF_TOPIC) > 0
-                     and probe.node.count_publishers(COMMANDS_TOPIC) > 0, 30,
-                     'the controller to listen')
-    probe.spin(0.5)
+    probe.wait_for_controller('the controller to listen', 30)
     rng = np.random.default_rng(4)
     angles = rng.uniform(-0.5, 0.5, size=(5, 28))
     raw = rng.uniform(0.05, 0.3, size=(5, 15))
 
     def send(k: int, *, n_ranges: int = 15, n_joints: int = 28) -> None:
-        state = messages.joint_state_msg(_state(angles[k]), k * PERIOD_NS)
+        state = messages.joint_state_msg(body_state(angles[k]), k * PERIOD_NS)
         state.name = state.name[:n_joints]
         state.position = state.position[:n_joints]
         state.velocity = state.velocity[:n_joints]

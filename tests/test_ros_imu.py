@@ -66,7 +66,7 @@ def test_lockstep_imu_is_the_offline_reading_of_each_period(graph: Any, tmp_path
     from sensor_msgs.msg import Imu
 
     from snakebot_ros.ros.messages import time_of
-    from tests.ros_support import PROBE_QOS
+    from tests.ros_support import PROBE_QOS, run_heard_trial
 
     genome = tmp_path / 'sensing.json'
     genome.write_text(json.dumps(SENSING), encoding='utf-8')
@@ -74,14 +74,8 @@ def test_lockstep_imu_is_the_offline_reading_of_each_period(graph: Any, tmp_path
     subscription = graph.probe.node.create_subscription(Imu, IMU_TOPIC, received.append,
                                                         PROBE_QOS)
     try:
-        sim = graph.sim('--genome', str(genome), '--mode', 'lockstep', '--duration',
-                        str(PERIODS * 0.04), '--exit-when-done')
-        graph.probe.spin_until(lambda: graph.probe.node.count_publishers(IMU_TOPIC) > 0,
-                               60, 'the IMU publisher')
-        graph.probe.spin(1.0)  # the sim sees this subscription before the controller comes
-        graph.controller(genome, sim_time=True)
-        graph.probe.spin_until(lambda: not sim.alive(), 120, 'the end of the trial')
-        graph.probe.spin(0.5)
+        run_heard_trial(graph, genome, '--duration', str(PERIODS * 0.04), topic=IMU_TOPIC,
+                        publisher='IMU')
     finally:
         graph.probe.node.destroy_subscription(subscription)
         graph.stop_all()

@@ -12,11 +12,9 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pytest
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -24,12 +22,12 @@ from rcl_interfaces.srv import SetParameters
 
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.genome import genome_from_dict, load_genome
-from snakebot_ros.physics.engine import BodyState
 from snakebot_ros.ros import messages
 from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.topics import COMMANDS_TOPIC, IMU_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES, REPO
-from tests.ros_support import STARTUP_S, NodeProcess, RosGraph, command_array, ros_graph
+from tests.ros_support import (STARTUP_S, NodeProcess, RosGraph, body_state, command_array,
+                                graph_fixtures)
 
 PERIOD_NS = 40_000_000
 STEERED = REPO / 'results' / 'wall_estimator' / 'steered.json'
@@ -45,16 +43,7 @@ QUIET_S = 1.0
 """How long a test listens to make sure that nothing comes. Seconds."""
 
 
-@pytest.fixture(scope='module')
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
-    yield from ros_graph(tmp_path_factory, 'lifecycle')
-
-
-@pytest.fixture(autouse=True)
-def _clean(graph: RosGraph) -> Iterator[None]:
-    graph.probe.clear()
-    yield
-    graph.stop_all()
+graph, _clean = graph_fixtures('lifecycle')
 
 
 class Lifecycle:
@@ -105,20 +94,6 @@ def _managed(graph: RosGraph, *args: str, sim_time: bool,
     return node, Lifecycle(graph)
 
 
-def _wait_for_inputs(graph: RosGraph) -> None:
-    probe = graph.probe
-    probe.spin_until(lambda: probe.subscribers(JOINT_STATES_TOPIC) > 0
-                     and probe.subscribers(LRF_TOPIC) > 0
-                     and probe.node.count_publishers(COMMANDS_TOPIC) > 0, STARTUP_S,
-                     'the configured controller on the topics')
-    probe.spin(0.5)
-
-
-def _state(angles: np.ndarray) -> BodyState:
-    return BodyState(positions=np.zeros((15, 3)), rotations=np.zeros((15, 3, 3)),
-                     joint_angles=angles, joint_velocities=np.zeros(28))
-
-
 class Inputs:
     """Joint states and raw readings of a few periods, and what the core answers to them."""
 
@@ -131,7 +106,7 @@ class Inputs:
     def send(self, graph: RosGraph, k: int, *, wall_time: bool = False) -> None:
         stamp_ns = time.time_ns() if wall_time else k * PERIOD_NS
         graph.probe.publish(JOINT_STATES_TOPIC,
-                            messages.joint_state_msg(_state(self.angles[k]), stamp_ns))
+                            messages.joint_state_msg(body_state(self.angles[k]), stamp_ns))
         graph.probe.publish(LRF_TOPIC, messages.laser_scan_msg(
             self.raw[k], stamp_ns, range_m=0.3, period_s=0.04))
 
@@ -162,7 +137,7 @@ def test_every_transition_on_sim_time(graph: RosGraph, tmp_path: Path) -> None:
         assert lifecycle.state() == 'unconfigured'
         assert lifecycle.change('configure')
         assert lifecycle.state() == 'inactive'
-        _wait_for_inputs(graph)
+        graph.probe.wait_for_controller('the configured controller on the topics')
 
         # Inactive: a period comes and is not answered.
         inputs.send(graph, 0)
@@ -231,7 +206,7 @@ def test_wall_clock_deactivate_publishes_nothing(graph: RosGraph, tmp_path: Path
 
     try:
         assert lifecycle.change('configure')
-        _wait_for_inputs(graph)
+        graph.probe.wait_for_controller('the configured controller on the topics')
         feed(QUIET_S)
         assert _commands(graph) == 0
         assert lifecycle.change('activate')

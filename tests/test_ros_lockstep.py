@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ from snakebot_ros.genome import genome_from_dict, load_genome
 from snakebot_ros.sim.trial import TrialResult, run_trial, scored_by
 from snakebot_ros.topics import CLOCK_TOPIC, COMMANDS_TOPIC, JOINT_STATES_TOPIC, LRF_TOPIC
 from tests.conftest import GENOMES, REPO
-from tests.ros_support import (RosGraph, assert_same_trial, lockstep_trial, ros_graph,
+from tests.ros_support import (RosGraph, assert_same_trial, graph_fixtures, lockstep_trial,
                                 stamps)
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
@@ -40,16 +39,7 @@ SENSING = {
 PERIODS = 75
 
 
-@pytest.fixture(scope='module')
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
-    yield from ros_graph(tmp_path_factory, 'lockstep')
-
-
-@pytest.fixture(autouse=True)
-def _clean(graph: RosGraph) -> Iterator[None]:
-    graph.probe.clear()
-    yield
-    graph.stop_all()
+graph, _clean = graph_fixtures('lockstep')
 
 
 def _lockstep(graph: RosGraph, genome: Path, tmp_path: Path,

@@ -7,30 +7,20 @@ not asserted here: a loaded test machine is not a real-time system.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
 from snakebot_ros.topics import COMMANDS_TOPIC, JOINT_STATES_TOPIC
 from tests.conftest import GENOMES
-from tests.ros_support import (NodeProcess, RosGraph, command_array, reset_trial, ros_graph,
+from tests.ros_support import (NodeProcess, RosGraph, command_array, graph_fixtures, reset_trial,
                                 stamps)
 
 SIDEWINDER = GENOMES / 'sidewinder.json'
 PERIOD_NS = 40_000_000
 
 
-@pytest.fixture(scope='module')
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
-    yield from ros_graph(tmp_path_factory, 'realtime')
-
-
-@pytest.fixture(autouse=True)
-def _clean(graph: RosGraph) -> Iterator[None]:
-    graph.probe.clear()
-    yield
-    graph.stop_all()
+graph, _clean = graph_fixtures('realtime')
 
 
 def _pair(graph: RosGraph, *, sim_name: str = 'sim',

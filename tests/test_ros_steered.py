@@ -13,7 +13,6 @@ import dataclasses
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.sim.controllers import read_controller
 from snakebot_ros.sim.trial import run_trial
 from tests.conftest import REPO
-from tests.ros_support import RosGraph, assert_same_trial, lockstep_trial, ros_graph
+from tests.ros_support import RosGraph, assert_same_trial, graph_fixtures, lockstep_trial
 
 STEERED = REPO / 'results' / 'wall_estimator' / 'steered.json'
 DATA = json.loads(STEERED.read_text())
@@ -36,16 +35,7 @@ PERIODS = 50
 MUJOCO = TrialConfig(periods=PERIODS, physics=PhysicsConfig(engine='mujoco'))
 
 
-@pytest.fixture(scope='module')
-def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosGraph]:
-    yield from ros_graph(tmp_path_factory, 'steered')
-
-
-@pytest.fixture(autouse=True)
-def _clean(graph: RosGraph) -> Iterator[None]:
-    graph.probe.clear()
-    yield
-    graph.stop_all()
+graph, _clean = graph_fixtures('steered')
 
 
 def _run(*args: str, env: dict[str, str] | None = None,

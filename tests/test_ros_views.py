@@ -129,19 +129,14 @@ def _markers(graph: Any) -> tuple[list[Any], Any]:
 def test_lockstep_markers_draw_the_offline_trial(graph: Any, tmp_path: Path,
                                                  data: dict[str, Any]) -> None:
     from snakebot_ros.ros.messages import time_of
+    from tests.ros_support import run_heard_trial
 
     genome = tmp_path / 'controller.json'
     genome.write_text(json.dumps(data), encoding='utf-8')
     received, subscription = _markers(graph)
     try:
-        sim = graph.sim('--genome', str(genome), '--mode', 'lockstep', '--duration', '2',
-                        '--markers-hz', '25', '--exit-when-done')
-        graph.probe.spin_until(lambda: graph.probe.node.count_publishers(MARKERS_TOPIC) > 0,
-                               60, 'the markers publisher')
-        graph.probe.spin(1.0)  # the sim sees this subscription before the controller comes
-        graph.controller(genome, sim_time=True)
-        graph.probe.spin_until(lambda: not sim.alive(), 120, 'the end of the trial')
-        graph.probe.spin(0.5)
+        run_heard_trial(graph, genome, '--duration', '2', '--markers-hz', '25',
+                        topic=MARKERS_TOPIC, publisher='markers')
     finally:
         graph.probe.node.destroy_subscription(subscription)
     offline = run_trial(read_controller(data), TrialConfig(periods=50))
