@@ -305,3 +305,23 @@ def test_analyze_readings_replays_a_path_run_by_both_readings(tmp_path: Path) ->
         [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--readings', str(out / 'run_00')],
         capture_output=True, text=True, timeout=120, cwd=REPO, stdin=subprocess.DEVNULL)
     assert refused.returncode == 2 and '--out' in refused.stderr
+
+
+def _row(population: int, path: float) -> dict:
+    """A readings row as ``analysis.readings.run_row`` makes it, with what the counts read."""
+    return {'population': population, 'generations': 40, 'scene': 'corridor',
+            'fitness': {'displacement': 40.0, 'path': path}, 'reached_end': False,
+            'contacts': 'bumps either wall', 'sensors': {'relies_on_sensors': False},
+            'perturbed_median': {'displacement': 10.0, 'path': path},
+            'other_engines': {'mujoco': {'displacement': 5.0, 'path': path}}}
+
+
+def test_the_readings_counts_test_a_paper_scale_experiment_against_14_of_20() -> None:
+    from snakebot_ros.analysis.readings import summary_lines
+    none = summary_lines([_row(200, 100.0)] * 20)
+    assert "0 of 20 reach 150; against the paper's 14 of 20 (Fisher's exact test, " \
+           'two-sided): p = 3.3e-06;' in none[1]
+    half = summary_lines([_row(200, 160.0)] * 14 + [_row(200, 100.0)] * 6)
+    assert '14 of 20 reach 150; against' in half[1] and 'p = 1;' in half[1]
+    # A screen's runs (100 x 20) are not the paper's measure: counted, not tested.
+    assert 'Fisher' not in ' '.join(summary_lines([_row(100, 160.0)] * 10))

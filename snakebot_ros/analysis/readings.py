@@ -30,9 +30,11 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.analysis.runs import AnalysisInputError, load_run, read_json, trial_config
+from snakebot_ros.analysis.screen import PAPER_REACHED, fisher_exact
 from snakebot_ros.analysis.ablation import LOSS_SHARE as LOSS_SHARE_GOAL
 from snakebot_ros.analysis.strategies import classify
 from snakebot_ros.config import ENGINES, TrialConfig
+from snakebot_ros.evolution.config import PAPER
 from snakebot_ros.evolution.stats import BEST_FILE, ROBUST_FILE
 from snakebot_ros.genome import load_genome
 from snakebot_ros.perturb import load_perturbation_set
@@ -120,6 +122,8 @@ def run_row(directory: Path) -> dict[str, Any]:
     return {
         'run': str(directory), 'engine': engine, 'scene': config.scene,
         'length_m': config.robot.length_m,
+        'population': run.config.get('config', {}).get('population'),
+        'generations': run.config.get('config', {}).get('generations'),
         'selected_by': genome.fitness_reading, 'recorded_fitness': genome.fitness,
         'fitness': scores,
         # None where the body made no headway: the ratio has no meaning there.
@@ -186,7 +190,12 @@ def table_lines(rows: Sequence[dict[str, Any]], command: str) -> list[str]:
 
 def summary_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     """How many bests reach 150 by each reading, how many of those reach the end, and their
-    ways with the walls and the sensors."""
+    ways with the walls and the sensors; for runs of the paper's scale, Fisher's exact test of
+    the count against the paper's 14 of 20."""
+    hits, runs = PAPER_REACHED
+    paper_scale = bool(rows) and all(
+        (row.get('population'), row.get('generations'), row.get('scene')) ==
+        (PAPER.population, PAPER.generations, PAPER.trial.scene) for row in rows)
     out = []
     for reading in READINGS:
         winners = [row for row in rows if row['fitness'][reading] >= REACHED_FITNESS]
@@ -199,10 +208,13 @@ def summary_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
                      and all(v[reading] >= REACHED_FITNESS
                              for v in row['other_engines'].values()) for row in winners)
         ways = ', '.join(f'{count} {kind}' for kind, count in sorted(kinds.items()))
-        out.append(f'- by {reading}: {len(winners)} of {len(rows)} reach 150; {len(ended)} of '
-                   f'them reach the end in the trial; robust by {reading}: {robust}; with the '
-                   f'walls: {ways or "none"}; relying on their sensors (a third of the perturbed '
-                   f'median lost without them): {users}')
+        test = (f"; against the paper's {hits} of {runs} (Fisher's exact test, two-sided): "
+                f'p = {fisher_exact(len(winners), len(rows), hits, runs):.2g}'
+                if paper_scale else '')
+        out.append(f'- by {reading}: {len(winners)} of {len(rows)} reach 150{test}; '
+                   f'{len(ended)} of them reach the end in the trial; robust by {reading}: '
+                   f'{robust}; with the walls: {ways or "none"}; relying on their sensors (a '
+                   f'third of the perturbed median lost without them): {users}')
     return out
 
 
