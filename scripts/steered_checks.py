@@ -15,7 +15,10 @@ For each controller (a steered gait or a GP genome), through ``evaluate`` as a u
 
 The goals: a median of at least 150 and a worst world of at least 120 on MuJoCo and on PyBullet;
 at least 150 nominal on ODE; blinded, the median over the same worlds falls by at least a
-third on both engines. ``DIR/checks.json`` holds every figure, ``DIR/checks.md`` the table, one
+third on both engines. Worlds that blow up in their first period, before a command can move the
+body (PyBullet's squeezed starts, ``docs/transfer-and-steering.md``), score 0 whatever the
+controller; the table gives the worst of the other worlds too, in brackets, and the goal stays
+the worst of all 8. ``DIR/checks.json`` holds every figure, ``DIR/checks.md`` the table, one
 row per controller. Nothing is written until every trial has run.
 """
 from __future__ import annotations
@@ -48,8 +51,12 @@ def _perturbed(path: str, engine: str, workers: int, ablate: bool) -> dict[str, 
     options = ['--engine', engine, '--scene', 'corridor', '--perturb', str(WORLDS), '--seed',
                str(SEED), '--workers', str(workers)] + (['--ablate-lrf'] if ablate else [])
     data = _evaluate(path, *options)
+    at_start = data['blew_up_at_start']
+    playable = [f for seed, f in zip(data['seeds'], data['fitness'], strict=True)
+                if seed not in at_start]
     return {'nominal': data['nominal_fitness'], 'median': data['median'], 'min': data['min'],
-            'fitness': data['fitness'], 'blew_up': data['blew_up']}
+            'fitness': data['fitness'], 'blew_up': data['blew_up'],
+            'blew_up_at_start': at_start, 'playable_min': min(playable, default=None)}
 
 
 def check(path: str, workers: int) -> dict[str, Any]:
@@ -92,7 +99,11 @@ def _table(results: list[dict[str, Any]]) -> str:
         cells = []
         for engine in ENGINES:
             s, b = r['engines'][engine]['seeing'], r['engines'][engine]['blinded']
-            cells.append(f"{s['median']:.1f} / {s['min']:.1f} ({b['median']:.1f})")
+            playable = s.get('playable_min')
+            lost = len(s.get('blew_up_at_start', ()))
+            worst = (f"{s['min']:.1f}" if not lost or playable is None else
+                     f"{s['min']:.1f} [{playable:.1f} without the {lost} lost at the start]")
+            cells.append(f"{s['median']:.1f} / {worst} ({b['median']:.1f})")
         held = ', '.join(f'{statistics.median(v.values()):.1f}' for v in r['held_out'].values())
         met = sum(r['goals'].values())
         rows.append(f"| `{r['controller']}` | {cells[0]} | {cells[1]} | "

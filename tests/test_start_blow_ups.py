@@ -2,8 +2,10 @@
 
 Two of the 8 worlds of ``evaluate --perturb 8 --seed 100`` (100001 and 100003) narrow the
 start pair to 0.971 and 0.980 L. The body, L long, lies across it pressed into both walls, and
-PyBullet's rigid contacts throw it out in the first 40 ms period whatever the commands: a
-controller that commands nothing at all blows up there just as an evolved one does.
+PyBullet's rigid contacts throw it out in the first 40 ms period, before a servo can turn by
+more than 4 degrees: a controller that commands the rest pose blows up there just as the
+sidewinder does. (In worlds nearer the edge the first commands can tip it either way: over 200
+worlds the still controller loses 16 at the start and the sidewinder 13: results/start_blow_ups/.)
 """
 from __future__ import annotations
 

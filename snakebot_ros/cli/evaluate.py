@@ -170,10 +170,10 @@ def start_blow_ups_text(config: TrialConfig, perturbations: PerturbationSet,
         f'{seed} (start pair '
         f'{perturbed_world(config, perturbations, seed).world.corridor_width_scale:.3f} L)'
         for seed in seeds)
-    return (f'at the start  {len(seeds)} world(s) blew up in their first period, before the '
-            f'commands could move the body: {widths}. The body, L long, starts lying across the '
-            f'start pair, pressed into its walls, and {config.physics.engine} throws it out '
-            f'whatever the controller')
+    return (f'at the start  {len(seeds)} world(s) blew up in their first period, before a servo '
+            f'could turn by more than a few degrees: {widths}. The body, L long, starts lying '
+            f'across the start pair, pressed into its walls, and {config.physics.engine} throws '
+            f'it out; what the controller commands hardly matters there')
 
 
 def _foxglove_module() -> Any:

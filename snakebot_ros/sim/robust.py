@@ -46,9 +46,9 @@ class RobustScore:
     fitness_path: tuple[float, ...] = ()
     """Each world's path reading (SPEC 10), likewise."""
     blew_up_at_start: tuple[int, ...] = dataclasses.field(default=(), compare=False)
-    """The seeds of the worlds whose trial blew up in its first control period, before any
-    command could move the body: the start itself throws it (a body pressed into the walls of
-    a narrowed start pair, on PyBullet), whatever the controller. Not part of the record."""
+    """The seeds of the worlds whose trial blew up in its first control period, before a servo
+    could turn by more than a few degrees: the start itself throws the body (pressed into the
+    walls of a narrowed start pair, on PyBullet). Not part of the record."""
 
     @property
     def median(self) -> float:
