@@ -39,7 +39,8 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rclpy
@@ -176,6 +177,8 @@ class _Controller(Node):
         self._joints: _Reading | None = None
         self._ranges: _Reading | None = None
         self._imu: _Reading | None = None
+        self._rejected_at: dict[str, float] = {}
+        """When a message of each kind was last said to be rejected (monotonic seconds)."""
         self._last_stamp: int | None = None
         self._answered_s = 0.0
         self._start_ns: int | None = None
@@ -203,39 +206,47 @@ class _Controller(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
-        try:
-            angles = joint_positions(msg.name, msg.position)
-        except MessageError as error:
-            self.get_logger().warning(f'joint state rejected: {error}',
-                                      throttle_duration_sec=WARN_EVERY_S)
-            return
-        self._joints = _Reading(messages.time_of(msg.header.stamp), angles, time.monotonic())
-        if self.sim_time and self._commanding:
-            self._try_period()
+        reading = self._received('joint state', msg,
+                                 lambda: joint_positions(msg.name, msg.position))
+        if reading is not None:
+            self._joints = reading
+            self._heard()
 
     def _on_lrf(self, msg: LaserScan) -> None:
-        try:
-            ranges = check_ranges(msg.ranges)
-        except MessageError as error:
-            self.get_logger().warning(f'LRF scan rejected: {error}',
-                                      throttle_duration_sec=WARN_EVERY_S)
-            return
-        self._ranges = _Reading(messages.time_of(msg.header.stamp), ranges, time.monotonic())
-        if self.sim_time and self._commanding:
-            self._try_period()
+        reading = self._received('LRF scan', msg, lambda: check_ranges(msg.ranges))
+        if reading is not None:
+            self._ranges = reading
+            self._heard()
 
     def _on_imu(self, msg: Imu) -> None:
-        try:
+        def parse() -> Any:
             if msg.header.frame_id and msg.header.frame_id != self._imu_frame:
                 raise MessageError(f'frame {msg.header.frame_id!r}, but the controller reads '
                                    f'the IMU of {self._imu_frame!r}')
             o, v, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-            reading = imu_reading((o.x, o.y, o.z, o.w), (v.x, v.y, v.z), (a.x, a.y, a.z))
+            return imu_reading((o.x, o.y, o.z, o.w), (v.x, v.y, v.z), (a.x, a.y, a.z))
+
+        reading = self._received('IMU message', msg, parse)
+        if reading is not None:
+            self._imu = reading
+            self._heard()
+
+    def _received(self, what: str, msg: Any, parse: Callable[[], Any]) -> _Reading | None:
+        """``msg``'s content as ``parse`` reads it, stamped; None, with a warning naming
+        ``what`` and why, for a message that cannot be read: at most one a second of each kind
+        (rclpy's own throttle is per call site, which would let one kind silence another)."""
+        try:
+            value = parse()
         except MessageError as error:
-            self.get_logger().warning(f'IMU message rejected: {error}',
-                                      throttle_duration_sec=WARN_EVERY_S)
-            return
-        self._imu = _Reading(messages.time_of(msg.header.stamp), reading, time.monotonic())
+            now = time.monotonic()
+            if now - self._rejected_at.get(what, -WARN_EVERY_S) >= WARN_EVERY_S:
+                self._rejected_at[what] = now
+                self.get_logger().warning(f'{what} rejected: {error}')
+            return None
+        return _Reading(messages.time_of(msg.header.stamp), value, time.monotonic())
+
+    def _heard(self) -> None:
+        """In lockstep, a new input may complete the period's readings."""
         if self.sim_time and self._commanding:
             self._try_period()
 
