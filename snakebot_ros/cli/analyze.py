@@ -163,8 +163,18 @@ def build_parser() -> argparse.ArgumentParser:
                                'sensors, robust scores by both; readings.md, readings.json and '
                                'readings_paths.png into each experiment folder, or one table '
                                'of them all into --out')
+    evidence.add_argument('--levers', metavar='S.json',
+                          help="a steered gait's levers, each alone with the feedback held at "
+                               '-1, 0 and +1: the turn each push gives, its cost in speed, and '
+                               'whether the lever steers alike in every world (the nominal one '
+                               'and --worlds N of --perturb-set, --seed) on every engine; on the '
+                               'open plane for 10 s unless --scene, --duration; levers.md, '
+                               '.json and .png into --out (default out/levers_NAME)')
+    evidence.add_argument('--lever', action='append', default=[], metavar='NAME=VALUE',
+                          help='--levers: measure this lever at this value instead of the '
+                               "gait's own levers (repeatable)")
     evidence.add_argument('--engines', metavar='A,B',
-                          help='--paths: the engines, one panel each (default: every engine '
+                          help='--paths and --levers: the engines (default: every engine '
                                'that runs here)')
     return parser
 
@@ -172,11 +182,11 @@ def build_parser() -> argparse.ArgumentParser:
 MODES = {'urdf': '--urdf', 'transfer': '--transfer', 'diagnose': '--diagnose',
          'ablation': '--ablation', 'table': '--table', 'transfer_table': '--transfer-table',
          'sensor_firing': '--sensor-firing', 'paths': '--paths', 'screen': '--screen',
-         'compare': '--compare', 'readings': '--readings'}
+         'compare': '--compare', 'readings': '--readings', 'levers': '--levers'}
 """The options that replace the analysis of a bag, a run or a genome, one at a time."""
 EVIDENCE_MODES = ('diagnose', 'ablation', 'table', 'transfer_table', 'sensor_firing', 'paths',
-                  'screen', 'compare', 'readings')
-NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'engines': 'paths'}
+                  'screen', 'compare', 'readings', 'levers')
+NEEDS = {'baseline': 'table', 'selected': 'transfer_table', 'lever': 'levers'}
 """Options that belong to one mode."""
 WRITES_INTO_INPUT = ('ablation', 'table', 'transfer_table', 'screen')
 """Modes that write beside what they read, or only print: no --out."""
@@ -332,6 +342,8 @@ def _check_mode(args: argparse.Namespace) -> str | None:
     for option, owner in NEEDS.items():
         if getattr(args, option) not in (None, False, []) and mode != owner:
             raise UsageError(f'--{option.replace("_", "-")} goes with {MODES[owner]}')
+    if args.engines is not None and mode not in ('paths', 'levers'):
+        raise UsageError('--engines goes with --paths or --levers')
     if mode in EVIDENCE_MODES:
         if args.path is not None or args.genome is not None:
             raise UsageError(f'{MODES[mode]} takes its folders or genomes itself; no BAG_DIR, '
@@ -655,6 +667,75 @@ def _paths(args: argparse.Namespace) -> int:
     return 0
 
 
+def _lever_values(items: list[str]) -> dict[str, float]:
+    """``--lever NAME=VALUE ...`` as a mapping, each name and value checked."""
+    from snakebot_ros.sim.controllers.steered import LEVERS
+
+    values: dict[str, float] = {}
+    for item in items:
+        name, _, text = item.partition('=')
+        if name not in LEVERS:
+            raise UsageError(f'--lever {item}: expected NAME=VALUE with NAME one of '
+                             f'{", ".join(LEVERS)}')
+        try:
+            value = float(text)
+        except ValueError:
+            raise UsageError(f'--lever {item}: {text!r} is not a number') from None
+        bound = LEVERS[name]
+        if not bound.low <= value <= bound.high:
+            raise UsageError(f'--lever {item}: {name} lies in [{bound.low:g}, {bound.high:g}]')
+        values[name] = value
+    return values
+
+
+def _levers(args: argparse.Namespace, command: str) -> int:
+    """``analyze --levers S.json [--lever NAME=VALUE ...] [--out DIR]``."""
+    from snakebot_ros.analysis import levers
+    from snakebot_ros.files import write_report
+    from snakebot_ros.perturb import load_perturbation_set, world_seeds
+    from snakebot_ros.sim.controllers.steered import SteeredGait
+
+    if not 0 <= args.worlds <= 1000:
+        raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
+    if args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: expected 0 or more')
+    if args.engine is not None:
+        raise UsageError('--engine: --levers measures on every engine of --engines A,B')
+    engines = _engines(args.engines)
+    seconds = 10.0 if args.duration is None else args.duration
+    periods = _periods(seconds, TrialConfig().period_s)
+    assert periods is not None
+    gait = load_controller_file(args.levers, max_range_cm=TrialConfig().robot.length_m * 100)
+    if not isinstance(gait, SteeredGait):
+        raise UsageError(f"{args.levers}: --levers measures a steered gait's levers; this is a "
+                         'GP genome')
+    chosen = levers.levers_used(gait, _lever_values(args.lever))
+    if not chosen:
+        raise UsageError(f'{args.levers}: the gait moves no lever; name some with --lever '
+                         'NAME=VALUE')
+    base = replace(TrialConfig(), periods=periods, scene=args.scene or 'open')
+    perturbations = load_perturbation_set(args.perturb_set)
+    seeds = world_seeds(args.seed, args.worlds)
+    out = _output(args.out or _default_out(f'levers_{Path(args.levers).stem}'))
+    print(f'{PROG}: {len(chosen)} lever(s) x 3 pushes x {len(seeds) + 1} worlds x '
+          f'{len(engines)} engine(s) of {seconds:g} s in {base.scene}', file=sys.stderr,
+          flush=True)
+    with claimed_output(out, kind='levers', source=args.levers):
+        found = levers.measure(gait, base, engines, perturbations, seeds, chosen,
+                               args.workers)
+        summed = levers.summary(found, chosen)
+        lines = levers.table_lines(summed, command, seconds)
+        write_report(out, levers.TABLE_FILE, lines, levers.JSON_FILE,
+                     {'command': command, 'gait': args.levers, 'scene': base.scene,
+                      'seconds': seconds, 'perturbation_set': perturbations.name,
+                      'seed': args.seed, 'seeds': seeds, 'levers': summed, 'worlds': found})
+        png = levers.draw(found, out / levers.FIGURE_FILE,
+                          f'{args.levers}: each lever alone, u held at -1 and +1, {base.scene}')
+    print('\n'.join(lines[2:]))
+    print(f'levers: {out / levers.TABLE_FILE}, {png}')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``analyze`` executable."""
     args = build_parser().parse_args(argv)
@@ -689,6 +770,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _compare(args, command)
             if mode == 'readings':
                 return _readings(args, command)
+            if mode == 'levers':
+                return _levers(args, command)
         except AnalysisInputError as error:
             raise UsageError(str(error)) from None
         if args.gif_every < 1:

@@ -32,7 +32,8 @@ Observer = Callable[[Observation, Controller, SimWorld], None]
 """Called once a period after the controller's step, before the world's: what the controller
 saw, the controller, and the world (whose true state an evaluation may read)."""
 
-__all__ = ['Trace', 'TrialResult', 'contact_events', 'run_trial', 'scored_by']
+__all__ = ['Trace', 'TrialResult', 'contact_events', 'run_controller', 'run_trial',
+           'scored_by']
 
 
 @dataclass
@@ -86,13 +87,22 @@ def run_trial(genome: Genome | SteeredGait, config: TrialConfig = TrialConfig(),
     are those of the full trace, bit for bit. ``observe`` is called once a period
     (:data:`Observer`).
     """
+    return run_controller(make_controller(genome, config, ablate_lrf=ablate_lrf), config,
+                          engine=engine, scene=scene, full_trace=full_trace, observe=observe)
+
+
+def run_controller(controller: Controller, config: TrialConfig = TrialConfig(), *,
+                   engine: PhysicsEngine | None = None, scene: Scene | None = None,
+                   full_trace: bool = True, observe: Observer | None = None) -> TrialResult:
+    """:func:`run_trial` of a controller already made for ``config`` (one that an analysis
+    has set up in a way no controller file records, such as a steered gait's feedback held at
+    a value). It must be fresh, or reset by the caller: the trial starts from its state."""
     if scene is None:
         scene = load_scene(config.scene, length_m=config.robot.length_m)
     own_engine = engine is None
     if engine is None:
         engine = make_engine(config.physics.engine)
     try:
-        controller = make_controller(genome, config, ablate_lrf=ablate_lrf)
         world = SimWorld(config, controller.mounting, scene, engine, record=True,
                          contacts=full_trace,
                          imu_segment=controller.imu_segment if 'imu' in controller.reads

@@ -388,12 +388,18 @@ def save_steered(gait: SteeredGait, path: str | os.PathLike[str]) -> None:
 class SteeredController:
     """A steered gait's controller for trials of one configuration (the controller seam,
     :class:`snakebot_ros.sim.controllers.base.Controller`). ``ablate_lrf`` blinds its range
-    finders: the estimator sees nothing, and the gait runs as its feedback then has it."""
+    finders: the estimator sees nothing, and the gait runs as its feedback then has it.
+    ``held_feedback`` holds the feedback ``u`` at that value whatever the estimate (the estimator
+    still runs): a measurement of what the levers do (``analyze --levers``), never a controller
+    file's setting."""
 
     kind = 'steered'
 
     def __init__(self, gait: SteeredGait, config: TrialConfig = TrialConfig(), *,
-                 ablate_lrf: bool = False) -> None:
+                 ablate_lrf: bool = False, held_feedback: float | None = None) -> None:
+        if held_feedback is not None and not -1.0 <= held_feedback <= 1.0:
+            raise ValueError(f'held feedback {held_feedback}: the feedback lies in [-1, 1]')
+        self.held_feedback = held_feedback
         robot = config.robot
         if gait.imu_segment >= robot.n_segments:
             raise ValueError(f'imu.segment: the robot has {robot.n_segments} segments')
@@ -480,8 +486,9 @@ class SteeredController:
         self.fired = fired
         estimate = self.estimator.update(obs.k, obs.joint_angles, new, obs.imu.orientation)
         self.estimate = estimate
-        u = math.tanh(self._k_e * estimate.offset_m / OFFSET_SCALE_M
-                      + self._k_psi * estimate.heading_rad / HEADING_SCALE_RAD)
+        u = (math.tanh(self._k_e * estimate.offset_m / OFFSET_SCALE_M
+                       + self._k_psi * estimate.heading_rad / HEADING_SCALE_RAD)
+             if self.held_feedback is None else self.held_feedback)
         self.u = u
         return self.commands(obs.time_s, u, out)
 
