@@ -74,8 +74,8 @@ ROWS = (
     Row('`paper_path` preset: `paper` scored by path length, ODE',
         'results/evolution/paper_path_ode',
         '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
-    Row('`improved` preset: mutation 0.3, constants nudged, duplicates bred again, 25 % wave '
-        'seeds, 60 °/s, each genome the mean of 2 fresh `model` worlds',
+    Row('`improved` preset: mutation 0.3, constants nudged, 25 % wave seeds, 60 °/s, each '
+        'genome the mean of 2 fresh `model` worlds',
         'results/evolution/improved',
         '`evolver --preset improved --workers 2 --out results/evolution/improved`', 'evolution'),
     Row("CMA-ES over the 9-number open-loop sidewinding family, the `paper` preset's budget "
