@@ -207,12 +207,17 @@ def diagnose(directory: Path) -> Diagnosis:
                      best=run.best, mean=run.mean)
 
 
+FIGURE_DPI = 80
+"""Dots per inch of ``diagnostics.png``: legible at 880 x 304 pixels, and small, since every
+finished run of the long experiments commits one."""
+
+
 def figure(diagnosis: Diagnosis, png: Path) -> None:
     """Best and mean fitness per generation with the share of new offspring, and the histogram
     of the speeds the best genome's commands ask against the servos' top speed."""
     import matplotlib.pyplot as plt
     fig = diagnosis_figure(diagnosis)
-    fig.savefig(png, dpi=110)
+    fig.savefig(png, dpi=FIGURE_DPI)
     plt.close(fig)
 
 

@@ -205,6 +205,6 @@ def draw(found: Mapping[str, Mapping[str, Sequence[dict[str, Any]]]], png: Path,
         axis.legend(fontsize=7)
     figure.suptitle(title, fontsize=9)
     figure.tight_layout()
-    figure.savefig(png, dpi=110)
+    figure.savefig(png, dpi=80)
     plt.close(figure)
     return png
