@@ -621,19 +621,26 @@ def _engines(text: str | None) -> list[str]:
     return names
 
 
+def _worlds_and_engines(args: argparse.Namespace, per_engine: str) -> list[str]:
+    """``--worlds``, ``--seed`` and ``--engines`` of a mode that runs every world on several
+    engines (``--paths``, ``--levers``), checked; ``--engine`` refused. The engines."""
+    if not 0 <= args.worlds <= 1000:
+        raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
+    if args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: expected 0 or more')
+    if args.engine is not None:
+        raise UsageError(f'--engine: {MODES[_check_mode(args) or ""]} {per_engine}; give '
+                         '--engines A,B')
+    return _engines(args.engines)
+
+
 def _paths(args: argparse.Namespace) -> int:
     """``analyze --paths G.json [--out F.png]``."""
     from snakebot_ros.analysis import world_paths
     from snakebot_ros.perturb import load_perturbation_set, world_seeds
     from snakebot_ros.scene import load_scene
 
-    if not 0 <= args.worlds <= 1000:
-        raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
-    if args.seed < 0:
-        raise UsageError(f'--seed {args.seed}: expected 0 or more')
-    if args.engine is not None:
-        raise UsageError('--engine: --paths draws one panel per engine; give --engines A,B')
-    engines = _engines(args.engines)
+    engines = _worlds_and_engines(args, 'draws one panel per engine')
     duration, periods = _evidence_trial(args.duration)
     genome = load_genome(args.paths)
     base, told = genome_trial(PROG, genome, replace(TrialConfig(), periods=periods),
@@ -695,13 +702,7 @@ def _levers(args: argparse.Namespace, command: str) -> int:
     from snakebot_ros.perturb import load_perturbation_set, world_seeds
     from snakebot_ros.sim.controllers.steered import SteeredGait
 
-    if not 0 <= args.worlds <= 1000:
-        raise UsageError(f'--worlds {args.worlds}: expected 0 to 1000')
-    if args.seed < 0:
-        raise UsageError(f'--seed {args.seed}: expected 0 or more')
-    if args.engine is not None:
-        raise UsageError('--engine: --levers measures on every engine of --engines A,B')
-    engines = _engines(args.engines)
+    engines = _worlds_and_engines(args, 'measures on every engine')
     seconds = 10.0 if args.duration is None else args.duration
     periods = _periods(seconds, TrialConfig().period_s)
     assert periods is not None
