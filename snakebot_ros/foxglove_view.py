@@ -160,12 +160,20 @@ def frame_transforms(view: views.View, stamp: Timestamp,
 
 
 class _Listener(foxglove.ServerListener):
+    """What the server's subscription callbacks told: the topics subscribed so far, and
+    whether a scene subscriber still waits for the walls. The callbacks come on the server's
+    thread, and a channel can have its sink before its callback has run: the walls are keyed
+    to the callback, so a subscriber gets them once, with its first scene after it."""
+
     def __init__(self) -> None:
         self.subscribed = threading.Event()
-        self.walls_due = True
+        self.topics: set[str] = set()
+        self.walls_due = False
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        self.walls_due = True  # a new subscriber has none yet
+        if channel.topic == SCENE_TOPIC:
+            self.walls_due = True  # a new scene subscriber has none yet
+        self.topics.add(channel.topic)
         self.subscribed.set()
 
 
@@ -205,7 +213,8 @@ class FoxgloveView:
         if not self._listener.subscribed.wait(timeout_s):
             return False
         settled = time.monotonic() + SETTLE_S
-        while not (self._scene.has_sinks() and self._tf.has_sinks()):
+        while not (self._scene.has_sinks() and self._tf.has_sinks()
+                   and {SCENE_TOPIC, TF_TOPIC} <= self._listener.topics):
             if time.monotonic() > settled:
                 break
             time.sleep(0.01)
