@@ -22,6 +22,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <!-- Not in rosdep's base keys: install with pip (see README). The ODE engine builds against
        libode-dev from the system's packages (apt-get install libode-dev). -->
   <exec_depend>python3-pybullet-pip</exec_depend>

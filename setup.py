@@ -27,7 +27,7 @@ setup(
     # PyBullet has no wheel for Python 3.12 (ROS 2 Jazzy's Ubuntu 24.04): there the package
     # runs on MuJoCo and ODE, and PyBullet is one `pip install pybullet` away (docs/ros.md).
     install_requires=['setuptools', 'numpy', 'pybullet; python_version < "3.12"', 'mujoco',
-                      'cma', 'rosbags', 'matplotlib', 'rich'],
+                      'cma', 'rosbags', 'matplotlib', 'pillow', 'rich'],
     # foxglove: --foxglove of sim_node, evaluate and evolver_node (imported only there).
     extras_require={'ray': ['ray[default]'], 'foxglove': ['foxglove-sdk'],
                     'test': ['pytest', 'pytest-xdist', 'ruff', 'mypy']},

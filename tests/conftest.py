@@ -58,6 +58,16 @@ def load_script(name: str) -> ModuleType:
     return module
 
 
+def assert_drawn(png: Path) -> None:
+    """``png`` is a figure with something drawn on it: varied pixels in more than a few
+    colours (a blank or single-colour canvas fails), whatever its encoding."""
+    import matplotlib.image as mpimg
+    import numpy as np
+    pixels = mpimg.imread(png)[:, :, :3]
+    assert pixels.std() > 0.02, png
+    assert len(np.unique(pixels.reshape(-1, 3).round(2), axis=0)) > 20, png
+
+
 SLOW_MODULES = frozenset({
     'test_committed_results', 'test_evolution_cli', 'test_evolution_parallel', 'test_transfer',
     'test_adaptation', 'test_holdout', 'test_colcon', 'test_readings',

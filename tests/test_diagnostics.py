@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from snakebot_ros.analysis.diagnostics import diagnose
+from tests.conftest import assert_drawn
 from tests.analyze_support import analyze, evolve_tiny, refused
 
 
@@ -30,7 +31,7 @@ def test_a_run_can_be_diagnosed(experiment: Path, tmp_path: Path,
     assert len(report['new_offspring_share']) == 3 and report['new_offspring_share'][0] == 1.0
     assert 0.0 <= report['command_speed_over_limit_share'] <= 1.0
     assert report['final_population']['population'] == 8
-    assert (out / 'diagnostics.png').stat().st_size > 10_000
+    assert_drawn(out / 'diagnostics.png')
     assert report['improvements'][0]['operators'] == 'initial population'
     assert len(report['best_tree_sizes']) == 3
     # The quick preset has no command rate limit, so nothing can bind.

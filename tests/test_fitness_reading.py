@@ -20,7 +20,7 @@ from snakebot_ros.sim.controller import GenomeController
 from snakebot_ros.sim.fitness import path_fitness, path_length_m
 from snakebot_ros.sim.trial import run_trial, scored_by
 from snakebot_ros.sim.world import SimWorld
-from tests.conftest import GENOMES, REPO, wall_scene
+from tests.conftest import GENOMES, REPO, assert_drawn, wall_scene
 from tests.test_trial import ScriptedEngine
 
 L = RobotConfig().length_m
@@ -299,7 +299,7 @@ def test_analyze_readings_replays_a_path_run_by_both_readings(tmp_path: Path) ->
         assert not row['reached_end'] and row['end_time_s'] is None  # 0.8 s trials
     table = (out / 'readings.md').read_text()
     assert '| path |' in table and '- by path:' in table and '- by displacement:' in table
-    assert (out / 'readings_paths.png').stat().st_size > 10_000
+    assert_drawn(out / 'readings_paths.png')
     # Run folders alone need --out; nothing is written without it.
     refused = subprocess.run(
         [sys.executable, '-m', 'snakebot_ros.cli.analyze', '--readings', str(out / 'run_00')],

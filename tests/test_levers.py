@@ -12,7 +12,7 @@ from snakebot_ros.config import PhysicsConfig, TrialConfig
 from snakebot_ros.sim.controllers.steered import SteeredController, load_steered
 from snakebot_ros.sim.trial import run_controller, run_trial
 from tests.analyze_support import analyze, refused
-from tests.conftest import GENOMES
+from tests.conftest import GENOMES, assert_drawn
 
 STEERED = GENOMES / 'steered.json'
 SHORT = TrialConfig(scene='open', periods=40, physics=PhysicsConfig(engine='mujoco'))
@@ -85,7 +85,7 @@ def test_the_command_line_writes_the_table_figure_and_numbers(
     worlds = record['worlds']['mujoco']['arc']
     assert [w['world'] for w in worlds] == ['nominal', 0]
     assert '| `arc` (0.05) |' in printed
-    assert (out / 'levers.png').stat().st_size > 10_000
+    assert_drawn(out / 'levers.png')
     # Run again, the earlier analysis is replaced, as every analysis folder's is.
     assert analyze(argv, capsys)[0] == 0
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith('.')) == [

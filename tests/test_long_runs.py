@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from snakebot_ros.evolution.run import RUN_FORMAT
-from tests.conftest import load_script
+from tests.conftest import assert_drawn, load_script
 
 long_runs = load_script('long_runs')
 HEADER = 'generation,best,mean,median,best_size,evaluations,seconds,blew_up,failed\n'
@@ -216,7 +216,7 @@ def test_a_finished_run_is_diagnosed_under_its_name_in_results(
     report = json.loads((source / 'diagnostics.json').read_text())
     assert report['run'] == 'results/evolution/paper_ode/run_07'  # not the working folder
     assert report['best_fitness'] == report['recorded_fitness']
-    assert (source / 'diagnostics.png').stat().st_size > 10_000
+    assert_drawn(source / 'diagnostics.png')
 
 
 def test_a_run_of_code_without_run_json_gets_its_record_from_the_checkpoint(

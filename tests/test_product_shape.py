@@ -70,8 +70,10 @@ def test_package_xml_names_every_runtime_requirement_of_setup_py() -> None:
     assert {'mujoco', 'cma', 'pybullet', 'rosbags'} <= required
     keys = {element.text for element in
             ElementTree.parse(REPO / 'package.xml').getroot().iter('exec_depend')}
+    rosdep = {'pillow': 'pil'}  # rosdep's key where it is not the PyPI name
     missing = [name for name in sorted(required)
-               if f'python3-{name}' not in keys and f'python3-{name}-pip' not in keys]
+               if f'python3-{rosdep.get(name, name)}' not in keys
+               and f'python3-{name}-pip' not in keys]
     assert missing == []
 
 
@@ -81,8 +83,10 @@ def test_scripts_holds_at_most_five_files() -> None:
 
 def test_results_are_small_curated_evidence() -> None:
     names = _tracked('results')
+    # 11 MB: 9.2 MB at the start of the long path and GP-arm experiments, whose 27 remaining
+    # runs commit about 37 KB each (their numbers and a palette diagnostics figure).
     assert sum((REPO / name).stat().st_size for name in names
-               if (REPO / name).is_file()) <= 10_000_000
+               if (REPO / name).is_file()) <= 11_000_000
     # No checkpoints, logs or code: the evolver writes those beside a run, outside git. A run
     # still under way keeps its resume bundle (resume.tar.gz) until it finishes.
     kept = [name for name in names

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from snakebot_ros.analysis.png import save_png
 from snakebot_ros.analysis.runs import (BEST_FILE, GENERATIONS_FILE, RUN_CONFIG_FILE,
                                         AnalysisInputError, RunStatistics, read_json,
                                         load_run, read_generations, trial_config)
@@ -215,10 +216,7 @@ finished run of the long experiments commits one."""
 def figure(diagnosis: Diagnosis, png: Path) -> None:
     """Best and mean fitness per generation with the share of new offspring, and the histogram
     of the speeds the best genome's commands ask against the servos' top speed."""
-    import matplotlib.pyplot as plt
-    fig = diagnosis_figure(diagnosis)
-    fig.savefig(png, dpi=FIGURE_DPI)
-    plt.close(fig)
+    save_png(diagnosis_figure(diagnosis), png, FIGURE_DPI)
 
 
 def diagnosis_figure(diagnosis: Diagnosis) -> Any:

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from snakebot_ros.analysis.png import save_png
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.perturb import PerturbationSet
 from snakebot_ros.sim.controllers.steered import LEVERS, SteeredController, SteeredGait
@@ -205,6 +206,4 @@ def draw(found: Mapping[str, Mapping[str, Sequence[dict[str, Any]]]], png: Path,
         axis.legend(fontsize=7)
     figure.suptitle(title, fontsize=9)
     figure.tight_layout()
-    figure.savefig(png, dpi=80)
-    plt.close(figure)
-    return png
+    return save_png(figure, png, 80)

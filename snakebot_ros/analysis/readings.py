@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from snakebot_ros.analysis.png import save_png
 from snakebot_ros.analysis.runs import AnalysisInputError, load_run, read_json, trial_config
 from snakebot_ros.analysis.screen import PAPER_REACHED, fisher_exact
 from snakebot_ros.analysis.ablation import LOSS_SHARE as LOSS_SHARE_GOAL
@@ -261,6 +262,4 @@ def draw_paths(rows: Sequence[dict[str, Any]], out: Path) -> Path | None:
     # A figure of one or two panels is narrower than the title: wrap it there.
     figure.suptitle(title if columns > 2 else title.replace(' (', '\n(', 1), fontsize=9)
     figure.tight_layout()
-    figure.savefig(out, dpi=90)
-    plt.close(figure)
-    return out
+    return save_png(figure, out, 90)
