@@ -59,36 +59,42 @@ class Row:
 
 
 ROWS = (
-    Row("`paper` preset: Table 1's operators, population 200 × 40 generations, MuJoCo",
+    Row("`paper` preset: Table 1's operators, 200 × 40, MuJoCo",
         'results/evolution/paper', '`evolver --preset paper --out results/evolution/paper`',
         'evolution'),
-    Row('`paper` preset on ODE (other engine: the lower of PyBullet and MuJoCo)',
+    Row('`paper` on ODE (other engine: the lower of the two)',
         'results/evolution/paper_ode',
-        '`evolver --preset paper --engine ode --out results/evolution/paper_ode`', 'evolution'),
-    Row('readings screen: `paper` and 5 arms of one reading changed, 10 runs of 100 × 20 '
-        'each, MuJoCo',
+        '`evolver --preset paper --engine ode --out results/evolution/paper_ode`',
+        'evolution'),
+    Row('readings screen: `paper` and 5 one-reading arms, 10 runs of 100 × 20, MuJoCo',
         'results/evolution/screen_mujoco', '`make -j6 screen SCREEN_WORKERS=1`', 'screen'),
-    Row('`paper_steps` preset: `paper` with `time` in 40 ms steps, MuJoCo',
+    Row('`paper_steps`: `paper` with `time` in 40 ms steps, MuJoCo',
         'results/evolution/paper_steps',
-        '`evolver --preset paper_steps --out results/evolution/paper_steps`', 'evolution'),
-    Row('`paper_path` preset: `paper` scored by path length, ODE',
+        '`evolver --preset paper_steps --out results/evolution/paper_steps`',
+        'evolution'),
+    Row('`paper_path`: `paper` scored by path length, ODE',
         'results/evolution/paper_path_ode',
         '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
-    Row('`improved` preset: mutation 0.3, constants nudged, 25 % wave seeds, 60 °/s, each '
-        'genome the mean of 2 fresh `model` worlds',
+    Row('`paper_path` at 100 × 20, MuJoCo', 'results/evolution/paper_path_mujoco',
+        'its `README.md`', 'evolution', runs=10),
+    Row('`improved`: mutation 0.3, constants nudged, 25 % wave seeds, 60 °/s, each genome the '
+        'mean of 2 fresh `model` worlds',
         'results/evolution/improved',
-        '`evolver --preset improved --workers 2 --out results/evolution/improved`', 'evolution'),
-    Row("CMA-ES over the 9-number open-loop sidewinding family, the `paper` preset's budget "
-        '(7844 trials a run)', 'results/baselines/corridor_7844',
+        '`evolver --preset improved --workers 2 --out results/evolution/improved`',
+        'evolution'),
+    Row("CMA-ES, the 9-number open-loop sidewinding family, `paper`'s budget (7844 "
+        'trials a run)', 'results/baselines/corridor_7844',
         '`evolver --method cmaes --runs 3 --budget 7844 --out DIR`', 'baseline'),
-    Row("CMA-ES, the same family at the `improved` preset's settings and budget (16,000 trials "
-        "a run)",
+    Row("CMA-ES, the same family at `improved`'s settings and budget (16,000 trials a run)",
         'results/baselines/corridor_rate60_model4_4000',
         '`evolver --method cmaes --runs 2 --budget 4000 --max-rate 60 --robust 4 '
         '--perturb-set model --out DIR`', 'baseline'),
     Row('CMA-ES over the steered family, 2 + 2 `corridors` worlds a candidate',
         'results/evolution/steered_search',
         'its `README.md`', 'evolution', runs=5),
+    Row("`paper_walls`: `paper` + the wall estimator's offset and heading, MuJoCo",
+        'results/evolution/paper_walls',
+        '`evolver --preset paper_walls --out DIR`', 'evolution', runs=10),
 )
 
 
@@ -175,8 +181,10 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
             cells, final = _screen(folder)
         else:
             cells, final = _baseline(folder), True
-        lines.append((f'| {row.label} (`{row.folder}/`) | {row.command} | '
-                      + ' | '.join(cells) + ' |', final))
+        # The folder, unless the command writes it and so names it already.
+        where = '' if f'--out {row.folder}`' in row.command else f' (`{row.folder}/`)'
+        lines.append((f'| {row.label}{where} | {row.command} | ' + ' | '.join(cells) + ' |',
+                      final))
     return lines
 
 

@@ -106,9 +106,13 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     lines = [line for line, _ in script.comparison_rows(tmp_path)]
     paper = next(line for line in lines if line.startswith('| `paper` preset:'))
     assert '| 1 of 1 | 1 of 1 | 1 of 1 | 160.0 (run 00; 155.0, 151.0) |' in paper
-    ode = next(line for line in lines if line.startswith('| `paper` preset on ODE'))
+    # A command that writes the folder names it; a row whose command does not names it.
+    assert '(`results/evolution/paper/`)' not in paper
+    walls = next(line for line in lines if line.startswith('| `paper_walls`'))
+    assert '(`results/evolution/paper_walls/`) | `evolver --preset paper_walls --out DIR`' in walls
+    ode = next(line for line in lines if line.startswith('| `paper` on ODE'))
     assert '| 0 of 20 finished | - |' in ode
-    steps = next(line for line in lines if line.startswith('| `paper_steps` preset'))
+    steps = next(line for line in lines if line.startswith('| `paper_steps`:'))
     assert '| 0 of 20 finished | - |' in steps
     screen = next(line for line in lines if line.startswith('| readings screen'))
     assert ('| 3 of 4 finished (under way) | 1 of 3 | 0 of 3 | 160.0 (faithful run_01; 40.0, '
