@@ -19,7 +19,7 @@ from snakebot_ros.evolution.config import PAPER, PRESETS, ConfigError, OperatorC
 from snakebot_ros.evolution.operators import genome_key, mutate, random_tree
 from snakebot_ros.genome import (Genome, GenomeError, WallTerminals, genome_from_dict,
                                  load_genome, save_genome)
-from snakebot_ros.gp.tree import WALL_TERMINALS, uses
+from snakebot_ros.gp.tree import WALL_TERMINALS, parse, uses
 from snakebot_ros.sensing.lrf import gate_range
 from snakebot_ros.sensing.walls import WallEstimator, WallSettings
 from snakebot_ros.sim.controllers.base import Observation
@@ -251,3 +251,20 @@ def test_a_tiny_run_is_deterministic_and_its_best_replays(tmp_path: Path) -> Non
             continue
         with pytest.raises(ConfigError, match='--wall-terminals'):
             adapted_population(adaptation)
+
+
+def test_reports_count_a_wall_terminal_as_reading_the_sensors() -> None:
+    # The diagnosis and the ablation say "trees use `lrf`"; a genome with the wall terminals
+    # option reads its range finders through them too, and the cell says whether it does.
+    from snakebot_ros.analysis.strategies import sensing_cell, sensing_fields
+    cos_time = parse('(cos time)', field='vertical', allow_adf=True)
+    reading = dataclasses.replace(walls_genome(), vertical=cos_time)
+    assert reading.uses_walls
+    assert sensing_fields(reading) == {'uses_lrf': False, 'uses_walls': True}
+    assert sensing_cell(sensing_fields(reading)) == 'no; wall terminals: yes'
+    blind = dataclasses.replace(walls_genome(horizontal='(sin time)'), vertical=cos_time)
+    assert sensing_cell(sensing_fields(blind)) == 'no; wall terminals: no'
+    lrf_time = parse('(* lrf time)', field='horizontal', allow_adf=False)
+    paper = dataclasses.replace(blind, walls=None, horizontal=lrf_time)
+    assert sensing_fields(paper) == {'uses_lrf': True}
+    assert sensing_cell(sensing_fields(paper)) == 'yes'

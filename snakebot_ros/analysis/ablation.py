@@ -23,12 +23,12 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.analysis.runs import AnalysisInputError, load_run, read_json, trial_config
-from snakebot_ros.analysis.strategies import CONTACTLESS_MAX_EVENTS, uses_sensors
+from snakebot_ros.analysis.strategies import (CONTACTLESS_MAX_EVENTS, sensing_cell,
+                                              sensing_fields, uses_sensors)
 from snakebot_ros.config import TrialConfig
 from snakebot_ros.evolution.stats import BEST_FILE, GENERATIONS_FILE, ROBUST_FILE, RUN_CONFIG_FILE
 from snakebot_ros.files import write_json
 from snakebot_ros.genome import Genome, load_genome
-from snakebot_ros.gp.tree import uses
 from snakebot_ros.perturb import load_perturbation_set
 from snakebot_ros.physics.engine import engine_problem
 from snakebot_ros.sim.robust import perturbed_world
@@ -134,11 +134,8 @@ def ablate(runs: Sequence[FinishedRun], *, workers: int, command: str) -> list[d
         worlds = [next(done) for _ in run.worlds]
         record = {'command': command, 'run': str(run.directory), 'engine': run.engine,
                   'perturbation_set': run.perturbation_set,
-                  'uses_lrf': bool(uses(run.genome.horizontal, 'lrf')
-                                   or uses(run.genome.vertical, 'lrf')),
                   # A genome with the wall terminals senses through them too (ablated: 0).
-                  **({'uses_walls': run.genome.uses_walls} if run.genome.walls is not None
-                     else {}),
+                  **sensing_fields(run.genome),
                   'verdict': verdict(worlds), 'worlds': worlds}
         write_json(run.record_file, record)
         records.append(record)
@@ -164,7 +161,7 @@ def table_lines(records: Sequence[dict[str, Any]], command: str) -> list[str]:
         changed = sum(w['fitness'] != w['fitness_lrf_held_at_0'] for w in worlds)
         loss = [w['fitness'] - w['fitness_lrf_held_at_0'] for w in worlds]
         lines.append(
-            f'| `{r["run"]}` | {"yes" if r["uses_lrf"] else "no"} | {len(worlds)} '
+            f'| `{r["run"]}` | {sensing_cell(r)} | {len(worlds)} '
             f'| {np.median([w["sensors_fired"] for w in worlds]):g} of {worlds[0]["sensors"]} '
             f'| {np.median([w["fitness"] for w in worlds]):.1f} '
             f'| {np.median([w["fitness_lrf_held_at_0"] for w in worlds]):.1f} '

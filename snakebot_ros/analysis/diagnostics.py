@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from snakebot_ros.analysis.png import save_png
+from snakebot_ros.analysis.strategies import sensing_cell, sensing_fields
 from snakebot_ros.analysis.runs import (BEST_FILE, GENERATIONS_FILE, RUN_CONFIG_FILE,
                                         AnalysisInputError, RunStatistics, read_json,
                                         load_run, read_generations, trial_config)
@@ -189,7 +190,7 @@ def diagnose(directory: Path) -> Diagnosis:
         'speed_cm_s': result.speed_cm_s,
         'perturbed_median': median,
         'blind_fitness': blind.fitness,
-        'uses_lrf': bool(uses(best.horizontal, 'lrf') or uses(best.vertical, 'lrf')),
+        **sensing_fields(best),
         'sensors_fired': int(result.trace.fired.any(axis=0).sum()),
         'sensors': int(result.trace.fired.shape[1]),
         'travelling_wave': travelling_wave(best),
@@ -289,7 +290,7 @@ def table_lines(reports: Sequence[dict[str, Any]], command: str) -> list[str]:
             f'| {"yes" if wave["horizontal"] else "no"} / {"yes" if wave["vertical"] else "no"} '
             f'| {_share(r["rate_limit_binding_share"])} '
             f'| {_share(r["command_speed_over_limit_share"])} '
-            f'| {"yes" if r["uses_lrf"] else "no"} | {r["sensors_fired"]} of {r["sensors"]} '
+            f'| {sensing_cell(r)} | {r["sensors_fired"]} of {r["sensors"]} '
             f'| {r["blind_fitness"]:.1f} '
             f'| {contacts.get("left", 0)} / {contacts.get("right", 0)} '
             f'| {final.get("distinct_genomes", "-")} of {final.get("population", "-")} '

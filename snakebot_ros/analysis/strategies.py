@@ -167,6 +167,25 @@ def reads_lrf(spec: ControllerSpec) -> bool:
     return True
 
 
+def sensing_fields(genome: Genome) -> dict[str, bool]:
+    """What a genome's trees read of its range finders, for a report: ``uses_lrf`` (the
+    ``lrf`` terminal), and, for a genome with the wall terminals option, ``uses_walls`` (a
+    wall terminal, which the wall estimator makes from the same readings)."""
+    fields = {'uses_lrf': bool(uses(genome.horizontal, 'lrf') or uses(genome.vertical, 'lrf'))}
+    if genome.walls is not None:
+        fields['uses_walls'] = genome.uses_walls
+    return fields
+
+
+def sensing_cell(record: dict[str, object]) -> str:
+    """A report's "trees use `lrf`" cell from :func:`sensing_fields`' keys: ``yes`` or
+    ``no``, and whether the trees hold a wall terminal where the genome has them."""
+    cell = 'yes' if record['uses_lrf'] else 'no'
+    if 'uses_walls' in record:
+        cell += '; wall terminals: ' + ('yes' if record['uses_walls'] else 'no')
+    return cell
+
+
 def assess(genome: ControllerSpec, config: TrialConfig, *, scene: Scene | None = None,
            engine: PhysicsEngine | None = None,
            intact: TrialResult | None = None) -> tuple[Strategy, TrialResult, TrialResult]:
