@@ -56,6 +56,9 @@ class Row:
     runs: int | None = None
     """How many runs the experiment makes, for one whose runs are one-run experiments of
     ``scripts/long_runs.py`` (no experiment-level ``experiment.json`` says it)."""
+    both_readings: bool = False
+    """An experiment selected by path length: its counts by displacement too, from
+    ``readings/readings.json`` (``analyze --readings``), beside its own."""
 
 
 ROWS = (
@@ -74,9 +77,10 @@ ROWS = (
         'evolution'),
     Row('`paper_path`: `paper` scored by path length, ODE',
         'results/evolution/paper_path_ode',
-        '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20),
+        '`evolver --preset paper_path --engine ode --out DIR`', 'evolution', runs=20,
+        both_readings=True),
     Row('`paper_path` at 100 × 20, MuJoCo', 'results/evolution/paper_path_mujoco',
-        'its `README.md`', 'evolution', runs=10),
+        'its `README.md`', 'evolution', runs=10, both_readings=True),
     Row('`improved`: mutation 0.3, constants nudged, 25 % wave seeds, 60 °/s, each genome the '
         'mean of 2 fresh `model` worlds',
         'results/evolution/improved',
@@ -92,7 +96,7 @@ ROWS = (
     Row('CMA-ES over the steered family, 2 + 2 `corridors` worlds a candidate',
         'results/evolution/steered_search',
         'its `README.md`', 'evolution', runs=5),
-    Row("`paper_walls`: `paper` + the wall estimator's offset and heading, MuJoCo",
+    Row("`paper_walls`: `paper` + the wall estimator's terminals, MuJoCo",
         'results/evolution/paper_walls',
         '`evolver --preset paper_walls --out DIR`', 'evolution', runs=10),
 )
@@ -147,6 +151,26 @@ def _run_cells(runs: list[Path], planned: int, name_of: Callable[[Path], str]
             _spread([o for _, _, o in facts])], finished
 
 
+def _by_displacement(folder: Path, cells: list[str]) -> list[str]:
+    """``cells`` with the counts of the bests read (``analyze --readings``) by displacement
+    added to the reached and robust cells: reached, and robust (perturbed median and every
+    other engine at 150 or more), by displacement."""
+    if cells[1] == '-':  # no run finished: nothing read yet
+        return cells
+    record = read_json_object(folder / 'readings' / 'readings.json')
+    if not record or not record.get('runs'):
+        raise TableError(f'{folder}: no readings/readings.json (analyze --readings)')
+    runs = record['runs']
+
+    def robust(run: dict) -> bool:
+        return (run['perturbed_median']['displacement'] >= REACHED
+                and all(o['displacement'] >= REACHED for o in run['other_engines'].values()))
+
+    reached = sum(run['fitness']['displacement'] >= REACHED for run in runs)
+    return [cells[0], f'{cells[1]}; {reached} by displacement',
+            f'{cells[2]}; {sum(map(robust, runs))} by displacement', *cells[3:]]
+
+
 def _baseline(folder: Path) -> list[str]:
     summary = read_json_object(folder / 'summary.json')
     if not summary or not summary.get('runs'):
@@ -177,6 +201,8 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
         folder = repo / row.folder
         if row.kind == 'evolution':
             cells, final = _evolution(folder, row.runs)
+            if row.both_readings:
+                cells = _by_displacement(folder, cells)
         elif row.kind == 'screen':
             cells, final = _screen(folder)
         else:

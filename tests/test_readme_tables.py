@@ -71,6 +71,15 @@ def _results(repo: Path, script: ModuleType) -> None:
     _run(repo / 'results/evolution/improved/run_00', 'stagnation', 90.0, 80.0, 50.0)
     _run(repo / 'results/evolution/improved/run_01', '', 40.0, None, None)
     _run(repo / 'results/evolution/paper_ode/run_00', '', 30.0, None, None)
+    # The path reading on MuJoCo: one run finished, read both ways by analyze --readings.
+    path = repo / 'results/evolution/paper_path_mujoco'
+    _run(path / 'run_00', 'generations', 200.0, 170.0, 160.0)
+    (path / 'readings').mkdir()
+    (path / 'readings' / 'readings.json').write_text(json.dumps({'runs': [{
+        'fitness': {'displacement': 20.0, 'path': 200.0},
+        'perturbed_median': {'displacement': 150.0, 'path': 170.0},
+        'other_engines': {'ode': {'displacement': 151.0, 'path': 160.0},
+                          'pybullet': {'displacement': 149.0, 'path': 165.0}}}]}))
     screen = repo / 'results/evolution/screen_mujoco'
     for arm in ('faithful', 'time_steps'):
         (screen / arm).mkdir(parents=True)
@@ -110,6 +119,13 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     assert '(`results/evolution/paper/`)' not in paper
     walls = next(line for line in lines if line.startswith('| `paper_walls`'))
     assert '(`results/evolution/paper_walls/`) | `evolver --preset paper_walls --out DIR`' in walls
+    # A run selected by path is counted by displacement too: there it neither reached 150
+    # nor is robust (one other engine below 150).
+    path = next(line for line in lines if line.startswith('| `paper_path` at 100'))
+    assert '| 1 of 10 finished (under way) | 1 of 1; 0 by displacement | 1 of 1; 0 by ' \
+        'displacement |' in path
+    on_ode = next(line for line in lines if line.startswith('| `paper_path`: '))
+    assert '| 0 of 20 finished | - | - |' in on_ode
     ode = next(line for line in lines if line.startswith('| `paper` on ODE'))
     assert '| 0 of 20 finished | - |' in ode
     steps = next(line for line in lines if line.startswith('| `paper_steps`:'))
