@@ -134,8 +134,9 @@ def test_a_perturbed_world_through_ros_is_the_offline_trial_in_that_world(
     _assert_same_trial(graph, summary, reference)
 
 
-# A kill lands between two periods by wall-clock timing: on a loaded machine the first
-# period after it is sometimes one later (seen twice in full suites, never alone).
+# A kill lands between two periods by wall-clock timing: an answer the controller sent just
+# before it died can reach the sim after the sim's first resend (seen twice in full suites,
+# never alone), so the state the sim waits in is taken once it has been resent twice.
 @pytest.mark.flaky(reruns=2)
 def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
         graph: RosGraph, tmp_path: Path) -> None:
@@ -146,11 +147,12 @@ def test_controller_killed_and_restarted_the_sim_waits_then_goes_on(
                      and probe.count(JOINT_STATES_TOPIC) > 0, 60, 'lockstep periods')
     first.kill()
     # Left without an answer, the sim sends its last state again every RESEND_S. The first
-    # stamp the probe hears twice in a row is the state the sim waits in, however far behind
-    # the sim the probe is on a loaded machine (one writer, reliable: messages come in order).
+    # stamp the probe hears three times in a row is the state the sim waits in, however far
+    # behind the sim the probe is on a loaded machine (one writer, reliable: messages come in
+    # order).
     def repeated() -> int | None:
         heard = stamps(probe.since(JOINT_STATES_TOPIC, 0.0))
-        return heard[-1] if len(heard) > 1 and heard[-1] == heard[-2] > 0 else None
+        return heard[-1] if len(heard) > 2 and heard[-1] == heard[-2] == heard[-3] > 0 else None
 
     probe.spin_until(lambda: repeated() is not None, 60, 'the sim to send its state again')
     waiting = repeated()
