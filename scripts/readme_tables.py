@@ -167,8 +167,11 @@ def _by_displacement(folder: Path, cells: list[str]) -> list[str]:
                 and all(o['displacement'] >= REACHED for o in run['other_engines'].values()))
 
     reached = sum(run['fitness']['displacement'] >= REACHED for run in runs)
-    return [cells[0], f'{cells[1]}; {reached} by displacement',
-            f'{cells[2]}; {sum(map(robust, runs))} by displacement', *cells[3:]]
+    # Read after every finished run, or the count says how many were read.
+    finished = int(cells[1].split(' of ')[1])
+    read = 'by displacement' if len(runs) == finished else f'of {len(runs)} read by displacement'
+    return [cells[0], f'{cells[1]}; {reached} {read}',
+            f'{cells[2]}; {sum(map(robust, runs))} {read}', *cells[3:]]
 
 
 def _baseline(folder: Path) -> list[str]:

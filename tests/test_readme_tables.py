@@ -126,6 +126,13 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
         'displacement |' in path
     on_ode = next(line for line in lines if line.startswith('| `paper_path`: '))
     assert '| 0 of 20 finished | - | - |' in on_ode
+    # A run finished since the readings were made: the count says how many were read.
+    _run(tmp_path / 'results/evolution/paper_path_mujoco/run_01', 'generations', 180.0, 160.0,
+         155.0)
+    path = next(line for line, _ in script.comparison_rows(tmp_path)
+                if line.startswith('| `paper_path` at 100'))
+    assert '| 2 of 2; 0 of 1 read by displacement | 2 of 2; 0 of 1 read by displacement |' \
+        in path
     ode = next(line for line in lines if line.startswith('| `paper` on ODE'))
     assert '| 0 of 20 finished | - |' in ode
     steps = next(line for line in lines if line.startswith('| `paper_steps`:'))
