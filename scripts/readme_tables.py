@@ -132,12 +132,18 @@ def _screen(folder: Path) -> tuple[list[str], bool]:
     return _run_cells(runs, planned, lambda run: f'{run.parent.name} {run.name}')
 
 
+def _counted(fact: dict) -> bool:
+    """Whether the table counts a run (``run_row``'s facts): finished, with its perturbed
+    median and other-engine score."""
+    return bool(fact['done'] and fact['median'] is not None and fact['other'] is not None)
+
+
 def _run_cells(runs: list[Path], planned: int, name_of: Callable[[Path], str]
                ) -> tuple[list[str], bool]:
     facts = []
     for run in runs:
         _, fact = run_row(run)
-        if fact['done'] and fact['median'] is not None and fact['other'] is not None:
+        if _counted(fact):
             facts.append((name_of(run), fact, float(fact['other'])))
     finished = len(facts) == planned
     if not facts:
@@ -151,25 +157,32 @@ def _run_cells(runs: list[Path], planned: int, name_of: Callable[[Path], str]
             _spread([o for _, _, o in facts])], finished
 
 
-def _by_displacement(folder: Path, cells: list[str]) -> list[str]:
+def _finished_runs(folder: Path) -> list[Path]:
+    """The runs of ``folder`` that the table counts."""
+    return [run for run in sorted(p for p in folder.glob('run_*') if p.is_dir())
+            if _counted(run_row(run)[1])]
+
+
+def _by_displacement(folder: Path, cells: list[str], repo: Path) -> list[str]:
     """``cells`` with the counts of the bests read (``analyze --readings``) by displacement
-    added to the reached and robust cells: reached, and robust (perturbed median and every
-    other engine at 150 or more), by displacement."""
-    if cells[1] == '-':  # no run finished: nothing read yet
+    added to the reached and robust cells, by the table's own rules: reached, a best of 150
+    or more; robust, a perturbed median and every other engine at 150 or more. A finished run
+    not read yet is left out, and the cells then say how many were read."""
+    finished = {str(run.relative_to(repo)) for run in _finished_runs(folder)}
+    if not finished:
         return cells
     record = read_json_object(folder / 'readings' / 'readings.json')
     if not record or not record.get('runs'):
         raise TableError(f'{folder}: no readings/readings.json (analyze --readings)')
-    runs = record['runs']
+    runs = [run for run in record['runs'] if run['run'] in finished]
 
     def robust(run: dict) -> bool:
         return (run['perturbed_median']['displacement'] >= REACHED
                 and all(o['displacement'] >= REACHED for o in run['other_engines'].values()))
 
     reached = sum(run['fitness']['displacement'] >= REACHED for run in runs)
-    # Read after every finished run, or the count says how many were read.
-    finished = int(cells[1].split(' of ')[1])
-    read = 'by displacement' if len(runs) == finished else f'of {len(runs)} read by displacement'
+    read = ('by displacement' if len(runs) == len(finished)
+            else f'of {len(runs)} read by displacement')
     return [cells[0], f'{cells[1]}; {reached} {read}',
             f'{cells[2]}; {sum(map(robust, runs))} {read}', *cells[3:]]
 
@@ -205,7 +218,7 @@ def comparison_rows(repo: Path = REPO) -> list[Line]:
         if row.kind == 'evolution':
             cells, final = _evolution(folder, row.runs)
             if row.both_readings:
-                cells = _by_displacement(folder, cells)
+                cells = _by_displacement(folder, cells, repo)
         elif row.kind == 'screen':
             cells, final = _screen(folder)
         else:

@@ -160,10 +160,11 @@ def frame_transforms(view: views.View, stamp: Timestamp,
 
 
 class _Listener(foxglove.ServerListener):
-    """What the server's subscription callbacks told: the topics subscribed so far, and
+    """What the server's subscription callbacks told: the topics ever subscribed, and
     whether a scene subscriber still waits for the walls. The callbacks come on the server's
-    thread, and a channel can have its sink before its callback has run: the walls are keyed
-    to the callback, so a subscriber gets them once, with its first scene after it."""
+    thread; foxglove-sdk adds a channel's sink before it calls ``on_subscribe``, so a scene
+    published between the two reaches the new subscriber without the walls, and the flag the
+    callback then sets gives it them with the next scene: once, keyed to the callback."""
 
     def __init__(self) -> None:
         self.subscribed = threading.Event()
@@ -209,7 +210,9 @@ class FoxgloveView:
 
     def wait_for_client(self, timeout_s: float | None = None) -> bool:
         """Block until a client subscribes (or ``timeout_s`` passes), then give it up to
-        :data:`SETTLE_S` to subscribe to both channels; whether one came."""
+        :data:`SETTLE_S` until both channels have a sink and both callbacks have run (the
+        callbacks are counted since the server started: this waits for the first client);
+        whether one came."""
         if not self._listener.subscribed.wait(timeout_s):
             return False
         settled = time.monotonic() + SETTLE_S

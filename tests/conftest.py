@@ -58,14 +58,15 @@ def load_script(name: str) -> ModuleType:
     return module
 
 
-def assert_drawn(png: Path) -> None:
-    """``png`` is a figure with something drawn on it: varied pixels in more than a few
-    colours (a blank or single-colour canvas fails), whatever its encoding."""
+def assert_drawn(png: Path, *, coloured: int = 50) -> None:
+    """``png`` is a figure with data drawn on it: at least ``coloured`` pixels of a saturated
+    colour (matplotlib draws data in colours, and text, ticks and frames in greys), so an
+    empty canvas or a frame of axes without a curve fails. RGB, RGBA or palette PNGs."""
     import matplotlib.image as mpimg
-    import numpy as np
-    pixels = mpimg.imread(png)[:, :, :3]
-    assert pixels.std() > 0.02, png
-    assert len(np.unique(pixels.reshape(-1, 3).round(2), axis=0)) > 20, png
+    pixels = mpimg.imread(png)
+    assert pixels.ndim == 3, f'{png}: a grey image'
+    rgb = pixels[:, :, :3]
+    assert int((rgb.max(axis=2) - rgb.min(axis=2) > 0.3).sum()) >= coloured, png
 
 
 SLOW_MODULES = frozenset({

@@ -74,12 +74,19 @@ def _results(repo: Path, script: ModuleType) -> None:
     # The path reading on MuJoCo: one run finished, read both ways by analyze --readings.
     path = repo / 'results/evolution/paper_path_mujoco'
     _run(path / 'run_00', 'generations', 200.0, 170.0, 160.0)
+    _run(path / 'run_01', 'generations', 190.0, 165.0, 150.0)
     (path / 'readings').mkdir()
     (path / 'readings' / 'readings.json').write_text(json.dumps({'runs': [{
+        'run': 'results/evolution/paper_path_mujoco/run_00',
         'fitness': {'displacement': 20.0, 'path': 200.0},
         'perturbed_median': {'displacement': 150.0, 'path': 170.0},
         'other_engines': {'ode': {'displacement': 151.0, 'path': 160.0},
-                          'pybullet': {'displacement': 149.0, 'path': 165.0}}}]}))
+                          'pybullet': {'displacement': 149.0, 'path': 165.0}}}, {
+        'run': 'results/evolution/paper_path_mujoco/run_01',
+        'fitness': {'displacement': 155.0, 'path': 190.0},
+        'perturbed_median': {'displacement': 152.0, 'path': 165.0},
+        'other_engines': {'ode': {'displacement': 150.0, 'path': 160.0},
+                          'pybullet': {'displacement': 151.0, 'path': 165.0}}}]}))
     screen = repo / 'results/evolution/screen_mujoco'
     for arm in ('faithful', 'time_steps'):
         (screen / arm).mkdir(parents=True)
@@ -119,16 +126,23 @@ def test_rows_counts_and_an_experiment_under_way(script: ModuleType, tmp_path: P
     assert '(`results/evolution/paper/`)' not in paper
     walls = next(line for line in lines if line.startswith('| `paper_walls`'))
     assert '(`results/evolution/paper_walls/`) | `evolver --preset paper_walls --out DIR`' in walls
-    # A run selected by path is counted by displacement too: there it neither reached 150
-    # nor is robust (one other engine below 150).
+    # Runs selected by path are counted by displacement too: run 00 neither reached 150 there
+    # nor is robust (one other engine below 150); run 01 is both.
     path = next(line for line in lines if line.startswith('| `paper_path` at 100'))
-    assert '| 1 of 10 finished (under way) | 1 of 1; 0 by displacement | 1 of 1; 0 by ' \
+    assert '| 2 of 10 finished (under way) | 2 of 2; 1 by displacement | 2 of 2; 1 by ' \
         'displacement |' in path
     on_ode = next(line for line in lines if line.startswith('| `paper_path`: '))
     assert '| 0 of 20 finished | - | - |' in on_ode
-    # A run finished since the readings were made: the count says how many were read.
-    _run(tmp_path / 'results/evolution/paper_path_mujoco/run_01', 'generations', 180.0, 160.0,
+    # A run finished since the readings were made: the count says how many were read, and a
+    # row read of a run no longer there is not counted.
+    _run(tmp_path / 'results/evolution/paper_path_mujoco/run_02', 'generations', 180.0, 160.0,
          155.0)
+    path = next(line for line, _ in script.comparison_rows(tmp_path)
+                if line.startswith('| `paper_path` at 100'))
+    assert '| 3 of 3; 1 of 2 read by displacement | 3 of 3; 1 of 2 read by displacement |' \
+        in path
+    for name in ('checkpoint.json', 'robust.json', 'other_engine.json'):
+        (tmp_path / 'results/evolution/paper_path_mujoco/run_01' / name).unlink()
     path = next(line for line, _ in script.comparison_rows(tmp_path)
                 if line.startswith('| `paper_path` at 100'))
     assert '| 2 of 2; 0 of 1 read by displacement | 2 of 2; 0 of 1 read by displacement |' \

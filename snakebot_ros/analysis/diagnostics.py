@@ -299,7 +299,8 @@ def table_lines(reports: Sequence[dict[str, Any]], command: str) -> list[str]:
     lines += ['', f'Made by `{command}`. "Nominal fitness" is one trial in the run\'s nominal '
               'world (a robust-mode run records a mean over perturbed worlds instead); '
               '"perturbed median" is from the run\'s `robust.json`; "blind" is the nominal '
-              'trial with `lrf` held at 0; "varies along the body": the tree uses `segment_id` '
+              'trial with `lrf` held at 0 (for a genome with the wall terminals, the wall '
+              'estimator blinded too); "varies along the body": the tree uses `segment_id` '
               '(the vertical one also through `adf`), so a travelling wave is possible; shares '
               'are of joint-periods. A run that scores every genome again in fresh worlds each '
               'generation has no count of new offspring (`-`).']

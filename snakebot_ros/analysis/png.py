@@ -16,7 +16,8 @@ PALETTE_COLOURS = 256
 
 def save_png(figure: Any, png: Path, dpi: int) -> Path:
     """Save the matplotlib ``figure`` to ``png`` at ``dpi``, as a palette PNG without the
-    software stamp (the same figure gives the same bytes), and close it."""
+    software stamp (the same figure gives the same bytes), and close it. The figure is made
+    opaque (a transparent background would turn black) and the file records no dpi."""
     import matplotlib.pyplot as plt
     from PIL import Image
 
